@@ -31,7 +31,7 @@ def test_paper_scenarios_track_with_small_error(name):
 
 
 def test_rig_scenario_tracks_F_L_and_the_rod_force_differs_by_the_friction():
-    df = _run("rig_smc_2hz.toml")
+    df = _run("rig_smc_2hz.toml", **{"friction.enabled": False})      # the paper's choice: control F_L
     assert _err(df).max() < 20.0
     m = df["time"] >= 0.3
     friction = (df["sensor.F_L_sample"] - df["sensor.F_rod_sample"])[m]
@@ -48,6 +48,6 @@ def test_rig_runs_are_reproducible_byte_for_byte():
 
 
 def test_gait_scenario_runs_and_tracks_after_the_transient():
-    df = _run("gait_rbf.toml", stop=1.0)
+    df = _run("gait_rbf.toml", stop=1.0, **{"friction.enabled": False})
     assert np.isfinite(df.to_numpy()).all()
     assert _err(df, t0=0.5).max() < 100.0      # N, against a reference of several hundred N
