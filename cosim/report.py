@@ -14,7 +14,8 @@ knows the vocabulary of the spec:
 * ``[[comparisons]]``: ``name``, ``label``, ``overrides.<controller> = {...}``, or ``tune = true`` with ``metric``
   ("rms" or "max") to pick, per case and controller, the best point of ``[grids.<controller>]``;
 * ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
-  scale multiplying the value the scenario gives a parameter.
+  scale multiplying the value the scenario gives a parameter; a variation's own ``cases`` replace the table's;
+* a case's ``actual`` replaces ``[signals] actual`` in its figures.
 
 Tuning grids run as sweeps (cosim.sweep: reused instances, worker processes). The comparison and robustness runs,
 whose whole recordings the figures need, go through the engine (cosim.scenario.load_scenario,
@@ -150,6 +151,8 @@ class _Spec:
                 d["cases"] = [c for c in d.get("cases", []) if c.get("name") in keep]
                 rob = dict(d.get("robustness", {}))
                 rob["cases"] = [c for c in rob.get("cases", []) if c in keep]
+                rob["variations"] = [{**v, "cases": [c for c in v["cases"] if c in keep]} if "cases" in v else v
+                                     for v in rob.get("variations", [])]
                 d["robustness"] = rob
             if "variations" in q and "robustness" in d:
                 rob = dict(d["robustness"])
@@ -277,11 +280,13 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
         if sname not in comp_by_name:
             raise ConfigError(f"{spec}: [robustness] settings: unknown comparison {sname!r}")
     for sname in rob_settings:
-        for cname in rob.get("cases", []):
+        for cname in _robustness_cases(rob):
             case = S.case_by_name.get(cname)
             if case is None:
                 raise ConfigError(f"{spec}: [robustness] cases: unknown case {cname!r}")
             for vi, var in enumerate(rob.get("variations", [])):
+                if cname not in var.get("cases", rob.get("cases", [])):
+                    continue
                 for ctrl in ctrls:
                     if ctrl not in case["scenarios"]:
                         continue
@@ -362,10 +367,12 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
             rheader += [f"{S.controllers[ctrl].get('label', ctrl)} reduction of RMS %"]
         rrows = []
         for sname in rob_settings:
-            for cname in rob.get("cases", []):
+            for cname in _robustness_cases(rob):
                 case = S.case_by_name[cname]
                 ekey = case.get("errors", list(S.errors))[0]
                 for vi, var in enumerate(rob.get("variations", [])):
+                    if cname not in var.get("cases", rob.get("cases", [])):
+                        continue
                     vals, per = [], {}
                     for ctrl in ctrls:
                         o = results.get(("rob", sname, cname, vi, ctrl))
@@ -381,6 +388,13 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def _robustness_cases(rob: dict) -> list[str]:
+    """The robustness table's cases and those of its variations (a variation's own ``cases`` replace the table's,
+    e.g. friction variations only on the cases with friction), in order of appearance."""
+    own = (c for v in rob.get("variations", []) for c in v.get("cases", []))
+    return list(dict.fromkeys([*rob.get("cases", []), *own]))
 
 
 def _prebuild(S: _Spec) -> None:
@@ -423,13 +437,14 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
     import matplotlib.pyplot as plt
 
     sig = S.signals
-    ref, act, ctl = sig.get("reference"), sig.get("actual"), sig.get("control")
+    ref, ctl = sig.get("reference"), sig.get("control")
     scale = float(sig.get("control_scale", 1.0))
     fu, cu = sig.get("force_unit", ""), sig.get("control_unit", "")
     md: list[str] = []
     for case in S.cases:
         if not case.get("figures", False):
             continue
+        act = case.get("actual", sig.get("actual"))          # a case may plot another force (the delivered one)
         for ctrl in ctrls:
             o = results.get(("cmp", comp["name"], case["name"], ctrl))
             if o is None or o.frame is None:
