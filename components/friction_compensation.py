@@ -18,7 +18,8 @@ jerk from a kinematic observer of the measured velocity (never a finite differen
     F_ref'  = F_d'  + F_f_hat'(v) a
     F_ref'' = F_d'' + F_f_hat''(v) a^2 + F_f_hat'(v) j
     F_f_hat'  = G' S + G S' + b_hat,        F_f_hat'' = G'' S + 2 G' S' + G S''
-    G' = -2 v / v_s^2 (G - F_c),  G'' = (4 v^2 / v_s^4 - 2 / v_s^2) (G - F_c),  S' = (1 - S^2) / v_eps,  S'' = -2 S S' / v_eps
+    G' = -2 v / v_s^2 (G - F_c),     G'' = (4 v^2 / v_s^4 - 2 / v_s^2) (G - F_c)
+    S' = (1 - S^2) / v_eps,          S'' = -2 S S' / v_eps
 
 Kinematic observer (a constant-jerk model, x = [v, a, j]; the critically damped alpha-beta-gamma tracking filter,
 three discrete poles at theta = exp(-bandwidth h)), once per sample: prediction over h, then correction with the
