@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from .codegen import compile_function
 from .component import Component
-from .errors import ComponentError, ConfigError, CosimError
+from .errors import ComponentError, ConfigError, CosimError, SimulationTerminated
 from .system import System
 
 
@@ -66,6 +66,7 @@ class FixedStepAlgorithm:
         self.notes: list[str] = []
         self.step: Callable[[int], None] | None = None
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
+        self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
 
     # preparation -------------------------------------------------------------------------------------
     def _linear_inputs(self, name: str) -> bool:
@@ -214,7 +215,13 @@ class FixedStepAlgorithm:
         self.step = compile_function("step", ["k"], body, env, "<cosim-master-step>")
 
     def _fail(self, i: int, exc: BaseException) -> None:
+        """A component's step raised: a request to end the run is noted (the step goes on for the others, so
+        the last row is complete); anything else becomes a ComponentError naming the component."""
         name = self.order[i]
+        if isinstance(exc, SimulationTerminated):
+            exc.component = exc.component or name
+            self.terminations.append(exc)
+            return
         if isinstance(exc, CosimError):
             if isinstance(exc, ComponentError) and exc.component is None:
                 exc.component = name
@@ -234,7 +241,7 @@ class FixedStepAlgorithm:
                                   f"multiple of it: choose the base step or its step_multiplier accordingly")
 
     def _bad_status(self, i: int, function: str, status: int) -> None:
-        raise self.system.component(self.order[i]).status_error(function, status)
+        self._fail(i, self.system.component(self.order[i]).status_error(function, status))
 
     def _nonfinite(self, i: int) -> None:
         name = self.order[i]
@@ -273,10 +280,16 @@ class FixedStepAlgorithm:
 
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
-        v = self.system.component(c.src).get([c.src_var])[0]
-        if isinstance(v, float):
-            v = v * c.gain + c.offset
-        self.system.component(c.dst).set({c.dst_var: v})
+        try:
+            v = self.system.component(c.src).get([c.src_var])[0]
+            if isinstance(v, float):
+                v = v * c.gain + c.offset
+            self.system.component(c.dst).set({c.dst_var: v})
+        except CosimError:
+            raise
+        except Exception as exc:   # a fault of a component's get or set, not of the engine
+            raise ComponentError(f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var}: {type(exc).__name__}: "
+                                 f"{exc}") from exc
         return v
 
     def refresh(self) -> None:

@@ -38,7 +38,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         result = execution.execute()
     finally:
         rows = execution.recorder.rows_written
-        if rows and execution.result.steps < sc.experiment.n_steps:
+        if rows and execution.result.steps < sc.experiment.n_steps and execution.result.terminated is None:
             print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
     exp = sc.experiment
     sim = exp.stop - exp.start

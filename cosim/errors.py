@@ -30,6 +30,18 @@ class ComponentError(CosimError):
         self.time = time
 
 
+class SimulationTerminated(CosimError):
+    """A component asked to end the simulation (FMI terminateSimulation): a normal end of the run, not a failure.
+
+    `time` is when the component stopped (FMI lastSuccessfulTime), or None when it did not say.
+    """
+
+    def __init__(self, message: str, component: str | None = None, time: float | None = None) -> None:
+        super().__init__(message)
+        self.component = component
+        self.time = time
+
+
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean 'x'?)' for the closest candidate, or a list of what exists, or ''."""
     candidates = list(candidates)

@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from .algorithm import Experiment, FixedStepAlgorithm
-from .errors import ComponentError, CosimError
+from .errors import ComponentError, CosimError, SimulationTerminated
 from .manipulators import Event, ScheduledChanges
 from .observers import Observer, Recorder
 from .system import System
@@ -30,6 +30,7 @@ class RunResult:
     steps: int = 0
     notes: list[str] = field(default_factory=list)
     csv: Path | None = None
+    terminated: tuple[str, float] | None = None   # (component, time) when a component ended the run early
 
 
 class Execution:
@@ -69,16 +70,16 @@ class Execution:
         try:
             for comp in members:
                 if not self.reuse:
-                    comp.instantiate()
                     instantiated.append(comp)
+                    _lifecycle(comp, "instantiate")
             for comp in members:
-                comp.setup(exp.start, exp.stop)
+                _lifecycle(comp, "setup", exp.start, exp.stop)
             for comp in members:
-                comp.enter_initialization()
+                _lifecycle(comp, "enter_initialization")
             alg.propagate()
             for name, comp in zip(alg.order, members):
                 alg.feed(name)
-                comp.exit_initialization()
+                _lifecycle(comp, "exit_initialization")
             alg.propagate(max_iterations=1)
             alg.prepare()
             self.changes.apply(0)
@@ -88,14 +89,13 @@ class Execution:
                 started.append(obs)
             self._loop()
             for comp in members:
-                comp.terminate()
+                _lifecycle(comp, "terminate")
+        except SimulationTerminated as exc:   # not from a step (those end the loop): during initialisation
+            raise ComponentError(f"{exc} during initialisation, before the first step", component=exc.component,
+                                 time=exp.start) from None
         except CosimError as exc:
             self._annotate(exc)
             raise
-        except KeyboardInterrupt:
-            raise
-        except Exception as exc:
-            raise ComponentError(f"run failed: {type(exc).__name__}: {exc}") from exc
         finally:
             for obs in started:
                 try:
@@ -114,6 +114,7 @@ class Execution:
         step, observe = self.algorithm.step, self.recorder.observe
         extra = [o.observe for o in self.observers[1:]]
         changes = self.changes
+        ended = self.algorithm.terminations
         bar = None
         if self.progress:
             from tqdm import tqdm
@@ -122,7 +123,7 @@ class Execution:
         k = kk = 0
         loop0 = _time.perf_counter()
         try:
-            while k < n:
+            while k < n and not ended:
                 if changes.next_step(k - 1) == k:
                     changes.apply(k)
                 due = changes.next_step(k)
@@ -130,12 +131,16 @@ class Execution:
                 if extra:
                     for kk in range(k, stop):
                         step(kk)
+                        if ended:
+                            break
                         observe(kk)
                         for o in extra:
                             o(kk)
                 else:
                     for kk in range(k, stop):
                         step(kk)
+                        if ended:
+                            break
                         observe(kk)
                 if bar is not None:
                     bar.update(stop - k)
@@ -147,13 +152,45 @@ class Execution:
             self.result.loop_time = _time.perf_counter() - loop0
             if bar is not None:
                 bar.close()
-        self.result.steps = n
+        if ended:
+            self._end_early(kk, extra)
+        else:
+            self.result.steps = n
+
+    def _end_early(self, k: int, extra: Sequence[Any]) -> None:
+        """A component asked to end the run in base step k: that step's row is the last one, at the time the
+        component stopped (FMI lastSuccessfulTime; the end of the step when it did not say or went past it)."""
+        exp = self.experiment
+        t0, t1 = exp.start + k * exp.step, exp.start + (k + 1) * exp.step
+        first = self.algorithm.terminations[0]
+        time = first.time if first.time is not None and t0 < first.time < t1 else t1
+        self.recorder.record_at(time)
+        for o in extra:
+            o(k)
+        self.result.steps = k + 1
+        self.result.terminated = (first.component or "?", time)
+        who = ", ".join(repr(e.component) for e in self.algorithm.terminations)
+        self.algorithm.notes.append(f"component{'s' if len(self.algorithm.terminations) > 1 else ''} {who} asked to "
+                                    f"end the simulation; the run ended normally at t = {time:.12g} s "
+                                    f"(step {k + 1} of {exp.n_steps}), before the stop time {exp.stop:g} s")
 
     def _annotate(self, exc: CosimError) -> None:
         if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):
             k = self._k
             exc.time = self.experiment.start + k * self.experiment.step
             exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+
+
+def _lifecycle(comp: Any, method: str, *args: Any) -> None:
+    """A lifecycle call into a component: whatever it raises becomes a ComponentError naming it (faults of the
+    engine itself are not wrapped, so they reach the CLI as internal errors)."""
+    try:
+        getattr(comp, method)(*args)
+    except (CosimError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        raise ComponentError(f"component {comp.name!r}: {method} raised {type(exc).__name__}: {exc}",
+                             component=comp.name) from exc
 
 
 def run_scenario(scenario: Any, csv: str | Path | None = None, progress: bool = False,

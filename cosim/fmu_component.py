@@ -15,7 +15,7 @@ from typing import Any
 
 from . import archive
 from .component import Buffer, Component, Fetch, Flush
-from .errors import ComponentError, ConfigError, FMUError
+from .errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from .variables import Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -266,7 +266,9 @@ class FMUComponent(Component):
         self._call("exitInitializationMode")
 
     def do_step(self, t: float, h: float) -> None:
-        self._call("doStep", t, h)
+        if self._fmu is None:
+            raise ComponentError(f"component {self.name!r} is not instantiated", component=self.name)
+        self.stepper()(t, h)
 
     def terminate(self) -> None:
         if self._fmu is not None and self._fmu.component:
@@ -399,10 +401,38 @@ class FMUComponent(Component):
             vrs.append(var.vr)
         return (ctypes.c_uint * len(vrs))(*vrs)
 
-    def _status_error(self, function: str, status: int) -> ComponentError:
+    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+        """The error for a bad status; for fmi2DoStep returning Discard with fmi2Terminated true, the
+        (normal) end of the simulation the FMU asked for instead."""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        if function == "fmi2DoStep" and status == 2:
+            ended = self._fmi2_terminated()
+            if ended is not None:
+                return ended
+            label += " without asking to terminate (fmi2Terminated is false)"
         return ComponentError(f"component {self.name!r}: {function} returned {label}; FMU log: {self.log_tail()}",
                               component=self.name)
+
+    def _terminated(self, time: float | None) -> SimulationTerminated:
+        return SimulationTerminated(f"component {self.name!r} asked to end the simulation"
+                                    + (f" at t = {time:.12g} s" if time is not None else ""),
+                                    component=self.name, time=time)
+
+    def _fmi2_terminated(self) -> SimulationTerminated | None:
+        """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
+        (fmi2Terminated)) with the time it reached (fmi2LastSuccessfulTime), or None if it did not ask."""
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+
+        try:
+            if not self._fmu.getBooleanStatus(fmi2Terminated):
+                return None
+        except Exception:
+            return None
+        try:
+            time: float | None = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
+        except Exception:
+            time = None
+        return self._terminated(time)
 
     def _has_elements(self, names: Sequence[str]) -> bool:
         return self.is_fmi3 and any("size" in self.variable(n).extra for n in names)
@@ -516,9 +546,8 @@ class FMUComponent(Component):
                 st = f(inst, t, h, True, p_event, p_term, p_early, p_last)
                 if st > 1:
                     raise self._status_error(fname, st)
-                if flags[1].value:
-                    raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                         f"t = {last.value:g} s; FMU log: {self.log_tail()}", component=self.name)
+                if flags[1].value or flags[2].value:
+                    self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
         else:
             f, fname = self.dll.fmi2DoStep, "fmi2DoStep"
 
@@ -529,7 +558,17 @@ class FMUComponent(Component):
             step.inline = (f, (inst, "t", "H", 1), fname)  # type: ignore[attr-defined]
         return step
 
-    def status_error(self, function: str, status: int) -> ComponentError:
+    def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
+        """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
+        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then, as
+        FMPy does, the run ends at lastSuccessfulTime (else at t + h)."""
+        if terminate:
+            raise self._terminated(last if early and last < t + h else t + h)
+        raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
+                             f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
+                             f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
+
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
 
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:

@@ -254,13 +254,14 @@ class IsolatedFMUComponent(Component):
             raise self._rebuild(payload)
         return payload
 
-    def _rebuild(self, payload: tuple[str, str]) -> Exception:
-        cls_name, message = payload
+    def _rebuild(self, payload: tuple) -> Exception:
+        cls_name, message = payload[:2]
         cls = getattr(errors, cls_name, None)
         if isinstance(cls, type) and issubclass(cls, errors.CosimError):
             exc = cls(message)
-            if isinstance(exc, ComponentError):
+            if isinstance(exc, (ComponentError, errors.SimulationTerminated)):
                 exc.component = self.name
+                exc.time = payload[2] if len(payload) > 2 else None
             return exc
         return ComponentError(f"component {self.name!r} (isolated) raised {cls_name}: {message}", component=self.name)
 
@@ -505,7 +506,7 @@ class _Worker:
         self.readers: list[tuple[ctypes.Array, Buffer, Fetch, int]] = []
         self.writers: list[tuple[int, ctypes.Array, Buffer, Flush, int]] = []
         self.stepper: Any = None
-        self.last_error: tuple[str, str] = ("ComponentError", "no error")
+        self.last_error: tuple = ("ComponentError", "no error")   # class name, message[, time]
         self.states: dict[int, Any] = {}
 
     # commands -----------------------------------------------------------------------------------
@@ -525,7 +526,7 @@ class _Worker:
             self.writers.append((1 << index, shared, buf, flush, 8 * len(names)))
             self.writers.sort(key=lambda w: w[0])
 
-    def _last_error(self) -> tuple[str, str]:
+    def _last_error(self) -> tuple:
         return self.last_error
 
     def _drop_regions(self) -> None:
@@ -560,16 +561,22 @@ class _Worker:
         try:
             if hdr.dirty:
                 self.apply(hdr.dirty)
+            ended = None
             if op == OP_STEP:
                 if self.stepper is None:
                     self.stepper = self.comp.stepper()
-                self.stepper(hdr.t, hdr.h)
+                try:
+                    self.stepper(hdr.t, hdr.h)
+                except errors.SimulationTerminated as exc:   # a normal end: the outputs are still read
+                    ended = exc
             for shared, buf, fetch, nbytes in self.readers:
                 fetch()
                 ctypes.memmove(shared, buf, nbytes)
+            if ended is not None:
+                raise ended
             return 0
         except Exception as exc:
-            self.last_error = (type(exc).__name__, str(exc))
+            self.last_error = (type(exc).__name__, str(exc), getattr(exc, "time", None))
             return 1
 
     def slow(self, message: bytes) -> None:

@@ -107,8 +107,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                     f"t = {self._t:g} s; FMU log: {self.log_tail()}", component=self.name)
+                raise self._terminated(self._t)
             if not needed:
                 break
         else:
@@ -149,8 +148,7 @@ class MEComponent(FMUComponent):
     def _completed_step(self) -> bool:
         enter, terminate = self._call("completedIntegratorStep", True)
         if terminate:
-            raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                 f"t = {self._t:g} s; FMU log: {self.log_tail()}", component=self.name)
+            raise self._terminated(self._t)
         return bool(enter)
 
     def _locate(self, dense: Any, t0: float, t1: float, z0: np.ndarray, crossed: np.ndarray) -> tuple[float, np.ndarray]:

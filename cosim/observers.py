@@ -46,6 +46,9 @@ class Recorder(Observer):
         self._file: TextIO | None = None
         self.rows_written = 0
         self.observe: Callable[[int], None] = lambda k: None
+        # record_at(t): the current values as one row at time t, whatever `every` says (the last row of a
+        # run that a component ended early)
+        self.record_at: Callable[[float], None] = lambda t: None
 
     def start(self, execution: Any) -> None:
         alg = execution.algorithm
@@ -76,6 +79,9 @@ class Recorder(Observer):
         body = guard + ["i = pos[0]", f"o = i * {ncol}", "a[o] = t0 + (k + 1) * h", *lines,
                         "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
         self.observe = compile_function("observe", ["k"], body, env, "<cosim-recorder>")
+        self.record_at = compile_function("record_at", ["t"], ["i = pos[0]", f"o = i * {ncol}", "a[o] = t", *lines,
+                                                              "i += 1", "pos[0] = i", "if i == N:", "    flush()"],
+                                          env, "<cosim-recorder-at>")
         self.observe(-1)   # the start time
 
     def _flush_chunk(self) -> None:

@@ -23,7 +23,7 @@ TYPE_ALIASES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32"
 FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "bool"}
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
-RESERVED = ("time", "n_substeps", "max_substep", "message")
+RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate")
 C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile "
@@ -313,6 +313,7 @@ typedef struct Model {{
     int n_substeps;
     double max_substep;
     char message[MODEL_MESSAGE_SIZE];
+    bool terminate;
 }} Model;
 
 #ifdef MODEL_GLUE

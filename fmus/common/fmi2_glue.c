@@ -557,7 +557,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                  communicationStepSize);
         return reject(inst);
     }
-    return finish(inst, core_do_step(&inst->core, currentCommunicationPoint, communicationStepSize));
+    fmi2Status status = finish(inst, core_do_step(&inst->core, currentCommunicationPoint, communicationStepSize));
+    if (status < fmi2Discard && inst->core.m.terminate)
+        return fmi2Discard;   /* the model ends the simulation: fmi2Terminated tells the importer */
+    return status;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
@@ -605,7 +608,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 {
     Instance *inst = c;
     if (inst && s == fmi2Terminated && value) {
-        *value = fmi2False;
+        *value = inst->core.m.terminate ? fmi2True : fmi2False;
         return fmi2OK;
     }
     return no_status(inst, "fmi2GetBooleanStatus");

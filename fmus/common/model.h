@@ -44,13 +44,16 @@
  *       int    n_substeps;           co-simulation: minimum RK4 sub-steps per communication step
  *       double max_substep;          co-simulation: largest RK4 sub-step (0 = no limit)
  *       char   message[...];         filled by model_fail()/model_warn(), logged by the glue
+ *       bool   terminate;            set it (in model_step_end) to end the simulation: the step completes
+ *                                    and the FMU asks the importer to stop (FMI 2.0: fmi2DoStep returns
+ *                                    fmi2Discard, fmi2Terminated is true; FMI 3.0: terminateSimulation)
  *   } Model;
  *
  * Field names are the variable names with every run of characters that are not letters, digits
  * or underscores replaced by one '_', trailing '_' dropped ("der(x)" -> der_x, "piston.x" ->
  * piston_x), or `c_name` if model.toml gives one.  Fields start at the model.toml start values
- * (zero when there is none).  Variables named `time`, `n_substeps`, `max_substep`, `message` are
- * reserved.
+ * (zero when there is none).  Variables named `time`, `n_substeps`, `max_substep`, `message`,
+ * `terminate` are reserved.
  *
  * model.c implements three functions.  Each returns MODEL_OK, or the result of model_warn()
  * (simulation continues, the message is logged) or model_fail() (the FMI call returns an error):
