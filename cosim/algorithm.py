@@ -28,6 +28,7 @@ class Experiment:
     step: float = 1e-3
     algorithm: str = "gauss-seidel"
     input_approximation: str = "zoh"
+    strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
 
     @property
     def n_steps(self) -> int:
@@ -128,7 +129,7 @@ class FixedStepAlgorithm:
         for n in self.order:
             comp = sysm.component(n)
             i = index[n]
-            self._check_fixed_step(n, comp, exp.step * sysm.members[n].step_multiplier)
+            self._check_fixed_step(n, comp, exp.step * sysm.members[n].step_multiplier, exp.strict_fixed_step)
             buf, fetch = comp.reader(reads[n])
             self._readers[n] = (buf, fetch)
             env[f"r{i}"] = buf
@@ -230,15 +231,23 @@ class FixedStepAlgorithm:
             raise exc
         raise ComponentError(f"component {name!r} raised {type(exc).__name__}: {exc}", component=name) from exc
 
-    @staticmethod
-    def _check_fixed_step(name: str, comp: Component, h: float) -> None:
+    def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
+        """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any
+        communication step and its outputs change only when a whole internal step fits. A note says so;
+        `strict_fixed_step` makes it an error."""
         fixed = comp.fixed_internal_step
-        if fixed:
-            n = h / fixed
-            if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
-                raise ConfigError(f"component {name!r} has a fixed internal step of {fixed!r} s "
-                                  f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
-                                  f"multiple of it: choose the base step or its step_multiplier accordingly")
+        if not fixed:
+            return
+        n = h / fixed
+        if abs(n - round(n)) <= 1e-9 * max(1.0, n) and round(n) >= 1:
+            return
+        if strict:
+            raise ConfigError(f"component {name!r} has a fixed internal step of {fixed!r} s "
+                              f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
+                              f"multiple of it (strict_fixed_step = true): choose the base step or its "
+                              "step_multiplier accordingly")
+        self.notes.append(f"outputs of {name} change only every {fixed * 1e3:g} ms (its fixedInternalStepSize), "
+                          f"its communication step is {h * 1e3:g} ms")
 
     def _bad_status(self, i: int, function: str, status: int) -> None:
         self._fail(i, self.system.component(self.order[i]).status_error(function, status))

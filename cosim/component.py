@@ -10,6 +10,7 @@ from __future__ import annotations
 import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from .codegen import compile_function
@@ -21,14 +22,40 @@ Fetch = Callable[[], None]
 Flush = Callable[[], None]
 
 
+@dataclass(frozen=True, slots=True)
+class Capabilities:
+    """What a component can do: the FMI capability flags, as one value that every wrapper (renaming,
+    isolation, model exchange) passes through unchanged."""
+
+    can_get_set_state: bool = False            # canGetAndSetFMUstate
+    can_interpolate_inputs: bool = False       # canInterpolateInputs (FMI 2.0 co-simulation)
+    max_output_derivative_order: int = 0       # maxOutputDerivativeOrder
+    can_handle_variable_step: bool = True      # canHandleVariableCommunicationStepSize
+    fixed_internal_step: float | None = None   # fixedInternalStepSize (FMI 3.0), s: information, not a constraint
+    might_return_early: bool = False           # mightReturnEarlyFromDoStep (FMI 3.0)
+
+
 class Component(ABC):
     """What the master needs from any component (FMU or Python)."""
 
     name: str
-    can_get_set_state: bool = False
-    can_interpolate_inputs: bool = False
-    max_output_derivative_order: int = 0
-    fixed_internal_step: float | None = None   # FMI 3 fixedInternalStepSize: steps must be multiples of it
+    capabilities: Capabilities = Capabilities()
+
+    @property
+    def can_get_set_state(self) -> bool:
+        return self.capabilities.can_get_set_state
+
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        return self.capabilities.can_interpolate_inputs
+
+    @property
+    def max_output_derivative_order(self) -> int:
+        return self.capabilities.max_output_derivative_order
+
+    @property
+    def fixed_internal_step(self) -> float | None:
+        return self.capabilities.fixed_internal_step
 
     @property
     @abstractmethod
@@ -124,7 +151,7 @@ class PythonComponent(Component):
     attributes (floats, numpy arrays) is covered without extra code.
     """
 
-    can_get_set_state = True
+    capabilities = Capabilities(can_get_set_state=True)
 
     def __init__(self, name: str) -> None:
         self.name = name

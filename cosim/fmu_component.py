@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from . import archive
-from .component import Buffer, Component, Fetch, Flush
+from .component import Buffer, Capabilities, Component, Fetch, Flush
 from .errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from .variables import Variable
 
@@ -187,12 +187,15 @@ class FMUComponent(Component):
                 "interface = \"model-exchange\" (or \"auto\") to run it through an integrator")
 
     def _read_capabilities(self, cs: Any) -> None:
-        self.can_get_set_state = bool(cs.canGetAndSetFMUstate)
-        # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
-        self.can_interpolate_inputs = not self.is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False))
-        self.max_output_derivative_order = int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0)
         fixed = getattr(cs, "fixedInternalStepSize", None) if self.is_fmi3 else None
-        self.fixed_internal_step = float(fixed) if fixed else None
+        self.capabilities = Capabilities(
+            can_get_set_state=bool(cs.canGetAndSetFMUstate),
+            # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
+            can_interpolate_inputs=not self.is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False)),
+            max_output_derivative_order=int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0),
+            can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
+            fixed_internal_step=float(fixed) if fixed else None,
+            might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Slave

@@ -121,9 +121,7 @@ class IsolatedFMUComponent(Component):
         meta = self._meta
         self.model_description = meta.model_description
         self.fmi_version, self.is_fmi3 = meta.fmi_version, meta.is_fmi3
-        self.can_get_set_state = meta.can_get_set_state
-        self.can_interpolate_inputs = meta.can_interpolate_inputs
-        self.max_output_derivative_order = meta.max_output_derivative_order
+        self.capabilities = meta.capabilities
         self._proc: subprocess.Popen | None = None
         self._conn: Any = None
         self._folder: str | None = None

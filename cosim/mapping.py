@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .component import Buffer, Component, Fetch, Flush
+from .component import Buffer, Capabilities, Component, Fetch, Flush
 from .errors import ConfigError, did_you_mean
 from .variables import Variable
 
@@ -94,16 +94,8 @@ class RenamedComponent(Component):
         return getattr(self.inner, attr)
 
     @property
-    def can_get_set_state(self) -> bool:  # type: ignore[override]
-        return self.inner.can_get_set_state
-
-    @property
-    def can_interpolate_inputs(self) -> bool:  # type: ignore[override]
-        return self.inner.can_interpolate_inputs
-
-    @property
-    def max_output_derivative_order(self) -> int:  # type: ignore[override]
-        return self.inner.max_output_derivative_order
+    def capabilities(self) -> Capabilities:  # type: ignore[override]
+        return self.inner.capabilities
 
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .component import Capabilities
 from .errors import ComponentError, ConfigError, did_you_mean
 from .fmu_component import FMUComponent
 
@@ -58,7 +59,8 @@ class MEComponent(FMUComponent):
                 "load it as a co-simulation FMU (interface = \"co-simulation\")")
 
     def _read_capabilities(self, me: Any) -> None:
-        self.can_get_set_state = bool(me.canGetAndSetFMUstate)
+        """The integrator here takes any communication step; inputs are held over it."""
+        self.capabilities = Capabilities(can_get_set_state=bool(me.canGetAndSetFMUstate))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Model

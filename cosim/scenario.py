@@ -22,7 +22,8 @@ from .mapping import parse_map
 from .system import System, parse_connection
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
-EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate")
+EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
+                   "strict_fixed_step")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout")
 OUTPUT_KEYS = ("csv", "variables", "every", "precision")
@@ -354,6 +355,9 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         if k in exp_values:
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
+    if "strict_fixed_step" in exp_table:
+        exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
+                                                  f"{where}: [experiment] strict_fixed_step", "true or false")
     if stop_time is not None:
         exp_values["stop"] = float(stop_time)
     experiment = Experiment(**exp_values)

@@ -176,5 +176,6 @@ class System:
         from .execution import Execution
 
         exp = Experiment(start=start, stop=stop, step=step, algorithm=algorithm,
-                         input_approximation=options.pop("input_approximation", "zoh"))
+                         input_approximation=options.pop("input_approximation", "zoh"),
+                         strict_fixed_step=options.pop("strict_fixed_step", False))
         return Execution(self, exp, record=record, **options).run()

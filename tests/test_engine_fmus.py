@@ -144,7 +144,9 @@ def test_fmi2_log_messages_reach_their_own_component_after_others_are_gone(build
     first.free()
 
 
-def test_fixed_internal_step_must_divide_the_communication_step(build_test_fmu, tmp_path):
+def test_strict_fixed_step_refuses_a_step_that_is_no_multiple(build_test_fmu, tmp_path):
+    """fixedInternalStepSize is information (a note; tests/test_capabilities.py); strict_fixed_step = true
+    makes a communication step that is no whole multiple of it an error."""
     from cosim.errors import ConfigError
 
     fixed = tmp_path / "fixed_fmi3.fmu"
@@ -157,8 +159,9 @@ def test_fixed_internal_step_must_divide_the_communication_step(build_test_fmu, 
     for step, ok in ((4e-3, True), (8e-3, True), (1e-3, False), (6e-3, False)):
         system = System()
         system.add(FMUComponent("lag", fixed, validate=False))
+        assert len(system.simulate(0.0, 0.024, step)) == round(0.024 / step) + 1
         if ok:
-            assert len(system.simulate(0.0, 0.024, step)) == round(0.024 / step) + 1
+            assert len(system.simulate(0.0, 0.024, step, strict_fixed_step=True)) == round(0.024 / step) + 1
         else:
             with pytest.raises(ConfigError, match="fixed internal step of 0.004 s"):
-                system.simulate(0.0, 0.024, step)
+                system.simulate(0.0, 0.024, step, strict_fixed_step=True)
