@@ -204,6 +204,7 @@ class Scenario:
     output: OutputSpec
     events: list[Event]
     order: list[str]
+    notes: list[str] = field(default_factory=list)   # for the user: e.g. where the experiment came from
 
     def build(self) -> System:
         """Construct every component and check every connection."""
@@ -229,9 +230,11 @@ class Scenario:
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
         try:
-            return Execution(system, self.experiment, record=self.output.variables, csv=target,
-                             every=self.output.every, events=self.events, progress=progress, keep=keep,
-                             precision=self.output.precision)
+            execution = Execution(system, self.experiment, record=self.output.variables, csv=target,
+                                  every=self.output.every, events=self.events, progress=progress, keep=keep,
+                                  precision=self.output.precision)
+            execution.algorithm.notes[:0] = self.notes
+            return execution
         except BaseException:
             for comp in system.components:
                 comp.free()
@@ -360,8 +363,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")
     if stop_time is not None:
         exp_values["stop"] = float(stop_time)
-    experiment = Experiment(**exp_values)
-    experiment.check(f"{where}: [experiment] ")
+    missing = [k for k in ("start", "stop", "step") if k not in exp_values]
+    if not missing:
+        experiment = Experiment(**exp_values)
+        experiment.check(f"{where}: [experiment] ")
     order = exp_table.get("order", [])
     _expect(order, list, f"{where}: [experiment] order", "a list of component names")
 
@@ -381,6 +386,11 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
     for name in order:
         if name not in components:
             raise ConfigError(f"{where}: [experiment] order: unknown component {name!r}{did_you_mean(name, components)}")
+    notes: list[str] = []
+    if missing:
+        exp_values.update(_default_experiment(components, missing, where, notes))
+        experiment = Experiment(**exp_values)
+        experiment.check(f"{where}: [experiment] (with the FMUs' DefaultExperiment) ")
 
     connections: list[dict[str, Any]] = []
     raw_conns = data.get("connections", [])
@@ -444,7 +454,48 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                 raise ConfigError(f"--set {key}: unknown component {comp!r}{did_you_mean(comp, components)}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=events, order=list(order))
+                    output=output, events=events, order=list(order), notes=notes)
+
+
+def _default_experiment(components: dict[str, ComponentSpec], missing: list[str], where: str,
+                        notes: list[str]) -> dict[str, float]:
+    """start, stop and step not given in [experiment], from the FMUs' DefaultExperiment (FMPy's rule).
+
+    When FMUs disagree: the latest stopTime, the smallest stepSize (start times must agree). start is 0
+    when no FMU gives one; a missing stop or step that no FMU gives is an error.
+    """
+    import fmpy
+
+    attrs = {"start": "startTime", "stop": "stopTime", "step": "stepSize"}
+    given: dict[str, dict[str, float]] = {k: {} for k in missing}
+    for name, spec in components.items():
+        if spec.fmu is None:
+            continue
+        try:
+            de = fmpy.read_model_description(str(spec.resolve_fmu()), validate=False).defaultExperiment
+        except Exception:
+            continue   # an FMU that cannot be read is reported when it is loaded
+        for k in missing:
+            value = getattr(de, attrs[k], None) if de is not None else None
+            if value not in (None, ""):
+                given[k][name] = float(value)
+    out: dict[str, float] = {}
+    for k in missing:
+        values = given[k]
+        if not values:
+            if k == "start":
+                out[k] = 0.0
+                continue
+            raise ConfigError(f"{where}: [experiment] has no {k} and no FMU's DefaultExperiment gives a "
+                              f"{attrs[k]}: set [experiment] {k} = ... (seconds)")
+        if k == "start" and len(set(values.values())) > 1:
+            raise ConfigError(f"{where}: [experiment] has no start and the FMUs' DefaultExperiments disagree ("
+                              + ", ".join(f"{n}: {v:g} s" for n, v in values.items()) + "): set [experiment] start")
+        out[k] = max(values.values()) if k == "stop" else min(values.values())
+        source = [n for n, v in values.items() if v == out[k]]
+        notes.append(f"experiment: {k} = {out[k]:g} s from the DefaultExperiment of {', '.join(source)} "
+                     f"([experiment] does not give it)")
+    return out
 
 
 def parse_value(text: str) -> Any:
