@@ -57,23 +57,22 @@ def cmd_run(args: argparse.Namespace) -> int:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from .execution import Execution
+    """Every check `run` makes before its first step (the run is prepared and initialised, not stepped)."""
     from .scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), isolate=True if args.isolate_all else None)
-    system = sc.build()
-    try:
-        Execution(system, sc.experiment, record=sc.output.variables, csv=None, events=sc.events)
-        order, cycles = system.stepping_order()
-        print(f"{args.scenario}: OK")
-        print(f"  components ({len(order)}), stepping order: {' -> '.join(order)}")
-        for cyc in cycles:
-            print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
-        print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
-              f"; algorithm: {sc.experiment.algorithm}")
-    finally:
-        for comp in system.components:
-            comp.free()
+    execution = sc.execution(csv=False, keep=False)
+    result = execution.validate()
+    system = execution.system
+    order, cycles = system.stepping_order()
+    print(f"{args.scenario}: OK")
+    print(f"  components ({len(order)}), stepping order: {' -> '.join(order)}")
+    for cyc in cycles:
+        print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
+    print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
+          f"; algorithm: {sc.experiment.algorithm}")
+    for note in result.notes:
+        print(f"  note: {note}")
     return 0
 
 

@@ -61,7 +61,14 @@ class Execution:
         self.execute()
         return self.recorder.dataframe()
 
-    def execute(self) -> RunResult:
+    def validate(self) -> RunResult:
+        """Everything a run does before its first step (instantiate, set parameters and start values,
+        initialise, prepare readers, writers and the compiled step, apply the events due at the start,
+        start the observers), then terminate and free: no step is taken and nothing is written. A run
+        whose validate() passed does not fail for a configuration reason."""
+        return self.execute(steps=False)
+
+    def execute(self, steps: bool = True) -> RunResult:
         exp, alg = self.experiment, self.algorithm
         members = [self.system.component(n) for n in alg.order]
         wall0 = _time.perf_counter()
@@ -87,7 +94,8 @@ class Execution:
             for obs in self.observers:
                 obs.start(self)
                 started.append(obs)
-            self._loop()
+            if steps:
+                self._loop()
             for comp in members:
                 _lifecycle(comp, "terminate")
         except SimulationTerminated as exc:   # not from a step (those end the loop): during initialisation
