@@ -71,3 +71,61 @@ def test_other_components_complete_the_last_step(tmp_path, build_test_fmu):
     df = pd.read_csv(csv)
     assert len(df) == 31 and df["time"].iloc[-1] == pytest.approx(0.3)
     assert df["lag.y"].iloc[-1] != df["lag.y"].iloc[-2]    # the lag stepped 0.29 -> 0.3 too
+
+
+# only calls into components are component failures ---------------------------------------------------
+BAD_INIT = '''
+from cosim.component import PythonComponent
+
+
+class BadInit(PythonComponent):
+    def __init__(self, name):
+        super().__init__(name)
+        self.declare("y", "output", 0.0)
+
+    def exit_initialization(self):
+        raise ValueError("no initial state")
+
+    def do_step(self, t, h):
+        pass
+'''
+
+
+def test_a_component_raising_in_initialisation_is_a_component_failure(tmp_path, capsys):
+    (tmp_path / "bad.py").write_text(BAD_INIT)
+    path = tmp_path / "s.toml"
+    path.write_text('[experiment]\nstop = 1.0\nstep = 0.1\n[components.b]\nclass = "bad.py:BadInit"\n')
+    for command in ("validate", "run"):
+        assert main([command, str(path), *(["-o", str(tmp_path / "o.csv")] if command == "run" else [])]) == 1
+        err = capsys.readouterr().err
+        assert "error: component 'b': exit_initialization raised ValueError: no initial state" in err
+        assert "internal error" not in err
+
+
+def test_a_fault_of_the_engine_is_an_internal_error(tmp_path, capsys, monkeypatch, build_test_fmu):
+    """A bug in the engine (here: applying the scheduled changes, made to fail) is not blamed on a component."""
+    from cosim.manipulators import ScheduledChanges
+
+    def broken_apply(self, k):
+        raise ZeroDivisionError("engine bug")
+
+    monkeypatch.setattr(ScheduledChanges, "apply", broken_apply)
+    path = _scenario(tmp_path, build_test_fmu("stopper", "2.0"))
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "error: internal error: ZeroDivisionError: engine bug" in err and "please report it" in err
+    assert "component" not in err
+
+
+def test_a_real_error_status_is_a_failure_with_one_time(tmp_path, capsys, build_test_fmu):
+    """Discard without fmi2Terminated (the crasher, mode 6, from 0.5 s) fails, naming one time."""
+    fmu = build_test_fmu("crasher", "2.0")
+    path = tmp_path / "s.toml"
+    path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.01\n[components.c]\nfmu = "{fmu}"\n'
+                    'parameters = { mode = 6, fail_time = 0.5 }\n')
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    first = next(line for line in err.splitlines() if line.startswith("error: "))
+    assert "fmi2DoStep returned Discard without asking to terminate (fmi2Terminated is false)" in first
+    engine, fmu_log = first.split("; FMU log: ")
+    assert "t = " not in engine and fmu_log == "[Discard] crasher: step discarded at t = 0.5 at t = 0.49 s (step 49 of 100)"
