@@ -94,6 +94,21 @@ def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
     return out
 
 
+def interfaces(md: Any) -> list[str]:
+    """The FMI interfaces an FMU offers, by their names in the standard."""
+    return [label for label, iface in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
+                                       ("scheduled execution", getattr(md, "scheduledExecution", None)))
+            if iface is not None]
+
+
+def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
+    """The message for an FMU with neither co-simulation nor model exchange."""
+    if getattr(md, "scheduledExecution", None) is not None:
+        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
+                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
+    return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
+
+
 _fmi2_routes: weakref.WeakValueDictionary[int, "FMUComponent"] = weakref.WeakValueDictionary()
 _fmi2_tokens = itertools.count(1)
 _fmi2_logger: Any = None
@@ -161,6 +176,8 @@ class FMUComponent(Component):
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
+        if md.coSimulation is None and md.modelExchange is None:
+            raise FMUError(self._missing_interface(md))
         if validate:
             problems = validate_fmu(str(self.path))
             if problems:
@@ -182,8 +199,9 @@ class FMUComponent(Component):
             self.set(parameters)
 
     def _missing_interface(self, md: Any) -> str:
-        kinds = "model exchange" if md.modelExchange is not None else "no interface"
-        return (f"component {self.name!r}: FMU {str(self.path)!r} offers {kinds} only; load it with "
+        if md.coSimulation is None and md.modelExchange is None:
+            return unsupported_interface(self.name, self.path, md)
+        return (f"component {self.name!r}: FMU {str(self.path)!r} offers model exchange only; load it with "
                 "interface = \"model-exchange\" (or \"auto\") to run it through an integrator")
 
     def _read_capabilities(self, cs: Any) -> None:

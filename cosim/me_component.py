@@ -55,6 +55,8 @@ class MEComponent(FMUComponent):
         self.events = {"time": 0, "state": 0, "step": 0}
 
     def _missing_interface(self, md: Any) -> str:
+        if md.coSimulation is None:
+            return super()._missing_interface(md)
         return (f"component {self.name!r}: FMU {str(self.path)!r} has no model-exchange interface; "
                 "load it as a co-simulation FMU (interface = \"co-simulation\")")
 
