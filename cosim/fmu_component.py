@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
 import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -55,13 +56,15 @@ def _start_value(raw: Any, type_: str) -> Any:
     return raw
 
 
-def _shape(sv: Any, by_vr: Mapping[int, Any]) -> tuple[int, ...]:
-    """The array's dimensions: fixed `start` sizes, or the start value of the structural parameter named."""
-    return tuple(int(d.start) if d.start is not None else int(by_vr[d.valueReference].start)
-                 for d in sv.dimensions)
+def _shape(sv: Any, by_vr: Mapping[int, Any], sizes: Mapping[int, int] | None = None) -> tuple[int, ...]:
+    """The array's dimensions: fixed `start` sizes, or the value of the structural parameter named (its value
+    in `sizes` when the user set it, else its start value)."""
+    sizes = sizes or {}
+    return tuple(int(d.start) if d.start is not None else
+                 int(sizes.get(d.valueReference, by_vr[d.valueReference].start)) for d in sv.dimensions)
 
 
-def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
+def _variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = None) -> dict[str, Variable]:
     """The model description's variables as cosim Variables (FMI 3 types mapped onto FMI 2 names).
 
     An FMI 3 array becomes one scalar Variable per element, `name[i]` (`name[i,j]` for 2-D, row-major,
@@ -81,7 +84,7 @@ def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
             out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
                                     extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
             continue
-        shape = _shape(sv, by_vr)
+        shape = _shape(sv, by_vr, sizes)
         indices = list(itertools.product(*(range(n) for n in shape)))
         starts = str(sv.start).split() if sv.start is not None and type_ != "String" else []
         if len(starts) == 1:
@@ -192,6 +195,7 @@ class FMUComponent(Component):
         self._interface = iface
         self._read_capabilities(iface)
         self._variables = _variables(md, self.is_fmi3)
+        self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
         self._pending: dict[str, Any] = {}
@@ -274,10 +278,21 @@ class FMUComponent(Component):
         if not self.is_fmi3:
             self._call("setupExperiment", startTime=start_time, stopTime=stop_time)
 
+    def _apply_pending(self) -> None:
+        """Values set before instantiation: FMI 3.0 structural parameters first, in configuration mode
+        (enterConfigurationMode / exitConfigurationMode), then the others in the instantiated state."""
+        pending, self._pending = self._pending, {}
+        structural = {n: v for n, v in pending.items() if self.variable(n).causality == "structuralParameter"}
+        if structural and self.is_fmi3:
+            self._call("enterConfigurationMode")
+            self._apply(structural)
+            self._call("exitConfigurationMode")
+            pending = {n: v for n, v in pending.items() if n not in structural}
+        if pending:
+            self._apply(pending)
+
     def enter_initialization(self) -> None:
-        if self._pending:
-            self._apply(self._pending)
-            self._pending = {}
+        self._apply_pending()
         if self.is_fmi3:
             self._call("enterInitializationMode", startTime=self._start_time, stopTime=self._stop_time)
         else:
@@ -382,11 +397,55 @@ class FMUComponent(Component):
         return [values[n] for n in names]
 
     def set(self, values: Mapping[str, Any]) -> None:
+        structural = {n: v for n, v in values.items() if self.variable(n).causality == "structuralParameter"}
+        if structural:
+            self._resize(structural)
+        for n in values:
+            if self.variable(n).variability == "constant":
+                raise ConfigError(f"component {self.name!r}: {n!r} is a constant and cannot be set")
         converted = {n: _convert(v, self.variable(n)) for n, v in values.items()}
         if self._fmu is None:
             self._pending.update(converted)
         else:
             self._apply(converted)
+
+    def _resize(self, values: Mapping[str, Any]) -> None:
+        """Structural parameters are set before the run only (in configuration mode, FMI 3.0); the arrays
+        they size get their new number of elements at once, so names such as y[4] exist from here on."""
+        for n, value in values.items():
+            var = self.variable(n)
+            if self._fmu is not None:
+                raise ConfigError(f"component {self.name!r}: {n!r} is a structural parameter: it can only be set "
+                                  "before the run (it is set in configuration mode, before initialisation)")
+            if var.variability not in ("fixed", "tunable"):
+                raise ConfigError(f"component {self.name!r}: structural parameter {n!r} is {var.variability} "
+                                  "and cannot be set")
+            low, high = self._declared_range(var)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+                    or not low <= value <= high:
+                raise ConfigError(f"component {self.name!r}: structural parameter {n!r} = {value!r} must be a whole "
+                                  f"number in [{low:g}, {high:g}]")
+            self._sizes[var.vr] = int(value)
+        self._variables = _variables(self.model_description, self.is_fmi3, self._sizes)
+        self._arrays = {}
+        self._reset_arrays()
+        self._pending = {n: v for n, v in self._pending.items() if n in self._variables}
+
+    def _declared_range(self, var: Variable) -> tuple[float, float]:
+        """min and max of a structural parameter as declared (read from the XML: fmpy keeps no min/max for the
+        unsigned types); a size is never negative."""
+        import xml.etree.ElementTree as ET
+        import zipfile
+
+        low, high = var.min, var.max
+        if low is None or high is None:
+            with zipfile.ZipFile(self.path) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+            for element in root.iter():
+                if element.get("name") == var.name and element.get("valueReference") == str(var.vr):
+                    low = float(element.get("min")) if low is None and element.get("min") else low
+                    high = float(element.get("max")) if high is None and element.get("max") else high
+        return max(0.0, low if low is not None else 0.0), high if high is not None else math.inf
 
     def _apply(self, values: Mapping[str, Any]) -> None:
         for key, vars_ in self._by_type(list(values)).items():
@@ -629,4 +688,8 @@ class FMUComponent(Component):
         description; values set before instantiation and not yet applied are dropped too."""
         self._call("reset")
         self._pending = {}
+        if self._sizes:   # the FMU's structural parameters are back at their start values
+            self._sizes = {}
+            self._variables = _variables(self.model_description, self.is_fmi3)
+            self._arrays = {}
         self._reset_arrays()

@@ -57,7 +57,14 @@ class RenamedComponent(Component):
     def __init__(self, inner: Component, mapping: Mapping[str, str | tuple[str, str | None]], where: str = "") -> None:
         self.inner = inner
         self.name = inner.name
-        where = where or f"component {inner.name!r}"
+        self._mapping, self._where = mapping, where or f"component {inner.name!r}"
+        self._rename()
+
+    def _rename(self) -> None:
+        """Build the scenario-side variables from the inner component's (again when those change: an FMI 3.0
+        structural parameter resizes arrays)."""
+        inner, mapping, where = self.inner, self._mapping, self._where
+        self._source = inner.variables
         self.to_inner: dict[str, str] = {}
         units: dict[str, str | None] = {}
         for outer, target in mapping.items():
@@ -129,6 +136,8 @@ class RenamedComponent(Component):
 
     def set(self, values: Mapping[str, Any]) -> None:
         self.inner.set({self.to_inner[self.variable(n).name]: v for n, v in values.items()})
+        if self.inner.variables is not self._source:
+            self._rename()
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
         return self.inner.reader(self._names(names))

@@ -50,7 +50,7 @@ class MEComponent(FMUComponent):
         self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
         super().__init__(name, path, parameters, validate, logging)
         md = self.model_description
-        self.nx = len(md.derivatives)
+        self.nx = self._state_count()
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
 
@@ -71,8 +71,18 @@ class MEComponent(FMUComponent):
         return FMU3Model if self.is_fmi3 else FMU2Model
 
     # lifecycle -----------------------------------------------------------------------------------
+    def _state_count(self) -> int:
+        """Continuous states: one per element of each derivative (FMI 3.0 arrays sized by structural parameters)."""
+        count = 0
+        for d in self.model_description.derivatives:
+            vr = d.variable.valueReference
+            sizes = [v.extra["size"] for v in self._variables.values() if v.vr == vr and "size" in v.extra]
+            count += sizes[0] if sizes else 1
+        return count
+
     def instantiate(self) -> None:
         super().instantiate()
+        self.nx = self._state_count()
         self._x = np.zeros(self.nx)
         self._xbuf = (ctypes.c_double * max(self.nx, 1))()
         self._dxbuf = (ctypes.c_double * max(self.nx, 1))()
@@ -85,9 +95,7 @@ class MEComponent(FMUComponent):
             self._call("setupExperiment", tolerance=self.rtol, startTime=start_time, stopTime=stop_time)
 
     def enter_initialization(self) -> None:
-        if self._pending:
-            self._apply(self._pending)
-            self._pending = {}
+        self._apply_pending()
         if self.is_fmi3:
             self._call("enterInitializationMode", tolerance=self.rtol, startTime=self._start_time,
                        stopTime=self._stop_time)
