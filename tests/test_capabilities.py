@@ -8,12 +8,12 @@ fixedInternalStepSize="0.01" patched into its CoSimulation element.
 from __future__ import annotations
 
 import math
-import zipfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
+from patched_fmus import fixed_step_sampler
 
 from cosim.cli import main
 from cosim.component import Capabilities
@@ -23,14 +23,7 @@ EVENTS = '[[events]]\ntime = 0.005\nset = { "m.u" = 1.0 }\n[[events]]\ntime = 0.
 
 @pytest.fixture(scope="module")
 def sampler(build_test_fmu, tmp_path_factory) -> Path:
-    fixed = tmp_path_factory.mktemp("sampler") / "sampler_fixed_fmi3.fmu"
-    with zipfile.ZipFile(build_test_fmu("sampler", "3.0")) as src, zipfile.ZipFile(fixed, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b"<CoSimulation", b'<CoSimulation fixedInternalStepSize="0.01"', 1)
-            dst.writestr(item, data)
-    return fixed
+    return fixed_step_sampler(build_test_fmu, tmp_path_factory.mktemp("sampler") / "sampler_fixed_fmi3.fmu")
 
 
 def test_the_patched_fmu_is_valid(sampler):

@@ -164,8 +164,8 @@ def private_tmp(tmp_path, monkeypatch):
     return folder
 
 
-@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
-def test_failure_is_a_clear_message(case, build_test_fmu, tmp_path, private_tmp, capsys):
+def scenario_text(case: Case, build_test_fmu: Callable[..., Path], tmp_path: Path) -> str:
+    """The case's scenario with the paths of the FMUs it names (a broken one made in tmp_path)."""
     paths = {"crasher": build_test_fmu("crasher", "2.0"), "crasher3": build_test_fmu("crasher", "3.0"),
              "gain": build_test_fmu("gain"), "lag": build_test_fmu("first_order_lag")}
     if case.broken is not None:
@@ -174,8 +174,13 @@ def test_failure_is_a_clear_message(case, build_test_fmu, tmp_path, private_tmp,
     text = case.scenario
     for key, path in paths.items():
         text = text.replace("{" + key + "}", path.as_posix())
+    return text
+
+
+@pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
+def test_failure_is_a_clear_message(case, build_test_fmu, tmp_path, private_tmp, capsys):
     scenario = tmp_path / "scenario.toml"
-    scenario.write_text(text)
+    scenario.write_text(scenario_text(case, build_test_fmu, tmp_path))
     csv = tmp_path / "out.csv"
     code = main(["run", str(scenario), "-o", str(csv), "--quiet", *case.args])
     captured = capsys.readouterr()

@@ -6,28 +6,26 @@ modelDescription with only ScheduledExecution is all that inspect and the refusa
 """
 from __future__ import annotations
 
-import zipfile
 from pathlib import Path
 
 import pytest
+from patched_fmus import patch_model_description
 
 from cosim.cli import main
 
 
 @pytest.fixture(scope="module")
 def scheduled(build_test_fmu, tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("se") / "stopper_se_fmi3.fmu"
-    with zipfile.ZipFile(build_test_fmu("stopper", "3.0")) as src, zipfile.ZipFile(out, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b'<CoSimulation modelIdentifier="stopper" canGetAndSetFMUState="true" '
-                                    b'canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" '
-                                    b'hasEventMode="false" providesIntermediateUpdate="false"/>',
-                                    b'<ScheduledExecution modelIdentifier="stopper" canGetAndSetFMUState="true"/>')
-                assert b"<ScheduledExecution" in data and b"<CoSimulation" not in data
-            dst.writestr(item, data)
-    return out
+    def only_scheduled_execution(data: bytes) -> bytes:
+        data = data.replace(b'<CoSimulation modelIdentifier="stopper" canGetAndSetFMUState="true" '
+                            b'canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0" '
+                            b'hasEventMode="false" providesIntermediateUpdate="false"/>',
+                            b'<ScheduledExecution modelIdentifier="stopper" canGetAndSetFMUState="true"/>')
+        assert b"<ScheduledExecution" in data and b"<CoSimulation" not in data
+        return data
+
+    return patch_model_description(build_test_fmu("stopper", "3.0"),
+                                   tmp_path_factory.mktemp("se") / "stopper_se_fmi3.fmu", only_scheduled_execution)
 
 
 def test_fmpy_reads_it_as_scheduled_execution_only(scheduled):

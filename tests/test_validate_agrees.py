@@ -10,7 +10,8 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
-from test_robustness import CASES
+from patched_fmus import fixed_step_sampler
+from test_robustness import CASES, scenario_text
 from test_scenario import BAD_INPUT
 
 from cosim.cli import main
@@ -41,30 +42,14 @@ def test_scenario_bad_input(tmp_path, capsys, text):
 
 @pytest.mark.parametrize("case", CASES, ids=[c.id for c in CASES])
 def test_robustness_rows(case, build_test_fmu, tmp_path, capsys):
-    paths = {"crasher": build_test_fmu("crasher", "2.0"), "crasher3": build_test_fmu("crasher", "3.0"),
-             "gain": build_test_fmu("gain"), "lag": build_test_fmu("first_order_lag")}
-    if case.broken is not None:
-        paths["broken"] = tmp_path / "broken.fmu"
-        case.broken(paths["crasher3" if case.fmi3 else "crasher"], paths["broken"])
-    text = case.scenario
-    for key, path in paths.items():
-        text = text.replace("{" + key + "}", path.as_posix())
-    validate, run = _codes(tmp_path, text, case.args)
+    validate, run = _codes(tmp_path, scenario_text(case, build_test_fmu, tmp_path), case.args)
     assert run == case.code
     assert validate == (case.code if case.code == 2 else 0)
 
 
 @pytest.mark.parametrize("id,text,code", EXTRA, ids=[e[0] for e in EXTRA])
 def test_failures_found_only_when_the_run_is_prepared(id, text, code, build_test_fmu, tmp_path, capsys):
-    import zipfile
-
-    fixed = tmp_path / "fixed_fmi3.fmu"
-    with zipfile.ZipFile(build_test_fmu("sampler", "3.0")) as src, zipfile.ZipFile(fixed, "w") as dst:
-        for item in src.infolist():
-            data = src.read(item)
-            if item.filename == "modelDescription.xml":
-                data = data.replace(b"<CoSimulation", b'<CoSimulation fixedInternalStepSize="0.01"', 1)
-            dst.writestr(item, data)
+    fixed = fixed_step_sampler(build_test_fmu, tmp_path / "fixed_fmi3.fmu")
     text = text.replace("{sampler}", build_test_fmu("sampler", "2.0").as_posix()).replace("{fixed}", fixed.as_posix())
     assert _codes(tmp_path, text) == (code, code)
     err = capsys.readouterr().err

@@ -1,0 +1,21 @@
+"""Test FMUs made from built ones by editing their modelDescription.xml (capabilities, interfaces)."""
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def patch_model_description(src: Path, dst: Path, edit: Callable[[bytes], bytes]) -> Path:
+    """Copy the FMU `src` to `dst` with its modelDescription.xml passed through `edit`."""
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
+        for item in zin.infolist():
+            data = zin.read(item)
+            zout.writestr(item, edit(data) if item.filename == "modelDescription.xml" else data)
+    return dst
+
+
+def fixed_step_sampler(build_test_fmu: Callable[..., Path], dst: Path) -> Path:
+    """tests/fmus/sampler (FMI 3.0) declaring fixedInternalStepSize = 10 ms, the step it samples at."""
+    return patch_model_description(build_test_fmu("sampler", "3.0"), dst,
+                                   lambda d: d.replace(b"<CoSimulation", b'<CoSimulation fixedInternalStepSize="0.01"', 1))
