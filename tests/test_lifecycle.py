@@ -129,3 +129,18 @@ def test_a_real_error_status_is_a_failure_with_one_time(tmp_path, capsys, build_
     assert "fmi2DoStep returned Discard without asking to terminate (fmi2Terminated is false)" in first
     engine, fmu_log = first.split("; FMU log: ")
     assert "t = " not in engine and fmu_log == "[Discard] crasher: step discarded at t = 0.5 at t = 0.49 s (step 49 of 100)"
+
+
+@pytest.mark.parametrize("interface", ["co-simulation", "model-exchange"])
+@pytest.mark.parametrize("version", VERSIONS)
+def test_termination_from_model_outputs_in_both_interfaces(tmp_path, capsys, build_test_fmu, version, interface):
+    """tests/fmus/deadline (x' = 1) asks to stop from model_outputs: in co-simulation through the step,
+    in model exchange through completedIntegratorStep; either way the run ends at t = 0.3 s with x = 0.3."""
+    fmu = build_test_fmu("deadline", version)
+    path = _scenario(tmp_path, fmu, f'interface = "{interface}"\n')
+    csv = tmp_path / "out.csv"
+    assert main(["run", str(path), "-o", str(csv), "--quiet"]) == 0
+    assert "component 'm' asked to end the simulation; the run ended normally at t = 0.3 s" in capsys.readouterr().out
+    df = pd.read_csv(csv)
+    np.testing.assert_allclose(df["time"], np.arange(31) * 0.01, atol=1e-12)
+    np.testing.assert_allclose(df["m.x"], df["time"], atol=1e-9)

@@ -403,7 +403,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
         return fmi2Error;
     if (eventInfo) {
         eventInfo->newDiscreteStatesNeeded = fmi2False;
-        eventInfo->terminateSimulation = fmi2False;
+        eventInfo->terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
         eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
         eventInfo->valuesOfContinuousStatesChanged = fmi2False;
         eventInfo->nextEventTimeDefined = fmi2False;
@@ -428,11 +428,12 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!allowed(inst, "fmi2CompletedIntegratorStep", PHASE_CONTINUOUS))
         return fmi2Error;
+    fmi2Status status = finish(inst, core_evaluate(&inst->core));   /* the model may ask to terminate */
     if (enterEventMode)
         *enterEventMode = fmi2False;
     if (terminateSimulation)
-        *terminateSimulation = fmi2False;
-    return fmi2OK;
+        *terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
+    return status;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)

@@ -559,7 +559,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     if (!allowed(inst, "fmi3UpdateDiscreteStates", PHASE_EVENT))
         return fmi3Error;
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
-    if (terminateSimulation) *terminateSimulation = fmi3False;
+    if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
     if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
     if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
@@ -584,9 +584,10 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!allowed(inst, "fmi3CompletedIntegratorStep", PHASE_CONTINUOUS))
         return fmi3Error;
+    fmi3Status status = finish(inst, core_evaluate(&inst->core));   /* the model may ask to terminate */
     if (enterEventMode) *enterEventMode = fmi3False;
-    if (terminateSimulation) *terminateSimulation = fmi3False;
-    return fmi3OK;
+    if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
+    return status;
 }
 
 fmi3Status fmi3SetTime(fmi3Instance instance, fmi3Float64 time)

@@ -44,9 +44,11 @@
  *       int    n_substeps;           co-simulation: minimum RK4 sub-steps per communication step
  *       double max_substep;          co-simulation: largest RK4 sub-step (0 = no limit)
  *       char   message[...];         filled by model_fail()/model_warn(), logged by the glue
- *       bool   terminate;            set it (in model_step_end) to end the simulation: the step completes
- *                                    and the FMU asks the importer to stop (FMI 2.0: fmi2DoStep returns
- *                                    fmi2Discard, fmi2Terminated is true; FMI 3.0: terminateSimulation)
+ *       bool   terminate;            set it (in model_outputs or model_step_end) to end the simulation:
+ *                                    co-simulation completes the step and asks the importer to stop
+ *                                    (FMI 2.0: fmi2DoStep returns fmi2Discard, fmi2Terminated is true;
+ *                                    FMI 3.0: terminateSimulation); model exchange reports it from
+ *                                    completedIntegratorStep and the discrete-state update
  *   } Model;
  *
  * Field names are the variable names with every run of characters that are not letters, digits
