@@ -144,3 +144,14 @@ def test_termination_from_model_outputs_in_both_interfaces(tmp_path, capsys, bui
     df = pd.read_csv(csv)
     np.testing.assert_allclose(df["time"], np.arange(31) * 0.01, atol=1e-12)
     np.testing.assert_allclose(df["m.x"], df["time"], atol=1e-9)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_termination_during_initialisation_is_a_failure(tmp_path, capsys, build_test_fmu, version):
+    """As in FMPy, an FMU that asks to stop before the first step (deadline, model exchange, t_stop = 0) fails."""
+    path = tmp_path / "s.toml"
+    path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.01\n[components.m]\nfmu = "{build_test_fmu("deadline", version)}"\n'
+                    'interface = "model-exchange"\nparameters = { t_stop = 0.0 }\n')
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 1
+    err = capsys.readouterr().err
+    assert "error: component 'm' asked to end the simulation at t = 0 s during initialisation, before the first step" in err
