@@ -155,3 +155,41 @@ def test_termination_during_initialisation_is_a_failure(tmp_path, capsys, build_
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 1
     err = capsys.readouterr().err
     assert "error: component 'm' asked to end the simulation at t = 0 s during initialisation, before the first step" in err
+
+
+# early return (FMI 3.0): the FMU is instantiated with earlyReturnAllowed = false --------------------------
+@pytest.fixture(scope="module")
+def decay(tmp_path_factory):
+    from test_interop_fmi3_arrays import build_raw_fmu
+
+    return build_raw_fmu(Path(__file__).resolve().parent / "fmus_raw" / "array_decay", tmp_path_factory.mktemp("decay"))
+
+
+def _decay_run(tmp_path: Path, decay: Path, parameters: str) -> tuple[int, str, pd.DataFrame]:
+    path = tmp_path / "s.toml"
+    path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.1\n[components.m]\nfmu = "{decay}"\n'
+                    f"parameters = {{ {parameters} }}\n")
+    csv = tmp_path / "out.csv"
+    code = main(["run", str(path), "-o", str(csv), "--quiet"])
+    return code, path.read_text(), pd.read_csv(csv)
+
+
+def test_early_return_with_terminate_ends_at_last_successful_time(tmp_path, capsys, decay):
+    """tests/fmus_raw/array_decay stops at t_end = 0.25 s inside the step 0.2 -> 0.3, returns early and asks to
+    terminate: the last row is at lastSuccessfulTime, with the FMU's values there (FMPy's rule)."""
+    code, _, df = _decay_run(tmp_path, decay, "t_end = 0.25")
+    assert code == 0
+    assert "the run ended normally at t = 0.25 s (step 3 of 10)" in capsys.readouterr().out
+    np.testing.assert_allclose(df["time"], [0.0, 0.1, 0.2, 0.25], atol=1e-15)
+    np.testing.assert_allclose(df["m.x[0]"], np.exp(-df["time"]), rtol=1e-11)
+    np.testing.assert_allclose(df["m.x[1]"], np.exp(-2.0 * df["time"]), rtol=1e-11)
+
+
+def test_early_return_without_terminate_is_a_failure(tmp_path, capsys, decay):
+    """Without terminateSimulation an early return breaks the standard (early return was not allowed)."""
+    code, _, df = _decay_run(tmp_path, decay, "t_early = 0.25")
+    assert code == 1
+    err = capsys.readouterr().err
+    assert ("component 'm': fmi3DoStep returned early (earlyReturn = true, lastSuccessfulTime = 0.25 s) although "
+            "the importer did not allow early return (earlyReturnAllowed = false)") in err
+    assert len(df) == 3   # t = 0, 0.1, 0.2: every row before the failing step

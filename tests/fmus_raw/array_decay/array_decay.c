@@ -7,8 +7,11 @@
  *   vr 3  der(x)  x[i]' = -(i + 1) x[i]
  *   vr 4  x0      parameter
  *   vr 5  sum     x[0] + ... + x[n-1]
+ *   vr 6  t_end   co-simulation: a step that passes t_end stops there, returns early and asks to terminate
+ *   vr 7  t_early co-simulation: a step that passes t_early stops there and returns early, without terminating
  *
- * Co-simulation steps are exact: x[i] *= exp(-(i + 1) h).
+ * Co-simulation steps are exact: x[i] *= exp(-(i + 1) h). The early returns ignore earlyReturnAllowed on
+ * purpose: they are how an FMU that breaks the standard looks to the importer.
  */
 #include <math.h>
 #include <stdlib.h>
@@ -19,7 +22,7 @@
 #define N_MAX 8
 #define TOKEN "{3b1f6f0e-8a51-4c43-9c55-2f7e1d9a4c21}"
 
-enum { VR_TIME, VR_N, VR_X, VR_DX, VR_X0, VR_SUM };
+enum { VR_TIME, VR_N, VR_X, VR_DX, VR_X0, VR_SUM, VR_T_END, VR_T_EARLY };
 enum { INSTANTIATED, CONFIGURATION, INITIALIZATION, STEP, EVENT, CONTINUOUS, TERMINATED };
 
 typedef struct {
@@ -27,7 +30,7 @@ typedef struct {
     fmi3LogMessageCallback log;
     int mode, cs;
     size_t n;
-    double time, x0, x[N_MAX], dx[N_MAX], sum;
+    double time, x0, x[N_MAX], dx[N_MAX], sum, t_end, t_early;
 } Instance;
 
 static void logError(Instance *inst, const char *message)
@@ -46,6 +49,8 @@ static void start_values(Instance *inst)
     inst->time = 0.0;
     inst->n = 2;
     inst->x0 = 1.0;
+    inst->t_end = 1e300;
+    inst->t_early = 1e300;
     memset(inst->x, 0, sizeof inst->x);
 }
 
@@ -214,6 +219,8 @@ static double *values_of(Instance *inst, fmi3ValueReference vr, size_t *size)
     case VR_X: return inst->x;
     case VR_DX: return inst->dx;
     case VR_X0: *size = 1; return &inst->x0;
+    case VR_T_END: *size = 1; return &inst->t_end;
+    case VR_T_EARLY: *size = 1; return &inst->t_early;
     case VR_SUM: *size = 1; return &inst->sum;
     default: return NULL;
     }
@@ -244,11 +251,13 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueR
     Instance *inst = (Instance *)instance;
     if (!inst || nValueReferences != nValues) return fmi3Error;
     for (size_t i = 0; i < nValueReferences; i++) {
-        if (valueReferences[i] != VR_X0 || (inst->mode != INSTANTIATED && inst->mode != INITIALIZATION)) {
-            logError(inst, "fmi3SetFloat64: only x0 can be set, before initialisation ends");
+        size_t size;
+        fmi3ValueReference vr = valueReferences[i];
+        if ((vr != VR_X0 && vr != VR_T_END && vr != VR_T_EARLY) || (inst->mode != INSTANTIATED && inst->mode != INITIALIZATION)) {
+            logError(inst, "fmi3SetFloat64: only x0, t_end and t_early can be set, before initialisation ends");
             return fmi3Error;
         }
-        inst->x0 = values[i];
+        *values_of(inst, vr, &size) = values[i];
     }
     return fmi3OK;
 }
@@ -261,12 +270,15 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     Instance *inst = (Instance *)instance;
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!inst || inst->mode != STEP) return fmi3Error;
-    for (size_t i = 0; i < inst->n; i++) inst->x[i] *= exp(-(double)(i + 1) * communicationStepSize);
-    inst->time = currentCommunicationPoint + communicationStepSize;
+    double end = currentCommunicationPoint + communicationStepSize, stop = end;
+    if (inst->t_end < stop) stop = inst->t_end;
+    if (inst->t_early < stop) stop = inst->t_early;
+    for (size_t i = 0; i < inst->n; i++) inst->x[i] *= exp(-(double)(i + 1) * (stop - currentCommunicationPoint));
+    inst->time = stop;
     calculate(inst);
     *eventHandlingNeeded = fmi3False;
-    *terminateSimulation = fmi3False;
-    *earlyReturn = fmi3False;
+    *terminateSimulation = stop == inst->t_end ? fmi3True : fmi3False;
+    *earlyReturn = stop < end ? fmi3True : fmi3False;
     *lastSuccessfulTime = inst->time;
     return fmi3OK;
 }

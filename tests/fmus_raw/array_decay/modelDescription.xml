@@ -23,6 +23,10 @@
       variability="continuous" initial="calculated" derivative="2">
       <Dimension valueReference="1"/>
     </Float64>
+    <Float64 name="t_end" valueReference="6" description="Co-simulation: stop there, return early and ask to terminate"
+      causality="parameter" variability="fixed" unit="s" start="1e300"/>
+    <Float64 name="t_early" valueReference="7" description="Co-simulation: return early there without terminating (breaks the standard when early return is not allowed)"
+      causality="parameter" variability="fixed" unit="s" start="1e300"/>
     <Float64 name="sum" valueReference="5" description="Sum of the states" causality="output" variability="continuous"
       initial="calculated"/>
   </ModelVariables>
