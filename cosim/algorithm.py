@@ -291,14 +291,20 @@ class FixedStepAlgorithm:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
         try:
             v = self.system.component(c.src).get([c.src_var])[0]
-            if isinstance(v, float):
-                v = v * c.gain + c.offset
+        except CosimError:
+            raise
+        except Exception as exc:   # a fault of the component, not of the engine
+            raise ComponentError(f"component {c.src!r}: reading {c.src_var!r} raised {type(exc).__name__}: {exc}",
+                                 component=c.src) from exc
+        if isinstance(v, float):
+            v = v * c.gain + c.offset
+        try:
             self.system.component(c.dst).set({c.dst_var: v})
         except CosimError:
             raise
-        except Exception as exc:   # a fault of a component's get or set, not of the engine
-            raise ComponentError(f"connection {c.src}.{c.src_var} -> {c.dst}.{c.dst_var}: {type(exc).__name__}: "
-                                 f"{exc}") from exc
+        except Exception as exc:
+            raise ComponentError(f"component {c.dst!r}: setting {c.dst_var!r} = {v!r} raised {type(exc).__name__}: "
+                                 f"{exc}", component=c.dst) from exc
         return v
 
     def refresh(self) -> None:

@@ -193,3 +193,45 @@ def test_early_return_without_terminate_is_a_failure(tmp_path, capsys, decay):
     assert ("component 'm': fmi3DoStep returned early (earlyReturn = true, lastSuccessfulTime = 0.25 s) although "
             "the importer did not allow early return (earlyReturnAllowed = false)") in err
     assert len(df) == 3   # t = 0, 0.1, 0.2: every row before the failing step
+
+
+BAD_SET = '''
+from cosim.component import PythonComponent
+
+
+class Picky(PythonComponent):
+    """Refuses negative inputs in its own set (a fault of the component's code)."""
+
+    def __init__(self, name):
+        super().__init__(name)
+        self.declare("u", "input", 1.0)
+        self.declare("y", "output", 0.0)
+
+    def set(self, values):
+        if any(v < 0 for v in values.values()):
+            raise ValueError("negative input")
+        super().set(values)
+
+    def do_step(self, t, h):
+        self.y = self.u
+
+
+class Source(PythonComponent):
+    def __init__(self, name):
+        super().__init__(name)
+        self.declare("y", "output", -1.0)
+
+    def do_step(self, t, h):
+        pass
+'''
+
+
+def test_a_component_raising_in_its_own_set_is_named(tmp_path, capsys):
+    """The initial transfer of a connection calls the target's set: its fault names the component and the variable."""
+    (tmp_path / "picky.py").write_text(BAD_SET)
+    path = tmp_path / "s.toml"
+    path.write_text('connections = ["s.y -> p.u"]\n[experiment]\nstop = 1.0\nstep = 0.1\n'
+                    '[components.s]\nclass = "picky.py:Source"\n[components.p]\nclass = "picky.py:Picky"\n')
+    assert main(["validate", str(path)]) == 1
+    err = capsys.readouterr().err
+    assert "error: component 'p': setting 'u' = -1.0 raised ValueError: negative input" in err
