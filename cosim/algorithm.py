@@ -15,7 +15,7 @@ from typing import Any, Callable
 
 from .codegen import compile_function
 from .component import Component
-from .errors import ComponentError, ConfigError, CosimError
+from .errors import ComponentError, ConfigError, CosimError, SimulationTerminated
 from .system import System
 
 
@@ -28,6 +28,7 @@ class Experiment:
     step: float = 1e-3
     algorithm: str = "gauss-seidel"
     input_approximation: str = "zoh"
+    strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
 
     @property
     def n_steps(self) -> int:
@@ -66,6 +67,7 @@ class FixedStepAlgorithm:
         self.notes: list[str] = []
         self.step: Callable[[int], None] | None = None
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
+        self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
 
     # preparation -------------------------------------------------------------------------------------
     def _linear_inputs(self, name: str) -> bool:
@@ -127,7 +129,7 @@ class FixedStepAlgorithm:
         for n in self.order:
             comp = sysm.component(n)
             i = index[n]
-            self._check_fixed_step(n, comp, exp.step * sysm.members[n].step_multiplier)
+            self._check_fixed_step(n, comp, exp.step * sysm.members[n].step_multiplier, exp.strict_fixed_step)
             buf, fetch = comp.reader(reads[n])
             self._readers[n] = (buf, fetch)
             env[f"r{i}"] = buf
@@ -214,7 +216,13 @@ class FixedStepAlgorithm:
         self.step = compile_function("step", ["k"], body, env, "<cosim-master-step>")
 
     def _fail(self, i: int, exc: BaseException) -> None:
+        """A component's step raised: a request to end the run is noted (the step goes on for the others, so
+        the last row is complete); anything else becomes a ComponentError naming the component."""
         name = self.order[i]
+        if isinstance(exc, SimulationTerminated):
+            exc.component = exc.component or name
+            self.terminations.append(exc)
+            return
         if isinstance(exc, CosimError):
             if isinstance(exc, ComponentError) and exc.component is None:
                 exc.component = name
@@ -223,18 +231,26 @@ class FixedStepAlgorithm:
             raise exc
         raise ComponentError(f"component {name!r} raised {type(exc).__name__}: {exc}", component=name) from exc
 
-    @staticmethod
-    def _check_fixed_step(name: str, comp: Component, h: float) -> None:
+    def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
+        """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any
+        communication step and its outputs change only when a whole internal step fits. A note says so;
+        `strict_fixed_step` makes it an error."""
         fixed = comp.fixed_internal_step
-        if fixed:
-            n = h / fixed
-            if abs(n - round(n)) > 1e-9 * max(1.0, n) or round(n) < 1:
-                raise ConfigError(f"component {name!r} has a fixed internal step of {fixed!r} s "
-                                  f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
-                                  f"multiple of it: choose the base step or its step_multiplier accordingly")
+        if not fixed:
+            return
+        n = h / fixed
+        if abs(n - round(n)) <= 1e-9 * max(1.0, n) and round(n) >= 1:
+            return
+        if strict:
+            raise ConfigError(f"component {name!r} has a fixed internal step of {fixed!r} s "
+                              f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
+                              f"multiple of it (strict_fixed_step = true): choose the base step or its "
+                              "step_multiplier accordingly")
+        self.notes.append(f"outputs of {name} change only every {fixed * 1e3:g} ms (its fixedInternalStepSize), "
+                          f"its communication step is {h * 1e3:g} ms")
 
     def _bad_status(self, i: int, function: str, status: int) -> None:
-        raise self.system.component(self.order[i]).status_error(function, status)
+        self._fail(i, self.system.component(self.order[i]).status_error(function, status))
 
     def _nonfinite(self, i: int) -> None:
         name = self.order[i]
@@ -273,10 +289,22 @@ class FixedStepAlgorithm:
 
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
-        v = self.system.component(c.src).get([c.src_var])[0]
+        try:
+            v = self.system.component(c.src).get([c.src_var])[0]
+        except CosimError:
+            raise
+        except Exception as exc:   # a fault of the component, not of the engine
+            raise ComponentError(f"component {c.src!r}: reading {c.src_var!r} raised {type(exc).__name__}: {exc}",
+                                 component=c.src) from exc
         if isinstance(v, float):
             v = v * c.gain + c.offset
-        self.system.component(c.dst).set({c.dst_var: v})
+        try:
+            self.system.component(c.dst).set({c.dst_var: v})
+        except CosimError:
+            raise
+        except Exception as exc:
+            raise ComponentError(f"component {c.dst!r}: setting {c.dst_var!r} = {v!r} raised {type(exc).__name__}: "
+                                 f"{exc}", component=c.dst) from exc
         return v
 
     def refresh(self) -> None:

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
 import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
@@ -14,8 +15,8 @@ from pathlib import Path
 from typing import Any
 
 from . import archive
-from .component import Buffer, Component, Fetch, Flush
-from .errors import ComponentError, ConfigError, FMUError
+from .component import Buffer, Capabilities, Component, Fetch, Flush
+from .errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from .variables import Variable
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -55,13 +56,15 @@ def _start_value(raw: Any, type_: str) -> Any:
     return raw
 
 
-def _shape(sv: Any, by_vr: Mapping[int, Any]) -> tuple[int, ...]:
-    """The array's dimensions: fixed `start` sizes, or the start value of the structural parameter named."""
-    return tuple(int(d.start) if d.start is not None else int(by_vr[d.valueReference].start)
-                 for d in sv.dimensions)
+def _shape(sv: Any, by_vr: Mapping[int, Any], sizes: Mapping[int, int] | None = None) -> tuple[int, ...]:
+    """The array's dimensions: fixed `start` sizes, or the value of the structural parameter named (its value
+    in `sizes` when the user set it, else its start value)."""
+    sizes = sizes or {}
+    return tuple(int(d.start) if d.start is not None else
+                 int(sizes.get(d.valueReference, by_vr[d.valueReference].start)) for d in sv.dimensions)
 
 
-def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
+def _variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = None) -> dict[str, Variable]:
     """The model description's variables as cosim Variables (FMI 3 types mapped onto FMI 2 names).
 
     An FMI 3 array becomes one scalar Variable per element, `name[i]` (`name[i,j]` for 2-D, row-major,
@@ -81,7 +84,7 @@ def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
             out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
                                     extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
             continue
-        shape = _shape(sv, by_vr)
+        shape = _shape(sv, by_vr, sizes)
         indices = list(itertools.product(*(range(n) for n in shape)))
         starts = str(sv.start).split() if sv.start is not None and type_ != "String" else []
         if len(starts) == 1:
@@ -92,6 +95,21 @@ def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
                                  extra={"fmi_type": sv.type, "initial": sv.initial, "element": k,
                                         "size": len(indices)}, **common)
     return out
+
+
+def interfaces(md: Any) -> list[str]:
+    """The FMI interfaces an FMU offers, by their names in the standard."""
+    return [label for label, iface in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
+                                       ("scheduled execution", getattr(md, "scheduledExecution", None)))
+            if iface is not None]
+
+
+def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
+    """The message for an FMU with neither co-simulation nor model exchange."""
+    if getattr(md, "scheduledExecution", None) is not None:
+        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
+                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
+    return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
 
 
 _fmi2_routes: weakref.WeakValueDictionary[int, "FMUComponent"] = weakref.WeakValueDictionary()
@@ -161,6 +179,8 @@ class FMUComponent(Component):
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
+        if md.coSimulation is None and md.modelExchange is None:
+            raise FMUError(self._missing_interface(md))
         if validate:
             problems = validate_fmu(str(self.path))
             if problems:
@@ -175,6 +195,7 @@ class FMUComponent(Component):
         self._interface = iface
         self._read_capabilities(iface)
         self._variables = _variables(md, self.is_fmi3)
+        self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
         self._pending: dict[str, Any] = {}
@@ -182,17 +203,21 @@ class FMUComponent(Component):
             self.set(parameters)
 
     def _missing_interface(self, md: Any) -> str:
-        kinds = "model exchange" if md.modelExchange is not None else "no interface"
-        return (f"component {self.name!r}: FMU {str(self.path)!r} offers {kinds} only; load it with "
+        if md.coSimulation is None and md.modelExchange is None:
+            return unsupported_interface(self.name, self.path, md)
+        return (f"component {self.name!r}: FMU {str(self.path)!r} offers model exchange only; load it with "
                 "interface = \"model-exchange\" (or \"auto\") to run it through an integrator")
 
     def _read_capabilities(self, cs: Any) -> None:
-        self.can_get_set_state = bool(cs.canGetAndSetFMUstate)
-        # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
-        self.can_interpolate_inputs = not self.is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False))
-        self.max_output_derivative_order = int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0)
         fixed = getattr(cs, "fixedInternalStepSize", None) if self.is_fmi3 else None
-        self.fixed_internal_step = float(fixed) if fixed else None
+        self.capabilities = Capabilities(
+            can_get_set_state=bool(cs.canGetAndSetFMUstate),
+            # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
+            can_interpolate_inputs=not self.is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False)),
+            max_output_derivative_order=int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0),
+            can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
+            fixed_internal_step=float(fixed) if fixed else None,
+            might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Slave
@@ -253,10 +278,21 @@ class FMUComponent(Component):
         if not self.is_fmi3:
             self._call("setupExperiment", startTime=start_time, stopTime=stop_time)
 
+    def _apply_pending(self) -> None:
+        """Values set before instantiation: FMI 3.0 structural parameters first, in configuration mode
+        (enterConfigurationMode / exitConfigurationMode), then the others in the instantiated state."""
+        pending, self._pending = self._pending, {}
+        structural = {n: v for n, v in pending.items() if self.variable(n).causality == "structuralParameter"}
+        if structural and self.is_fmi3:
+            self._call("enterConfigurationMode")
+            self._apply(structural)
+            self._call("exitConfigurationMode")
+            pending = {n: v for n, v in pending.items() if n not in structural}
+        if pending:
+            self._apply(pending)
+
     def enter_initialization(self) -> None:
-        if self._pending:
-            self._apply(self._pending)
-            self._pending = {}
+        self._apply_pending()
         if self.is_fmi3:
             self._call("enterInitializationMode", startTime=self._start_time, stopTime=self._stop_time)
         else:
@@ -266,7 +302,9 @@ class FMUComponent(Component):
         self._call("exitInitializationMode")
 
     def do_step(self, t: float, h: float) -> None:
-        self._call("doStep", t, h)
+        if self._fmu is None:
+            raise ComponentError(f"component {self.name!r} is not instantiated", component=self.name)
+        self.stepper()(t, h)
 
     def terminate(self) -> None:
         if self._fmu is not None and self._fmu.component:
@@ -359,11 +397,55 @@ class FMUComponent(Component):
         return [values[n] for n in names]
 
     def set(self, values: Mapping[str, Any]) -> None:
+        structural = {n: v for n, v in values.items() if self.variable(n).causality == "structuralParameter"}
+        if structural:
+            self._resize(structural)
+        for n in values:
+            if self.variable(n).variability == "constant":
+                raise ConfigError(f"component {self.name!r}: {n!r} is a constant and cannot be set")
         converted = {n: _convert(v, self.variable(n)) for n, v in values.items()}
         if self._fmu is None:
             self._pending.update(converted)
         else:
             self._apply(converted)
+
+    def _resize(self, values: Mapping[str, Any]) -> None:
+        """Structural parameters are set before the run only (in configuration mode, FMI 3.0); the arrays
+        they size get their new number of elements at once, so names such as y[4] exist from here on."""
+        for n, value in values.items():
+            var = self.variable(n)
+            if self._fmu is not None:
+                raise ConfigError(f"component {self.name!r}: {n!r} is a structural parameter: it can only be set "
+                                  "before the run (it is set in configuration mode, before initialisation)")
+            if var.variability not in ("fixed", "tunable"):
+                raise ConfigError(f"component {self.name!r}: structural parameter {n!r} is {var.variability} "
+                                  "and cannot be set")
+            low, high = self._declared_range(var)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
+                    or not low <= value <= high:
+                raise ConfigError(f"component {self.name!r}: structural parameter {n!r} = {value!r} must be a whole "
+                                  f"number in [{low:g}, {high:g}]")
+            self._sizes[var.vr] = int(value)
+        self._variables = _variables(self.model_description, self.is_fmi3, self._sizes)
+        self._arrays = {}
+        self._reset_arrays()
+        self._pending = {n: v for n, v in self._pending.items() if n in self._variables}
+
+    def _declared_range(self, var: Variable) -> tuple[float, float]:
+        """min and max of a structural parameter as declared (read from the XML: fmpy keeps no min/max for the
+        unsigned types); a size is never negative."""
+        import xml.etree.ElementTree as ET
+        import zipfile
+
+        low, high = var.min, var.max
+        if low is None or high is None:
+            with zipfile.ZipFile(self.path) as zf:
+                root = ET.fromstring(zf.read("modelDescription.xml"))
+            for element in root.iter():
+                if element.get("name") == var.name and element.get("valueReference") == str(var.vr):
+                    low = float(element.get("min")) if low is None and element.get("min") else low
+                    high = float(element.get("max")) if high is None and element.get("max") else high
+        return max(0.0, low if low is not None else 0.0), high if high is not None else math.inf
 
     def _apply(self, values: Mapping[str, Any]) -> None:
         for key, vars_ in self._by_type(list(values)).items():
@@ -399,10 +481,38 @@ class FMUComponent(Component):
             vrs.append(var.vr)
         return (ctypes.c_uint * len(vrs))(*vrs)
 
-    def _status_error(self, function: str, status: int) -> ComponentError:
+    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+        """The error for a bad status; for fmi2DoStep returning Discard with fmi2Terminated true, the
+        (normal) end of the simulation the FMU asked for instead."""
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        if function == "fmi2DoStep" and status == 2:
+            ended = self._fmi2_terminated()
+            if ended is not None:
+                return ended
+            label += " without asking to terminate (fmi2Terminated is false)"
         return ComponentError(f"component {self.name!r}: {function} returned {label}; FMU log: {self.log_tail()}",
                               component=self.name)
+
+    def _terminated(self, time: float | None) -> SimulationTerminated:
+        return SimulationTerminated(f"component {self.name!r} asked to end the simulation"
+                                    + (f" at t = {time:.12g} s" if time is not None else ""),
+                                    component=self.name, time=time)
+
+    def _fmi2_terminated(self) -> SimulationTerminated | None:
+        """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
+        (fmi2Terminated)) with the time it reached (fmi2LastSuccessfulTime), or None if it did not ask."""
+        from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
+
+        try:
+            if not self._fmu.getBooleanStatus(fmi2Terminated):
+                return None
+        except Exception:
+            return None
+        try:
+            time: float | None = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
+        except Exception:
+            time = None
+        return self._terminated(time)
 
     def _has_elements(self, names: Sequence[str]) -> bool:
         return self.is_fmi3 and any("size" in self.variable(n).extra for n in names)
@@ -516,9 +626,8 @@ class FMUComponent(Component):
                 st = f(inst, t, h, True, p_event, p_term, p_early, p_last)
                 if st > 1:
                     raise self._status_error(fname, st)
-                if flags[1].value:
-                    raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                         f"t = {last.value:g} s; FMU log: {self.log_tail()}", component=self.name)
+                if flags[1].value or flags[2].value:
+                    self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
         else:
             f, fname = self.dll.fmi2DoStep, "fmi2DoStep"
 
@@ -529,7 +638,17 @@ class FMUComponent(Component):
             step.inline = (f, (inst, "t", "H", 1), fname)  # type: ignore[attr-defined]
         return step
 
-    def status_error(self, function: str, status: int) -> ComponentError:
+    def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
+        """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
+        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then, as
+        FMPy does, the run ends at lastSuccessfulTime (else at t + h)."""
+        if terminate:
+            raise self._terminated(last if early and last < t + h else t + h)
+        raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
+                             f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
+                             f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
+
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
 
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
@@ -569,4 +688,8 @@ class FMUComponent(Component):
         description; values set before instantiation and not yet applied are dropped too."""
         self._call("reset")
         self._pending = {}
+        if self._sizes:   # the FMU's structural parameters are back at their start values
+            self._sizes = {}
+            self._variables = _variables(self.model_description, self.is_fmi3)
+            self._arrays = {}
         self._reset_arrays()

@@ -12,7 +12,7 @@ import dataclasses
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from .component import Buffer, Component, Fetch, Flush
+from .component import Buffer, Capabilities, Component, Fetch, Flush
 from .errors import ConfigError, did_you_mean
 from .variables import Variable
 
@@ -57,7 +57,14 @@ class RenamedComponent(Component):
     def __init__(self, inner: Component, mapping: Mapping[str, str | tuple[str, str | None]], where: str = "") -> None:
         self.inner = inner
         self.name = inner.name
-        where = where or f"component {inner.name!r}"
+        self._mapping, self._where = mapping, where or f"component {inner.name!r}"
+        self._rename()
+
+    def _rename(self) -> None:
+        """Build the scenario-side variables from the inner component's (again when those change: an FMI 3.0
+        structural parameter resizes arrays)."""
+        inner, mapping, where = self.inner, self._mapping, self._where
+        self._source = inner.variables
         self.to_inner: dict[str, str] = {}
         units: dict[str, str | None] = {}
         for outer, target in mapping.items():
@@ -94,16 +101,8 @@ class RenamedComponent(Component):
         return getattr(self.inner, attr)
 
     @property
-    def can_get_set_state(self) -> bool:  # type: ignore[override]
-        return self.inner.can_get_set_state
-
-    @property
-    def can_interpolate_inputs(self) -> bool:  # type: ignore[override]
-        return self.inner.can_interpolate_inputs
-
-    @property
-    def max_output_derivative_order(self) -> int:  # type: ignore[override]
-        return self.inner.max_output_derivative_order
+    def capabilities(self) -> Capabilities:  # type: ignore[override]
+        return self.inner.capabilities
 
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]
@@ -137,6 +136,8 @@ class RenamedComponent(Component):
 
     def set(self, values: Mapping[str, Any]) -> None:
         self.inner.set({self.to_inner[self.variable(n).name]: v for n, v in values.items()})
+        if self.inner.variables is not self._source:
+            self._rename()
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
         return self.inner.reader(self._names(names))

@@ -24,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from .component import Capabilities
 from .errors import ComponentError, ConfigError, did_you_mean
 from .fmu_component import FMUComponent
 
@@ -49,16 +50,19 @@ class MEComponent(FMUComponent):
         self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
         super().__init__(name, path, parameters, validate, logging)
         md = self.model_description
-        self.nx = len(md.derivatives)
+        self.nx = self._state_count()
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
 
     def _missing_interface(self, md: Any) -> str:
+        if md.coSimulation is None:
+            return super()._missing_interface(md)
         return (f"component {self.name!r}: FMU {str(self.path)!r} has no model-exchange interface; "
                 "load it as a co-simulation FMU (interface = \"co-simulation\")")
 
     def _read_capabilities(self, me: Any) -> None:
-        self.can_get_set_state = bool(me.canGetAndSetFMUstate)
+        """The integrator here takes any communication step; inputs are held over it."""
+        self.capabilities = Capabilities(can_get_set_state=bool(me.canGetAndSetFMUstate))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Model
@@ -67,8 +71,18 @@ class MEComponent(FMUComponent):
         return FMU3Model if self.is_fmi3 else FMU2Model
 
     # lifecycle -----------------------------------------------------------------------------------
+    def _state_count(self) -> int:
+        """Continuous states: one per element of each derivative (FMI 3.0 arrays sized by structural parameters)."""
+        count = 0
+        for d in self.model_description.derivatives:
+            vr = d.variable.valueReference
+            sizes = [v.extra["size"] for v in self._variables.values() if v.vr == vr and "size" in v.extra]
+            count += sizes[0] if sizes else 1
+        return count
+
     def instantiate(self) -> None:
         super().instantiate()
+        self.nx = self._state_count()
         self._x = np.zeros(self.nx)
         self._xbuf = (ctypes.c_double * max(self.nx, 1))()
         self._dxbuf = (ctypes.c_double * max(self.nx, 1))()
@@ -81,9 +95,7 @@ class MEComponent(FMUComponent):
             self._call("setupExperiment", tolerance=self.rtol, startTime=start_time, stopTime=stop_time)
 
     def enter_initialization(self) -> None:
-        if self._pending:
-            self._apply(self._pending)
-            self._pending = {}
+        self._apply_pending()
         if self.is_fmi3:
             self._call("enterInitializationMode", tolerance=self.rtol, startTime=self._start_time,
                        stopTime=self._stop_time)
@@ -107,8 +119,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                     f"t = {self._t:g} s; FMU log: {self.log_tail()}", component=self.name)
+                raise self._terminated(self._t)
             if not needed:
                 break
         else:
@@ -149,8 +160,7 @@ class MEComponent(FMUComponent):
     def _completed_step(self) -> bool:
         enter, terminate = self._call("completedIntegratorStep", True)
         if terminate:
-            raise ComponentError(f"component {self.name!r} asked to terminate the simulation at "
-                                 f"t = {self._t:g} s; FMU log: {self.log_tail()}", component=self.name)
+            raise self._terminated(self._t)
         return bool(enter)
 
     def _locate(self, dense: Any, t0: float, t1: float, z0: np.ndarray, crossed: np.ndarray) -> tuple[float, np.ndarray]:

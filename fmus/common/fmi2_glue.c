@@ -403,7 +403,7 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
         return fmi2Error;
     if (eventInfo) {
         eventInfo->newDiscreteStatesNeeded = fmi2False;
-        eventInfo->terminateSimulation = fmi2False;
+        eventInfo->terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
         eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
         eventInfo->valuesOfContinuousStatesChanged = fmi2False;
         eventInfo->nextEventTimeDefined = fmi2False;
@@ -428,11 +428,12 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
     (void)noSetFMUStatePriorToCurrentPoint;
     if (!allowed(inst, "fmi2CompletedIntegratorStep", PHASE_CONTINUOUS))
         return fmi2Error;
+    fmi2Status status = finish(inst, core_evaluate(&inst->core));   /* the model may ask to terminate */
     if (enterEventMode)
         *enterEventMode = fmi2False;
     if (terminateSimulation)
-        *terminateSimulation = fmi2False;
-    return fmi2OK;
+        *terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
+    return status;
 }
 
 fmi2Status fmi2SetTime(fmi2Component c, fmi2Real time)
@@ -557,7 +558,10 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                  communicationStepSize);
         return reject(inst);
     }
-    return finish(inst, core_do_step(&inst->core, currentCommunicationPoint, communicationStepSize));
+    fmi2Status status = finish(inst, core_do_step(&inst->core, currentCommunicationPoint, communicationStepSize));
+    if (status < fmi2Discard && inst->core.m.terminate)
+        return fmi2Discard;   /* the model ends the simulation: fmi2Terminated tells the importer */
+    return status;
 }
 
 fmi2Status fmi2CancelStep(fmi2Component c)
@@ -605,7 +609,7 @@ fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boo
 {
     Instance *inst = c;
     if (inst && s == fmi2Terminated && value) {
-        *value = fmi2False;
+        *value = inst->core.m.terminate ? fmi2True : fmi2False;
         return fmi2OK;
     }
     return no_status(inst, "fmi2GetBooleanStatus");
