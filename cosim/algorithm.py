@@ -2,12 +2,11 @@
 
 Before the run the algorithm prepares one reader (batched get) and one writer (batched set) per
 component and compiles the whole base step into a single Python function, so the per-step loop does
-no name look-ups, no dict access and no container allocation: it moves floats between preallocated
-buffers and calls the components' steppers.
+no name look-ups, no dict access and no container allocation: it moves values between preallocated
+typed buffers (one reader and one writer per component and variable type) and calls the steppers.
 """
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -17,6 +16,7 @@ from .codegen import compile_function
 from .component import Component
 from .errors import ComponentError, ConfigError, CosimError
 from .system import System
+from .variables import TYPES
 
 
 @dataclass(frozen=True, slots=True)
@@ -66,6 +66,7 @@ class FixedStepAlgorithm:
         self.notes: list[str] = []
         self.step: Callable[[int], None] | None = None
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
+        self._slot_names: dict[tuple[str, str], str] = {}
 
     # preparation -------------------------------------------------------------------------------------
     def _linear_inputs(self, name: str) -> bool:
@@ -88,19 +89,22 @@ class FixedStepAlgorithm:
         sysm = self.system
         exp = self.experiment
         index = {n: i for i, n in enumerate(self.order)}
-        reads: dict[str, list[str]] = {n: [] for n in self.order}
-        slow: list[Any] = []
+        # per component, per type: the variables read (connection sources and recorded signals);
+        # one reader per type, so each moves its values through a typed buffer in one call
+        reads: dict[str, dict[str, list[str]]] = {n: {} for n in self.order}
 
         def need(comp: str, var: str) -> None:
-            if var not in reads[comp]:
-                reads[comp].append(var)
+            v = sysm.component(comp).variable(var)
+            if v.kind == "clock":
+                return
+            names = reads[comp].setdefault(v.type, [])
+            if var not in names:
+                names.append(var)
 
         for c in sysm.connections:
-            if sysm.component(c.src).variable(c.src_var).type == "Real":
-                need(c.src, c.src_var)
+            need(c.src, c.src_var)
         for comp, var in self.observed:
-            if sysm.component(comp).variable(var).type == "Real":
-                need(comp, var)
+            need(comp, var)
 
         env: dict[str, Any] = {"t0": float(exp.start), "h": float(exp.step), "nonfinite": self._nonfinite,
                                "fail": self._fail, "bad_status": self._bad_status}
@@ -121,67 +125,74 @@ class FixedStepAlgorithm:
                     names.append(f"{key}_{j}")
             env[key] = func
             return [f"s = {key}({', '.join(names)})", "if s > 1:", f"    bad_status({i}, {fname!r}, s)"]
-        self._readers: dict[str, tuple[Any, Any]] = {}
+        self._readers: dict[str, list[tuple[Any, Any, list[str], bool]]] = {}
         fetches: dict[str, list[str]] = {}
+        checks: dict[str, list[str]] = {}
         steps: dict[str, list[str]] = {}
         for n in self.order:
             comp = sysm.component(n)
             i = index[n]
             self._check_fixed_step(n, comp, exp.step * sysm.members[n].step_multiplier)
-            buf, fetch = comp.reader(reads[n])
-            self._readers[n] = (buf, fetch)
-            env[f"r{i}"] = buf
-            fetches[n] = call(fetch, f"fe{i}", i, f"fe{i}()")
+            self._readers[n] = []
+            fetches[n], checks[n] = [], []
+            for g, (type_, names) in enumerate(reads[n].items()):
+                buf, fetch = comp.reader(names)
+                is_float = TYPES[type_].kind == "float"
+                self._readers[n].append((buf, fetch, names, is_float))
+                key = f"r{i}" if g == 0 else f"r{i}g{g}"
+                env[key] = buf
+                fe = f"fe{i}" if g == 0 else f"fe{i}g{g}"
+                fetches[n] += call(fetch, fe, i, f"{fe}()")
+                if is_float:
+                    checks[n] += [f"{key}[{j}]" for j in range(len(names))]
+                for j, v in enumerate(names):
+                    self.slots[(n, v)] = (buf, j)
+                    self._slot_names[(n, v)] = f"{key}[{j}]"
             steps[n] = call(comp.stepper(), f"st{i}", i, f"st{i}(t, H{i})")
             env[f"H{i}"] = float(exp.step * sysm.members[n].step_multiplier)
-            for j, v in enumerate(reads[n]):
-                self.slots[(n, v)] = (buf, j)
-        self._reads = reads
 
         blocks_in: dict[str, list[str]] = {}
         self._history: list[tuple[list[float], int, tuple[Any, int], float, float]] = []
-        self._writers: dict[str, tuple[Any, Any]] = {}
+        self._writers: dict[str, list[tuple[Any, Any]]] = {}
         for n in self.order:
             i = index[n]
             member = sysm.members[n]
-            conns = [c for c in sysm.inputs_of(n)]
-            real = [c for c in conns if sysm.component(n).variable(c.dst_var).type == "Real"]
-            other = [c for c in conns if c not in real]
+            by_type: dict[str, list[Any]] = {}
+            for c in sysm.inputs_of(n):
+                by_type.setdefault(member.component.variable(c.dst_var).type, []).append(c)
             lines: list[str] = []
-            if real:
-                buf, flush = member.component.writer([c.dst_var for c in real])
-                self._writers[n] = (buf, flush)
-                env[f"w{i}"] = buf
-                linear = self._linear_inputs(n)
+            self._writers[n] = []
+            for g, (type_, conns) in enumerate(by_type.items()):
+                w = f"w{i}" if g == 0 else f"w{i}g{g}"
+                buf, flush = member.component.writer([c.dst_var for c in conns])
+                self._writers[n].append((buf, flush))
+                env[w] = buf
+                linear = type_ == "Float64" and self._linear_inputs(n)
                 if linear:
-                    dbuf, dflush = member.component.derivative_writer([c.dst_var for c in real])
+                    dbuf, dflush = member.component.derivative_writer([c.dst_var for c in conns])
                     env[f"d{i}"], env[f"dfl{i}"] = dbuf, dflush
-                    env[f"p{i}"] = [0.0] * len(real)
+                    env[f"p{i}"] = [0.0] * len(conns)
                     env[f"iH{i}"] = 1.0 / (exp.step * member.step_multiplier)
-                for j, c in enumerate(real):
+                for j, c in enumerate(conns):
                     src = self.slots[(c.src, c.src_var)]
-                    s = f"r{index[c.src]}[{src[1]}]"
+                    s = self._slot_names[(c.src, c.src_var)]
                     if c.has_conversion:
                         s = f"{s} * {c.gain!r} + {c.offset!r}"
                     if not linear:
-                        lines.append(f"w{i}[{j}] = {s}")
+                        lines.append(f"{w}[{j}] = {s}")
                         continue
                     self._history.append((env[f"p{i}"], j, src, c.gain, c.offset))
                     if exp.algorithm == "gauss-seidel" and index[c.src] < i:
                         # the source has already stepped to t + H: interpolate from its value at t
-                        lines.append(f"v = {s}; w{i}[{j}] = p{i}[{j}]; d{i}[{j}] = (v - p{i}[{j}]) * iH{i}; "
+                        lines.append(f"v = {s}; {w}[{j}] = p{i}[{j}]; d{i}[{j}] = (v - p{i}[{j}]) * iH{i}; "
                                      f"p{i}[{j}] = v")
                     else:
                         # the source is still at t: extrapolate with the slope of its last interval
-                        lines.append(f"v = {s}; w{i}[{j}] = v; d{i}[{j}] = (v - p{i}[{j}]) * iH{i}; p{i}[{j}] = v")
-                lines += call(flush, f"fl{i}", i, f"fl{i}()")
+                        lines.append(f"v = {s}; {w}[{j}] = v; d{i}[{j}] = (v - p{i}[{j}]) * iH{i}; p{i}[{j}] = v")
+                fl = f"fl{i}" if g == 0 else f"fl{i}g{g}"
+                lines += call(flush, fl, i, f"{fl}()")
                 if linear:
                     lines.append(f"dfl{i}()")
-            for c in other:
-                key = f"x{len(slow)}"
-                slow.append(c)
-                env[key] = functools.partial(self._transfer, c)
-                lines.append(f"{key}()")
             blocks_in[n] = lines
 
         def step_lines(n: str) -> list[str]:
@@ -189,10 +200,9 @@ class FixedStepAlgorithm:
 
         def fetch_lines(n: str) -> list[str]:
             i = index[n]
-            if not reads[n]:
-                return []
-            check = " + ".join(f"r{i}[{j}]" for j in range(len(reads[n])))
-            return fetches[n] + [f"x = {check}", "if x - x != 0.0:", f"    nonfinite({i})"]
+            if not checks[n]:
+                return fetches[n]
+            return fetches[n] + [f"x = {' + '.join(checks[n])}", "if x - x != 0.0:", f"    nonfinite({i})"]
 
         def guarded(n: str, lines: list[str]) -> list[str]:
             mult = sysm.members[n].step_multiplier
@@ -238,8 +248,8 @@ class FixedStepAlgorithm:
 
     def _nonfinite(self, i: int) -> None:
         name = self.order[i]
-        buf = self._readers[name][0]
-        bad = [f"{v} = {buf[j]!r}" for j, v in enumerate(self._reads[name]) if not math.isfinite(buf[j])]
+        bad = [f"{v} = {buf[j]!r}" for buf, _, names, is_float in self._readers[name] if is_float
+               for j, v in enumerate(names) if not math.isfinite(buf[j])]
         raise ComponentError(f"component {name!r} produced a non-finite value: {', '.join(bad)}", component=name)
 
     # initialisation ----------------------------------------------------------------------------------
@@ -274,7 +284,7 @@ class FixedStepAlgorithm:
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
         v = self.system.component(c.src).get([c.src_var])[0]
-        if isinstance(v, float):
+        if c.has_conversion:
             v = v * c.gain + c.offset
         self.system.component(c.dst).set({c.dst_var: v})
         return v
@@ -282,9 +292,9 @@ class FixedStepAlgorithm:
     def refresh(self) -> None:
         """Read every buffer once (after initialisation), check the values, start the input histories."""
         for i, n in enumerate(self.order):
-            buf, fetch = self._readers[n]
-            fetch()
-            if any(not math.isfinite(buf[j]) for j in range(len(buf))):
-                self._nonfinite(i)
+            for buf, fetch, _, is_float in self._readers[n]:
+                fetch()
+                if is_float and any(not math.isfinite(buf[j]) for j in range(len(buf))):
+                    self._nonfinite(i)
         for hist, j, (buf, idx), gain, offset in self._history:
             hist[j] = buf[idx] * gain + offset

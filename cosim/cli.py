@@ -14,15 +14,11 @@ EXIT_BAD_INPUT = 2   # a scenario, FMU or argument is wrong; nothing ran
 
 
 def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict:
-    from .scenario import parse_value
+    """--set options: kept with their text for a scenario (its messages name the option), plain values else."""
+    from .scenario import parse_set
 
-    result = {}
-    for pair in pairs or []:
-        key, eq, value = pair.partition("=")
-        if not eq or not key.strip():
-            raise ConfigError(f"--set {pair!r}: must read {form}")
-        result[key.strip()] = parse_value(value.strip())
-    return result
+    options = parse_set(pairs, form)
+    return options if form == "component.variable=value" else {k: o.value for k, o in options.items()}
 
 
 def cmd_run(args: argparse.Namespace) -> int:

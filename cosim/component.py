@@ -14,7 +14,7 @@ from typing import Any
 
 from .codegen import compile_function
 from .errors import ComponentError, ConfigError, did_you_mean
-from .variables import Variable
+from .variables import TYPES, Variable, convert, type_name
 
 Buffer = Any            # a mutable sequence of floats: list for Python components, ctypes array for FMUs
 Fetch = Callable[[], None]
@@ -74,11 +74,11 @@ class Component(ABC):
     # values: fast path for the stepping loop --------------------------------------------------------
     @abstractmethod
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
-        """A buffer and a function that refreshes it with the current values of `names` (Real only)."""
+        """A buffer and a function that refreshes it with the current values of `names` (all of one type)."""
 
     @abstractmethod
     def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        """A buffer and a function that pushes its contents into the inputs `names` (Real only)."""
+        """A buffer and a function that pushes its contents into the inputs `names` (all of one type)."""
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         """First time derivatives of real inputs, valid for the next step (FMI `canInterpolateInputs`)."""
@@ -143,10 +143,10 @@ class PythonComponent(Component):
         if name in self._variables:
             raise ValueError(f"{self.__class__.__name__}: variable {name!r} declared twice")
         if type is None:
-            type = {bool: "Boolean", int: "Integer", str: "String"}.get(start.__class__, "Real")
+            type = {bool: "Boolean", int: "Int32", str: "String", bytes: "Binary"}.get(start.__class__, "Float64")
         if variability is None:
             variability = "tunable" if causality == "parameter" else (
-                "continuous" if type == "Real" else "discrete")
+                "continuous" if TYPES[type_name(type)].kind == "float" else "discrete")
         self._variables[name] = Variable(name=name, vr=len(self._variables), type=type, causality=causality,
                                          variability=variability, unit=unit, start=start,
                                          description=description, min=min, max=max)
@@ -157,14 +157,7 @@ class PythonComponent(Component):
 
     def set(self, values: Mapping[str, Any]) -> None:
         for n, v in values.items():
-            var = self.variable(n)
-            if var.type == "Real":
-                v = float(v)
-            elif var.type == "Integer":
-                v = int(v)
-            elif var.type == "Boolean":
-                v = bool(v)
-            setattr(self, n, v)
+            setattr(self, n, convert(v, self.variable(n), bounds=False))
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
         for n in names:

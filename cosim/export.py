@@ -146,15 +146,17 @@ def export_component(target: str, output: str | Path, parameters: Mapping[str, A
         variability = v.variability
         if causality == "parameter" and variability not in ("fixed", "tunable"):
             variability = "tunable"
-        if v.type == "Real" and causality in ("input", "output", "local") and variability not in ("continuous", "discrete"):
+        if v.fmi2_type is None:
+            raise ConfigError(f"{target}: variable {v.name!r} is {v.type}, which FMI 2.0 (PythonFMU) has no type for")
+        if v.kind == "float" and causality in ("input", "output", "local") and variability not in ("continuous", "discrete"):
             variability = "continuous"
-        if v.type != "Real" and variability == "continuous":
+        if v.kind != "float" and variability == "continuous":
             variability = "discrete"
         if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_.\[\]]*", v.name):
             raise ConfigError(f"{target}: variable name {v.name!r} cannot be exported")
-        variables.append((v.name, v.type, causality, variability, v.description,
+        variables.append((v.name, v.fmi2_type, causality, variability, v.description,
                           causality in ("parameter", "input")))
-        if v.unit and v.type == "Real":
+        if v.unit and v.kind == "float":
             units[v.name] = v.unit
     values = dict(parameters or {})
     class_name = model_name or f"{cls.__name__}FMU"

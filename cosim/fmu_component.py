@@ -16,43 +16,37 @@ from typing import Any
 from . import archive
 from .component import Buffer, Component, Fetch, Flush
 from .errors import ComponentError, ConfigError, FMUError
-from .variables import Variable
+from .variables import TYPES, Variable, convert, type_name
 
 STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 
-# FMI 3 type names mapped onto the FMI 2 names used by Variable.type
-_FMI3_TYPES = {"Float64": "Real", "Float32": "Real", "Int8": "Integer", "UInt8": "Integer", "Int16": "Integer",
-               "UInt16": "Integer", "Int32": "Integer", "UInt32": "Integer", "Int64": "Integer",
-               "UInt64": "Integer", "Boolean": "Boolean", "String": "String", "Enumeration": "Enumeration",
-               "Binary": "String", "Clock": "Boolean"}
-_ZERO = {"Real": 0.0, "Integer": 0, "Enumeration": 0, "Boolean": False, "String": ""}
-
-
-def _convert(value: Any, var: Variable) -> Any:
-    if var.type == "Real":
-        return float(value)
-    if var.type in ("Integer", "Enumeration"):
-        if isinstance(value, float) and not value.is_integer():
-            raise ConfigError(f"variable {var.name!r} is an Integer; {value!r} is not a whole number")
-        return int(value)
-    if var.type == "Boolean":
-        return bool(value)
-    return str(value)
+_ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string": "", "binary": b"",
+         "clock": False}
 
 
 def _start_value(raw: Any, type_: str) -> Any:
+    """A model description's start (or min/max) text as a value of the type; None stays None."""
     if raw is None:
         return None
+    kind = TYPES[type_].kind
     try:
-        if type_ == "Real":
+        if kind == "float":
             return float(raw)
-        if type_ in ("Integer", "Enumeration"):
+        if kind in ("integer", "enumeration"):
             return int(raw)
-        if type_ == "Boolean":
+        if kind == "boolean":
             return raw in (True, "true", "1", 1)
+        if kind == "binary":
+            return bytes.fromhex(str(raw).removeprefix("0x"))
     except (TypeError, ValueError):
         return raw
     return raw
+
+
+def _items(sv: Any) -> tuple[tuple[str, int], ...]:
+    """An Enumeration's (item name, value) pairs from its declared type."""
+    declared = getattr(sv, "declaredType", None)
+    return tuple((item.name, int(item.value)) for item in (getattr(declared, "items", None) or ()))
 
 
 def _shape(sv: Any, by_vr: Mapping[int, Any]) -> tuple[int, ...]:
@@ -71,19 +65,22 @@ def _variables(md: Any, is_fmi3: bool) -> dict[str, Variable]:
     out: dict[str, Variable] = {}
     by_vr = {sv.valueReference: sv for sv in md.modelVariables}
     for sv in md.modelVariables:
-        type_ = _FMI3_TYPES.get(sv.type, sv.type) if is_fmi3 else sv.type
+        type_ = type_name(sv.type)
+        kind = TYPES[type_].kind
         unit = sv.unit or (sv.declaredType.unit if sv.declaredType is not None else None) or ""
+        bounds = kind in ("float", "integer")
         common = dict(vr=sv.valueReference, type=type_, causality=sv.causality or "local",
-                      variability=sv.variability or ("continuous" if type_ == "Real" else "discrete"), unit=unit,
-                      description=sv.description or "", min=_start_value(sv.min, "Real"),
-                      max=_start_value(sv.max, "Real"))
+                      variability=sv.variability or ("continuous" if kind == "float" else "discrete"), unit=unit,
+                      description=sv.description or "", min=_start_value(sv.min, type_) if bounds else None,
+                      max=_start_value(sv.max, type_) if bounds else None,
+                      items=_items(sv) if kind == "enumeration" else ())
         if not (is_fmi3 and sv.dimensions):
             out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
                                     extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
             continue
         shape = _shape(sv, by_vr)
         indices = list(itertools.product(*(range(n) for n in shape)))
-        starts = str(sv.start).split() if sv.start is not None and type_ != "String" else []
+        starts = str(sv.start).split() if sv.start is not None and kind != "string" else []
         if len(starts) == 1:
             starts *= len(indices)
         for k, index in enumerate(indices):
@@ -321,7 +318,7 @@ class FMUComponent(Component):
         for var in self._variables.values():
             if "size" in var.extra:
                 values = self._arrays.setdefault(var.vr, [None] * var.extra["size"])
-                values[var.extra["element"]] = _ZERO[var.type] if var.start is None else var.start
+                values[var.extra["element"]] = _ZERO[var.kind] if var.start is None else var.start
 
     @staticmethod
     def _offsets(vars_: Sequence[Variable]) -> tuple[dict[int, int], int]:
@@ -338,28 +335,49 @@ class FMUComponent(Component):
         groups: dict[str, list[Variable]] = {}
         for n in names:
             var = self.variable(n)
-            key = var.extra.get("fmi_type", var.type) if self.is_fmi3 else var.type
-            groups.setdefault(key, []).append(var)
+            groups.setdefault(var.type, []).append(var)
         return groups
+
+    def _function(self, verb: str, type_: str) -> str:
+        """The fmpy method that gets or sets variables of `type_` (getInt64 for an FMI 3.0 Enumeration)."""
+        info = TYPES[type_]
+        suffix = info.call3 if self.is_fmi3 else info.call2
+        if suffix is None or info.kind == "clock":
+            raise ConfigError(f"component {self.name!r}: {type_} variables are not supported "
+                              f"{'in FMI 2.0' if suffix is None else 'by this master (clocks need event mode)'}")
+        return verb + suffix
+
+    @staticmethod
+    def _normalised(kind: str, values: Sequence[Any]) -> list:
+        """Values as the master hands them on: str for String (FMI 2.0 gives bytes), bool for Boolean."""
+        if kind == "string":
+            return [v.decode("utf-8", "replace") if isinstance(v, bytes) else v for v in values]
+        if kind == "boolean":
+            return [bool(v) for v in values]
+        return list(values)
 
     def get(self, names: Sequence[str]) -> list:
         values: dict[str, Any] = {}
         for key, vars_ in self._by_type(names).items():
             vrs = [v.vr for v in vars_]
-            fn = f"get{'Float64' if key == 'Real' else key}" if self.is_fmi3 else f"get{key}"
+            fn = self._function("get", key)
             if any("size" in v.extra for v in vars_):
                 offsets, total = self._offsets(vars_)
                 got = self._call(fn, list(offsets), total)
                 for v in vars_:
                     values[v.name] = got[offsets[v.vr] + v.extra.get("element", 0)]
                 continue
-            got = self._call(fn, vrs)
+            got = self._normalised(TYPES[key].kind, self._call(fn, vrs))
             for v, x in zip(vars_, got):
                 values[v.name] = x
         return [values[n] for n in names]
 
     def set(self, values: Mapping[str, Any]) -> None:
-        converted = {n: _convert(v, self.variable(n)) for n, v in values.items()}
+        converted = {}
+        for n, v in values.items():
+            var = self.variable(n)
+            self._function("set", var.type)
+            converted[n] = convert(v, var, bounds=False)
         if self._fmu is None:
             self._pending.update(converted)
         else:
@@ -367,7 +385,7 @@ class FMUComponent(Component):
 
     def _apply(self, values: Mapping[str, Any]) -> None:
         for key, vars_ in self._by_type(list(values)).items():
-            fn = f"set{'Float64' if key == 'Real' else key}" if self.is_fmi3 else f"set{key}"
+            fn = self._function("set", key)
             if any("size" in v.extra for v in vars_):
                 self._apply_arrays(fn, vars_, values)
                 continue
@@ -393,11 +411,39 @@ class FMUComponent(Component):
         vrs = []
         for n in names:
             var = self.variable(n)
-            if var.type != "Real" or (self.is_fmi3 and var.extra.get("fmi_type") != "Float64"):
-                raise ConfigError(f"component {self.name!r}: {what} of {n!r} ({var.extra.get('fmi_type', var.type)}) "
-                                  "is only supported for Real/Float64 variables on the fast path")
+            if var.type != "Float64":
+                raise ConfigError(f"component {self.name!r}: {what} of {n!r} ({var.type}) "
+                                  "is only supported for Float64 (Real) variables")
             vrs.append(var.vr)
         return (ctypes.c_uint * len(vrs))(*vrs)
+
+    def _typed_vrs(self, names: Sequence[str], what: str) -> tuple[str, ctypes.Array]:
+        """The one type of `names` (a reader or writer moves one type) and their value references."""
+        vars_ = [self.variable(n) for n in names]
+        types = sorted({v.type for v in vars_})
+        if len(types) > 1:
+            raise ConfigError(f"component {self.name!r}: {what} mixes the types {', '.join(types)}; "
+                              "a reader or writer moves variables of one type")
+        type_ = types[0] if types else "Float64"
+        self._function("get" if what == "reading" else "set", type_)
+        return type_, (ctypes.c_uint * len(vars_))(*(v.vr for v in vars_))
+
+    def _slow_reader(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        """String and Binary: a list refreshed through fmpy (values are Python objects, not C numbers)."""
+        kind, fn, vrs = TYPES[type_].kind, self._function("get", type_), [self.variable(n).vr for n in names]
+        buf: list = [_ZERO[kind]] * len(names)
+
+        def fetch() -> None:
+            buf[:] = self._normalised(kind, self._call(fn, vrs))
+        return buf, fetch
+
+    def _slow_writer(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        fn, vrs = self._function("set", type_), [self.variable(n).vr for n in names]
+        buf: list = [_ZERO[TYPES[type_].kind]] * len(names)
+
+        def flush() -> None:
+            self._call(fn, vrs, list(buf))
+        return buf, flush
 
     def _status_error(self, function: str, status: int) -> ComponentError:
         label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
@@ -452,24 +498,30 @@ class FMUComponent(Component):
                 values[:] = scratch[start:end]
         return buf, flush
 
+    def _c_function(self, verb: str, type_: str) -> tuple[Any, str, Any]:
+        """The library's get/set function for a numeric type, its name and the C type of one value."""
+        info = TYPES[type_]
+        fname = f"fmi3{verb}{info.call3}" if self.is_fmi3 else f"fmi2{verb}{info.call2}"
+        return getattr(self.dll, fname), fname, info.c3 if self.is_fmi3 else info.c2
+
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        """A typed C buffer (one type per reader) refreshed by one call; String and Binary: a list."""
         if self._has_elements(names):
             return self._array_reader(names)
-        vr = self._real_vrs(names, "reading")
+        type_, vr = self._typed_vrs(names, "reading")
+        if not TYPES[type_].numeric:
+            return self._slow_reader(type_, names)
         n = len(names)
-        buf = (ctypes.c_double * n)()
+        f, fname, ctype = self._c_function("Get", type_)
+        buf = (ctype * n)()
         inst = self.instance
         if self.is_fmi3:
-            f, fname = self.dll.fmi3GetFloat64, "fmi3GetFloat64"
-
             def fetch() -> None:
                 st = f(inst, vr, n, buf, n)
                 if st > 1:
                     raise self._status_error(fname, st)
             fetch.inline = (f, (inst, vr, n, buf, n), fname)  # type: ignore[attr-defined]
         else:
-            f, fname = self.dll.fmi2GetReal, "fmi2GetReal"
-
             def fetch() -> None:
                 st = f(inst, vr, n, buf)
                 if st > 1:
@@ -478,23 +530,23 @@ class FMUComponent(Component):
         return buf, fetch
 
     def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """A typed C buffer (one type per writer) pushed by one call; String and Binary: a list."""
         if self._has_elements(names):
             return self._array_writer(names)
-        vr = self._real_vrs(names, "writing")
+        type_, vr = self._typed_vrs(names, "writing")
+        if not TYPES[type_].numeric:
+            return self._slow_writer(type_, names)
         n = len(names)
-        buf = (ctypes.c_double * n)()
+        f, fname, ctype = self._c_function("Set", type_)
+        buf = (ctype * n)()
         inst = self.instance
         if self.is_fmi3:
-            f, fname = self.dll.fmi3SetFloat64, "fmi3SetFloat64"
-
             def flush() -> None:
                 st = f(inst, vr, n, buf, n)
                 if st > 1:
                     raise self._status_error(fname, st)
             flush.inline = (f, (inst, vr, n, buf, n), fname)  # type: ignore[attr-defined]
         else:
-            f, fname = self.dll.fmi2SetReal, "fmi2SetReal"
-
             def flush() -> None:
                 st = f(inst, vr, n, buf)
                 if st > 1:

@@ -6,8 +6,8 @@ ComponentError naming the component, so the execution frees everything and keeps
 The worker is a fresh interpreter (subprocess, POSIX ``pass_fds`` for its pipe ends), never a fork
 of the master, and its temporary files live in a folder the master removes even after a crash.
 
-Channel. Values never travel through the pipe: every reader, writer and derivative writer is a
-region of doubles in a file mapped by both processes (``channel.bin`` in the component's temporary
+Channel. Numbers never travel through the pipe: every reader, writer and derivative writer is a
+region of typed C values (the FMU's own C type) in a file mapped by both processes (``channel.bin`` in the component's temporary
 folder), and the master's buffers are ctypes arrays over that mapping, so the compiled step writes
 inputs and reads outputs exactly as it does in process. A step is then a command plus an
 acknowledgement. Two ways to signal it are implemented (``channel = "pipe" | "shm"``):
@@ -58,7 +58,7 @@ from typing import Any
 from . import archive, errors
 from .component import Buffer, Component, Fetch, Flush
 from .errors import ComponentError, ConfigError
-from .variables import Variable
+from .variables import TYPES, Variable
 
 DEFAULT_TIMEOUT = 10.0      # seconds any one call into the worker may take
 STARTUP_TIMEOUT = 60.0      # starting the interpreter and loading the FMU
@@ -160,8 +160,8 @@ class IsolatedFMUComponent(Component):
             raise
 
     def _start_worker(self) -> None:
-        n_real = sum(1 for v in self.variables.values() if v.type == "Real")
-        self._capacity = HEADER_BYTES + 8 * (8 * n_real + 256)
+        n_numeric = sum(1 for v in self.variables.values() if v.info.numeric)
+        self._capacity = HEADER_BYTES + 8 * (8 * n_numeric + 256)
         channel_file = Path(self._folder, "channel.bin")
         channel_file.write_bytes(b"\0" * self._capacity)
         with open(channel_file, "r+b") as f:
@@ -324,12 +324,9 @@ class IsolatedFMUComponent(Component):
             hdr.waiting = 0
 
     def _region(self, kind: str, names: Sequence[str], what: str) -> tuple[ctypes.Array, int]:
-        for n in names:
-            var = self.variable(n)
-            if var.type != "Real" or (self.is_fmi3 and var.extra.get("fmi_type") != "Float64"):
-                raise ConfigError(f"component {self.name!r}: {what} of {n!r} ({var.extra.get('fmi_type', var.type)}) "
-                                  "is only supported for Real/Float64 variables on the fast path")
-        size = 8 * len(names)
+        """A typed array over the shared mapping (C type of the one variable type of `names`)."""
+        ctype = self._ctype(names, what)
+        size = -(-ctypes.sizeof(ctype) * len(names) // 8) * 8    # regions stay 8-byte aligned
         if self._next + size > self._capacity:
             raise ComponentError(f"component {self.name!r}: too many readers and writers for the isolated "
                                  "component's shared buffer", component=self.name)
@@ -340,9 +337,24 @@ class IsolatedFMUComponent(Component):
                                  component=self.name)
         self._regions += 1
         self._call("_region", kind, list(names), offset, index)
-        return (ctypes.c_double * len(names)).from_buffer(self._mm, offset), index
+        return (ctype * len(names)).from_buffer(self._mm, offset), index
+
+    def _ctype(self, names: Sequence[str], what: str) -> Any:
+        """The C type of one value of `names` (None for String and Binary), checked as in process."""
+        type_, _ = self._meta._typed_vrs(names, what)
+        if what == "input derivatives" or self._meta._has_elements(names):
+            self._meta._real_vrs(names, what)
+        info = TYPES[type_]
+        return (info.c3 if self.is_fmi3 else info.c2) if info.numeric else None
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        if self._ctype(names, "reading") is None:     # String, Binary: through the pipe, after each step
+            names = list(names)
+            buf: list = [None] * len(names)
+
+            def fetch_objects() -> None:
+                buf[:] = self.get(names)
+            return buf, fetch_objects
         buf, _ = self._region("reader", names, "reading")
 
         def fetch() -> None:
@@ -351,6 +363,14 @@ class IsolatedFMUComponent(Component):
         return buf, fetch
 
     def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        if self._ctype(names, "writing") is None:
+            names = list(names)
+            objects: list = [None] * len(names)
+
+            def flush_objects() -> None:
+                self.set(dict(zip(names, objects)))
+                self._stale = True
+            return objects, flush_objects
         buf, index = self._region("writer", names, "writing")
         bit = 1 << index
 
@@ -515,14 +535,17 @@ class _Worker:
         self.comp = FMUComponent(self.name, path, parameters=pending, validate=False)
 
     def _region(self, kind: str, names: list[str], offset: int, index: int) -> None:
-        shared = (ctypes.c_double * len(names)).from_buffer(self.mm, offset)
         if kind == "reader":
             buf, fetch = self.comp.reader(names)
-            self.readers.append((shared, buf, fetch, 8 * len(names)))
         else:
             make = self.comp.writer if kind == "writer" else self.comp.derivative_writer
             buf, flush = make(names)
-            self.writers.append((1 << index, shared, buf, flush, 8 * len(names)))
+        nbytes = ctypes.sizeof(buf)
+        shared = (ctypes.c_char * nbytes).from_buffer(self.mm, offset)
+        if kind == "reader":
+            self.readers.append((shared, buf, fetch, nbytes))
+        else:
+            self.writers.append((1 << index, shared, buf, flush, nbytes))
             self.writers.sort(key=lambda w: w[0])
 
     def _last_error(self) -> tuple[str, str]:

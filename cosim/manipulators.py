@@ -7,6 +7,7 @@ from typing import Any
 
 from .errors import ConfigError
 from .system import System, parse_signal
+from .variables import BadValue, convert
 
 
 @dataclass
@@ -59,8 +60,13 @@ class ScheduledChanges:
                 if not var.tunable:
                     raise ConfigError(f"{ev.where}: {signal} is a {var.variability} {var.causality}; only inputs and "
                                       "tunable parameters can change during a run")
-                if ev.duration and var.type != "Real":
-                    raise ConfigError(f"{ev.where}: {signal} is {var.type}; only Real variables can be ramped")
+                if ev.duration and var.kind != "float":
+                    raise ConfigError(f"{ev.where}: {signal} is {var.type}; only Float64 and Float32 (Real) "
+                                      "variables can be ramped")
+                try:
+                    value = convert(value, var)
+                except BadValue as exc:
+                    raise ConfigError(f"{ev.where}: {cname}.{exc}") from None
                 self._pending.append(_Action(k, comp, vname, value, k_end))
         self._pending.sort(key=lambda a: a.k)
 

@@ -9,6 +9,7 @@ from typing import Any, Callable, TextIO
 import numpy as np
 
 from .codegen import compile_function
+from .variables import TYPES
 
 
 class Observer:
@@ -24,11 +25,23 @@ class Observer:
         """Called once at the end, after success or failure."""
 
 
+def _csv_text(value: str) -> str:
+    """A String value as one CSV field: quoted (quotes doubled) when it holds a comma, quote or line break."""
+    if any(ch in value for ch in ',"\r\n') or value != value.strip():
+        return '"' + value.replace('"', '""') + '"'
+    return value
+
+
 class Recorder(Observer):
     """Stores chosen signals into preallocated chunks and streams each full chunk to CSV.
 
     Rows are written and flushed chunk by chunk, so when a run fails every row computed before the
     failing step is on disk. ``every`` records every k-th base step (the start time is always kept).
+
+    Every type is recorded as what it is: floats with ``precision`` significant digits (Float32 with
+    the shortest text that reads back as the same Float32), integers and Enumerations as whole numbers,
+    Booleans as 0 and 1, String as text (CSV-quoted when needed), Binary as hex. The DataFrame has one
+    dtype per column (float64, float32, int8 ... uint64, bool, object for String and Binary).
     """
 
     def __init__(self, signals: Sequence[tuple[str, str]], csv: str | Path | None = None, every: int = 1,
@@ -41,55 +54,110 @@ class Recorder(Observer):
         self.every = every
         self.chunk_rows = chunk_rows
         self.keep = keep
+        self.precision = precision
         self.fmt = f"%.{precision}g"
-        self._chunks: list[np.ndarray] = []
+        self._chunks: list[tuple[np.ndarray, list]] = []
         self._file: TextIO | None = None
         self.rows_written = 0
         self.observe: Callable[[int], None] = lambda k: None
+        self._types: list[str] = ["Float64"] * len(self.columns)
 
     def start(self, execution: Any) -> None:
         alg = execution.algorithm
         exp = execution.experiment
-        ncol = len(self.columns)
-        self._ncol = ncol
-        self._buffer = array("d", bytes(8 * ncol * self.chunk_rows))
+        system = execution.system
+        self._types = ["Float64"] + [system.component(c).variable(v).type for c, v in self.signals]
+        # float columns (time first) go to one flat array of doubles, every other column to a list
+        self._float_cols = [j for j, t in enumerate(self._types) if TYPES[t].kind == "float"]
+        self._other_cols = [j for j, t in enumerate(self._types) if TYPES[t].kind != "float"]
+        nf, no = len(self._float_cols), len(self._other_cols)
+        self._nf, self._no = nf, no
+        self._buffer = array("d", bytes(8 * nf * self.chunk_rows))
+        self._objects: list = [None] * (no * self.chunk_rows)
         self._pos = [0]
         if self.csv is not None:
             self.csv.parent.mkdir(parents=True, exist_ok=True)
             self._file = open(self.csv, "w", newline="")
             self._file.write(",".join(self.columns) + "\n")
-        env: dict[str, Any] = {"a": self._buffer, "pos": self._pos, "t0": float(exp.start), "h": float(exp.step),
-                               "N": self.chunk_rows, "flush": self._flush_chunk}
+        env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
+                               "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
+                               "unrecordable": self._unrecordable}
+        place = {j: ("a", "o", q) for q, j in enumerate(self._float_cols)}
+        place.update({j: ("l", "p", q) for q, j in enumerate(self._other_cols)})
         lines = []
+        self._getters: list[Callable[[], Any]] = []
         for j, (c, v) in enumerate(self.signals, start=1):
+            target, offset, q = place[j]
             slot = alg.slots.get((c, v))
             if slot is not None:
                 key = f"b{j}"
                 env[key] = slot[0]
-                lines.append(f"a[o + {j}] = {key}[{slot[1]}]")
+                lines.append(f"{target}[{offset} + {q}] = {key}[{slot[1]}]")
+                self._getters.append(lambda buf=slot[0], i=slot[1]: buf[i])
             else:
                 key = f"g{j}"
-                comp = execution.system.component(c)
-                env[key] = (lambda comp=comp, v=v: float(comp.get([v])[0]))
-                lines.append(f"a[o + {j}] = {key}()")
+                comp = system.component(c)
+                env[key] = (lambda comp=comp, v=v: comp.get([v])[0])
+                lines.append(f"{target}[{offset} + {q}] = {key}()")
+                self._getters.append(env[key])
         guard = [f"if (k + 1) % {self.every}:", "    return"] if self.every > 1 else []
-        body = guard + ["i = pos[0]", f"o = i * {ncol}", "a[o] = t0 + (k + 1) * h", *lines,
+        body = guard + ["i = pos[0]", f"o = i * {nf}", f"p = i * {no}", "a[o] = t0 + (k + 1) * h",
+                        "try:", *("    " + ln for ln in lines), "except Exception as e:", "    unrecordable(e)",
                         "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
         self.observe = compile_function("observe", ["k"], body, env, "<cosim-recorder>")
         self.observe(-1)   # the start time
+
+    def _unrecordable(self, exc: Exception) -> None:
+        """Name the signal whose value the recorder cannot store."""
+        from .errors import ComponentError
+
+        for (c, v), get, type_ in zip(self.signals, self._getters, self._types[1:]):
+            try:
+                value = get()
+                if TYPES[type_].kind == "float":
+                    float(value)
+            except Exception as inner:
+                raise ComponentError(f"cannot record {c}.{v} ({type_}): {type(inner).__name__}: {inner}",
+                                     component=c) from None
+        raise ComponentError(f"cannot record a value: {type(exc).__name__}: {exc}") from None
 
     def _flush_chunk(self) -> None:
         rows = self._pos[0]
         if rows == 0:
             return
-        block = np.frombuffer(self._buffer, dtype=np.float64, count=rows * self._ncol).reshape(rows, self._ncol)
+        block = np.frombuffer(self._buffer, dtype=np.float64, count=rows * self._nf).reshape(rows, self._nf)
+        objects = self._objects[:rows * self._no]
         if self.keep:
-            self._chunks.append(block.copy())
+            self._chunks.append((block.copy(), objects))
         if self._file is not None:
-            np.savetxt(self._file, block, fmt=self.fmt, delimiter=",")
+            if not self._no:
+                np.savetxt(self._file, block, fmt=self.fmt, delimiter=",")
+            else:
+                self._file.write(self._csv_rows(block, objects, rows))
             self._file.flush()
         self.rows_written += rows
         self._pos[0] = 0
+
+    def _csv_rows(self, block: np.ndarray, objects: list, rows: int) -> str:
+        columns: list[list[str] | None] = [None] * len(self.columns)
+        for q, j in enumerate(self._float_cols):
+            values = block[:, q].tolist()
+            if self._types[j] == "Float32" and self.precision >= 9:
+                columns[j] = [str(np.float32(x)) for x in values]
+            else:
+                fmt = self.fmt
+                columns[j] = [fmt % x for x in values]
+        no = self._no
+        for q, j in enumerate(self._other_cols):
+            values = objects[q::no]
+            kind = TYPES[self._types[j]].kind
+            if kind == "string":
+                columns[j] = [_csv_text(x) for x in values]
+            elif kind == "binary":
+                columns[j] = [x.hex() for x in values]
+            else:
+                columns[j] = [str(int(x)) for x in values]
+        return "".join(",".join(row) + "\n" for row in zip(*columns))
 
     def finish(self) -> None:
         if hasattr(self, "_pos"):
@@ -99,8 +167,20 @@ class Recorder(Observer):
             self._file = None
 
     def dataframe(self):
-        """Everything recorded so far as a pandas DataFrame (needs keep=True)."""
+        """Everything recorded so far as a pandas DataFrame (needs keep=True), one dtype per column."""
         import pandas as pd
 
-        data = np.vstack(self._chunks) if self._chunks else np.empty((0, len(self.columns)))
-        return pd.DataFrame(data, columns=self.columns)
+        if not getattr(self, "_no", 0):
+            data = np.vstack([b for b, _ in self._chunks]) if self._chunks else np.empty((0, len(self.columns)))
+            return pd.DataFrame(data, columns=self.columns)
+        floats = np.vstack([b for b, _ in self._chunks]) if self._chunks else np.empty((0, self._nf))
+        objects = [x for _, o in self._chunks for x in o]
+        data: dict[str, Any] = {}
+        for q, j in enumerate(self._float_cols):
+            data[self.columns[j]] = floats[:, q].astype(TYPES[self._types[j]].dtype)
+        for q, j in enumerate(self._other_cols):
+            values = objects[q::self._no]
+            dtype = TYPES[self._types[j]].dtype
+            data[self.columns[j]] = np.array(values, dtype=object) if dtype == "object" else \
+                np.array([int(x) for x in values], dtype=dtype)
+        return pd.DataFrame({c: data[c] for c in self.columns})

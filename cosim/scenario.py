@@ -20,6 +20,7 @@ from .errors import ConfigError, CosimError, did_you_mean
 from .manipulators import Event
 from .mapping import parse_map
 from .system import System, parse_connection
+from .variables import BadValue, convert
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate")
@@ -91,6 +92,7 @@ class ComponentSpec:
     timeout: float | None = None            # per-call timeout of an isolated FMU, seconds
     base_dir: Path = Path(".")
     where: str = ""
+    set_options: dict[str, "SetOption"] = field(default_factory=dict)   # variable -> its --set, for messages
 
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
@@ -166,22 +168,30 @@ class ComponentSpec:
             raise ConfigError(f"{self.where}: constructing {self.cls!r} failed: {type(exc).__name__}: {exc}") from None
 
     def apply_parameters(self, comp: Component) -> None:
+        """Check every value strictly against its variable's type (and declared range), then set them."""
+        values = {}
         for key, value in self.parameters.items():
+            option = self.set_options.get(key)
+            where = f"--set {option.option}: " if option else f"{self.where}: parameters: "
             var = comp.variable(key) if key in comp.variables else None
             if var is None:
-                raise ConfigError(f"{self.where}: parameters: component {self.name!r} has no variable {key!r}"
+                raise ConfigError(f"{where}component {self.name!r} has no variable {key!r}"
                                   f"{did_you_mean(key, comp.variables)}")
             if var.causality not in ("parameter", "input", "structuralParameter") and not (
                     var.causality == "local" and var.variability != "constant"):
-                raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is a {var.causality} and cannot be "
+                raise ConfigError(f"{where}{self.name}.{key} is a {var.causality} and cannot be "
                                   "set; parameters and inputs can")
-            if var.type == "Real":
-                if isinstance(value, bool) or not isinstance(value, (int, float)):
-                    raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is Real; {value!r} is not a number")
-                if var.min is not None and value < var.min or var.max is not None and value > var.max:
-                    raise ConfigError(f"{self.where}: parameters: {self.name}.{key} = {value!r} is outside its "
-                                      f"declared range [{var.min}, {var.max}]")
-        comp.set(self.parameters)
+            if option and var.kind in ("string", "binary") and not isinstance(value, str):
+                value = option.text
+            if var.kind == "float" and isinstance(value, (int, float)) and not isinstance(value, bool) and (
+                    var.min is not None and value < var.min or var.max is not None and value > var.max):
+                raise ConfigError(f"{where}{self.name}.{key} = {value!r} is outside its "
+                                  f"declared range [{var.min}, {var.max}]")
+            try:
+                values[key] = convert(value, var, text=option is not None)
+            except BadValue as exc:
+                raise ConfigError(f"{where}{self.name}.{exc}") from None
+        comp.set(values)
 
 
 @dataclass
@@ -433,14 +443,43 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
 
     if overrides:
         for key, value in overrides.items():
+            option = value if isinstance(value, SetOption) else None
             comp, dot, var = key.partition(".")
-            if not dot or not var:
-                raise ConfigError(f"--set {key}: must be 'component.variable=value'")
+            if not dot or not comp or not var:
+                raise ConfigError(_malformed_set(option.option if option else key))
             if comp not in components:
-                raise ConfigError(f"--set {key}: unknown component {comp!r}{did_you_mean(comp, components)}")
-            components[comp].parameters[var] = value
+                raise ConfigError(f"--set {option.option if option else key}: unknown component {comp!r}"
+                                  f"{did_you_mean(comp, components)}")
+            components[comp].parameters[var] = option.value if option else value
+            if option:
+                components[comp].set_options[var] = option
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=output, events=events, order=list(order))
+
+
+@dataclass(frozen=True)
+class SetOption:
+    """One --set COMP.VAR=TEXT: the value parsed from TEXT, kept with the option for messages."""
+
+    option: str     # "controller.c=4000", as given
+    text: str       # "4000"
+    value: Any      # 4000
+
+
+def _malformed_set(pair: str, form: str = "component.variable=value") -> str:
+    return f"--set {pair}: malformed; it must read {form} (e.g. --set controller.c=4000)"
+
+
+def parse_set(pairs: list[str] | None, form: str = "component.variable=value") -> dict[str, SetOption]:
+    """--set options (repeatable) by key; TEXT is TOML (1e-3, true, "text"), a bare word is a string."""
+    result = {}
+    for pair in pairs or []:
+        key, eq, text = pair.partition("=")
+        key, text = key.strip(), text.strip()
+        if not eq or not key or ("." in form and not all(key.partition(".")[::2])):
+            raise ConfigError(_malformed_set(pair, form))
+        result[key] = SetOption(f"{key}={text}", text, parse_value(text))
+    return result
 
 
 def parse_value(text: str) -> Any:

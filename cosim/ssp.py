@@ -26,6 +26,7 @@ from xml.sax.saxutils import quoteattr
 from .algorithm import Experiment
 from .errors import ConfigError
 from .scenario import ComponentSpec, OutputSpec, Scenario
+from .variables import TYPES, type_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -36,18 +37,23 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 OSP_ANNOTATION = "com.opensimulationplatform"
 COSIM_ANNOTATION = "org.exo-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-_SSC_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
-              "Enumeration": "Integer"}
+# SSP 1.0 connector and parameter types by kind (SSP 1.0 has one Real and one Integer; Enumerations
+# travel as their item number)
+_SSC_TYPES = {"float": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String",
+              "enumeration": "Integer", "binary": "Binary"}
 
 
 # export --------------------------------------------------------------------------------------------
 def _value_element(value: Any, type_: str) -> str:
-    if type_ == "Boolean" or isinstance(value, bool):
+    kind = TYPES[type_name(type_)].kind
+    if kind == "boolean":
         return f'<ssv:Boolean value="{"true" if value else "false"}"/>'
-    if type_ in ("Integer", "Enumeration"):
+    if kind in ("integer", "enumeration"):
         return f'<ssv:Integer value="{int(value)}"/>'
-    if type_ == "String":
+    if kind == "string":
         return f"<ssv:String value={quoteattr(str(value))}/>"
+    if kind == "binary":
+        return f'<ssv:Binary value="{bytes(value).hex()}"/>'
     return f'<ssv:Real value="{float(value)!r}"/>'
 
 
@@ -115,9 +121,11 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
             for var in comp.variables.values():
                 if var.causality not in ("input", "output", "parameter"):
                     continue
-                unit = f" unit={quoteattr(var.unit)}" if var.unit and var.type == "Real" else ""
+                if var.kind == "clock":
+                    continue
+                unit = f" unit={quoteattr(var.unit)}" if var.unit and var.kind == "float" else ""
                 lines.append(f"          <ssd:Connector name={quoteattr(to_inner[var.name])} kind=\"{var.causality}\">"
-                             f"<ssc:{_SSC_TYPES[var.type]}{unit}/></ssd:Connector>")
+                             f"<ssc:{_SSC_TYPES[var.kind]}{unit}/></ssd:Connector>")
             lines.append("        </ssd:Connectors>")
             values = []
             if spec.fmu is not None:
@@ -240,15 +248,23 @@ def _parameters(binding: ET.Element, base: Path, where: str) -> dict[str, Any]:
                 raw = child.get("value")
                 if raw is None:
                     continue
-                if kind in ("Real", "Float64", "Float32"):
-                    values[name] = float(raw)
-                elif kind in ("Integer", "Enumeration", "Int32"):
-                    values[name] = int(raw)
-                elif kind == "Boolean":
-                    values[name] = raw.strip().lower() in ("true", "1")
-                elif kind == "String":
-                    values[name] = raw
-                else:
+                family = TYPES[type_name(kind)].kind if kind in TYPES or kind in ("Real", "Integer") else None
+                try:
+                    if family == "float":
+                        values[name] = float(raw)
+                    elif family == "integer":
+                        values[name] = int(raw)
+                    elif family == "boolean":
+                        values[name] = {"true": True, "false": False, "1": True, "0": False}[raw.strip().lower()]
+                    elif family in ("string", "enumeration"):
+                        values[name] = raw      # an Enumeration value is its item name
+                    elif family == "binary":
+                        values[name] = bytes.fromhex(raw)
+                    else:
+                        family = None
+                except (ValueError, KeyError):
+                    raise ConfigError(f"{where}: parameter {name!r}: {raw!r} is not a valid {kind} value") from None
+                if family is None:
                     raise ConfigError(f"{where}: parameter {name!r} has type {kind}, which is not supported")
     return values
 

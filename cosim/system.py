@@ -106,11 +106,14 @@ class System:
             raise ConfigError(f"{where}{dst} is {dvar.causality!r}, not an input; a connection must end at an "
                               f"input (inputs of {dc!r}: {', '.join(self.component(dc).inputs()) or 'none'})")
         if svar.type != dvar.type:
-            raise ConfigError(f"{where}type mismatch: {src} is {svar.type}, {dst} is {dvar.type}")
+            raise ConfigError(f"{where}type mismatch: {src} is {svar.type}, {dst} is {dvar.type}; a connection "
+                              "joins variables of the same type (no value is converted silently)")
+        if svar.kind == "clock":
+            raise ConfigError(f"{where}{src} is a Clock; clocked connections are not supported")
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (gain, offset)):
             raise ConfigError(f"{where}gain and offset must be finite numbers")
-        if (gain != 1.0 or offset != 0.0) and svar.type != "Real":
-            raise ConfigError(f"{where}gain/offset only apply to Real variables")
+        if (gain != 1.0 or offset != 0.0) and svar.kind != "float":
+            raise ConfigError(f"{where}gain/offset only apply to Float64 and Float32 (Real) variables, not {svar.type}")
         if svar.unit and dvar.unit and svar.unit != dvar.unit and gain == 1.0 and offset == 0.0:
             raise ConfigError(f"{where}unit mismatch: {src} is in {svar.unit!r}, {dst} in {dvar.unit!r}; give the "
                               "connection a gain/offset that converts between them, e.g. "
@@ -167,7 +170,8 @@ class System:
         return result
 
     def all_outputs(self) -> list[tuple[str, str]]:
-        return [(n, v) for n, m in self.members.items() for v in m.component.outputs()]
+        return [(n, v) for n, m in self.members.items() for v in m.component.outputs()
+                if m.component.variables[v].kind != "clock"]
 
     def simulate(self, start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
                  algorithm: str = "gauss-seidel", record: Sequence[str] | None = None, **options):
