@@ -26,7 +26,7 @@ from xml.sax.saxutils import quoteattr
 from .algorithm import Experiment
 from .errors import ConfigError
 from .scenario import ComponentSpec, OutputSpec, Scenario
-from .variables import TYPES, type_name
+from .variables import TYPES, convert, type_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -129,7 +129,8 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
             lines.append("        </ssd:Connectors>")
             values = []
             if spec.fmu is not None:
-                values = [(to_inner[comp.variable(k).name], v, comp.variable(k).type) for k, v in spec.parameters.items()]
+                values = [(to_inner[comp.variable(k).name], convert(v, comp.variable(k), bounds=False),
+                           comp.variable(k).type) for k, v in spec.parameters.items()]
             if values:
                 lines.append("        <ssd:ParameterBindings>")
                 if parameter_values == "ssv":

@@ -171,6 +171,7 @@ def convert(value: Any, var: Variable, text: bool = False, bounds: bool = True) 
     (the FMU itself judges those). Raises BadValue naming the variable, its type and what it accepts.
     """
     kind = var.kind
+    given = value
     if isinstance(value, numbers.Integral) and not isinstance(value, (int, bool)):
         value = bool(value) if type(value).__name__ == "bool_" else int(value)    # numpy scalars
     elif type(value).__name__ == "bool_":
@@ -178,17 +179,16 @@ def convert(value: Any, var: Variable, text: bool = False, bounds: bool = True) 
     elif isinstance(value, numbers.Real) and not isinstance(value, (int, float)):
         value = float(value)
 
-    def bad(why: str = "") -> BadValue:
-        return BadValue(f"{var.name} is {var.type}{' (' + why + ')' if why else ''}; {value!r} is not "
-                           f"{var.range_text()}")
+    def bad() -> BadValue:
+        return BadValue(f"{var.name} is {var.type}; {given!r} is not {var.range_text(bounds)}")
 
     if kind == "boolean" or kind == "clock":
         if isinstance(value, bool):
             return value
         if text and isinstance(value, (str, int)) and str(value).strip().lower() in ("true", "false", "1", "0"):
             return str(value).strip().lower() in ("true", "1")
-        raise BadValue(f"{var.name} is {var.type}; {value!r} is not true or false"
-                          + (" (on the command line also 1 or 0)" if text else ""))
+        raise BadValue(f"{var.name} is {var.type}; {given!r} is not true or false"
+                       + (" (on the command line also 1 or 0)" if text else ""))
     if kind == "string":
         if isinstance(value, str):
             return value
@@ -201,7 +201,7 @@ def convert(value: Any, var: Variable, text: bool = False, bounds: bool = True) 
                 return bytes.fromhex(value.removeprefix("0x"))
             except ValueError:
                 pass
-        raise BadValue(f"{var.name} is Binary; {value!r} is not bytes or a hex string such as '0a1b'")
+        raise BadValue(f"{var.name} is Binary; {given!r} is not bytes or a hex string such as '0a1b'")
     if kind == "enumeration":
         if isinstance(value, str) and var.items:
             for name, number in var.items:

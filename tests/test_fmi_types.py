@@ -1,0 +1,260 @@
+"""Every FMI 2.0 and 3.0 variable type, end to end, on the hand-written all-types Feedthrough FMUs.
+
+tests/fmus_raw/all_types2 (FMI 2.0: Real, Integer, Boolean, String, Enumeration) and all_types3 (FMI 3.0:
+Float32, Float64, Int8 ... UInt64, Boolean, String, Binary, Enumeration) have, per type T, T_parameter,
+T_input and T_output = T_input. The expected values below are the C start values and the values set,
+written out by hand: the CSV must hold exactly them.
+"""
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cosim.cli import main
+from type_fmus import build_all_types
+
+TYPES3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
+          "Boolean", "String", "Binary", "Enumeration"]
+TYPES2 = ["Real", "Integer", "Boolean", "String", "Enumeration"]
+# CSV text of each output at the start values of the inputs (the C code's start values)
+START3 = ["0.1", "0.1", "-128", "255", "-32768", "65535", "-2147483648", "4294967295", "-9223372036854775808",
+          "18446744073709551615", "0", '"a, ""quoted"" text"', "0001ff", "1"]
+START2 = ["0.1", "-2147483648", "0", '"a, ""quoted"" text"', "1"]
+# values given with --set (command-line text) and their CSV text
+SET3 = {"Float32": ("0.3", "0.3"), "Float64": ("-2.5e-7", "-2.5e-07"), "Int8": ("127", "127"),
+        "UInt8": ("0", "0"), "Int16": ("32767", "32767"), "UInt16": ("1", "1"),
+        "Int32": ("2147483647", "2147483647"), "UInt32": ("7", "7"),
+        "Int64": ("9223372036854775807", "9223372036854775807"), "UInt64": ("12345678901234567890",
+                                                                            "12345678901234567890"),
+        "Boolean": ("true", "1"), "String": ("x,y", '"x,y"'), "Binary": ("cafe", "cafe"),
+        "Enumeration": ("Option3", "3")}
+SET2 = {"Real": ("-2.5e-7", "-2.5e-07"), "Integer": ("2147483647", "2147483647"), "Boolean": ("1", "1"),
+        "String": ("x,y", '"x,y"'), "Enumeration": ("2", "2")}
+
+
+@pytest.fixture(scope="module")
+def fmus(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
+    out = tmp_path_factory.mktemp("all_types")
+    return {v: build_all_types(v, out) for v in ("2.0", "3.0")}
+
+
+def cases(version: str) -> tuple[list[str], list[str], dict]:
+    return (TYPES2, START2, SET2) if version == "2.0" else (TYPES3, START3, SET3)
+
+
+def scenario(tmp_path: Path, fmu: Path, body: str = "", name: str = "s.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(body + f'[experiment]\nstart = 0.0\nstop = 0.2\nstep = 0.1\n\n'
+                           f'[components.m]\nfmu = "{fmu}"\n')
+    return path
+
+
+def run(path: Path, csv: Path, *options: str) -> list[str]:
+    assert main(["run", str(path), "-o", str(csv), "--quiet", *options]) == 0
+    return csv.read_text().splitlines()
+
+
+def test_fmus_validate_with_fmpy(fmus):
+    from fmpy.validation import validate_fmu
+
+    for fmu in fmus.values():
+        assert validate_fmu(str(fmu)) == []
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_every_output_is_recorded_by_default_with_exact_values(fmus, tmp_path, version):
+    types, start, _ = cases(version)
+    lines = run(scenario(tmp_path, fmus[version]), tmp_path / "out.csv")
+    assert lines[0] == "time," + ",".join(f"m.{t}_output" for t in types)
+    assert lines[1:] == [f"{t}," + ",".join(start) for t in ("0", "0.1", "0.2")]
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_set_reaches_every_type_exactly(fmus, tmp_path, version):
+    types, _, values = cases(version)
+    options = [a for t in types for a in ("--set", f"m.{t}_input={values[t][0]}")]
+    lines = run(scenario(tmp_path, fmus[version]), tmp_path / "out.csv", *options)
+    assert lines[1] == "0," + ",".join(values[t][1] for t in types)
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+@pytest.mark.parametrize("isolate", [False, True])
+def test_connections_events_and_parameters_round_trip(fmus, tmp_path, version, isolate):
+    """a.T_output -> b.T_input for every type; an event at 0.1 s changes a's inputs (TOML values);
+    parameters of every type are set from TOML and read back from b; b may run in its own process."""
+    types, start, values = cases(version)
+    toml = {"Float32": "0.3", "Float64": "-2.5e-7", "Real": "-2.5e-7", "Int8": "127", "UInt8": "0",
+            "Int16": "32767", "UInt16": "1", "Int32": "2147483647", "Integer": "2147483647", "UInt32": "7",
+            "Int64": "9223372036854775807", "UInt64": "12345678901234567890", "Boolean": "true",
+            "String": '"x,y"', "Binary": '"cafe"', "Enumeration": '"Option3"' if version == "3.0" else "2"}
+    csv_of = dict(values, Enumeration=("", "3" if version == "3.0" else "2"), Boolean=("", "1"))
+    connections = ",\n".join(f'  "a.{t}_output -> b.{t}_input"' for t in types)
+    sets = ", ".join(f'{t}_input = {toml[t]}' for t in types)
+    params = ", ".join(f'{t}_parameter = {toml[t]}' for t in types)
+    fmu = fmus[version]
+    path = tmp_path / "s.toml"
+    path.write_text(f"connections = [\n{connections}\n]\n\n[experiment]\nstart = 0.0\nstop = 0.2\nstep = 0.1\n\n"
+                    f'[components.a]\nfmu = "{fmu}"\n\n'
+                    f'[components.b]\nfmu = "{fmu}"\nisolate = {str(isolate).lower()}\nparameters = {{ {params} }}\n\n'
+                    f"[output]\nvariables = [\"b.*\", " + ", ".join(f'"b.{t}_parameter"' for t in types) + "]\n\n"
+                    f"[[events]]\ntime = 0.1\nset = {{ a = {{ {sets} }} }}\n")
+    lines = run(path, tmp_path / "out.csv")
+    assert lines[0] == "time," + ",".join(f"b.{t}_output" for t in types) + "," + \
+        ",".join(f"b.{t}_parameter" for t in types)
+    new = [csv_of[t][1] for t in types]
+    assert lines[1:] == ["0," + ",".join(start + new), "0.1," + ",".join(start + new),
+                         "0.2," + ",".join(new + new)]
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_dataframe_has_one_dtype_per_column(fmus, version):
+    from cosim.execution import Execution
+    from cosim.algorithm import Experiment
+    from cosim.fmu_component import FMUComponent
+    from cosim.system import System
+
+    system = System()
+    system.add(FMUComponent("m", fmus[version]))
+    df = Execution(system, Experiment(0.0, 0.2, 0.1)).run()
+    expected = {"Float32": "float32", "Float64": "float64", "Real": "float64", "Int8": "int8", "UInt8": "uint8",
+                "Int16": "int16", "UInt16": "uint16", "Int32": "int32", "Integer": "int32", "UInt32": "uint32",
+                "Int64": "int64", "UInt64": "uint64", "Boolean": "bool", "String": "object", "Binary": "object",
+                "Enumeration": "int64"}
+    types = cases(version)[0]
+    dtypes = {c: str(df[c].dtype) for c in df.columns}
+    assert dtypes.pop("m.String_output") in ("object", "str")     # pandas 3 infers its string dtype
+    assert dtypes == {"time": "float64", **{f"m.{t}_output": expected[t] for t in types if t != "String"}}
+    assert df["m.UInt64_output" if version == "3.0" else "m.Integer_output"].iloc[-1] == (
+        2 ** 64 - 1 if version == "3.0" else -2 ** 31)
+    assert df["m.String_output"].tolist() == ['a, "quoted" text'] * 3
+    assert df["m.Boolean_output"].tolist() == [False] * 3
+    if version == "3.0":
+        assert df["m.Binary_output"].tolist() == [b"\x00\x01\xff"] * 3
+        assert df["m.Float32_output"].iloc[0] == np.float32(0.1)
+
+
+def test_mapped_names_keep_the_types(fmus, tmp_path):
+    path = scenario(tmp_path, fmus["3.0"])
+    path.write_text(path.read_text() + 'map = { flag = "Boolean_output", small = "UInt8_output", text = "String_output" }\n'
+                    '\n[output]\nvariables = ["m.flag", "m.small", "m.text"]\n')
+    assert run(path, tmp_path / "out.csv")[1] == '0,0,255,"a, ""quoted"" text"'
+
+
+def test_int64_to_uint8_connection_is_refused_naming_both_ends(fmus, tmp_path, capsys):
+    fmu = fmus["3.0"]
+    path = tmp_path / "s.toml"
+    path.write_text(f'connections = ["a.Int64_output -> b.UInt8_input"]\n[experiment]\nstop = 0.2\nstep = 0.1\n'
+                    f'[components.a]\nfmu = "{fmu}"\n[components.b]\nfmu = "{fmu}"\n')
+    for command in ("run", "validate"):
+        assert main([command, str(path)]) == 2
+        err = capsys.readouterr().err
+        assert "a.Int64_output is Int64, b.UInt8_input is UInt8" in err, err
+
+
+BAD_SET = [
+    ("3.0", "m.Boolean_input=false", None),
+    ("3.0", "m.Boolean_input=0", None),
+    ("3.0", "m.Boolean_input=no", "--set m.Boolean_input=no: m.Boolean_input is Boolean; 'no' is not true or false"),
+    ("3.0", "m.Boolean_input=2.7", "m.Boolean_input is Boolean; 2.7 is not true or false"),
+    ("3.0", "m.Int32_input=1e10", "--set m.Int32_input=1e10: m.Int32_input is Int32; 10000000000.0 is not a whole "
+                                  "number in [-2147483648, 2147483647]"),
+    ("3.0", "m.UInt8_input=256", "m.UInt8_input is UInt8; 256 is not a whole number in [0, 255]"),
+    ("3.0", "m.Int8_input=1.5", "m.Int8_input is Int8; 1.5 is not a whole number in [-128, 127]"),
+    ("3.0", "m.UInt64_input=18446744073709551616", "is not a whole number in [0, 18446744073709551615]"),
+    ("3.0", "m.Float64_input=nan", "m.Float64_input is Float64; nan is not a finite number"),
+    ("3.0", "m.Float64_input=1e400", "m.Float64_input is Float64; inf is not a finite number"),
+    ("3.0", "m.Float32_input=1e39", "m.Float32_input is Float32; 1e+39 is not a finite number in [-3.402823e+38"),
+    ("3.0", "m.Enumeration_input=4", "m.Enumeration_input is Enumeration; 4 is not one of Option1 (1), "
+                                     "Option2 (2), Option3 (3)"),
+    ("3.0", "m.Enumeration_input=Option9", "'Option9' is not one of Option1 (1), Option2 (2), Option3 (3)"),
+    ("3.0", "m.Binary_input=xyz", "m.Binary_input is Binary; 'xyz' is not bytes or a hex string"),
+    ("2.0", "m.Boolean_input=yes", "m.Boolean_input is Boolean; 'yes' is not true or false"),
+    ("2.0", "m.Integer_input=3000000000", "m.Integer_input is Int32; 3000000000 is not a whole number"),
+    ("2.0", "m.Enumeration_input=0", "m.Enumeration_input is Enumeration; 0 is not one of Option1 (1)"),
+    ("2.0", "m.Real_input=abc", "--set m.Real_input=abc: m.Real_input is Float64; 'abc' is not a finite number"),
+    ("2.0", "m.Real_input", "--set m.Real_input: malformed; it must read component.variable=value"),
+    ("2.0", "m=1", "--set m=1: malformed; it must read component.variable=value"),
+]
+
+
+@pytest.mark.parametrize("version, option, message", BAD_SET)
+def test_set_values_are_converted_strictly(fmus, tmp_path, capsys, version, option, message):
+    path = scenario(tmp_path, fmus[version])
+    for command in ("validate", "run"):
+        code = main([command, str(path), "--set", option] + (["-o", str(tmp_path / "o.csv"), "--quiet"]
+                                                              if command == "run" else []))
+        err = capsys.readouterr().err
+        if message is None:
+            assert code == 0, err
+        else:
+            assert code == 2 and message in err, err
+            assert str(path) not in err
+
+
+def test_boolean_false_on_the_command_line_is_false(fmus, tmp_path):
+    path = scenario(tmp_path, fmus["3.0"])
+    path.write_text(path.read_text() + 'parameters = { Boolean_input = true }\n[output]\nvariables = ["m.Boolean_output"]\n')
+    assert run(path, tmp_path / "a.csv")[1] == "0,1"
+    assert run(path, tmp_path / "b.csv", "--set", "m.Boolean_input=false")[1] == "0,0"
+    assert run(path, tmp_path / "c.csv", "--set", "m.Boolean_input=0")[1] == "0,0"
+
+
+@pytest.mark.parametrize("version, assignment, message", [
+    ("3.0", "Int32_parameter = 3000000000", "parameters: m.Int32_parameter is Int32; 3000000000 is not a whole number"),
+    ("3.0", "Boolean_parameter = 1", "parameters: m.Boolean_parameter is Boolean; 1 is not true or false"),
+    ("3.0", 'Boolean_parameter = "false"', "m.Boolean_parameter is Boolean; 'false' is not true or false"),
+    ("3.0", "Int8_parameter = 2.5", "m.Int8_parameter is Int8; 2.5 is not a whole number in [-128, 127]"),
+    ("3.0", "Float64_parameter = nan", "m.Float64_parameter is Float64; nan is not a finite number"),
+    ("3.0", "String_parameter = 3", "m.String_parameter is String; 3 is not any text"),
+    ("2.0", 'Enumeration_parameter = "Option7"', "'Option7' is not one of Option1 (1), Option2 (2), Option3 (3)"),
+])
+def test_toml_parameters_are_converted_strictly(fmus, tmp_path, capsys, version, assignment, message):
+    path = scenario(tmp_path, fmus[version])
+    path.write_text(path.read_text() + f"parameters = {{ {assignment} }}\n")
+    for command in ("validate", "run"):
+        assert main([command, str(path)]) == 2
+        err = capsys.readouterr().err
+        assert message in err and str(path) in err, err
+
+
+def test_event_values_are_converted_strictly(fmus, tmp_path, capsys):
+    path = scenario(tmp_path, fmus["3.0"])
+    path.write_text(path.read_text() + '[[events]]\ntime = 0.1\nset = { m = { UInt16_input = 70000 } }\n')
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 2
+    assert "events[0]: m.UInt16_input is UInt16; 70000 is not a whole number in [0, 65535]" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_ssp_export_and_import_keep_every_type(fmus, tmp_path, version):
+    types, _, values = cases(version)
+    toml = {"Float32": "0.3", "Float64": "-2.5e-7", "Real": "-2.5e-7", "Int8": "127", "UInt8": "0",
+            "Int16": "32767", "UInt16": "1", "Int32": "2147483647", "Integer": "2147483647", "UInt32": "7",
+            "Int64": "9223372036854775807", "UInt64": "12345678901234567890", "Boolean": "true",
+            "String": '"x"', "Binary": '"cafe"', "Enumeration": "3" if version == "3.0" else "2"}
+    if version == "3.0":    # SSP 1.0 Integer values are 32-bit: keep 64-bit ones out of the package
+        types = [t for t in types if t not in ("Int64", "UInt64", "UInt32")]
+    path = scenario(tmp_path, fmus[version])
+    path.write_text(path.read_text() + "parameters = { " + ", ".join(f"{t}_input = {toml[t]}" for t in types) + " }\n")
+    direct = run(path, tmp_path / "direct.csv")
+    row = dict(zip(direct[0].split(","), direct[1].split(",")))
+    csv_of = dict(values, Enumeration=("", "3" if version == "3.0" else "2"), Boolean=("", "1"), String=("", "x"))
+    assert {t: row[f"m.{t}_output"] for t in types} == {t: csv_of[t][1] for t in types}
+    for ssv in ([], ["--ssv"]):
+        ssp = tmp_path / f"m{len(ssv)}.ssp"
+        assert main(["export-ssp", str(path), "-o", str(ssp), *ssv]) == 0
+        assert run(ssp, tmp_path / f"ssp{len(ssv)}.csv") == direct
+
+
+def test_clock_and_unsupported_types_are_refused_clearly():
+    from cosim.variables import TYPES, Variable
+
+    assert [t for t, info in TYPES.items() if info.fmi2 is None] == ["Float32", "Int8", "UInt8", "Int16", "UInt16",
+                                                                       "UInt32", "Int64", "UInt64", "Binary", "Clock"]
+    assert Variable("x", 1, type="Real").type == "Float64"
+    assert Variable("x", 1, type="Integer").type == "Int32"
+    with pytest.raises(ValueError, match="type 'Double' is not an FMI type"):
+        Variable("x", 1, type="Double")
