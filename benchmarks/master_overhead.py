@@ -1,17 +1,22 @@
 """Master overhead: microseconds per component-step for a chain of N FMUs, engine vs hand-written fmpy loops.
 
-    python benchmarks/master_overhead.py [--steps 10000]
+    python benchmarks/master_overhead.py [--steps 10000] [--types-only]
 
 Baselines, on the same FMUs and step: (1) fmpy's high-level API (setReal/doStep/getReal per
 FMU and step), (2) the same FMI calls made straight into the library with preallocated ctypes
 arrays: the cheapest loop Python can drive. The ratio is engine / baseline; below 1 means the
 engine is faster than that loop.
+
+The second table is the cost of a connection by variable type: a chain of N all-types Feedthrough
+FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String
+variables, the last output recorded; the ratio is against the Real chain of the same run.
 """
 from __future__ import annotations
 
 import argparse
 import ctypes
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
@@ -101,11 +106,50 @@ def raw_ctypes(fmu: Path, n: int, steps: int) -> float:
     return wall
 
 
+def typed_chain(fmu: Path, n: int, steps: int, type_: str) -> float:
+    """Loop time of N all-types FMUs chained through their `type_` input and output."""
+    from cosim.execution import Execution, Experiment
+
+    system = System()
+    for i in range(n):
+        system.add(FMUComponent(f"m{i}", fmu))
+    for i in range(1, n):
+        system.connect(f"m{i - 1}.{type_}_output", f"m{i}.{type_}_input")
+    ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"m{n - 1}.{type_}_output"])
+    return ex.execute().loop_time
+
+
+def types_table(steps: int, repeat: int) -> None:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from type_fmus import build_all_types
+
+    with tempfile.TemporaryDirectory() as d:
+        fmu = build_all_types("2.0", Path(d))
+        print(f"\nchain of N all-types Feedthrough FMUs (FMI 2.0) connected by one type, {steps} steps, "
+              f"best of {repeat}; us per component-step")
+        print(f"{'type':>8} | {'N':>3} | {'engine':>8} | {'vs Real':>7}")
+        print("-" * 36)
+        for n in (1, 4):
+            real = None
+            for type_ in ("Real", "Integer", "Boolean", "String"):
+                try:
+                    us = min(typed_chain(fmu, n, steps, type_) for _ in range(repeat)) / (n * steps) * 1e6
+                except Exception as exc:   # an engine without support for the type
+                    print(f"{type_:>8} | {n:>3} | fails: {type(exc).__name__}: {str(exc)[:60]}")
+                    continue
+                real = real or us
+                print(f"{type_:>8} | {n:>3} | {us:>8.2f} | {us / real:>7.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000)
     ap.add_argument("--repeat", type=int, default=3, help="best of R runs")
+    ap.add_argument("--types-only", action="store_true", help="only the table by connection type")
     args = ap.parse_args()
+    if args.types_only:
+        types_table(args.steps, args.repeat)
+        return
     with tempfile.TemporaryDirectory() as d:
         fmu = build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", out_dir=Path(d))
         print(f"chain of N first-order-lag FMUs (FMI 2.0, 1 RK4 sub-step), {args.steps} steps of {H:g} s, "
@@ -118,6 +162,7 @@ def main() -> None:
                 us[label] = min(fn(fmu, n, args.steps) for _ in range(args.repeat)) / (n * args.steps) * 1e6
             print(f"{n:>3} | {us['engine']:>8.2f} | {us['fmpy']:>8.2f} | {us['raw']:>10.2f} | "
                   f"{us['engine'] / us['fmpy']:>11.2f} | {us['engine'] / us['raw']:>10.2f}")
+    types_table(args.steps, args.repeat)
 
 
 if __name__ == "__main__":
