@@ -185,8 +185,9 @@ class ComponentSpec:
                 value = option.text
             if var.kind == "float" and isinstance(value, (int, float)) and not isinstance(value, bool) and (
                     var.min is not None and value < var.min or var.max is not None and value > var.max):
-                raise ConfigError(f"{where}{self.name}.{key} = {value!r} is outside its "
-                                  f"declared range [{var.min}, {var.max}]")
+                bounds = (f"[{var.min!r}" if var.min is not None else "(-inf") + ", " + (
+                    f"{var.max!r}]" if var.max is not None else "inf)")
+                raise ConfigError(f"{where}{self.name}.{key} = {value!r} is outside its declared range {bounds}")
             try:
                 values[key] = convert(value, var, text=option is not None)
             except BadValue as exc:
