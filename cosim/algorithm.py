@@ -202,7 +202,8 @@ class FixedStepAlgorithm:
             i = index[n]
             if not checks[n]:
                 return fetches[n]
-            return fetches[n] + [f"x = {' + '.join(checks[n])}", "if x - x != 0.0:", f"    nonfinite({i})"]
+            return fetches[n] + ["try:", f"    x = {' + '.join(checks[n])}", "    if x - x != 0.0:",
+                                 f"        nonfinite({i})", "except TypeError:", f"    nonfinite({i})"]
 
         def guarded(n: str, lines: list[str]) -> list[str]:
             mult = sysm.members[n].step_multiplier
@@ -248,8 +249,13 @@ class FixedStepAlgorithm:
 
     def _nonfinite(self, i: int) -> None:
         name = self.order[i]
-        bad = [f"{v} = {buf[j]!r}" for buf, _, names, is_float in self._readers[name] if is_float
-               for j, v in enumerate(names) if not math.isfinite(buf[j])]
+        values = [(v, buf[j]) for buf, _, names, is_float in self._readers[name] if is_float
+                  for j, v in enumerate(names)]
+        wrong = [f"{v} = {x!r}" for v, x in values if not isinstance(x, (int, float)) or isinstance(x, bool)]
+        if wrong:
+            raise ComponentError(f"component {name!r} produced a value that is not a number for a Float64/Float32 "
+                                 f"output: {', '.join(wrong)}", component=name)
+        bad = [f"{v} = {x!r}" for v, x in values if not math.isfinite(x)]
         raise ComponentError(f"component {name!r} produced a non-finite value: {', '.join(bad)}", component=name)
 
     # initialisation ----------------------------------------------------------------------------------
@@ -294,7 +300,10 @@ class FixedStepAlgorithm:
         for i, n in enumerate(self.order):
             for buf, fetch, _, is_float in self._readers[n]:
                 fetch()
-                if is_float and any(not math.isfinite(buf[j]) for j in range(len(buf))):
+                try:
+                    if is_float and any(not math.isfinite(buf[j]) for j in range(len(buf))):
+                        self._nonfinite(i)
+                except TypeError:
                     self._nonfinite(i)
         for hist, j, (buf, idx), gain, offset in self._history:
             hist[j] = buf[idx] * gain + offset

@@ -1,6 +1,7 @@
 """Observers: told when a run starts, after every base step and when it ends. The recorder is one."""
 from __future__ import annotations
 
+import numbers
 from array import array
 from collections.abc import Sequence
 from pathlib import Path
@@ -9,6 +10,7 @@ from typing import Any, Callable, TextIO
 import numpy as np
 
 from .codegen import compile_function
+from .errors import CosimError
 from .variables import TYPES
 
 
@@ -23,6 +25,10 @@ class Observer:
 
     def finish(self) -> None:
         """Called once at the end, after success or failure."""
+
+
+_ACCEPTED = {"integer": numbers.Integral, "enumeration": numbers.Integral,
+             "boolean": (bool, numbers.Integral, np.bool_), "string": str, "binary": bytes}
 
 
 def _csv_text(value: str) -> str:
@@ -80,8 +86,8 @@ class Recorder(Observer):
             self._file = open(self.csv, "w", newline="")
             self._file.write(",".join(self.columns) + "\n")
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
-                               "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
-                               "unrecordable": self._unrecordable}
+                               "h": float(exp.step), "N": self.chunk_rows, "CosimError": CosimError, "flush": self._flush_chunk,
+                               "unrecordable": self._unrecordable, "wrong": self._wrong}
         place = {j: ("a", "o", q) for q, j in enumerate(self._float_cols)}
         place.update({j: ("l", "p", q) for q, j in enumerate(self._other_cols)})
         lines = []
@@ -89,7 +95,14 @@ class Recorder(Observer):
         for j, (c, v) in enumerate(self.signals, start=1):
             target, offset, q = place[j]
             slot = alg.slots.get((c, v))
-            if slot is not None:
+            if slot is not None and target == "l" and isinstance(slot[0], list):
+                # a Python component's list holds whatever it was given: check the kind as it is recorded
+                key = f"b{j}"
+                env[key], env[f"ok{j}"] = slot[0], _ACCEPTED[TYPES[self._types[j]].kind]
+                lines += [f"v = {key}[{slot[1]}]", f"if not isinstance(v, ok{j}):", f"    wrong({j}, v)",
+                          f"l[p + {q}] = v"]
+                self._getters.append(lambda buf=slot[0], i=slot[1]: buf[i])
+            elif slot is not None:
                 key = f"b{j}"
                 env[key] = slot[0]
                 lines.append(f"{target}[{offset} + {q}] = {key}[{slot[1]}]")
@@ -102,10 +115,18 @@ class Recorder(Observer):
                 self._getters.append(env[key])
         guard = [f"if (k + 1) % {self.every}:", "    return"] if self.every > 1 else []
         body = guard + ["i = pos[0]", f"o = i * {nf}", f"p = i * {no}", "a[o] = t0 + (k + 1) * h",
-                        "try:", *("    " + ln for ln in lines), "except Exception as e:", "    unrecordable(e)",
+                        "try:", *("    " + ln for ln in lines), "except CosimError:", "    raise",
+                        "except Exception as e:", "    unrecordable(e)",
                         "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
         self.observe = compile_function("observe", ["k"], body, env, "<cosim-recorder>")
         self.observe(-1)   # the start time
+
+    def _wrong(self, j: int, value: Any) -> None:
+        from .errors import ComponentError
+
+        c, v = self.signals[j - 1]
+        raise ComponentError(f"cannot record {c}.{v} ({self._types[j]}): the value {value!r} is not of that type",
+                             component=c)
 
     def _unrecordable(self, exc: Exception) -> None:
         """Name the signal whose value the recorder cannot store."""

@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
+from cosim.component import PythonComponent
 from type_fmus import build_all_types
 
 TYPES3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
@@ -235,8 +236,6 @@ def test_ssp_export_and_import_keep_every_type(fmus, tmp_path, version):
             "Int16": "32767", "UInt16": "1", "Int32": "2147483647", "Integer": "2147483647", "UInt32": "7",
             "Int64": "9223372036854775807", "UInt64": "12345678901234567890", "Boolean": "true",
             "String": '"x"', "Binary": '"cafe"', "Enumeration": "3" if version == "3.0" else "2"}
-    if version == "3.0":    # SSP 1.0 Integer values are 32-bit: keep 64-bit ones out of the package
-        types = [t for t in types if t not in ("Int64", "UInt64", "UInt32")]
     path = scenario(tmp_path, fmus[version])
     path.write_text(path.read_text() + "parameters = { " + ", ".join(f"{t}_input = {toml[t]}" for t in types) + " }\n")
     direct = run(path, tmp_path / "direct.csv")
@@ -258,3 +257,58 @@ def test_clock_and_unsupported_types_are_refused_clearly():
     assert Variable("x", 1, type="Integer").type == "Int32"
     with pytest.raises(ValueError, match="type 'Double' is not an FMI type"):
         Variable("x", 1, type="Double")
+
+
+class Wrong(PythonComponent):
+    """Outputs a value of the wrong kind at the first step: text for a Float64 or for an Int32 output."""
+
+    def __init__(self, name: str, which: str = "y") -> None:
+        super().__init__(name)
+        self.which = which
+        self.declare("y", "output", 0.0)
+        self.declare("n", "output", 0)
+        self.declare("tick", "output", False, type="Clock")
+
+    def do_step(self, t: float, h: float) -> None:
+        setattr(self, self.which, "abc")
+
+
+def _system(*components):
+    from cosim.system import System
+
+    system = System()
+    for c in components:
+        system.add(c)
+    return system
+
+
+@pytest.mark.parametrize("which, message", [
+    ("y", "component 'w' produced a value that is not a number for a Float64/Float32 output: y = 'abc'"),
+    ("n", "cannot record w.n (Int32): the value 'abc' is not of that type"),
+])
+def test_a_value_that_cannot_be_recorded_names_component_and_variable(tmp_path, which, message):
+    from cosim.algorithm import Experiment
+    from cosim.errors import ComponentError
+    from cosim.execution import Execution
+
+    execution = Execution(_system(Wrong("w", which)), Experiment(0.0, 0.2, 0.1), csv=tmp_path / "o.csv")
+    with pytest.raises(ComponentError) as info:
+        execution.execute()
+    assert message in str(info.value)
+
+
+def test_clock_variables_are_not_recorded_by_default_and_cannot_be_connected():
+    from cosim.errors import ConfigError
+
+    class Sink(PythonComponent):
+        def __init__(self, name: str) -> None:
+            super().__init__(name)
+            self.declare("tick", "input", False, type="Clock")
+
+        def do_step(self, t: float, h: float) -> None:
+            pass
+
+    system = _system(Wrong("w"), Sink("s"))
+    assert system.all_outputs() == [("w", "y"), ("w", "n")]
+    with pytest.raises(ConfigError, match="w.tick is a Clock; clocked connections are not supported"):
+        system.connect("w.tick", "s.tick")
