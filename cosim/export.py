@@ -148,7 +148,8 @@ def export_component(target: str, output: str | Path, parameters: Mapping[str, A
             variability = "tunable"
         if v.fmi2_type is None:
             raise ConfigError(f"{target}: variable {v.name!r} is {v.type}, which FMI 2.0 (PythonFMU) has no type for")
-        if v.kind == "float" and causality in ("input", "output", "local") and variability not in ("continuous", "discrete"):
+        if v.kind == "float" and causality in ("input", "output", "local") and variability not in (
+                "continuous", "discrete"):
             variability = "continuous"
         if v.kind != "float" and variability == "continuous":
             variability = "discrete"

@@ -86,7 +86,8 @@ class Recorder(Observer):
             self._file = open(self.csv, "w", newline="")
             self._file.write(",".join(self.columns) + "\n")
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
-                               "h": float(exp.step), "N": self.chunk_rows, "CosimError": CosimError, "flush": self._flush_chunk,
+                               "h": float(exp.step), "N": self.chunk_rows, "CosimError": CosimError,
+                               "flush": self._flush_chunk,
                                "unrecordable": self._unrecordable, "wrong": self._wrong}
         place = {j: ("a", "o", q) for q, j in enumerate(self._float_cols)}
         place.update({j: ("l", "p", q) for q, j in enumerate(self._other_cols)})

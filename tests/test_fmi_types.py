@@ -140,7 +140,8 @@ def test_dataframe_has_one_dtype_per_column(fmus, version):
 
 def test_mapped_names_keep_the_types(fmus, tmp_path):
     path = scenario(tmp_path, fmus["3.0"])
-    path.write_text(path.read_text() + 'map = { flag = "Boolean_output", small = "UInt8_output", text = "String_output" }\n'
+    path.write_text(path.read_text()
+                    + 'map = { flag = "Boolean_output", small = "UInt8_output", text = "String_output" }\n'
                     '\n[output]\nvariables = ["m.flag", "m.small", "m.text"]\n')
     assert run(path, tmp_path / "out.csv")[1] == '0,0,255,"a, ""quoted"" text"'
 
@@ -198,7 +199,8 @@ def test_set_values_are_converted_strictly(fmus, tmp_path, capsys, version, opti
 
 def test_boolean_false_on_the_command_line_is_false(fmus, tmp_path):
     path = scenario(tmp_path, fmus["3.0"])
-    path.write_text(path.read_text() + 'parameters = { Boolean_input = true }\n[output]\nvariables = ["m.Boolean_output"]\n')
+    path.write_text(path.read_text()
+                    + 'parameters = { Boolean_input = true }\n[output]\nvariables = ["m.Boolean_output"]\n')
     assert run(path, tmp_path / "a.csv")[1] == "0,1"
     assert run(path, tmp_path / "b.csv", "--set", "m.Boolean_input=false")[1] == "0,0"
     assert run(path, tmp_path / "c.csv", "--set", "m.Boolean_input=0")[1] == "0,0"
