@@ -7,9 +7,10 @@ The worker is a fresh interpreter (subprocess, POSIX ``pass_fds`` for its pipe e
 of the master, and its temporary files live in a folder the master removes even after a crash.
 
 Channel. Numbers never travel through the pipe: every reader, writer and derivative writer is a
-region of typed C values (the FMU's own C type) in a file mapped by both processes
-(``channel.bin`` in the component's temporary folder), and the master's buffers are ctypes arrays over that mapping, so the compiled step writes
-inputs and reads outputs exactly as it does in process. A step is then a command plus an
+region of typed C values (the FMU's own C type) in a file mapped by both processes (``channel.bin``
+in the component's temporary folder), and the master's buffers are ctypes arrays over that mapping,
+so the compiled step writes inputs and reads outputs exactly as it does in process (String and
+Binary values, which are not C numbers, go through the pipe). A step is then a command plus an
 acknowledgement. Two ways to signal it are implemented (``channel = "pipe" | "shm"``):
 
 * ``pipe``: a one-byte message over a pipe and a one-byte reply; both processes block in the kernel.
