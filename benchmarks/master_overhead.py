@@ -121,7 +121,7 @@ def typed_chain(fmu: Path, n: int, steps: int, type_: str) -> float:
 
 def types_table(steps: int, repeat: int) -> None:
     sys.path.insert(0, str(ROOT / "tests"))
-    from type_fmus import build_all_types
+    from raw_fmus import build_all_types
 
     with tempfile.TemporaryDirectory() as d:
         fmu = build_all_types("2.0", Path(d))

@@ -7,8 +7,6 @@ written out by hand: the CSV must hold exactly them.
 """
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +14,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.component import PythonComponent
-from type_fmus import build_all_types
+from raw_fmus import build_all_types
 
 TYPES3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
           "Boolean", "String", "Binary", "Enumeration"]

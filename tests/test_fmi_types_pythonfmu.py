@@ -12,7 +12,7 @@ from pathlib import Path
 import pytest
 
 from interop_tools import isolated
-from type_fmus import build_all_types
+from raw_fmus import build_all_types
 
 pytest.importorskip("pythonfmu")
 

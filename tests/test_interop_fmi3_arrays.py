@@ -6,8 +6,6 @@ the structural parameter n = 3, and sum = y[0] + y[1] + y[2].
 """
 from __future__ import annotations
 
-import subprocess
-import zipfile
 from pathlib import Path
 
 import pytest
@@ -18,26 +16,9 @@ from cosim.execution import Execution
 from cosim.fmu_component import FMUComponent
 from cosim.manipulators import Event
 from cosim.system import System
+from raw_fmus import build_raw_fmu
 
 RAW = Path(__file__).resolve().parent / "fmus_raw" / "array_gain"
-
-
-def build_raw_fmu(folder: Path, out_dir: Path) -> Path:
-    """Compile folder/<name>.c with the system C compiler and zip it with folder/modelDescription.xml."""
-    from fmus.build import find_compiler, fmi_headers_dir, platform_folder, shared_library_suffix
-
-    name = folder.name
-    library = out_dir / (name + shared_library_suffix())
-    result = subprocess.run([*find_compiler(), "-std=c99", "-O2", "-fPIC", "-shared", "-Wall",
-                             "-I", str(fmi_headers_dir()), str(folder / f"{name}.c"), "-o", str(library)],
-                            capture_output=True, text=True)
-    assert result.returncode == 0, f"compiling {name}.c failed:\n{result.stderr}"
-    fmu = out_dir / f"{name}.fmu"
-    with zipfile.ZipFile(fmu, "w", compression=zipfile.ZIP_DEFLATED) as zf:
-        zf.write(folder / "modelDescription.xml", "modelDescription.xml")
-        zf.write(library, f"binaries/{platform_folder('3.0')}/{library.name}")
-        zf.write(folder / f"{name}.c", f"sources/{name}.c")
-    return fmu
 
 
 @pytest.fixture(scope="module")
