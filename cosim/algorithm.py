@@ -128,6 +128,7 @@ class FixedStepAlgorithm:
         self._readers: dict[str, list[tuple[Any, Any, list[str], bool]]] = {}
         fetches: dict[str, list[str]] = {}
         checks: dict[str, list[str]] = {}
+        untyped: set[str] = set()     # components whose float outputs sit in Python lists (may hold anything)
         steps: dict[str, list[str]] = {}
         for n in self.order:
             comp = sysm.component(n)
@@ -145,6 +146,8 @@ class FixedStepAlgorithm:
                 fetches[n] += call(fetch, fe, i, f"{fe}()")
                 if is_float:
                     checks[n] += [f"{key}[{j}]" for j in range(len(names))]
+                    if isinstance(buf, list):
+                        untyped.add(n)
                 for j, v in enumerate(names):
                     self.slots[(n, v)] = (buf, j)
                     self._slot_names[(n, v)] = f"{key}[{j}]"
@@ -202,8 +205,10 @@ class FixedStepAlgorithm:
             i = index[n]
             if not checks[n]:
                 return fetches[n]
-            return fetches[n] + ["try:", f"    x = {' + '.join(checks[n])}", "    if x - x != 0.0:",
-                                 f"        nonfinite({i})", "except TypeError:", f"    nonfinite({i})"]
+            check = [f"x = {' + '.join(checks[n])}", "if x - x != 0.0:", f"    nonfinite({i})"]
+            if n in untyped:    # a str in a float output: named by nonfinite, not a bare TypeError
+                check = ["try:", *("    " + ln for ln in check), "except TypeError:", f"    nonfinite({i})"]
+            return fetches[n] + check
 
         def guarded(n: str, lines: list[str]) -> list[str]:
             mult = sysm.members[n].step_multiplier

@@ -16,7 +16,7 @@ from .codegen import compile_function
 from .errors import ComponentError, ConfigError, did_you_mean
 from .variables import TYPES, Variable, convert, type_name
 
-Buffer = Any            # a mutable sequence of floats: list for Python components, ctypes array for FMUs
+Buffer = Any            # a mutable sequence of values: list for Python components, typed ctypes array for FMUs
 Fetch = Callable[[], None]
 Flush = Callable[[], None]
 
@@ -143,7 +143,8 @@ class PythonComponent(Component):
         if name in self._variables:
             raise ValueError(f"{self.__class__.__name__}: variable {name!r} declared twice")
         if type is None:
-            type = {bool: "Boolean", int: "Int32", str: "String", bytes: "Binary"}.get(start.__class__, "Float64")
+            type = {bool: "Boolean", int: "Int32", str: "String", bytes: "Binary"}.get(start.__class__,
+                                                                                    "Float64")
         if variability is None:
             variability = "tunable" if causality == "parameter" else (
                 "continuous" if TYPES[type_name(type)].kind == "float" else "discrete")

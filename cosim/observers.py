@@ -10,7 +10,6 @@ from typing import Any, Callable, TextIO
 import numpy as np
 
 from .codegen import compile_function
-from .errors import CosimError
 from .variables import TYPES
 
 
@@ -86,13 +85,11 @@ class Recorder(Observer):
             self._file = open(self.csv, "w", newline="")
             self._file.write(",".join(self.columns) + "\n")
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
-                               "h": float(exp.step), "N": self.chunk_rows, "CosimError": CosimError,
-                               "flush": self._flush_chunk,
-                               "unrecordable": self._unrecordable, "wrong": self._wrong}
+                               "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
+                               "wrong": self._wrong}
         place = {j: ("a", "o", q) for q, j in enumerate(self._float_cols)}
         place.update({j: ("l", "p", q) for q, j in enumerate(self._other_cols)})
         lines = []
-        self._getters: list[Callable[[], Any]] = []
         for j, (c, v) in enumerate(self.signals, start=1):
             target, offset, q = place[j]
             slot = alg.slots.get((c, v))
@@ -102,23 +99,18 @@ class Recorder(Observer):
                 env[key], env[f"ok{j}"] = slot[0], _ACCEPTED[TYPES[self._types[j]].kind]
                 lines += [f"v = {key}[{slot[1]}]", f"if not isinstance(v, ok{j}):", f"    wrong({j}, v)",
                           f"l[p + {q}] = v"]
-                self._getters.append(lambda buf=slot[0], i=slot[1]: buf[i])
             elif slot is not None:
                 key = f"b{j}"
                 env[key] = slot[0]
                 lines.append(f"{target}[{offset} + {q}] = {key}[{slot[1]}]")
-                self._getters.append(lambda buf=slot[0], i=slot[1]: buf[i])
             else:
                 key = f"g{j}"
                 comp = system.component(c)
                 env[key] = (lambda comp=comp, v=v: comp.get([v])[0])
                 lines.append(f"{target}[{offset} + {q}] = {key}()")
-                self._getters.append(env[key])
         guard = [f"if (k + 1) % {self.every}:", "    return"] if self.every > 1 else []
-        body = guard + ["i = pos[0]", f"o = i * {nf}", f"p = i * {no}", "a[o] = t0 + (k + 1) * h",
-                        "try:", *("    " + ln for ln in lines), "except CosimError:", "    raise",
-                        "except Exception as e:", "    unrecordable(e)",
-                        "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
+        body = guard + ["i = pos[0]", f"o = i * {nf}", *([f"p = i * {no}"] if no else []),
+                        "a[o] = t0 + (k + 1) * h", *lines, "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
         self.observe = compile_function("observe", ["k"], body, env, "<cosim-recorder>")
         self.observe(-1)   # the start time
 
@@ -128,20 +120,6 @@ class Recorder(Observer):
         c, v = self.signals[j - 1]
         raise ComponentError(f"cannot record {c}.{v} ({self._types[j]}): the value {value!r} is not of that type",
                              component=c)
-
-    def _unrecordable(self, exc: Exception) -> None:
-        """Name the signal whose value the recorder cannot store."""
-        from .errors import ComponentError
-
-        for (c, v), get, type_ in zip(self.signals, self._getters, self._types[1:]):
-            try:
-                value = get()
-                if TYPES[type_].kind == "float":
-                    float(value)
-            except Exception as inner:
-                raise ComponentError(f"cannot record {c}.{v} ({type_}): {type(inner).__name__}: {inner}",
-                                     component=c) from None
-        raise ComponentError(f"cannot record a value: {type(exc).__name__}: {exc}") from None
 
     def _flush_chunk(self) -> None:
         rows = self._pos[0]
