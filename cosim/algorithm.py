@@ -107,7 +107,7 @@ class FixedStepAlgorithm:
             need(comp, var)
 
         env: dict[str, Any] = {"t0": float(exp.start), "h": float(exp.step), "nonfinite": self._nonfinite,
-                               "fail": self._fail, "bad_status": self._bad_status}
+                               "fail": self._fail, "bad_status": self._bad_status, "tobool": bool}
 
         def call(fn: Any, key: str, i: int, default: str) -> list[str]:
             """A call of `fn` as generated code: straight into the library when the component allows it."""
@@ -181,6 +181,8 @@ class FixedStepAlgorithm:
                     s = self._slot_names[(c.src, c.src_var)]
                     if c.has_conversion:
                         s = f"{s} * {c.gain!r} + {c.offset!r}"
+                    elif TYPES[type_].kind == "boolean" and isinstance(buf, list):
+                        s = f"tobool({s})"     # an FMI 2.0 Boolean is a C int: a Python component gets a bool
                     if not linear:
                         lines.append(f"{w}[{j}] = {s}")
                         continue

@@ -312,3 +312,54 @@ def test_clock_variables_are_not_recorded_by_default_and_cannot_be_connected():
     assert system.all_outputs() == [("w", "y"), ("w", "n")]
     with pytest.raises(ConfigError, match="w.tick is a Clock; clocked connections are not supported"):
         system.connect("w.tick", "s.tick")
+
+
+def test_fmi2_to_fmi3_and_python_components_connect_by_type(fmus, tmp_path):
+    """FMI 2.0 Real/Integer/Boolean/String/Enumeration outputs drive the FMI 3.0 Float64/Int32/Boolean/
+    String/Enumeration inputs (C int Booleans become C bools), and a Python component feeds and reads
+    the same types through its lists."""
+    from cosim.algorithm import Experiment
+    from cosim.execution import Execution
+    from cosim.fmu_component import FMUComponent
+
+    class Source(PythonComponent):
+        def __init__(self, name: str) -> None:
+            super().__init__(name)
+            self.declare("n", "output", 7, type="Int64")
+            self.declare("flag", "output", True)
+            self.declare("text", "output", "from python")
+
+        def do_step(self, t: float, h: float) -> None:
+            self.n += 1
+            self.flag = not self.flag
+
+    class Sink(PythonComponent):
+        def __init__(self, name: str) -> None:
+            super().__init__(name)
+            self.declare("n", "input", 0, type="Int64")
+            self.declare("flag", "input", False)
+            self.declare("text", "input", "")
+            self.declare("seen", "output", "")
+
+        def do_step(self, t: float, h: float) -> None:
+            self.seen = f"{self.n}/{self.flag}/{self.text}"
+
+    system = _system(FMUComponent("a", fmus["2.0"], parameters={"Boolean_input": True, "Enumeration_input": 3}),
+                     FMUComponent("b", fmus["3.0"]), Source("py"), Sink("sink"))
+    for src, dst in (("Real", "Float64"), ("Integer", "Int32"), ("Boolean", "Boolean"), ("String", "String"),
+                     ("Enumeration", "Enumeration")):
+        system.connect(f"a.{src}_output", f"b.{dst}_input")
+    system.connect("py.n", "b.Int64_input")
+    system.connect("b.Int64_output", "sink.n")
+    system.connect("a.Boolean_output", "sink.flag")
+    system.connect("a.String_output", "sink.text")
+    record = ["b.Float64_output", "b.Int32_output", "b.Boolean_output", "b.String_output", "b.Enumeration_output",
+              "b.Int64_output", "sink.seen"]
+    df = Execution(system, Experiment(0.0, 0.2, 0.1), record=record).run()
+    assert df["b.Float64_output"].tolist() == [0.1] * 3
+    assert df["b.Int32_output"].tolist() == [-2 ** 31] * 3
+    assert df["b.Boolean_output"].tolist() == [True] * 3
+    assert df["b.String_output"].tolist() == ['a, "quoted" text'] * 3
+    assert df["b.Enumeration_output"].tolist() == [3] * 3
+    assert df["b.Int64_output"].tolist() == [7, 8, 9]
+    assert df["sink.seen"].tolist() == ["", '8/True/a, "quoted" text', '9/True/a, "quoted" text']
