@@ -146,8 +146,9 @@ def export_component(target: str, output: str | Path, parameters: Mapping[str, A
         variability = v.variability
         if causality == "parameter" and variability not in ("fixed", "tunable"):
             variability = "tunable"
-        if v.fmi2_type is None:
-            raise ConfigError(f"{target}: variable {v.name!r} is {v.type}, which FMI 2.0 (PythonFMU) has no type for")
+        if v.fmi2_type not in ("Real", "Integer", "Boolean", "String"):
+            raise ConfigError(f"{target}: variable {v.name!r} is {v.type}; an exported FMU (FMI 2.0, PythonFMU) "
+                              "holds Real (Float64), Integer (Int32), Boolean and String variables")
         if v.kind == "float" and causality in ("input", "output", "local") and variability not in (
                 "continuous", "discrete"):
             variability = "continuous"
