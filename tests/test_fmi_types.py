@@ -363,3 +363,17 @@ def test_fmi2_to_fmi3_and_python_components_connect_by_type(fmus, tmp_path):
     assert df["b.Enumeration_output"].tolist() == [3] * 3
     assert df["b.Int64_output"].tolist() == [7, 8, 9]
     assert df["sink.seen"].tolist() == ["", '8/True/a, "quoted" text', '9/True/a, "quoted" text']
+
+
+def test_export_fmu_refuses_a_type_fmi2_cannot_hold(tmp_path):
+    pytest.importorskip("pythonfmu")
+    from cosim.errors import ConfigError
+    from cosim.export import export_component
+
+    module = tmp_path / "wide.py"
+    module.write_text("from cosim.component import PythonComponent\n\n\nclass Wide(PythonComponent):\n"
+                      "    def __init__(self, name):\n        super().__init__(name)\n"
+                      "        self.declare('n', 'output', 0, type='Int64')\n\n"
+                      "    def do_step(self, t, h):\n        pass\n")
+    with pytest.raises(ConfigError, match="variable 'n' is Int64; an exported FMU"):
+        export_component(f"{module}:Wide", tmp_path / "wide.fmu")
