@@ -155,6 +155,8 @@ class Recorder(Observer):
                 columns[j] = [_csv_text(x) for x in values]
             elif kind == "binary":
                 columns[j] = [x.hex() for x in values]
+            elif kind == "boolean":     # an FMI 2.0 Boolean is any C int: nonzero is true
+                columns[j] = ["1" if x else "0" for x in values]
             else:
                 columns[j] = [str(int(x)) for x in values]
         return "".join(",".join(row) + "\n" for row in zip(*columns))
