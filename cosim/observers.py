@@ -154,7 +154,7 @@ class Recorder(Observer):
             if kind == "string":
                 columns[j] = [_csv_text(x) for x in values]
             elif kind == "binary":
-                columns[j] = [x.hex() for x in values]
+                columns[j] = [(x or b"").hex() for x in values]     # fmpy gives None for a null pointer
             elif kind == "boolean":     # an FMI 2.0 Boolean is any C int: nonzero is true
                 columns[j] = ["1" if x else "0" for x in values]
             else:
