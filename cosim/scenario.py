@@ -442,18 +442,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         events.append(Event(time=float(_expect(ev["time"], (int, float), f"{ewhere}: time", "a number")),
                             values=values, duration=duration, where=ewhere))
 
-    if overrides:
-        for key, value in overrides.items():
-            option = value if isinstance(value, SetOption) else None
-            comp, dot, var = key.partition(".")
-            if not dot or not comp or not var:
-                raise ConfigError(_malformed_set(option.option if option else key))
-            if comp not in components:
-                raise ConfigError(f"--set {option.option if option else key}: unknown component {comp!r}"
-                                  f"{did_you_mean(comp, components)}")
-            components[comp].parameters[var] = option.value if option else value
-            if option:
-                components[comp].set_options[var] = option
+    apply_overrides(components, overrides)
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=output, events=events, order=list(order))
 
@@ -465,6 +454,22 @@ class SetOption:
     option: str     # "controller.c=4000", as given
     text: str       # "4000"
     value: Any      # 4000
+
+
+def apply_overrides(components: dict[str, ComponentSpec], overrides: dict[str, Any] | None) -> None:
+    """Put 'component.variable' -> value (a SetOption from the command line, or a plain value) into the
+    components' parameters; the values are checked against their variables when the components are built."""
+    for key, value in (overrides or {}).items():
+        option = value if isinstance(value, SetOption) else None
+        comp, dot, var = key.partition(".")
+        if not dot or not comp or not var:
+            raise ConfigError(_malformed_set(option.option if option else key))
+        if comp not in components:
+            raise ConfigError(f"--set {option.option if option else key}: unknown component {comp!r}"
+                              f"{did_you_mean(comp, components)}")
+        components[comp].parameters[var] = option.value if option else value
+        if option:
+            components[comp].set_options[var] = option
 
 
 def _malformed_set(pair: str, form: str = "component.variable=value") -> str:

@@ -25,7 +25,7 @@ from xml.sax.saxutils import quoteattr
 
 from .algorithm import Experiment
 from .errors import ConfigError
-from .scenario import ComponentSpec, OutputSpec, Scenario
+from .scenario import ComponentSpec, OutputSpec, Scenario, apply_overrides
 from .variables import TYPES, convert, type_name
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -378,12 +378,7 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
             components[name].input_approximation = approx
     experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation)
     experiment.check(f"{where}: DefaultExperiment: ")
-    if overrides:
-        for key, value in overrides.items():
-            comp, dot, var = key.partition(".")
-            if not dot or comp not in components:
-                raise ConfigError(f"--set {key}: unknown component {comp!r}")
-            components[comp].parameters[var] = value
+    apply_overrides(components, overrides)
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=OutputSpec(), events=[], order=[n for n in order if n in components])
 

@@ -246,6 +246,10 @@ def test_ssp_export_and_import_keep_every_type(fmus, tmp_path, version):
         ssp = tmp_path / f"m{len(ssv)}.ssp"
         assert main(["export-ssp", str(path), "-o", str(ssp), *ssv]) == 0
         assert run(ssp, tmp_path / f"ssp{len(ssv)}.csv") == direct
+    flag = "m.Boolean_input"
+    changed = run(ssp, tmp_path / "set.csv", "--set", f"{flag}=0")
+    assert dict(zip(changed[0].split(","), changed[1].split(",")))["m.Boolean_output"] == "0"
+    assert main(["run", str(ssp), "--set", f"{flag}=maybe"]) == 2
 
 
 def test_clock_and_unsupported_types_are_refused_clearly():
