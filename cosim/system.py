@@ -157,10 +157,11 @@ class System:
                 comp = self.members[cname].component
                 wild = vpat not in comp.variables and any(ch in vpat for ch in "*?[")
                 if not wild:
-                    comp.variable(vpat)
+                    if comp.variable(vpat).kind == "clock":
+                        raise ConfigError(f"{where}{cname}.{vpat} is a Clock; clocks cannot be recorded")
                     names = [vpat]
                 else:
-                    names = [v for v in comp.outputs() if fnmatchcase(v, vpat)]
+                    names = [v for v in comp.outputs() if fnmatchcase(v, vpat) and comp.variables[v].kind != "clock"]
                 for v in names:
                     found = True
                     if (cname, v) not in result:

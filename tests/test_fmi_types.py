@@ -316,6 +316,9 @@ def test_clock_variables_are_not_recorded_by_default_and_cannot_be_connected():
     assert system.all_outputs() == [("w", "y"), ("w", "n")]
     with pytest.raises(ConfigError, match="w.tick is a Clock; clocked connections are not supported"):
         system.connect("w.tick", "s.tick")
+    assert system.expand(["w.*"]) == [("w", "y"), ("w", "n")]
+    with pytest.raises(ConfigError, match="w.tick is a Clock; clocks cannot be recorded"):
+        system.expand(["w.tick"])
 
 
 def test_fmi2_to_fmi3_and_python_components_connect_by_type(fmus, tmp_path):
