@@ -76,7 +76,7 @@ def test_mapped_names_follow_the_new_size(tmp_path, decay):
 
 @pytest.mark.parametrize("extra,words", [
     ("parameters = { n = 9 }\n", ["structural parameter 'n' = 9 must be a whole number in [1, 8]"]),
-    ("parameters = { n = 2.5 }\n", ["structural parameter 'n' = 2.5 must be a whole number"]),
+    ("parameters = { n = 2.5 }\n", ["m.n is UInt64", "2.5 is not a whole number"]),
     ('[[events]]\ntime = 0.5\nset = { "m.n" = 3 }\n', ["m.n is a fixed structuralParameter",
                                                        "only inputs and tunable parameters"]),
 ], ids=["above-max", "not-whole", "during-the-run"])
