@@ -63,7 +63,9 @@ class Variable:
         return (math.log10(self.low), math.log10(self.high)) if self.log else (float(self.low), float(self.high))
 
     def coordinate(self, value: float) -> float:
-        return math.log10(value) if self.log else float(value)
+        """The optimiser's coordinate of a value (clipped to the bounds first: 0 for a log variable is its low)."""
+        value = min(max(float(value), self.low), self.high)
+        return math.log10(value) if self.log else value
 
     def value(self, x: float) -> Any:
         """The parameter value of the optimiser's coordinate x (clipped to the bounds, rounded for integers)."""
@@ -160,7 +162,7 @@ class Study:
             missing = [v.name for v in self.variables if v.name not in self.start]
             if missing:
                 raise ConfigError(f"{self.where}: start point lacks {', '.join(missing)}")
-            pop[0] = [min(max(v.coordinate(self.start[v.name]), v.bounds[0]), v.bounds[1]) for v in self.variables]
+            pop[0] = [v.coordinate(self.start[v.name]) for v in self.variables]
         for j, v in enumerate(self.variables):
             if v.integer:
                 pop[:, j] = np.round(pop[:, j])

@@ -3,28 +3,33 @@
 Everything specific to an application is in the spec file (TOML, see scenarios/paper_report.toml); this module only
 knows the vocabulary of the spec:
 
-* ``stop``, ``window = [t0, t1]`` (the steady-state window), ``workers``, ``[quick]`` (stop, window, grid_points:
-  the first and last value of each grid axis, cases: the names kept, variations: how many robustness variations);
+* ``stop``, ``window = [t0, t1]`` (the steady-state window), ``workers``, ``[quick]`` (stop, window, cases: the
+  names kept, variations: how many robustness variations, evaluations/population/seeds: the tuning budget);
 * ``[controllers.KEY]`` with ``label`` and optionally ``gain`` (a signal plotted over time); the first controller
   is the baseline the others' reductions are computed against;
 * ``[errors.KEY]``: ``signal - minus``, each a recorded "component.variable" column;
 * ``[[cases]]``: ``name``, ``label``, ``scenarios = {controller: path}``, ``errors`` (keys), ``paper`` (the published
-  values per error: one number per controller and/or ``reduction`` in percent), ``zoom``, ``figures``, ``tune``
-  (false: the tuned comparison runs the case with its scenarios' own settings, no grid);
-* ``[[comparisons]]``: ``name``, ``label``, ``overrides.<controller> = {...}``, or ``tune = true`` with ``metric``
-  ("rms" or "max") to pick, per case and controller, the best point of ``[grids.<controller>]``;
+  values per error: one number per controller and/or ``reduction`` in percent), ``zoom``, ``figures``;
+* ``[[comparisons]]``: ``name``, ``label``, ``overrides.<controller> = {...}``, or ``tune = true``: every case run
+  with each controller's parameters from the ``[tuning]`` study;
+* ``[tuning]``: ``case`` (tuned there, on its first error), ``evaluations`` (the same budget for every controller),
+  ``population``, ``seed``, ``objective`` (an expression over the run metrics ``e_rms``, ``e_max`` of the error and
+  ``u_rms``, ``u_peak``, ``u_tv`` of the ``[signals] control`` signal times ``control_scale``; ``u_tv`` is its total
+  variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds), and
+  ``[tuning.variables.<controller>]`` with ``"comp.var" = { low, high, scale = "log", integer = true }``;
 * ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
   scale multiplying the value the scenario gives a parameter.
 
-Tuning grids run as sweeps (cosim.sweep: reused instances, worker processes). The comparison and robustness runs,
-whose whole recordings the figures need, go through the engine (cosim.scenario.load_scenario,
-cosim.execution.run_scenario) in parallel processes.
-Outputs in ``out_dir``: ``report.md``, ``comparison.csv``, ``tuning.csv``, ``robustness.csv``, PNG figures and
-``runs/*.csv`` (every comparison and robustness run; grid runs are summarised in ``tuning.csv`` only).
+Tuning is a differential-evolution study per controller (cosim.optimization: batches of sweep cases, resumable
+from ``out_dir/tuning/<controller>``); the tuned parameters are then judged on every case (sweeps over the seeds
+of the noisy cases). The comparison and robustness runs, whose whole recordings the figures need, go through the
+engine (cosim.scenario.load_scenario, cosim.execution.run_scenario) in parallel processes.
+Outputs in ``out_dir``: ``report.md``, ``comparison.csv``, ``tuned.csv`` (the tuned comparison per case, controller
+and error, mean and spread over seeds), ``tuning/<controller>/history.csv`` (every evaluation of a study),
+``robustness.csv``, PNG figures and ``runs/*.csv`` (every comparison and robustness run).
 """
 from __future__ import annotations
 
-import itertools
 import math
 import os
 import tomllib
@@ -35,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from .errors import ConfigError, CosimError
+from .errors import ConfigError, CosimError, did_you_mean
 
 
 # ------------------------------------------------------------------------------------------------
@@ -139,12 +144,17 @@ class _Spec:
         self.stop = float(d.get("stop", 1.0))
         self.window = tuple(float(x) for x in d.get("window", [0.0, self.stop]))
         self.workers = int(d.get("workers", 2))
-        self.grid_points = None
+        self.tuning: dict[str, Any] = dict(d.get("tuning", {}))
+        self._all_names = [c.get("name") for c in d.get("cases", [])]
         if quick:
             q = d.get("quick", {})
             self.stop = float(q.get("stop", self.stop))
             self.window = tuple(float(x) for x in q.get("window", self.window))
-            self.grid_points = int(q.get("grid_points", 2))
+            for key in ("evaluations", "population"):
+                if key in q:
+                    self.tuning[key] = q[key]
+            if "seeds" in q:
+                self.tuning["seeds"] = list(self.tuning.get("seeds", []))[: int(q["seeds"])]
             if "cases" in q:
                 keep = set(q["cases"])
                 d["cases"] = [c for c in d.get("cases", []) if c.get("name") in keep]
@@ -180,42 +190,186 @@ class _Spec:
                     raise ConfigError(f"{path}: case {c['name']!r}: unknown error {e!r}")
         self.case_by_name = {c["name"]: c for c in self.cases}
         self.comparisons: list[dict] = d.get("comparisons", [])
-        self.grids: dict[str, dict[str, list]] = d.get("grids", {})
-        if self.grid_points is not None:
-            self.grids = {ctrl: {k: (v if len(v) <= self.grid_points else
-                                     [v[0], v[-1]] if self.grid_points == 2 else v[:self.grid_points])
-                                 for k, v in g.items()} for ctrl, g in self.grids.items()}
+        if any(c.get("tune") for c in self.comparisons):
+            self._check_tuning()
         self.robustness: dict = d.get("robustness", {})
+
+    def _check_tuning(self) -> None:
+        t, where = self.tuning, f"{self.path}: [tuning]"
+        for key in ("case", "objective", "variables"):
+            if key not in t:
+                raise ConfigError(f"{where} needs {key!r} (a comparison has tune = true)")
+        if t["case"] not in self.case_by_name:
+            raise ConfigError(f"{where} case: unknown case {t['case']!r}{did_you_mean(t['case'], self.case_by_name)}")
+        for ctrl in t["variables"]:
+            if ctrl not in self.controllers:
+                raise ConfigError(f"{where} variables: unknown controller {ctrl!r}"
+                                  f"{did_you_mean(ctrl, self.controllers)}")
+        for name in t.get("noisy", []):
+            if name not in self._all_names:
+                raise ConfigError(f"{where} noisy: unknown case {name!r}{did_you_mean(name, self._all_names)}")
+        if t.get("noisy") and ("seed_parameter" not in t or not t.get("seeds")):
+            raise ConfigError(f"{where}: noisy cases need seed_parameter and seeds")
 
     def scenario(self, case: dict, ctrl: str) -> Path:
         return (self.base / case["scenarios"][ctrl]).resolve()
 
-    def grid(self, ctrl: str) -> list[dict[str, Any]]:
-        g = self.grids.get(ctrl, {})
-        if not g:
-            return [{}]
-        keys = list(g)
-        return [dict(zip(keys, vals)) for vals in itertools.product(*(g[k] for k in keys))]
 
 
-def _plain(value: Any) -> Any:
-    """numpy scalars from a DataFrame row -> Python numbers, for overrides and the tuning table."""
-    return value.item() if hasattr(value, "item") else value
+def _error_expr(S: "_Spec", ekey: str) -> str:
+    e = S.errors[ekey]
+    return f"col({e['signal']!r}) - col({e['minus']!r})"
 
 
-def _tune(S: "_Spec", case: dict, ctrl: str, errors: list[str]):
-    """The grid of one controller on one case, run as a cosim sweep (reused instances, worker processes)."""
+def _effort_metrics(S: "_Spec") -> dict[str, str]:
+    """Effort and chattering of the control signal (times control_scale): RMS, peak, total variation per second."""
+    u, k = f"col({S.signals.get('control', 'controller.u')!r})", float(S.signals.get("control_scale", 1.0))
+    return {"u_rms": f"{k!r} * rms({u})", "u_peak": f"{k!r} * max(abs({u}))",
+            "u_tv": f"{k!r} * sum(abs(diff({u}))) / ptp(time)"}
+
+
+def _tune(S: "_Spec", ctrl: str, out_dir: Path):
+    """One controller's study on the tuning case (cosim.optimization), resumable from out_dir/tuning/<ctrl>."""
+    from .optimization import Study, optimize, variables_from_table
+    from .scenario import load_scenario
+
+    t = S.tuning
+    case = S.case_by_name[t["case"]]
+    scenario = S.scenario(case, ctrl)
+    ekey = case.get("errors", list(S.errors))[0]
+    metrics = {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
+               **_effort_metrics(S)}
+    variables = variables_from_table(t["variables"].get(ctrl, {}), f"{S.path}: [tuning.variables.{ctrl}]")
+    given = {}
+    for comp in load_scenario(scenario).components.items():
+        given.update({f"{comp[0]}.{k}": v for k, v in comp[1].parameters.items()})
+    start = {v.name: given[v.name] for v in variables if v.name in given}
+    study = Study(scenario, variables, metrics, t["objective"], window=S.window, stop_time=S.stop,
+                  evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
+                  seed=int(t.get("seed", 0)), start=start if len(start) == len(variables) else None,
+                  where=f"{S.path}: [tuning] {ctrl}")
+    return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers)
+
+
+def _judge(S: "_Spec", tuned: dict[str, dict[str, Any]], out_dir: Path) -> dict[tuple[str, str], Any]:
+    """Every case run with each controller's tuned parameters (over the seeds on noisy cases): summaries."""
     from .sweep import Sweep, run_sweep
 
-    grid = S.grids.get(ctrl, {})
-    metrics = {}
-    for e in errors:
-        diff = f"col({S.errors[e]['signal']!r}) - col({S.errors[e]['minus']!r})"
-        metrics[f"{e}_max"] = f"max(abs({diff}))"
-        metrics[f"{e}_rms"] = f"rms({diff})"
-    sweep = Sweep(S.scenario(case, ctrl), grid={k: list(v) for k, v in grid.items()}, metrics=metrics,
-                  window=S.window, stop_time=S.stop, where=f"{S.path}: tuning {case['name']}/{ctrl}")
-    return run_sweep(sweep, workers=S.workers if len(S.grid(ctrl)) > 1 else 1)
+    t = S.tuning
+    out = {}
+    for case in S.cases:
+        errs = case.get("errors", list(S.errors))
+        metrics = {}
+        for e in errs:
+            metrics.update({f"{e}_rms": f"rms({_error_expr(S, e)})", f"{e}_max": f"max(abs({_error_expr(S, e)}))"})
+        metrics.update(_effort_metrics(S))
+        grid = {t["seed_parameter"]: list(t["seeds"])} if case["name"] in t.get("noisy", []) else {}
+        for ctrl, best in tuned.items():
+            if ctrl not in case["scenarios"]:
+                continue
+            sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics=metrics, window=S.window,
+                          stop_time=S.stop, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
+            out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
+                                                  workers=S.workers if grid else 1)
+    return out
+
+
+def _command(S: "_Spec", scenario: Path, params: dict[str, Any]) -> str:
+    """The `cosim run` line that reproduces a tuned run (exact values: shortest round-trip repr)."""
+    try:
+        shown = os.path.relpath(scenario)
+    except ValueError:
+        shown = str(scenario)
+    sets = " ".join(f"--set {k}={v!r}" for k, v in params.items())
+    return f"cosim run {shown} --stop-time {S.stop!r} {sets} -o results/tuned.csv"
+
+
+def _spread(values: Any) -> tuple[float, float, float, float, int]:
+    """(mean, std, min, max, n) of the finite values."""
+    v = np.asarray(values, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return (math.nan, math.nan, math.nan, math.nan, 0)
+    return (float(v.mean()), float(v.std()), float(v.min()), float(v.max()), int(v.size))
+
+
+def _pm(mean: float, std: float, n: int) -> str:
+    return _fmt(mean) if n <= 1 else f"{_fmt(mean)} ± {_fmt(std, 2)}"
+
+
+def _tuned_section(S: "_Spec", studies: dict, judged: dict, ctrls: list[str], out_dir: Path) -> list[str]:
+    """Tables (error, effort, chattering per case and controller; tuned parameters and commands) and the
+    convergence figure of the tuned comparison; writes tuned.csv."""
+    t = S.tuning
+    lab = {c: S.controllers[c].get("label", c) for c in ctrls}
+    cu = S.signals.get("control_unit", "")
+    budget = {c: len(r.history) for c, r in studies.items()}
+    md = [f"### Tuned comparison: error, effort and chattering (tuned on {t['case']}, judged on every case)", "",
+          f"Each controller: differential evolution, seed {t.get('seed', 0)}, population {t.get('population')}, "
+          + ", ".join(f"{lab[c]} {n} evaluations" for c, n in budget.items())
+          + f"; objective `{t['objective']}` on the {t['case']} case (e = its first error, u in {cu}, "
+          f"u_tv = total variation of u per second). Noisy cases: mean ± standard deviation over "
+          f"{len(t.get('seeds', []))} values of {t.get('seed_parameter')}.", ""]
+    header = ["case", "error", "controller", "RMS", "max", f"u RMS [{cu}]", f"u peak [{cu}]",
+              f"u TV [{cu}/s]", "RMS vs " + lab[ctrls[0]] + " %"]
+    rows, csv_rows = [], []
+    for case in S.cases:
+        for ekey in case.get("errors", list(S.errors)):
+            base_rms = None
+            for ctrl in ctrls:
+                summary = judged.get((case["name"], ctrl))
+                if summary is None:
+                    continue
+                ok = summary[summary["status"] == "ok"]
+                stats = {m: _spread(ok[m]) for m in (f"{ekey}_rms", f"{ekey}_max", "u_rms", "u_peak", "u_tv")}
+                rms = stats[f"{ekey}_rms"]
+                if ctrl == ctrls[0]:
+                    base_rms = rms[0]
+                red = _reduction(base_rms, rms[0]) if base_rms is not None and ctrl != ctrls[0] else math.nan
+                failed = len(summary) - len(ok)
+                rows.append([case.get("label", case["name"]) + (" (tuning case)" if case["name"] == t["case"] else ""),
+                             S.errors[ekey].get("label", ekey), lab[ctrl]]
+                            + [_pm(st[0], st[1], st[4]) for st in stats.values()] + [_fmt(red, 2)]
+                            + ([f"{failed} runs failed"] if failed else []))
+                csv_rows.append([case["name"], ekey, ctrl, rms[4], *[x for st in stats.values() for x in st[:4]],
+                                 red])
+    md += [_md_table(header, rows), ""]
+    _write_csv(out_dir / "tuned.csv", ["case", "error", "controller", "runs"]
+               + [f"{m}_{s}" for m in ("rms", "max", "u_rms", "u_peak", "u_tv") for s in ("mean", "std", "min", "max")]
+               + ["rms_reduction_pct"], csv_rows)
+    md += ["Tuned parameters (bounds in the spec; `cosim run` lines below reproduce the tuning-case runs):", ""]
+    names = []
+    for r in studies.values():
+        names += [v.name for v in r.study.variables if v.name not in names]
+    prow = [[name] + [next((f"{_fmt(float(r.best[name]), 4)} (in {v.low:g} .. {v.high:g})"
+                            for v in r.study.variables if v.name == name), "") for r in studies.values()]
+            for name in names]
+    md += [_md_table(["parameter"] + [lab[c] for c in studies], prow), ""]
+    md += ["Objective of the best point: " + ", ".join(
+        f"{lab[c]} {r.value:.4g} (" + ", ".join(f"{k} {v:.4g}" for k, v in r.metrics.items()) + ")"
+        for c, r in studies.items()), ""]
+    case = S.case_by_name[t["case"]]
+    md += ["```sh"] + [_command(S, S.scenario(case, c), r.best) for c, r in studies.items()] + ["```", ""]
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for c, r in studies.items():
+        x, y = r.convergence()
+        ax.plot(x, y, lw=1.2, label=lab[c])
+    ax.set_yscale("log")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("best objective so far")
+    ax.set_title(f"tuning on {t['case']}: differential evolution, same budget", fontsize=10)
+    ax.grid(alpha=0.3, which="both")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig_tuning_convergence.png", dpi=90)
+    plt.close(fig)
+    md += ["![convergence of the tuning studies](fig_tuning_convergence.png)", ""]
+    return md
 
 
 # ------------------------------------------------------------------------------------------------
@@ -230,35 +384,18 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     base_ctrl = ctrls[0]
     _prebuild(S)
 
-    # 1. tuning grids ----------------------------------------------------------------------------------
-    tuned: dict[tuple[str, str], dict[str, Any]] = {}
-    tuning_rows: list[list[Any]] = []
-    tune_comp = next((c for c in S.comparisons if c.get("tune")), None)
-    if tune_comp is not None:
-        metric = tune_comp.get("metric", "rms")
-        tuned_cases = [c for c in S.cases if c.get("tune", True)]
-        for case in tuned_cases:
-            errs = case.get("errors", list(S.errors))
-            for ctrl in ctrls:
-                if ctrl not in case["scenarios"]:
-                    continue
-                summary = _tune(S, case, ctrl, errs)
-                best, best_val = None, math.inf
-                for _, row in summary.iterrows():
-                    point = {k: _plain(row[k]) for k in S.grids.get(ctrl, {})}
-                    failed = row["status"] != "ok"
-                    vals = {e: (math.inf, math.inf) if failed else (float(row[f"{e}_max"]), float(row[f"{e}_rms"]))
-                            for e in errs}
-                    val = vals[errs[0]][1 if metric == "rms" else 0]
-                    tuning_rows.append([case["name"], ctrl, *[f"{k}={v!r}" for k, v in point.items()],
-                                        *[x for e in errs for x in vals[e]], row["error"] if failed else ""])
-                    if val < best_val:
-                        best, best_val = point, val
-                tuned[(case["name"], ctrl)] = best if best is not None else {}
+    # 1. tuning studies --------------------------------------------------------------------------------
+    studies = {}
+    if any(c.get("tune") for c in S.comparisons):
+        case = S.case_by_name[S.tuning["case"]]
+        studies = {ctrl: _tune(S, ctrl, out_dir) for ctrl in ctrls
+                   if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
+    tuned = {ctrl: r.best for ctrl, r in studies.items()}
+    judged = _judge(S, tuned, out_dir) if studies else {}
 
     def overrides_for(comp: dict, case: dict, ctrl: str) -> dict[str, Any]:
         if comp.get("tune"):
-            return dict(tuned.get((case["name"], ctrl), {}))
+            return dict(tuned.get(ctrl, {}))
         return dict(comp.get("overrides", {}).get(ctrl, {}))
 
     # 2. comparisons and robustness -------------------------------------------------------------------------
@@ -299,7 +436,7 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     if S.notes:
         md += [S.notes, ""]
     md += [f"Runs of {S.stop:g} s; steady-state window {S.window[0]:g} .. {S.window[1]:g} s."
-           + (" **Quick mode** (short runs, reduced grids): not for conclusions." if quick else ""), ""]
+           + (" **Quick mode** (short runs, tiny tuning budget): not for conclusions." if quick else ""), ""]
 
     cmp_header = ["comparison", "case", "error"]
     for ctrl in ctrls:
@@ -336,21 +473,10 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
         failed = [(k, o.error) for k, o in results.items() if k[0] == "cmp" and k[1] == comp["name"] and o.error]
         for k, err in failed:
             md += [f"* run {k[2]} / {k[3]} failed: {err}"]
-        if comp.get("tune"):
-            md += ["Tuned parameters (best steady-state "
-                   f"{comp.get('metric', 'rms').upper()} of the case's first error):", ""]
-            trows = [[case.get("label", case["name"]), S.controllers[ctrl].get("label", ctrl),
-                      ", ".join(f"{k} = {v:g}" if isinstance(v, float) else f"{k} = {v}"
-                                for k, v in tuned.get((case["name"], ctrl), {}).items())]
-                     for case in S.cases if case.get("tune", True) for ctrl in ctrls if ctrl in case["scenarios"]]
-            md += [_md_table(["case", "controller", "parameters"], trows), ""]
-            grid_desc = "; ".join(f"{S.controllers[c].get('label', c)}: " + ", ".join(
-                f"{k} in {v}" for k, v in S.grids.get(c, {}).items()) for c in ctrls)
-            md += [f"Grids: {grid_desc}. All points: tuning.csv.", ""]
+        if comp.get("tune") and studies:
+            md += _tuned_section(S, studies, judged, ctrls, out_dir)
         md += _figures(S, comp, results, ctrls, out_dir)
     _write_csv(out_dir / "comparison.csv", cmp_header, csv_rows)
-    _write_csv(out_dir / "tuning.csv", ["case", "controller", "point...", "metrics (max, rms per error)...", "error"],
-               tuning_rows)
 
     if rob_settings:
         md += ["## Robustness: plant off from the model the observer and controller assume", ""]
@@ -377,7 +503,8 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
                                   S.errors[ekey].get("label", ekey)] + vals)
         _write_csv(out_dir / "robustness.csv", rheader, rrows)
         md += [_md_table(rheader, [[r[0], r[1], r[2], r[3]] + [_fmt(v) for v in r[4:]] for r in rrows]), ""]
-    md += ["Files: comparison.csv, tuning.csv, robustness.csv, runs/*.csv (one per comparison/robustness run).", ""]
+    md += ["Files: comparison.csv, tuned.csv, tuning/<controller>/history.csv (every tuning evaluation), "
+           "robustness.csv, runs/*.csv (one per comparison/robustness run).", ""]
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     return path
