@@ -128,7 +128,7 @@ class Study:
         names = [v.name for v in self.variables]
         if len(set(names)) != len(names):
             raise ConfigError(f"{w}: a variable is given twice in {names}")
-        for key, value, least in (("population", self.population, 2), ("evaluations", self.evaluations, 1)):
+        for key, value, least in (("population", self.population, 5), ("evaluations", self.evaluations, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ConfigError(f"{w}: {key} must be a whole number >= {least}, not {value!r}")
         if self.evaluations < self.population:
