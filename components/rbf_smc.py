@@ -27,7 +27,7 @@ alpha in Eq 32, a name the paper already uses for the bias), Eq 32 with the new 
 
 Units: K is in N/s^2 and e in N, so eta is in 1/s^2 per step. The paper gives eta in [0, 1]; in SI units that
 moves K (of order 1e5-1e7 here) by less than one unit per step, i.e. not at all, so eta is a free parameter
-here (tuned by the report's grid). sw(s) is sgn(s), or sat(s/boundary_layer).
+here (tuned by the report's study). sw(s) is sgn(s), or sat(s/boundary_layer).
 
 The network is evaluated with one vectorised numpy pass over the nodes per step.
 """
