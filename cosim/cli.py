@@ -175,7 +175,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import make_report
 
-    md = make_report(Path(args.spec), Path(args.output), quick=args.quick)
+    md = make_report(Path(args.spec), Path(args.output), quick=args.quick, scheduler=args.scheduler)
     print(f"report: {md}")
     return 0
 
@@ -223,7 +223,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep = sub.add_parser("report", help="run the paper's scenarios and write tables and figures")
     rep.add_argument("spec", nargs="?", default=str(Path("scenarios") / "paper_report.toml"))
     rep.add_argument("-o", "--output", default="report")
-    rep.add_argument("--quick", action="store_true", help="short runs and tiny grids (for tests)")
+    rep.add_argument("--quick", action="store_true", help="short runs and a tiny tuning budget (for tests)")
+    rep.add_argument("--scheduler", help="Dask scheduler address for the tuning and judging sweeps")
     rep.set_defaults(func=cmd_report)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study of a scenario")

@@ -228,7 +228,7 @@ def _effort_metrics(S: "_Spec") -> dict[str, str]:
             "u_tv": f"{k!r} * sum(abs(diff({u}))) / ptp(time)"}
 
 
-def _tune(S: "_Spec", ctrl: str, out_dir: Path):
+def _tune(S: "_Spec", ctrl: str, out_dir: Path, scheduler: Any = None):
     """One controller's study on the tuning case (cosim.optimization), resumable from out_dir/tuning/<ctrl>."""
     from .optimization import Study, optimize, variables_from_table
     from .scenario import load_scenario
@@ -248,10 +248,11 @@ def _tune(S: "_Spec", ctrl: str, out_dir: Path):
                   evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
                   seed=int(t.get("seed", 0)), start=start if len(start) == len(variables) else None,
                   where=f"{S.path}: [tuning] {ctrl}")
-    return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers)
+    return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
 
 
-def _judge(S: "_Spec", tuned: dict[str, dict[str, Any]], out_dir: Path) -> dict[tuple[str, str], Any]:
+def _judge(S: "_Spec", tuned: dict[str, dict[str, Any]], out_dir: Path,
+           scheduler: Any = None) -> dict[tuple[str, str], Any]:
     """Every case run with each controller's tuned parameters (over the seeds on noisy cases): summaries."""
     from .sweep import Sweep, run_sweep
 
@@ -270,7 +271,7 @@ def _judge(S: "_Spec", tuned: dict[str, dict[str, Any]], out_dir: Path) -> dict[
             sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics=metrics, window=S.window,
                           stop_time=S.stop, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
             out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
-                                                  workers=S.workers if grid else 1)
+                                                  workers=S.workers if grid else 1, scheduler=scheduler)
     return out
 
 
@@ -373,8 +374,11 @@ def _tuned_section(S: "_Spec", studies: dict, judged: dict, ctrls: list[str], ou
 
 
 # ------------------------------------------------------------------------------------------------
-def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
-    """Run everything the spec asks for and write the report; returns the path of the Markdown file."""
+def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any = None) -> Path:
+    """Run everything the spec asks for and write the report; returns the path of the Markdown file.
+
+    scheduler: a Dask scheduler address (or distributed.Client) for the tuning and judging sweeps; the runs whose
+    recordings the figures need stay on local processes."""
     spec = Path(spec)
     out_dir = Path(out_dir)
     S = _Spec(spec, quick)
@@ -388,10 +392,10 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     studies = {}
     if any(c.get("tune") for c in S.comparisons):
         case = S.case_by_name[S.tuning["case"]]
-        studies = {ctrl: _tune(S, ctrl, out_dir) for ctrl in ctrls
+        studies = {ctrl: _tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
                    if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
     tuned = {ctrl: r.best for ctrl, r in studies.items()}
-    judged = _judge(S, tuned, out_dir) if studies else {}
+    judged = _judge(S, tuned, out_dir, scheduler) if studies else {}
 
     def overrides_for(comp: dict, case: dict, ctrl: str) -> dict[str, Any]:
         if comp.get("tune"):

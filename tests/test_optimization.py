@@ -91,3 +91,12 @@ def test_bad_input_is_named(tmp_path):
         variables_from_table({"bowl.g": {"low": 0.0, "high": 2.0, "scale": "log"}}, "spec")
     with pytest.raises(ConfigError, match="at least one population"):
         _study(tmp_path, evaluations=8)
+
+
+def test_dask_cluster_gives_the_same_study_as_this_process(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    serial = optimize(_study(tmp_path, evaluations=10, population=5))
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cl:
+        dask = optimize(_study(tmp_path, evaluations=10, population=5), scheduler=cl.scheduler_address)
+    cols = ["bowl.g", "bowl.x", "bowl.flag", "y_mean", "objective", "best"]
+    assert dask.history[cols].equals(serial.history[cols]) and dask.best == serial.best
