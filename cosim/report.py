@@ -215,7 +215,6 @@ class _Spec:
         return (self.base / case["scenarios"][ctrl]).resolve()
 
 
-
 def _error_expr(S: "_Spec", ekey: str) -> str:
     e = S.errors[ekey]
     return f"col({e['signal']!r}) - col({e['minus']!r})"
@@ -240,9 +239,8 @@ def _tune(S: "_Spec", ctrl: str, out_dir: Path, scheduler: Any = None):
     metrics = {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
                **_effort_metrics(S)}
     variables = variables_from_table(t["variables"].get(ctrl, {}), f"{S.path}: [tuning.variables.{ctrl}]")
-    given = {}
-    for comp in load_scenario(scenario).components.items():
-        given.update({f"{comp[0]}.{k}": v for k, v in comp[1].parameters.items()})
+    given = {f"{name}.{k}": v for name, comp in load_scenario(scenario).components.items()
+             for k, v in comp.parameters.items()}
     start = {v.name: given[v.name] for v in variables if v.name in given}
     study = Study(scenario, variables, metrics, t["objective"], window=S.window, stop_time=S.stop,
                   evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
