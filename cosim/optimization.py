@@ -107,7 +107,10 @@ def variables_from_table(table: Mapping[str, Any], where: str) -> list[Variable]
 
 @dataclass
 class Study:
-    """A scenario, the variables with bounds, the run metrics, the objective over them and the budget."""
+    """A scenario, the variables with bounds, the run metrics, the objective over them and the budget.
+
+    The budget is spent in whole populations: the initial one, then evaluations // population - 1 generations.
+    """
 
     scenario: str | Path
     variables: Sequence[Variable]
