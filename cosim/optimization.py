@@ -110,6 +110,9 @@ class Study:
     """A scenario, the variables with bounds, the run metrics, the objective over them and the budget.
 
     The budget is spent in whole populations: the initial one, then evaluations // population - 1 generations.
+    With ``replicates`` (one parameter and its values, e.g. noise seeds), every point runs once per value and
+    its metrics are the means over them (common random numbers: every point sees the same seeds); an evaluation
+    then costs that many runs.
     """
 
     scenario: str | Path
@@ -123,6 +126,7 @@ class Study:
     population: int = 10
     seed: int = 0
     start: Mapping[str, Any] | None = None     # a point put first in the initial population
+    replicates: Mapping[str, Sequence[Any]] = field(default_factory=dict)   # e.g. {"sensor.seed": [1, 2, 3]}
     where: str = "study"
 
     def __post_init__(self) -> None:
@@ -134,6 +138,8 @@ class Study:
         for key, value, least in (("population", self.population, 5), ("evaluations", self.evaluations, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ConfigError(f"{w}: {key} must be a whole number >= {least}, not {value!r}")
+        if len(self.replicates) > 1 or any(not list(v) for v in self.replicates.values()):
+            raise ConfigError(f"{w}: replicates takes one parameter with a non-empty list of values")
         if self.evaluations < self.population:
             raise ConfigError(f"{w}: evaluations ({self.evaluations}) must be at least one population "
                               f"({self.population})")
@@ -212,21 +218,23 @@ def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, 
     def evaluate(x: np.ndarray) -> np.ndarray:
         points = [study.point(col) for col in np.atleast_2d(x.T)]
         batch = rows[-1]["batch"] + 1 if rows else 0
-        sweep = Sweep(study.scenario, cases=points, fixed=study.fixed, metrics=study.metrics, window=study.window,
-                      stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
+        sweep = Sweep(study.scenario, grid=study.replicates, cases=points, fixed=study.fixed, metrics=study.metrics,
+                      window=study.window, stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
         summary = run_sweep(sweep, out_dir=folder, workers=workers, scheduler=scheduler)
         values = np.full(len(points), FAILED)
         for i, point in enumerate(points):
-            got = summary.iloc[i]
-            ok = got["status"] == "ok"
-            metrics = {m: float(got[m]) for m in study.metrics} if ok else {}
+            runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
+            failed = runs[runs["status"] != "ok"]
+            ok = failed.empty
+            metrics = {m: float(runs[m].mean()) for m in study.metrics} if ok else {}
             value = study.objective_value(metrics) if ok else math.nan
             if math.isfinite(value):
                 values[i] = value
                 best[0] = min(best[0], value)
             rows.append({"evaluation": len(rows) + 1, "batch": batch, **point,
                          **{m: metrics.get(m, math.nan) for m in study.metrics}, "objective": value,
-                         "best": best[0], "status": got["status"], "error": "" if ok else got["error"]})
+                         "best": best[0], "status": "ok" if ok else "failed",
+                         "error": "" if ok else failed["error"].iloc[0]})
         if progress:
             import sys
             print(f"{study.where}: {len(rows)} of {study.evaluations} evaluations, best {best[0]:.6g}",

@@ -15,7 +15,8 @@ knows the vocabulary of the spec:
 * ``[tuning]``: ``case`` (tuned there, on its first error), ``evaluations`` (the same budget for every controller),
   ``population``, ``seed``, ``objective`` (an expression over the run metrics ``e_rms``, ``e_max`` of the error and
   ``u_rms``, ``u_peak``, ``u_tv`` of the ``[signals] control`` signal times ``control_scale``; ``u_tv`` is its total
-  variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds), and
+  variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds; a noisy
+  tuning case is also tuned on the mean over them), and
   ``[tuning.variables.<controller>]`` with ``"comp.var" = { low, high, scale = "log", integer = true }``;
 * ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
   scale multiplying the value the scenario gives a parameter.
@@ -245,6 +246,7 @@ def _tune(S: "_Spec", ctrl: str, out_dir: Path, scheduler: Any = None):
     study = Study(scenario, variables, metrics, t["objective"], window=S.window, stop_time=S.stop,
                   evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
                   seed=int(t.get("seed", 0)), start=start if len(start) == len(variables) else None,
+                  replicates={t["seed_parameter"]: list(t["seeds"])} if t["case"] in t.get("noisy", []) else {},
                   where=f"{S.path}: [tuning] {ctrl}")
     return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
 

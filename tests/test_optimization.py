@@ -19,15 +19,16 @@ from cosim.component import PythonComponent
 import math
 
 class Bowl(PythonComponent):
-    """y = (log10(g) - 3)^2 + (x - 0.25)^2 + 0.5 (1 - flag) + 1, the same at every step."""
+    """y = (log10(g) - 3)^2 + (x - 0.25)^2 + 0.5 (1 - flag) + 1 + seed / 10, the same at every step."""
     def __init__(self, name):
         super().__init__(name)
         self.declare("g", "parameter", 1.0)
         self.declare("x", "parameter", 0.0)
         self.declare("flag", "parameter", 0.0)
+        self.declare("seed", "parameter", 0)
         self.declare("y", "output", 0.0)
     def do_step(self, t, h):
-        self.y = (math.log10(self.g) - 3.0) ** 2 + (self.x - 0.25) ** 2 + 0.5 * (1.0 - self.flag) + 1.0
+        self.y = (math.log10(self.g) - 3.0) ** 2 + (self.x - 0.25) ** 2 + 0.5 * (1.0 - self.flag) + 1.0 + self.seed / 10
 '''
 
 
@@ -80,6 +81,15 @@ def test_start_point_is_evaluated_first(tmp_path):
     res = optimize(_study(tmp_path, evaluations=16, start={"bowl.g": 1000.0, "bowl.x": 0.25, "bowl.flag": 1.0}))
     assert res.history["objective"].iloc[0] == pytest.approx(1.0, abs=1e-12)
     assert res.value == pytest.approx(1.0, abs=1e-12)
+
+
+def test_replicates_average_the_metrics_over_seeds(tmp_path):
+    plain = optimize(_study(tmp_path, evaluations=10, population=5))
+    rep = optimize(_study(tmp_path, evaluations=10, population=5, replicates={"bowl.seed": [0, 1, 5]}))
+    assert len(rep.history) == 10
+    assert (rep.history["y_mean"] - plain.history["y_mean"] - 0.2).abs().max() < 1e-12   # mean of 0, 0.1, 0.5
+    with pytest.raises(ConfigError, match="replicates takes one parameter"):
+        _study(tmp_path, replicates={"bowl.seed": []})
 
 
 def test_bad_input_is_named(tmp_path):
