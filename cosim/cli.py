@@ -175,7 +175,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import make_report
 
-    md = make_report(Path(args.spec), Path(args.output), quick=args.quick, scheduler=args.scheduler)
+    md = make_report(Path(args.spec), Path(args.output), quick=args.quick, scheduler=args.scheduler,
+                     resume=args.resume)
     print(f"report: {md}")
     return 0
 
@@ -225,6 +226,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("-o", "--output", default="report")
     rep.add_argument("--quick", action="store_true", help="short runs and a tiny tuning budget (for tests)")
     rep.add_argument("--scheduler", help="Dask scheduler address for the tuning and judging sweeps")
+    rep.add_argument("--resume", action="store_true",
+                     help="keep the tuning journals in the output folder and run only what they lack")
     rep.set_defaults(func=cmd_report)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study of a scenario")

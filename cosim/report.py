@@ -21,9 +21,9 @@ knows the vocabulary of the spec:
 * ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
   scale multiplying the value the scenario gives a parameter.
 
-Tuning is a differential-evolution study per controller (cosim.optimization: batches of sweep cases, resumable
-from ``out_dir/tuning/<controller>``); the tuned parameters are then judged on every case (sweeps over the seeds
-of the noisy cases). The comparison and robustness runs, whose whole recordings the figures need, go through the
+Tuning is a differential-evolution study per controller (cosim.optimization: batches of sweep cases; with
+``resume``, from the journals in ``out_dir/tuning/<controller>``); the tuned parameters are then judged on every
+case (sweeps over the seeds of the noisy cases). The comparison and robustness runs, whose whole recordings the figures need, go through the
 engine (cosim.scenario.load_scenario, cosim.execution.run_scenario) in parallel processes.
 Outputs in ``out_dir``: ``report.md``, ``comparison.csv``, ``tuned.csv`` (the tuned comparison per case, controller
 and error, mean and spread over seeds), ``tuning/<controller>/history.csv`` (every evaluation of a study),
@@ -374,14 +374,20 @@ def _tuned_section(S: "_Spec", studies: dict, judged: dict, ctrls: list[str], ou
 
 
 # ------------------------------------------------------------------------------------------------
-def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any = None) -> Path:
+def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any = None, resume: bool = False) -> Path:
     """Run everything the spec asks for and write the report; returns the path of the Markdown file.
 
     scheduler: a Dask scheduler address (or distributed.Client) for the tuning and judging sweeps; the runs whose
-    recordings the figures need stay on local processes."""
+    recordings the figures need stay on local processes. resume: keep the tuning journals of an earlier report in
+    out_dir and run only what they lack (a run's id hashes the scenario file, not the component configs or code
+    it uses: resume only when those are unchanged); by default they are cleared first."""
     spec = Path(spec)
     out_dir = Path(out_dir)
     S = _Spec(spec, quick)
+    if not resume and (out_dir / "tuning").is_dir():
+        import shutil
+
+        shutil.rmtree(out_dir / "tuning")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(exist_ok=True)
     ctrls = list(S.controllers)
