@@ -112,9 +112,10 @@ class System:
         if (gain != 1.0 or offset != 0.0) and svar.type != "Real":
             raise ConfigError(f"{where}gain/offset only apply to Real variables")
         if svar.unit and dvar.unit and svar.unit != dvar.unit and gain == 1.0 and offset == 0.0:
+            example = (f'{{ from = "{src}", to = "{dst}", gain = 1e-3 }}' if where   # a scenario file
+                       else f'system.connect("{src}", "{dst}", gain=1e-3)')
             raise ConfigError(f"{where}unit mismatch: {src} is in {svar.unit!r}, {dst} in {dvar.unit!r}; give the "
-                              "connection a gain/offset that converts between them, e.g. "
-                              "{ from = \"...\", to = \"...\", gain = 1e-3 }")
+                              f"connection a gain/offset that converts between them, e.g. {example}")
         for c in self.connections:
             if (c.dst, c.dst_var) == (dc, dv):
                 raise ConfigError(f"{where}input {dst} is already driven by {c.src}.{c.src_var}; "
