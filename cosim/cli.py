@@ -11,6 +11,66 @@ from .errors import ComponentError, ConfigError, CosimError
 
 EXIT_FAILURE = 1     # a run failed (component error); rows computed so far are kept
 EXIT_BAD_INPUT = 2   # a scenario, FMU or argument is wrong; nothing ran
+DEFAULT_REPORT_SPEC = Path(__file__).resolve().parents[1] / "scenarios" / "paper_report.toml"
+
+
+def _shown(path: str | Path) -> str:
+    """A path as the user should read it: 'scenarios/../results/x.csv' -> 'results/x.csv'."""
+    return os.path.normpath(path)
+
+
+def _plural(n: int, word: str) -> str:
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def _progress(quiet: bool) -> bool:
+    """A progress bar only on a terminal: in a log file its redraws are noise."""
+    return not quiet and sys.stderr.isatty()
+
+
+def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path:
+    """Refuse an output file that names a folder or lies under a file, before anything runs."""
+    path = Path(path)
+    if path.is_dir():
+        raise ConfigError(f"{option} {_shown(path)}: is a folder; give a file name in it, e.g. "
+                          f"{_shown(path / 'out')}{suffix}")
+    _parent_not_a_file(path, option)
+    return path
+
+
+def _output_dir(path: str | Path, option: str = "-o") -> Path:
+    """Refuse an output folder that is an existing file or lies under one."""
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise ConfigError(f"{option} {_shown(path)}: is a file; give a folder (it is created if missing)")
+    _parent_not_a_file(path, option)
+    return path
+
+
+def _parent_not_a_file(path: Path, option: str) -> None:
+    for parent in path.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ConfigError(f"{option} {_shown(path)}: {_shown(parent)} is a file, not a folder")
+            return
+
+
+def _expect_kind(path: str, command: str) -> None:
+    """`cosim run` on a sweep file or `cosim sweep` on a scenario: say what the file is and which command runs it."""
+    from .scenario import read_toml
+
+    if not path.lower().endswith(".toml") or not Path(path).is_file():
+        return
+    try:
+        data = read_toml(Path(path))
+    except ConfigError:
+        return                       # the command's own loader reports it
+    if command == "sweep" and "components" in data:
+        raise ConfigError(f"{_shown(path)}: is a scenario (it has [components]), not a sweep file; run it with: "
+                          f"cosim run {path}")
+    if command != "sweep" and "components" not in data and isinstance(data.get("scenario"), str):
+        raise ConfigError(f"{_shown(path)}: is a sweep file (it names a base scenario), not a scenario; run it "
+                          f"with: cosim sweep {path}")
 
 
 def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict:
@@ -28,26 +88,30 @@ def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict
 def cmd_run(args: argparse.Namespace) -> int:
     from .scenario import load_scenario
 
+    _expect_kind(args.scenario, "run")
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), stop_time=args.stop_time,
                        isolate=True if args.isolate_all else None)
     csv = Path(args.output) if args.output else sc.output.csv
     if csv is None:
         csv = Path("results") / (Path(args.scenario).stem + ".csv")
-    execution = sc.execution(csv=csv, progress=not args.quiet, keep=False)
+    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
+    execution = sc.execution(csv=csv, progress=_progress(args.quiet), keep=False)
     try:
         result = execution.execute()
     finally:
         rows = execution.recorder.rows_written
         if rows and execution.result.steps < sc.experiment.n_steps:
-            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+            print(f"{_plural(rows, 'row')} computed before the failure are in {_shown(csv)}", file=sys.stderr)
     exp = sc.experiment
     sim = exp.stop - exp.start
-    print(f"{Path(args.scenario).name}: {len(execution.system.members)} components, "
-          f"{len(execution.system.connections)} connections, {exp.algorithm}, step {exp.step:g} s, "
+    print(f"{Path(args.scenario).name}: {_plural(len(execution.system.members), 'component')}, "
+          f"{_plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, step {exp.step:g} s, "
           f"{exp.start:g} .. {exp.stop:g} s")
-    print(f"  {result.steps} steps in {result.wall_time:.2f} s wall ({sim / max(result.wall_time, 1e-9):.1f}x real time)"
-          f"; {result.rows} rows x {len(execution.recorder.columns)} columns -> {csv}")
-    for note in result.notes:
+    speed = (f"{sim / result.wall_time:.1f}x real time" if result.wall_time >= 0.01
+             else "too short to time")   # below 10 ms the factor is timer noise
+    print(f"  {_plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
+          f"; {_plural(result.rows, 'row')} x {_plural(len(execution.recorder.columns), 'column')} -> {_shown(csv)}")
+    for note in sc.notes + result.notes:
         print(f"  note: {note}")
     for comp in execution.system.components:
         warned = getattr(comp, "warnings_note", None)
@@ -60,6 +124,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from .execution import Execution
     from .scenario import load_scenario
 
+    _expect_kind(args.scenario, "validate")
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), isolate=True if args.isolate_all else None)
     system = sc.build()
     try:
@@ -113,10 +178,14 @@ def cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def cmd_plot(args: argparse.Namespace) -> int:
-    from .plotting import plot_csv
+    from .plotting import check_image_path, plot_csv, scenario_units
 
-    out = plot_csv(Path(args.csv), args.signals, Path(args.output) if args.output else None)
-    print(f"wrote {out}")
+    output = _output_file(args.output, suffix=".png") if args.output else None
+    if output is not None:
+        check_image_path(output)       # before the scenario is built for its units
+    units = scenario_units(Path(args.scenario)) if args.scenario else None
+    out = plot_csv(Path(args.csv), args.signals, output, units=units, overlay=args.overlay)
+    print(f"wrote {_shown(out)}")
     return 0
 
 
@@ -137,16 +206,17 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     from .ssp import export_ssp
 
     sc = load_scenario(args.scenario, overrides=_overrides(args.set))
-    out = export_ssp(sc, Path(args.output), parameter_values="ssv" if args.ssv else "inline",
+    out = export_ssp(sc, _output_file(args.output, suffix=".ssp"), parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
-    print(f"wrote {out} ({len(sc.components)} components, {len(sc.connections)} connections)")
+    print(f"wrote {_shown(out)} ({_plural(len(sc.components), 'component')}, "
+          f"{_plural(len(sc.connections), 'connection')})")
     return 0
 
 
 def cmd_export_fmu(args: argparse.Namespace) -> int:
     from .export import export_component
 
-    out = export_component(args.component, Path(args.output), parameters=_overrides(args.set, "param=value"))
+    out = export_component(args.component, _output_file(args.output, suffix=".fmu"), parameters=_overrides(args.set, "param=value"))
     print(f"wrote {out}")
     return 0
 
@@ -154,12 +224,14 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
+    _expect_kind(args.sweep, "sweep")
     sweep = load_sweep(args.sweep)
     out = Path(args.output) if args.output else sweep.out_dir()
     if out is None:
         out = Path("results") / "sweeps" / Path(args.sweep).stem
+    out = _output_dir(out, "-o" if args.output else "output")
     workers = args.workers if args.workers is not None else max(1, min(len(sweep.design()), os.cpu_count() or 1))
-    summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler, progress=not args.quiet,
+    summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler, progress=_progress(args.quiet),
                         retry_failed=args.retry_failed)
     failed = summary[summary["status"] != "ok"]
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
@@ -175,21 +247,69 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 def cmd_report(args: argparse.Namespace) -> int:
     from .report import make_report
 
-    md = make_report(Path(args.spec), Path(args.output), quick=args.quick)
-    print(f"report: {md}")
+    spec = Path(args.spec) if args.spec else DEFAULT_REPORT_SPEC
+    if not spec.is_file():
+        raise ConfigError(f"report spec not found: {_shown(spec)!r}" + (
+            "" if args.spec else " (the default spec ships with the repository's scenarios/; give a spec path)"))
+    out = _output_dir(args.output)
+    if not args.quiet:
+        print(f"report: running the scenarios of {_shown(spec)}{' (quick)' if args.quick else ''} into "
+              f"{_shown(out)}; this takes {'seconds' if args.quick else 'about a minute'} ...", file=sys.stderr)
+    with _Elapsed(enabled=_progress(args.quiet), label="report"):
+        md = make_report(spec, out, quick=args.quick)
+    print(f"report: {_shown(md)}")
     return 0
+
+
+class _Elapsed:
+    """On a terminal, a line showing the seconds elapsed of a long call that reports no progress of its own."""
+
+    def __init__(self, enabled: bool, label: str) -> None:
+        import threading
+
+        self.enabled, self.label, self.stop = enabled, label, threading.Event()
+        self.thread = threading.Thread(target=self._tick, daemon=True)
+
+    def _tick(self) -> None:
+        import time
+
+        t0 = time.monotonic()
+        while not self.stop.wait(1.0):
+            print(f"\r{self.label}: {time.monotonic() - t0:.0f} s", end="", file=sys.stderr, flush=True)
+        print("\r\033[K", end="", file=sys.stderr, flush=True)
+
+    def __enter__(self) -> "_Elapsed":
+        if self.enabled:
+            self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        if self.enabled:
+            self.stop.set()
+            self.thread.join()
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("exo-cosim")
+    except PackageNotFoundError:
+        return "unknown (not installed)"
 
 
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="cosim", description="Fixed-step co-simulation of FMUs and Python components.")
-    p.add_argument("--debug", action="store_true", help="show tracebacks")
+    p.add_argument("--debug", action="store_true", help="show tracebacks (also after the sub-command)")
+    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
     sub = p.add_subparsers(dest="command", required=True)
 
     r = sub.add_parser("run", help="run a scenario and write its CSV")
-    r.add_argument("scenario")
-    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv)")
+    r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
+    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else results/NAME.csv)")
     r.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help="override a parameter (repeatable)")
-    r.add_argument("--stop-time", type=float)
+    r.add_argument("--stop-time", type=float, metavar="SECONDS",
+                   help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
                    help="run every FMU in its own worker process (a crash or hang becomes an error message)")
@@ -197,33 +317,43 @@ def build_parser() -> argparse.ArgumentParser:
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario without running it")
-    v.add_argument("scenario")
-    v.add_argument("--set", action="append", metavar="COMP.VAR=VALUE")
+    v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
+    v.add_argument("--set", action="append", metavar="COMP.VAR=VALUE",
+                   help="override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_validate)
 
     i = sub.add_parser("inspect", help="list an FMU's variables and capabilities")
     i.add_argument("fmu", help="path to an .fmu, or builtin:NAME")
-    i.add_argument("--fmi-version", default="2.0", choices=["2.0", "3.0"])
-    i.add_argument("--no-validate", action="store_true")
+    i.add_argument("--fmi-version", default="2.0", choices=["2.0", "3.0"],
+                   help="for builtin:NAME, which version (default: 2.0)")
+    i.add_argument("--no-validate", action="store_true",
+                   help="skip fmpy's validation of the modelDescription (default: validate)")
     i.set_defaults(func=cmd_inspect)
 
     pl = sub.add_parser("plot", help="plot signals of a result CSV against time")
-    pl.add_argument("csv")
-    pl.add_argument("signals", nargs="*", help="column names or patterns (default: all)")
-    pl.add_argument("-o", "--output", help="PNG file (default: next to the CSV)")
+    pl.add_argument("csv", help="a result CSV of cosim run")
+    pl.add_argument("signals", nargs="*",
+                    help="column names (exact, such as m.y[0]) or shell patterns such as 'plant.*' (default: all)")
+    pl.add_argument("-o", "--output", help="image file, any format matplotlib writes, by its suffix: .png, .svg, "
+                                           ".pdf, ... (default: the CSV's name with .png)")
+    pl.add_argument("--scenario", help="the scenario that wrote the CSV: its components' units label the axes "
+                                       "(default: no units; a CSV holds none)")
+    pl.add_argument("--overlay", action="store_true", help="every signal on one axis (default: one panel each)")
     pl.set_defaults(func=cmd_plot)
 
     b = sub.add_parser("build-fmus", help="build the built-in FMUs from their C sources")
-    b.add_argument("--fmi-version", action="append", choices=["2.0", "3.0"], help="default: both")
-    b.add_argument("--force", action="store_true")
+    b.add_argument("--fmi-version", action="append", choices=["2.0", "3.0"], help="default: both (repeatable)")
+    b.add_argument("--force", action="store_true", help="rebuild even if up to date (default: only what changed)")
     b.set_defaults(func=cmd_build_fmus)
 
     rep = sub.add_parser("report", help="run the paper's scenarios and write tables and figures")
-    rep.add_argument("spec", nargs="?", default=str(Path("scenarios") / "paper_report.toml"))
-    rep.add_argument("-o", "--output", default="report")
-    rep.add_argument("--quick", action="store_true", help="short runs and tiny grids (for tests)")
+    rep.add_argument("spec", nargs="?", help="report spec (TOML) (default: the repository's "
+                                             "scenarios/paper_report.toml, wherever the command runs)")
+    rep.add_argument("-o", "--output", default="report", help="output folder (default: report)")
+    rep.add_argument("--quick", action="store_true", help="short runs and tiny grids: a preview in seconds")
+    rep.add_argument("--quiet", action="store_true", help="no progress messages")
     rep.set_defaults(func=cmd_report)
 
     sw = sub.add_parser("sweep", help="run a parameter sweep or Monte Carlo study of a scenario")
@@ -236,7 +366,7 @@ def build_parser() -> argparse.ArgumentParser:
     sw.set_defaults(func=cmd_sweep)
 
     es = sub.add_parser("export-ssp", help="write a scenario as an SSP 1.0 package (.ssp) with its FMUs")
-    es.add_argument("scenario")
+    es.add_argument("scenario", help="scenario file (.toml)")
     es.add_argument("-o", "--output", required=True, help="the .ssp file to write")
     es.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help="override a parameter (repeatable)")
     es.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
@@ -249,6 +379,10 @@ def build_parser() -> argparse.ArgumentParser:
     ef.add_argument("-o", "--output", required=True, help="the .fmu file to write")
     ef.add_argument("--set", action="append", metavar="PARAM=VALUE", help="start value of a parameter (repeatable)")
     ef.set_defaults(func=cmd_export_fmu)
+
+    for command in sub.choices.values():       # `cosim run X --debug` as well as `cosim --debug run X`
+        if "--debug" not in command._option_string_actions:
+            command.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     return p
 
 

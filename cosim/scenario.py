@@ -203,6 +203,7 @@ class Scenario:
     output: OutputSpec
     events: list[Event]
     order: list[str]
+    notes: list[str] = field(default_factory=list)   # for the user: what loading changed (events dropped ...)
 
     def build(self) -> System:
         """Construct every component and check every connection."""
@@ -355,7 +356,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
     if stop_time is not None:
-        exp_values["stop"] = float(stop_time)
+        Experiment(**exp_values).check(f"{where}: [experiment] ")   # the file's own mistakes first
+        exp_values["stop"] = _check_stop_time(stop_time, Experiment(**exp_values))
     experiment = Experiment(**exp_values)
     experiment.check(f"{where}: [experiment] ")
     order = exp_table.get("order", [])
@@ -431,6 +433,14 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         events.append(Event(time=float(_expect(ev["time"], (int, float), f"{ewhere}: time", "a number")),
                             values=values, duration=duration, where=ewhere))
 
+    notes: list[str] = []
+    if stop_time is not None:
+        late = [ev for ev in events if ev.time > experiment.stop]
+        if late:
+            events = [ev for ev in events if ev.time <= experiment.stop]
+            notes.append(f"--stop-time {experiment.stop:g}: dropped {len(late)} event{'s' if len(late) > 1 else ''} "
+                         f"scheduled after it ({', '.join(f'{ev.where} at {ev.time:g} s' for ev in late)})")
+
     if overrides:
         for key, value in overrides.items():
             comp, dot, var = key.partition(".")
@@ -440,7 +450,22 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                 raise ConfigError(f"--set {key}: unknown component {comp!r}{did_you_mean(comp, components)}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=events, order=list(order))
+                    output=output, events=events, order=list(order), notes=notes)
+
+
+def _check_stop_time(stop_time: float, experiment: Experiment) -> float:
+    """The --stop-time value, checked against the file's start and step; errors name the option."""
+    start, step = experiment.start, experiment.step
+    if not isinstance(stop_time, (int, float)) or not math.isfinite(stop_time):
+        raise ConfigError(f"--stop-time {stop_time!r}: must be a finite number of seconds")
+    stop = float(stop_time)
+    if stop <= start:
+        raise ConfigError(f"--stop-time {stop:g}: must be after the start time {start:g} s")
+    n = (stop - start) / step
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ConfigError(f"--stop-time {stop:g}: must be a whole number of steps of {step:g} s after the start "
+                          f"time {start:g} s, e.g. --stop-time {start + math.ceil(n) * step:.12g}")
+    return stop
 
 
 def parse_value(text: str) -> Any:
