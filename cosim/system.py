@@ -94,7 +94,7 @@ class System:
 
     def connect(self, src: str, dst: str, gain: float = 1.0, offset: float = 0.0, where: str = "") -> Connection:
         """Connect 'a.y' to 'b.u' after checking names, causality, type, units and single driver."""
-        where = where or f"connection {src} -> {dst}: "
+        from_file, where = bool(where), where or f"connection {src} -> {dst}: "
         sc, sv = parse_signal(src, where)
         dc, dv = parse_signal(dst, where)
         svar = self.component(sc, where).variable(sv)
@@ -112,7 +112,7 @@ class System:
         if (gain != 1.0 or offset != 0.0) and svar.type != "Real":
             raise ConfigError(f"{where}gain/offset only apply to Real variables")
         if svar.unit and dvar.unit and svar.unit != dvar.unit and gain == 1.0 and offset == 0.0:
-            example = (f'{{ from = "{src}", to = "{dst}", gain = 1e-3 }}' if where   # a scenario file
+            example = (f'{{ from = "{src}", to = "{dst}", gain = 1e-3 }}' if from_file
                        else f'system.connect("{src}", "{dst}", gain=1e-3)')
             raise ConfigError(f"{where}unit mismatch: {src} is in {svar.unit!r}, {dst} in {dvar.unit!r}; give the "
                               f"connection a gain/offset that converts between them, e.g. {example}")

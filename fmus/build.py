@@ -119,10 +119,17 @@ def build_fmu(source_dir: Path, fmi_version: str = "2.0", out_dir: Path | None =
         partial = Path(partial_name)
         try:
             _zip(tree, partial)
+            os.chmod(partial, 0o666 & ~_umask())    # mkstemp makes it 0600; an FMU is a normal file (0644)
             os.replace(partial, fmu)
         finally:
             partial.unlink(missing_ok=True)
     return fmu
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _assemble(spec: ModelSpec, fmi_version: str, tree: Path) -> None:
