@@ -128,6 +128,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), isolate=True if args.isolate_all else None)
     system = sc.build()
     try:
+        sc.check_output_variables(system)
         Execution(system, sc.experiment, record=sc.output.variables, csv=None, events=sc.events)
         order, cycles = system.stepping_order()
         print(f"{args.scenario}: OK")

@@ -52,7 +52,10 @@ class ScheduledChanges:
             for signal, value in ev.values.items():
                 cname, vname = parse_signal(signal, f"{ev.where}: ")
                 comp = system.component(cname, f"{ev.where}: ")
-                var = comp.variable(vname)
+                try:
+                    var = comp.variable(vname)
+                except ConfigError as exc:
+                    raise ConfigError(f"{ev.where}: {exc}") from None
                 if (cname, vname) in driven:
                     raise ConfigError(f"{ev.where}: {signal} is driven by a connection; an event can only change "
                                       "unconnected inputs and tunable parameters")

@@ -42,9 +42,12 @@ class MEComponent(FMUComponent):
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = "LSODA", rtol: float = 1e-6,
                  atol: float = 1e-9, max_step: float = math.inf, event_tolerance: float = 1e-12) -> None:
-        if solver not in SOLVERS:
-            raise ConfigError(f"component {name!r}: solver {solver!r} is not one of {SOLVERS}"
-                              f"{did_you_mean(solver, SOLVERS)}")
+        canonical = {s.lower(): s for s in SOLVERS}.get(str(solver).lower())   # 'rk45' is 'RK45'
+        if canonical is None:
+            close = did_you_mean(str(solver), SOLVERS)
+            raise ConfigError(f"component {name!r}: solver {solver!r} is not one of {', '.join(SOLVERS)}"
+                              f"{close if close.startswith(' (did you mean') else ''}")
+        solver = canonical
         self.solver, self.rtol, self.atol = solver, float(rtol), float(atol)
         self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
         super().__init__(name, path, parameters, validate, logging)

@@ -173,14 +173,14 @@ class ComponentSpec:
                                   f"{did_you_mean(key, comp.variables)}")
             if var.causality not in ("parameter", "input", "structuralParameter") and not (
                     var.causality == "local" and var.variability != "constant"):
-                raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is a {var.causality} and cannot be "
+                raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is {_article(var.causality)} and cannot be "
                                   "set; parameters and inputs can")
             if var.type == "Real":
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is Real; {value!r} is not a number")
                 if var.min is not None and value < var.min or var.max is not None and value > var.max:
                     raise ConfigError(f"{self.where}: parameters: {self.name}.{key} = {value!r} is outside its "
-                                      f"declared range [{var.min}, {var.max}]")
+                                      f"declared range ({_declared_range(var.min, var.max)})")
         comp.set(self.parameters)
 
 
@@ -223,12 +223,18 @@ class Scenario:
             raise
         return system
 
+    def check_output_variables(self, system: System) -> None:
+        """[output] variables against the built system; a typo names the file and the key."""
+        if self.output.variables:
+            system.expand(self.output.variables, f"{self.path}: [output] variables: ")
+
     def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True):
         from .execution import Execution
 
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
         try:
+            self.check_output_variables(system)
             return Execution(system, self.experiment, record=self.output.variables, csv=target,
                              every=self.output.every, events=self.events, progress=progress, keep=keep,
                              precision=self.output.precision)
@@ -451,6 +457,15 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=output, events=events, order=list(order), notes=notes)
+
+
+def _article(word: str) -> str:
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _declared_range(lo: float | None, hi: float | None) -> str:
+    """'min 0.0, max 1.0', 'min 0.0' or 'max 1.0': no 'None' in a message."""
+    return ", ".join(f"{k} {v}" for k, v in (("min", lo), ("max", hi)) if v is not None)
 
 
 def _check_stop_time(stop_time: float, experiment: Experiment) -> float:

@@ -97,8 +97,8 @@ class System:
         from_file, where = bool(where), where or f"connection {src} -> {dst}: "
         sc, sv = parse_signal(src, where)
         dc, dv = parse_signal(dst, where)
-        svar = self.component(sc, where).variable(sv)
-        dvar = self.component(dc, where).variable(dv)
+        svar = _variable(self.component(sc, where), sv, where)
+        dvar = _variable(self.component(dc, where), dv, where)
         if svar.causality != "output":
             raise ConfigError(f"{where}{src} is {svar.causality!r}, not an output; a connection must start at an "
                               f"output (outputs of {sc!r}: {', '.join(self.component(sc).outputs()) or 'none'})")
@@ -155,7 +155,7 @@ class System:
                 comp = self.members[cname].component
                 wild = vpat not in comp.variables and any(ch in vpat for ch in "*?[")
                 if not wild:
-                    comp.variable(vpat)
+                    _variable(comp, vpat, where)
                     names = [vpat]
                 else:
                     names = [v for v in comp.outputs() if fnmatchcase(v, vpat)]
@@ -179,3 +179,11 @@ class System:
         exp = Experiment(start=start, stop=stop, step=step, algorithm=algorithm,
                          input_approximation=options.pop("input_approximation", "zoh"))
         return Execution(self, exp, record=record, **options).run()
+
+
+def _variable(comp: Component, name: str, where: str):
+    """comp.variable(name), its error prefixed with where the name was written (file and key)."""
+    try:
+        return comp.variable(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}{exc}") from None

@@ -135,7 +135,7 @@ BAD_INPUT = [
     (BASE["experiment"] + BASE["src"] + "paramters = { value = 1 }\n", ["unknown key 'paramters'", "did you mean 'parameters'"]),
     (BASE["experiment"] + BASE["src"] + "parameters = { valeu = 1 }\n", ["no variable 'valeu'", "did you mean 'value'"]),
     (BASE["experiment"] + BASE["src"] + 'parameters = { value = "high" }\n', ["is Real", "not a number"]),
-    (BASE["experiment"] + BASE["src"] + "parameters = { y = 1.0 }\n", ["src.y is a output and cannot be set"]),
+    (BASE["experiment"] + BASE["src"] + "parameters = { y = 1.0 }\n", ["src.y is an output and cannot be set"]),
     (BASE["experiment"] + '[components.src]\nclass = "pycomps:Constnt"\n', ["no class 'Constnt'", "did you mean 'Constant'"]),
     (BASE["experiment"] + '[components.src]\nclass = "nosuchmodule:X"\n', ["cannot import module 'nosuchmodule'"]),
     (BASE["experiment"] + '[components.src]\nclass = "pycomps.Constant"\n', ["must read 'package.module:ClassName'"]),
