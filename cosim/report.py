@@ -442,7 +442,7 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
                 ax[0].plot(t, df[ref], "k--", lw=1, label="desired")
                 ax[0].plot(t, df[act], "b", lw=0.8, label="actual")
                 ax[0].set_ylabel(f"force [{fu}]")
-                ax[0].legend(loc="upper right")
+                ax[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
                 z0, z1 = case.get("zoom", [S.window[0], min(S.window[1], S.window[0] + 0.2)])
                 m = (t >= z0) & (t <= z1)
                 if not m.any():                                  # zoom outside a shortened (quick) run
@@ -463,7 +463,7 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
             if peak > 0.0 and math.isfinite(peak):
                 ax[2].set_ylim(-1.5 * peak, 1.5 * peak)          # the steady state; the transient is clipped
             ax[2].set_ylabel(f"error [{fu}]")
-            ax[2].legend(loc="upper right")
+            ax[2].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False)
             if ctl in df:
                 ax[3].plot(t, df[ctl] * scale, "r", lw=0.7)
                 ax[3].set_ylabel(f"control [{cu}]")
@@ -479,12 +479,16 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
             md.append(f"![{lab}, {case['name']}]({name})")
             gain = S.controllers[ctrl].get("gain")
             if gain and gain in df:
+                from .plotting import scenario_units
+
+                unit = scenario_units(S.scenario(case, ctrl)).get(gain)
                 fig, a = plt.subplots(figsize=(8, 3))
                 a.plot(t, df[gain], lw=0.8)
                 a.set_xlabel("time [s]")
-                a.set_ylabel(gain)
+                a.set_ylabel(f"{gain} [{unit}]" if unit else gain)
                 a.grid(alpha=0.3)
-                a.set_title(f"{lab} adaptive gain, {case.get('label', case['name'])}", fontsize=10)
+                a.set_title(f"{lab} adaptive gain, {case.get('label', case['name'])}\n"
+                            f"{comp.get('label', comp['name'])}", fontsize=10)
                 fig.tight_layout()
                 gname = f"fig_{comp['name']}_{case['name']}_{ctrl}_gain.png"
                 fig.savefig(out_dir / gname, dpi=90)
