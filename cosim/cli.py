@@ -101,7 +101,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         rows = execution.recorder.rows_written
         if rows and execution.result.steps < sc.experiment.n_steps:
-            print(f"{_plural(rows, 'row')} computed before the failure are in {_shown(csv)}", file=sys.stderr)
+            print(f"{_plural(rows, 'row')} computed before the failure kept in {_shown(csv)}", file=sys.stderr)
     exp = sc.experiment
     sim = exp.stop - exp.start
     print(f"{Path(args.scenario).name}: {_plural(len(execution.system.members), 'component')}, "

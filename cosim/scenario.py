@@ -362,8 +362,9 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
     if stop_time is not None:
-        Experiment(**exp_values).check(f"{where}: [experiment] ")   # the file's own mistakes first
-        exp_values["stop"] = _check_stop_time(stop_time, Experiment(**exp_values))
+        file_exp = Experiment(**exp_values)
+        Experiment(**{**exp_values, "stop": file_exp.start + file_exp.step}).check(f"{where}: [experiment] ")
+        exp_values["stop"] = _check_stop_time(stop_time, file_exp)   # the file's start and step are fine here
     experiment = Experiment(**exp_values)
     experiment.check(f"{where}: [experiment] ")
     order = exp_table.get("order", [])

@@ -179,3 +179,17 @@ def test_built_fmus_have_normal_permissions(tmp_path):
     finally:
         os.umask(old)
     assert stat.S_IMODE(fmu.stat().st_mode) == 0o644
+
+
+def test_report_says_it_is_running_and_quiet_silences_it(tmp_path):
+    from test_report import _spec
+
+    spec = _spec(tmp_path)
+    spec.write_text(spec.read_text().replace("figures = true", "figures = false"))
+    p = cosim("report", spec, "-o", "out", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert f"report: running the scenarios of {spec} into out" in p.stderr
+    assert "\r" not in p.stderr                     # no ticker in a log
+    assert p.stdout.strip() == f"report: {os.path.join('out', 'report.md')}"
+    p = cosim("report", spec, "-o", "out", "--quiet", cwd=tmp_path)
+    assert p.returncode == 0 and p.stderr == "", p.stderr
