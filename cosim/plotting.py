@@ -91,7 +91,8 @@ def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
             unit = f" [{units[name]}]" if name in units else ""
             ax.plot(df["time"], df[name], lw=1.0, label=name + unit)
         ax.set_ylabel(_axis_label(chosen, units))
-        ax.legend(fontsize=8, loc="best")
+        ax.legend(fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(len(chosen), 3),
+                  frameon=False)                     # above the axis: never over a curve
         ax.grid(True, alpha=0.3)
         axes = [[ax]]
     else:

@@ -76,3 +76,20 @@ def test_units_from_the_scenario_and_overlay(csv, tmp_path):
     p = cosim("plot", csv, "src.y", "lag.y", "--scenario", scenario, "--overlay", "-o", "o.png", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "o.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_overlay_draws_one_axis_with_units_in_the_legend(csv, tmp_path, monkeypatch):
+    from matplotlib.figure import Figure
+
+    from cosim.plotting import plot_csv
+
+    drawn = []
+    monkeypatch.setattr(Figure, "savefig", lambda fig, *a, **k: drawn.append(fig))
+    units = {"src.y": "V", "lag.y": "V"}
+    plot_csv(csv, ["src.y", "lag.y"], tmp_path / "o.png", units=units, overlay=True)
+    plot_csv(csv, ["src.y", "m.y[0]"], tmp_path / "p.png", units=units)
+    overlay, panels = drawn
+    (ax,) = overlay.get_axes()
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["src.y [V]", "lag.y [V]"]
+    assert ax.get_ylabel() == "[V]" and len(ax.get_lines()) == 2
+    assert [a.get_ylabel() for a in panels.get_axes()] == ["src.y\n[V]", "m.y[0]"]
