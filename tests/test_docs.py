@@ -2,7 +2,8 @@
 
 The tracked files (`git ls-files`) are copied to a temporary folder, one copy per document, and the blocks of a
 document run there in order (a block may use what an earlier block of the same document wrote):
-- ```bash / ```sh / ```console: bash with `set -e`, this venv's `cosim` and `python` first on PATH;
+- ```bash / ```sh / ```console: bash with `set -e`, this venv's `cosim` and `python` first on PATH (in a console
+  block only the lines after a `$ ` prompt; the others are output);
 - ```python: this venv's python, from the clone's root;
 - ```toml: must parse; a block with both `[experiment]` and `[components...]` is a whole scenario and is written to
   `scenarios/` (its paths are relative to a scenario file) and must pass `cosim validate`;
@@ -129,8 +130,8 @@ def run_block(block: Block, clone: Path) -> None:
     """Run one block in `clone`; raise AssertionError with its output if it fails."""
     where = f"{block.id} (in {clone})"
     if block.lang in SHELL:
-        text = "\n".join(line.removeprefix("$ ") for line in block.text.splitlines()) if block.lang == "console" \
-            else block.text
+        text = block.text if block.lang != "console" else "\n".join(   # console: the "$ " lines; the rest is output
+            line[2:] for line in block.text.splitlines() if line.startswith("$ "))
         cmd = ["bash", "-c", "set -e\n" + text]
     elif block.lang == "python":
         script = clone.parent / f"block_{block.line}.py"
@@ -204,3 +205,16 @@ def test_extractor_finds_blocks() -> None:
     langs = [b.lang for b in readme]
     assert "bash" in langs and "python" in langs and "toml" in langs
     assert all(b.text.strip() for b in ALL_BLOCKS)
+
+
+def test_runner_fails_a_broken_block(tmp_path) -> None:
+    """The harness itself: a failing command, bad TOML and an invalid scenario fail; console output is not run."""
+    (tmp_path / "scenarios").mkdir()
+    doc = ROOT / "README.md"
+    run_block(Block(doc, 1, "console", "$ echo hello\nhello\n$ true\n"), tmp_path)
+    for block in (Block(doc, 2, "bash", "true\nfalse\ntrue\n"),
+                  Block(doc, 3, "toml", "a = [\n"),
+                  Block(doc, 4, "toml", '[experiment]\nstop = 1.0\n[components.x]\nfmu = "nowhere.fmu"\n'),
+                  Block(doc, 5, "python", "raise SystemExit(3)\n")):
+        with pytest.raises(AssertionError):
+            run_block(block, tmp_path)
