@@ -477,7 +477,7 @@ def _check_stop_time(stop_time: float, experiment: Experiment) -> float:
     stop = float(stop_time)
     if stop <= start:
         raise ConfigError(f"--stop-time {stop:g}: must be after the start time {start:g} s")
-    n = (stop - start) / step
+    n = (stop - start) / step if step > 0 else 0.0    # a bad step is the file's error, reported by its check
     if abs(n - round(n)) > 1e-6 * max(1.0, n):
         raise ConfigError(f"--stop-time {stop:g}: must be a whole number of steps of {step:g} s after the start "
                           f"time {start:g} s, e.g. --stop-time {start + math.ceil(n) * step:.12g}")

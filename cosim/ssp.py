@@ -347,7 +347,9 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         raise ConfigError(f"{where}: the package gives no step size (no osp:FixedStepAlgorithm baseStepSize and no "
                           "FMU default experiment step); give one")
     if stop_time is not None:
-        stop = float(stop_time)
+        from .scenario import _check_stop_time
+
+        stop = _check_stop_time(stop_time, Experiment(start=start, step=step))
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
     for name, h in hints.items():

@@ -193,3 +193,14 @@ def test_report_says_it_is_running_and_quiet_silences_it(tmp_path):
     assert p.stdout.strip() == f"report: {os.path.join('out', 'report.md')}"
     p = cosim("report", spec, "-o", "out", "--quiet", cwd=tmp_path)
     assert p.returncode == 0 and p.stderr == "", p.stderr
+
+
+def test_stop_time_on_an_ssp_names_the_option(tmp_path, build_test_fmu):
+    lag = build_test_fmu("first_order_lag")
+    (tmp_path / "s.toml").write_text(f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.lag]\nfmu = "{lag}"\n')
+    p = cosim("export-ssp", "s.toml", "-o", "s.ssp", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    _bad(cosim("run", "s.ssp", "--stop-time", "-1", cwd=tmp_path), "--stop-time -1: must be after the start time 0 s")
+    p = cosim("run", "s.ssp", "--stop-time", "0.05", "-o", "s.csv", "--quiet", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert pd.read_csv(tmp_path / "s.csv")["time"].iloc[-1] == pytest.approx(0.05)
