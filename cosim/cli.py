@@ -217,7 +217,8 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
 def cmd_export_fmu(args: argparse.Namespace) -> int:
     from .export import export_component
 
-    out = export_component(args.component, _output_file(args.output, suffix=".fmu"), parameters=_overrides(args.set, "param=value"))
+    out = export_component(args.component, _output_file(args.output, suffix=".fmu"),
+                           parameters=_overrides(args.set, "param=value"))
     print(f"wrote {out}")
     return 0
 

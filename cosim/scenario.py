@@ -173,8 +173,8 @@ class ComponentSpec:
                                   f"{did_you_mean(key, comp.variables)}")
             if var.causality not in ("parameter", "input", "structuralParameter") and not (
                     var.causality == "local" and var.variability != "constant"):
-                raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is {_article(var.causality)} and cannot be "
-                                  "set; parameters and inputs can")
+                raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is {_article(var.causality)} and "
+                                  "cannot be set; parameters and inputs can")
             if var.type == "Real":
                 if isinstance(value, bool) or not isinstance(value, (int, float)):
                     raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is Real; {value!r} is not a number")

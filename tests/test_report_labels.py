@@ -23,7 +23,8 @@ def test_figure_titles_unique_units_and_legends_outside(tmp_path, monkeypatch):
         axes = fig.get_axes()
         seen.append({
             "name": Path(fname).name,
-            "title": (fig._suptitle.get_text() if fig._suptitle else "") + " | " + " ".join(a.get_title() for a in axes),
+            "title": (fig._suptitle.get_text() if fig._suptitle else "") + " | "
+                     + " ".join(a.get_title() for a in axes),
             "ylabels": [a.get_ylabel() for a in axes],
             "legends_outside": all(a.get_legend().get_window_extent().y0 >= a.get_window_extent().y1 - 1.0
                                    for a in axes if a.get_legend() is not None),
