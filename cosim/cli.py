@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import traceback
@@ -26,6 +27,19 @@ def _plural(n: int, word: str) -> str:
 def _progress(quiet: bool) -> bool:
     """A progress bar only on a terminal: in a log file its redraws are noise."""
     return not quiet and sys.stderr.isatty()
+
+
+@contextlib.contextmanager
+def _bars_only_on_a_terminal():
+    """Off a terminal, tqdm bars drawn by library code are disabled (TQDM_DISABLE); its other messages stay."""
+    if sys.stderr.isatty() or "TQDM_DISABLE" in os.environ:
+        yield
+        return
+    os.environ["TQDM_DISABLE"] = "1"
+    try:
+        yield
+    finally:
+        del os.environ["TQDM_DISABLE"]
 
 
 def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path:
@@ -233,8 +247,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         out = Path("results") / "sweeps" / Path(args.sweep).stem
     out = _output_dir(out, "-o" if args.output else "output")
     workers = args.workers if args.workers is not None else max(1, min(len(sweep.design()), os.cpu_count() or 1))
-    summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler, progress=_progress(args.quiet),
-                        retry_failed=args.retry_failed)
+    with _bars_only_on_a_terminal():   # the bar's redraws would fill a log; "N runs already finished" stays
+        summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler,
+                            progress=not args.quiet, retry_failed=args.retry_failed)
     failed = summary[summary["status"] != "ok"]
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
     print(f"{Path(args.sweep).name}: {len(summary)} runs ({len(summary) - len(failed)} ok, {len(failed)} failed) "

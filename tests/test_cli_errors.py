@@ -204,3 +204,16 @@ def test_stop_time_on_an_ssp_names_the_option(tmp_path, build_test_fmu):
     p = cosim("run", "s.ssp", "--stop-time", "0.05", "-o", "s.csv", "--quiet", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert pd.read_csv(tmp_path / "s.csv")["time"].iloc[-1] == pytest.approx(0.05)
+
+
+def test_sweep_log_has_messages_but_no_bar(scenario, tmp_path):
+    sweep = tmp_path / "scen" / "sw.toml"
+    sweep.write_text('scenario = "one.toml"\n[grid]\n"src.value" = [1.0, 2.0, 3.0]\n'
+                     '[metrics]\nlast = "last(src.y)"\n')
+    p = cosim("sweep", sweep, "-o", "sw", "--workers", "1", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "3 runs (3 ok, 0 failed)" in p.stdout
+    assert "\r" not in p.stderr and "run/s" not in p.stderr, p.stderr
+    p = cosim("sweep", sweep, "-o", "sw", "--workers", "1", cwd=tmp_path)
+    assert "3 of 3 runs already finished" in p.stderr, p.stderr
+    assert "\r" not in p.stderr
