@@ -28,7 +28,7 @@ ROOT = Path(__file__).resolve().parents[1]
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SHELL = {"bash", "sh", "console", "shell"}
 LISTING = {"", "text"}
-TIMEOUT = 300.0    # s per block; the slowest (README "Using it") takes about 30 s on an idle 2-core machine
+TIMEOUT = 300.0    # s per block; the slowest (README "Using it", about 20 s of CPU) takes 45-90 s on a loaded 2-core machine
 
 # Blocks known to fail on this branch, by the sha1 of their text, so that an edited block runs again for real.
 # docs/sweeps.md belongs to the sweeps work of issue 11 item 1 (its Python example hangs without a
