@@ -115,7 +115,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         rows = execution.recorder.rows_written
         if rows and execution.result.steps < sc.experiment.n_steps:
-            print(f"{_plural(rows, 'row')} computed before the failure kept in {_shown(csv)}", file=sys.stderr)
+            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
     exp = sc.experiment
     sim = exp.stop - exp.start
     print(f"{Path(args.scenario).name}: {_plural(len(execution.system.members), 'component')}, "
@@ -125,7 +125,7 @@ def cmd_run(args: argparse.Namespace) -> int:
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {_plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {_plural(result.rows, 'row')} x {_plural(len(execution.recorder.columns), 'column')} -> {_shown(csv)}")
-    for note in sc.notes + result.notes:
+    for note in dict.fromkeys(sc.notes + result.notes):   # once each, wherever the execution puts them
         print(f"  note: {note}")
     for comp in execution.system.components:
         warned = getattr(comp, "warnings_note", None)
@@ -142,7 +142,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), isolate=True if args.isolate_all else None)
     system = sc.build()
     try:
-        sc.check_output_variables(system)
         Execution(system, sc.experiment, record=sc.output.variables, csv=None, events=sc.events)
         order, cycles = system.stepping_order()
         print(f"{args.scenario}: OK")

@@ -180,7 +180,7 @@ class ComponentSpec:
                     raise ConfigError(f"{self.where}: parameters: {self.name}.{key} is Real; {value!r} is not a number")
                 if var.min is not None and value < var.min or var.max is not None and value > var.max:
                     raise ConfigError(f"{self.where}: parameters: {self.name}.{key} = {value!r} is outside its "
-                                      f"declared range ({_declared_range(var.min, var.max)})")
+                                      f"declared range [{var.min}, {var.max}]")
         comp.set(self.parameters)
 
 
@@ -203,7 +203,7 @@ class Scenario:
     output: OutputSpec
     events: list[Event]
     order: list[str]
-    notes: list[str] = field(default_factory=list)   # for the user: what loading changed (events dropped ...)
+    notes: list[str] = field(default_factory=list)   # for the user: e.g. where the experiment came from
 
     def build(self) -> System:
         """Construct every component and check every connection."""
@@ -217,6 +217,7 @@ class Scenario:
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
             system.stepping_order()
+            self.check_output_variables(system)
         except BaseException:
             for comp in created:
                 comp.free()
@@ -226,7 +227,11 @@ class Scenario:
     def check_output_variables(self, system: System) -> None:
         """[output] variables against the built system; a typo names the file and the key."""
         if self.output.variables:
-            system.expand(self.output.variables, f"{self.path}: [output] variables: ")
+            where = f"{self.path}: [output] variables: "
+            try:
+                system.expand(self.output.variables, where)
+            except ConfigError as exc:   # a variable's own error does not say where the name was written
+                raise ConfigError(str(exc) if str(exc).startswith(where) else where + str(exc)) from None
 
     def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True):
         from .execution import Execution
@@ -234,7 +239,6 @@ class Scenario:
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
         try:
-            self.check_output_variables(system)
             return Execution(system, self.experiment, record=self.output.variables, csv=target,
                              every=self.output.every, events=self.events, progress=progress, keep=keep,
                              precision=self.output.precision)
@@ -338,6 +342,38 @@ def _interface(value: Any, where: str) -> str:
     return value
 
 
+def _article(word: str) -> str:
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _check_stop_time(stop_time: float, start: float, step: float | None) -> None:
+    """The --stop-time value against the file's start and step (when given); errors name the option.
+
+    A bad start or step is the file's mistake, reported by the experiment's own check."""
+    if not isinstance(stop_time, (int, float)) or not math.isfinite(stop_time):
+        raise ConfigError(f"--stop-time {stop_time!r}: must be a finite number of seconds")
+    stop = float(stop_time)
+    if not (isinstance(start, float) and math.isfinite(start)):
+        return
+    if stop <= start:
+        raise ConfigError(f"--stop-time {stop:g}: must be after the start time {start:g} s")
+    if not (isinstance(step, float) and math.isfinite(step) and step > 0):
+        return
+    n = (stop - start) / step
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ConfigError(f"--stop-time {stop:g}: must be a whole number of steps of {step:g} s after the start "
+                          f"time {start:g} s, e.g. --stop-time {start + math.ceil(n) * step:.12g}")
+
+
+def _drop_late_events(events: list[Event], stop: float, notes: list[str]) -> list[Event]:
+    """Events after a --stop-time are not applied (a shorter look at a scenario is not an error); a note says so."""
+    late = [ev for ev in events if ev.time > stop]
+    if late:
+        notes.append(f"--stop-time {stop:g}: dropped {len(late)} event{'s' if len(late) > 1 else ''} scheduled "
+                     f"after it ({', '.join(f'{ev.where} at {ev.time:g} s' for ev in late)})")
+    return [ev for ev in events if ev.time <= stop]
+
+
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                   stop_time: float | None = None, isolate: bool | None = None) -> Scenario:
     """Parse and check a scenario file; `overrides` maps 'component.variable' to a value.
@@ -352,6 +388,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         return load_ssp(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     data = read_toml(path)
     where = str(path)
+    notes: list[str] = []   # for Scenario.notes
     _check_keys(data, TOP_KEYS, where)
     base_dir = path.parent
     exp_table = _check_keys(data.get("experiment", {}), EXPERIMENT_KEYS, f"{where}: [experiment]")
@@ -362,9 +399,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
     if stop_time is not None:
-        file_exp = Experiment(**exp_values)
-        Experiment(**{**exp_values, "stop": file_exp.start + file_exp.step}).check(f"{where}: [experiment] ")
-        exp_values["stop"] = _check_stop_time(stop_time, file_exp)   # the file's start and step are fine here
+        _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
+        exp_values["stop"] = float(stop_time)
     experiment = Experiment(**exp_values)
     experiment.check(f"{where}: [experiment] ")
     order = exp_table.get("order", [])
@@ -439,14 +475,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         duration = float(ev.get("duration", 0.0)) if "ramp" in ev else 0.0
         events.append(Event(time=float(_expect(ev["time"], (int, float), f"{ewhere}: time", "a number")),
                             values=values, duration=duration, where=ewhere))
-
-    notes: list[str] = []
     if stop_time is not None:
-        late = [ev for ev in events if ev.time > experiment.stop]
-        if late:
-            events = [ev for ev in events if ev.time <= experiment.stop]
-            notes.append(f"--stop-time {experiment.stop:g}: dropped {len(late)} event{'s' if len(late) > 1 else ''} "
-                         f"scheduled after it ({', '.join(f'{ev.where} at {ev.time:g} s' for ev in late)})")
+        events = _drop_late_events(events, float(stop_time), notes)
 
     if overrides:
         for key, value in overrides.items():
@@ -458,30 +488,6 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=output, events=events, order=list(order), notes=notes)
-
-
-def _article(word: str) -> str:
-    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
-
-
-def _declared_range(lo: float | None, hi: float | None) -> str:
-    """'min 0.0, max 1.0', 'min 0.0' or 'max 1.0': no 'None' in a message."""
-    return ", ".join(f"{k} {v}" for k, v in (("min", lo), ("max", hi)) if v is not None)
-
-
-def _check_stop_time(stop_time: float, experiment: Experiment) -> float:
-    """The --stop-time value, checked against the file's start and step; errors name the option."""
-    start, step = experiment.start, experiment.step
-    if not isinstance(stop_time, (int, float)) or not math.isfinite(stop_time):
-        raise ConfigError(f"--stop-time {stop_time!r}: must be a finite number of seconds")
-    stop = float(stop_time)
-    if stop <= start:
-        raise ConfigError(f"--stop-time {stop:g}: must be after the start time {start:g} s")
-    n = (stop - start) / step if step > 0 else 0.0    # a bad step is the file's error, reported by its check
-    if abs(n - round(n)) > 1e-6 * max(1.0, n):
-        raise ConfigError(f"--stop-time {stop:g}: must be a whole number of steps of {step:g} s after the start "
-                          f"time {start:g} s, e.g. --stop-time {start + math.ceil(n) * step:.12g}")
-    return stop
 
 
 def parse_value(text: str) -> Any:

@@ -349,7 +349,8 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
     if stop_time is not None:
         from .scenario import _check_stop_time
 
-        stop = _check_stop_time(stop_time, Experiment(start=start, step=step))
+        _check_stop_time(stop_time, start, step)
+        stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
     for name, h in hints.items():

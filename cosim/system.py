@@ -155,7 +155,7 @@ class System:
                 comp = self.members[cname].component
                 wild = vpat not in comp.variables and any(ch in vpat for ch in "*?[")
                 if not wild:
-                    _variable(comp, vpat, where)
+                    comp.variable(vpat)
                     names = [vpat]
                 else:
                     names = [v for v in comp.outputs() if fnmatchcase(v, vpat)]

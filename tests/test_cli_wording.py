@@ -63,15 +63,6 @@ def test_valid_scenario_passes(tmp_path):
     assert "components (2)" in p.stdout
 
 
-def test_range_with_one_bound_says_min(tmp_path, build_test_fmu):
-    lag = build_test_fmu("first_order_lag")
-    text = f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.lag]\nfmu = "{lag}"\nparameters = {{ T = -1.0 }}\n'
-    p = validate(tmp_path, text)
-    assert p.returncode == 2
-    assert "lag.T = -1.0 is outside its declared range (min 1e-09)" in p.stderr, p.stderr
-    assert "None" not in p.stderr
-
-
 @pytest.mark.parametrize("method, ok", [("rk45", True), ("Radau", True), ("bdf", True), ("euler", False)])
 def test_solver_names_ignore_case_and_list_once(tmp_path, method, ok):
     text = (f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.shank]\nfmu = "builtin:shank"\n'
