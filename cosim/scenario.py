@@ -180,7 +180,7 @@ class ComponentSpec:
                                   f"{did_you_mean(key, comp.variables)}")
             if var.causality not in ("parameter", "input", "structuralParameter") and not (
                     var.causality == "local" and var.variability != "constant"):
-                raise ConfigError(f"{where}{self.name}.{key} is a {var.causality} and cannot be "
+                raise ConfigError(f"{where}{self.name}.{key} is {_article(var.causality)} and cannot be "
                                   "set; parameters and inputs can")
             if option and var.kind in ("string", "binary") and not isinstance(value, str):
                 value = option.text
@@ -229,11 +229,21 @@ class Scenario:
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
             system.stepping_order()
+            self.check_output_variables(system)
         except BaseException:
             for comp in created:
                 comp.free()
             raise
         return system
+
+    def check_output_variables(self, system: System) -> None:
+        """[output] variables against the built system; a typo names the file and the key."""
+        if self.output.variables:
+            where = f"{self.path}: [output] variables: "
+            try:
+                system.expand(self.output.variables, where)
+            except ConfigError as exc:   # a variable's own error does not say where the name was written
+                raise ConfigError(str(exc) if str(exc).startswith(where) else where + str(exc)) from None
 
     def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True):
         from .execution import Execution
@@ -346,6 +356,38 @@ def _interface(value: Any, where: str) -> str:
     return value
 
 
+def _article(word: str) -> str:
+    return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
+
+
+def _check_stop_time(stop_time: float, start: float, step: float | None) -> None:
+    """The --stop-time value against the file's start and step (when given); errors name the option.
+
+    A bad start or step is the file's mistake, reported by the experiment's own check."""
+    if not isinstance(stop_time, (int, float)) or not math.isfinite(stop_time):
+        raise ConfigError(f"--stop-time {stop_time!r}: must be a finite number of seconds")
+    stop = float(stop_time)
+    if not (isinstance(start, float) and math.isfinite(start)):
+        return
+    if stop <= start:
+        raise ConfigError(f"--stop-time {stop:g}: must be after the start time {start:g} s")
+    if not (isinstance(step, float) and math.isfinite(step) and step > 0):
+        return
+    n = (stop - start) / step
+    if abs(n - round(n)) > 1e-6 * max(1.0, n):
+        raise ConfigError(f"--stop-time {stop:g}: must be a whole number of steps of {step:g} s after the start "
+                          f"time {start:g} s, e.g. --stop-time {start + math.ceil(n) * step:.12g}")
+
+
+def _drop_late_events(events: list[Event], stop: float, notes: list[str]) -> list[Event]:
+    """Events after a --stop-time are not applied (a shorter look at a scenario is not an error); a note says so."""
+    late = [ev for ev in events if ev.time > stop]
+    if late:
+        notes.append(f"--stop-time {stop:g}: dropped {len(late)} event{'s' if len(late) > 1 else ''} scheduled "
+                     f"after it ({', '.join(f'{ev.where} at {ev.time:g} s' for ev in late)})")
+    return [ev for ev in events if ev.time <= stop]
+
+
 def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                   stop_time: float | None = None, isolate: bool | None = None) -> Scenario:
     """Parse and check a scenario file; `overrides` maps 'component.variable' to a value.
@@ -360,6 +402,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         return load_ssp(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     data = read_toml(path)
     where = str(path)
+    notes: list[str] = []   # for Scenario.notes
     _check_keys(data, TOP_KEYS, where)
     base_dir = path.parent
     exp_table = _check_keys(data.get("experiment", {}), EXPERIMENT_KEYS, f"{where}: [experiment]")
@@ -373,6 +416,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")
     if stop_time is not None:
+        _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
     missing = [k for k in ("start", "stop", "step") if k not in exp_values]
     if not missing:
@@ -455,6 +499,8 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
         duration = float(ev.get("duration", 0.0)) if "ramp" in ev else 0.0
         events.append(Event(time=float(_expect(ev["time"], (int, float), f"{ewhere}: time", "a number")),
                             values=values, duration=duration, where=ewhere))
+    if stop_time is not None:
+        events = _drop_late_events(events, float(stop_time), notes)
 
     apply_overrides(components, overrides)
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,

@@ -364,6 +364,9 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         raise ConfigError(f"{where}: the package gives no step size (no osp:FixedStepAlgorithm baseStepSize and no "
                           "FMU default experiment step); give one")
     if stop_time is not None:
+        from .scenario import _check_stop_time
+
+        _check_stop_time(stop_time, start, step)
         stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")

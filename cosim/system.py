@@ -94,11 +94,11 @@ class System:
 
     def connect(self, src: str, dst: str, gain: float = 1.0, offset: float = 0.0, where: str = "") -> Connection:
         """Connect 'a.y' to 'b.u' after checking names, causality, type, units and single driver."""
-        where = where or f"connection {src} -> {dst}: "
+        from_file, where = bool(where), where or f"connection {src} -> {dst}: "
         sc, sv = parse_signal(src, where)
         dc, dv = parse_signal(dst, where)
-        svar = self.component(sc, where).variable(sv)
-        dvar = self.component(dc, where).variable(dv)
+        svar = _variable(self.component(sc, where), sv, where)
+        dvar = _variable(self.component(dc, where), dv, where)
         if svar.causality != "output":
             raise ConfigError(f"{where}{src} is {svar.causality!r}, not an output; a connection must start at an "
                               f"output (outputs of {sc!r}: {', '.join(self.component(sc).outputs()) or 'none'})")
@@ -115,9 +115,10 @@ class System:
         if (gain != 1.0 or offset != 0.0) and svar.kind != "float":
             raise ConfigError(f"{where}gain/offset only apply to Float64 and Float32 (Real) variables, not {svar.type}")
         if svar.unit and dvar.unit and svar.unit != dvar.unit and gain == 1.0 and offset == 0.0:
+            example = (f'{{ from = "{src}", to = "{dst}", gain = 1e-3 }}' if from_file
+                       else f'system.connect("{src}", "{dst}", gain=1e-3)')
             raise ConfigError(f"{where}unit mismatch: {src} is in {svar.unit!r}, {dst} in {dvar.unit!r}; give the "
-                              "connection a gain/offset that converts between them, e.g. "
-                              "{ from = \"...\", to = \"...\", gain = 1e-3 }")
+                              f"connection a gain/offset that converts between them, e.g. {example}")
         for c in self.connections:
             if (c.dst, c.dst_var) == (dc, dv):
                 raise ConfigError(f"{where}input {dst} is already driven by {c.src}.{c.src_var}; "
@@ -184,3 +185,11 @@ class System:
                          input_approximation=options.pop("input_approximation", "zoh"),
                          strict_fixed_step=options.pop("strict_fixed_step", False))
         return Execution(self, exp, record=record, **options).run()
+
+
+def _variable(comp: Component, name: str, where: str):
+    """comp.variable(name), its error prefixed with where the name was written (file and key)."""
+    try:
+        return comp.variable(name)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}{exc}") from None
