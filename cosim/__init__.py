@@ -7,6 +7,7 @@ or build a system in code with System, FMUComponent and PythonComponent subclass
 """
 from .algorithm import Experiment
 from .component import Component, PythonComponent
+from .data_source import DataSource
 from .errors import ComponentError, ConfigError, CosimError
 from .execution import Execution, run_scenario
 from .fmu_component import FMUComponent
@@ -14,5 +15,5 @@ from .manipulators import Event
 from .scenario import load_scenario
 from .system import System
 
-__all__ = ["Component", "ComponentError", "ConfigError", "CosimError", "Event", "Execution", "Experiment",
+__all__ = ["Component", "ComponentError", "ConfigError", "CosimError", "DataSource", "Event", "Execution", "Experiment",
            "FMUComponent", "PythonComponent", "System", "load_scenario", "run_scenario"]

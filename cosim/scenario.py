@@ -24,7 +24,9 @@ from .system import System, parse_connection
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
-                  "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout")
+                  "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
+                  "source", "columns", "time_column", "interpolation", "repeat", "units")
+SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
 OUTPUT_KEYS = ("csv", "variables", "every", "precision")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
@@ -89,6 +91,8 @@ class ComponentSpec:
     solver: dict[str, Any] = field(default_factory=dict)   # model-exchange integrator options
     isolate: bool | None = None             # run the FMU in a worker process (cosim.isolation); None: [experiment]
     timeout: float | None = None            # per-call timeout of an isolated FMU, seconds
+    source: str | None = None               # a data file played as outputs (cosim.data_source)
+    source_options: dict[str, Any] = field(default_factory=dict)   # SOURCE_KEYS
     base_dir: Path = Path(".")
     where: str = ""
 
@@ -106,6 +110,10 @@ class ComponentSpec:
             from .me_component import open_fmu
 
             comp = open_fmu(self.name, self.resolve_fmu(), self.interface, self.validate, self.solver)
+        elif self.source is not None:
+            from .data_source import DataSource
+
+            comp = DataSource(self.name, self.resolve_source(), where=self.where, **self.source_options)
         else:
             comp = self._construct()
         if self.map:
@@ -126,6 +134,10 @@ class ComponentSpec:
 
             return builtin_fmu(target.removeprefix("builtin:"), self.fmi_version)
         path = Path(target)
+        return path if path.is_absolute() else (self.base_dir / path)
+
+    def resolve_source(self) -> Path:
+        path = Path(str(self.source))
         return path if path.is_absolute() else (self.base_dir / path)
 
     def _construct(self) -> Component:
@@ -258,26 +270,37 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
             merged["fmu"] = base.fmu
         if base.cls is not None:
             merged["class"] = base.cls
+        if base.source is not None:
+            merged["source"] = base.source
+            merged.update(base.source_options)
         fmu_dir = cls_dir = base.base_dir
-    if "fmu" in table or "class" in table:
+    if "fmu" in table or "class" in table or "source" in table:
         merged.pop("fmu", None)
         merged.pop("class", None)
+        merged.pop("source", None)
         merged.pop("map", None)   # a config's map names the config's FMU
         fmu_dir = cls_dir = base_dir
     for key in ("fmu", "class", "step_multiplier", "input_approximation", "fmi_version", "validate", "interface",
-                "solver", "isolate", "timeout"):
+                "solver", "isolate", "timeout", "source", *SOURCE_KEYS):
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
         params.update(_flatten(_check_keys(table["parameters"], tuple(table["parameters"]), f"{where}: parameters")))
-    if "fmu" in merged and "class" in merged:
-        raise ConfigError(f"{where}: give either 'fmu' or 'class', not both")
-    if "fmu" not in merged and "class" not in merged:
+    kinds = [k for k in ("fmu", "class", "source") if k in merged]
+    if len(kinds) > 1:
+        raise ConfigError(f"{where}: give one of 'fmu', 'class' or 'source', not {' and '.join(repr(k) for k in kinds)}")
+    if not kinds:
         if not seen and "config" not in table:
-            raise ConfigError(f"{where}: needs 'fmu = \"path/to/model.fmu\"', 'class = \"package.module:Class\"' "
-                              "or 'config = \"path/to/config.toml\"'")
+            raise ConfigError(f"{where}: needs 'fmu = \"path/to/model.fmu\"', 'class = \"package.module:Class\"', "
+                              "'source = \"data.csv\"' or 'config = \"path/to/config.toml\"'")
         if not seen:
-            raise ConfigError(f"{where}: neither the table nor its config gives 'fmu' or 'class'")
+            raise ConfigError(f"{where}: neither the table nor its config gives 'fmu', 'class' or 'source'")
+    source = merged.get("source")
+    if source is not None:
+        _expect(source, str, f"{where}: source", "a path to a CSV or Parquet file")
+    for key in SOURCE_KEYS:
+        if key in merged and source is None:
+            raise ConfigError(f"{where}: {key!r} is an option of a data source (source = \"data.csv\")")
     fmu = merged.get("fmu")
     if fmu is not None:
         _expect(fmu, (str,), f"{where}: fmu", "a path or 'builtin:NAME'")
@@ -299,7 +322,16 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          solver=dict(_expect(merged.get("solver", {}), dict, f"{where}: solver",
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
+                         source=source, source_options=_source_options(merged, where),
                          base_dir=fmu_dir if fmu is not None else cls_dir, where=where)
+
+
+def _source_options(merged: dict, where: str) -> dict[str, Any]:
+    """The data-source keys, type-checked (cosim.data_source checks the values against the file)."""
+    kinds = {"columns": ((list, dict), "a list of column names or a table { output = \"column\" }"),
+             "time_column": (str, "a column name"), "interpolation": (str, '"hold" or "linear"'),
+             "repeat": (bool, "true or false"), "units": (dict, 'a table { output = "unit" }')}
+    return {k: _expect(merged[k], kinds[k][0], f"{where}: {k}", kinds[k][1]) for k in SOURCE_KEYS if k in merged}
 
 
 def _isolate(merged: dict, fmu: Any, where: str) -> bool | None:
