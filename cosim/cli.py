@@ -151,6 +151,13 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_graph(args: argparse.Namespace) -> int:
+    from .system_picture import scenario_picture
+
+    print(f"wrote {scenario_picture(args.scenario, Path(args.output))}")
+    return 0
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
@@ -208,6 +215,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--fmi-version", default="2.0", choices=["2.0", "3.0"])
     i.add_argument("--no-validate", action="store_true")
     i.set_defaults(func=cmd_inspect)
+
+    g = sub.add_parser("graph", help="draw a scenario's system: components, connections, loops, stepping order")
+    g.add_argument("scenario", help="scenario file (TOML) or SSP package")
+    g.add_argument("-o", "--output", required=True,
+                   help="picture to write: .png, .svg or .pdf (drawn with matplotlib) or .dot (Graphviz text)")
+    g.set_defaults(func=cmd_graph)
 
     pl = sub.add_parser("plot", help="plot signals of a result CSV against time")
     pl.add_argument("csv")

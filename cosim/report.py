@@ -301,6 +301,8 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     md += [f"Runs of {S.stop:g} s; steady-state window {S.window[0]:g} .. {S.window[1]:g} s."
            + (" **Quick mode** (short runs, reduced grids): not for conclusions." if quick else ""), ""]
 
+    md += _system_figure(S.scenario(S.cases[0], base_ctrl), out_dir)
+
     cmp_header = ["comparison", "case", "error"]
     for ctrl in ctrls:
         lab = S.controllers[ctrl].get("label", ctrl)
@@ -381,6 +383,15 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False) -> Path:
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def _system_figure(scenario: Path, out_dir: Path) -> list[str]:
+    """The loop's picture (cosim graph) for the report's first scenario."""
+    from .system_picture import scenario_picture
+
+    target = scenario_picture(scenario, out_dir / "system.png")
+    return ["## The loop", "", f"![The loop of {scenario.name}: boxes numbered in stepping order, the loop in colour]"
+            f"({target.name})", "", f"The system of `{scenario.name}` (`cosim graph`; DOT text: `-o system.dot`).", ""]
 
 
 def _prebuild(S: _Spec) -> None:
