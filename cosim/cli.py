@@ -30,9 +30,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), stop_time=args.stop_time,
                        isolate=True if args.isolate_all else None)
-    csv = Path(args.output) if args.output else sc.output.csv
-    if csv is None:
-        csv = Path("results") / (Path(args.scenario).stem + ".csv")
+    csv = Path(args.output) if args.output else sc.csv_path()
     execution = sc.execution(csv=csv, progress=not args.quiet, keep=False)
     try:
         result = execution.execute()
@@ -194,7 +192,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a scenario and write its CSV")
     r.add_argument("scenario")
-    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv)")
+    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
+                   "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
     r.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help="override a parameter (repeatable)")
     r.add_argument("--stop-time", type=float)
     r.add_argument("--quiet", action="store_true", help="no progress bar")

@@ -216,6 +216,10 @@ class Scenario:
     events: list[Event]
     order: list[str]
 
+    def csv_path(self) -> Path:
+        """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""
+        return self.output.csv or self.path.parent / "results" / f"{self.path.stem}.csv"
+
     def build(self) -> System:
         """Construct every component and check every connection."""
         system = System(order=list(self.order))

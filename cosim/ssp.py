@@ -6,15 +6,19 @@ FMUs under ``resources/``. Parameter values are inline ``ssd:ParameterValues`` o
 ``.ssv`` file per component. The fixed step goes into the Open Simulation Platform annotation
 (``osp:FixedStepAlgorithm baseStepSize``, read by libcosim) and per-component step multipliers
 into ``osp:StepSizeHint``; the master settings libcosim has no word for (algorithm, order, input
-approximation) go into an annotation of type ``org.exo-cosim``.
+approximation) go into an annotation of type ``org.exo-cosim``. So do the component options SSP has
+no element for (``interface``, ``solver``, ``validate``, ``isolate``, ``timeout``, ``map``: a
+``cosim:Component options`` JSON attribute per component) and the scenario's ``[output]`` variables,
+every and precision: reading our own package back gives the scenario again, option for option.
 
 SSP names FMU variables as the FMU declares them, so a component with a ``map`` is exported with
-its FMU-side names. Python components have no place in an SSP unless exported as FMUs first
+its FMU-side names (the map in the annotation renames them back on import). Python components have no place in an SSP unless exported as FMUs first
 (``python_fmus=True`` uses cosim.export).
 """
 from __future__ import annotations
 
 import atexit
+import json
 import shutil
 import tempfile
 import xml.etree.ElementTree as ET
@@ -36,6 +40,7 @@ NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
 OSP_ANNOTATION = "com.opensimulationplatform"
 COSIM_ANNOTATION = "org.exo-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+COMPONENT_OPTIONS = ("interface", "solver", "validate", "isolate", "timeout", "map")   # in the annotation
 _SSC_TYPES = {"Real": "Real", "Integer": "Integer", "Boolean": "Boolean", "String": "String",
               "Enumeration": "Integer"}
 
@@ -58,6 +63,15 @@ def _parameter_set(name: str, values: list[tuple[str, Any, str]], indent: str, r
         lines.append(f"{indent}    <ssv:Parameter name={quoteattr(pname)}>{_value_element(value, type_)}</ssv:Parameter>")
     lines += [f"{indent}  </ssv:Parameters>", f"{indent}</ssv:ParameterSet>"]
     return "\n".join(lines)
+
+
+def _options(spec: ComponentSpec) -> dict[str, Any]:
+    """The component's options SSP cannot express, those that differ from their defaults."""
+    default = ComponentSpec(name=spec.name)
+    opts = {k: getattr(spec, k) for k in COMPONENT_OPTIONS if getattr(spec, k) != getattr(default, k)}
+    if "map" in opts:
+        opts["map"] = {k: list(v) for k, v in opts["map"].items()}
+    return opts
 
 
 def export_ssp(scenario: Scenario, target: str | Path, parameter_values: str = "inline",
@@ -91,6 +105,9 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
             comp = system.component(name)
             to_inner = getattr(comp, "to_inner", None) or {n: n for n in comp.variables}
             fmu_names[name] = to_inner
+            if spec.source is not None:
+                raise ConfigError(f"{spec.where}: {name!r} is a data source ({spec.source}); SSP 1.0 holds FMUs only: "
+                                  "leave it out of the package, or export the scenario without it")
             if spec.fmu is not None:
                 path = spec.resolve_fmu().resolve()
             elif python_fmus:
@@ -135,10 +152,16 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
                               "            </ssd:ParameterValues>", "          </ssd:ParameterBinding>"]
                 lines.append("        </ssd:ParameterBindings>")
             mult = system.members[name].step_multiplier
-            if mult != 1:
-                lines += ["        <ssd:Annotations>",
-                          f'          <ssc:Annotation type="{OSP_ANNOTATION}"><osp:StepSizeHint value="{exp.step * mult!r}"/>'
-                          "</ssc:Annotation>", "        </ssd:Annotations>"]
+            options = _options(spec)
+            if mult != 1 or options:
+                lines.append("        <ssd:Annotations>")
+                if mult != 1:
+                    lines.append(f'          <ssc:Annotation type="{OSP_ANNOTATION}"><osp:StepSizeHint '
+                                 f'value="{exp.step * mult!r}"/></ssc:Annotation>')
+                if options:
+                    lines.append(f'          <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Component '
+                                 f'options={quoteattr(json.dumps(options, sort_keys=True))}/></ssc:Annotation>')
+                lines.append("        </ssd:Annotations>")
             lines.append("      </ssd:Component>")
             elements += lines
 
@@ -168,7 +191,7 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
             f'baseStepSize="{exp.step!r}"/></osp:Algorithm></ssc:Annotation>',
             f'      <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Experiment algorithm="{exp.algorithm}" '
             f'inputApproximation="{exp.input_approximation}" order={quoteattr(order)} '
-            f'componentInputApproximation={quoteattr(approx_attr)}/></ssc:Annotation>',
+            f'componentInputApproximation={quoteattr(approx_attr)}/>{_output_element(scenario.output)}</ssc:Annotation>',
             "    </ssd:Annotations>",
             "  </ssd:DefaultExperiment>",
             "</ssd:SystemStructureDescription>", ""])
@@ -180,6 +203,12 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
                 zf.writestr(zipfile.ZipInfo(arcname, date_time=(1980, 1, 1, 0, 0, 0)),
                             data.read_bytes() if isinstance(data, Path) else data, zipfile.ZIP_DEFLATED)
     return target
+
+
+def _output_element(out: OutputSpec) -> str:
+    """The scenario's [output] settings but the CSV path (the output-location rule places it on import)."""
+    variables = "" if out.variables is None else f" variables={quoteattr(json.dumps(out.variables))}"
+    return f'<cosim:Output{variables} every="{out.every}" precision="{out.precision}"/>'
 
 
 # import --------------------------------------------------------------------------------------------
@@ -277,6 +306,7 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         raise ConfigError(f"{where}: no ssd:System")
 
     components: dict[str, ComponentSpec] = {}
+    renamed: dict[str, dict[str, str]] = {}   # component -> FMU name -> scenario name (from a stored map)
     default_steps: list[float] = []
     hints: dict[str, float] = {}
     elements = system.find("ssd:Elements", NS)
@@ -308,8 +338,14 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         md = fmpy.read_model_description(str(fmu), validate=False)
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             default_steps.append(float(md.defaultExperiment.stepSize))
-        components[name] = ComponentSpec(name=name, fmu=fmu, parameters=params, base_dir=base,
-                                         fmi_version=md.fmiVersion, where=cwhere, isolate=isolate or None)
+        spec = ComponentSpec(name=name, fmu=fmu, parameters=params, base_dir=base,
+                             fmi_version=md.fmiVersion, where=cwhere, isolate=isolate or None)
+        ours = el.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Component", NS)
+        if ours is not None:
+            _apply_options(spec, ours.get("options", "{}"), isolate, cwhere)
+            renamed[name] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
+            spec.parameters = {renamed[name].get(k, k): v for k, v in spec.parameters.items()}
+        components[name] = spec
 
     connections: list[dict[str, Any]] = []
     conns = system.find("ssd:Connections", NS)
@@ -317,8 +353,10 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         cw = f"{where}: connection {i}: "
         if c.get("startElement") is None or c.get("endElement") is None:
             raise ConfigError(f"{cw}connections to the system's own connectors are not supported")
-        conn: dict[str, Any] = {"from": f"{c.get('startElement')}.{c.get('startConnector')}",
-                                "to": f"{c.get('endElement')}.{c.get('endConnector')}", "where": cw}
+        src, dst = c.get("startElement"), c.get("endElement")
+        src_var = renamed.get(src, {}).get(c.get("startConnector"), c.get("startConnector"))
+        dst_var = renamed.get(dst, {}).get(c.get("endConnector"), c.get("endConnector"))
+        conn: dict[str, Any] = {"from": f"{src}.{src_var}", "to": f"{dst}.{dst_var}", "where": cw}
         lt = c.find("ssc:LinearTransformation", NS)
         if lt is not None:
             conn["gain"] = float(lt.get("factor", 1.0))
@@ -331,6 +369,7 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
     stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
     algorithm, approximation, order, per_comp = "jacobi", "zoh", [], {}
+    output = OutputSpec()
     if de is not None:
         fs = de.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", NS)
         if step is None and fs is not None:
@@ -341,6 +380,11 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
             approximation = ours.get("inputApproximation", approximation)
             order = ours.get("order", "").split()
             per_comp = dict(item.split(":", 1) for item in ours.get("componentInputApproximation", "").split())
+        out = de.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Output", NS)
+        if out is not None:
+            variables = out.get("variables")
+            output = OutputSpec(variables=None if variables is None else json.loads(variables),
+                                every=int(out.get("every", 1)), precision=int(out.get("precision", 12)))
     if step is None and default_steps:
         step = min(default_steps)
     if step is None:
@@ -368,7 +412,28 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
                 raise ConfigError(f"--set {key}: unknown component {comp!r}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=OutputSpec(), events=[], order=[n for n in order if n in components])
+                    output=output, events=[], order=[n for n in order if n in components])
+
+
+def _apply_options(spec: ComponentSpec, text: str, isolate: bool | None, where: str) -> None:
+    """Set the options our export stored (COMPONENT_OPTIONS), checked as a scenario's would be."""
+    from .mapping import parse_map
+    from .scenario import _interface
+
+    try:
+        options = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not JSON: {exc}") from None
+    unknown = set(options) - set(COMPONENT_OPTIONS)
+    if unknown:
+        raise ConfigError(f"{where}: unknown {COSIM_ANNOTATION} options {sorted(unknown)}; known: {COMPONENT_OPTIONS}")
+    spec.interface = _interface(options.get("interface", spec.interface), where)
+    spec.solver = dict(options.get("solver", {}))
+    spec.validate = bool(options.get("validate", True))
+    spec.isolate = True if isolate else options.get("isolate")
+    spec.timeout = options.get("timeout")
+    spec.map = parse_map({k: v if isinstance(v, str) else {"name": v[0], **({"unit": v[1]} if v[1] else {})}
+                          for k, v in options.get("map", {}).items()}, where)
 
 
 def is_ssp(path: str | Path) -> bool:

@@ -114,9 +114,12 @@ def test_mapped_component_is_exported_under_fmu_names(tmp_path):
         config = "{ROOT}/components/shank.toml"
         """))
     out = export_ssp(load_scenario(scenario), tmp_path / "ext.ssp")
-    imported = load_ssp(out)
-    assert imported.components["plant"].parameters == {"valve.current": 0.002, "oil.bulk_modulus": 1.6e9}
-    assert imported.connections[0]["from"] == "plant.rod.force"
+    ssd = zipfile.ZipFile(out).read("SystemStructure.ssd").decode()
+    assert 'startConnector="rod.force"' in ssd and '<ssv:Parameter name="oil.bulk_modulus">' in ssd
+    imported = load_ssp(out)   # the stored map renames the FMU's names back to the scenario's
+    assert imported.components["plant"].parameters == {"u": 0.002, "beta": 1.6e9}
+    assert imported.components["plant"].map == load_scenario(scenario).components["plant"].map
+    assert imported.connections[0]["from"] == "plant.F_rod"
     a, b = _run(scenario), _run(out)
     np.testing.assert_array_equal(a["shank.phi"].to_numpy(), b["shank.phi"].to_numpy())
 
