@@ -257,7 +257,8 @@ def build_parser() -> argparse.ArgumentParser:
     es.set_defaults(func=cmd_export_ssp)
 
     ef = sub.add_parser("export-fmu", help="export a Python component as an FMI 2.0 co-simulation FMU (PythonFMU)")
-    ef.add_argument("component", help="package.module:ClassName, e.g. components.smc:SlidingModeController")
+    ef.add_argument("component", help="package.module:ClassName (importable from the current folder or the Python "
+                    "path), e.g. components.smc:SlidingModeController, or path/to/file.py:ClassName")
     ef.add_argument("-o", "--output", required=True, help="the .fmu file to write")
     ef.add_argument("--set", action="append", metavar="PARAM=VALUE", help="start value of a parameter (repeatable)")
     ef.set_defaults(func=cmd_export_fmu)

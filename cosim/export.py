@@ -7,12 +7,21 @@ builder, and bundles the ``cosim`` package and the class's own package inside th
 not depend on this checkout. The FMU runs the component's own ``do_step``; the host needs a
 Python interpreter with PythonFMU's runtime requirements (numpy, ...) - PythonFMU's binary calls
 into the Python of the process that loads it (see docs/interop.md).
+
+What the FMU needs from that interpreter is declared in ``resources/requirements.txt`` (the
+third-party modules the class imports, with the versions it was exported with; ``pythonfmu deploy``
+installs them). A module the host lacks is named in the error and the FMU's log at instantiate.
+Each FMU imports its bundled packages into module objects of its own, so two exported FMUs in one
+process (or an FMU in the process of this engine) never share a cached ``components`` or ``cosim``.
 """
 from __future__ import annotations
 
 import importlib
+import json
+import os
 import re
 import shutil
+import subprocess
 import sys
 import tempfile
 import xml.etree.ElementTree as ET
@@ -36,21 +45,36 @@ from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Intege
 
 TARGET = {target!r}
 MODULE_FILE = {module_file!r}
+BUNDLED = {bundled!r}   # top-level modules this FMU carries in its resources
 PARAMETERS = {parameters!r}
 VARIABLES = {variables!r}
 TYPES = {{"Real": Real, "Integer": Integer, "Boolean": Boolean, "String": String}}
 
 
 def _load_class(resources):
+    """The class, imported from this FMU's own copy of its packages: whatever another FMU (or the host)
+    imported under the same names is set aside meanwhile and put back afterwards."""
     module_name, _, class_name = TARGET.partition(":")
-    if resources and resources not in sys.path:
-        sys.path.insert(0, resources)
-    if MODULE_FILE:
-        spec = importlib.util.spec_from_file_location(module_name, os.path.join(resources or ".", MODULE_FILE))
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    else:
-        module = importlib.import_module(module_name)
+    ours = lambda m: m.split(".")[0] in BUNDLED
+    others = {{m: sys.modules.pop(m) for m in list(sys.modules) if ours(m)}}
+    sys.path.insert(0, resources or ".")
+    try:
+        if MODULE_FILE:
+            spec = importlib.util.spec_from_file_location(module_name, os.path.join(resources or ".", MODULE_FILE))
+            module = importlib.util.module_from_spec(spec)
+            spec.loader.exec_module(module)
+        else:
+            module = importlib.import_module(module_name)
+    except ImportError as exc:
+        message = (f"{{TARGET}}: the Python running this FMU ({{sys.executable}}) cannot import "
+                   f"{{exc.name or str(exc)!r}}; install what the FMU needs: pip install -r "
+                   f"{{os.path.join(resources or '.', 'requirements.txt')}} (or: pythonfmu deploy -f THE.fmu)")
+        raise ImportError(message) from None
+    finally:
+        sys.path.remove(resources or ".")
+        for m in [m for m in sys.modules if ours(m)]:
+            del sys.modules[m]
+        sys.modules.update(others)
     return getattr(module, class_name)
 
 
@@ -60,10 +84,14 @@ class {class_name}(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        self._component = _load_class(self.resources)(self.instance_name.replace(".", "_") or "component")
+        self._times = (0.0, None)
+        try:
+            self._component = _load_class(self.resources)(self.instance_name.replace(".", "_") or "component")
+        except ImportError as exc:   # PythonFMU logs the exception; stderr shows it whatever the host's logging
+            print(exc, file=sys.stderr)
+            raise
         if PARAMETERS:
             self._component.set(PARAMETERS)
-        self._times = (0.0, None)
         for name, type_, causality, variability, description, settable in VARIABLES:
             self.register_variable(TYPES[type_](
                 name, causality=getattr(Fmi2Causality, causality), variability=getattr(Fmi2Variability, variability),
@@ -106,10 +134,18 @@ def _load(target: str, class_dir: Path | None) -> tuple[type, str | None, Path |
         spec.loader.exec_module(module)  # type: ignore[union-attr]
         module_file = file
     else:
+        cwd = os.getcwd()
+        added = cwd not in sys.path and "" not in sys.path
+        if added:
+            sys.path.insert(0, cwd)   # `cosim export-fmu mygain:Gain` in the folder of mygain.py
         try:
             module = importlib.import_module(module_name)
         except ModuleNotFoundError as exc:
-            raise ConfigError(f"cannot import module {module_name!r} ({exc})") from None
+            raise ConfigError(f"cannot import module {module_name!r} ({exc}; the current folder and the Python "
+                              "path are searched; or give the file: 'path/to/file.py:ClassName')") from None
+        finally:
+            if added:
+                sys.path.remove(cwd)
     cls = getattr(module, class_name, None)
     if not (isinstance(cls, type) and issubclass(cls, Component)):
         raise ConfigError(f"{target!r} is not a cosim Component subclass")
@@ -163,21 +199,70 @@ def export_component(target: str, output: str | Path, parameters: Mapping[str, A
     with tempfile.TemporaryDirectory(prefix="cosim-export-") as tmp:
         tmpdir = Path(tmp)
         script = tmpdir / f"{class_name}.py"
-        script.write_text(_WRAPPER.format(target=target, module_file=module_file, parameters=values,
-                                          variables=variables, class_name=class_name,
-                                          description=(cls.__doc__ or cls.__name__).strip().splitlines()[0]))
         project = [_clean_copy(ROOT, tmpdir / "bundle" / "cosim")]
+        bundled = ["cosim"]
         if module_path is not None:
             project.append(module_path)
+            bundled.append(module_path.stem)
         else:
             top = target.partition(":")[0].split(".")[0]
             mod = sys.modules[top]
             pkg = Path(list(mod.__path__)[0]) if getattr(mod, "__path__", None) else Path(mod.__file__)
             if top != "cosim":
                 project.append(_clean_copy(pkg, tmpdir / "bundle" / pkg.name) if pkg.is_dir() else pkg)
+                bundled.append(top)
+        requirements = tmpdir / "bundle" / "requirements.txt"
+        requirements.write_text(requirements_text(target, module_path, set(bundled)))
+        project.append(requirements)
+        script.write_text(_WRAPPER.format(target=target, module_file=module_file, parameters=values,
+                                          variables=variables, class_name=class_name, bundled=sorted(bundled),
+                                          description=(cls.__doc__ or cls.__name__).strip().splitlines()[0]))
         built = FmuBuilder.build_FMU(script, dest=output, project_files=project)
     _patch_model_description(Path(built), units)
     return Path(built)
+
+
+_IMPORTS_PROBE = """
+import importlib, importlib.util, json, sys
+before = set(sys.modules)
+target, module_file = sys.argv[1], sys.argv[2]
+if module_file:
+    spec = importlib.util.spec_from_file_location("probe_module", module_file)
+    spec.loader.exec_module(importlib.util.module_from_spec(spec))
+else:
+    importlib.import_module(target.partition(":")[0])
+print(json.dumps(sorted({m.split(".")[0] for m in set(sys.modules) - before})))
+"""
+
+
+def requirements_text(target: str, module_path: Path | None, bundled: set[str]) -> str:
+    """resources/requirements.txt: the third-party distributions importing `target` loads (measured in a
+    fresh interpreter), pinned to the versions installed here."""
+    from importlib import metadata
+
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([os.getcwd(), *(p for p in sys.path if p)])}
+    probe = subprocess.run([sys.executable, "-c", _IMPORTS_PROBE, target, str(module_path or "")],
+                           capture_output=True, text=True, env=env, timeout=120)
+    if probe.returncode != 0:
+        raise ConfigError(f"{target}: importing it in a fresh interpreter failed: "
+                          f"{probe.stderr.strip().splitlines()[-1] if probe.stderr.strip() else probe.returncode}")
+    distributions = metadata.packages_distributions()
+    lines = [f"# what {target} imports beyond the Python standard library (exported by cosim export-fmu)"]
+    pins: set[str] = set()   # pythonfmu itself is bundled by its builder
+    for top in json.loads(probe.stdout.strip().splitlines()[-1]):
+        if top in bundled or top in sys.stdlib_module_names or top.startswith("_") or top == "probe_module":
+            continue
+        names = distributions.get(top)
+        if names:
+            pins.update(names)
+        else:
+            lines.append(f"# {top}: imported, but from no installed distribution (bundle it or install it by hand)")
+    for name in sorted(pins, key=str.lower):
+        try:
+            lines.append(f"{name}=={metadata.version(name)}")
+        except metadata.PackageNotFoundError:
+            lines.append(name)
+    return "\n".join(lines) + "\n"
 
 
 def _clean_copy(src: Path, dst: Path) -> Path:
