@@ -28,27 +28,32 @@ from .errors import ComponentError, ConfigError, did_you_mean
 from .fmu_component import FMUComponent
 
 SOLVERS = ("LSODA", "RK45", "RK23", "DOP853", "Radau", "BDF")
+DEFAULT_RTOL = 1e-6   # when neither the scenario nor the FMU's DefaultExperiment gives a tolerance
 
 
 class MEComponent(FMUComponent):
     """A model-exchange FMU run as a co-simulation component.
 
-    `solver` picks the scipy integrator; `rtol`, `atol` and `max_step` go to it. Variable access,
-    readers and writers are those of FMUComponent (the FMI get/set calls are the same).
+    `solver` picks the scipy integrator; `rtol`, `atol` and `max_step` go to it. Without `rtol` the
+    FMU's DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol.
+    Variable access, readers and writers are those of FMUComponent (the FMI get/set calls are the same).
     """
 
     interface = "model-exchange"
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
-                 validate: bool = True, logging: bool = False, solver: str = "LSODA", rtol: float = 1e-6,
-                 atol: float = 1e-9, max_step: float = math.inf, event_tolerance: float = 1e-12) -> None:
+                 validate: bool = True, logging: bool = False, solver: str = "LSODA", rtol: float | None = None,
+                 atol: float | None = None, max_step: float = math.inf, event_tolerance: float = 1e-12) -> None:
         if solver not in SOLVERS:
             raise ConfigError(f"component {name!r}: solver {solver!r} is not one of {SOLVERS}"
                               f"{did_you_mean(solver, SOLVERS)}")
-        self.solver, self.rtol, self.atol = solver, float(rtol), float(atol)
+        self.solver = solver
         self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
         super().__init__(name, path, parameters, validate, logging)
         md = self.model_description
+        declared = md.defaultExperiment.tolerance if md.defaultExperiment is not None else None
+        self.rtol = float(rtol if rtol is not None else declared if declared else DEFAULT_RTOL)
+        self.atol = float(atol if atol is not None else 1e-3 * self.rtol)
         self.nx = len(md.derivatives)
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
