@@ -45,7 +45,7 @@ def cmd_run(args: argparse.Namespace) -> int:
           f"{exp.start:g} .. {exp.stop:g} s")
     print(f"  {result.steps} steps in {result.wall_time:.2f} s wall ({sim / max(result.wall_time, 1e-9):.1f}x real time)"
           f"; {result.rows} rows x {len(execution.recorder.columns)} columns -> {csv}")
-    for note in result.notes:
+    for note in sc.notes + result.notes:
         print(f"  note: {note}")
     for comp in execution.system.components:
         warned = getattr(comp, "warnings_note", None)
@@ -69,6 +69,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
             print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
         print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
               f"; algorithm: {sc.experiment.algorithm}")
+        for note in sc.notes:
+            print(f"  note: {note}")
     finally:
         for comp in system.components:
             comp.free()
@@ -198,7 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--stop-time", type=float)
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
-                   help="run every FMU in its own worker process (a crash or hang becomes an error message)")
+                   help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
+                   "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     r.set_defaults(func=cmd_run)
 

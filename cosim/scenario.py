@@ -215,6 +215,7 @@ class Scenario:
     output: OutputSpec
     events: list[Event]
     order: list[str]
+    notes: list[str] = field(default_factory=list)   # what loading decided for the user (e.g. not isolated)
 
     def csv_path(self) -> Path:
         """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""
@@ -404,9 +405,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
     components = {name: _component_spec(name, table, base_dir, f"{where}: [components.{name}]")
                   for name, table in comps_table.items()}
     isolate_default = _expect(exp_table.get("isolate", False), bool, f"{where}: [experiment] isolate", "true or false")
+    notes = []
     for spec in components.values():
         if spec.fmu is not None and (isolate or spec.isolate is None and isolate_default):
-            spec.isolate = True
+            notes += isolate_if_possible(spec)
         if spec.timeout is not None and not spec.isolate:
             raise ConfigError(f"{spec.where}: timeout only applies to an isolated FMU (isolate = true): a call "
                               "into an FMU in the master process cannot be interrupted")
@@ -476,7 +478,26 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                 raise ConfigError(f"--set {key}: unknown component {comp!r}{did_you_mean(comp, components)}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=events, order=list(order))
+                    output=output, events=events, order=list(order), notes=notes)
+
+
+def isolate_if_possible(spec: ComponentSpec) -> list[str]:
+    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate) unless it runs as model exchange,
+    which is integrated in the master process; then a note says so and the FMU stays in-process."""
+    me = spec.interface == "model-exchange"
+    if spec.interface == "auto":
+        from .me_component import model_exchange_only
+
+        path = spec.resolve_fmu()
+        try:
+            me = path.is_file() and model_exchange_only(path)
+        except Exception:
+            me = False
+    if me:
+        spec.isolate = False
+        return [f"{spec.name} is not isolated: a model-exchange FMU is integrated in the master process"]
+    spec.isolate = True
+    return []
 
 
 def parse_value(text: str) -> Any:

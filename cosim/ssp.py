@@ -29,7 +29,7 @@ from xml.sax.saxutils import quoteattr
 
 from .algorithm import Experiment
 from .errors import ConfigError
-from .scenario import ComponentSpec, OutputSpec, Scenario
+from .scenario import ComponentSpec, OutputSpec, Scenario, isolate_if_possible
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -339,10 +339,10 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             default_steps.append(float(md.defaultExperiment.stepSize))
         spec = ComponentSpec(name=name, fmu=fmu, parameters=params, base_dir=base,
-                             fmi_version=md.fmiVersion, where=cwhere, isolate=isolate or None)
+                             fmi_version=md.fmiVersion, where=cwhere)
         ours = el.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Component", NS)
         if ours is not None:
-            _apply_options(spec, ours.get("options", "{}"), isolate, cwhere)
+            _apply_options(spec, ours.get("options", "{}"), cwhere)
             renamed[name] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
             spec.parameters = {renamed[name].get(k, k): v for k, v in spec.parameters.items()}
         components[name] = spec
@@ -405,6 +405,7 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
             components[name].input_approximation = approx
     experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation)
     experiment.check(f"{where}: DefaultExperiment: ")
+    notes = [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
     if overrides:
         for key, value in overrides.items():
             comp, dot, var = key.partition(".")
@@ -412,10 +413,10 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
                 raise ConfigError(f"--set {key}: unknown component {comp!r}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=[], order=[n for n in order if n in components])
+                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
 
 
-def _apply_options(spec: ComponentSpec, text: str, isolate: bool | None, where: str) -> None:
+def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
     """Set the options our export stored (COMPONENT_OPTIONS), checked as a scenario's would be."""
     from .mapping import parse_map
     from .scenario import _interface
@@ -430,7 +431,7 @@ def _apply_options(spec: ComponentSpec, text: str, isolate: bool | None, where: 
     spec.interface = _interface(options.get("interface", spec.interface), where)
     spec.solver = dict(options.get("solver", {}))
     spec.validate = bool(options.get("validate", True))
-    spec.isolate = True if isolate else options.get("isolate")
+    spec.isolate = options.get("isolate")
     spec.timeout = options.get("timeout")
     spec.map = parse_map({k: v if isinstance(v, str) else {"name": v[0], **({"unit": v[1]} if v[1] else {})}
                           for k, v in options.get("map", {}).items()}, where)
