@@ -84,6 +84,52 @@ assert ctypes.sizeof(_Header) <= HEADER_BYTES
 
 
 _yield = getattr(os, "sched_yield", lambda: None)   # gives the CPU away while spinning
+CREDIT_MAX = 8              # hits that make spinning the settled choice
+MISS_COST = 4               # credit a miss takes away: spin only while at least 4 in 5 spins hit
+PROBE_EVERY = 32            # while blocking, try one spin after this many waits (doubling up to x1024)
+
+
+class _SpinPolicy:
+    """Whether the next wait spins: only while spinning pays (adaptive spinning).
+
+    A spin "hits" when the awaited event comes within its bounded period, and "misses" when it
+    ends without it or sees it only later (the other process is descheduled or still busy, or a
+    yield gave the core to another process for a whole time slice). A hit adds one credit (up to
+    CREDIT_MAX), a miss takes MISS_COST; without credit the waits block right away, so on a busy
+    machine a waiting process gives its core to the one it waits for instead of competing with it.
+    While blocking, one wait in PROBE_EVERY spins again (a hit earns the credit back); each fall
+    back into blocking doubles that interval, and spinning that settles (CREDIT_MAX) resets it.
+    COSIM_ISOLATION_SPIN=fixed always spins (for benchmarks).
+    """
+
+    __slots__ = ("period", "credit", "countdown", "interval", "fixed")
+
+    def __init__(self, period: float) -> None:
+        self.period = period
+        self.credit, self.countdown, self.interval = CREDIT_MAX, 0, PROBE_EVERY
+        self.fixed = os.environ.get("COSIM_ISOLATION_SPIN") == "fixed"
+
+    def spin_for(self) -> float:
+        """Seconds the next wait may spin (0: block at once)."""
+        if self.credit > 0 or self.fixed:
+            return self.period
+        self.countdown -= 1
+        if self.countdown > 0:
+            return 0.0
+        self.countdown = self.interval
+        return self.period
+
+    def hit(self) -> None:
+        self.credit = min(max(self.credit, 0) + 1, CREDIT_MAX)
+        if self.credit == CREDIT_MAX:
+            self.interval = PROBE_EVERY
+
+    def missed(self) -> None:
+        if self.credit > 0:
+            self.credit -= MISS_COST
+        if self.credit <= 0:   # into blocking, or a probe that failed
+            self.countdown = self.interval
+            self.interval = min(self.interval * 2, PROBE_EVERY * 1024)
 
 
 def _describe_exit(code: int) -> str:
@@ -133,6 +179,7 @@ class IsolatedFMUComponent(Component):
         self._capacity = 0
         self._regions = 0
         self._seq = 0
+        self._policy = _SpinPolicy(MASTER_SPIN_SECONDS)
         self._dirty = 0          # bit i: region i was flushed since the last command
         self._stale = True       # reader regions do not reflect the worker's current values
         self._dead: str | None = None
@@ -274,7 +321,8 @@ class IsolatedFMUComponent(Component):
         hdr = self._hdr
         hdr.op, hdr.dirty = op, self._dirty
         self._dirty = 0
-        if self.channel == "pipe":
+        period = 0.0 if self.channel == "pipe" else self._policy.spin_for()
+        if not period:   # the pipe channel, or shm while spinning does not pay: a message and a blocking reply
             try:
                 self._conn.send_bytes(_MSG_STEP if op == OP_STEP else _MSG_FETCH)
             except OSError:
@@ -289,15 +337,15 @@ class IsolatedFMUComponent(Component):
                 except OSError:
                     raise self._died(what) from None
             if hdr.reply != seq:
-                self._spin(seq, what)
+                self._spin(seq, what, period)
         self._stale = False
         if hdr.status:
             raise self._last_error()
 
-    def _spin(self, seq: int, what: str) -> None:
-        """Wait for the worker's reply: spin briefly, then block on the pipe until it says done."""
+    def _spin(self, seq: int, what: str, period: float) -> None:
+        """Wait for the worker's reply: spin for `period`, then block on the pipe until it says done."""
         hdr, now = self._hdr, time.monotonic
-        spin_until = now() + MASTER_SPIN_SECONDS
+        spin_until = now() + period
         n = 0
         while hdr.reply != seq:
             n += 1
@@ -305,8 +353,10 @@ class IsolatedFMUComponent(Component):
                 if now() > spin_until:
                     break
                 _yield()
-        else:
+        else:   # a reply found after the period (the CPU went elsewhere while yielding) did not pay
+            self._policy.hit() if now() <= spin_until else self._policy.missed()
             return
+        self._policy.missed()
         conn = self._conn
         deadline = now() + self.timeout
         hdr.waiting = 1
@@ -605,25 +655,33 @@ class _Worker:
     def serve_shm(self) -> None:
         conn, hdr = self.conn, self.hdr
         last = hdr.seq
-        yield_ = _yield
+        yield_, now, policy = _yield, time.monotonic, _SpinPolicy(SPIN_SECONDS)
         while True:
-            idle_until = time.monotonic() + SPIN_SECONDS
-            n = 0
+            spinning, n = False, 0
             while True:
                 seq = hdr.seq
                 if seq != last:
+                    if spinning:
+                        policy.hit() if now() <= idle_until else policy.missed()
                     last = seq
                     hdr.status = self.fast(hdr.op)
                     hdr.reply = seq
                     if hdr.waiting:
                         conn.send_bytes(_MSG_DONE)
-                    idle_until = time.monotonic() + SPIN_SECONDS
+                    spinning = False
                     continue
+                if not spinning:
+                    period = policy.spin_for()
+                    if not period:
+                        break
+                    spinning, idle_until = True, now() + period
                 n += 1
                 if n & 0x3F == 0:
-                    if conn.poll(0):
+                    if conn.poll(0):   # a message: the master blocks (or calls the slow path), spinning did not pay
+                        policy.missed()
                         break
-                    if time.monotonic() > idle_until:
+                    if now() > idle_until:
+                        policy.missed()
                         break
                     yield_()
             hdr.sleeping = 1
@@ -633,7 +691,10 @@ class _Worker:
             if conn.poll(0.002):
                 message = conn.recv_bytes()
                 hdr.sleeping = 0
-                if message != _MSG_WAKE:
+                if message == _MSG_STEP or message == _MSG_FETCH:   # the master blocks: answer over the pipe
+                    hdr.status = self.fast(OP_STEP if message == _MSG_STEP else OP_FETCH)
+                    conn.send_bytes(b".")
+                elif message != _MSG_WAKE:
                     self.slow(message)
             else:
                 hdr.sleeping = 0
