@@ -366,6 +366,8 @@ class IsolatedFMUComponent(Component):
                 if remaining <= 0:
                     raise self._timed_out(what, self.timeout)
                 try:
+                    if hdr.sleeping and hdr.reply != seq:   # the worker went to sleep without seeing the command
+                        conn.send_bytes(_MSG_WAKE)
                     if conn.poll(min(remaining, 0.001)):    # short slices bound a lost wake-up
                         conn.recv_bytes()
                 except (EOFError, OSError):
