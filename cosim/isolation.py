@@ -13,33 +13,18 @@ inputs and reads outputs exactly as it does in process. A step is then a command
 acknowledgement. Two ways to signal it are implemented (``channel = "pipe" | "shm"``):
 
 * ``pipe``: a one-byte message over a pipe and a one-byte reply; both processes block in the kernel.
-* ``shm``: sequence counters in the mapped header; both processes spin on them for a short while and
-  then block on the pipe (the other side sends a wake-up byte when it sees the flag of a sleeper;
-  blocking waits are sliced to 1-2 ms so a missed wake-up costs at most that).
+* ``shm``: sequence counters in the mapped header; each side spins on them only while spinning pays
+  (_SpinPolicy: a spin that does not see the other side within its bounded period, MASTER_SPIN_SECONDS
+  or SPIN_SECONDS, costs credit). Without credit the master sends the command over the pipe and
+  blocks for the reply, the worker blocks on the pipe too (it answers whichever way the command came),
+  and an occasional probe spin finds out whether spinning pays again. A worker asleep on the pipe is
+  woken by a byte when the master sees its flag (blocking waits are sliced to 1-2 ms and the master
+  re-sends the wake-up, so a missed one costs at most a slice).
 
-Measured with benchmarks/isolation_overhead.py (chain of first-order-lag FMUs, one RK4 sub-step,
-us per component-step, best of 10 runs of 2000 steps) on the 2-core development machine, which
-other jobs kept busy (load average 4 in the first two runs, 6-9 in the last):
-
-    FMUs   in process   shm           pipe
-    1      1.8          14.1 / 5.1    18.9 / 28.4
-    2      2.0          32.7 / 35.4   28.5 / 27.3
-    3      2.1          72.1 / 36.6   35.0 / 33.9
-    1      1.9          28.2          21.4          (load 6-9; worker spin then 2 ms)
-    2      5.4          137.9         51.2          (load 6-9)
-
-On the same machine idle (load average below 1, 20000 steps, best of 3):
-
-    FMUs   in process   shm     pipe
-    1      1.74         4.90    99.9
-    2      2.07         17.2    72.2
-
-Idle, a blocking pipe round trip pays the kernel's wake-up latency on both sides (about 50 us here);
-the bounded spin of ``shm`` avoids it and is 4-20 times faster. Busy, spinning processes take each
-other's time slices and ``pipe`` can win. ``shm`` is the default because its spin phases are bounded
-(MASTER_SPIN_SECONDS, SPIN_SECONDS) and then fall back to the pipe, so a busy machine costs it a few
-spin periods, not a stall; ``channel="pipe"`` (or COSIM_ISOLATION_CHANNEL=pipe) keeps idle workers
-from using any CPU.
+Idle, a blocking pipe round trip pays the kernel's wake-up latency on both sides; spinning avoids it.
+Busy, spinning processes take each other's time slices (a yield can hand the core to another process
+for a whole slice), so a fixed spin is many times slower than the pipe, and the adaptive one falls
+back to it. docs/robustness.md has the table of benchmarks/isolation_overhead.py, loaded and not.
 """
 from __future__ import annotations
 
@@ -84,8 +69,8 @@ assert ctypes.sizeof(_Header) <= HEADER_BYTES
 
 
 _yield = getattr(os, "sched_yield", lambda: None)   # gives the CPU away while spinning
-CREDIT_MAX = 8              # hits that make spinning the settled choice
-MISS_COST = 4               # credit a miss takes away: spin only while at least 4 in 5 spins hit
+CREDIT_MAX = 32             # hits that make spinning the settled choice
+MISS_COST = 16              # credit a miss takes away: spin only while at least 16 in 17 spins hit (a miss can cost a time slice)
 PROBE_EVERY = 32            # while blocking, try one spin after this many waits (doubling up to x1024)
 
 
