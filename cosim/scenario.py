@@ -405,10 +405,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
     components = {name: _component_spec(name, table, base_dir, f"{where}: [components.{name}]")
                   for name, table in comps_table.items()}
     isolate_default = _expect(exp_table.get("isolate", False), bool, f"{where}: [experiment] isolate", "true or false")
-    notes = []
+    isolation_notes: list[str] = []
     for spec in components.values():
         if spec.fmu is not None and (isolate or spec.isolate is None and isolate_default):
-            notes += isolate_if_possible(spec)
+            isolation_notes += isolate_if_possible(spec)
         if spec.timeout is not None and not spec.isolate:
             raise ConfigError(f"{spec.where}: timeout only applies to an isolated FMU (isolate = true): a call "
                               "into an FMU in the master process cannot be interrupted")
@@ -478,7 +478,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
                 raise ConfigError(f"--set {key}: unknown component {comp!r}{did_you_mean(comp, components)}")
             components[comp].parameters[var] = value
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=events, order=list(order), notes=notes)
+                    output=output, events=events, order=list(order), notes=isolation_notes)
 
 
 def isolate_if_possible(spec: ComponentSpec) -> list[str]:

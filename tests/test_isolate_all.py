@@ -16,6 +16,7 @@ from cosim.ssp import export_ssp, load_ssp
 SCENARIO = """
 connections = ["cs.y -> me.u", "me.y -> auto_me.u"]
 [experiment]
+start = 0.0
 stop = 0.5
 step = 0.01
 [components.cs]
@@ -41,8 +42,8 @@ def test_isolate_all_isolates_what_it_can_and_notes_the_rest(build_test_fmu, tmp
     path = _scenario(build_test_fmu, tmp_path)
     sc = load_scenario(path, isolate=True)
     assert {n: s.isolate for n, s in sc.components.items()} == {"cs": True, "me": False, "auto_me": False}
-    assert sc.notes == [f"{n} is not isolated: a model-exchange FMU is integrated in the master process"
-                        for n in ("me", "auto_me")]
+    ours = [f"{n} is not isolated: a model-exchange FMU is integrated in the master process" for n in ("me", "auto_me")]
+    assert [n for n in sc.notes if "isolated" in n] == ours
     system = sc.build()
     try:
         assert isinstance(system.component("cs"), IsolatedFMUComponent)
@@ -52,7 +53,7 @@ def test_isolate_all_isolates_what_it_can_and_notes_the_rest(build_test_fmu, tmp
             comp.free()
     ssp = load_ssp(export_ssp(load_scenario(path), tmp_path / "mixed.ssp"), isolate=True)
     assert {n: s.isolate for n, s in ssp.components.items()} == {"cs": True, "me": False, "auto_me": False}
-    assert ssp.notes == sc.notes
+    assert [n for n in ssp.notes if "isolated" in n] == ours
 
 
 def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_path: Path) -> None:
@@ -60,8 +61,8 @@ def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_
     run = [sys.executable, "-m", "cosim.cli", "run", str(path), "--quiet"]
     isolated = subprocess.run([*run, "--isolate-all", "-o", str(tmp_path / "iso.csv")], capture_output=True, text=True)
     assert isolated.returncode == 0, isolated.stderr
-    assert "note: me is not isolated: a model-exchange FMU" in isolated.stdout
-    assert "note: auto_me is not isolated" in isolated.stdout
+    assert isolated.stdout.count("note: me is not isolated: a model-exchange FMU") == 1   # said once
+    assert isolated.stdout.count("note: auto_me is not isolated") == 1
     plain = subprocess.run([*run, "-o", str(tmp_path / "plain.csv")], capture_output=True, text=True)
     assert plain.returncode == 0, plain.stderr
     a, b = pd.read_csv(tmp_path / "iso.csv"), pd.read_csv(tmp_path / "plain.csv")
@@ -70,4 +71,4 @@ def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_
     np.testing.assert_allclose(a["cs.y"], 1.0 - np.exp(-t / 0.1), atol=1e-6)
     validate = subprocess.run([sys.executable, "-m", "cosim.cli", "validate", str(path), "--isolate-all"],
                               capture_output=True, text=True)
-    assert validate.returncode == 0 and "note: me is not isolated" in validate.stdout
+    assert validate.returncode == 0 and validate.stdout.count("note: me is not isolated") == 1
