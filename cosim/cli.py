@@ -101,9 +101,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _expect_kind(args.scenario, "run")
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), stop_time=args.stop_time,
                        isolate=True if args.isolate_all else None)
-    csv = Path(args.output) if args.output else sc.output.csv
-    if csv is None:
-        csv = Path("results") / (Path(args.scenario).stem + ".csv")
+    csv = Path(args.output) if args.output else sc.csv_path()
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
     execution = sc.execution(csv=csv, progress=_progress(args.quiet), keep=False)
     try:
@@ -248,6 +246,13 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_graph(args: argparse.Namespace) -> int:
+    from .system_picture import scenario_picture
+
+    print(f"wrote {scenario_picture(args.scenario, Path(args.output))}")
+    return 0
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     from .sweep import load_sweep, run_sweep
 
@@ -334,13 +339,15 @@ def build_parser() -> argparse.ArgumentParser:
 
     r = sub.add_parser("run", help="run a scenario and write its CSV")
     r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
-    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else results/NAME.csv)")
+    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
+                   "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
     r.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help="override a parameter (repeatable)")
     r.add_argument("--stop-time", type=float, metavar="SECONDS",
                    help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
-                   help="run every FMU in its own worker process (a crash or hang becomes an error message)")
+                   help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
+                   "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     r.set_defaults(func=cmd_run)
 
@@ -359,6 +366,12 @@ def build_parser() -> argparse.ArgumentParser:
     i.add_argument("--no-validate", action="store_true",
                    help="skip fmpy's validation of the modelDescription (default: validate)")
     i.set_defaults(func=cmd_inspect)
+
+    g = sub.add_parser("graph", help="draw a scenario's system: components, connections, loops, stepping order")
+    g.add_argument("scenario", help="scenario file (TOML) or SSP package")
+    g.add_argument("-o", "--output", required=True,
+                   help="picture to write: .png, .svg or .pdf (drawn with matplotlib) or .dot (Graphviz text)")
+    g.set_defaults(func=cmd_graph)
 
     pl = sub.add_parser("plot", help="plot signals of a result CSV against time")
     pl.add_argument("csv", help="a result CSV of cosim run")
@@ -407,7 +420,8 @@ def build_parser() -> argparse.ArgumentParser:
     es.set_defaults(func=cmd_export_ssp)
 
     ef = sub.add_parser("export-fmu", help="export a Python component as an FMI 2.0 co-simulation FMU (PythonFMU)")
-    ef.add_argument("component", help="package.module:ClassName, e.g. components.smc:SlidingModeController")
+    ef.add_argument("component", help="package.module:ClassName (importable from the current folder or the Python "
+                    "path), e.g. components.smc:SlidingModeController, or path/to/file.py:ClassName")
     ef.add_argument("-o", "--output", required=True, help="the .fmu file to write")
     ef.add_argument("--set", action="append", metavar="PARAM=VALUE", help="start value of a parameter (repeatable)")
     ef.set_defaults(func=cmd_export_fmu)

@@ -26,7 +26,9 @@ TOP_KEYS = ("connections", "experiment", "components", "output", "events", "desc
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
                    "strict_fixed_step")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
-                  "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout")
+                  "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
+                  "source", "columns", "time_column", "interpolation", "repeat", "units")
+SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
 OUTPUT_KEYS = ("csv", "variables", "every", "precision")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
@@ -91,6 +93,8 @@ class ComponentSpec:
     solver: dict[str, Any] = field(default_factory=dict)   # model-exchange integrator options
     isolate: bool | None = None             # run the FMU in a worker process (cosim.isolation); None: [experiment]
     timeout: float | None = None            # per-call timeout of an isolated FMU, seconds
+    source: str | None = None               # a data file played as outputs (cosim.data_source)
+    source_options: dict[str, Any] = field(default_factory=dict)   # SOURCE_KEYS
     base_dir: Path = Path(".")
     where: str = ""
     set_options: dict[str, "SetOption"] = field(default_factory=dict)   # variable -> its --set, for messages
@@ -109,6 +113,10 @@ class ComponentSpec:
             from .me_component import open_fmu
 
             comp = open_fmu(self.name, self.resolve_fmu(), self.interface, self.validate, self.solver)
+        elif self.source is not None:
+            from .data_source import DataSource
+
+            comp = DataSource(self.name, self.resolve_source(), where=self.where, **self.source_options)
         else:
             comp = self._construct()
         if self.map:
@@ -129,6 +137,10 @@ class ComponentSpec:
 
             return builtin_fmu(target.removeprefix("builtin:"), self.fmi_version)
         path = Path(target)
+        return path if path.is_absolute() else (self.base_dir / path)
+
+    def resolve_source(self) -> Path:
+        path = Path(str(self.source))
         return path if path.is_absolute() else (self.base_dir / path)
 
     def _construct(self) -> Component:
@@ -215,7 +227,11 @@ class Scenario:
     output: OutputSpec
     events: list[Event]
     order: list[str]
-    notes: list[str] = field(default_factory=list)   # for the user: e.g. where the experiment came from
+    notes: list[str] = field(default_factory=list)   # what loading decided for the user (e.g. not isolated)
+
+    def csv_path(self) -> Path:
+        """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""
+        return self.output.csv or self.path.parent / "results" / f"{self.path.stem}.csv"
 
     def build(self) -> System:
         """Construct every component and check every connection."""
@@ -283,26 +299,37 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
             merged["fmu"] = base.fmu
         if base.cls is not None:
             merged["class"] = base.cls
+        if base.source is not None:
+            merged["source"] = base.source
+            merged.update(base.source_options)
         fmu_dir = cls_dir = base.base_dir
-    if "fmu" in table or "class" in table:
+    if "fmu" in table or "class" in table or "source" in table:
         merged.pop("fmu", None)
         merged.pop("class", None)
+        merged.pop("source", None)
         merged.pop("map", None)   # a config's map names the config's FMU
         fmu_dir = cls_dir = base_dir
     for key in ("fmu", "class", "step_multiplier", "input_approximation", "fmi_version", "validate", "interface",
-                "solver", "isolate", "timeout"):
+                "solver", "isolate", "timeout", "source", *SOURCE_KEYS):
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
         params.update(_flatten(_check_keys(table["parameters"], tuple(table["parameters"]), f"{where}: parameters")))
-    if "fmu" in merged and "class" in merged:
-        raise ConfigError(f"{where}: give either 'fmu' or 'class', not both")
-    if "fmu" not in merged and "class" not in merged:
+    kinds = [k for k in ("fmu", "class", "source") if k in merged]
+    if len(kinds) > 1:
+        raise ConfigError(f"{where}: give one of 'fmu', 'class' or 'source', not {' and '.join(repr(k) for k in kinds)}")
+    if not kinds:
         if not seen and "config" not in table:
-            raise ConfigError(f"{where}: needs 'fmu = \"path/to/model.fmu\"', 'class = \"package.module:Class\"' "
-                              "or 'config = \"path/to/config.toml\"'")
+            raise ConfigError(f"{where}: needs 'fmu = \"path/to/model.fmu\"', 'class = \"package.module:Class\"', "
+                              "'source = \"data.csv\"' or 'config = \"path/to/config.toml\"'")
         if not seen:
-            raise ConfigError(f"{where}: neither the table nor its config gives 'fmu' or 'class'")
+            raise ConfigError(f"{where}: neither the table nor its config gives 'fmu', 'class' or 'source'")
+    source = merged.get("source")
+    if source is not None:
+        _expect(source, str, f"{where}: source", "a path to a CSV or Parquet file")
+    for key in SOURCE_KEYS:
+        if key in merged and source is None:
+            raise ConfigError(f"{where}: {key!r} is an option of a data source (source = \"data.csv\")")
     fmu = merged.get("fmu")
     if fmu is not None:
         _expect(fmu, (str,), f"{where}: fmu", "a path or 'builtin:NAME'")
@@ -324,7 +351,16 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          solver=dict(_expect(merged.get("solver", {}), dict, f"{where}: solver",
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
+                         source=source, source_options=_source_options(merged, where),
                          base_dir=fmu_dir if fmu is not None else cls_dir, where=where)
+
+
+def _source_options(merged: dict, where: str) -> dict[str, Any]:
+    """The data-source keys, type-checked (cosim.data_source checks the values against the file)."""
+    kinds = {"columns": ((list, dict), "a list of column names or a table { output = \"column\" }"),
+             "time_column": (str, "a column name"), "interpolation": (str, '"hold" or "linear"'),
+             "repeat": (bool, "true or false"), "units": (dict, 'a table { output = "unit" }')}
+    return {k: _expect(merged[k], kinds[k][0], f"{where}: {k}", kinds[k][1]) for k in SOURCE_KEYS if k in merged}
 
 
 def _isolate(merged: dict, fmu: Any, where: str) -> bool | None:
@@ -432,9 +468,10 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
     components = {name: _component_spec(name, table, base_dir, f"{where}: [components.{name}]")
                   for name, table in comps_table.items()}
     isolate_default = _expect(exp_table.get("isolate", False), bool, f"{where}: [experiment] isolate", "true or false")
+    isolation_notes: list[str] = []
     for spec in components.values():
         if spec.fmu is not None and (isolate or spec.isolate is None and isolate_default):
-            spec.isolate = True
+            isolation_notes += isolate_if_possible(spec)
         if spec.timeout is not None and not spec.isolate:
             raise ConfigError(f"{spec.where}: timeout only applies to an isolated FMU (isolate = true): a call "
                               "into an FMU in the master process cannot be interrupted")
@@ -504,7 +541,7 @@ def load_scenario(path: str | Path, overrides: dict[str, Any] | None = None,
 
     apply_overrides(components, overrides)
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=events, order=list(order), notes=notes)
+                    output=output, events=events, order=list(order), notes=notes + isolation_notes)
 
 
 def _default_experiment(components: dict[str, ComponentSpec], missing: list[str], where: str,
@@ -587,6 +624,25 @@ def parse_set(pairs: list[str] | None, form: str = "component.variable=value") -
             raise ConfigError(_malformed_set(pair, form))
         result[key] = SetOption(f"{key}={text}", text, parse_value(text))
     return result
+
+
+def isolate_if_possible(spec: ComponentSpec) -> list[str]:
+    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate) unless it runs as model exchange,
+    which is integrated in the master process; then a note says so and the FMU stays in-process."""
+    me = spec.interface == "model-exchange"
+    if spec.interface == "auto":
+        from .me_component import model_exchange_only
+
+        path = spec.resolve_fmu()
+        try:
+            me = path.is_file() and model_exchange_only(path)
+        except Exception:
+            me = False
+    if me:
+        spec.isolate = False
+        return [f"{spec.name} is not isolated: a model-exchange FMU is integrated in the master process"]
+    spec.isolate = True
+    return []
 
 
 def parse_value(text: str) -> Any:
