@@ -9,6 +9,10 @@ Examples::
     rms(col("sensor.F_L_sample") - col("reference.F_d"))
     mean(abs(controller.u) > 0.009)          # fraction of the window spent near saturation
     integral(controller.e ** 2)              # trapezoidal integral over time
+
+Evaluation cost is bounded: every number is a numpy float64 (an overflow gives inf, never a giant integer),
+and an expression longer than MAX_LENGTH characters, with more than MAX_NODES nodes, nested deeper than
+MAX_DEPTH, with a non-finite literal or a constant exponent beyond MAX_EXPONENT is refused at parse time.
 """
 from __future__ import annotations
 
@@ -64,7 +68,12 @@ FUNCTIONS: dict[str, Callable[..., Any]] = {
 }
 # functions that need the time column of the window: integral(x) and derivative-free time averages
 TIME_FUNCTIONS = ("integral",)
-CONSTANTS = {"pi": math.pi, "inf": math.inf, "nan": math.nan}
+CONSTANTS = {"pi": np.float64(math.pi), "inf": np.float64(math.inf), "nan": np.float64(math.nan)}
+# bounds checked at parse time, so that evaluating any accepted expression costs a few array passes per node
+MAX_LENGTH = 2000
+MAX_NODES = 500
+MAX_DEPTH = 100
+MAX_EXPONENT = 1000.0
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow, ast.Mod: operator.mod, ast.FloorDiv: operator.floordiv}
@@ -101,25 +110,45 @@ class CompiledMetric:
         self.metric = metric
         self.where = where or f"metric {metric.name!r}"
         self.columns: list[str] = []
+        text = metric.expr.strip() if isinstance(metric.expr, str) else metric.expr
+        if not isinstance(text, str):
+            raise ConfigError(f"{self.where}: the expression must be a string, not {metric.expr!r}")
+        if len(text) > MAX_LENGTH:
+            raise ConfigError(f"{self.where}: the expression has {len(text)} characters; at most {MAX_LENGTH} "
+                              "are allowed")
         try:
-            tree = ast.parse(metric.expr.strip(), mode="eval")
+            tree = ast.parse(text, mode="eval")
         except SyntaxError as exc:
-            raise ConfigError(f"{self.where}: {metric.expr!r} is not a valid expression ({exc.msg})") from None
+            raise ConfigError(f"{self.where}: {_short(metric.expr)} is not a valid expression ({exc.msg})") from None
+        except (RecursionError, MemoryError, ValueError):
+            raise ConfigError(f"{self.where}: {_short(metric.expr)} is nested too deeply to parse") from None
         self._tree = tree.body
+        self._nodes = 0
         self._check(self._tree)
+
+    def _count(self, depth: int) -> None:
+        self._nodes += 1
+        if self._nodes > MAX_NODES:
+            raise self._fail(f"more than {MAX_NODES} terms")
+        if depth > MAX_DEPTH:
+            raise self._fail(f"nesting deeper than {MAX_DEPTH} levels")
 
     # checking ------------------------------------------------------------------------------------
     def _fail(self, what: str) -> ConfigError:
-        return ConfigError(f"{self.where}: {what} in {self.metric.expr!r}")
+        return ConfigError(f"{self.where}: {what} in {_short(self.metric.expr)}")
 
     def _column(self, name: str) -> None:
         if name not in self.columns:
             self.columns.append(name)
 
-    def _check(self, node: ast.AST) -> None:
+    def _check(self, node: ast.AST, depth: int = 0) -> None:
+        self._count(depth)
+        depth += 1
         if isinstance(node, ast.Constant):
             if isinstance(node.value, bool) or not isinstance(node.value, (int, float)):
-                raise self._fail(f"constant {node.value!r} is not a number")
+                raise self._fail(f"constant {_short(node.value)} is not a number")
+            if not math.isfinite(_as_float(node.value)):
+                raise self._fail(f"constant {_short(node.value)} is not a finite float64 (write inf for infinity)")
         elif isinstance(node, ast.Name):
             if node.id in FUNCTIONS or node.id in TIME_FUNCTIONS:
                 raise self._fail(f"function {node.id!r} used without arguments")
@@ -133,20 +162,24 @@ class CompiledMetric:
         elif isinstance(node, ast.BinOp):
             if type(node.op) not in _BINOPS:
                 raise self._fail(f"operator {type(node.op).__name__} is not allowed")
-            self._check(node.left)
-            self._check(node.right)
+            self._check(node.left, depth)
+            self._check(node.right, depth)
+            if isinstance(node.op, ast.Pow):
+                p = _constant_value(node.right)
+                if p is not None and not abs(p) <= MAX_EXPONENT:
+                    raise self._fail(f"the exponent {p:g} is beyond +-{MAX_EXPONENT:g}")
         elif isinstance(node, ast.UnaryOp):
             if type(node.op) not in _UNARY:
                 raise self._fail(f"operator {type(node.op).__name__} is not allowed")
-            self._check(node.operand)
+            self._check(node.operand, depth)
         elif isinstance(node, ast.Compare):
             if any(type(op) not in _COMPARE for op in node.ops):
                 raise self._fail("only <, <=, >, >=, ==, != comparisons are allowed")
             for n in [node.left, *node.comparators]:
-                self._check(n)
+                self._check(n, depth)
         elif isinstance(node, ast.BoolOp):
             for n in node.values:
-                self._check(n)
+                self._check(n, depth)
         elif isinstance(node, ast.Call):
             if not isinstance(node.func, ast.Name) or node.keywords:
                 raise self._fail("only calls like name(arg, ...) without keywords are allowed")
@@ -161,7 +194,7 @@ class CompiledMetric:
                 known = [*FUNCTIONS, *TIME_FUNCTIONS, "col"]
                 raise self._fail(f"unknown function {fname!r}{did_you_mean(fname, known)}")
             for a in node.args:
-                self._check(a)
+                self._check(a, depth)
         else:
             raise self._fail(f"{type(node).__name__} expressions are not allowed")
 
@@ -187,7 +220,7 @@ class CompiledMetric:
     def _eval(self, node: ast.AST, data: Mapping[str, Any], t: np.ndarray) -> Any:
         ev = self._eval
         if isinstance(node, ast.Constant):
-            return node.value
+            return np.float64(node.value)
         if isinstance(node, ast.Name):
             return CONSTANTS[node.id] if node.id in CONSTANTS else np.asarray(data[node.id], dtype=float)
         if isinstance(node, ast.Attribute):
@@ -221,6 +254,41 @@ class CompiledMetric:
             y = np.broadcast_to(np.asarray(args[0], dtype=float), t.shape)
             return float(np.sum((y[1:] + y[:-1]) * np.diff(t)) / 2.0) if t.size > 1 else 0.0
         return FUNCTIONS[fname](*args)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """repr(value), cut to `limit` characters: an error message quotes a hostile expression, not all of it."""
+    try:
+        text = repr(value)
+    except ValueError:          # an integer too long to print
+        return "<a number too long to print>"
+    return text if len(text) <= limit else text[:limit] + "...'"
+
+
+def _as_float(value: int | float) -> float:
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def _constant_value(node: ast.AST) -> float | None:
+    """The value of a constant sub-expression made of literals, + - * / ** and unary signs, in float64 (None
+    if it reads a column or calls a function); used to bound exponents such as 9**9**9 before evaluation."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+        return _as_float(node.value)
+    if isinstance(node, ast.Name) and node.id in CONSTANTS:
+        return float(CONSTANTS[node.id])
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, (ast.USub, ast.UAdd)):
+        v = _constant_value(node.operand)
+        return None if v is None else (-v if isinstance(node.op, ast.USub) else v)
+    if isinstance(node, ast.BinOp) and type(node.op) in _BINOPS:
+        a, b = _constant_value(node.left), _constant_value(node.right)
+        if a is None or b is None:
+            return None
+        with np.errstate(all="ignore"):
+            return float(_BINOPS[type(node.op)](np.float64(a), np.float64(b)))
+    return None
 
 
 def compile_metric(metric: Metric, where: str = "") -> CompiledMetric:
