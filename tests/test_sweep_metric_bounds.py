@@ -26,10 +26,10 @@ REFUSED = [   # (expression, words of the error)
     ("1e999 * max(controller.u)", "not a finite float64"),
     ("9" * 5000, "characters"),
     ("-" * 1990 + "1", "nesting deeper"),
-    ("abs(" * 100 + "controller.u" + ")" * 100, "nesting deeper"),
+    ("abs(" * 150 + "controller.u" + ")" * 150, "nesting deeper"),
     ("-(-" * 300 + "1" + ")" * 300, "nested too deeply"),
     ("not " * 400 + "1", "nesting deeper"),
-    ("1 < " * 600 + "1", "more than 500 terms"),
+    ("1<" * 600 + "1", "more than 500 terms"),
     ("+".join(["1"] * 150), "nesting deeper"),
     ("(" * 300 + "1" + ")" * 300, "not a valid expression"),
 ]
