@@ -11,6 +11,7 @@ from .errors import ComponentError, ConfigError, CosimError
 
 EXIT_FAILURE = 1     # a run failed (component error); rows computed so far are kept
 EXIT_BAD_INPUT = 2   # a scenario, FMU or argument is wrong; nothing ran
+EXIT_TIMEOUT = 124   # `cosim run --timeout`: the run reached its wall-clock limit; rows computed so far are kept
 
 
 def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict:
@@ -26,6 +27,7 @@ def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from .execution import RunTimeout
     from .scenario import load_scenario
 
     sc = load_scenario(args.scenario, overrides=_overrides(args.set), stop_time=args.stop_time,
@@ -33,9 +35,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     csv = Path(args.output) if args.output else sc.output.csv
     if csv is None:
         csv = Path("results") / (Path(args.scenario).stem + ".csv")
+    if args.timeout is not None and not args.timeout > 0:
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
     execution = sc.execution(csv=csv, progress=not args.quiet, keep=False)
+    execution.timeout = args.timeout
     try:
         result = execution.execute()
+    except RunTimeout as exc:
+        print(f"error: {exc} (--timeout)", file=sys.stderr)
+        return EXIT_TIMEOUT
     finally:
         rows = execution.recorder.rows_written
         if rows and execution.result.steps < sc.experiment.n_steps:
@@ -160,13 +168,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         out = Path("results") / "sweeps" / Path(args.sweep).stem
     workers = args.workers if args.workers is not None else max(1, min(len(sweep.design()), os.cpu_count() or 1))
     summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler, progress=not args.quiet,
-                        retry_failed=args.retry_failed)
+                        retry_failed=args.retry_failed, timeout=args.timeout, keep_stale=args.keep_stale)
     failed = summary[summary["status"] != "ok"]
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
-    print(f"{Path(args.sweep).name}: {len(summary)} runs ({len(summary) - len(failed)} ok, {len(failed)} failed) "
-          f"on {where} -> {out / 'summary.csv'}")
+    stale = f", {summary.attrs['stale']} stale reran" if summary.attrs.get("stale") else ""
+    print(f"{Path(args.sweep).name}: {len(summary)} runs ({len(summary) - len(failed)} ok, {len(failed)} failed"
+          f"{stale}) on {where} -> {out / 'summary.csv'}")
     for _, row in failed.head(5).iterrows():
-        print(f"  case {row['case']} failed: {row['error']}")
+        print(f"  case {row['case']} {row['status']}: {row['error']}")
     if len(failed) > 5:
         print(f"  ... and {len(failed) - 5} more (column 'error' of the summary)")
     return EXIT_FAILURE if len(failed) == len(summary) and len(summary) else 0
@@ -193,6 +202,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
                    help="run every FMU in its own worker process (a crash or hang becomes an error message)")
+    r.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     r.set_defaults(func=cmd_run)
 
@@ -232,6 +243,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="local worker processes (default: one per CPU); 1: this process")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://host:8786")
     sw.add_argument("--retry-failed", action="store_true", help="run failed cases again (finished ones are skipped)")
+    sw.add_argument("--timeout", type=float, metavar="SECONDS",
+                    help="wall-clock limit of each run (default: the sweep's timeout, else none); a run past it is "
+                         "stopped and recorded as 'timeout'")
+    sw.add_argument("--keep-stale", action="store_true",
+                    help="keep finished runs whose scenario, configs, FMUs or component sources changed since")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
 

@@ -5,6 +5,8 @@ before a failure, and the failure names the component, the time and the cause.
 """
 from __future__ import annotations
 
+import signal
+import threading
 import time as _time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -17,7 +19,17 @@ from .manipulators import Event, ScheduledChanges
 from .observers import Observer, Recorder
 from .system import System
 
-__all__ = ["Execution", "Experiment", "RunResult", "run_scenario"]
+__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
+
+
+class RunTimeout(KeyboardInterrupt):
+    """A run went past its wall-clock limit (Execution.timeout). An interruption, like Ctrl-C: the rows
+    computed so far are kept, and `time` is the simulation time reached."""
+
+    def __init__(self, limit: float, time: float | None = None) -> None:
+        super().__init__(f"the run reached its time limit of {limit:g} s (wall clock)")
+        self.limit = limit
+        self.time = time
 
 
 @dataclass
@@ -53,6 +65,7 @@ class Execution:
         self.algorithm = FixedStepAlgorithm(system, experiment, observed=signals)
         self.progress = progress
         self.reuse = reuse
+        self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
         self.result = RunResult(csv=Path(csv) if csv is not None else None)
 
     def run(self):
@@ -66,6 +79,7 @@ class Execution:
         wall0 = _time.perf_counter()
         instantiated: list[Any] = []
         started: list[Observer] = []
+        timer = self._arm_timer()
         try:
             for comp in members:
                 if not self.reuse:
@@ -92,11 +106,19 @@ class Execution:
         except CosimError as exc:
             self._annotate(exc)
             raise
+        except RunTimeout as exc:
+            k = getattr(self, "_k", 0)
+            exc.time = exp.start + k * exp.step
+            exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
+            raise
         except KeyboardInterrupt:
             raise
         except Exception as exc:
             raise ComponentError(f"run failed: {type(exc).__name__}: {exc}") from exc
         finally:
+            if timer:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+                signal.signal(signal.SIGALRM, timer[0])
             for obs in started:
                 try:
                     obs.finish()
@@ -109,6 +131,23 @@ class Execution:
             self.result.notes = list(alg.notes)
         return self.result
 
+    def _arm_timer(self) -> Any:
+        """Start the wall-clock limit: SIGALRM interrupts Python code anywhere (a component that never
+        returns) in the main thread; elsewhere (Dask worker threads) the loop checks between chunks of
+        steps. Returns (the previous SIGALRM handler,) to restore, or ()."""
+        self._deadline = None if self.timeout is None else _time.perf_counter() + self.timeout
+        if self.timeout is None or not hasattr(signal, "setitimer") or \
+                threading.current_thread() is not threading.main_thread():
+            return ()
+        limit = self.timeout
+
+        def expired(signum: int, frame: Any) -> None:
+            raise RunTimeout(limit)
+
+        previous = signal.signal(signal.SIGALRM, expired)
+        signal.setitimer(signal.ITIMER_REAL, limit)
+        return (previous,)
+
     def _loop(self) -> None:
         n = self.experiment.n_steps
         step, observe = self.algorithm.step, self.recorder.observe
@@ -120,9 +159,13 @@ class Execution:
             bar = tqdm(total=n, unit="step", unit_scale=True, leave=False, mininterval=0.5)
         chunk = max(1, n // 200)
         k = kk = 0
+        deadline = self._deadline
         loop0 = _time.perf_counter()
         try:
             while k < n:
+                if deadline is not None and _time.perf_counter() > deadline:
+                    kk = k
+                    raise RunTimeout(self.timeout)
                 if changes.next_step(k - 1) == k:
                     changes.apply(k)
                 due = changes.next_step(k)

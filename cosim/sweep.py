@@ -9,7 +9,10 @@ own FMUs and reuses them from run to run (cosim.sweep_worker).
 With an output folder every finished run is appended to ``runs.jsonl`` at once, and ``summary.csv``
 (optionally ``summary.parquet``) holds one row per case, sorted by case. Running the same sweep again
 skips every case whose run id (a hash of the scenario file, the case's parameters and the metrics) is
-already there, so an interrupted sweep resumes where it stopped.
+already there, so an interrupted sweep resumes where it stopped. Each run also carries a fingerprint (a hash of
+the resolved scenario, the FMU files, the Python component sources and the package version): a finished run
+whose fingerprint no longer matches is stale and runs again (``keep_stale`` keeps it). The journal is append-only
+with an fsync per record and the summary is replaced atomically, so a machine that dies mid-sweep loses nothing.
 
 Sweep file (TOML), paths relative to it::
 
@@ -17,6 +20,7 @@ Sweep file (TOML), paths relative to it::
     stop_time = 2.0                      # optional: shorter runs than the scenario's
     output = "../results/sweep_smc_gains"
     per_run_csv = "none"                 # "none", "all" or "failed"
+    timeout = 60.0                       # optional: wall-clock limit of each run, s
 
     [grid]
     "controller.c" = [1000.0, 2000.0, 4000.0]
@@ -38,10 +42,15 @@ Sweep file (TOML), paths relative to it::
 """
 from __future__ import annotations
 
+import contextlib
+import dataclasses
 import hashlib
 import itertools
 import json
 import math
+import os
+import sys
+import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,23 +62,23 @@ if TYPE_CHECKING:
     import pandas as pd
     from matplotlib.axes import Axes
 
-from .errors import ConfigError, did_you_mean
+from .errors import ConfigError, CosimError, did_you_mean
 from .metrics import Metric, compile_metric
 from . import sweep_worker
 from .sweep_worker import RunTask, run_case, worker_stats
 
 __all__ = ["Sweep", "Distribution", "Metric", "Plan", "load_sweep", "plan", "run_sweep", "plot_sweep", "uniform",
            "normal", "log_uniform", "integers", "choice", "clear_cache", "worker_stats", "shutdown_workers",
-           "summary_columns_for_comparison"]
+           "summary_columns_for_comparison", "WorkerStartError"]
 
 SWEEP_KEYS = ("scenario", "title", "description", "stop_time", "output", "per_run_csv", "parquet", "reuse",
-              "grid", "cases", "random", "fixed", "metrics")
+              "timeout", "grid", "cases", "random", "fixed", "metrics")
 RANDOM_KEYS = ("samples", "seed", "parameters")
 DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uniform": ("low", "high"),
                  "integers": ("low", "high"), "choice": ("values",)}
 GRID_SPECS = ("linspace", "geomspace")
 PER_RUN_CSV = ("none", "all", "failed")
-RESERVED = ("case", "run_id", "status", "error", "wall_time", "worker", "csv")
+RESERVED = ("case", "run_id", "status", "error", "wall_time", "worker", "csv", "fingerprint")
 
 
 # distributions -------------------------------------------------------------------------------------------
@@ -200,6 +209,12 @@ def _flatten(table: Mapping[str, Any], leaf: Any = None, prefix: str = "") -> di
     return out
 
 
+def _timeout(value: Any, where: str) -> float | None:
+    if value is not None and not (_is_number(value) and math.isfinite(value) and value > 0):
+        raise ConfigError(f"{where} must be a positive number of seconds (wall clock per run), not {value!r}")
+    return None if value is None else float(value)
+
+
 def _window(value: Any, where: str) -> tuple[float | None, float | None]:
     if value is None:
         return (None, None)
@@ -240,6 +255,7 @@ class Sweep:
     per_run_csv: str = "none"
     parquet: bool = False
     reuse: bool = True
+    timeout: float | None = None
     title: str = ""
     where: str = "sweep"
 
@@ -268,6 +284,7 @@ class Sweep:
                               f"{self.per_run_csv!r}{did_you_mean(str(self.per_run_csv), PER_RUN_CSV)}")
         if self.stop_time is not None and not _is_number(self.stop_time):
             raise ConfigError(f"{w}: stop_time must be a number of seconds, not {self.stop_time!r}")
+        self.timeout = _timeout(self.timeout, f"{w}: timeout")
         default = _window(self.window, f"{w}: [metrics] window")
         self.metrics = self._metrics(self.metrics, default)
         self._check_keys()
@@ -395,8 +412,8 @@ def load_sweep(path: str | Path) -> Sweep:
     return Sweep(scenario=scenario, grid=grid, cases=cases, random=rparams, samples=rnd.get("samples", 0),
                  seed=rnd.get("seed", 0), fixed=table("fixed"), metrics=metrics, window=window,
                  stop_time=data.get("stop_time"), output=output, per_run_csv=per_run_csv,
-                 parquet=data.get("parquet", False), reuse=data.get("reuse", True), title=data.get("title", ""),
-                 where=where)
+                 parquet=data.get("parquet", False), reuse=data.get("reuse", True), timeout=data.get("timeout"),
+                 title=data.get("title", ""), where=where)
 
 
 # planning: checks against the scenario, run ids ---------------------------------------------------------
@@ -415,7 +432,7 @@ _CHECKED: dict[tuple, Any] = {}
 def _checking_system(path: Path, scenario: Any, stop_time: float | None) -> Any:
     """The scenario's system built (never instantiated) for the name checks, kept per file version: building
     validates every FMU, which costs more than a batch of short runs."""
-    key = (str(path), path.stat().st_mtime_ns, stop_time)
+    key = (str(path), (path.stat().st_mtime_ns, _resolved(scenario)), stop_time)
     system = _CHECKED.get(key)
     if system is None:
         for old in [k for k in _CHECKED if k[0] == key[0]]:
@@ -480,6 +497,78 @@ def _check_against_scenario(sweep: Sweep, scenario: Any, csv: bool) -> tuple[str
     return tuple(record) if record else None
 
 
+def _resolved(scenario: Any) -> str:
+    """The scenario after merging component configs and overrides, as canonical text."""
+    def plain(obj: Any) -> Any:
+        return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+
+    data = {"experiment": plain(scenario.experiment), "output": plain(scenario.output), "order": scenario.order,
+            "components": {n: plain(s) for n, s in scenario.components.items()},
+            "connections": scenario.connections, "events": [plain(e) for e in scenario.events]}
+    return json.dumps(data, sort_keys=True, default=str)
+
+
+_DIGESTS: dict[tuple, str] = {}
+
+
+def _file_digest(path: Path) -> str:
+    st = path.stat()
+    key = (str(path), st.st_mtime_ns, st.st_size)
+    found = _DIGESTS.get(key)
+    if found is None:
+        h = hashlib.sha256()
+        with open(path, "rb") as f:
+            for block in iter(lambda: f.read(1 << 20), b""):
+                h.update(block)
+        found = _DIGESTS[key] = h.hexdigest()
+    return found
+
+
+def _source_files(spec: Any, comp: Any) -> list[Path]:
+    """The files a component is made of: its FMU, or the module of its Python class and of the class's bases."""
+    import importlib.util
+    import inspect
+
+    if spec.fmu is not None:
+        return [Path(spec.resolve_fmu())]
+    files: list[Path] = []
+    module = str(spec.cls).partition(":")[0]
+    if module.endswith(".py"):
+        files.append(Path(module) if Path(module).is_absolute() else spec.base_dir / module)
+    else:
+        try:
+            found = importlib.util.find_spec(module)
+        except (ImportError, ValueError):
+            found = None
+        if found is not None and found.origin and Path(found.origin).is_file():
+            files.append(Path(found.origin))
+    for cls in type(comp).__mro__[1:]:
+        try:
+            files.append(Path(inspect.getfile(cls)))
+        except (TypeError, OSError):
+            pass           # built-in classes (object) have no source file
+    return files
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("exo-cosim")
+    except PackageNotFoundError:
+        return "unknown"
+
+
+def _fingerprint(scenario: Any, system: Any) -> str:
+    """A hash of everything the runs of a scenario depend on besides their parameters: the resolved scenario
+    (component configs merged), every FMU file, the source of every Python component class, the package version."""
+    h = hashlib.sha256(f"exo-cosim {_version()}\0{_resolved(scenario)}".encode())
+    for name, spec in scenario.components.items():
+        for file in _source_files(spec, system.component(name)):
+            h.update(f"\0{name}\0{file.name}\0{_file_digest(file) if file.is_file() else 'missing'}".encode())
+    return h.hexdigest()
+
+
 def _run_id(scenario_bytes: bytes, stop_time: float | None, params: Mapping[str, Any],
             metrics: Sequence[Metric]) -> str:
     text = json.dumps({"stop_time": stop_time, "parameters": sorted(params.items()),
@@ -496,22 +585,30 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
         raise ConfigError(f"{sweep.where}: scenario {str(sweep.scenario)!r} not found")
     scenario = load_scenario(path, stop_time=sweep.stop_time)
     record = _check_against_scenario(sweep, scenario, csv=sweep.per_run_csv != "none")
+    base = _fingerprint(scenario, _checking_system(path, scenario, sweep.stop_time))
     data = path.read_bytes()
     tasks = []
     for i, case in enumerate(sweep.design()):
         params = {**sweep.fixed, **case}
         run_id = _run_id(data, sweep.stop_time, params, sweep.metrics)
+        fingerprint = hashlib.sha256(f"{base}\0{run_id}".encode()).hexdigest()[:16]
         csv = None
         if sweep.per_run_csv != "none" and out_dir is not None:
             csv = str((out_dir / "runs" / f"{i:05d}-{run_id[:8]}.csv").resolve())
         tasks.append(RunTask(case=i, run_id=run_id, scenario=str(path), stop_time=sweep.stop_time,
                              parameters=params, record=record, metrics=tuple(sweep.metrics), csv=csv,
-                             keep_csv=sweep.per_run_csv == "all", reuse=sweep.reuse))
+                             keep_csv=sweep.per_run_csv == "all", reuse=sweep.reuse, timeout=sweep.timeout,
+                             fingerprint=fingerprint, system_key=base[:16]))
     return Plan(tasks, sweep.parameter_names, [m.name for m in sweep.metrics])
 
 
 # backends ------------------------------------------------------------------------------------------------
+class WorkerStartError(CosimError):
+    """The local worker processes of a sweep die before they can take a run."""
+
+
 _POOLS: dict[int, Any] = {}
+POLL = 0.25        # s between checks of the runs in progress, when runs have a time limit
 
 
 def shutdown_workers() -> None:
@@ -524,8 +621,18 @@ def shutdown_workers() -> None:
     _POOLS.clear()
 
 
+def _remove_markers() -> None:
+    """At exit: the marker folders of the pools still open (their processes stop with this one)."""
+    import shutil
+
+    for _, markers in _POOLS.values():
+        shutil.rmtree(markers, ignore_errors=True)
+
+
 def _pool(workers: int) -> tuple[Any, str]:
-    """A pool of `workers` local processes and the folder where its workers announce the run in progress."""
+    """A pool of `workers` local processes and the folder where its workers announce that they started
+    (ready-PID) and the run in progress (PID, holding the run id)."""
+    import atexit
     import multiprocessing
     import shutil
     import tempfile
@@ -538,6 +645,9 @@ def _pool(workers: int) -> tuple[Any, str]:
         if found is not None:
             found[0].shutdown(wait=False)
             shutil.rmtree(found[1], ignore_errors=True)
+        if not _POOLS:
+            atexit.unregister(_remove_markers)
+            atexit.register(_remove_markers)
         markers = tempfile.mkdtemp(prefix="cosim-sweep-")
         # spawn: a fresh interpreter per worker, no native state inherited from this process
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
@@ -546,55 +656,153 @@ def _pool(workers: int) -> tuple[Any, str]:
     return found
 
 
+def _lost(task: RunTask, status: str, error: str) -> dict[str, Any]:
+    return {"case": task.case, "run_id": task.run_id, "status": status, "metrics": {}, "worker": "",
+            "csv": None, "wall_time": math.nan, "error": error}
+
+
 def _crashed(task: RunTask, exc: BaseException) -> dict[str, Any]:
-    return {"case": task.case, "run_id": task.run_id, "status": "failed", "metrics": {}, "worker": "",
-            "csv": None, "wall_time": math.nan,
-            "error": f"the worker process died during this run, without a Python error (a crash in native code "
-                     f"such as an FMU is the usual cause; {type(exc).__name__}: {exc})"}
+    return _lost(task, "failed", f"the worker process died during this run, without a Python error (a crash in "
+                                 f"native code such as an FMU is the usual cause; {type(exc).__name__}: {exc})")
+
+
+def _in_progress(markers: str) -> dict[str, tuple[int, float]]:
+    """{run id: (worker pid, seconds since the run started)} of the runs in the pool's workers now."""
+    now = time.time()
+    out = {}
+    for p in Path(markers).iterdir():
+        if p.name.isdigit():
+            try:
+                out[p.read_text()] = (int(p.name), now - p.stat().st_mtime)
+            except OSError:
+                pass        # the run ended meanwhile
+    return out
+
+
+def _grace(limit: float) -> float:
+    """Time past a run's limit before its worker is killed: the worker's own alarm stops Python code at the
+    limit (and reports the time reached); killing is for code that never returns to Python (a native hang)."""
+    return max(2.0, 0.25 * limit)
 
 
 def _local_runs(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
     """Runs on a pool of local processes. A worker crash breaks the whole pool: the runs that were in a
     worker at that moment (announced in the pool's marker folder) are retried alone, and failed if they
-    crash alone; the runs only queued go to a fresh pool."""
-    from concurrent.futures import as_completed
+    crash alone; the runs only queued go to a fresh pool. A run past its time limit (plus a grace) has its
+    worker killed and is recorded as 'timeout'. Workers that die before taking a run raise WorkerStartError."""
+    from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
 
+    limits = {t.run_id: t.timeout for t in tasks if t.timeout is not None}
     pending = list(tasks)
     futures: dict[Any, RunTask] = {}
+    killed: dict[str, float] = {}
+    fruitless = 0
     try:
         while pending:
             pool, markers = _pool(workers)
             futures = {pool.submit(run_case, t): t for t in pending}
             broken: list[RunTask] = []
-            for fut in as_completed(futures):
-                try:
-                    yield fut.result()
-                except BrokenProcessPool:
-                    broken.append(futures[fut])
+            waiting = set(futures)
+            finished = 0
+            while waiting:
+                done, waiting = wait(waiting, timeout=POLL if limits else None, return_when=FIRST_COMPLETED)
+                for fut in sorted(done, key=lambda f: futures[f].case):
+                    try:
+                        row = fut.result()
+                    except BrokenProcessPool:
+                        broken.append(futures[fut])
+                    else:
+                        finished += 1
+                        yield row
+                if limits and waiting:
+                    for run_id, (pid, age) in _in_progress(markers).items():
+                        limit = limits.get(run_id)
+                        if limit is not None and age > limit + _grace(limit) and run_id not in killed:
+                            killed[run_id] = age
+                            with contextlib.suppress(OSError):
+                                os.kill(pid, 9)
             if not broken:
                 break
-            running = {p.read_text() for p in Path(markers).iterdir()}
+            if not any(p.name.startswith("ready-") for p in Path(markers).iterdir()):
+                raise WorkerStartError(
+                    "the sweep's worker processes could not start: each one died before taking a run (its error "
+                    "is printed above). From a Python script, keep the script's top-level code under "
+                    "`if __name__ == \"__main__\":` (workers are started with spawn, which imports the script "
+                    "again in each one)")
+            running = _in_progress(markers)
+            stopped = sorted((t for t in broken if t.run_id in killed), key=lambda t: t.case)
+            for task in stopped:
+                limit = limits[task.run_id]
+                yield _lost(task, "timeout", f"the run did not return within its time limit of {limit:g} s "
+                                             f"(wall clock): its worker process was stopped after "
+                                             f"{killed[task.run_id]:.1f} s and replaced (time reached unknown)")
+            broken = [t for t in broken if t.run_id not in killed]
             suspects = sorted((t for t in broken if t.run_id in running), key=lambda t: t.case)
             pending = sorted((t for t in broken if t.run_id not in running), key=lambda t: t.case)
+            fruitless = 0 if finished or suspects or stopped else fruitless + 1
+            if fruitless >= 2:
+                raise WorkerStartError("the sweep's worker pool broke twice without finishing a run or showing "
+                                       "which run broke it; stopping instead of starting workers again")
             for task in suspects:
-                single, _ = _pool(1)
-                try:
-                    yield single.submit(run_case, task).result()
-                except BrokenProcessPool as exc:
-                    yield _crashed(task, exc)
+                yield from _local_runs([task], 1) if task.run_id in limits else _alone(task)
     finally:
         for fut in futures:
             fut.cancel()
 
 
-def _dask_runs(tasks: list[RunTask], scheduler: Any) -> Iterator[dict[str, Any]]:
+def _alone(task: RunTask) -> Iterator[dict[str, Any]]:
+    from concurrent.futures.process import BrokenProcessPool
+
+    single, _ = _pool(1)
     try:
-        from distributed import Client, as_completed
+        yield single.submit(run_case, task).result()
+    except BrokenProcessPool as exc:
+        yield _crashed(task, exc)
+
+
+def _scheduler_address(scheduler: str) -> str:
+    return scheduler if "://" in scheduler else f"tcp://{scheduler}"
+
+
+def _dask_client(scheduler: Any) -> tuple[Any, bool]:
+    """(client, owned): a connected client, or a one-line ConfigError when the scheduler cannot be reached."""
+    import socket
+    from urllib.parse import urlsplit
+
+    try:
+        from distributed import Client
     except ImportError:
         raise ConfigError("--scheduler needs Dask distributed: pip install 'dask[distributed]'") from None
-    own = not isinstance(scheduler, Client)
-    client = Client(scheduler) if own else scheduler
+    if isinstance(scheduler, Client):
+        return scheduler, False
+    if isinstance(scheduler, str):
+        address = _scheduler_address(scheduler)
+        parts = urlsplit(address)
+        try:
+            port = parts.port
+        except ValueError:
+            port = None
+        if parts.scheme == "tcp":
+            if not parts.hostname or port is None:
+                raise ConfigError(f"--scheduler {scheduler!r}: give the Dask scheduler as tcp://HOST:PORT")
+            try:
+                socket.create_connection((parts.hostname, port), timeout=5.0).close()
+            except OSError as exc:
+                raise ConfigError(f"--scheduler {scheduler!r}: the Dask scheduler is unreachable "
+                                  f"({exc.strerror or exc}); start one (`dask scheduler`) or check the address"
+                                  ) from None
+        scheduler = address
+    try:
+        return Client(scheduler, timeout=10), True
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise ConfigError(f"--scheduler {scheduler!r}: cannot connect to the Dask scheduler "
+                          f"({type(exc).__name__}: {exc})") from None
+
+
+def _dask_runs(tasks: list[RunTask], client: Any) -> Iterator[dict[str, Any]]:
+    from distributed import as_completed
+
     futures = {}
     try:
         for t in tasks:
@@ -607,8 +815,6 @@ def _dask_runs(tasks: list[RunTask], scheduler: Any) -> Iterator[dict[str, Any]]
     finally:
         for fut in futures:
             fut.cancel()
-        if own:
-            client.close()
 
 
 def _serial_runs(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
@@ -618,10 +824,11 @@ def _serial_runs(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
 
 # results -------------------------------------------------------------------------------------------------
 def _read_journal(path: Path) -> dict[str, dict[str, Any]]:
+    """The runs recorded in a journal, the last record of each run id winning."""
     done: dict[str, dict[str, Any]] = {}
     if not path.exists():
         return done
-    with open(path) as f:
+    with open(path, encoding="utf-8", errors="replace") as f:
         for line in f:
             line = line.strip()
             if not line:
@@ -630,8 +837,27 @@ def _read_journal(path: Path) -> dict[str, dict[str, Any]]:
                 row = json.loads(line)
             except json.JSONDecodeError:
                 continue   # a line cut short by an interruption
-            done[row["run_id"]] = row
+            if (isinstance(row, dict) and isinstance(row.get("run_id"), str) and isinstance(row.get("metrics"), dict)
+                    and isinstance(row.get("status"), str)):
+                done[row["run_id"]] = row
     return done
+
+
+def _open_journal(path: Path) -> Any:
+    """The journal opened for appending, after cutting a last line left unfinished by a crash (so the next
+    record starts on a line of its own)."""
+    if path.exists():
+        with open(path, "rb+") as f:
+            data = f.read()
+            if data and not data.endswith(b"\n"):
+                f.truncate(data.rfind(b"\n") + 1)
+    return open(path, "a", encoding="utf-8")
+
+
+def _append(journal: Any, row: dict[str, Any]) -> None:
+    journal.write(json.dumps(row) + "\n")
+    journal.flush()
+    os.fsync(journal.fileno())     # on disk before the next run is reported: a power cut loses no finished run
 
 
 def _summary(plan_: Plan, results: Mapping[str, dict[str, Any]], out_dir: Path | None):
@@ -645,7 +871,8 @@ def _summary(plan_: Plan, results: Mapping[str, dict[str, Any]], out_dir: Path |
         row: dict[str, Any] = {"case": task.case, "run_id": task.run_id}
         row.update({p: task.parameters.get(p) for p in plan_.parameters})
         row.update({m: res["metrics"].get(m, math.nan) for m in plan_.metrics})
-        row.update(status=res["status"], error=res["error"], wall_time=res["wall_time"], worker=res["worker"])
+        row.update(status=res["status"], error=res.get("error", ""), wall_time=res.get("wall_time", math.nan),
+                   worker=res.get("worker", ""))
         csv = res.get("csv")
         if csv is not None and out_dir is not None:
             try:
@@ -653,56 +880,90 @@ def _summary(plan_: Plan, results: Mapping[str, dict[str, Any]], out_dir: Path |
             except ValueError:
                 pass
         row["csv"] = csv or ""
+        row["fingerprint"] = res.get("fingerprint", "")
         rows.append(row)
-    columns = ["case", "run_id", *plan_.parameters, *plan_.metrics, "status", "error", "wall_time", "worker", "csv"]
+    columns = ["case", "run_id", *plan_.parameters, *plan_.metrics, "status", "error", "wall_time", "worker", "csv",
+               "fingerprint"]
     frame = pd.DataFrame(rows, columns=columns)
     for m in plan_.metrics:
         frame[m] = frame[m].astype(float)
     return frame.sort_values("case", kind="stable").reset_index(drop=True)
 
 
+def _replace(target: Path, write: Any) -> None:
+    """Write a file through a temporary one and a rename: readers and a crash see the old or the new file."""
+    tmp = target.with_name(target.name + ".tmp")
+    write(tmp)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    tmp.replace(target)
+
+
 def _write_summary(frame: Any, out_dir: Path, parquet: bool) -> None:
-    tmp = out_dir / "summary.csv.tmp"
-    frame.to_csv(tmp, index=False)
-    tmp.replace(out_dir / "summary.csv")
+    _replace(out_dir / "summary.csv", lambda p: frame.to_csv(p, index=False))
     if parquet:
         try:
-            frame.to_parquet(out_dir / "summary.parquet", index=False)
+            _replace(out_dir / "summary.parquet", lambda p: frame.to_parquet(p, index=False))
         except ImportError as exc:
             raise ConfigError(f"parquet = true needs a Parquet engine: pip install pyarrow ({exc})") from None
 
 
 def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, workers: int = 1,
-              scheduler: Any = None, progress: bool = False, retry_failed: bool = False) -> pd.DataFrame:
+              scheduler: Any = None, progress: bool = False, retry_failed: bool = False,
+              timeout: float | None = None, keep_stale: bool = False) -> pd.DataFrame:
     """Run every case of a sweep (or sweep file) not already finished in `out_dir`; return the summary.
 
     workers: 1 runs in this process; N > 1 on N local worker processes (kept for later sweeps).
     scheduler: a Dask scheduler address ('tcp://host:8786') or a distributed.Client; overrides workers.
+    timeout: wall-clock limit of each run in s (overrides the sweep's `timeout`); runs with a limit go to
+    worker processes (even with workers=1), so that one that never returns can be stopped.
+    keep_stale: accept finished runs whose fingerprint no longer matches (by default they run again).
     The summary (pandas DataFrame, one row per case, sorted by case) has the case index, run id, the varied
-    parameters, the metrics, status ('ok' or 'failed'), error, wall_time (s), worker and the per-run CSV.
+    parameters, the metrics, status ('ok', 'failed' or 'timeout'), error, wall_time (s), worker, the per-run
+    CSV and the run's fingerprint; ``summary.attrs["stale"]`` counts the stale runs that ran again.
     """
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError(f"workers must be a whole number >= 1, not {workers!r}")
-    folder = sweep.out_dir(out_dir)
+    if timeout is not None:
+        sweep = dataclasses.replace(sweep, timeout=_timeout(timeout, "--timeout"))
+    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
+    try:
+        return _run(sweep, sweep.out_dir(out_dir), workers, client, progress, retry_failed, keep_stale)
+    finally:
+        if own_client:
+            client.close()
+
+
+def _run(sweep: Sweep, folder: Path | None, workers: int, client: Any, progress: bool, retry_failed: bool,
+         keep_stale: bool) -> pd.DataFrame:
     the_plan = plan(sweep, folder)
+    fingerprints = {t.run_id: t.fingerprint for t in the_plan.tasks}
     results: dict[str, dict[str, Any]] = {}
+    stale: list[str] = []
     journal = None
     if folder is not None:
         folder.mkdir(parents=True, exist_ok=True)
-        known = {t.run_id for t in the_plan.tasks}
-        results = {k: v for k, v in _read_journal(folder / "runs.jsonl").items() if k in known}
+        results = {k: v for k, v in _read_journal(folder / "runs.jsonl").items() if k in fingerprints}
         if retry_failed:
             results = {k: v for k, v in results.items() if v["status"] == "ok"}
+        stale = [k for k, v in results.items() if v.get("fingerprint") != fingerprints[k]]
+        if not keep_stale:
+            for k in stale:
+                del results[k]
     todo = [t for t in the_plan.tasks if t.run_id not in results]
+    if stale and (progress or not keep_stale):
+        print(f"{sweep.where}: {len(stale)} finished run{'s are' if len(stale) > 1 else ' is'} stale (the scenario, a "
+              f"component config, an FMU, a Python component or the package changed since); "
+              + ("keeping them (--keep-stale)" if keep_stale else "running them again (--keep-stale keeps them)"),
+              file=sys.stderr)
     if progress and results:
-        import sys
         print(f"{sweep.where}: {len(the_plan.tasks) - len(todo)} of {len(the_plan.tasks)} runs already finished "
               f"in {folder}; running {len(todo)}", file=sys.stderr)
-    if scheduler is not None:
-        stream = _dask_runs(todo, scheduler)
-    elif workers > 1 and len(todo) > 1:
+    if client is not None:
+        stream = _dask_runs(todo, client)
+    elif todo and (workers > 1 and len(todo) > 1 or sweep.timeout is not None):
         stream = _local_runs(todo, workers)
     else:
         stream = _serial_runs(todo)
@@ -713,12 +974,12 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, work
     failed = 0
     try:
         if folder is not None:
-            journal = open(folder / "runs.jsonl", "a")
+            journal = _open_journal(folder / "runs.jsonl")
         for row in stream:
+            row["fingerprint"] = fingerprints[row["run_id"]]
             results[row["run_id"]] = row
             if journal is not None:
-                journal.write(json.dumps(row) + "\n")
-                journal.flush()
+                _append(journal, row)
             failed += row["status"] != "ok"
             if bar is not None:
                 bar.set_postfix_str(f"failed {failed}", refresh=False)
@@ -733,6 +994,7 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, work
         frame = _summary(the_plan, results, folder)
         if folder is not None:
             _write_summary(frame, folder, sweep.parquet)
+    frame.attrs["stale"] = 0 if keep_stale else len(stale)
     return frame
 
 

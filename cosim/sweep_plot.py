@@ -58,6 +58,7 @@ def plot_summary(summary: Any, metric: str, x: str, y: str | None = None, output
                     ax.text(j, i, f"{v:.3g}", ha="center", va="center", fontsize=7, color="k" if bright else "w")
     ax.set_title(f"{metric}" + (f" over {x} and {y}" if y else f" against {x}"))
     if output is not None:
+        Path(output).parent.mkdir(parents=True, exist_ok=True)
         ax.figure.tight_layout()
         ax.figure.savefig(output, dpi=120)
         plt.close(ax.figure)

@@ -41,6 +41,9 @@ class RunTask:
     csv: str | None = None
     keep_csv: bool = True      # False: delete the per-run CSV when the run succeeds (keep failures only)
     reuse: bool = True
+    timeout: float | None = None   # wall-clock limit of the run, s (status "timeout" past it)
+    fingerprint: str = ""      # hash of everything the run depends on (cosim.sweep.plan)
+    system_key: str = ""       # hash of the resolved scenario and its files: a built system is reused only for it
 
 
 @dataclass
@@ -170,14 +173,26 @@ def _reset(entry: _Entry, task: RunTask) -> None:
             spec.apply_parameters(entry.system.component(name))
 
 
+def _key(task: RunTask) -> tuple:
+    path = Path(task.scenario)
+    return (str(path), (path.stat().st_mtime_ns, task.system_key), task.stop_time, task.reuse)
+
+
+def _forget(task: RunTask) -> None:
+    """Free the system a run was interrupted in (its components may be mid-call): the next run builds anew."""
+    with contextlib.suppress(Exception):
+        entry = _cache().pop(_key(task), None)
+        if entry is not None:
+            entry.free()
+
+
 def _prepared(task: RunTask) -> tuple[Any, Any, bool]:
     """(scenario, system, reuse) ready for this task's run."""
-    path = Path(task.scenario)
-    key = (str(path), path.stat().st_mtime_ns, task.stop_time, task.reuse)
+    key = _key(task)
     cache = _cache()
     entry = cache.get(key)
     if entry is None:
-        for old in [k for k in cache if k[0] == key[0] and k[1] != key[1]]:   # the file changed: free the old
+        for old in [k for k in cache if k[0] == key[0] and k[1] != key[1]]:   # the files changed: free the old
             cache.pop(old).free()
         entry = cache[key] = _build(task)
     if not entry.reusable:
@@ -221,6 +236,7 @@ def init_pool_worker(marker_dir: str) -> None:
     a worker crash the parent knows which run was in it."""
     global _marker_dir
     _marker_dir = marker_dir
+    Path(marker_dir, f"ready-{os.getpid()}").touch()
 
 
 def _message(exc: BaseException) -> str:
@@ -231,7 +247,7 @@ def _message(exc: BaseException) -> str:
 
 def run_case(task: RunTask) -> dict[str, Any]:
     """Run one case and return its result row; never raises for a failing run (the row says why)."""
-    from .execution import Execution
+    from .execution import Execution, RunTimeout
 
     wall0 = time.perf_counter()
     marker = Path(_marker_dir, str(os.getpid())) if _marker_dir is not None else None
@@ -248,6 +264,7 @@ def run_case(task: RunTask) -> dict[str, Any]:
                                       record=list(task.record) if task.record else None, csv=task.csv,
                                       every=out.every, events=scenario.events, keep=True,
                                       precision=out.precision, reuse=reuse)
+                execution.timeout = task.timeout
                 execution.execute()
             finally:
                 if not reuse:
@@ -256,6 +273,10 @@ def run_case(task: RunTask) -> dict[str, Any]:
             frame = execution.recorder.dataframe()
             columns = {c: frame[c].to_numpy() for c in frame.columns}
             row["metrics"] = evaluate_metrics(_metrics(task.metrics), columns)
+    except RunTimeout as exc:
+        row["status"] = "timeout"
+        row["error"] = str(exc)
+        _forget(task)
     except KeyboardInterrupt:
         raise
     except Exception as exc:

@@ -1,0 +1,26 @@
+"""A component whose step never returns (as a stuck model would) from time `at` on, when `hang` is set."""
+from __future__ import annotations
+
+import signal
+
+from cosim.component import PythonComponent
+
+
+class Hang(PythonComponent):
+    """y = gain * t. hang = 1: from t >= at, do_step spins forever in Python; hang = 2: the same with SIGALRM
+    blocked, so no Python-level alarm can stop it (like a call stuck in native code)."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.declare("gain", "parameter", 1.0)
+        self.declare("hang", "parameter", 0)
+        self.declare("at", "parameter", 0.05)
+        self.declare("y", "output", 0.0)
+
+    def do_step(self, t: float, h: float) -> None:
+        if self.hang and t >= self.at - 1e-12:
+            if self.hang == 2:
+                signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGALRM})
+            while True:
+                pass
+        self.y = self.gain * (t + h)
