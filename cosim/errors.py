@@ -32,8 +32,8 @@ class ComponentError(CosimError):
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean 'x'?)' for the closest candidate, or a list of what exists, or ''."""
-    candidates = list(candidates)
-    close = difflib.get_close_matches(name, candidates, n=3, cutoff=0.6)
+    candidates = [str(c) for c in candidates]
+    close = difflib.get_close_matches(str(name), candidates, n=3, cutoff=0.6)   # str: a number where a name belongs
     if close:
         return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
     if candidates and len(candidates) <= 12:

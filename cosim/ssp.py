@@ -201,11 +201,14 @@ def _ssd_path(path: Path) -> Path:
     elif zipfile.is_zipfile(path):
         tmp = tempfile.mkdtemp(prefix=f"cosim-ssp-{path.stem}-")
         _EXTRACTED.append(tmp)
-        with zipfile.ZipFile(path) as zf:
-            for member in zf.namelist():
-                if Path(member).is_absolute() or ".." in Path(member).parts:
-                    raise ConfigError(f"{path}: archive member {member!r} points outside the package")
-            zf.extractall(tmp)
+        try:
+            with zipfile.ZipFile(path) as zf:
+                for member in zf.namelist():
+                    if Path(member).is_absolute() or ".." in Path(member).parts:
+                        raise ConfigError(f"{path}: archive member {member!r} points outside the package")
+                zf.extractall(tmp)
+        except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
+            raise ConfigError(f"{path}: damaged or truncated SSP package ({exc})") from None
         ssd = Path(tmp) / "SystemStructure.ssd"
     else:
         raise ConfigError(f"{str(path)!r} is not an SSP package (a zip archive), an .ssd file or a folder")

@@ -78,6 +78,7 @@ DISTRIBUTIONS = {"uniform": ("low", "high"), "normal": ("mean", "std"), "log-uni
                  "integers": ("low", "high"), "choice": ("values",)}
 GRID_SPECS = ("linspace", "geomspace")
 PER_RUN_CSV = ("none", "all", "failed")
+MAX_RUNS = 1_000_000     # runs of one sweep: more is a typo (a count with too many zeros), refused before planning
 RESERVED = ("case", "run_id", "status", "error", "wall_time", "worker", "csv", "fingerprint")
 
 
@@ -182,8 +183,11 @@ def _grid_values(spec: Any, where: str) -> list[Any]:
                               + (did_you_mean(keys[0], GRID_SPECS) if len(keys) == 1 else ""))
         args = spec[keys[0]]
         if (not isinstance(args, (list, tuple)) or len(args) != 3 or not all(_is_number(x) for x in args)
-                or not isinstance(args[2], int) or args[2] < 1):
-            raise ConfigError(f"{where}: {keys[0]} takes [first, last, count] with a whole count >= 1, not {args!r}")
+                or not isinstance(args[2], int) or not 1 <= args[2] <= MAX_RUNS):
+            raise ConfigError(f"{where}: {keys[0]} takes [first, last, count] with a whole count from 1 to "
+                              f"{MAX_RUNS}, not {args!r}")
+        if not all(math.isfinite(x) for x in args[:2]):
+            raise ConfigError(f"{where}: {keys[0]} takes finite first and last values, not {args!r}")
         if keys[0] == "geomspace" and (args[0] <= 0 or args[1] <= 0):
             raise ConfigError(f"{where}: geomspace needs positive first and last values, not {args!r}")
         fn = np.linspace if keys[0] == "linspace" else np.geomspace
@@ -278,6 +282,11 @@ class Sweep:
                 raise ConfigError(f"{w}: [random] {key} must be {what}, not {value!r}")
         if self.random and self.samples < 1:
             raise ConfigError(f"{w}: [random] has parameters but samples = {self.samples}; give samples >= 1")
+        runs = math.prod(len(v) for v in self.grid.values()) * max(1, len(self.cases)) * (
+            self.samples if self.random else 1)
+        if runs > MAX_RUNS:
+            raise ConfigError(f"{w}: the design has {runs} runs; a sweep takes at most {MAX_RUNS} (split it into "
+                              "several sweeps)")
         self.fixed = {k: _plain(v) for k, v in _flatten(self.fixed).items()}
         if self.per_run_csv not in PER_RUN_CSV:
             raise ConfigError(f"{w}: per_run_csv must be one of {', '.join(map(repr, PER_RUN_CSV))}, not "

@@ -219,3 +219,40 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_at_once(tmp_path):
     lines = done.stderr.strip().splitlines()
     assert len(lines) == 1 and "tcp://127.0.0.1:9" in lines[0] and "unreachable" in lines[0]
     assert not (tmp_path / "out").exists()
+
+
+# what must keep working: Ctrl-C --------------------------------------------------------------------------
+def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path):
+    csv = tmp_path / "hang.csv"
+    run = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(HANG), "--set", "h.hang=1", "-o", str(csv),
+                            "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(3.0)                       # imports, then spinning at t = 0.05 s for good
+    run.send_signal(signal.SIGINT)
+    _, err = run.communicate(timeout=60)
+    assert run.returncode == 130, err
+    assert "interrupted" in err and "6 rows computed before the failure" in err
+    assert list(pd.read_csv(csv)["time"]) == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
+
+
+def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path):
+    sweep = tmp_path / "stuck.toml"
+    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [0, 1]\n"h.gain" = [1.0, 2.0, 3.0, 4.0]\n'
+                     '[metrics]\ny = "last(h.y)"\n')
+    out = tmp_path / "out"
+    master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
+                               "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and not ((out / "runs.jsonl").exists()
+                                               and (out / "runs.jsonl").read_text().count("\n") >= 4):
+        time.sleep(0.05)
+    time.sleep(0.5)                       # the fifth run (h.hang = 1) spins
+    master.send_signal(signal.SIGINT)
+    master.communicate(timeout=60)
+    assert master.returncode == 130
+    assert list(pd.read_csv(out / "summary.csv")["case"]) == [0, 1, 2, 3]
+    done = cosim("sweep", str(sweep), "-o", str(out), "--workers", "1", "--timeout", "1", "--quiet")
+    assert done.returncode == 0, done.stderr
+    summary = pd.read_csv(out / "summary.csv")
+    assert list(summary["status"]) == ["ok"] * 4 + ["timeout"] * 4
+    assert list(summary["y"].iloc[:4]) == pytest.approx([0.1, 0.2, 0.3, 0.4])
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 8
