@@ -55,12 +55,19 @@ def _first(x: Any) -> float:
     return float(x[0])
 
 
+def _percentile(x: Any, q: Any) -> float:
+    q = np.asarray(q, dtype=float)
+    if q.ndim:
+        raise ValueError("percentile(x, q) takes one number q in [0, 100], not a signal")
+    return float(np.percentile(np.asarray(x, dtype=float), q))
+
+
 FUNCTIONS: dict[str, Callable[..., Any]] = {
     # reductions over the window -> one number
     "max": _reduce(np.max), "min": _reduce(np.min), "mean": _reduce(np.mean), "rms": _reduce(_rms),
     "std": _reduce(np.std), "var": _reduce(np.var), "sum": _reduce(np.sum), "median": _reduce(np.median),
     "ptp": _reduce(np.ptp), "first": _reduce(_first), "last": _reduce(_last),
-    "percentile": lambda x, q: float(np.percentile(np.asarray(x, dtype=float), q)),
+    "percentile": _percentile,
     # element-wise
     "abs": np.abs, "sqrt": np.sqrt, "exp": np.exp, "log": np.log, "log10": np.log10, "sin": np.sin,
     "cos": np.cos, "tan": np.tan, "sign": np.sign, "clip": np.clip, "maximum": np.maximum, "minimum": np.minimum,
@@ -68,6 +75,9 @@ FUNCTIONS: dict[str, Callable[..., Any]] = {
 }
 # functions that need the time column of the window: integral(x) and derivative-free time averages
 TIME_FUNCTIONS = ("integral",)
+# arguments each function takes (checked at parse time: numpy's ufuncs would take a third one as `out`)
+ARITY = {**{f: 1 for f in FUNCTIONS}, "percentile": 2, "clip": 3, "maximum": 2, "minimum": 2, "where": 3,
+         "integral": 1}
 CONSTANTS = {"pi": np.float64(math.pi), "inf": np.float64(math.inf), "nan": np.float64(math.nan)}
 # bounds checked at parse time, so that evaluating any accepted expression costs a few array passes per node
 MAX_LENGTH = 2000
@@ -77,7 +87,8 @@ MAX_EXPONENT = 1000.0
 
 _BINOPS = {ast.Add: operator.add, ast.Sub: operator.sub, ast.Mult: operator.mul, ast.Div: operator.truediv,
            ast.Pow: operator.pow, ast.Mod: operator.mod, ast.FloorDiv: operator.floordiv}
-_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos, ast.Not: np.logical_not}
+_UNARY = {ast.USub: operator.neg, ast.UAdd: operator.pos,
+          ast.Not: lambda x: np.asarray(np.logical_not(x), dtype=float)}   # true = 1.0, like comparisons
 _COMPARE = {ast.Lt: operator.lt, ast.LtE: operator.le, ast.Gt: operator.gt, ast.GtE: operator.ge,
             ast.Eq: operator.eq, ast.NotEq: operator.ne}
 _BOOL = {ast.And: np.logical_and, ast.Or: np.logical_or}
@@ -193,6 +204,9 @@ class CompiledMetric:
             if fname not in FUNCTIONS and fname not in TIME_FUNCTIONS:
                 known = [*FUNCTIONS, *TIME_FUNCTIONS, "col"]
                 raise self._fail(f"unknown function {fname!r}{did_you_mean(fname, known)}")
+            n = ARITY[fname]
+            if len(node.args) != n or any(isinstance(a, ast.Starred) for a in node.args):
+                raise self._fail(f"{fname}() takes {n} argument{'s' if n > 1 else ''}, not {len(node.args)}")
             for a in node.args:
                 self._check(a, depth)
         else:

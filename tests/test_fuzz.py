@@ -255,7 +255,7 @@ def test_any_metric_expression_is_refused_or_evaluates_fast(expr):
     try:
         value = m.evaluate({c: COLUMNS[c] for c in [*m.columns, "time"] if c in COLUMNS})
         assert isinstance(value, float)
-    except (ValueError, TypeError, KeyError, IndexError, ZeroDivisionError, np.exceptions.AxisError):
+    except (ValueError, KeyError):
         pass           # a run failure naming the metric, recorded in the summary (not a hang, not a crash)
     assert time.perf_counter() - t0 < 2.0
 

@@ -32,6 +32,9 @@ REFUSED = [   # (expression, words of the error)
     ("1<" * 600 + "1", "more than 500 terms"),
     ("+".join(["1"] * 150), "nesting deeper"),
     ("(" * 300 + "1" + ")" * 300, "not a valid expression"),
+    ("maximum(controller.u, controller.e, controller.u)", "maximum() takes 2 arguments, not 3"),   # not `out`
+    ("max(controller.u, 1)", "max() takes 1 argument, not 2"),
+    ("where(controller.u > 0)", "where() takes 3 arguments, not 1"),
 ]
 
 INFINITE = [   # overflow in float64 semantics: inf, never a giant integer
