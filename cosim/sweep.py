@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import hashlib
 import itertools
 import json
@@ -438,10 +439,10 @@ class Plan:
 _CHECKED: dict[tuple, Any] = {}
 
 
-def _checking_system(path: Path, scenario: Any, stop_time: float | None) -> Any:
-    """The scenario's system built (never instantiated) for the name checks, kept per file version: building
-    validates every FMU, which costs more than a batch of short runs."""
-    key = (str(path), (path.stat().st_mtime_ns, _resolved(scenario)), stop_time)
+def _checking_system(path: Path, scenario: Any, stop_time: float | None, resolved: str) -> Any:
+    """The scenario's system built (never instantiated) for the name checks, kept per file version and resolved
+    scenario: building validates every FMU, which costs more than a batch of short runs."""
+    key = (str(path), (path.stat().st_mtime_ns, resolved), stop_time)
     system = _CHECKED.get(key)
     if system is None:
         for old in [k for k in _CHECKED if k[0] == key[0]]:
@@ -461,10 +462,9 @@ def clear_cache() -> None:
     _CHECKED.clear()
 
 
-def _check_against_scenario(sweep: Sweep, scenario: Any, csv: bool) -> tuple[str, ...] | None:
+def _check_against_scenario(sweep: Sweep, scenario: Any, system: Any, csv: bool) -> tuple[str, ...] | None:
     """Check parameter names and metric columns on a built (not instantiated) system; the record list."""
     w = sweep.where
-    system = _checking_system(sweep.scenario_path(), scenario, sweep.stop_time)
     for key in [*sweep.parameter_names, *sweep.fixed]:
         comp_name, _, var = key.partition(".")
         if comp_name not in scenario.components:
@@ -509,12 +509,13 @@ def _check_against_scenario(sweep: Sweep, scenario: Any, csv: bool) -> tuple[str
 def _resolved(scenario: Any) -> str:
     """The scenario after merging component configs and overrides, as canonical text."""
     def plain(obj: Any) -> Any:
-        return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else obj
+        if dataclasses.is_dataclass(obj):
+            return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj)}
+        return str(obj)      # paths
 
-    data = {"experiment": plain(scenario.experiment), "output": plain(scenario.output), "order": scenario.order,
-            "components": {n: plain(s) for n, s in scenario.components.items()},
-            "connections": scenario.connections, "events": [plain(e) for e in scenario.events]}
-    return json.dumps(data, sort_keys=True, default=str)
+    data = {"experiment": scenario.experiment, "output": scenario.output, "order": scenario.order,
+            "components": scenario.components, "connections": scenario.connections, "events": scenario.events}
+    return json.dumps(data, sort_keys=True, default=plain)
 
 
 _DIGESTS: dict[tuple, str] = {}
@@ -539,7 +540,8 @@ def _source_files(spec: Any, comp: Any) -> list[Path]:
     import inspect
 
     if spec.fmu is not None:
-        return [Path(spec.resolve_fmu())]
+        path = getattr(comp, "path", None)     # the file the built component loaded (resolving builtins costs more)
+        return [Path(path) if path is not None else Path(spec.resolve_fmu())]
     files: list[Path] = []
     module = str(spec.cls).partition(":")[0]
     if module.endswith(".py"):
@@ -559,6 +561,7 @@ def _source_files(spec: Any, comp: Any) -> list[Path]:
     return files
 
 
+@functools.cache
 def _version() -> str:
     from importlib.metadata import PackageNotFoundError, version
 
@@ -568,10 +571,10 @@ def _version() -> str:
         return "unknown"
 
 
-def _fingerprint(scenario: Any, system: Any) -> str:
+def _fingerprint(scenario: Any, resolved: str, system: Any) -> str:
     """A hash of everything the runs of a scenario depend on besides their parameters: the resolved scenario
     (component configs merged), every FMU file, the source of every Python component class, the package version."""
-    h = hashlib.sha256(f"exo-cosim {_version()}\0{_resolved(scenario)}".encode())
+    h = hashlib.sha256(f"exo-cosim {_version()}\0{resolved}".encode())
     for name, spec in scenario.components.items():
         for file in _source_files(spec, system.component(name)):
             h.update(f"\0{name}\0{file.name}\0{_file_digest(file) if file.is_file() else 'missing'}".encode())
@@ -593,8 +596,10 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     if not path.exists():
         raise ConfigError(f"{sweep.where}: scenario {str(sweep.scenario)!r} not found")
     scenario = load_scenario(path, stop_time=sweep.stop_time)
-    record = _check_against_scenario(sweep, scenario, csv=sweep.per_run_csv != "none")
-    base = _fingerprint(scenario, _checking_system(path, scenario, sweep.stop_time))
+    resolved = _resolved(scenario)
+    system = _checking_system(path, scenario, sweep.stop_time, resolved)
+    record = _check_against_scenario(sweep, scenario, system, csv=sweep.per_run_csv != "none")
+    base = _fingerprint(scenario, resolved, system)
     data = path.read_bytes()
     tasks = []
     for i, case in enumerate(sweep.design()):
