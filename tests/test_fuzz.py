@@ -226,11 +226,6 @@ atoms = st.sampled_from(["a.x", "b.y", "time", "col('a.x')", "pi", "inf", "nan",
 names = st.sampled_from(sorted(FUNCTIONS) + ["integral", "col", "eval", "__import__", "x"])
 
 
-def _join(parts) -> str:
-    op, a, b = parts
-    return f"({a}) {op} ({b})" if op not in ("call",) else a
-
-
 expressions = st.recursive(atoms, lambda inner: st.one_of(
     st.tuples(st.sampled_from(["+", "-", "*", "/", "**", "%", "//", "<", ">=", "==", "and", "or"]), inner, inner).map(
         lambda p: f"({p[1]}) {p[0]} ({p[2]})"),
