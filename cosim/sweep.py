@@ -911,6 +911,12 @@ def _replace(target: Path, write: Any) -> None:
     with open(tmp, "rb+") as f:
         os.fsync(f.fileno())
     tmp.replace(target)
+    with contextlib.suppress(OSError):      # the rename itself on disk (POSIX; not possible on Windows)
+        fd = os.open(target.parent, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
 
 
 def _write_summary(frame: Any, out_dir: Path, parquet: bool) -> None:
