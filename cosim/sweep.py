@@ -665,7 +665,7 @@ def _pool(workers: int) -> tuple[Any, str]:
         markers = tempfile.mkdtemp(prefix="cosim-sweep-")
         # spawn: a fresh interpreter per worker, no native state inherited from this process
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=init_pool_worker, initargs=(markers,))
+                                   initializer=init_pool_worker, initargs=(markers, os.getpid()))
         found = _POOLS[workers] = (pool, markers)
     return found
 

@@ -231,12 +231,20 @@ def _metrics(metrics: tuple[Metric, ...]) -> list[CompiledMetric]:
 _marker_dir: str | None = None
 
 
-def init_pool_worker(marker_dir: str) -> None:
+def init_pool_worker(marker_dir: str, master: int | None = None) -> None:
     """Initializer of local pool workers: each run is announced in `marker_dir` while it runs, so that after
-    a worker crash the parent knows which run was in it."""
+    a worker crash the parent knows which run was in it. The worker stops when its `master` process is gone."""
     global _marker_dir
     _marker_dir = marker_dir
     Path(marker_dir, f"ready-{os.getpid()}").touch()
+    parent = os.getppid() if master is None else master
+
+    def orphaned() -> None:          # the master was killed (SIGKILL, OOM): stop, even in the middle of a run
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name="cosim-orphan-watch", daemon=True).start()
 
 
 def _message(exc: BaseException) -> str:

@@ -180,6 +180,50 @@ def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sw
     assert not list(out.glob("*.tmp"))
 
 
+def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path):
+    sweep = tmp_path / "stuck.toml"
+    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [1]\n"h.gain" = [1.0, 2.0]\n'
+                     '[metrics]\ny = "last(h.y)"\n')
+    master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(tmp_path / "out"),
+                               "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.DEVNULL)
+    workers: list[int] = []
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and len(workers) < 2:
+        time.sleep(0.2)
+        workers = [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()
+                   and _parent(p) == master.pid and b"spawn_main" in _cmdline(p)]
+    assert len(workers) == 2
+    time.sleep(1.0)                            # both spin in their first run now
+    master.send_signal(signal.SIGKILL)
+    master.wait()
+    deadline = time.monotonic() + 20
+    while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers):
+        time.sleep(0.2)
+    assert not any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers), [(p, _state(p), _parent(Path(f"/proc/{p}"))) for p in workers]
+
+
+def _parent(proc: Path) -> int:
+    try:
+        return int((proc / "stat").read_text().rsplit(")", 1)[1].split()[1])
+    except (OSError, IndexError, ValueError):
+        return -1
+
+
+def _state(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0]
+    except (OSError, IndexError):
+        return "gone"
+
+
+def _cmdline(proc: Path) -> bytes:
+    try:
+        return (proc / "cmdline").read_bytes()
+    except OSError:
+        return b""
+
+
 # workers that cannot start, unreachable scheduler, temporary folders -------------------------------------
 def test_a_script_without_main_guard_fails_fast_and_leaves_no_temp_folder(tmp_path):
     script = tmp_path / "no_guard.py"
