@@ -260,9 +260,9 @@ class Sweep:
     per_run_csv: str = "none"
     parquet: bool = False
     reuse: bool = True
-    timeout: float | None = None
     title: str = ""
     where: str = "sweep"
+    timeout: float | None = None     # wall-clock limit of each run, s
 
     def __post_init__(self) -> None:
         w = self.where
