@@ -622,6 +622,10 @@ class WorkerStartError(CosimError):
 
 
 _POOLS: dict[int, Any] = {}
+_NO_MAIN_GUARD = ("the sweep's worker processes could not start: each one died before taking a run (its error is "
+                  "printed above). From a Python script, keep the script's top-level code under "
+                  "`if __name__ == \"__main__\":` (workers are started with spawn, which imports the script again "
+                  "in each one)")
 POLL = 0.25        # s between checks of the runs in progress, when runs have a time limit
 
 
@@ -654,6 +658,9 @@ def _pool(workers: int) -> tuple[Any, str]:
 
     from .sweep_worker import init_pool_worker
 
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        # this process is a worker still importing the main script (spawn), which started a sweep itself
+        raise WorkerStartError(_NO_MAIN_GUARD)
     found = _POOLS.get(workers)
     if found is None or getattr(found[0], "_broken", False):
         if found is not None:
@@ -739,11 +746,7 @@ def _local_runs(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
             if not broken:
                 break
             if not any(p.name.startswith("ready-") for p in Path(markers).iterdir()):
-                raise WorkerStartError(
-                    "the sweep's worker processes could not start: each one died before taking a run (its error "
-                    "is printed above). From a Python script, keep the script's top-level code under "
-                    "`if __name__ == \"__main__\":` (workers are started with spawn, which imports the script "
-                    "again in each one)")
+                raise WorkerStartError(_NO_MAIN_GUARD)
             running = _in_progress(markers)
             stopped = sorted((t for t in broken if t.run_id in killed), key=lambda t: t.case)
             for task in stopped:
