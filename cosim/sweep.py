@@ -448,6 +448,7 @@ def _checking_system(path: Path, scenario: Any, stop_time: float | None, resolve
         for old in [k for k in _CHECKED if k[0] == key[0]]:
             for comp in _CHECKED.pop(old).components:
                 comp.free()
+            sweep_worker.reload_components(scenario)
         system = _CHECKED[key] = scenario.build()
     return system
 

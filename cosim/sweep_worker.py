@@ -173,6 +173,19 @@ def _reset(entry: _Entry, task: RunTask) -> None:
             spec.apply_parameters(entry.system.component(name))
 
 
+def reload_components(scenario: Any) -> None:
+    """Import again the modules of the scenario's Python component classes named by module (not file.py, which
+    every build executes afresh): after their source changed, this process must not build from the old code."""
+    import importlib
+    import sys
+
+    for spec in scenario.components.values():
+        module = str(spec.cls or "").partition(":")[0]
+        if module and not module.endswith(".py") and module in sys.modules and not module.startswith("cosim"):
+            with contextlib.suppress(Exception):    # a failing import is reported by the build that follows
+                importlib.reload(sys.modules[module])
+
+
 def _key(task: RunTask) -> tuple:
     path = Path(task.scenario)
     return (str(path), (path.stat().st_mtime_ns, task.system_key), task.stop_time, task.reuse)
@@ -192,8 +205,11 @@ def _prepared(task: RunTask) -> tuple[Any, Any, bool]:
     cache = _cache()
     entry = cache.get(key)
     if entry is None:
-        for old in [k for k in cache if k[0] == key[0] and k[1] != key[1]]:   # the files changed: free the old
-            cache.pop(old).free()
+        old = [k for k in cache if k[0] == key[0] and k[1] != key[1]]
+        for k in old:                                       # the files changed: free the old system
+            entry = cache.pop(k)
+            entry.free()
+            reload_components(entry.scenario)
         entry = cache[key] = _build(task)
     if not entry.reusable:
         if entry.system is not None:

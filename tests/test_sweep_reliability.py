@@ -141,6 +141,26 @@ def test_keep_stale_accepts_old_runs_and_editing_a_component_source_makes_them_s
     assert "2 finished runs are stale" in capsys.readouterr().err
 
 
+def test_a_component_module_edited_in_the_same_session_reruns_with_the_new_code(tmp_path, monkeypatch, capsys):
+    package = tmp_path / "edited_components_pkg"
+    package.mkdir()
+    (package / "__init__.py").write_text("")
+    source = Path(PYCOMPS).read_text()
+    (package / "consts.py").write_text(source)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    scenario = tmp_path / "c.toml"
+    scenario.write_text('[experiment]\nstart = 0.0\nstop = 0.1\nstep = 0.01\n[components.src]\n'
+                        'class = "edited_components_pkg.consts:Constant"\n')
+    sw = Sweep(scenario, grid={"src.value": [1.0, 2.0]}, metrics={"y": "last(src.y)"})
+    assert list(run_sweep(sw, out_dir=tmp_path / "out")["y"]) == [1.0, 2.0]
+    edited = source.replace("    def do_step(self, t: float, h: float) -> None:\n        self.y = self.value",
+                            "    def do_step(self, t: float, h: float) -> None:\n        self.y = 10.0 * self.value")
+    assert edited != source
+    (package / "consts.py").write_text(edited)
+    again = run_sweep(sw, out_dir=tmp_path / "out")
+    assert again.attrs["stale"] == 2 and list(again["y"]) == [10.0, 20.0]
+
+
 # a master killed mid-sweep -------------------------------------------------------------------------------
 def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sweep(tmp_path):
     sweep = tmp_path / "slow.toml"
