@@ -50,6 +50,7 @@ import itertools
 import json
 import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Iterator, Mapping, Sequence
@@ -707,10 +708,10 @@ def _grace(limit: float) -> float:
     return max(2.0, 0.25 * limit)
 
 
-def _local_runs(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
+def _local_runs(tasks: list[RunTask], workers: int, retry: bool = True) -> Iterator[dict[str, Any]]:
     """Runs on a pool of local processes. A worker crash breaks the whole pool: the runs that were in a
-    worker at that moment (announced in the pool's marker folder) are retried alone, and failed if they
-    crash alone; the runs only queued go to a fresh pool. A run past its time limit (plus a grace) has its
+    worker at that moment (announced in the pool's marker folder) are retried alone (retry=False: failed),
+    and failed if they crash alone; the runs only queued go to a fresh pool. A run past its time limit (plus a grace) has its
     worker killed and is recorded as 'timeout'. Workers that die before taking a run raise WorkerStartError."""
     from concurrent.futures import FIRST_COMPLETED, wait
     from concurrent.futures.process import BrokenProcessPool
@@ -743,7 +744,7 @@ def _local_runs(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
                         if limit is not None and age > limit + _grace(limit) and run_id not in killed:
                             killed[run_id] = age
                             with contextlib.suppress(OSError):
-                                os.kill(pid, 9)
+                                os.kill(pid, signal.SIGKILL)
             if not broken:
                 break
             if not any(p.name.startswith("ready-") for p in Path(markers).iterdir()):
@@ -763,7 +764,12 @@ def _local_runs(tasks: list[RunTask], workers: int) -> Iterator[dict[str, Any]]:
                 raise WorkerStartError("the sweep's worker pool broke twice without finishing a run or showing "
                                        "which run broke it; stopping instead of starting workers again")
             for task in suspects:
-                yield from _local_runs([task], 1) if task.run_id in limits else _alone(task)
+                if not retry:
+                    yield _crashed(task, BrokenProcessPool("the run crashed its worker again, alone"))
+                elif task.run_id in limits:
+                    yield from _local_runs([task], 1, retry=False)
+                else:
+                    yield from _alone(task)
     finally:
         for fut in futures:
             fut.cancel()

@@ -48,6 +48,15 @@ def test_a_run_that_never_returns_is_stopped_at_its_limit_and_the_sweep_goes_on(
     assert took < 60.0       # two limits of 1 s, a grace of 2 s, worker restarts; not forever
 
 
+def test_a_run_that_crashes_its_worker_under_a_time_limit_is_failed_once_not_retried_forever():
+    sw = Sweep(DATA / "crashy.toml", grid={"c.crash": [0, 1, 0], "c.gain": [2.0]}, metrics={"y": "last(c.y)"},
+               timeout=30.0)
+    summary = run_sweep(sw, workers=2)
+    assert list(summary["status"]) == ["ok", "failed", "ok"]
+    assert "worker process died" in summary["error"].iloc[1]
+    assert summary["y"].iloc[0] == pytest.approx(0.2)
+
+
 def test_timeout_from_the_command_line_overrides_the_sweep_file_and_is_reported(tmp_path):
     sweep = tmp_path / "hang_sweep.toml"
     sweep.write_text(f'scenario = "{HANG.as_posix()}"\ntimeout = 600.0\n[grid]\n"h.hang" = [0, 1]\n'
