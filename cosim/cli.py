@@ -87,6 +87,9 @@ def _expect_kind(path: str, command: str) -> None:
                           f"with: cosim sweep {path}")
 
 
+EXIT_TIMEOUT = 124   # `cosim run --timeout`: the run reached its wall-clock limit; rows computed so far are kept
+
+
 def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict:
     """--set options: kept with their text for a scenario (its messages name the option), plain values else."""
     from .scenario import parse_set
@@ -96,6 +99,7 @@ def _overrides(pairs: list[str], form: str = "component.variable=value") -> dict
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from .execution import RunTimeout
     from .scenario import load_scenario
 
     _expect_kind(args.scenario, "run")
@@ -103,9 +107,15 @@ def cmd_run(args: argparse.Namespace) -> int:
                        isolate=True if args.isolate_all else None)
     csv = Path(args.output) if args.output else sc.csv_path()
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
+    if args.timeout is not None and not args.timeout > 0:
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
     execution = sc.execution(csv=csv, progress=_progress(args.quiet), keep=False)
+    execution.timeout = args.timeout
     try:
         result = execution.execute()
+    except RunTimeout as exc:
+        print(f"error: {exc} (--timeout)", file=sys.stderr)
+        return EXIT_TIMEOUT
     finally:
         rows = execution.recorder.rows_written
         if rows and execution.result.steps < sc.experiment.n_steps and execution.result.terminated is None:
@@ -265,13 +275,15 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     workers = args.workers if args.workers is not None else max(1, min(len(sweep.design()), os.cpu_count() or 1))
     with _bars_only_on_a_terminal():   # the bar's redraws would fill a log; "N runs already finished" stays
         summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler,
-                            progress=not args.quiet, retry_failed=args.retry_failed)
+                            progress=not args.quiet, retry_failed=args.retry_failed, timeout=args.timeout,
+                            keep_stale=args.keep_stale)
     failed = summary[summary["status"] != "ok"]
     where = args.scheduler or f"{workers} local worker{'s' if workers > 1 else ''}"
-    print(f"{Path(args.sweep).name}: {len(summary)} runs ({len(summary) - len(failed)} ok, {len(failed)} failed) "
-          f"on {where} -> {out / 'summary.csv'}")
+    stale = f", {summary.attrs['stale']} stale reran" if summary.attrs.get("stale") else ""
+    print(f"{Path(args.sweep).name}: {len(summary)} runs ({len(summary) - len(failed)} ok, {len(failed)} failed"
+          f"{stale}) on {where} -> {out / 'summary.csv'}")
     for _, row in failed.head(5).iterrows():
-        print(f"  case {row['case']} failed: {row['error']}")
+        print(f"  case {row['case']} {row['status']}: {row['error']}")
     if len(failed) > 5:
         print(f"  ... and {len(failed) - 5} more (column 'error' of the summary)")
     return EXIT_FAILURE if len(failed) == len(summary) and len(summary) else 0
@@ -348,6 +360,8 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--isolate-all", action="store_true",
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
                    "message); model-exchange FMUs stay in the master process, with a note")
+    r.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     r.set_defaults(func=cmd_run)
 
@@ -407,6 +421,11 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--workers", type=int, help="local worker processes (default: one per CPU); 1: this process")
     sw.add_argument("--scheduler", metavar="ADDRESS", help="Dask scheduler address, e.g. tcp://host:8786")
     sw.add_argument("--retry-failed", action="store_true", help="run failed cases again (finished ones are skipped)")
+    sw.add_argument("--timeout", type=float, metavar="SECONDS",
+                    help="wall-clock limit of each run (default: the sweep's timeout, else none); a run past it is "
+                         "stopped and recorded as 'timeout'")
+    sw.add_argument("--keep-stale", action="store_true",
+                    help="keep finished runs whose scenario, configs, FMUs or component sources changed since")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
     sw.set_defaults(func=cmd_sweep)
 

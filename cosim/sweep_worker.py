@@ -41,6 +41,9 @@ class RunTask:
     csv: str | None = None
     keep_csv: bool = True      # False: delete the per-run CSV when the run succeeds (keep failures only)
     reuse: bool = True
+    timeout: float | None = None   # wall-clock limit of the run, s (status "timeout" past it)
+    fingerprint: str = ""      # hash of everything the run depends on (cosim.sweep.plan)
+    system_key: str = ""       # hash of the resolved scenario and its files: a built system is reused only for it
 
 
 @dataclass
@@ -170,15 +173,43 @@ def _reset(entry: _Entry, task: RunTask) -> None:
             spec.apply_parameters(entry.system.component(name))
 
 
+def reload_components(scenario: Any) -> None:
+    """Import again the modules of the scenario's Python component classes named by module (not file.py, which
+    every build executes afresh): after their source changed, this process must not build from the old code."""
+    import importlib
+    import sys
+
+    for spec in scenario.components.values():
+        module = str(spec.cls or "").partition(":")[0]
+        if module and not module.endswith(".py") and module in sys.modules and not module.startswith("cosim"):
+            with contextlib.suppress(Exception):    # a failing import is reported by the build that follows
+                importlib.reload(sys.modules[module])
+
+
+def _key(task: RunTask) -> tuple:
+    path = Path(task.scenario)
+    return (str(path), (path.stat().st_mtime_ns, task.system_key), task.stop_time, task.reuse)
+
+
+def _forget(task: RunTask) -> None:
+    """Free the system a run was interrupted in (its components may be mid-call): the next run builds anew."""
+    with contextlib.suppress(Exception):
+        entry = _cache().pop(_key(task), None)
+        if entry is not None:
+            entry.free()
+
+
 def _prepared(task: RunTask) -> tuple[Any, Any, bool]:
     """(scenario, system, reuse) ready for this task's run."""
-    path = Path(task.scenario)
-    key = (str(path), path.stat().st_mtime_ns, task.stop_time, task.reuse)
+    key = _key(task)
     cache = _cache()
     entry = cache.get(key)
     if entry is None:
-        for old in [k for k in cache if k[0] == key[0] and k[1] != key[1]]:   # the file changed: free the old
-            cache.pop(old).free()
+        old = [k for k in cache if k[0] == key[0] and k[1] != key[1]]
+        for k in old:                                       # the files changed: free the old system
+            entry = cache.pop(k)
+            entry.free()
+            reload_components(entry.scenario)
         entry = cache[key] = _build(task)
     if not entry.reusable:
         if entry.system is not None:
@@ -216,11 +247,20 @@ def _metrics(metrics: tuple[Metric, ...]) -> list[CompiledMetric]:
 _marker_dir: str | None = None
 
 
-def init_pool_worker(marker_dir: str) -> None:
+def init_pool_worker(marker_dir: str, master: int | None = None) -> None:
     """Initializer of local pool workers: each run is announced in `marker_dir` while it runs, so that after
-    a worker crash the parent knows which run was in it."""
+    a worker crash the parent knows which run was in it. The worker stops when its `master` process is gone."""
     global _marker_dir
     _marker_dir = marker_dir
+    Path(marker_dir, f"ready-{os.getpid()}").touch()
+    parent = os.getppid() if master is None else master
+
+    def orphaned() -> None:          # the master was killed (SIGKILL, OOM): stop, even in the middle of a run
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name="cosim-orphan-watch", daemon=True).start()
 
 
 def _message(exc: BaseException) -> str:
@@ -231,7 +271,7 @@ def _message(exc: BaseException) -> str:
 
 def run_case(task: RunTask) -> dict[str, Any]:
     """Run one case and return its result row; never raises for a failing run (the row says why)."""
-    from .execution import Execution
+    from .execution import Execution, RunTimeout
 
     wall0 = time.perf_counter()
     marker = Path(_marker_dir, str(os.getpid())) if _marker_dir is not None else None
@@ -248,6 +288,7 @@ def run_case(task: RunTask) -> dict[str, Any]:
                                       record=list(task.record) if task.record else None, csv=task.csv,
                                       every=out.every, events=scenario.events, keep=True,
                                       precision=out.precision, reuse=reuse)
+                execution.timeout = task.timeout
                 execution.execute()
             finally:
                 if not reuse:
@@ -256,6 +297,10 @@ def run_case(task: RunTask) -> dict[str, Any]:
             frame = execution.recorder.dataframe()
             columns = {c: frame[c].to_numpy() for c in frame.columns}
             row["metrics"] = evaluate_metrics(_metrics(task.metrics), columns)
+    except RunTimeout as exc:
+        row["status"] = "timeout"
+        row["error"] = str(exc)
+        _forget(task)
     except KeyboardInterrupt:
         raise
     except Exception as exc:
