@@ -16,10 +16,10 @@ import multiprocessing
 import os
 from pathlib import Path
 
-from cosim.execution import Execution, Experiment
-from cosim.fmu_component import FMUComponent
-from cosim.isolation import IsolatedFMUComponent
-from cosim.system import System
+from cosim.master.execution import Execution, Experiment
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.isolation.proxy import IsolatedFMUComponent
+from cosim.core.system import System
 from fmus.build import build_fmu
 
 ROOT = Path(__file__).resolve().parents[1]

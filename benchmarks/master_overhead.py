@@ -24,8 +24,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from cosim.fmu_component import FMUComponent
-from cosim.system import System
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.core.system import System
 from fmus.build import build_fmu
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -38,7 +38,7 @@ def engine(fmu: Path, n: int, steps: int) -> float:
         system.add(FMUComponent(f"lag{i}", fmu, parameters={"T": 0.1, "y0": 1.0, "n_substeps": 1}))
     for i in range(1, n):
         system.connect(f"lag{i - 1}.y", f"lag{i}.u")
-    from cosim.execution import Execution, Experiment
+    from cosim.master.execution import Execution, Experiment
     ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"lag{n - 1}.y"])
     return ex.execute().loop_time
 
@@ -108,7 +108,7 @@ def raw_ctypes(fmu: Path, n: int, steps: int) -> float:
 
 def typed_chain(fmu: Path, n: int, steps: int, type_: str) -> float:
     """Loop time of N all-types FMUs chained through their `type_` input and output."""
-    from cosim.execution import Execution, Experiment
+    from cosim.master.execution import Execution, Experiment
 
     system = System()
     for i in range(n):

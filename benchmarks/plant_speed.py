@@ -94,8 +94,8 @@ def pair_raw(stop: float) -> None:
 
 
 def pair_engine(stop: float) -> None:
-    from cosim.fmu_component import FMUComponent
-    from cosim.system import System
+    from cosim.fmi.cosimulation import FMUComponent
+    from cosim.core.system import System
 
     system = System()
     system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=parameters("shank")))

@@ -15,9 +15,9 @@ import os
 import time
 from pathlib import Path
 
-from cosim.execution import run_scenario
-from cosim.scenario import load_scenario
-from cosim.sweep import Sweep, clear_cache, run_sweep, shutdown_workers
+from cosim.master.execution import run_scenario
+from cosim.formats.scenario import load_scenario
+from cosim.studies.sweep import Sweep, clear_cache, run_sweep, shutdown_workers
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "paper_smc_2hz.toml"

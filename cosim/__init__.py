@@ -4,16 +4,40 @@
     df = run_scenario(load_scenario("scenarios/paper_smc_2hz.toml"))
 
 or build a system in code with System, FMUComponent and PythonComponent subclasses.
-"""
-from .algorithm import Experiment
-from .component import Component, PythonComponent
-from .data_source import DataSource
-from .errors import ComponentError, ConfigError, CosimError
-from .execution import Execution, run_scenario
-from .fmu_component import FMUComponent
-from .manipulators import Event
-from .scenario import load_scenario
-from .system import System
 
-__all__ = ["Component", "ComponentError", "ConfigError", "CosimError", "DataSource", "Event", "Execution", "Experiment",
-           "FMUComponent", "PythonComponent", "System", "load_scenario", "run_scenario"]
+The names below are loaded on first use (PEP 562), so `import cosim.core.errors` loads no numpy.
+"""
+from importlib import import_module
+
+_NAMES = {
+    "Capabilities": "cosim.core.component",
+    "Component": "cosim.core.component",
+    "PythonComponent": "cosim.core.component",
+    "ComponentError": "cosim.core.errors",
+    "ConfigError": "cosim.core.errors",
+    "CosimError": "cosim.core.errors",
+    "DataSource": "cosim.core.data_source",
+    "System": "cosim.core.system",
+    "Experiment": "cosim.core.experiment",
+    "Event": "cosim.master.manipulators",
+    "Execution": "cosim.master.execution",
+    "run_scenario": "cosim.master.execution",
+    "simulate": "cosim.master.simulation",
+    "FMUComponent": "cosim.fmi.cosimulation",
+    "load_scenario": "cosim.formats.scenario",
+}
+
+__all__ = sorted(_NAMES)
+
+
+def __getattr__(name: str):
+    module = _NAMES.get(name)
+    if module is None:
+        raise AttributeError(f"module 'cosim' has no attribute {name!r}")
+    value = getattr(import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

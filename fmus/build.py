@@ -19,7 +19,7 @@ import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from cosim.errors import BuildError, ConfigError, did_you_mean
+from cosim.core.errors import BuildError, ConfigError, did_you_mean
 
 from .modeldescription import (ModelSpec, fmi2_model_description, fmi3_build_description,
                                fmi3_model_description, generate_header, load_model)

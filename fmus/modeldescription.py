@@ -16,7 +16,7 @@ from pathlib import Path
 from typing import Any
 from xml.sax.saxutils import quoteattr
 
-from cosim.errors import ConfigError, did_you_mean
+from cosim.core.errors import ConfigError, did_you_mean
 
 TYPE_ALIASES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
                 "Boolean": "Boolean"}

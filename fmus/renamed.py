@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.errors import ConfigError
+from cosim.core.errors import ConfigError
 
 from .build import FMUS_DIR, build_dir, build_fmu
 from .modeldescription import c_identifier

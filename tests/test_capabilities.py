@@ -1,4 +1,4 @@
-"""FMU capabilities are one value (cosim.component.Capabilities) that every wrapper passes through, and
+"""FMU capabilities are one value (cosim.core.component.Capabilities) that every wrapper passes through, and
 FMI 3.0 fixedInternalStepSize is information (a note), not a constraint on the communication step.
 
 The test FMU tests/fmus/sampler takes the input u at each internal step of 10 ms (its output y and the
@@ -16,7 +16,7 @@ import pytest
 from patched_fmus import fixed_step_sampler
 
 from cosim.cli import main
-from cosim.component import Capabilities
+from cosim.core.component import Capabilities
 
 EVENTS = '[[events]]\ntime = 0.005\nset = { "m.u" = 1.0 }\n[[events]]\ntime = 0.013\nset = { "m.u" = 2.0 }\n'
 
@@ -74,9 +74,9 @@ def test_a_step_that_is_a_multiple_gives_no_note(tmp_path, capsys, sampler):
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_every_wrapper_passes_the_capabilities_through(build_test_fmu, sampler, version):
-    from cosim.isolation import IsolatedFMUComponent
-    from cosim.mapping import RenamedComponent
-    from cosim.me_component import MEComponent, open_fmu
+    from cosim.fmi.isolation.proxy import IsolatedFMUComponent
+    from cosim.fmi.mapping import RenamedComponent
+    from cosim.fmi.model_exchange import MEComponent, open_fmu
 
     path = sampler if version == "3.0" else build_test_fmu("first_order_lag", "2.0")
     plain = open_fmu("m", path)

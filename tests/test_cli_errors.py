@@ -160,7 +160,7 @@ def test_every_option_has_a_help_text():
 def test_unit_mismatch_hint_in_python_syntax():
     """From Python the hint is a Python call; from a scenario file it is TOML (tests/test_scenario.py)."""
     from cosim import System
-    from cosim.errors import ConfigError
+    from cosim.core.errors import ConfigError
     from pycomps import Clock, ExactLag
 
     system = System()

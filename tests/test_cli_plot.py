@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import ConfigError
-from cosim.plotting import _axis_label, image_formats, scenario_units, select_columns
+from cosim.core.errors import ConfigError
+from cosim.studies.plots import _axis_label, image_formats, scenario_units, select_columns
 
 TESTS = Path(__file__).resolve().parent
 COSIM = str(Path(sys.executable).parent / "cosim")
@@ -81,7 +81,7 @@ def test_units_from_the_scenario_and_overlay(csv, tmp_path):
 def test_overlay_draws_one_axis_with_units_in_the_legend(csv, tmp_path, monkeypatch):
     from matplotlib.figure import Figure
 
-    from cosim.plotting import plot_csv
+    from cosim.studies.plots import plot_csv
 
     drawn = []
     monkeypatch.setattr(Figure, "savefig", lambda fig, *a, **k: drawn.append(fig))

@@ -4,8 +4,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.execution import run_scenario
-from cosim.scenario import load_scenario
+from cosim.master.execution import run_scenario
+from cosim.formats.scenario import load_scenario
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 

@@ -11,10 +11,10 @@ import pandas as pd
 import pytest
 
 from cosim import System
-from cosim.data_source import DataSource
-from cosim.errors import ConfigError
-from cosim.execution import run_scenario
-from cosim.scenario import load_scenario
+from cosim.core.data_source import DataSource
+from cosim.core.errors import ConfigError
+from cosim.master.execution import run_scenario
+from cosim.formats.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = pd.DataFrame({"time": [0.0, 1.0, 2.0, 4.0], "angle": [0.0, 1.0, 3.0, -1.0], "current": [1.0, 2.0, 4.0, 8.0]})

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
-from cosim.scenario import load_scenario
+from cosim.formats.scenario import load_scenario
 
 PYCOMPS = Path(__file__).resolve().parent / "pycomps.py"
 

@@ -67,11 +67,11 @@ f_max = "max(abs(sensor.F_meas))"
 """
 
 
-@pytest.mark.skipif(not Path(__file__).resolve().parents[1].joinpath("cosim", "sweep.py").exists(),
-                    reason="cosim.sweep not present")
+@pytest.mark.skipif(not Path(__file__).resolve().parents[1].joinpath("cosim", "studies", "sweep.py").exists(),
+                    reason="cosim.studies.sweep not present")
 def test_sweeps_on_one_and_two_workers_give_identical_bytes(build_test_fmu, tmp_path, monkeypatch):
     """Also: once the workers are shut down and the caches cleared, no extracted FMU folder is left."""
-    from cosim.sweep import clear_cache, run_sweep, shutdown_workers
+    from cosim.studies.sweep import clear_cache, run_sweep, shutdown_workers
 
     write(tmp_path, build_test_fmu("first_order_lag"))
     sweep = tmp_path / "sweep.toml"

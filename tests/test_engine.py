@@ -7,12 +7,12 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.algorithm import Experiment
-from cosim.errors import ComponentError
-from cosim.execution import Execution
-from cosim.graph import stepping_order
-from cosim.manipulators import Event
-from cosim.system import System
+from cosim.master.algorithm import Experiment
+from cosim.core.errors import ComponentError
+from cosim.master.execution import Execution
+from cosim.core.graph import stepping_order
+from cosim.master.manipulators import Event
+from cosim.core.system import System
 from pycomps import Clock, Constant, ExactLag, Faulty, Gain, Integrator, StepLog
 
 TA, KA, TB, KB = 0.5, 1.0, 0.2, -1.0

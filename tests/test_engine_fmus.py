@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.errors import ComponentError, FMUError
-from cosim.fmu_component import FMUComponent
-from cosim.system import System
+from cosim.core.errors import ComponentError, FMUError
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.core.system import System
 
 TA, TB, KB = 0.5, 0.2, -1.0
 
@@ -62,7 +62,7 @@ def test_linear_input_extrapolation_raises_the_coupling_order(build_test_fmu, al
 
 
 def test_linear_extrapolation_on_a_component_that_cannot_interpolate_is_refused(build_test_fmu):
-    from cosim.errors import ConfigError
+    from cosim.core.errors import ConfigError
     from pycomps import Gain
 
     system = System()
@@ -147,7 +147,7 @@ def test_fmi2_log_messages_reach_their_own_component_after_others_are_gone(build
 def test_strict_fixed_step_refuses_a_step_that_is_no_multiple(build_test_fmu, tmp_path):
     """fixedInternalStepSize is information (a note; tests/test_capabilities.py); strict_fixed_step = true
     makes a communication step that is no whole multiple of it an error."""
-    from cosim.errors import ConfigError
+    from cosim.core.errors import ConfigError
 
     fixed = tmp_path / "fixed_fmi3.fmu"
     with zipfile.ZipFile(build_test_fmu("first_order_lag", "3.0")) as src, zipfile.ZipFile(fixed, "w") as dst:

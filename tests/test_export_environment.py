@@ -45,7 +45,7 @@ def _package(folder: Path, expression: str, header: str = "") -> Path:
 
 
 def _run_two(paths: list[str]) -> list[float]:
-    from cosim.fmu_component import FMUComponent
+    from cosim.fmi.cosimulation import FMUComponent
 
     outputs = []
     comps = [FMUComponent(f"m{k}", p) for k, p in enumerate(paths)]
@@ -74,8 +74,8 @@ def test_two_fmus_with_same_package_name_keep_their_own_modules(tmp_path: Path) 
 
 INSTANTIATE = """
 import sys
-from cosim.errors import CosimError
-from cosim.fmu_component import FMUComponent
+from cosim.core.errors import CosimError
+from cosim.fmi.cosimulation import FMUComponent
 comp = FMUComponent("needy", sys.argv[1], logging=sys.argv[2] == "on")
 try:
     comp.instantiate()

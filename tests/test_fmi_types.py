@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.component import PythonComponent
+from cosim.core.component import PythonComponent
 from raw_fmus import build_all_types
 
 TYPES3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
@@ -111,10 +111,10 @@ def test_connections_events_and_parameters_round_trip(fmus, tmp_path, version, i
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_dataframe_has_one_dtype_per_column(fmus, version):
-    from cosim.execution import Execution
-    from cosim.algorithm import Experiment
-    from cosim.fmu_component import FMUComponent
-    from cosim.system import System
+    from cosim.master.execution import Execution
+    from cosim.master.algorithm import Experiment
+    from cosim.fmi.cosimulation import FMUComponent
+    from cosim.core.system import System
 
     system = System()
     system.add(FMUComponent("m", fmus[version]))
@@ -253,7 +253,7 @@ def test_ssp_export_and_import_keep_every_type(fmus, tmp_path, version):
 
 
 def test_clock_and_unsupported_types_are_refused_clearly():
-    from cosim.variables import TYPES, Variable
+    from cosim.core.variables import TYPES, Variable
 
     assert [t for t, info in TYPES.items() if info.fmi2 is None] == ["Float32", "Int8", "UInt8", "Int16", "UInt16",
                                                                        "UInt32", "Int64", "UInt64", "Binary", "Clock"]
@@ -278,7 +278,7 @@ class Wrong(PythonComponent):
 
 
 def _system(*components):
-    from cosim.system import System
+    from cosim.core.system import System
 
     system = System()
     for c in components:
@@ -291,9 +291,9 @@ def _system(*components):
     ("n", "cannot record w.n (Int32): the value 'abc' is not of that type"),
 ])
 def test_a_value_that_cannot_be_recorded_names_component_and_variable(tmp_path, which, message):
-    from cosim.algorithm import Experiment
-    from cosim.errors import ComponentError
-    from cosim.execution import Execution
+    from cosim.master.algorithm import Experiment
+    from cosim.core.errors import ComponentError
+    from cosim.master.execution import Execution
 
     execution = Execution(_system(Wrong("w", which)), Experiment(0.0, 0.2, 0.1), csv=tmp_path / "o.csv")
     with pytest.raises(ComponentError) as info:
@@ -302,7 +302,7 @@ def test_a_value_that_cannot_be_recorded_names_component_and_variable(tmp_path, 
 
 
 def test_clock_variables_are_not_recorded_by_default_and_cannot_be_connected():
-    from cosim.errors import ConfigError
+    from cosim.core.errors import ConfigError
 
     class Sink(PythonComponent):
         def __init__(self, name: str) -> None:
@@ -325,9 +325,9 @@ def test_fmi2_to_fmi3_and_python_components_connect_by_type(fmus, tmp_path):
     """FMI 2.0 Real/Integer/Boolean/String/Enumeration outputs drive the FMI 3.0 Float64/Int32/Boolean/
     String/Enumeration inputs (C int Booleans become C bools), and a Python component feeds and reads
     the same types through its lists."""
-    from cosim.algorithm import Experiment
-    from cosim.execution import Execution
-    from cosim.fmu_component import FMUComponent
+    from cosim.master.algorithm import Experiment
+    from cosim.master.execution import Execution
+    from cosim.fmi.cosimulation import FMUComponent
 
     class Source(PythonComponent):
         def __init__(self, name: str) -> None:
@@ -374,11 +374,11 @@ def test_fmi2_to_fmi3_and_python_components_connect_by_type(fmus, tmp_path):
 
 def test_export_fmu_refuses_a_type_fmi2_cannot_hold(tmp_path):
     pytest.importorskip("pythonfmu")
-    from cosim.errors import ConfigError
-    from cosim.export import export_component
+    from cosim.core.errors import ConfigError
+    from cosim.formats.fmu_export import export_component
 
     module = tmp_path / "wide.py"
-    module.write_text("from cosim.component import PythonComponent\n\n\nclass Wide(PythonComponent):\n"
+    module.write_text("from cosim.core.component import PythonComponent\n\n\nclass Wide(PythonComponent):\n"
                       "    def __init__(self, name):\n        super().__init__(name)\n"
                       "        self.declare('n', 'output', 0, type='Int64')\n\n"
                       "    def do_step(self, t, h):\n        pass\n")

@@ -16,7 +16,7 @@ from fmpy.fmi3 import FMU3Slave
 from fmpy.validation import validate_fmu
 
 import fmus.build as fb
-from cosim.errors import BuildError, ConfigError
+from cosim.core.errors import BuildError, ConfigError
 
 from conftest import TEST_FMUS_DIR
 

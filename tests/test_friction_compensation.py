@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from components.friction_compensation import FrictionCompensation, friction_curve, tracking_gains
-from cosim.execution import run_scenario
-from cosim.scenario import load_scenario
+from cosim.master.execution import run_scenario
+from cosim.formats.scenario import load_scenario
 from reference_plant import friction, hydraulic_defaults
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"

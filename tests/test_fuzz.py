@@ -24,9 +24,9 @@ hypothesis = pytest.importorskip("hypothesis")
 from hypothesis import HealthCheck, given, settings, strategies as st   # noqa: E402
 
 from cosim.cli import main   # noqa: E402
-from cosim.errors import CosimError   # noqa: E402
-from cosim.metrics import FUNCTIONS, Metric, compile_metric   # noqa: E402
-from cosim.sweep import load_sweep, plan   # noqa: E402
+from cosim.core.errors import CosimError   # noqa: E402
+from cosim.studies.metrics import FUNCTIONS, Metric, compile_metric   # noqa: E402
+from cosim.studies.sweep import load_sweep, plan   # noqa: E402
 
 DATA = Path(__file__).resolve().parent / "sweep_data"
 PYCOMPS = (DATA.parent / "pycomps.py").as_posix()

@@ -1,4 +1,4 @@
-"""Python components exported as FMI 2.0 co-simulation FMUs (cosim.export, PythonFMU), checked with fmpy."""
+"""Python components exported as FMI 2.0 co-simulation FMUs (cosim.formats.fmu_export, PythonFMU), checked with fmpy."""
 from __future__ import annotations
 
 import numpy as np
@@ -7,11 +7,11 @@ from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
 from cosim.cli import main
-from cosim.errors import ConfigError
-from cosim.export import export_component
-from cosim.fmu_component import FMUComponent
-from cosim.scenario import ComponentSpec
-from cosim.system import System
+from cosim.core.errors import ConfigError
+from cosim.formats.fmu_export import export_component
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.formats.scenario import ComponentSpec
+from cosim.core.system import System
 from interop_tools import isolated
 
 pytest.importorskip("pythonfmu")

@@ -6,11 +6,11 @@ import textwrap
 import numpy as np
 import pytest
 
-from cosim.errors import ConfigError
-from cosim.fmu_component import FMUComponent
-from cosim.me_component import MEComponent
-from cosim.scenario import load_scenario
-from cosim.system import System
+from cosim.core.errors import ConfigError
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.model_exchange import MEComponent
+from cosim.formats.scenario import load_scenario
+from cosim.core.system import System
 
 
 def _counter_scenario(tmp_path, fmu):
@@ -75,8 +75,8 @@ def test_linear_inputs_refused_with_a_clear_message(build_test_fmu, kind):
 def test_experiment_wide_linear_falls_back_to_hold_with_a_note(build_test_fmu):
     """With input_approximation = 'linear' for the whole experiment, a component that cannot interpolate gets
     zero-order hold and a note, and then reproduces a pure zero-order-hold run exactly."""
-    from cosim.algorithm import Experiment
-    from cosim.execution import Execution
+    from cosim.master.algorithm import Experiment
+    from cosim.master.execution import Execution
 
     def run(approx):
         system = System()
@@ -92,8 +92,8 @@ def test_experiment_wide_linear_falls_back_to_hold_with_a_note(build_test_fmu):
 
 def test_state_save_refused_with_a_clear_message(build_test_fmu, tmp_path):
     """A component without canGetAndSetFMUstate says so when asked for its state."""
-    from cosim.errors import ComponentError
-    from cosim.me_component import strip_co_simulation
+    from cosim.core.errors import ComponentError
+    from cosim.fmi.model_exchange import strip_co_simulation
     import zipfile
 
     src = build_test_fmu("first_order_lag", "2.0")

@@ -10,12 +10,12 @@ from pathlib import Path
 
 import pytest
 
-from cosim.algorithm import Experiment
-from cosim.component import PythonComponent
-from cosim.execution import Execution
-from cosim.fmu_component import FMUComponent
-from cosim.manipulators import Event
-from cosim.system import System
+from cosim.master.algorithm import Experiment
+from cosim.core.component import PythonComponent
+from cosim.master.execution import Execution
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.master.manipulators import Event
+from cosim.core.system import System
 from raw_fmus import build_raw_fmu
 
 RAW = Path(__file__).resolve().parent / "fmus_raw" / "array_gain"
@@ -145,7 +145,7 @@ def test_fast_path_reader_and_writer_with_elements(array_gain):
 
 def test_isolated_run_matches_in_process(array_gain):
     """Elements through an isolated component's shared buffers: the same run, bit for bit."""
-    from cosim.isolation import IsolatedFMUComponent
+    from cosim.fmi.isolation.proxy import IsolatedFMUComponent
 
     def run(cls):
         system = System()
@@ -161,7 +161,7 @@ def test_isolated_run_matches_in_process(array_gain):
 def test_two_dimensional_names_are_row_major(tmp_path):
     import fmpy
 
-    from cosim.fmu_component import _variables
+    from cosim.fmi.cosimulation import _variables
 
     xml = (RAW / "modelDescription.xml").read_text()
     xml = xml.replace('start="1 2 3">\n      <Dimension start="3"/>',

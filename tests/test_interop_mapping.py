@@ -1,4 +1,4 @@
-"""Importing an external plant FMU by path with a variable map (cosim.mapping, fmus/renamed.py, external_plant.toml)."""
+"""Importing an external plant FMU by path with a variable map (cosim.fmi.mapping, fmus/renamed.py, external_plant.toml)."""
 from __future__ import annotations
 
 import textwrap
@@ -9,10 +9,10 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
-from cosim.errors import ConfigError
-from cosim.fmu_component import FMUComponent
-from cosim.mapping import RenamedComponent, parse_map
-from cosim.scenario import load_scenario
+from cosim.core.errors import ConfigError
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.mapping import RenamedComponent, parse_map
+from cosim.formats.scenario import load_scenario
 from fmus.build import builtin_fmu
 from fmus.renamed import EXTERNAL_SERVO_NAMES, external_servo_fmu
 

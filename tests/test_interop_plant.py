@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.component import PythonComponent
-from cosim.execution import Execution
-from cosim.fmu_component import FMUComponent
-from cosim.scenario import load_scenario
-from cosim.system import System
+from cosim.core.component import PythonComponent
+from cosim.master.execution import Execution
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.formats.scenario import load_scenario
+from cosim.core.system import System
 from fmus.build import builtin_fmu
 from interop_tools import fmpy_fmu, libcosim_fmu
 
@@ -104,9 +104,9 @@ def test_plant_fmi2_and_fmi3_validate_and_agree(recording, model):
 
 @pytest.mark.parametrize("version", ["2.0", "3.0"])
 def test_plant_as_model_exchange_matches_co_simulation(recording, version):
-    """The servo's ME interface integrated by cosim.me_component (LSODA, rtol 1e-8) against its own RK4 CS
+    """The servo's ME interface integrated by cosim.fmi.model_exchange (LSODA, rtol 1e-8) against its own RK4 CS
     interface (20 sub-steps per ms): two integrators of the same equations agree to 1e-5 of the range."""
-    from cosim.me_component import MEComponent
+    from cosim.fmi.model_exchange import MEComponent
 
     fmu = builtin_fmu("hydraulic_servo", version)
     table = {k: recording[k][:100] for k in ("u", "xc_dot")}

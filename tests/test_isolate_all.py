@@ -8,10 +8,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.isolation import IsolatedFMUComponent
-from cosim.me_component import MEComponent, strip_co_simulation
-from cosim.scenario import load_scenario
-from cosim.ssp import export_ssp, load_ssp
+from cosim.fmi.isolation.proxy import IsolatedFMUComponent
+from cosim.fmi.model_exchange import MEComponent, strip_co_simulation
+from cosim.formats.scenario import load_scenario
+from cosim.formats.ssp_import import export_ssp, load_ssp
 
 SCENARIO = """
 connections = ["cs.y -> me.u", "me.y -> auto_me.u"]

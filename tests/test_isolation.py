@@ -6,12 +6,12 @@ import tempfile
 import numpy as np
 import pytest
 
-from cosim.errors import ComponentError
-from cosim.execution import Execution, Experiment
-from cosim.fmu_component import FMUComponent
-from cosim.isolation import CHANNELS, IsolatedFMUComponent
-from cosim.manipulators import Event
-from cosim.system import System
+from cosim.core.errors import ComponentError
+from cosim.master.execution import Execution, Experiment
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.isolation.proxy import CHANNELS, IsolatedFMUComponent
+from cosim.master.manipulators import Event
+from cosim.core.system import System
 
 LAG_A = {"T": 0.5, "K": 1.0, "y0": 1.0, "n_substeps": 5}
 LAG_B = {"T": 0.2, "K": -1.0, "n_substeps": 5}
@@ -138,7 +138,7 @@ def test_master_survives_and_runs_again_after_a_crash(build_test_fmu):
 
 
 def test_bad_timeout_and_channel_are_refused(build_test_fmu):
-    from cosim.errors import ConfigError
+    from cosim.core.errors import ConfigError
 
     with pytest.raises(ConfigError, match="timeout must be a positive number"):
         IsolatedFMUComponent("c", build_test_fmu("crasher"), timeout=0)
@@ -157,7 +157,7 @@ y_end = "last(lag.y)"
 
 def test_a_reused_isolated_fmu_runs_a_long_sweep(build_test_fmu, tmp_path):
     """80 runs reset and rerun the same worker (more than its 63 buffer regions); metrics as in process."""
-    from cosim.sweep import clear_cache, run_sweep, worker_stats
+    from cosim.studies.sweep import clear_cache, run_sweep, worker_stats
 
     fmu = build_test_fmu("first_order_lag").as_posix()
     summaries = []

@@ -6,11 +6,11 @@ import itertools
 import numpy as np
 import pytest
 
-from cosim import isolation
-from cosim.execution import Execution, Experiment
-from cosim.fmu_component import FMUComponent
-from cosim.isolation import CREDIT_MAX, MISS_COST, PROBE_EVERY, IsolatedFMUComponent, _SpinPolicy
-from cosim.system import System
+from cosim.fmi.isolation import proxy as isolation
+from cosim.master.execution import Execution, Experiment
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.isolation.proxy import CREDIT_MAX, MISS_COST, PROBE_EVERY, IsolatedFMUComponent, _SpinPolicy
+from cosim.core.system import System
 
 
 def test_policy_spins_while_spins_hit_and_blocks_after_misses() -> None:

@@ -47,7 +47,7 @@ def test_terminating_fmu_ends_the_run_normally(tmp_path, capsys, build_test_fmu,
 @pytest.mark.parametrize("version", VERSIONS)
 def test_termination_with_every_keeps_the_last_row(tmp_path, build_test_fmu, version):
     """`every = 7` would skip t = 0.3; the row at the termination time is kept anyway."""
-    from cosim.scenario import load_scenario
+    from cosim.formats.scenario import load_scenario
 
     fmu = build_test_fmu("stopper", version)
     sc = load_scenario(_scenario(tmp_path, fmu, '[output]\nevery = 7\n'))
@@ -75,7 +75,7 @@ def test_other_components_complete_the_last_step(tmp_path, build_test_fmu):
 
 # only calls into components are component failures ---------------------------------------------------
 BAD_INIT = '''
-from cosim.component import PythonComponent
+from cosim.core.component import PythonComponent
 
 
 class BadInit(PythonComponent):
@@ -104,7 +104,7 @@ def test_a_component_raising_in_initialisation_is_a_component_failure(tmp_path, 
 
 def test_a_fault_of_the_engine_is_an_internal_error(tmp_path, capsys, monkeypatch, build_test_fmu):
     """A bug in the engine (here: applying the scheduled changes, made to fail) is not blamed on a component."""
-    from cosim.manipulators import ScheduledChanges
+    from cosim.master.manipulators import ScheduledChanges
 
     def broken_apply(self, k):
         raise ZeroDivisionError("engine bug")
@@ -196,7 +196,7 @@ def test_early_return_without_terminate_is_a_failure(tmp_path, capsys, decay):
 
 
 BAD_SET = '''
-from cosim.component import PythonComponent
+from cosim.core.component import PythonComponent
 
 
 class Picky(PythonComponent):

@@ -1,4 +1,4 @@
-"""Model-exchange FMUs run through cosim.me_component: analytic solutions, FMI 2.0 and 3.0, events, selection."""
+"""Model-exchange FMUs run through cosim.fmi.model_exchange: analytic solutions, FMI 2.0 and 3.0, events, selection."""
 from __future__ import annotations
 
 import math
@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from cosim.errors import ConfigError, FMUError
-from cosim.fmu_component import FMUComponent
-from cosim.me_component import MEComponent, open_fmu, strip_co_simulation
-from cosim.scenario import load_scenario
-from cosim.system import System
+from cosim.core.errors import ConfigError, FMUError
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.model_exchange import MEComponent, open_fmu, strip_co_simulation
+from cosim.formats.scenario import load_scenario
+from cosim.core.system import System
 
 VERSIONS = ["2.0", "3.0"]
 

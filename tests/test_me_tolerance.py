@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.me_component import DEFAULT_RTOL, MEComponent, strip_co_simulation
-from cosim.system import System
+from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent, strip_co_simulation
+from cosim.core.system import System
 
 
 def _with_tolerance(fmu: Path, target: Path, tolerance: str) -> Path:
@@ -48,7 +48,7 @@ def test_default_experiment_tolerance_reaches_the_integrator(build_test_fmu, tmp
 
 
 def test_scenario_solver_rtol_overrides_the_fmu(build_test_fmu, tmp_path):
-    from cosim.scenario import load_scenario
+    from cosim.formats.scenario import load_scenario
 
     tight = _with_tolerance(strip_co_simulation(build_test_fmu("dahlquist", "2.0"), tmp_path / "p.fmu"),
                             tmp_path / "tight.fmu", "1e-11")

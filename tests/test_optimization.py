@@ -1,8 +1,8 @@
-"""cosim.optimization: differential evolution over sweeps finds the known optimum of a synthetic objective.
+"""cosim.studies.optimization: differential evolution over sweeps finds the known optimum of a synthetic objective.
 
 The objective is computed by a real run: a Python component whose output is a known function of its parameters
 (a log-scale gain, a linear offset and an on/off option), recorded and reduced by a sweep metric, so every
-evaluation goes through cosim.sweep (worker processes, journal) exactly as the report's tuning does.
+evaluation goes through cosim.studies.sweep (worker processes, journal) exactly as the report's tuning does.
 """
 from __future__ import annotations
 
@@ -11,11 +11,11 @@ from pathlib import Path
 
 import pytest
 
-from cosim.errors import ConfigError
-from cosim.optimization import Study, Variable, optimize, variables_from_table
+from cosim.core.errors import ConfigError
+from cosim.studies.optimization import Study, Variable, optimize, variables_from_table
 
 COMPONENT = '''
-from cosim.component import PythonComponent
+from cosim.core.component import PythonComponent
 import math
 
 class Bowl(PythonComponent):

@@ -14,9 +14,9 @@ import pandas as pd
 import pytest
 
 import reference_plant as ref
-from cosim.component import PythonComponent
-from cosim.fmu_component import FMUComponent
-from cosim.system import System
+from cosim.core.component import PythonComponent
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.core.system import System
 from fmus.build import builtin_fmu
 from plant_fmus import Slave, build
 
@@ -164,7 +164,7 @@ def test_power_balance_of_the_coupling(runs) -> None:
 
 def test_component_configs_in_a_scenario(tmp_path, runs) -> None:
     """components/*.toml load through a scenario and give the same run as the parameters set in code."""
-    from cosim.scenario import load_scenario
+    from cosim.formats.scenario import load_scenario
 
     scenario = tmp_path / "plant.toml"
     scenario.write_text(f"""

@@ -1,4 +1,4 @@
-"""cosim.report on a tiny spec: tables, CSVs and figures are written, tuning studies run, their parameters reproduce."""
+"""exo.report on a tiny spec: tables, CSVs and figures are written, tuning studies run, their parameters reproduce."""
 import csv
 import os
 import shlex
@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.report import make_report
+from exo.report import make_report
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 

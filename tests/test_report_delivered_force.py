@@ -1,10 +1,10 @@
-"""cosim.report with the delivered-force rows: a variation's own cases, the case's first error in the robustness
+"""exo.report with the delivered-force rows: a variation's own cases, the case's first error in the robustness
 table, and the rig spec of scenarios/paper_report.toml (delivered force first, friction variations on the rig)."""
 import csv
 import tomllib
 from pathlib import Path
 
-from cosim.report import make_report
+from exo.report import make_report
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 

@@ -8,7 +8,7 @@ import matplotlib
 matplotlib.use("Agg")
 from matplotlib.figure import Figure  # noqa: E402
 
-from cosim.report import make_report  # noqa: E402
+from exo.report import make_report  # noqa: E402
 from test_report import _spec  # noqa: E402
 
 

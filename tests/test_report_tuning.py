@@ -1,10 +1,10 @@
-"""cosim.report's [tuning] spec: bad input is named before anything runs."""
+"""exo.report's [tuning] spec: bad input is named before anything runs."""
 from pathlib import Path
 
 import pytest
 
-from cosim.errors import ConfigError
-from cosim.report import make_report
+from cosim.core.errors import ConfigError
+from exo.report import make_report
 
 SCEN = Path(__file__).resolve().parents[1] / "scenarios"
 

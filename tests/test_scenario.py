@@ -8,9 +8,9 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from cosim.errors import CosimError
-from cosim.execution import run_scenario
-from cosim.scenario import load_scenario
+from cosim.core.errors import CosimError
+from cosim.master.execution import run_scenario
+from cosim.formats.scenario import load_scenario
 
 LOOP = """
 connections = ["src.y -> lag.u"]

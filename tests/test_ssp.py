@@ -1,4 +1,4 @@
-"""SSP 1.0 export and import (cosim.ssp): package layout, round trips, foreign packages, errors, libcosim runs."""
+"""SSP 1.0 export and import (cosim.formats.ssp_import): package layout, round trips, foreign packages, errors, libcosim runs."""
 from __future__ import annotations
 
 import dataclasses
@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.errors import ConfigError
-from cosim.scenario import load_scenario
-from cosim.ssp import NS, export_ssp, load_ssp
+from cosim.core.errors import ConfigError
+from cosim.formats.scenario import load_scenario
+from cosim.formats.ssp_import import NS, export_ssp, load_ssp
 from interop_tools import isolated, libcosim_ssp
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from cosim.errors import ConfigError
-from cosim.scenario import load_scenario
-from cosim.ssp import COMPONENT_OPTIONS, export_ssp, load_ssp
+from cosim.core.errors import ConfigError
+from cosim.formats.scenario import load_scenario
+from cosim.formats.ssp_import import COMPONENT_OPTIONS, export_ssp, load_ssp
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,7 +67,7 @@ def test_model_exchange_solver_and_output_survive_the_round_trip(lags: Path, tmp
 
 
 def test_the_imported_component_runs_through_the_integrator(lags: Path, tmp_path: Path) -> None:
-    from cosim.me_component import MEComponent
+    from cosim.fmi.model_exchange import MEComponent
 
     system = load_ssp(export_ssp(load_scenario(lags), tmp_path / "lags.ssp")).build()
     try:

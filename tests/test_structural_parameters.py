@@ -91,8 +91,8 @@ def test_a_set_the_fmu_does_not_allow_is_refused_up_front(tmp_path, capsys, deca
 
 
 def test_setting_it_after_instantiation_is_refused(decay):
-    from cosim.errors import ConfigError
-    from cosim.fmu_component import FMUComponent
+    from cosim.core.errors import ConfigError
+    from cosim.fmi.cosimulation import FMUComponent
 
     comp = FMUComponent("m", decay, parameters={"n": 3})
     comp.instantiate()

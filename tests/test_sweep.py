@@ -11,9 +11,9 @@ import pandas as pd
 import pytest
 
 from cosim.cli import main
-from cosim.errors import ConfigError
-from cosim.metrics import Metric, compile_metric
-from cosim.sweep import (Sweep, choice, integers, load_sweep, log_uniform, normal, plan, plot_sweep, run_sweep,
+from cosim.core.errors import ConfigError
+from cosim.studies.metrics import Metric, compile_metric
+from cosim.studies.sweep import (Sweep, choice, integers, load_sweep, log_uniform, normal, plan, plot_sweep, run_sweep,
                          shutdown_workers, summary_columns_for_comparison, uniform, worker_stats)
 
 DATA = Path(__file__).resolve().parent / "sweep_data"

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.errors import ConfigError
-from cosim.metrics import MAX_DEPTH, MAX_EXPONENT, MAX_LENGTH, Metric, compile_metric
+from cosim.core.errors import ConfigError
+from cosim.studies.metrics import MAX_DEPTH, MAX_EXPONENT, MAX_LENGTH, Metric, compile_metric
 
 T = np.linspace(0.0, 1.0, 1001)
 DATA = {"time": T, "controller.u": np.sin(T), "controller.e": np.cos(T)}

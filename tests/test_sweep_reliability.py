@@ -15,7 +15,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from cosim.sweep import Sweep, WorkerStartError, run_sweep, shutdown_workers, summary_columns_for_comparison
+from cosim.studies.sweep import Sweep, WorkerStartError, run_sweep, shutdown_workers, summary_columns_for_comparison
 
 DATA = Path(__file__).resolve().parent / "sweep_data"
 ROOT = Path(__file__).resolve().parents[1]
@@ -257,7 +257,7 @@ def _cmdline(proc: Path) -> bytes:
 def test_a_script_without_main_guard_fails_fast_and_leaves_no_temp_folder(tmp_path):
     script = tmp_path / "no_guard.py"
     script.write_text(textwrap.dedent(f"""\
-        from cosim.sweep import Sweep, run_sweep
+        from cosim.studies.sweep import Sweep, run_sweep
         sw = Sweep("{(DATA / 'lag.toml').as_posix()}", grid={{"lag.K": [1.0, 2.0, 3.0]}},
                    metrics={{"y": "last(lag.y)"}})
         print(run_sweep(sw, workers=2))

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import pytest
 
-from cosim.report import _system_figure
-from cosim.scenario import load_scenario
-from cosim.system_picture import describe, scenario_picture, to_dot
+from exo.report import _system_figure
+from cosim.formats.scenario import load_scenario
+from cosim.formats.diagram import describe, scenario_picture, to_dot
 
 ROOT = Path(__file__).resolve().parent.parent
 

@@ -1,0 +1,251 @@
+"""The component contract the master drives, and the base class for components written in Python.
+
+A component is an FMI co-simulation slave in shape: it declares variables, goes through the lifecycle
+instantiate -> setup -> enter_initialization -> exit_initialization -> do_step* -> terminate -> free,
+and moves values through batched readers and writers prepared once before the run. The master never
+asks whether a component is an FMU or Python code.
+"""
+from __future__ import annotations
+
+import copy
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+from cosim.core.codegen import compile_function
+from cosim.core.errors import ComponentError, ConfigError, did_you_mean
+from cosim.core.variables import TYPES, Variable, convert, type_name
+
+Buffer = Any            # a mutable sequence of values: list for Python components, typed ctypes array for FMUs
+Fetch = Callable[[], None]
+Flush = Callable[[], None]
+
+STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")   # FMI status names, by value
+
+
+class _StepArg:
+    """A placeholder in FastCall.args for a value known only at the step: its time t or the component's step H."""
+
+    __slots__ = ("name",)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __repr__(self) -> str:
+        return self.name
+
+
+T = _StepArg("t")
+H = _StepArg("H")
+
+
+@dataclass(frozen=True, slots=True)
+class FastCall:
+    """A C function the compiled step may call directly. It returns an FMI status: 0 OK, 1 Warning,
+    > 1 fails via Component.status_error(name, status). `args` are passed as given, except T and H.
+    `flags` (ctypes bools) are tested after the call; if any is set, `on_flag(t, H)` runs (FMI 3.0
+    terminateSimulation / earlyReturn)."""
+
+    func: Callable[..., int]
+    args: tuple[Any, ...]
+    name: str
+    flags: tuple[Any, ...] = ()
+    on_flag: Callable[[float, float], None] | None = None
+
+
+class FastFunction:
+    """A Python callable (the interpreted path) with the FastCall that does the same thing (compiled path)."""
+
+    __slots__ = ("call", "fast")
+
+    def __init__(self, call: Callable[..., None], fast: FastCall) -> None:
+        self.call = call
+        self.fast = fast
+
+    def __call__(self, *args: Any) -> Any:
+        return self.call(*args)
+
+
+@dataclass(frozen=True, slots=True)
+class Capabilities:
+    """What a component can do: the FMI capability flags, as one value that every wrapper (renaming,
+    isolation, model exchange) passes through unchanged."""
+
+    can_get_set_state: bool = False            # canGetAndSetFMUstate
+    can_interpolate_inputs: bool = False       # canInterpolateInputs (FMI 2.0 co-simulation)
+    max_output_derivative_order: int = 0       # maxOutputDerivativeOrder
+    can_handle_variable_step: bool = True      # canHandleVariableCommunicationStepSize
+    fixed_internal_step: float | None = None   # fixedInternalStepSize (FMI 3.0), s: information, not a constraint
+    might_return_early: bool = False           # mightReturnEarlyFromDoStep (FMI 3.0)
+
+
+class Component(ABC):
+    """What the master needs from any component (FMU or Python)."""
+
+    name: str
+    capabilities: Capabilities = Capabilities()
+
+    @property
+    def can_get_set_state(self) -> bool:
+        return self.capabilities.can_get_set_state
+
+    @property
+    def can_interpolate_inputs(self) -> bool:
+        return self.capabilities.can_interpolate_inputs
+
+    @property
+    def max_output_derivative_order(self) -> int:
+        return self.capabilities.max_output_derivative_order
+
+    @property
+    def fixed_internal_step(self) -> float | None:
+        return self.capabilities.fixed_internal_step
+
+    @property
+    @abstractmethod
+    def variables(self) -> dict[str, Variable]:
+        """All variables by name, in declaration order."""
+
+    # lifecycle -----------------------------------------------------------------------------------
+    def instantiate(self) -> None:
+        """Acquire resources (load the binary, allocate the instance)."""
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        """Tell the component the experiment's time span."""
+
+    def enter_initialization(self) -> None:
+        """Start the initialisation mode; start values are set before this call."""
+
+    def exit_initialization(self) -> None:
+        """Finish initialisation: derived quantities and initial outputs are valid after this call."""
+
+    @abstractmethod
+    def do_step(self, t: float, h: float) -> None:
+        """Advance from `t` to `t + h`; raise ComponentError on failure."""
+
+    def stepper(self) -> Callable[[float, float], None]:
+        """The fastest callable equivalent to do_step, fetched once before the run."""
+        return self.do_step
+
+    def terminate(self) -> None:
+        """End the simulation; outputs stay readable."""
+
+    def free(self) -> None:
+        """Release every resource; safe to call more than once and after a failure."""
+
+    # values: slow path for setup and events ---------------------------------------------------------
+    @abstractmethod
+    def get(self, names: Sequence[str]) -> list:
+        """Current values of the named variables."""
+
+    @abstractmethod
+    def set(self, values: Mapping[str, Any]) -> None:
+        """Set the named variables (start values, parameters, inputs)."""
+
+    # values: fast path for the stepping loop --------------------------------------------------------
+    @abstractmethod
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        """A buffer and a function that refreshes it with the current values of `names` (all of one type)."""
+
+    @abstractmethod
+    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """A buffer and a function that pushes its contents into the inputs `names` (all of one type)."""
+
+    def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
+        """First time derivatives of real inputs, valid for the next step (FMI `canInterpolateInputs`)."""
+        raise ComponentError(f"component {self.name!r} cannot interpolate inputs")
+
+    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """Fast-path counterpart of set_input_derivatives."""
+        buf = [0.0] * len(names)
+        return buf, lambda: self.set_input_derivatives(names, buf)
+
+    # state --------------------------------------------------------------------------------------
+    def get_state(self) -> Any:
+        raise ComponentError(f"component {self.name!r} cannot save its state (canGetAndSetFMUstate is false)")
+
+    def set_state(self, state: Any) -> None:
+        raise ComponentError(f"component {self.name!r} cannot restore a state (canGetAndSetFMUstate is false)")
+
+    # helpers ------------------------------------------------------------------------------------
+    def variable(self, name: str) -> Variable:
+        """The variable `name`, or a ConfigError with a did-you-mean."""
+        try:
+            return self.variables[name]
+        except KeyError:
+            raise ConfigError(f"component {self.name!r} has no variable {name!r}"
+                              f"{did_you_mean(name, self.variables)}") from None
+
+    def outputs(self) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == "output"]
+
+    def inputs(self) -> list[str]:
+        return [v.name for v in self.variables.values() if v.causality == "input"]
+
+
+class PythonComponent(Component):
+    """Base class for components written in Python.
+
+    Subclasses declare their variables in ``__init__`` (as PythonFMU slaves do) and implement
+    ``do_step``. Each declared variable is a plain attribute of the instance, so ``do_step`` reads
+    inputs and writes outputs as ``self.u``, ``self.y``; parameters are attributes too. Override
+    ``exit_initialization`` to compute derived constants and the initial outputs.
+
+    State save/restore deep-copies the instance dictionary, so any internal state held in
+    attributes (floats, numpy arrays) is covered without extra code.
+    """
+
+    capabilities = Capabilities(can_get_set_state=True)
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._variables: dict[str, Variable] = {}
+
+    @property
+    def variables(self) -> dict[str, Variable]:
+        return self._variables
+
+    def declare(self, name: str, causality: str, start: Any = 0.0, *, unit: str = "",
+                description: str = "", variability: str | None = None, type: str | None = None,
+                min: float | None = None, max: float | None = None) -> None:
+        """Declare a variable and create its attribute with the start value."""
+        if not name.isidentifier():
+            raise ValueError(f"{self.__class__.__name__}: variable name {name!r} must be a Python identifier")
+        if name in self._variables:
+            raise ValueError(f"{self.__class__.__name__}: variable {name!r} declared twice")
+        if type is None:
+            type = {bool: "Boolean", int: "Int32", str: "String", bytes: "Binary"}.get(start.__class__,
+                                                                                    "Float64")
+        if variability is None:
+            variability = "tunable" if causality == "parameter" else (
+                "continuous" if TYPES[type_name(type)].kind == "float" else "discrete")
+        self._variables[name] = Variable(name=name, vr=len(self._variables), type=type, causality=causality,
+                                         variability=variability, unit=unit, start=start,
+                                         description=description, min=min, max=max)
+        setattr(self, name, start)
+
+    def get(self, names: Sequence[str]) -> list:
+        return [getattr(self, self.variable(n).name) for n in names]
+
+    def set(self, values: Mapping[str, Any]) -> None:
+        for n, v in values.items():
+            setattr(self, n, convert(v, self.variable(n), bounds=False))
+
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        for n in names:
+            self.variable(n)
+        buf = [0.0] * len(names)
+        return buf, compile_function("fetch", [], [f"b[{i}] = c.{n}" for i, n in enumerate(names)], {"b": buf, "c": self})
+
+    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        for n in names:
+            self.variable(n)
+        buf = [0.0] * len(names)
+        return buf, compile_function("flush", [], [f"c.{n} = b[{i}]" for i, n in enumerate(names)], {"b": buf, "c": self})
+
+    def get_state(self) -> Any:
+        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k != "_variables"})
+
+    def set_state(self, state: Any) -> None:
+        self.__dict__.update(copy.deepcopy(state))

@@ -1,0 +1,46 @@
+"""The time grid and master settings of a run."""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from cosim.core.errors import ConfigError, did_you_mean
+
+ALGORITHMS = ("gauss-seidel", "jacobi")
+INPUT_APPROXIMATIONS = ("zoh", "linear")
+
+
+@dataclass(frozen=True, slots=True)
+class Experiment:
+    """Time grid and master settings of a run."""
+
+    start: float = 0.0
+    stop: float = 1.0
+    step: float = 1e-3
+    algorithm: str = "gauss-seidel"
+    input_approximation: str = "zoh"
+    strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
+
+    @property
+    def n_steps(self) -> int:
+        return round((self.stop - self.start) / self.step)
+
+    def check(self, where: str = "experiment: ") -> None:
+        for key in ("start", "stop", "step"):
+            value = getattr(self, key)
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ConfigError(f"{where}{key} must be a finite number, not {value!r}")
+        if self.step <= 0:
+            raise ConfigError(f"{where}step must be positive, not {self.step!r}")
+        if self.stop <= self.start:
+            raise ConfigError(f"{where}stop ({self.stop!r}) must be after start ({self.start!r})")
+        n = (self.stop - self.start) / self.step
+        if abs(n - round(n)) > 1e-6 * max(1.0, n):
+            raise ConfigError(f"{where}the span stop - start = {self.stop - self.start!r} s is not a whole multiple "
+                              f"of step = {self.step!r} s ({n:.6g} steps); choose stop = "
+                              f"{self.start + math.ceil(n) * self.step!r}")
+        if self.algorithm not in ALGORITHMS:
+            raise ConfigError(f"{where}algorithm {self.algorithm!r} is not 'gauss-seidel' or 'jacobi'"
+                              f"{did_you_mean(self.algorithm, ALGORITHMS)}")
+        if self.input_approximation not in INPUT_APPROXIMATIONS:
+            raise ConfigError(f"{where}input_approximation {self.input_approximation!r} is not 'zoh' or 'linear'")

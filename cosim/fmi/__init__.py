@@ -1,0 +1,1 @@
+"""Level 1: FMI components (co-simulation, model exchange, isolation, mapping, archives, resolvers)."""

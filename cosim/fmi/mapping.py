@@ -1,0 +1,158 @@
+"""Variable renaming: a component seen under the names a scenario uses, whatever its own names are.
+
+``map = { F_L = "cylinder.force" }`` in a component table says that the scenario's ``F_L`` is the
+FMU's ``cylinder.force``. `RenamedComponent` wraps the component so that connections, parameters,
+output patterns and events only ever see scenario-side names; unmapped variables keep their own
+names. A map entry may also state the unit the scenario expects, ``F_L = { name = "cylinder.force",
+unit = "N" }``, checked against the FMU's declared unit when the scenario is loaded.
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+from cosim.core.component import Buffer, Capabilities, Component, Fetch, Flush
+from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.variables import Variable
+
+
+def parse_map(table: Any, where: str) -> dict[str, tuple[str, str | None]]:
+    """{scenario_name: "fmu_name" | {name, unit}} -> {scenario_name: (fmu_name, unit or None)}."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where}: map must be a table {{ scenario_name = \"fmu_name\" }}")
+    out: dict[str, tuple[str, str | None]] = {}
+    for key, value in _flatten_keys(table).items():
+        if isinstance(value, str):
+            out[key] = (value, None)
+        elif isinstance(value, dict) and isinstance(value.get("name"), str) and set(value) <= {"name", "unit"}:
+            unit = value.get("unit")
+            if unit is not None and not isinstance(unit, str):
+                raise ConfigError(f"{where}: map.{key}: unit must be a string")
+            out[key] = (value["name"], unit)
+        else:
+            raise ConfigError(f"{where}: map.{key} must be \"fmu_name\" or {{ name = \"fmu_name\", unit = \"N\" }}, "
+                              f"not {value!r}")
+    return out
+
+
+def _flatten_keys(table: dict, prefix: str = "") -> dict[str, Any]:
+    """Dotted scenario names written unquoted become nested tables in TOML; undo that (but keep {name, unit})."""
+    out: dict[str, Any] = {}
+    for k, v in table.items():
+        if isinstance(v, dict) and not (isinstance(v.get("name"), str) and set(v) <= {"name", "unit"}):
+            out.update(_flatten_keys(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+class RenamedComponent(Component):
+    """`inner` with its variables renamed by `mapping` (scenario name -> inner name).
+
+    Readers, writers and the stepper are the inner component's own, so the fast path is unchanged.
+    Any other attribute (model_description, is_fmi3, ...) is the inner component's.
+    """
+
+    def __init__(self, inner: Component, mapping: Mapping[str, str | tuple[str, str | None]], where: str = "") -> None:
+        self.inner = inner
+        self.name = inner.name
+        self._mapping, self._where = mapping, where or f"component {inner.name!r}"
+        self._rename()
+
+    def _rename(self) -> None:
+        """Build the scenario-side variables from the inner component's (again when those change: an FMI 3.0
+        structural parameter resizes arrays)."""
+        inner, mapping, where = self.inner, self._mapping, self._where
+        self._source = inner.variables
+        self.to_inner: dict[str, str] = {}
+        units: dict[str, str | None] = {}
+        for outer, target in mapping.items():
+            fmu_name, unit = (target, None) if isinstance(target, str) else target
+            if fmu_name not in inner.variables:
+                raise ConfigError(f"{where}: map: {outer} = {fmu_name!r}: the component has no variable {fmu_name!r}"
+                                  f"{did_you_mean(fmu_name, inner.variables)}")
+            if fmu_name in self.to_inner.values():
+                raise ConfigError(f"{where}: map: {fmu_name!r} is mapped twice")
+            self.to_inner[outer] = fmu_name
+            units[outer] = unit
+        renamed = set(self.to_inner.values())
+        self._variables: dict[str, Variable] = {}
+        reverse = {v: k for k, v in self.to_inner.items()}
+        for name, var in inner.variables.items():
+            outer = reverse.get(name, name)
+            if outer != name and outer in inner.variables and outer not in renamed:
+                raise ConfigError(f"{where}: map: {outer} = {name!r} hides the component's own variable {outer!r}; "
+                                  "map that one too")
+            expected = units.get(outer)
+            if expected is not None and var.unit and var.unit != expected:
+                raise ConfigError(f"{where}: map: unit mismatch: {outer} = {name!r} is in {var.unit!r} in the FMU, "
+                                  f"the scenario expects {expected!r}")
+            self._variables[outer] = dataclasses.replace(var, name=outer, extra={**var.extra, "inner_name": name})
+            self.to_inner.setdefault(outer, name)
+
+    @property
+    def variables(self) -> dict[str, Variable]:
+        return self._variables
+
+    def __getattr__(self, attr: str) -> Any:
+        if attr == "inner":
+            raise AttributeError(attr)
+        return getattr(self.inner, attr)
+
+    @property
+    def capabilities(self) -> Capabilities:  # type: ignore[override]
+        return self.inner.capabilities
+
+    def _names(self, names: Sequence[str]) -> list[str]:
+        return [self.to_inner[self.variable(n).name] for n in names]
+
+    def instantiate(self) -> None:
+        self.inner.instantiate()
+
+    def setup(self, start_time: float, stop_time: float | None = None) -> None:
+        self.inner.setup(start_time, stop_time)
+
+    def enter_initialization(self) -> None:
+        self.inner.enter_initialization()
+
+    def exit_initialization(self) -> None:
+        self.inner.exit_initialization()
+
+    def do_step(self, t: float, h: float) -> None:
+        self.inner.do_step(t, h)
+
+    def stepper(self) -> Any:
+        return self.inner.stepper()
+
+    def terminate(self) -> None:
+        self.inner.terminate()
+
+    def free(self) -> None:
+        self.inner.free()
+
+    def get(self, names: Sequence[str]) -> list:
+        return self.inner.get(self._names(names))
+
+    def set(self, values: Mapping[str, Any]) -> None:
+        self.inner.set({self.to_inner[self.variable(n).name]: v for n, v in values.items()})
+        if self.inner.variables is not self._source:
+            self._rename()
+
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        return self.inner.reader(self._names(names))
+
+    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        return self.inner.writer(self._names(names))
+
+    def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
+        self.inner.set_input_derivatives(self._names(names), derivatives)
+
+    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        return self.inner.derivative_writer(self._names(names))
+
+    def get_state(self) -> Any:
+        return self.inner.get_state()
+
+    def set_state(self, state: Any) -> None:
+        self.inner.set_state(state)

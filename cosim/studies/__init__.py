@@ -1,0 +1,1 @@
+"""Level 3: sweeps, metrics, plots and optimisation over scenarios."""

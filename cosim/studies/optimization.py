@@ -1,0 +1,267 @@
+"""Optimisation over sweeps: a seeded scipy optimiser whose objective evaluations run as batches of sweep cases.
+
+A study names a base scenario, the parameters to vary with their bounds (linear or log scale, whole numbers for
+options), the metrics of each run (cosim.studies.metrics expressions over the recorded signals, over a window) and an
+objective: an expression over those metric names in the same safe language, e.g.
+``e_rms + 0.02 * maximum(0, u_tv - 40)``. The optimiser is scipy's differential evolution with a fixed seed and a
+fixed budget: a population of ``population`` points (a Latin hypercube, plus an optional start point) and
+generations until ``evaluations`` runs are spent. Each population is one sweep (cosim.studies.sweep, a ``cases`` design),
+so it runs in this process, on local worker processes or on Dask, and with an output folder every run is in the
+sweep's journal: the same study run again replays the same points (the optimiser is deterministic given the
+values) and takes them from the journal, so an interrupted study resumes where it stopped.
+
+    study = Study("scenarios/paper_smc_2hz.toml",
+                  variables=[Variable("controller.c", 500.0, 2e4, log=True),
+                             Variable("controller.use_acceleration", 0.0, 1.0, integer=True)],
+                  metrics={"e_rms": "rms(controller.e)"}, objective="e_rms", window=(1.0, 3.0),
+                  evaluations=60, population=12, seed=1)
+    result = optimize(study, workers=2)
+    result.best, result.value, result.history
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from cosim.core.errors import ConfigError, did_you_mean
+from cosim.studies.metrics import Metric, compile_metric
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+__all__ = ["Variable", "Study", "StudyResult", "optimize", "variables_from_table", "FAILED"]
+
+FAILED = 1e30          # what the optimiser sees for a failed run or a non-finite objective
+VARIABLE_KEYS = ("low", "high", "scale", "integer")
+
+
+@dataclass(frozen=True)
+class Variable:
+    """One varied parameter: bounds [low, high]; ``log`` searches log10 of it; ``integer`` whole numbers only
+    (an on/off option is ``Variable(name, 0.0, 1.0, integer=True)``; int bounds give int values)."""
+
+    name: str
+    low: float
+    high: float
+    log: bool = False
+    integer: bool = False
+
+    def __post_init__(self) -> None:
+        if not self.low < self.high:
+            raise ConfigError(f"{self.name}: needs low < high, not low = {self.low!r}, high = {self.high!r}")
+        if self.log and (self.low <= 0 or self.integer):
+            raise ConfigError(f"{self.name}: a log-scale variable needs low > 0 and is not an integer")
+
+    @property
+    def bounds(self) -> tuple[float, float]:
+        """The bounds in the optimiser's coordinate."""
+        return (math.log10(self.low), math.log10(self.high)) if self.log else (float(self.low), float(self.high))
+
+    def coordinate(self, value: float) -> float:
+        """The optimiser's coordinate of a value (clipped to the bounds first: 0 for a log variable is its low)."""
+        value = min(max(float(value), self.low), self.high)
+        return math.log10(value) if self.log else value
+
+    def value(self, x: float) -> Any:
+        """The parameter value of the optimiser's coordinate x (clipped to the bounds, rounded for integers)."""
+        lo, hi = self.bounds
+        x = min(max(float(x), lo), hi)
+        if self.integer:
+            whole = round(x)
+            return int(whole) if isinstance(self.low, int) and isinstance(self.high, int) else float(whole)
+        return 10.0 ** x if self.log else x
+
+
+def variables_from_table(table: Mapping[str, Any], where: str) -> list[Variable]:
+    """``{"controller.c" = { low = 500.0, high = 2e4, scale = "log" }, ...}`` (TOML) -> variables, in order."""
+    out = []
+    for name, spec in table.items():
+        w = f"{where} {name!r}"
+        if not isinstance(spec, Mapping):
+            raise ConfigError(f"{w} must be a table like {{ low = 1.0, high = 10.0, scale = \"log\" }}")
+        for key in spec:
+            if key not in VARIABLE_KEYS:
+                raise ConfigError(f"{w}: unknown key {key!r}{did_you_mean(key, VARIABLE_KEYS)}")
+        if "low" not in spec or "high" not in spec:
+            raise ConfigError(f"{w} needs low and high")
+        scale = spec.get("scale", "linear")
+        if scale not in ("linear", "log"):
+            raise ConfigError(f"{w}: scale must be \"linear\" or \"log\", not {scale!r}")
+        for key in ("low", "high"):
+            if isinstance(spec[key], bool) or not isinstance(spec[key], (int, float)):
+                raise ConfigError(f"{w}: {key} must be a number, not {spec[key]!r}")
+        try:
+            out.append(Variable(name, spec["low"], spec["high"], log=scale == "log",
+                                integer=bool(spec.get("integer", False))))
+        except ConfigError as exc:
+            raise ConfigError(f"{where} {exc}") from None
+    if not out:
+        raise ConfigError(f"{where}: no variables to optimise")
+    return out
+
+
+@dataclass
+class Study:
+    """A scenario, the variables with bounds, the run metrics, the objective over them and the budget.
+
+    The budget is spent in whole populations: the initial one, then evaluations // population - 1 generations.
+    With ``replicates`` (one parameter and its values, e.g. noise seeds), every point runs once per value and
+    its metrics are the means over them (common random numbers: every point sees the same seeds); an evaluation
+    then costs that many runs.
+    """
+
+    scenario: str | Path
+    variables: Sequence[Variable]
+    metrics: Mapping[str, Any]
+    objective: str
+    window: tuple[float | None, float | None] | None = None
+    stop_time: float | None = None
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    evaluations: int = 100
+    population: int = 10
+    seed: int = 0
+    start: Mapping[str, Any] | None = None     # a point put first in the initial population
+    replicates: Mapping[str, Sequence[Any]] = field(default_factory=dict)   # e.g. {"sensor.seed": [1, 2, 3]}
+    where: str = "study"
+
+    def __post_init__(self) -> None:
+        w = self.where
+        self.variables = list(self.variables)
+        names = [v.name for v in self.variables]
+        if len(set(names)) != len(names):
+            raise ConfigError(f"{w}: a variable is given twice in {names}")
+        for key, value, least in (("population", self.population, 5), ("evaluations", self.evaluations, 1)):
+            if not isinstance(value, int) or isinstance(value, bool) or value < least:
+                raise ConfigError(f"{w}: {key} must be a whole number >= {least}, not {value!r}")
+        if len(self.replicates) > 1 or any(not list(v) for v in self.replicates.values()):
+            raise ConfigError(f"{w}: replicates takes one parameter with a non-empty list of values")
+        if self.evaluations < self.population:
+            raise ConfigError(f"{w}: evaluations ({self.evaluations}) must be at least one population "
+                              f"({self.population})")
+        self._objective = compile_metric(Metric("objective", self.objective), f"{w}: objective")
+        unknown = [c for c in self._objective.columns if c not in self.metrics]
+        if unknown:
+            raise ConfigError(f"{w}: objective {self.objective!r}: no metric {unknown[0]!r}"
+                              f"{did_you_mean(unknown[0], list(self.metrics))}")
+
+    @property
+    def generations(self) -> int:
+        """Generations after the initial population that the budget pays for."""
+        return self.evaluations // self.population - 1
+
+    def objective_value(self, metrics: Mapping[str, float]) -> float:
+        """The objective of one run's metrics (nan when a metric is missing or the value is not finite)."""
+        if any(m not in metrics for m in self._objective.columns):
+            return math.nan
+        value = self._objective.evaluate({**metrics, "time": 0.0}, np.zeros(1))
+        return value if math.isfinite(value) else math.nan
+
+    def initial_population(self) -> np.ndarray:
+        """A seeded Latin hypercube over the bounds (optimiser coordinates), the start point first if given."""
+        from scipy.stats import qmc
+
+        lo, hi = np.array([v.bounds for v in self.variables]).T
+        pop = qmc.scale(qmc.LatinHypercube(d=len(self.variables), seed=self.seed).random(self.population), lo, hi)
+        if self.start:
+            missing = [v.name for v in self.variables if v.name not in self.start]
+            if missing:
+                raise ConfigError(f"{self.where}: start point lacks {', '.join(missing)}")
+            pop[0] = [v.coordinate(self.start[v.name]) for v in self.variables]
+        for j, v in enumerate(self.variables):
+            if v.integer:
+                pop[:, j] = np.round(pop[:, j])
+        return pop
+
+    def point(self, x: Sequence[float]) -> dict[str, Any]:
+        return {v.name: v.value(xi) for v, xi in zip(self.variables, x)}
+
+
+@dataclass
+class StudyResult:
+    """The best point, its objective and metrics, and every evaluation in order (the ``history`` frame:
+    evaluation, batch, the parameters, the metrics, objective, best (so far), status, error)."""
+
+    best: dict[str, Any]
+    value: float
+    metrics: dict[str, float]
+    history: pd.DataFrame
+    study: Study
+
+    def convergence(self) -> tuple[np.ndarray, np.ndarray]:
+        """(evaluations 1..n, best objective so far)."""
+        h = self.history
+        return h["evaluation"].to_numpy(), h["best"].to_numpy()
+
+
+def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, scheduler: Any = None,
+             progress: bool = False) -> StudyResult:
+    """Minimise the study's objective with differential evolution (seeded, fixed budget, no polishing).
+
+    Every population is one sweep of ``cases``; ``out_dir`` holds that sweep's journal (resume) and, at the
+    end, ``history.csv``. workers/scheduler as for cosim.studies.sweep.run_sweep.
+    """
+    import pandas as pd
+    from scipy.optimize import differential_evolution
+
+    from cosim.studies.sweep import Sweep, run_sweep
+
+    folder = Path(out_dir) if out_dir is not None else None
+    names = [v.name for v in study.variables]
+    rows: list[dict[str, Any]] = []
+    best = [math.inf]
+
+    def evaluate(x: np.ndarray) -> np.ndarray:
+        points = [study.point(col) for col in np.atleast_2d(x.T)]
+        batch = rows[-1]["batch"] + 1 if rows else 0
+        sweep = Sweep(study.scenario, grid=study.replicates, cases=points, fixed=study.fixed, metrics=study.metrics,
+                      window=study.window, stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
+        summary = run_sweep(sweep, out_dir=folder, workers=workers, scheduler=scheduler)
+        values = np.full(len(points), FAILED)
+        for i, point in enumerate(points):
+            runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
+            failed = runs[runs["status"] != "ok"]
+            ok = failed.empty
+            metrics = {m: float(runs[m].mean()) for m in study.metrics} if ok else {}
+            value = study.objective_value(metrics) if ok else math.nan
+            if math.isfinite(value):
+                values[i] = value
+                best[0] = min(best[0], value)
+            rows.append({"evaluation": len(rows) + 1, "batch": batch, **point,
+                         **{m: metrics.get(m, math.nan) for m in study.metrics}, "objective": value,
+                         "best": best[0], "status": "ok" if ok else "failed",
+                         "error": "" if ok else failed["error"].iloc[0]})
+        if progress:
+            import sys
+            print(f"{study.where}: {len(rows)} of {study.evaluations} evaluations, best {best[0]:.6g}",
+                  file=sys.stderr)
+        return values
+
+    bounds = [v.bounds for v in study.variables]
+    integrality = [v.integer for v in study.variables]
+    init = study.initial_population()
+    if study.generations > 0:
+        differential_evolution(evaluate, bounds, init=init, maxiter=study.generations, seed=study.seed,
+                               polish=False, tol=0.0, atol=0.0, vectorized=True, updating="deferred",
+                               integrality=integrality if any(integrality) else None)
+    else:
+        evaluate(init.T)
+    history = pd.DataFrame(rows, columns=["evaluation", "batch", *names, *study.metrics, "objective", "best",
+                                          "status", "error"])
+    if folder is not None:
+        history.to_csv(folder / "history.csv", index=False)
+    ok = history[np.isfinite(history["objective"].to_numpy(dtype=float))]
+    if ok.empty:
+        first = history["error"].iloc[0] if len(history) else "no evaluation"
+        raise ConfigError(f"{study.where}: every evaluation failed (first: {first})")
+    top = ok.loc[ok["objective"].astype(float).idxmin()]
+    return StudyResult(best={n: _plain(top[n]) for n in names}, value=float(top["objective"]),
+                       metrics={m: float(top[m]) for m in study.metrics}, history=history, study=study)
+
+
+def _plain(value: Any) -> Any:
+    return value.item() if isinstance(value, np.generic) else value

@@ -1,0 +1,110 @@
+"""Plots of result CSVs: chosen signals against time, one panel per signal or all on one axis.
+
+A CSV holds no units; `units` (from `scenario_units`, the components of the scenario that wrote the CSV) labels
+the axes with them.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from fnmatch import fnmatchcase
+from pathlib import Path
+
+from cosim.core.errors import ConfigError, did_you_mean
+
+
+def select_columns(columns: Sequence[str], patterns: Sequence[str], where: str = "") -> list[str]:
+    """Columns matching each pattern, in pattern order: an exact name first (so 'm.y[0]' is that column), else a
+    shell wildcard ('plant.*', 'm.y[01]')."""
+    chosen: list[str] = []
+    for pat in patterns:
+        hits = [pat] if pat in columns else [c for c in columns if fnmatchcase(c, pat)]
+        if not hits:
+            raise ConfigError(f"{where}no column matches {pat!r}{did_you_mean(pat, columns)}")
+        chosen += [h for h in hits if h not in chosen]
+    return chosen
+
+
+def image_formats() -> list[str]:
+    """The file suffixes (without the dot) matplotlib can write."""
+    from matplotlib.backend_bases import FigureCanvasBase
+
+    return sorted(FigureCanvasBase.get_supported_filetypes())
+
+
+def check_image_path(output: Path) -> None:
+    """Refuse, before drawing, a file name whose suffix matplotlib cannot write."""
+    suffix = output.suffix.lower().removeprefix(".")
+    formats = image_formats()
+    if suffix not in formats:
+        what = f"unknown image format '.{suffix}'" if suffix else "no suffix to pick the image format"
+        raise ConfigError(f"-o {output}: {what}; use one of {', '.join('.' + f for f in formats)}")
+
+
+def scenario_units(scenario: Path) -> dict[str, str]:
+    """'component.variable' -> unit of every variable with a unit in the scenario's components (built, not run)."""
+    from cosim.formats.scenario import load_scenario
+
+    system = load_scenario(scenario).build()
+    try:
+        return {f"{comp.name}.{name}": var.unit for comp in system.components
+                for name, var in comp.variables.items() if var.unit}
+    finally:
+        for comp in system.components:
+            comp.free()
+
+
+def _axis_label(names: Sequence[str], units: Mapping[str, str]) -> str:
+    found = sorted({units[n] for n in names if n in units})
+    return f"[{', '.join(found)}]" if found else ""
+
+
+def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
+             units: Mapping[str, str] | None = None, overlay: bool = False) -> Path:
+    """Draw `signals` (default: every column) of a cosim CSV against time into an image (format by suffix).
+
+    `units` maps column names to units for the axis labels; `overlay` draws every signal on one axis.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import pandas as pd
+
+    if not csv.exists():
+        raise ConfigError(f"file not found: {str(csv)!r}")
+    try:
+        df = pd.read_csv(csv)
+    except Exception as exc:
+        raise ConfigError(f"{csv}: cannot read as CSV ({exc})") from None
+    if "time" not in df.columns:
+        raise ConfigError(f"{csv}: no 'time' column; is this a cosim result?")
+    names = [c for c in df.columns if c != "time"]
+    chosen = select_columns(names, signals, f"{csv}: ") if signals else names
+    if not chosen:
+        raise ConfigError(f"{csv}: nothing to plot")
+    output = output or csv.with_suffix(".png")
+    check_image_path(output)
+    units = units or {}
+    if overlay:
+        fig, ax = plt.subplots(figsize=(9, 4.5))
+        for name in chosen:
+            unit = f" [{units[name]}]" if name in units else ""
+            ax.plot(df["time"], df[name], lw=1.0, label=name + unit)
+        ax.set_ylabel(_axis_label(chosen, units))
+        ax.legend(fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(len(chosen), 3),
+                  frameon=False)                     # above the axis: never over a curve
+        ax.grid(True, alpha=0.3)
+        axes = [[ax]]
+    else:
+        fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(9, 1.2 + 1.8 * len(chosen)), squeeze=False)
+        for ax, name in zip(axes[:, 0], chosen):
+            ax.plot(df["time"], df[name], lw=1.0)
+            label = name + (f"\n[{units[name]}]" if name in units else "")
+            ax.set_ylabel(label, rotation=0, ha="right", va="center", fontsize=8)
+            ax.grid(True, alpha=0.3)
+    axes[-1][0].set_xlabel("time [s]")
+    fig.tight_layout()
+    output.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(output, dpi=110)
+    plt.close(fig)
+    return output

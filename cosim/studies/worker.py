@@ -1,0 +1,318 @@
+"""One run of a sweep, as a worker process (or the calling process, or a Dask worker) executes it.
+
+Each worker keeps the systems it has built, keyed by scenario file, and reuses them from run to run:
+FMUs (in process, model exchange or isolated) are instantiated once per worker and reset (fmi2Reset /
+fmi3Reset) before every run, Python components are restored to the state they had right after
+construction (PythonComponent.get_state/set_state). Re-instantiating a native FMU
+thousands of times leaks memory in some exporting tools; resetting does not. A system whose reset fails
+is freed and built again. Components that can do neither are built afresh for every run.
+
+The cache is per thread, so a Dask worker running several tasks at once never shares an instance.
+"""
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import os
+import socket
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.core.errors import ConfigError, CosimError, did_you_mean
+from cosim.studies.metrics import CompiledMetric, Metric, compile_metric, evaluate_metrics
+
+__all__ = ["RunTask", "run_case", "clear_cache", "worker_stats"]
+
+
+@dataclass(frozen=True)
+class RunTask:
+    """Everything a worker needs for one run; plain data, so it pickles to any process or host."""
+
+    case: int
+    run_id: str
+    scenario: str
+    stop_time: float | None
+    parameters: dict[str, Any]
+    record: tuple[str, ...] | None
+    metrics: tuple[Metric, ...]
+    csv: str | None = None
+    keep_csv: bool = True      # False: delete the per-run CSV when the run succeeds (keep failures only)
+    reuse: bool = True
+    timeout: float | None = None   # wall-clock limit of the run, s (status "timeout" past it)
+    fingerprint: str = ""      # hash of everything the run depends on (cosim.studies.sweep.plan)
+    system_key: str = ""       # hash of the resolved scenario and its files: a built system is reused only for it
+
+
+@dataclass
+class _Entry:
+    """A built system kept by a worker between runs."""
+
+    scenario: Any
+    system: Any
+    snapshots: dict[str, Any] = field(default_factory=dict)
+    reusable: bool = True
+
+    def free(self) -> None:
+        for comp in self.system.components if self.system is not None else ():
+            try:
+                comp.free()
+            except Exception:
+                pass
+
+
+_local = threading.local()
+_stats_lock = threading.Lock()
+_STATS = {"builds": 0, "instantiations": 0, "resets": 0, "runs": 0}
+
+
+def _count(key: str, n: int = 1) -> None:
+    with _stats_lock:
+        _STATS[key] += n
+
+
+def worker_stats() -> dict[str, int]:
+    """Counters of this process: systems built, components instantiated, systems reset, runs done."""
+    with _stats_lock:
+        return dict(_STATS)
+
+
+def _cache() -> dict[tuple, _Entry]:
+    cache = getattr(_local, "cache", None)
+    if cache is None:
+        cache = _local.cache = {}
+    return cache
+
+
+def clear_cache() -> None:
+    """Free every system this thread keeps (FMU instances, extracted folders)."""
+    cache = _cache()
+    for entry in cache.values():
+        entry.free()
+    cache.clear()
+
+
+def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any]]:
+    by_comp: dict[str, dict[str, Any]] = {}
+    for key, value in parameters.items():
+        comp, _, var = key.partition(".")
+        if comp not in scenario.components:
+            raise ConfigError(f"parameter {key!r}: unknown component {comp!r}{did_you_mean(comp, scenario.components)}")
+        by_comp.setdefault(comp, {})[var] = value
+    return by_comp
+
+
+def _build(task: RunTask) -> _Entry:
+    from cosim.core.component import PythonComponent
+    from cosim.formats.scenario import load_scenario
+
+    global _blas
+    scenario = load_scenario(task.scenario, stop_time=task.stop_time)
+    system = scenario.build()
+    _blas = None    # the components may have loaded further numeric libraries
+    _count("builds")
+    entry = _Entry(scenario, system, reusable=task.reuse)
+    try:
+        for name, member in system.members.items():
+            comp = member.component
+            if isinstance(comp, PythonComponent):
+                try:
+                    entry.snapshots[name] = comp.get_state()
+                except Exception:          # state that does not deep-copy: build afresh for every run
+                    entry.reusable = False
+            elif not callable(getattr(comp, "reset", None)):
+                entry.reusable = False
+        if entry.reusable:
+            for comp in system.components:
+                comp.instantiate()
+                _count("instantiations")
+    except BaseException:
+        entry.free()
+        raise
+    return entry
+
+
+_blas: Any = None
+
+
+def _one_thread() -> Any:
+    """A context that limits BLAS/OpenMP thread pools to one thread for a run.
+
+    A run is sequential; thread pools woken for small matrices (scipy.linalg.expm in a component's
+    initialisation) cost several times more than they save, and with parallel workers they oversubscribe
+    the cores (measured: 26 ms per short paper run with OpenBLAS's default threads, 5 ms with one).
+    """
+    global _blas
+    if _blas is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:
+            return contextlib.nullcontext()
+        _blas = ThreadpoolController()
+    return _blas.limit(limits=1)
+
+
+def _reset(entry: _Entry, task: RunTask) -> None:
+    """Bring every component back to its post-construction state and apply this run's parameters."""
+    overrides = _split(task.parameters, entry.scenario)
+    for name in entry.scenario.components:
+        comp = entry.system.component(name)
+        if name in entry.snapshots:
+            comp.set_state(entry.snapshots[name])
+        else:
+            comp.reset()
+    _count("resets")
+    for name, values in overrides.items():
+        spec = entry.scenario.components[name]
+        merged = dataclasses.replace(spec, parameters={**spec.parameters, **values})
+        merged.apply_parameters(entry.system.component(name))
+    for name, spec in entry.scenario.components.items():
+        if name not in overrides:
+            spec.apply_parameters(entry.system.component(name))
+
+
+def reload_components(scenario: Any) -> None:
+    """Import again the modules of the scenario's Python component classes named by module (not file.py, which
+    every build executes afresh): after their source changed, this process must not build from the old code."""
+    import importlib
+    import sys
+
+    for spec in scenario.components.values():
+        module = str(spec.cls or "").partition(":")[0]
+        if module and not module.endswith(".py") and module in sys.modules and not module.startswith("cosim"):
+            with contextlib.suppress(Exception):    # a failing import is reported by the build that follows
+                importlib.reload(sys.modules[module])
+
+
+def _key(task: RunTask) -> tuple:
+    path = Path(task.scenario)
+    return (str(path), (path.stat().st_mtime_ns, task.system_key), task.stop_time, task.reuse)
+
+
+def _forget(task: RunTask) -> None:
+    """Free the system a run was interrupted in (its components may be mid-call): the next run builds anew."""
+    with contextlib.suppress(Exception):
+        entry = _cache().pop(_key(task), None)
+        if entry is not None:
+            entry.free()
+
+
+def _prepared(task: RunTask) -> tuple[Any, Any, bool]:
+    """(scenario, system, reuse) ready for this task's run."""
+    key = _key(task)
+    cache = _cache()
+    entry = cache.get(key)
+    if entry is None:
+        old = [k for k in cache if k[0] == key[0] and k[1] != key[1]]
+        for k in old:                                       # the files changed: free the old system
+            entry = cache.pop(k)
+            entry.free()
+            reload_components(entry.scenario)
+        entry = cache[key] = _build(task)
+    if not entry.reusable:
+        if entry.system is not None:
+            entry.free()
+            entry.system = None
+        overrides = _split(task.parameters, entry.scenario)
+        comps = {n: dataclasses.replace(s, parameters={**s.parameters, **overrides.get(n, {})})
+                 for n, s in entry.scenario.components.items()}
+        scenario = dataclasses.replace(entry.scenario, components=comps)
+        _count("builds")
+        return scenario, scenario.build(), False
+    try:
+        _reset(entry, task)
+    except ConfigError:
+        raise
+    except Exception:
+        entry.free()
+        del cache[key]
+        entry = _build(task)
+        cache[key] = entry
+        _reset(entry, task)
+    return entry.scenario, entry.system, True
+
+
+_compiled: dict[tuple[Metric, ...], list[CompiledMetric]] = {}
+
+
+def _metrics(metrics: tuple[Metric, ...]) -> list[CompiledMetric]:
+    found = _compiled.get(metrics)
+    if found is None:
+        found = _compiled[metrics] = [compile_metric(m) for m in metrics]
+    return found
+
+
+_marker_dir: str | None = None
+
+
+def init_pool_worker(marker_dir: str, master: int | None = None) -> None:
+    """Initializer of local pool workers: each run is announced in `marker_dir` while it runs, so that after
+    a worker crash the parent knows which run was in it. The worker stops when its `master` process is gone."""
+    global _marker_dir
+    _marker_dir = marker_dir
+    Path(marker_dir, f"ready-{os.getpid()}").touch()
+    parent = os.getppid() if master is None else master
+
+    def orphaned() -> None:          # the master was killed (SIGKILL, OOM): stop, even in the middle of a run
+        while os.getppid() == parent:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=orphaned, name="cosim-orphan-watch", daemon=True).start()
+
+
+def _message(exc: BaseException) -> str:
+    if isinstance(exc, CosimError):
+        return str(exc)
+    return f"{type(exc).__name__}: {exc}"
+
+
+def run_case(task: RunTask) -> dict[str, Any]:
+    """Run one case and return its result row; never raises for a failing run (the row says why)."""
+    from cosim.master.execution import Execution, RunTimeout
+
+    wall0 = time.perf_counter()
+    marker = Path(_marker_dir, str(os.getpid())) if _marker_dir is not None else None
+    if marker is not None:
+        marker.write_text(task.run_id)
+    row: dict[str, Any] = {"case": task.case, "run_id": task.run_id, "status": "ok", "error": "",
+                           "metrics": {}, "worker": f"{socket.gethostname()}:{os.getpid()}", "csv": None}
+    try:
+        scenario, system, reuse = _prepared(task)
+        out = scenario.output
+        with _one_thread():
+            try:
+                execution = Execution(system, scenario.experiment,
+                                      record=list(task.record) if task.record else None, csv=task.csv,
+                                      every=out.every, events=scenario.events, keep=True,
+                                      precision=out.precision, reuse=reuse)
+                execution.timeout = task.timeout
+                execution.execute()
+            finally:
+                if not reuse:
+                    for comp in system.components:
+                        comp.free()
+            frame = execution.recorder.dataframe()
+            columns = {c: frame[c].to_numpy() for c in frame.columns}
+            row["metrics"] = evaluate_metrics(_metrics(task.metrics), columns)
+    except RunTimeout as exc:
+        row["status"] = "timeout"
+        row["error"] = str(exc)
+        _forget(task)
+    except KeyboardInterrupt:
+        raise
+    except Exception as exc:
+        row["status"] = "failed"
+        row["error"] = _message(exc)
+    if task.csv is not None and Path(task.csv).exists():
+        if row["status"] == "ok" and not task.keep_csv:
+            Path(task.csv).unlink()
+        else:
+            row["csv"] = task.csv
+    _count("runs")
+    row["wall_time"] = time.perf_counter() - wall0
+    if marker is not None:
+        marker.unlink(missing_ok=True)
+    return row

@@ -1,0 +1,1 @@
+"""Application code on top of cosim (the paper report). cosim never imports it."""
