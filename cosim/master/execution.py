@@ -1,35 +1,31 @@
 """An execution: the lifecycle of every component, the stepping loop, observers and manipulators.
 
-Whatever happens, every component is terminated or freed, the recorder writes every row computed
-before a failure, and the failure names the component, the time and the cause.
+Three phases, which Execution.execute() runs in a row and Simulation (simulation.py) drives one by one:
+initialize() (instantiate ... exit_initialization, the step plan, the events due at the start, the
+observers' start), run_steps(k_end) (base steps up to k_end, in chunks with no manipulator due) and
+finish() (terminate, the observers' finish, free; also after a failure). Whatever happens, every
+component is terminated or freed, the recorder writes every row computed before a failure, and the
+failure names the component, the time and the cause.
 """
 from __future__ import annotations
 
-import signal
-import threading
 import time as _time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.master.algorithm import Experiment, FixedStepAlgorithm
 from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
-from cosim.master.manipulators import Event, ScheduledChanges
-from cosim.master.observers import Observer, Recorder
+from cosim.core.experiment import Experiment
 from cosim.core.system import System
+from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
+from cosim.master.observers import Observer, overrides
+from cosim.master.recorder import Recorder
+from cosim.master.timeout import RunTimeout, WallClockLimit
 
 __all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
-
-
-class RunTimeout(KeyboardInterrupt):
-    """A run went past its wall-clock limit (Execution.timeout). An interruption, like Ctrl-C: the rows
-    computed so far are kept, and `time` is the simulation time reached."""
-
-    def __init__(self, limit: float, time: float | None = None) -> None:
-        super().__init__(f"the run reached its time limit of {limit:g} s (wall clock)")
-        self.limit = limit
-        self.time = time
 
 
 @dataclass
@@ -46,12 +42,15 @@ class RunResult:
 
 
 class Execution:
-    """Runs a system over an experiment with a recorder, extra observers and timed changes."""
+    """Runs a system over an experiment with a recorder, extra observers, manipulators and timed changes.
+
+    `debug`: run the interpreted step (step.py) instead of the compiled one; the results are the same."""
 
     def __init__(self, system: System, experiment: Experiment, record: Sequence[str] | None = None,
                  csv: str | Path | None = None, every: int = 1, events: Sequence[Event] = (),
                  observers: Sequence[Observer] = (), progress: bool = False, keep: bool = True,
-                 precision: int = 12, chunk_rows: int = 1000, reuse: bool = False) -> None:
+                 precision: int = 12, chunk_rows: int = 1000, reuse: bool = False, *,
+                 manipulators: Sequence[Manipulator] = (), debug: bool = False) -> None:
         """`reuse`: the caller has instantiated the components and keeps them for further runs (cosim.studies.sweep
         resets and reruns them): this execution neither instantiates nor frees them."""
         experiment.check()
@@ -62,12 +61,25 @@ class Execution:
                                  chunk_rows=chunk_rows)
         self.observers: list[Observer] = [self.recorder, *observers]
         self.changes = ScheduledChanges(list(events))
-        self.changes.bind(system, experiment.start, experiment.step, experiment.n_steps)
+        self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
+        self.manipulators: list[Manipulator] = [self.changes, *manipulators]
         self.algorithm = FixedStepAlgorithm(system, experiment, observed=signals)
         self.progress = progress
         self.reuse = reuse
+        self.debug = debug
         self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
         self.result = RunResult(csv=Path(csv) if csv is not None else None)
+        self.k = 0                           # the next base step to take
+        self._members: list[Any] = []
+        self._instantiated: list[Any] = []
+        self._started: list[Any] = []
+        self._limit = WallClockLimit(None)
+        self._wall0 = 0.0
+
+    @property
+    def ended(self) -> bool:
+        """A component asked to end the run (the last row is recorded)."""
+        return bool(self.algorithm.terminations)
 
     def run(self):
         """Run to the stop time and return the recorded signals as a pandas DataFrame."""
@@ -76,22 +88,34 @@ class Execution:
 
     def validate(self) -> RunResult:
         """Everything a run does before its first step (instantiate, set parameters and start values,
-        initialise, prepare readers, writers and the compiled step, apply the events due at the start,
-        start the observers), then terminate and free: no step is taken and nothing is written. A run
-        whose validate() passed does not fail for a configuration reason."""
+        initialise, prepare readers, writers and the step, apply the events due at the start, start the
+        observers), then terminate and free: no step is taken and nothing is written. A run whose
+        validate() passed does not fail for a configuration reason."""
         return self.execute(steps=False)
 
     def execute(self, steps: bool = True) -> RunResult:
-        exp, alg = self.experiment, self.algorithm
-        members = [self.system.component(n) for n in alg.order]
-        wall0 = _time.perf_counter()
-        instantiated: list[Any] = []
-        started: list[Observer] = []
-        timer = self._arm_timer()
+        ok = False
         try:
+            self.initialize()
+            if steps:
+                self.run_steps(self.experiment.n_steps)
+            ok = True
+        finally:
+            self.finish(ok)
+        return self.result
+
+    # phases ----------------------------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
+        exp, alg = self.experiment, self.algorithm
+        self._members = members = [self.system.component(n) for n in alg.order]
+        self._wall0 = _time.perf_counter()
+        self._limit = WallClockLimit(self.timeout)
+        self._limit.arm()
+        with self._failures():
             for comp in members:
                 if not self.reuse:
-                    instantiated.append(comp)
+                    self._instantiated.append(comp)
                     _lifecycle(comp, "instantiate")
             for comp in members:
                 _lifecycle(comp, "setup", exp.start, exp.stop)
@@ -102,16 +126,52 @@ class Execution:
                 alg.feed(name)
                 _lifecycle(comp, "exit_initialization")
             alg.propagate(max_iterations=1)
-            alg.prepare()
-            self.changes.apply(0)
+            alg.prepare(debug=self.debug)
+            for m in self.manipulators:
+                m.start(self)
+                self._started.append(m)
+                m.before_step(0)     # always: what is due at the start is set before the start values are read
             alg.refresh()
             for obs in self.observers:
                 obs.start(self)
-                started.append(obs)
-            if steps:
-                self._loop()
-            for comp in members:
-                _lifecycle(comp, "terminate")
+                self._started.append(obs)
+
+    def run_steps(self, k_end: int) -> None:
+        """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
+        k_end = min(k_end, self.experiment.n_steps)
+        if self.ended or self.k >= k_end:
+            return
+        with self._failures():
+            self._loop(k_end)
+
+    def finish(self, ok: bool = True) -> None:
+        """Terminate (after a successful run), tell observers and manipulators, free every component."""
+        try:
+            if ok:
+                with self._failures():
+                    for comp in self._members:
+                        _lifecycle(comp, "terminate")
+        finally:
+            self._limit.disarm()
+            for obs in self._started:
+                try:
+                    obs.finish()
+                except Exception:
+                    pass
+            self._started = []
+            for comp in reversed(self._instantiated):
+                comp.free()
+            self._instantiated = []
+            self.result.wall_time = _time.perf_counter() - self._wall0
+            self.result.rows = self.recorder.rows_written
+            self.result.notes = list(self.algorithm.notes)
+
+    @contextmanager
+    def _failures(self) -> Iterator[None]:
+        """What a failure says: the time and step it happened at."""
+        exp = self.experiment
+        try:
+            yield
         except SimulationTerminated as exc:   # not from a step (those end the loop): during initialisation
             raise ComponentError(f"{exc} during initialisation, before the first step", component=exc.component,
                                  time=exp.start) from None
@@ -120,79 +180,55 @@ class Execution:
             raise
         except RunTimeout as exc:
             k = getattr(self, "_k", 0)
-            exc.time = exp.start + k * exp.step
-            exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
+            if exc.time is None:
+                exc.time = exp.start + k * exp.step
+                exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
             raise
-        finally:
-            if timer:
-                signal.setitimer(signal.ITIMER_REAL, 0)
-                signal.signal(signal.SIGALRM, timer[0])
-            for obs in started:
-                try:
-                    obs.finish()
-                except Exception:
-                    pass
-            for comp in reversed(instantiated):
-                comp.free()
-            self.result.wall_time = _time.perf_counter() - wall0
-            self.result.rows = self.recorder.rows_written
-            self.result.notes = list(alg.notes)
-        return self.result
 
-    def _arm_timer(self) -> Any:
-        """Start the wall-clock limit: SIGALRM interrupts Python code anywhere (a component that never
-        returns) in the main thread; elsewhere (Dask worker threads) the loop checks between chunks of
-        steps. Returns (the previous SIGALRM handler,) to restore, or ()."""
-        self._deadline = None if self.timeout is None else _time.perf_counter() + self.timeout
-        if self.timeout is None or not hasattr(signal, "setitimer") or \
-                threading.current_thread() is not threading.main_thread():
-            return ()
-        limit = self.timeout
-
-        def expired(signum: int, frame: Any) -> None:
-            raise RunTimeout(limit)
-
-        previous = signal.signal(signal.SIGALRM, expired)
-        signal.setitimer(signal.ITIMER_REAL, limit)
-        return (previous,)
-
-    def _loop(self) -> None:
+    # the loop ----------------------------------------------------------------------------------------
+    def _loop(self, k_end: int) -> None:
         n = self.experiment.n_steps
-        step, observe = self.algorithm.step, self.recorder.observe
-        extra = [o.observe for o in self.observers[1:]]
-        changes = self.changes
+        step, record = self.algorithm.step, self.recorder.after_step
+        after = [f for o in self.observers[1:] if (f := overrides(o, "after_step"))]
+        before = [f for o in self.observers if (f := overrides(o, "before_step"))]
+        manipulators = self.manipulators
         ended = self.algorithm.terminations
         bar = None
         if self.progress:
             from tqdm import tqdm
-            bar = tqdm(total=n, unit="step", unit_scale=True, leave=False, mininterval=0.5)
+            bar = tqdm(total=n, initial=self.k, unit="step", unit_scale=True, leave=False, mininterval=0.5)
         chunk = max(1, n // 200)
-        k = kk = 0
-        deadline = self._deadline
+        k = kk = self.k
+        limit = self._limit
         loop0 = _time.perf_counter()
         try:
-            while k < n and not ended:
-                if deadline is not None and _time.perf_counter() > deadline:
-                    kk = k
-                    raise RunTimeout(self.timeout)
-                if changes.next_step(k - 1) == k:
-                    changes.apply(k)
-                due = changes.next_step(k)
-                stop = min(n, k + chunk, due if due is not None else n)
-                if extra:
+            while k < k_end and not ended:
+                kk = k
+                limit.check()
+                due = k_end
+                for m in manipulators:
+                    if k and m.next_step(k) == k:     # step 0: initialize() did it
+                        m.before_step(k)
+                    d = m.next_step(k + 1)
+                    if d is not None and d < due:
+                        due = d
+                stop = min(k_end, k + chunk, due)
+                if after or before:
                     for kk in range(k, stop):
+                        for f in before:
+                            f(kk)
                         step(kk)
                         if ended:
                             break
-                        observe(kk)
-                        for o in extra:
-                            o(kk)
+                        record(kk)
+                        for f in after:
+                            f(kk)
                 else:
                     for kk in range(k, stop):
                         step(kk)
                         if ended:
                             break
-                        observe(kk)
+                        record(kk)
                 if bar is not None:
                     bar.update(stop - k)
                 k = stop
@@ -200,15 +236,17 @@ class Execution:
             self._k = kk
             raise
         finally:
-            self.result.loop_time = _time.perf_counter() - loop0
+            self.result.loop_time += _time.perf_counter() - loop0
             if bar is not None:
                 bar.close()
         if ended:
-            self._end_early(kk, extra)
+            self._end_early(kk, after)
+            self.k = kk + 1
         else:
-            self.result.steps = n
+            self.k = k
+            self.result.steps = k
 
-    def _end_early(self, k: int, extra: Sequence[Any]) -> None:
+    def _end_early(self, k: int, after: Sequence[Any]) -> None:
         """A component asked to end the run in base step k: that step's row is the last one, at the time the
         component stopped (FMI lastSuccessfulTime; the end of the step when it did not say or went past it)."""
         exp = self.experiment
@@ -216,8 +254,8 @@ class Execution:
         first = self.algorithm.terminations[0]
         time = first.time if first.time is not None and t0 < first.time < t1 else t1
         self.recorder.record_at(time)
-        for o in extra:
-            o(k)
+        for f in after:
+            f(k)
         self.result.steps = k + 1
         self.result.terminated = (first.component or "?", time)
         who = ", ".join(repr(e.component) for e in self.algorithm.terminations)
@@ -250,5 +288,8 @@ def run_scenario(scenario: Any, csv: str | Path | None = None, progress: bool = 
 
     `csv` overrides the scenario's [output] csv; pass False to write no file.
     """
-    execution = scenario.execution(csv=csv, progress=progress, keep=keep)
-    return execution.run()
+    from cosim.master.simulation import Simulation
+
+    with Simulation(scenario, csv=csv, progress=progress, keep=keep) as sim:
+        sim.run()
+        return sim.results()

@@ -1,4 +1,6 @@
-"""Manipulators: timed changes of inputs and tunable parameters, applied between base steps."""
+"""Manipulators: changes of inputs and parameters between base steps. ScheduledChanges (the scenario's
+[[events]]: timed sets and ramps) is one; users add their own with Execution(manipulators=[...]) or
+Simulation(manipulators=[...])."""
 from __future__ import annotations
 
 import math
@@ -8,6 +10,29 @@ from typing import Any
 from cosim.core.errors import ConfigError
 from cosim.core.system import System, parse_signal
 from cosim.core.variables import BadValue, convert
+
+
+class Manipulator:
+    """Changes inputs or parameters between steps.
+
+    Call order: start(execution) once, after initialisation; before_step(0) once, before the values at the
+    start time are read; then the loop asks next_step(k), the first base step >= k at which it acts (None:
+    never again), and calls before_step(j) before base step j > 0 when j is that step; finish() once at
+    the end, also after a failure. Steps with no manipulator due run in
+    chunks without calls into Python."""
+
+    def start(self, execution: Any) -> None:
+        """Called once after initialisation."""
+
+    def next_step(self, k: int) -> int | None:
+        """The first base step >= k at which before_step must run, or None."""
+        return None
+
+    def before_step(self, k: int) -> None:
+        """Change values before base step k (from t0 + k h)."""
+
+    def finish(self) -> None:
+        """Called once at the end, after success or failure."""
 
 
 @dataclass
@@ -31,12 +56,17 @@ class _Action:
 
 
 @dataclass
-class ScheduledChanges:
-    """Turns events into per-base-step actions; the execution asks for the next step that needs one."""
+class ScheduledChanges(Manipulator):
+    """The scenario's events as a manipulator: sets at a step, ramps over several."""
 
     events: list[Event] = field(default_factory=list)
 
-    def bind(self, system: System, start: float, step: float, n_steps: int) -> None:
+    def start(self, execution: Any) -> None:
+        exp = execution.experiment
+        self.check(execution.system, exp.start, exp.step, exp.n_steps)
+
+    def check(self, system: System, start: float, step: float, n_steps: int) -> None:
+        """Check the events against the system (an error names the event) and schedule them."""
         driven = system.driven_inputs()
         self._pending: list[_Action] = []
         self._ramps: list[_Action] = []
@@ -60,7 +90,7 @@ class ScheduledChanges:
                 if (cname, vname) in driven:
                     raise ConfigError(f"{ev.where}: {signal} is driven by a connection; an event can only change "
                                       "unconnected inputs and tunable parameters")
-                if not var.tunable:
+                if not var.settable("running"):
                     raise ConfigError(f"{ev.where}: {signal} is a {var.variability} {var.causality}; only inputs and "
                                       "tunable parameters can change during a run")
                 if ev.duration and var.kind != "float":
@@ -73,11 +103,15 @@ class ScheduledChanges:
                 self._pending.append(_Action(k, comp, vname, value, k_end))
         self._pending.sort(key=lambda a: a.k)
 
+    bind = check   # the old name
+
     def next_step(self, k: int) -> int | None:
-        """The first base-step index after `k` at which `apply` must run, or None."""
         if self._ramps:
-            return k + 1
+            return k
         return self._pending[0].k if self._pending else None
+
+    def before_step(self, k: int) -> None:
+        self.apply(k)
 
     def apply(self, k: int) -> None:
         """Apply everything due before base step k (ramps advance one step at a time)."""

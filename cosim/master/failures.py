@@ -1,0 +1,46 @@
+"""What a step does when a component fails, shared by the interpreted and the compiled step."""
+from __future__ import annotations
+
+import math
+
+from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
+from cosim.master.plan import StepPlan
+
+
+class StepFailures:
+    """Turns what a component raised or returned into the run's outcome. A request to end the run
+    (SimulationTerminated) is noted in `terminations` and the step goes on for the others, so the last row is
+    complete; anything else becomes a ComponentError naming the component."""
+
+    def __init__(self, plan: StepPlan) -> None:
+        self.plan = plan
+        self.terminations: list[SimulationTerminated] = []
+
+    def fail(self, i: int, exc: BaseException) -> None:
+        name = self.plan.components[i].name
+        if isinstance(exc, SimulationTerminated):
+            exc.component = exc.component or name
+            self.terminations.append(exc)
+            return
+        if isinstance(exc, CosimError):
+            if isinstance(exc, ComponentError) and exc.component is None:
+                exc.component = name
+            raise exc
+        if isinstance(exc, (KeyboardInterrupt, SystemExit)):
+            raise exc
+        raise ComponentError(f"component {name!r} raised {type(exc).__name__}: {exc}", component=name) from exc
+
+    def bad_status(self, i: int, function: str, status: int) -> None:
+        """A fast call returned Discard, Error or Fatal (status > 1)."""
+        self.fail(i, self.plan.components[i].component.status_error(function, status))
+
+    def nonfinite(self, i: int) -> None:
+        """A float output of component i is not a finite number: name the variables."""
+        c = self.plan.components[i]
+        values = [(v, r.buffer[j]) for r in c.reads if r.checked for j, v in enumerate(r.names)]
+        wrong = [f"{v} = {x!r}" for v, x in values if not isinstance(x, (int, float)) or isinstance(x, bool)]
+        if wrong:
+            raise ComponentError(f"component {c.name!r} produced a value that is not a number for a Float64/Float32 "
+                                 f"output: {', '.join(wrong)}", component=c.name)
+        bad = [f"{v} = {x!r}" for v, x in values if not math.isfinite(x)]
+        raise ComponentError(f"component {c.name!r} produced a non-finite value: {', '.join(bad)}", component=c.name)

@@ -1,0 +1,91 @@
+"""The interpreted step: one base step, run from the plan as written (cosim --debug run uses it).
+
+It reads like libcosim's fixed_step_algorithm::do_step. The compiled step (compiled_step.py) is an
+optimisation of the same plan and computes the same expressions in the same order, so both write
+byte-identical results. Every call into a component sits inside `try`, and what it raises goes to
+StepFailures.fail, which decides between "the component ended the run" and a ComponentError.
+"""
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from cosim.core.component import FastFunction
+from cosim.master.failures import StepFailures
+from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
+
+Step = Callable[[int], None]
+
+
+def _python(fn):
+    """The Python callable of a fast function (the interpreted path never calls C directly)."""
+    return fn.call if isinstance(fn, FastFunction) else fn
+
+
+def interpreted_step(plan: StepPlan, failures: StepFailures) -> Step:
+    """A step(k) that advances every component due at base step k from t0 + k h."""
+
+    def transfer(c: ComponentPlan) -> None:
+        """Move the connected values into c's writer buffers and flush them into c."""
+        for w in c.writes:
+            buf = w.buffer
+            for m in w.moves:
+                v = m.src[m.src_index]
+                if m.converts:
+                    v = v * m.gain + m.offset
+                elif m.to_bool:
+                    v = bool(v)
+                if isinstance(m, LinearMove):
+                    j = m.dst_index
+                    buf[j] = m.previous[j] if m.source_ahead else v   # interpolate from t / extrapolate
+                    m.derivative[j] = (v - m.previous[j]) * m.inv_h
+                    m.previous[j] = v
+                else:
+                    buf[m.dst_index] = v
+            _python(w.flush)()
+            if w.derivative_flush is not None:
+                _python(w.derivative_flush)()
+
+    def do_step(c: ComponentPlan, t: float) -> None:
+        _python(c.step)(t, c.h)
+
+    def fetch(c: ComponentPlan) -> None:
+        """Refresh c's reader buffers, then check that its float outputs are finite."""
+        for r in c.reads:
+            _python(r.fetch)()
+        checked = [r.buffer for r in c.reads if r.checked]
+        if not checked:
+            return
+        try:
+            x = None
+            for buf in checked:
+                for j in range(len(buf)):
+                    x = buf[j] if x is None else x + buf[j]
+            bad = x - x != 0.0      # inf - inf and nan - nan are nan
+        except TypeError:
+            bad = True
+        if bad:
+            failures.nonfinite(c.index)
+
+    def guarded(action: Callable[..., None], c: ComponentPlan, *args: float) -> None:
+        try:
+            action(c, *args)
+        except BaseException as exc:   # noqa: B036 (StepFailures.fail re-raises what is not a component failure)
+            failures.fail(c.index, exc)
+
+    def step(k: int) -> None:
+        t = plan.t0 + k * plan.h
+        due = [c for c in plan.components if k % c.multiplier == 0]
+        if plan.gauss_seidel:
+            for c in due:
+                guarded(transfer, c)
+                guarded(do_step, c, t)
+                guarded(fetch, c)
+        else:
+            for c in due:
+                guarded(transfer, c)
+            for c in due:
+                guarded(do_step, c, t)
+            for c in due:
+                guarded(fetch, c)
+
+    return step
