@@ -1,13 +1,16 @@
 """Master overhead: microseconds per component-step for a chain of N FMUs, engine vs hand-written fmpy loops.
 
-    python benchmarks/master_overhead.py [--steps 10000] [--types-only]
+    python benchmarks/master_overhead.py [--steps 10000] [--types-only] [--versions-only]
 
 Baselines, on the same FMUs and step: (1) fmpy's high-level API (setReal/doStep/getReal per
 FMU and step), (2) the same FMI calls made straight into the library with preallocated ctypes
 arrays: the cheapest loop Python can drive. The ratio is engine / baseline; below 1 means the
 engine is faster than that loop.
 
-The second table is the cost of a connection by variable type: a chain of N all-types Feedthrough
+The versions table: the same chain with FMI 2.0 and FMI 3.0 builds of the FMU (3.0/2.0 should be about 1),
+and the interpreted step (cosim --debug run) against the compiled one.
+
+The types table is the cost of a connection by variable type: a chain of N all-types Feedthrough
 FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String
 variables, the last output recorded; the ratio is against the Real chain of the same run.
 """
@@ -32,14 +35,14 @@ ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
 
 
-def engine(fmu: Path, n: int, steps: int) -> float:
+def engine(fmu: Path, n: int, steps: int, debug: bool = False) -> float:
     system = System()
     for i in range(n):
         system.add(FMUComponent(f"lag{i}", fmu, parameters={"T": 0.1, "y0": 1.0, "n_substeps": 1}))
     for i in range(1, n):
         system.connect(f"lag{i - 1}.y", f"lag{i}.u")
     from cosim.master.execution import Execution, Experiment
-    ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"lag{n - 1}.y"])
+    ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"lag{n - 1}.y"], debug=debug)
     return ex.execute().loop_time
 
 
@@ -141,12 +144,32 @@ def types_table(steps: int, repeat: int) -> None:
                 print(f"{type_:>8} | {n:>3} | {us:>8.2f} | {us / real:>7.2f}")
 
 
+def versions_table(steps: int, repeat: int) -> None:
+    with tempfile.TemporaryDirectory() as d:
+        fmus = {v: build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", v, out_dir=Path(d)) for v in ("2.0", "3.0")}
+        print(f"\nFMI 2.0 vs FMI 3.0 builds of the same FMU, compiled vs interpreted step (FMI 2.0); "
+              f"{steps} steps, best of {repeat}; us per component-step")
+        print(f"{'N':>3} | {'FMI 2.0':>8} | {'FMI 3.0':>8} | {'3.0/2.0':>7} | {'interpreted':>11} | {'interp/comp':>11}")
+        print("-" * 63)
+        for n in (1, 4, 16):
+            us = {}
+            for label, fmu, debug in (("2.0", fmus["2.0"], False), ("3.0", fmus["3.0"], False),
+                                      ("interp", fmus["2.0"], True)):
+                us[label] = min(engine(fmu, n, steps, debug) for _ in range(repeat)) / (n * steps) * 1e6
+            print(f"{n:>3} | {us['2.0']:>8.2f} | {us['3.0']:>8.2f} | {us['3.0'] / us['2.0']:>7.2f} | "
+                  f"{us['interp']:>11.2f} | {us['interp'] / us['2.0']:>11.2f}")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=10_000)
     ap.add_argument("--repeat", type=int, default=3, help="best of R runs")
     ap.add_argument("--types-only", action="store_true", help="only the table by connection type")
+    ap.add_argument("--versions-only", action="store_true", help="only the FMI 2.0 / 3.0 / interpreted table")
     args = ap.parse_args()
+    if args.versions_only:
+        versions_table(args.steps, args.repeat)
+        return
     if args.types_only:
         types_table(args.steps, args.repeat)
         return
@@ -162,6 +185,7 @@ def main() -> None:
                 us[label] = min(fn(fmu, n, args.steps) for _ in range(args.repeat)) / (n * args.steps) * 1e6
             print(f"{n:>3} | {us['engine']:>8.2f} | {us['fmpy']:>8.2f} | {us['raw']:>10.2f} | "
                   f"{us['engine'] / us['fmpy']:>11.2f} | {us['engine'] / us['raw']:>10.2f}")
+    versions_table(args.steps, args.repeat)
     types_table(args.steps, args.repeat)
 
 
