@@ -23,6 +23,10 @@ _NAMES = {
     "Execution": "cosim.master.execution",
     "run_scenario": "cosim.master.execution",
     "simulate": "cosim.master.simulation",
+    "Simulation": "cosim.master.simulation",
+    "Observer": "cosim.master.observers",
+    "Manipulator": "cosim.master.manipulators",
+    "load": "cosim.formats.load",
     "FMUComponent": "cosim.fmi.cosimulation",
     "load_scenario": "cosim.formats.scenario",
 }

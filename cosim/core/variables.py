@@ -179,7 +179,6 @@ def convert(value: Any, var: Variable, text: bool = False, bounds: bool = True) 
     number, an Enumeration item). bounds=False: the type's range only, not the declared min/max
     (the FMU itself judges those). Raises BadValue naming the variable, its type and what it accepts.
     """
-    kind = var.kind
     given = value
     if isinstance(value, numbers.Integral) and not isinstance(value, (int, bool)):
         value = bool(value) if type(value).__name__ == "bool_" else int(value)    # numpy scalars
@@ -187,59 +186,100 @@ def convert(value: Any, var: Variable, text: bool = False, bounds: bool = True) 
         value = bool(value)
     elif isinstance(value, numbers.Real) and not isinstance(value, (int, float)):
         value = float(value)
+    return _CONVERTERS[var.kind](value, _Check(var, given, text, bounds))
 
-    def bad() -> BadValue:
-        return BadValue(f"{var.name} is {var.type}; {given!r} is not {var.range_text(bounds)}")
 
-    if kind == "boolean" or kind == "clock":
-        if isinstance(value, bool):
-            return value
-        if text and isinstance(value, (str, int)) and str(value).strip().lower() in ("true", "false", "1", "0"):
-            return str(value).strip().lower() in ("true", "1")
-        raise BadValue(f"{var.name} is {var.type}; {given!r} is not true or false"
-                       + (" (on the command line also 1 or 0)" if text else ""))
-    if kind == "string":
-        if isinstance(value, str):
-            return value
-        raise bad()
-    if kind == "binary":
-        if isinstance(value, (bytes, bytearray)):
-            return bytes(value)
-        if isinstance(value, str):
+@dataclass(frozen=True, slots=True)
+class _Check:
+    """What a converter needs besides the value: the variable, the value as given, and the options."""
+
+    var: Variable
+    given: Any
+    text: bool
+    bounds: bool
+
+    def bad(self) -> BadValue:
+        return BadValue(f"{self.var.name} is {self.var.type}; {self.given!r} is not {self.var.range_text(self.bounds)}")
+
+    def number(self, value: Any) -> int | float:
+        """A number (from text on a command line), not a bool."""
+        if isinstance(value, str) and self.text:
             try:
-                return bytes.fromhex(value.removeprefix("0x"))
+                value = float(value) if self.var.kind == "float" else int(value)
             except ValueError:
                 pass
-        raise BadValue(f"{var.name} is Binary; {given!r} is not bytes or a hex string such as '0a1b'")
-    if kind == "enumeration":
-        if isinstance(value, str) and var.items:
-            for name, number in var.items:
-                if name == value:
-                    return number
-    if isinstance(value, str) and text:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.bad()
+        return value
+
+    def whole(self, value: Any) -> int:
+        value = self.number(value)
+        if isinstance(value, float):
+            if not math.isfinite(value) or not value.is_integer():
+                raise self.bad()
+            value = int(value)
+        return value
+
+
+def _to_bool(value: Any, c: _Check) -> bool:
+    if isinstance(value, bool):
+        return value
+    if c.text and isinstance(value, (str, int)) and str(value).strip().lower() in ("true", "false", "1", "0"):
+        return str(value).strip().lower() in ("true", "1")
+    raise BadValue(f"{c.var.name} is {c.var.type}; {c.given!r} is not true or false"
+                   + (" (on the command line also 1 or 0)" if c.text else ""))
+
+
+def _to_str(value: Any, c: _Check) -> str:
+    if isinstance(value, str):
+        return value
+    raise c.bad()
+
+
+def _to_binary(value: Any, c: _Check) -> bytes:
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value)
+    if isinstance(value, str):
         try:
-            value = float(value) if kind == "float" else int(value)
+            return bytes.fromhex(value.removeprefix("0x"))
         except ValueError:
             pass
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise bad()
-    if kind == "float":
-        x = float(value)
-        if not math.isfinite(x) or not (var.info.lo <= x <= var.info.hi):
-            raise bad()
-        if bounds and ((var.min is not None and x < var.min) or (var.max is not None and x > var.max)):
-            raise bad()
-        return x
-    if isinstance(value, float):
-        if not math.isfinite(value) or not value.is_integer():
-            raise bad()
-        value = int(value)
-    if kind == "enumeration" and var.items:
-        if value not in {v for _, v in var.items}:
-            raise bad()
-        return value
-    lo = var.min if bounds and var.min is not None else var.info.lo
-    hi = var.max if bounds and var.max is not None else var.info.hi
+    raise BadValue(f"{c.var.name} is Binary; {c.given!r} is not bytes or a hex string such as '0a1b'")
+
+
+def _to_float(value: Any, c: _Check) -> float:
+    x = float(c.number(value))
+    var = c.var
+    if not math.isfinite(x) or not (var.info.lo <= x <= var.info.hi):
+        raise c.bad()
+    if c.bounds and ((var.min is not None and x < var.min) or (var.max is not None and x > var.max)):
+        raise c.bad()
+    return x
+
+
+def _to_int(value: Any, c: _Check) -> int:
+    value = c.whole(value)
+    var = c.var
+    lo = var.min if c.bounds and var.min is not None else var.info.lo
+    hi = var.max if c.bounds and var.max is not None else var.info.hi
     if not lo <= value <= hi:
-        raise bad()
+        raise c.bad()
     return value
+
+
+def _to_enum(value: Any, c: _Check) -> int:
+    items = c.var.items
+    if not items:
+        return _to_int(value, c)
+    if isinstance(value, str):
+        for name, number in items:
+            if name == value:
+                return number
+    value = c.whole(value)
+    if value not in {v for _, v in items}:
+        raise c.bad()
+    return value
+
+
+_CONVERTERS = {"boolean": _to_bool, "clock": _to_bool, "string": _to_str, "binary": _to_binary,
+               "float": _to_float, "integer": _to_int, "enumeration": _to_enum}
