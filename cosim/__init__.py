@@ -12,7 +12,7 @@ from importlib import import_module
 _NAMES = {
     "Capabilities": "cosim.core.component",
     "Component": "cosim.core.component",
-    "PythonComponent": "cosim.core.component",
+    "PythonComponent": "cosim.core.python_component",
     "ComponentError": "cosim.core.errors",
     "ConfigError": "cosim.core.errors",
     "CosimError": "cosim.core.errors",

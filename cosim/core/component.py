@@ -1,21 +1,20 @@
-"""The component contract the master drives, and the base class for components written in Python.
+"""The component contract the master drives (PythonComponent, the base class of components written in
+Python, is in python_component.py).
 
 A component is an FMI co-simulation slave in shape: it declares variables, goes through the lifecycle
 instantiate -> setup -> enter_initialization -> exit_initialization -> do_step* -> terminate -> free,
 and moves values through batched readers and writers prepared once before the run. The master never
-asks whether a component is an FMU or Python code.
+asks whether a component is an FMU or Python code: everything it calls is declared on Component.
 """
 from __future__ import annotations
 
-import copy
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from cosim.core.codegen import compile_function
-from cosim.core.errors import ComponentError, ConfigError, did_you_mean
-from cosim.core.variables import TYPES, Variable, convert, type_name
+from cosim.core.errors import ComponentError, ConfigError, CosimError, did_you_mean
+from cosim.core.variables import Variable
 
 Buffer = Any            # a mutable sequence of values: list for Python components, typed ctypes array for FMUs
 Fetch = Callable[[], None]
@@ -81,10 +80,20 @@ class Capabilities:
 
 
 class Component(ABC):
-    """What the master needs from any component (FMU or Python)."""
+    """What the master needs from any component (FMU or Python).
+
+    Call order: instantiate -> setup(start, stop) -> [set parameters and start values] ->
+    enter_initialization -> exit_initialization -> (reader, writer, stepper prepared once) -> do_step* ->
+    terminate -> free. get/set may come at any point after instantiate; free also after a failure.
+    Abstract: name, variables, do_step, get, set, reader, writer. Everything else has a default here.
+
+    Fast paths: reader, writer and stepper may return a FastFunction (a Python callable with the C call
+    that does the same, see FastCall), which the compiled step calls directly.
+    """
 
     name: str
     capabilities: Capabilities = Capabilities()
+    model_description: Any = None      # the FMU wrappers hold fmpy's ModelDescription here
 
     @property
     def can_get_set_state(self) -> bool:
@@ -168,6 +177,24 @@ class Component(ABC):
     def set_state(self, state: Any) -> None:
         raise ComponentError(f"component {self.name!r} cannot restore a state (canGetAndSetFMUstate is false)")
 
+    # errors and notes -----------------------------------------------------------------------------
+    def status_error(self, function: str, status: int) -> CosimError:
+        """The error for a fast call that returned `status` > 1 (Discard, Error, Fatal)."""
+        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        return ComponentError(f"component {self.name!r}: {function} returned {label}", component=self.name)
+
+    def warnings_note(self) -> str | None:
+        """A note for the user after the run (such as how many warnings the component logged), or None."""
+        return None
+
+    def log_tail(self) -> str:
+        """The last lines the component logged, for an error message ("" if none)."""
+        return ""
+
+    def inner_names(self) -> Mapping[str, str]:
+        """Each variable's name inside the component (an FMU renamed by a map differs from its scenario name)."""
+        return {n: n for n in self.variables}
+
     # helpers ------------------------------------------------------------------------------------
     def variable(self, name: str) -> Variable:
         """The variable `name`, or a ConfigError with a did-you-mean."""
@@ -184,68 +211,8 @@ class Component(ABC):
         return [v.name for v in self.variables.values() if v.causality == "input"]
 
 
-class PythonComponent(Component):
-    """Base class for components written in Python.
-
-    Subclasses declare their variables in ``__init__`` (as PythonFMU slaves do) and implement
-    ``do_step``. Each declared variable is a plain attribute of the instance, so ``do_step`` reads
-    inputs and writes outputs as ``self.u``, ``self.y``; parameters are attributes too. Override
-    ``exit_initialization`` to compute derived constants and the initial outputs.
-
-    State save/restore deep-copies the instance dictionary, so any internal state held in
-    attributes (floats, numpy arrays) is covered without extra code.
-    """
-
-    capabilities = Capabilities(can_get_set_state=True)
-
-    def __init__(self, name: str) -> None:
-        self.name = name
-        self._variables: dict[str, Variable] = {}
-
-    @property
-    def variables(self) -> dict[str, Variable]:
-        return self._variables
-
-    def declare(self, name: str, causality: str, start: Any = 0.0, *, unit: str = "",
-                description: str = "", variability: str | None = None, type: str | None = None,
-                min: float | None = None, max: float | None = None) -> None:
-        """Declare a variable and create its attribute with the start value."""
-        if not name.isidentifier():
-            raise ValueError(f"{self.__class__.__name__}: variable name {name!r} must be a Python identifier")
-        if name in self._variables:
-            raise ValueError(f"{self.__class__.__name__}: variable {name!r} declared twice")
-        if type is None:
-            type = {bool: "Boolean", int: "Int32", str: "String", bytes: "Binary"}.get(start.__class__,
-                                                                                    "Float64")
-        if variability is None:
-            variability = "tunable" if causality == "parameter" else (
-                "continuous" if TYPES[type_name(type)].kind == "float" else "discrete")
-        self._variables[name] = Variable(name=name, vr=len(self._variables), type=type, causality=causality,
-                                         variability=variability, unit=unit, start=start,
-                                         description=description, min=min, max=max)
-        setattr(self, name, start)
-
-    def get(self, names: Sequence[str]) -> list:
-        return [getattr(self, self.variable(n).name) for n in names]
-
-    def set(self, values: Mapping[str, Any]) -> None:
-        for n, v in values.items():
-            setattr(self, n, convert(v, self.variable(n), bounds=False))
-
-    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
-        for n in names:
-            self.variable(n)
-        buf = [0.0] * len(names)
-        return buf, compile_function("fetch", [], [f"b[{i}] = c.{n}" for i, n in enumerate(names)], {"b": buf, "c": self})
-
-    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        for n in names:
-            self.variable(n)
-        buf = [0.0] * len(names)
-        return buf, compile_function("flush", [], [f"c.{n} = b[{i}]" for i, n in enumerate(names)], {"b": buf, "c": self})
-
-    def get_state(self) -> Any:
-        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k != "_variables"})
-
-    def set_state(self, state: Any) -> None:
-        self.__dict__.update(copy.deepcopy(state))
+def __getattr__(name: str) -> Any:
+    if name == "PythonComponent":     # its home is python_component.py; this old import path still works
+        from cosim.core.python_component import PythonComponent
+        return PythonComponent
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from cosim.core.codegen import compile_function
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 from cosim.core.errors import ConfigError, did_you_mean
 
 INTERPOLATIONS = ("hold", "linear")
