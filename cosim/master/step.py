@@ -21,55 +21,58 @@ def _python(fn):
     return fn.call if isinstance(fn, FastFunction) else fn
 
 
+def transfer(c: ComponentPlan) -> None:
+    """Move the connected values into c's writer buffers and flush them into c."""
+    for w in c.writes:
+        buf = w.buffer
+        for m in w.moves:
+            v = m.src[m.src_index]
+            if m.converts:
+                v = v * m.gain + m.offset
+            elif m.to_bool:
+                v = bool(v)
+            if isinstance(m, LinearMove):
+                j = m.dst_index
+                buf[j] = m.previous[j] if m.source_ahead else v   # interpolate from t / extrapolate
+                m.derivative[j] = (v - m.previous[j]) * m.inv_h
+                m.previous[j] = v
+            else:
+                buf[m.dst_index] = v
+        _python(w.flush)()
+        if w.derivative_flush is not None:
+            _python(w.derivative_flush)()
+
+
+def do_step(c: ComponentPlan, t: float) -> None:
+    _python(c.step)(t, c.h)
+
+
+def fetch(c: ComponentPlan, failures: StepFailures) -> None:
+    """Refresh c's reader buffers, then check that its float outputs are finite."""
+    for r in c.reads:
+        _python(r.fetch)()
+    checked = [r.buffer for r in c.reads if r.checked]
+    if not checked:
+        return
+    try:
+        x = None
+        for buf in checked:
+            for j in range(len(buf)):
+                x = buf[j] if x is None else x + buf[j]
+        bad = x - x != 0.0      # inf - inf and nan - nan are nan
+    except TypeError:
+        bad = True
+    if bad:
+        failures.nonfinite(c.index)
+
+
 def interpreted_step(plan: StepPlan, failures: StepFailures) -> Step:
     """A step(k) that advances every component due at base step k from t0 + k h."""
 
-    def transfer(c: ComponentPlan) -> None:
-        """Move the connected values into c's writer buffers and flush them into c."""
-        for w in c.writes:
-            buf = w.buffer
-            for m in w.moves:
-                v = m.src[m.src_index]
-                if m.converts:
-                    v = v * m.gain + m.offset
-                elif m.to_bool:
-                    v = bool(v)
-                if isinstance(m, LinearMove):
-                    j = m.dst_index
-                    buf[j] = m.previous[j] if m.source_ahead else v   # interpolate from t / extrapolate
-                    m.derivative[j] = (v - m.previous[j]) * m.inv_h
-                    m.previous[j] = v
-                else:
-                    buf[m.dst_index] = v
-            _python(w.flush)()
-            if w.derivative_flush is not None:
-                _python(w.derivative_flush)()
-
-    def do_step(c: ComponentPlan, t: float) -> None:
-        _python(c.step)(t, c.h)
-
-    def fetch(c: ComponentPlan) -> None:
-        """Refresh c's reader buffers, then check that its float outputs are finite."""
-        for r in c.reads:
-            _python(r.fetch)()
-        checked = [r.buffer for r in c.reads if r.checked]
-        if not checked:
-            return
-        try:
-            x = None
-            for buf in checked:
-                for j in range(len(buf)):
-                    x = buf[j] if x is None else x + buf[j]
-            bad = x - x != 0.0      # inf - inf and nan - nan are nan
-        except TypeError:
-            bad = True
-        if bad:
-            failures.nonfinite(c.index)
-
-    def guarded(action: Callable[..., None], c: ComponentPlan, *args: float) -> None:
+    def guarded(action: Callable[..., None], c: ComponentPlan, *args: object) -> None:
         try:
             action(c, *args)
-        except BaseException as exc:   # noqa: B036 (StepFailures.fail re-raises what is not a component failure)
+        except BaseException as exc:   # StepFailures.fail re-raises what is not a component failure
             failures.fail(c.index, exc)
 
     def step(k: int) -> None:
@@ -79,13 +82,13 @@ def interpreted_step(plan: StepPlan, failures: StepFailures) -> Step:
             for c in due:
                 guarded(transfer, c)
                 guarded(do_step, c, t)
-                guarded(fetch, c)
+                guarded(fetch, c, failures)
         else:
             for c in due:
                 guarded(transfer, c)
             for c in due:
                 guarded(do_step, c, t)
             for c in due:
-                guarded(fetch, c)
+                guarded(fetch, c, failures)
 
     return step
