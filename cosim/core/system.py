@@ -173,12 +173,6 @@ class System:
         return [(n, v) for n, m in self.members.items() for v in m.component.outputs()
                 if m.component.variables[v].kind != "clock"]
 
-    def simulate(self, start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
-                 algorithm: str = "gauss-seidel", record: Sequence[str] | None = None, **options):
-        """Deprecated spelling of cosim.master.simulation.simulate(system, ...), kept until the call sites move."""
-        from cosim.master.simulation import simulate
-        return simulate(self, start, stop, step, algorithm, record, **options)
-
 
 def _variable(comp: Component, name: str, where: str):
     """comp.variable(name), its error prefixed with where the name was written (file and key)."""
