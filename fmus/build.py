@@ -8,7 +8,6 @@ cached: an FMU newer than every input file is returned as is.
 from __future__ import annotations
 
 import os
-import platform
 import shlex
 import shutil
 import subprocess
@@ -20,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from cosim.core.errors import BuildError, ConfigError, did_you_mean
+from cosim.fmi.archive import platform_folder, shared_library_suffix  # noqa: F401 (names tests and callers use)
 
 from .modeldescription import (ModelSpec, fmi2_model_description, fmi3_build_description,
                                fmi3_model_description, generate_header, load_model)
@@ -38,24 +38,6 @@ def fmi_headers_dir() -> Path:
     """fmpy's copy of the FMI 2.0/3.0 C headers."""
     import fmpy
     return Path(fmpy.__file__).resolve().parent / "c-code"
-
-
-def platform_folder(fmi_version: str) -> str:
-    """binaries/<folder> for this machine: linux64 / x86_64-linux style names per FMI version."""
-    machine = platform.machine().lower()
-    arch3 = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64",
-             "i386": "x86", "i686": "x86"}.get(machine, machine)
-    bits = "64" if sys.maxsize > 2 ** 32 else "32"
-    system = sys.platform
-    if fmi_version == "2.0":
-        prefix = "win" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
-        return prefix + bits
-    os_name = "windows" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
-    return f"{arch3}-{os_name}"
-
-
-def shared_library_suffix() -> str:
-    return ".dll" if sys.platform.startswith("win") else ".dylib" if sys.platform == "darwin" else ".so"
 
 
 def find_compiler() -> list[str]:

@@ -7,12 +7,15 @@ message lists the platforms it has).
 """
 from __future__ import annotations
 
+import contextlib
 import os
+import platform
 import posixpath
 import shutil
 import sys
 import tempfile
 import zipfile
+from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -105,15 +108,26 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
 
 
 def platform_folder(fmi_version: str) -> str:
-    """binaries/<folder> for this machine and FMI version (linux64, x86_64-linux, ...)."""
-    from fmus.build import platform_folder as folder
+    """binaries/<folder> for this machine and FMI version: linux64 style (FMI 2.0), x86_64-linux style (FMI 3.0)."""
+    machine = platform.machine().lower()
+    arch3 = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64",
+             "i386": "x86", "i686": "x86"}.get(machine, machine)
+    bits = "64" if sys.maxsize > 2 ** 32 else "32"
+    system = sys.platform
+    if fmi_version.startswith("2"):
+        prefix = "win" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
+        return prefix + bits
+    os_name = "windows" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
+    return f"{arch3}-{os_name}"
 
-    return folder("2.0" if fmi_version.startswith("2") else "3.0")
+
+def shared_library_suffix() -> str:
+    """The file suffix of a shared library on this platform."""
+    return ".dll" if sys.platform.startswith("win") else ".dylib" if sys.platform == "darwin" else ".so"
 
 
 def binary_entry(fmi_version: str, model_identifier: str) -> str:
-    suffix = ".dll" if sys.platform.startswith("win") else ".dylib" if sys.platform == "darwin" else ".so"
-    return f"binaries/{platform_folder(fmi_version)}/{model_identifier}{suffix}"
+    return f"binaries/{platform_folder(fmi_version)}/{model_identifier}{shared_library_suffix()}"
 
 
 def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name: str | None = None) -> None:
@@ -150,6 +164,26 @@ def extract(path: str | Path, name: str) -> str:
         remove(folder)
         raise
     return folder
+
+
+@contextlib.contextmanager
+def extracted(path: str | Path, prefix: str) -> Iterator[str]:
+    """The zip archive `path` extracted into a temporary folder (entries checked by unsafe_entry), removed
+    on leaving the block. Damage and unsafe entries raise FMUError."""
+    folder = temp_folder(prefix)
+    try:
+        try:
+            with zipfile.ZipFile(path) as zf:
+                bad = [n for n in zf.namelist() if unsafe_entry(n)]
+                if bad:
+                    raise FMUError(f"{str(path)!r} is refused: the archive entry {bad[0]!r} would be written "
+                                   "outside the extraction folder (absolute path or '..')")
+                zf.extractall(folder)
+        except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
+            raise FMUError(f"{str(path)!r} is a damaged or truncated zip archive ({exc})") from None
+        yield folder
+    finally:
+        remove(folder)
 
 
 def remove(folder: str | None) -> None:

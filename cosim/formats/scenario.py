@@ -21,6 +21,7 @@ from cosim.core.loading import load_object
 from cosim.core.tomlfile import flatten_dotted, parse_value, read_toml
 from cosim.master.manipulators import Event
 from cosim.fmi.mapping import parse_map
+from cosim.fmi.resolvers import resolve_fmu
 from cosim.core.system import System, parse_connection
 from cosim.core.variables import BadValue, convert
 
@@ -111,13 +112,8 @@ class ComponentSpec:
         return comp
 
     def resolve_fmu(self) -> Path:
-        target = str(self.fmu)
-        if target.startswith("builtin:"):
-            from fmus.build import builtin_fmu
-
-            return builtin_fmu(target.removeprefix("builtin:"), self.fmi_version)
-        path = Path(target)
-        return path if path.is_absolute() else (self.base_dir / path)
+        """The FMU's path: `prefix:name` (builtin:...) through its resolver, else relative to base_dir."""
+        return resolve_fmu(self.fmu, self.fmi_version, self.base_dir)
 
     def resolve_source(self) -> Path:
         path = Path(str(self.source))
