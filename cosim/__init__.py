@@ -24,7 +24,8 @@ _NAMES = {
     "run_scenario": "cosim.master.execution",
     "simulate": "cosim.master.simulation",
     "FMUComponent": "cosim.fmi.cosimulation",
-    "load_scenario": "cosim.formats.scenario",
+    "load": "cosim.formats.load",
+    "load_scenario": "cosim.formats.load",
 }
 
 __all__ = sorted(_NAMES)

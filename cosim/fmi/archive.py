@@ -148,18 +148,25 @@ def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name
 
 def extract(path: str | Path, name: str) -> str:
     """Extract the FMU into a new temporary folder cosim-<name>-*; the caller removes it (remove())."""
-    path = Path(path)
     check_archive(path, name)
-    folder = temp_folder(f"cosim-{name}-")
+    return unpack(path, f"cosim-{name}-")
+
+
+def unpack(path: str | Path, prefix: str) -> str:
+    """Extract the zip archive `path` into a new temporary folder (temp_folder: removed by remove(), or at
+    the latest when this process exits). An entry that would land outside it, or a damaged archive, is an
+    FMUError and leaves nothing behind."""
+    folder = temp_folder(prefix)
     try:
         with zipfile.ZipFile(path) as zf:
-            root = Path(folder).resolve()
-            for info in zf.infolist():
-                target = (root / info.filename).resolve()
-                if root not in target.parents and target != root:
-                    raise FMUError(f"component {name!r}: {str(path)!r} is refused: the archive entry "
-                                   f"{info.filename!r} would be written outside the extraction folder")
+            bad = [n for n in zf.namelist() if unsafe_entry(n)]
+            if bad:
+                raise FMUError(f"{str(path)!r} is refused: the archive entry {bad[0]!r} would be written outside "
+                               "the extraction folder (absolute path or '..')")
             zf.extractall(folder)
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
+        remove(folder)
+        raise FMUError(f"{str(path)!r} is a damaged or truncated zip archive ({exc})") from None
     except BaseException:
         remove(folder)
         raise
@@ -168,19 +175,9 @@ def extract(path: str | Path, name: str) -> str:
 
 @contextlib.contextmanager
 def extracted(path: str | Path, prefix: str) -> Iterator[str]:
-    """The zip archive `path` extracted into a temporary folder (entries checked by unsafe_entry), removed
-    on leaving the block. Damage and unsafe entries raise FMUError."""
-    folder = temp_folder(prefix)
+    """The zip archive `path` unpacked into a temporary folder that is removed on leaving the block."""
+    folder = unpack(path, prefix)
     try:
-        try:
-            with zipfile.ZipFile(path) as zf:
-                bad = [n for n in zf.namelist() if unsafe_entry(n)]
-                if bad:
-                    raise FMUError(f"{str(path)!r} is refused: the archive entry {bad[0]!r} would be written "
-                                   "outside the extraction folder (absolute path or '..')")
-                zf.extractall(folder)
-        except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
-            raise FMUError(f"{str(path)!r} is a damaged or truncated zip archive ({exc})") from None
         yield folder
     finally:
         remove(folder)

@@ -170,7 +170,7 @@ def write_picture(system: System, target: str | Path, title: str = "") -> Path:
 
 def scenario_picture(scenario_path: str | Path, target: str | Path) -> Path:
     """Build the scenario's system (loads its FMUs, runs nothing) and write its picture."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     sc = load_scenario(scenario_path)
     system = sc.build()

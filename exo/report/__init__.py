@@ -78,7 +78,7 @@ def _metrics(df, errors: dict[str, dict], window: tuple[float, float]) -> dict[s
 def _execute(args: tuple[Job, dict, tuple[float, float]]) -> Outcome:
     job, errors, window = args
     from cosim.master.execution import run_scenario
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     try:
         sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop)
@@ -234,7 +234,7 @@ def _effort_metrics(S: "_Spec") -> dict[str, str]:
 def _tune(S: "_Spec", ctrl: str, out_dir: Path, scheduler: Any = None):
     """One controller's study on the tuning case (cosim.studies.optimization), resumable from out_dir/tuning/<ctrl>."""
     from cosim.studies.optimization import Study, optimize, variables_from_table
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     t = S.tuning
     case = S.case_by_name[t["case"]]
@@ -547,7 +547,7 @@ def _system_figure(scenario: Path, out_dir: Path) -> list[str]:
 
 def _prebuild(S: _Spec) -> None:
     """Load (and so build) every scenario once in this process, so that workers find the built FMUs cached."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     for case in S.cases:
         for ctrl in case["scenarios"]:
@@ -561,7 +561,7 @@ def _scaled(scenario: Path, scale: dict[str, float], spec: Path) -> dict[str, fl
     """{"comp.var": factor} -> {"comp.var": factor * value the scenario gives}."""
     if not scale:
         return {}
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     sc = load_scenario(scenario)
     out = {}

@@ -1,0 +1,25 @@
+"""One entry point for every scenario format: `load(path)` reads a TOML scenario or an SSP package.
+
+A new format is a reader module in cosim/formats/ that returns a Scenario, plus one line here.
+"""
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+from cosim.formats.scenario import Scenario
+from cosim.formats.ssp_import import is_ssp, load_ssp
+from cosim.formats.toml_scenario import load_toml
+
+
+def load(path: str | Path, overrides: dict[str, Any] | None = None, stop_time: float | None = None,
+         isolate: bool | None = None) -> Scenario:
+    """The scenario at `path`: an .ssp package, an .ssd file or a folder holding SystemStructure.ssd (SSP 1.0),
+    else a TOML scenario file. `overrides` maps 'component.variable' to a value (--set); `stop_time` replaces
+    the file's stop time; `isolate` = True runs every FMU in its own process."""
+    if is_ssp(path):
+        return load_ssp(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
+    return load_toml(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
+
+
+load_scenario = load
