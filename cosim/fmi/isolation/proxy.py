@@ -1,4 +1,4 @@
-"""Out-of-process FMUs: a Component that hosts an FMUComponent in its own worker process.
+"""Out-of-process FMUs, master side: a Component whose FMUComponent lives in a worker process.
 
 A segfault, abort(), exit() or endless loop inside the FMU then kills or stalls only the worker; the
 master sees the dead process (exit code or signal name) or a per-call timeout, and raises a
@@ -6,26 +6,9 @@ ComponentError naming the component, so the execution frees everything and keeps
 The worker is a fresh interpreter (subprocess, POSIX ``pass_fds`` for its pipe ends), never a fork
 of the master, and its temporary files live in a folder the master removes even after a crash.
 
-Channel. Numbers never travel through the pipe: every reader, writer and derivative writer is a
-region of typed C values (the FMU's own C type) in a file mapped by both processes (``channel.bin``
-in the component's temporary folder), and the master's buffers are ctypes arrays over that mapping,
-so the compiled step writes inputs and reads outputs exactly as it does in process (String and
-Binary values, which are not C numbers, go through the pipe). A step is then a command plus an
-acknowledgement. Two ways to signal it are implemented (``channel = "pipe" | "shm"``):
-
-* ``pipe``: a one-byte message over a pipe and a one-byte reply; both processes block in the kernel.
-* ``shm``: sequence counters in the mapped header; each side spins on them only while spinning pays
-  (_SpinPolicy: a spin that does not see the other side within its bounded period, MASTER_SPIN_SECONDS
-  or SPIN_SECONDS, costs credit). Without credit the master sends the command over the pipe and
-  blocks for the reply, the worker blocks on the pipe too (it answers whichever way the command came),
-  and an occasional probe spin finds out whether spinning pays again. A worker asleep on the pipe is
-  woken by a byte when the master sees its flag (blocking waits are sliced to 1-2 ms and the master
-  re-sends the wake-up, so a missed one costs at most a slice).
-
-Idle, a blocking pipe round trip pays the kernel's wake-up latency on both sides; spinning avoids it.
-Busy, spinning processes take each other's time slices (a yield can hand the core to another process
-for a whole slice), so a fixed spin is many times slower than the pipe, and the adaptive one falls
-back to it. docs/robustness.md has the table of benchmarks/isolation_overhead.py, loaded and not.
+The channel (shared buffers, pipe, adaptive spinning) is cosim.fmi.isolation.channel; the worker's side is
+cosim.fmi.isolation.worker. An error raised in the worker arrives with the worker's traceback as a note
+(shown by `cosim --debug`).
 """
 from __future__ import annotations
 
@@ -33,7 +16,6 @@ import ctypes
 import mmap
 import os
 import pickle
-import signal
 import subprocess
 import sys
 import time
@@ -42,91 +24,15 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core import errors
-from cosim.fmi import archive
 from cosim.core.component import Buffer, Component, Fetch, Flush
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import TYPES, Variable
-
-DEFAULT_TIMEOUT = 10.0      # seconds any one call into the worker may take
-STARTUP_TIMEOUT = 60.0      # starting the interpreter and loading the FMU
-SPIN_SECONDS = 2e-4         # how long an idle shm worker spins before it blocks on the pipe
-MASTER_SPIN_SECONDS = 5e-5  # how long the shm master spins for a reply before it blocks on the pipe
-CHANNELS = ("shm", "pipe")
-DEFAULT_CHANNEL = os.environ.get("COSIM_ISOLATION_CHANNEL", "shm")
-
-OP_STEP, OP_FETCH = 1, 2
-_MSG_STEP, _MSG_FETCH, _MSG_WAKE, _MSG_DONE = b"S", b"F", b"W", b"D"
-
-
-class _Header(ctypes.Structure):
-    """The first bytes of the mapped file: the shm command protocol and the arguments of a step."""
-
-    _fields_ = [("seq", ctypes.c_int64), ("reply", ctypes.c_int64), ("op", ctypes.c_int64),
-                ("status", ctypes.c_int64), ("dirty", ctypes.c_int64), ("sleeping", ctypes.c_int64),
-                ("waiting", ctypes.c_int64), ("t", ctypes.c_double), ("h", ctypes.c_double)]
-
-
-HEADER_BYTES = 128
-assert ctypes.sizeof(_Header) <= HEADER_BYTES
-
-
-_yield = getattr(os, "sched_yield", lambda: None)   # gives the CPU away while spinning
-CREDIT_MAX = 32             # hits that make spinning the settled choice
-MISS_COST = 16              # credit a miss takes away: spin only while at least 16 in 17 spins hit (a miss can cost a time slice)
-PROBE_EVERY = 32            # while blocking, try one spin after this many waits (doubling up to x1024)
-
-
-class _SpinPolicy:
-    """Whether the next wait spins: only while spinning pays (adaptive spinning).
-
-    A spin "hits" when the awaited event comes within its bounded period, and "misses" when it
-    ends without it or sees it only later (the other process is descheduled or still busy, or a
-    yield gave the core to another process for a whole time slice). A hit adds one credit (up to
-    CREDIT_MAX), a miss takes MISS_COST; without credit the waits block right away, so on a busy
-    machine a waiting process gives its core to the one it waits for instead of competing with it.
-    While blocking, one wait in PROBE_EVERY spins again (a hit earns the credit back); each fall
-    back into blocking doubles that interval, and spinning that settles (CREDIT_MAX) resets it.
-    COSIM_ISOLATION_SPIN=fixed always spins (for benchmarks).
-    """
-
-    __slots__ = ("period", "credit", "countdown", "interval", "fixed")
-
-    def __init__(self, period: float) -> None:
-        self.period = period
-        self.credit, self.countdown, self.interval = CREDIT_MAX, 0, PROBE_EVERY
-        self.fixed = os.environ.get("COSIM_ISOLATION_SPIN") == "fixed"
-
-    def spin_for(self) -> float:
-        """Seconds the next wait may spin (0: block at once)."""
-        if self.credit > 0 or self.fixed:
-            return self.period
-        self.countdown -= 1
-        if self.countdown > 0:
-            return 0.0
-        self.countdown = self.interval
-        return self.period
-
-    def hit(self) -> None:
-        self.credit = min(max(self.credit, 0) + 1, CREDIT_MAX)
-        if self.credit == CREDIT_MAX:
-            self.interval = PROBE_EVERY
-
-    def missed(self) -> None:
-        if self.credit > 0:
-            self.credit -= MISS_COST
-        if self.credit <= 0:   # into blocking, or a probe that failed
-            self.countdown = self.interval
-            self.interval = min(self.interval * 2, PROBE_EVERY * 1024)
-
-
-def _describe_exit(code: int) -> str:
-    if code < 0:
-        try:
-            sig = signal.Signals(-code)
-            return f"was killed by {sig.name} ({signal.strsignal(sig) or 'signal'})"
-        except ValueError:
-            return f"was killed by signal {-code}"
-    return f"exited with code {code} (the FMU called exit() or the worker failed)"
+from cosim.fmi import archive
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.isolation.channel import (CHANNELS, CREDIT_MAX, DEFAULT_CHANNEL, DEFAULT_TIMEOUT,  # noqa: F401
+                                         HEADER_BYTES, MASTER_SPIN_SECONDS, MISS_COST, OP_FETCH, OP_STEP,
+                                         PROBE_EVERY, STARTUP_TIMEOUT, _describe_exit, _Duplex, _Header,
+                                         _MSG_DONE, _MSG_FETCH, _MSG_STEP, _MSG_WAKE, _SpinPolicy, _yield)
 
 
 class IsolatedFMUComponent(Component):
@@ -139,8 +45,6 @@ class IsolatedFMUComponent(Component):
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, timeout: float = DEFAULT_TIMEOUT, channel: str | None = None) -> None:
-        from cosim.fmi.cosimulation import FMUComponent
-
         channel = channel or DEFAULT_CHANNEL
         if channel not in CHANNELS:
             raise ConfigError(f"component {name!r}: isolation channel {channel!r} is not one of {', '.join(CHANNELS)}")
@@ -202,7 +106,7 @@ class IsolatedFMUComponent(Component):
         to_worker_r, to_worker_w = os.pipe()
         to_master_r, to_master_w = os.pipe()
         env = dict(os.environ, TMPDIR=self._folder, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
-        code = "from cosim.fmi.isolation.proxy import _worker_main; _worker_main()"
+        code = "from cosim.fmi.isolation.worker import main; main()"
         try:
             self._proc = subprocess.Popen(
                 [sys.executable, "-c", code, str(to_worker_r), str(to_master_w), str(channel_file), self.channel,
@@ -287,15 +191,21 @@ class IsolatedFMUComponent(Component):
         return payload
 
     def _rebuild(self, payload: tuple) -> Exception:
-        cls_name, message = payload[:2]
+        """The worker's error (class name, message, time, traceback) as an exception of the master; the
+        worker's traceback goes along as a note, which a traceback print (cosim --debug) shows."""
+        cls_name, message, time_, trace = payload
         cls = getattr(errors, cls_name, None)
         if isinstance(cls, type) and issubclass(cls, errors.CosimError):
             exc = cls(message)
             if isinstance(exc, (ComponentError, errors.SimulationTerminated)):
                 exc.component = self.name
-                exc.time = payload[2] if len(payload) > 2 else None
-            return exc
-        return ComponentError(f"component {self.name!r} (isolated) raised {cls_name}: {message}", component=self.name)
+                exc.time = time_
+        else:
+            exc = ComponentError(f"component {self.name!r} (isolated) raised {cls_name}: {message}",
+                                 component=self.name)
+        if trace:
+            exc.add_note(f"in the worker process of component {self.name!r}:\n{trace.rstrip()}")
+        return exc
 
     def _last_error(self) -> Exception:
         return self._rebuild(self._call("_last_error"))
@@ -535,203 +445,3 @@ class IsolatedFMUComponent(Component):
             self.free()
         except Exception:
             pass
-
-
-class _Duplex:
-    """A reading and a writing multiprocessing Connection used as one."""
-
-    def __init__(self, rx: Any, tx: Any) -> None:
-        self.rx, self.tx = rx, tx
-        self.poll, self.recv_bytes, self.send_bytes = rx.poll, rx.recv_bytes, tx.send_bytes
-
-    def close(self) -> None:
-        for c in (self.rx, self.tx):
-            try:
-                c.close()
-            except OSError:
-                pass
-
-
-# worker side ------------------------------------------------------------------------------------
-class _Worker:
-    """Runs inside the worker process: hosts the FMUComponent and answers the master's commands."""
-
-    def __init__(self, conn: _Duplex, mm: mmap.mmap, name: str) -> None:
-        self.conn, self.mm, self.name = conn, mm, name
-        self.hdr = _Header.from_buffer(mm)
-        self.comp: Any = None
-        self.readers: list[tuple[ctypes.Array, Buffer, Fetch, int]] = []
-        self.writers: list[tuple[int, ctypes.Array, Buffer, Flush, int]] = []
-        self.stepper: Any = None
-        self.last_error: tuple = ("ComponentError", "no error")   # class name, message[, time]
-        self.states: dict[int, Any] = {}
-
-    # commands -----------------------------------------------------------------------------------
-    def construct(self, path: str, pending: dict) -> None:
-        from cosim.fmi.cosimulation import FMUComponent
-
-        self.comp = FMUComponent(self.name, path, parameters=pending, validate=False)
-
-    def _region(self, kind: str, names: list[str], offset: int, index: int) -> None:
-        if kind == "reader":
-            buf, fetch = self.comp.reader(names)
-        else:
-            make = self.comp.writer if kind == "writer" else self.comp.derivative_writer
-            buf, flush = make(names)
-        nbytes = ctypes.sizeof(buf)
-        shared = (ctypes.c_char * nbytes).from_buffer(self.mm, offset)
-        if kind == "reader":
-            self.readers.append((shared, buf, fetch, nbytes))
-        else:
-            self.writers.append((1 << index, shared, buf, flush, nbytes))
-            self.writers.sort(key=lambda w: w[0])
-
-    def _last_error(self) -> tuple:
-        return self.last_error
-
-    def _drop_regions(self) -> None:
-        self.readers.clear()
-        self.writers.clear()
-
-    def _get_state(self) -> int:
-        state = self.comp.get_state()
-        key = len(self.states) + 1
-        self.states[key] = state
-        return key
-
-    def _set_state(self, key: int) -> None:
-        self.comp.set_state(self.states[key])
-
-    def _exit(self) -> None:
-        try:
-            self.comp.free() if self.comp is not None else None
-        finally:
-            raise SystemExit(0)
-
-    # dispatch ------------------------------------------------------------------------------------
-    def apply(self, dirty: int) -> None:
-        for bit, shared, buf, flush, nbytes in self.writers:
-            if dirty & bit:
-                ctypes.memmove(buf, shared, nbytes)
-                flush()
-
-    def fast(self, op: int) -> int:
-        """A step or a fetch; 0 when it succeeded, 1 with the error kept for _last_error."""
-        hdr = self.hdr
-        try:
-            if hdr.dirty:
-                self.apply(hdr.dirty)
-            ended = None
-            if op == OP_STEP:
-                if self.stepper is None:
-                    self.stepper = self.comp.stepper()
-                try:
-                    self.stepper(hdr.t, hdr.h)
-                except errors.SimulationTerminated as exc:   # a normal end: the outputs are still read
-                    ended = exc
-            for shared, buf, fetch, nbytes in self.readers:
-                fetch()
-                ctypes.memmove(shared, buf, nbytes)
-            if ended is not None:
-                raise ended
-            return 0
-        except Exception as exc:
-            self.last_error = (type(exc).__name__, str(exc), getattr(exc, "time", None))
-            return 1
-
-    def slow(self, message: bytes) -> None:
-        method, args, dirty = pickle.loads(message)
-        try:
-            if dirty:
-                self.apply(dirty)
-            target = getattr(self, method, None) if method.startswith("_") or method == "construct" else None
-            result = (target or getattr(self.comp, method))(*args)
-            reply = ("ok", result)
-        except SystemExit:
-            self.conn.send_bytes(pickle.dumps(("ok", None)))
-            raise
-        except Exception as exc:
-            reply = ("error", (type(exc).__name__, str(exc)))
-        if method == "instantiate":
-            self.stepper = None
-        self.conn.send_bytes(pickle.dumps(reply))
-
-    def serve_pipe(self) -> None:
-        conn, hdr = self.conn, self.hdr
-        while True:
-            message = conn.recv_bytes()
-            if message == _MSG_STEP:
-                hdr.status = self.fast(OP_STEP)
-                conn.send_bytes(b".")
-            elif message == _MSG_FETCH:
-                hdr.status = self.fast(OP_FETCH)
-                conn.send_bytes(b".")
-            else:
-                self.slow(message)
-
-    def serve_shm(self) -> None:
-        conn, hdr = self.conn, self.hdr
-        last = hdr.seq
-        yield_, now, policy = _yield, time.monotonic, _SpinPolicy(SPIN_SECONDS)
-        while True:
-            spinning, n = False, 0
-            while True:
-                seq = hdr.seq
-                if seq != last:
-                    if spinning:
-                        policy.hit() if now() <= idle_until else policy.missed()
-                    last = seq
-                    hdr.status = self.fast(hdr.op)
-                    hdr.reply = seq
-                    if hdr.waiting:
-                        conn.send_bytes(_MSG_DONE)
-                    spinning = False
-                    continue
-                if not spinning:
-                    period = policy.spin_for()
-                    if not period:
-                        break
-                    spinning, idle_until = True, now() + period
-                n += 1
-                if n & 0x3F == 0:
-                    if conn.poll(0):   # a message: the master blocks (or calls the slow path), spinning did not pay
-                        policy.missed()
-                        break
-                    if now() > idle_until:
-                        policy.missed()
-                        break
-                    yield_()
-            hdr.sleeping = 1
-            if hdr.seq != last:
-                hdr.sleeping = 0
-                continue
-            if conn.poll(0.002):
-                message = conn.recv_bytes()
-                hdr.sleeping = 0
-                if message == _MSG_STEP or message == _MSG_FETCH:   # the master blocks: answer over the pipe
-                    hdr.status = self.fast(OP_STEP if message == _MSG_STEP else OP_FETCH)
-                    conn.send_bytes(b".")
-                elif message != _MSG_WAKE:
-                    self.slow(message)
-            else:
-                hdr.sleeping = 0
-
-
-def _worker_main() -> None:
-    """Entry point of the worker process: argv = read fd, write fd, channel file, channel, component name."""
-    from multiprocessing.connection import Connection
-
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    read_fd, write_fd, channel_file, channel, name = sys.argv[1:6]
-    conn = _Duplex(Connection(int(read_fd), writable=False), Connection(int(write_fd), readable=False))
-    with open(channel_file, "r+b") as f:
-        mm = mmap.mmap(f.fileno(), 0)
-    worker = _Worker(conn, mm, name)
-    try:
-        worker.serve_pipe() if channel == "pipe" else worker.serve_shm()
-    except (EOFError, OSError, SystemExit):
-        pass
-    finally:
-        if worker.comp is not None:
-            worker.comp.free()
-        os._exit(0)
