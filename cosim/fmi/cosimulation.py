@@ -1,155 +1,29 @@
 """Co-simulation FMUs (FMI 2.0 and 3.0) as components, loaded, validated and driven through fmpy.
 
-The fast path calls the shared library's functions directly (fmpy has already declared their
-argument types), with value-reference and value arrays allocated once per reader or writer.
+This module holds the lifecycle, get/set, state and errors; the model description's translation is
+cosim.fmi.model_description, the log callbacks cosim.fmi.fmu_log, and the fast paths (readers, writers,
+the stepper as C calls) cosim.fmi.fast_calls.
 """
 from __future__ import annotations
 
-import ctypes
-import itertools
 import math
-import weakref
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.fmi import archive
-from cosim.core.component import STATUS, Buffer, Capabilities, Component, Fetch, Flush
+from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
-from cosim.core.variables import TYPES, Variable, convert, type_name
+from cosim.core.variables import TYPES, Variable, convert
+from cosim.fmi import archive
+from cosim.fmi.fast_calls import ZERO, FastPaths
+from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
+from cosim.fmi.model_description import capabilities, read_variables, unsupported_interface
+
+_variables = read_variables   # the name tests import
 
 
-_ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string": "", "binary": b"",
-         "clock": False}
-
-
-def _start_value(raw: Any, type_: str) -> Any:
-    """A model description's start (or min/max) text as a value of the type; None stays None."""
-    if raw is None:
-        return None
-    kind = TYPES[type_].kind
-    try:
-        if kind == "float":
-            return float(raw)
-        if kind in ("integer", "enumeration"):
-            return int(raw)
-        if kind == "boolean":
-            return raw in (True, "true", "1", 1)
-        if kind == "binary":
-            return bytes.fromhex(str(raw).removeprefix("0x"))
-    except (TypeError, ValueError):
-        return raw
-    return raw
-
-
-def _items(sv: Any) -> tuple[tuple[str, int], ...]:
-    """An Enumeration's (item name, value) pairs from its declared type."""
-    declared = getattr(sv, "declaredType", None)
-    return tuple((item.name, int(item.value)) for item in (getattr(declared, "items", None) or ()))
-
-
-def _shape(sv: Any, by_vr: Mapping[int, Any], sizes: Mapping[int, int] | None = None) -> tuple[int, ...]:
-    """The array's dimensions: fixed `start` sizes, or the value of the structural parameter named (its value
-    in `sizes` when the user set it, else its start value)."""
-    sizes = sizes or {}
-    return tuple(int(d.start) if d.start is not None else
-                 int(sizes.get(d.valueReference, by_vr[d.valueReference].start)) for d in sv.dimensions)
-
-
-def _variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = None) -> dict[str, Variable]:
-    """The model description's variables as cosim Variables (FMI 3 types mapped onto FMI 2 names).
-
-    An FMI 3 array becomes one scalar Variable per element, `name[i]` (`name[i,j]` for 2-D, row-major,
-    0-based), sharing the array's value reference; extra["element"] is the flat index, extra["size"]
-    the number of elements.
-    """
-    out: dict[str, Variable] = {}
-    by_vr = {sv.valueReference: sv for sv in md.modelVariables}
-    for sv in md.modelVariables:
-        type_ = type_name(sv.type)
-        kind = TYPES[type_].kind
-        unit = sv.unit or (sv.declaredType.unit if sv.declaredType is not None else None) or ""
-        bounds = kind in ("float", "integer")
-        common = dict(vr=sv.valueReference, type=type_, causality=sv.causality or "local",
-                      variability=sv.variability or ("continuous" if kind == "float" else "discrete"), unit=unit,
-                      description=sv.description or "", min=_start_value(sv.min, type_) if bounds else None,
-                      max=_start_value(sv.max, type_) if bounds else None,
-                      items=_items(sv) if kind == "enumeration" else ())
-        if not (is_fmi3 and sv.dimensions):
-            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
-                                    extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
-            continue
-        shape = _shape(sv, by_vr, sizes)
-        indices = list(itertools.product(*(range(n) for n in shape)))
-        starts = str(sv.start).split() if sv.start is not None and kind != "string" else []
-        if len(starts) == 1:
-            starts *= len(indices)
-        for k, index in enumerate(indices):
-            name = f"{sv.name}[{','.join(map(str, index))}]"
-            out[name] = Variable(name=name, start=_start_value(starts[k], type_) if k < len(starts) else None,
-                                 extra={"fmi_type": sv.type, "initial": sv.initial, "element": k,
-                                        "size": len(indices)}, **common)
-    return out
-
-
-def interfaces(md: Any) -> list[str]:
-    """The FMI interfaces an FMU offers, by their names in the standard."""
-    return [label for label, iface in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
-                                       ("scheduled execution", getattr(md, "scheduledExecution", None)))
-            if iface is not None]
-
-
-def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
-    """The message for an FMU with neither co-simulation nor model exchange."""
-    if getattr(md, "scheduledExecution", None) is not None:
-        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
-                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
-    return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
-
-
-_fmi2_routes: weakref.WeakValueDictionary[int, "FMUComponent"] = weakref.WeakValueDictionary()
-_fmi2_tokens = itertools.count(1)
-_fmi2_logger: Any = None
-
-
-def _route_fmi2_log(env: int | None, instance: bytes, status: int, category: bytes, message: bytes) -> None:
-    comp = _fmi2_routes.get(env or 0)
-    if comp is not None:
-        comp._logged(status, f"[{STATUS[status] if 0 <= status < len(STATUS) else status}] "
-                             f"{(message or b'').decode('utf-8', 'replace')}")
-
-
-def _fmi2_callbacks(comp: "FMUComponent") -> Any:
-    """FMI 2 callbacks whose logger routes each message to its component by componentEnvironment.
-
-    One logger function serves the whole process: fmpy's native proxy (which formats printf-style
-    arguments) remembers only the last logger registered, so that logger must never change or die.
-    """
-    global _fmi2_logger
-    from fmpy import calloc, free
-    from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions,
-                           fmi2CallbackLoggerTYPE)
-
-    if _fmi2_logger is None:
-        _fmi2_logger = fmi2CallbackLoggerTYPE(_route_fmi2_log)
-    token = next(_fmi2_tokens)
-    _fmi2_routes[token] = comp
-    cb = fmi2CallbackFunctions()
-    cb.logger = _fmi2_logger
-    cb.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
-    cb.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-    cb.componentEnvironment = token
-    try:
-        from fmpy.logging import addLoggerProxy
-
-        addLoggerProxy(ctypes.byref(cb))
-    except Exception:
-        pass
-    return cb
-
-
-class FMUComponent(Component):
+class FMUComponent(FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
     Parameters and start values given at construction are applied before initialisation.
@@ -189,8 +63,8 @@ class FMUComponent(Component):
         self.fmi_version = md.fmiVersion
         self.is_fmi3 = md.fmiVersion.startswith("3")
         self._interface = iface
-        self._read_capabilities(iface)
-        self._variables = _variables(md, self.is_fmi3)
+        self.capabilities = capabilities(md, self.interface)
+        self._variables = read_variables(md, self.is_fmi3)
         self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
@@ -203,17 +77,6 @@ class FMUComponent(Component):
             return unsupported_interface(self.name, self.path, md)
         return (f"component {self.name!r}: FMU {str(self.path)!r} offers model exchange only; load it with "
                 "interface = \"model-exchange\" (or \"auto\") to run it through an integrator")
-
-    def _read_capabilities(self, cs: Any) -> None:
-        fixed = getattr(cs, "fixedInternalStepSize", None) if self.is_fmi3 else None
-        self.capabilities = Capabilities(
-            can_get_set_state=bool(cs.canGetAndSetFMUstate),
-            # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
-            can_interpolate_inputs=not self.is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False)),
-            max_output_derivative_order=int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0),
-            can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
-            fixed_internal_step=float(fixed) if fixed else None,
-            might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Slave
@@ -251,17 +114,14 @@ class FMUComponent(Component):
 
     def _instantiate_instance(self) -> None:
         if self.is_fmi3:
-            def log(env, status, category, message):  # noqa: ANN001
-                self._logged(status, f"[{STATUS[status] if status < len(STATUS) else status}] "
-                                     f"{(message or b'').decode('utf-8', 'replace')}")
-
+            log = fmi3_logger(self._logged)
             try:
                 self._fmu.instantiate(loggingOn=self._logging, logMessage=log)
             except Exception as exc:
                 raise FMUError(f"component {self.name!r}: fmi3InstantiateCoSimulation failed ({exc}); "
                                f"FMU log: {self.log_tail()}") from None
         else:
-            cb = _fmi2_callbacks(self)
+            cb = fmi2_callbacks(self)
             self._callbacks = cb
             try:
                 self._fmu.instantiate(callbacks=cb, loggingOn=self._logging)
@@ -355,7 +215,7 @@ class FMUComponent(Component):
         for var in self._variables.values():
             if "size" in var.extra:
                 values = self._arrays.setdefault(var.vr, [None] * var.extra["size"])
-                values[var.extra["element"]] = _ZERO[var.kind] if var.start is None else var.start
+                values[var.extra["element"]] = ZERO[var.kind] if var.start is None else var.start
 
     @staticmethod
     def _offsets(vars_: Sequence[Variable]) -> tuple[dict[int, int], int]:
@@ -443,7 +303,7 @@ class FMUComponent(Component):
                 raise ConfigError(f"component {self.name!r}: structural parameter {n!r} = {value!r} must be a whole "
                                   f"number in [{low:g}, {high:g}]")
             self._sizes[var.vr] = int(value)
-        self._variables = _variables(self.model_description, self.is_fmi3, self._sizes)
+        self._variables = read_variables(self.model_description, self.is_fmi3, self._sizes)
         self._arrays = {}
         self._reset_arrays()
         self._pending = {n: v for n, v in self._pending.items() if n in self._variables}
@@ -488,48 +348,11 @@ class FMUComponent(Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-    def _real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
-        vrs = []
-        for n in names:
-            var = self.variable(n)
-            if var.type != "Float64":
-                raise ConfigError(f"component {self.name!r}: {what} of {n!r} ({var.type}) "
-                                  "is only supported for Float64 (Real) variables")
-            vrs.append(var.vr)
-        return (ctypes.c_uint * len(vrs))(*vrs)
-
-    def _typed_vrs(self, names: Sequence[str], what: str) -> tuple[str, ctypes.Array]:
-        """The one type of `names` (a reader or writer moves one type) and their value references."""
-        vars_ = [self.variable(n) for n in names]
-        types = sorted({v.type for v in vars_})
-        if len(types) > 1:
-            raise ConfigError(f"component {self.name!r}: {what} mixes the types {', '.join(types)}; "
-                              "a reader or writer moves variables of one type")
-        type_ = types[0] if types else "Float64"
-        self._function("get" if what == "reading" else "set", type_)
-        return type_, (ctypes.c_uint * len(vars_))(*(v.vr for v in vars_))
-
-    def _slow_reader(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Fetch]:
-        """String and Binary: a list refreshed through fmpy (values are Python objects, not C numbers)."""
-        kind, fn, vrs = TYPES[type_].kind, self._function("get", type_), [self.variable(n).vr for n in names]
-        buf: list = [_ZERO[kind]] * len(names)
-
-        def fetch() -> None:
-            buf[:] = self._normalised(kind, self._call(fn, vrs))
-        return buf, fetch
-
-    def _slow_writer(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        fn, vrs = self._function("set", type_), [self.variable(n).vr for n in names]
-        buf: list = [_ZERO[TYPES[type_].kind]] * len(names)
-
-        def flush() -> None:
-            self._call(fn, vrs, list(buf))
-        return buf, flush
 
     def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         """The error for a bad status; for fmi2DoStep returning Discard with fmi2Terminated true, the
         (normal) end of the simulation the FMU asked for instead."""
-        label = STATUS[status] if 0 <= status < len(STATUS) else str(status)
+        label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
             ended = self._fmi2_terminated()
             if ended is not None:
@@ -559,164 +382,8 @@ class FMUComponent(Component):
             time = None
         return self._terminated(time)
 
-    def _has_elements(self, names: Sequence[str]) -> bool:
-        return self.is_fmi3 and any("size" in self.variable(n).extra for n in names)
-
-    def _plan(self, names: Sequence[str], what: str) -> tuple[ctypes.Array, int, list[tuple[int, int]], dict]:
-        """For names that include array elements: the distinct value references, the number of values of
-        one call on all of them, (name index, position in that call) pairs, and each vr's offset."""
-        self._real_vrs(names, what)
-        vars_ = [self.variable(n) for n in names]
-        offsets, total = self._offsets(vars_)
-        places = [(i, offsets[v.vr] + v.extra.get("element", 0)) for i, v in enumerate(vars_)]
-        return (ctypes.c_uint * len(offsets))(*offsets), total, places, offsets
-
-    def _array_reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
-        vr, total, places, _ = self._plan(names, "reading")
-        nvr = len(vr)
-        buf = (ctypes.c_double * len(names))()
-        scratch = (ctypes.c_double * total)()
-        inst, f = self.instance, self.dll.fmi3GetFloat64
-
-        def fetch() -> None:
-            st = f(inst, vr, nvr, scratch, total)
-            if st > 1:
-                raise self._status_error("fmi3GetFloat64", st)
-            for i, p in places:
-                buf[i] = scratch[p]
-        return buf, fetch
-
-    def _array_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        vr, total, places, offsets = self._plan(names, "writing")
-        nvr = len(vr)
-        buf = (ctypes.c_double * len(names))()
-        scratch = (ctypes.c_double * total)()
-        arrays = [(offsets[a], offsets[a] + len(values), values) for a, values in self._arrays.items()
-                  if a in offsets]
-        inst, f = self.instance, self.dll.fmi3SetFloat64
-
-        def flush() -> None:
-            for start, end, values in arrays:
-                scratch[start:end] = values
-            for i, p in places:
-                scratch[p] = buf[i]
-            st = f(inst, vr, nvr, scratch, total)
-            if st > 1:
-                raise self._status_error("fmi3SetFloat64", st)
-            for start, end, values in arrays:
-                values[:] = scratch[start:end]
-        return buf, flush
-
-    def _c_function(self, verb: str, type_: str) -> tuple[Any, str, Any]:
-        """The library's get/set function for a numeric type, its name and the C type of one value."""
-        info = TYPES[type_]
-        fname = f"fmi3{verb}{info.call3}" if self.is_fmi3 else f"fmi2{verb}{info.call2}"
-        return getattr(self.dll, fname), fname, info.c3 if self.is_fmi3 else info.c2
-
-    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
-        """A typed C buffer (one type per reader) refreshed by one call; String and Binary: a list."""
-        if self._has_elements(names):
-            return self._array_reader(names)
-        type_, vr = self._typed_vrs(names, "reading")
-        if not TYPES[type_].numeric:
-            return self._slow_reader(type_, names)
-        n = len(names)
-        f, fname, ctype = self._c_function("Get", type_)
-        buf = (ctype * n)()
-        inst = self.instance
-        if self.is_fmi3:
-            def fetch() -> None:
-                st = f(inst, vr, n, buf, n)
-                if st > 1:
-                    raise self._status_error(fname, st)
-            fetch.inline = (f, (inst, vr, n, buf, n), fname)  # type: ignore[attr-defined]
-        else:
-            def fetch() -> None:
-                st = f(inst, vr, n, buf)
-                if st > 1:
-                    raise self._status_error(fname, st)
-            fetch.inline = (f, (inst, vr, n, buf), fname)  # type: ignore[attr-defined]
-        return buf, fetch
-
-    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        """A typed C buffer (one type per writer) pushed by one call; String and Binary: a list."""
-        if self._has_elements(names):
-            return self._array_writer(names)
-        type_, vr = self._typed_vrs(names, "writing")
-        if not TYPES[type_].numeric:
-            return self._slow_writer(type_, names)
-        n = len(names)
-        f, fname, ctype = self._c_function("Set", type_)
-        buf = (ctype * n)()
-        inst = self.instance
-        if self.is_fmi3:
-            def flush() -> None:
-                st = f(inst, vr, n, buf, n)
-                if st > 1:
-                    raise self._status_error(fname, st)
-            flush.inline = (f, (inst, vr, n, buf, n), fname)  # type: ignore[attr-defined]
-        else:
-            def flush() -> None:
-                st = f(inst, vr, n, buf)
-                if st > 1:
-                    raise self._status_error(fname, st)
-            flush.inline = (f, (inst, vr, n, buf), fname)  # type: ignore[attr-defined]
-        return buf, flush
-
-    def stepper(self) -> Any:
-        """A fast do_step(t, h) that raises ComponentError on Discard, Error or Fatal."""
-        inst = self.instance
-        if self.is_fmi3:
-            flags = [ctypes.c_bool() for _ in range(3)]
-            last = ctypes.c_double()
-            p_event, p_term, p_early = (ctypes.pointer(x) for x in flags)
-            p_last = ctypes.pointer(last)
-            f, fname = self.dll.fmi3DoStep, "fmi3DoStep"
-
-            def step(t: float, h: float) -> None:
-                st = f(inst, t, h, True, p_event, p_term, p_early, p_last)
-                if st > 1:
-                    raise self._status_error(fname, st)
-                if flags[1].value or flags[2].value:
-                    self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
-        else:
-            f, fname = self.dll.fmi2DoStep, "fmi2DoStep"
-
-            def step(t: float, h: float) -> None:
-                st = f(inst, t, h, 1)
-                if st > 1:
-                    raise self._status_error(fname, st)
-            step.inline = (f, (inst, "t", "H", 1), fname)  # type: ignore[attr-defined]
-        return step
-
-    def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
-        """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
-        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then, as
-        FMPy does, the run ends at lastSuccessfulTime (else at t + h)."""
-        if terminate:
-            raise self._terminated(last if early and last < t + h else t + h)
-        raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
-                             f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
-                             f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
-
     def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
-
-    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
-        if not self.can_interpolate_inputs or self.is_fmi3:
-            raise ComponentError(f"component {self.name!r} cannot interpolate inputs "
-                                 f"({'FMI 3.0 co-simulation has no input-derivative call' if self.is_fmi3 else 'canInterpolateInputs is false'})")
-        vr = self._real_vrs(names, "input derivatives")
-        n = len(names)
-        buf = (ctypes.c_double * n)()
-        order = (ctypes.c_int * n)(*([1] * n))
-        inst, f = self.instance, self.dll.fmi2SetRealInputDerivatives
-
-        def flush() -> None:
-            st = f(inst, vr, n, order, buf)
-            if st > 1:
-                raise self._status_error("fmi2SetRealInputDerivatives", st)
-        return buf, flush
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)
@@ -741,6 +408,6 @@ class FMUComponent(Component):
         self._pending = {}
         if self._sizes:   # the FMU's structural parameters are back at their start values
             self._sizes = {}
-            self._variables = _variables(self.model_description, self.is_fmi3)
+            self._variables = read_variables(self.model_description, self.is_fmi3)
             self._arrays = {}
         self._reset_arrays()

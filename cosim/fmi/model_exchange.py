@@ -17,14 +17,12 @@ from __future__ import annotations
 
 import ctypes
 import math
-import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from cosim.core.component import Capabilities
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 
@@ -67,10 +65,6 @@ class MEComponent(FMUComponent):
             return super()._missing_interface(md)
         return (f"component {self.name!r}: FMU {str(self.path)!r} has no model-exchange interface; "
                 "load it as a co-simulation FMU (interface = \"co-simulation\")")
-
-    def _read_capabilities(self, me: Any) -> None:
-        """The integrator here takes any communication step; inputs are held over it."""
-        self.capabilities = Capabilities(can_get_set_state=bool(me.canGetAndSetFMUstate))
 
     def _fmpy_class(self) -> type:
         from fmpy.fmi2 import FMU2Model
@@ -249,65 +243,3 @@ class MEComponent(FMUComponent):
 def _crossed(z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
     """Indicators that changed sign (or reached zero from a non-zero value)."""
     return ((z0 > 0) & (z1 <= 0)) | ((z0 < 0) & (z1 >= 0))
-
-
-def model_exchange_only(path: str | Path) -> bool:
-    """Whether the FMU at `path` offers model exchange but not co-simulation."""
-    import fmpy
-
-    md = fmpy.read_model_description(str(path), validate=False)
-    return md.coSimulation is None and md.modelExchange is not None
-
-
-def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:
-    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU (for tests)."""
-    import re
-
-    dst = Path(dst)
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                text = data.decode("utf-8")
-                text = re.sub(r"<CoSimulation\b[^>]*/>", "", text)
-                text = re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S)
-                data = text.encode("utf-8")
-            zout.writestr(item, data)
-    return dst
-
-
-INTERFACES = ("auto", "co-simulation", "model-exchange")
-
-
-def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: bool = True,
-             solver: Mapping[str, Any] | None = None) -> FMUComponent:
-    """The FMU at `path` as a component: co-simulation when it has it (or is asked to), else model exchange.
-
-    `solver` (method, rtol, atol, max_step, event_tolerance) configures the model-exchange integrator.
-    """
-    import fmpy
-
-    if interface not in INTERFACES:
-        raise ConfigError(f"component {name!r}: interface {interface!r} is not one of {INTERFACES}"
-                          f"{did_you_mean(interface, INTERFACES)}")
-    use_me = interface == "model-exchange"
-    if interface == "auto" and Path(path).is_file() and zipfile.is_zipfile(path):
-        try:
-            use_me = model_exchange_only(path)
-        except Exception:
-            use_me = False
-    if interface == "co-simulation" or not use_me:
-        if solver:
-            md = fmpy.read_model_description(str(path), validate=False) if Path(path).is_file() else None
-            if md is not None and md.coSimulation is not None:
-                raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs; this one runs "
-                                  "as co-simulation (set interface = \"model-exchange\" to integrate it here)")
-        return FMUComponent(name, path, validate=validate)
-    options = dict(solver or {})
-    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance"}
-    if unknown:
-        raise ConfigError(f"component {name!r}: solver: unknown key {sorted(unknown)[0]!r} "
-                          "(known: method, rtol, atol, max_step, event_tolerance)")
-    if "method" in options:
-        options["solver"] = options.pop("method")
-    return MEComponent(name, path, validate=validate, **options)

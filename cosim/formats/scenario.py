@@ -55,7 +55,7 @@ class ComponentSpec:
             comp: Component = IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
                                                    timeout=self.timeout or DEFAULT_TIMEOUT)
         elif self.fmu is not None:
-            from cosim.fmi.model_exchange import open_fmu
+            from cosim.fmi.opening import open_fmu
 
             comp = open_fmu(self.name, self.resolve_fmu(), self.interface, self.validate, self.solver)
         elif self.source is not None:
@@ -193,7 +193,7 @@ class Scenario:
 
 
 def _interface(value: Any, where: str) -> str:
-    from cosim.fmi.model_exchange import INTERFACES
+    from cosim.fmi.opening import INTERFACES
 
     if value not in INTERFACES:
         raise ConfigError(f"{where}: interface {value!r} is not one of {INTERFACES}{did_you_mean(str(value), INTERFACES)}")
@@ -228,7 +228,7 @@ def isolate_if_possible(spec: ComponentSpec) -> list[str]:
     which is integrated in the master process; then a note says so and the FMU stays in-process."""
     me = spec.interface == "model-exchange"
     if spec.interface == "auto":
-        from cosim.fmi.model_exchange import model_exchange_only
+        from cosim.fmi.opening import model_exchange_only
 
         path = spec.resolve_fmu()
         try:

@@ -1,0 +1,207 @@
+"""The fast paths of an FMU: readers, writers and the stepper as C calls prepared once before the run.
+
+Each is a FastFunction (cosim.core.component): a Python callable for the interpreted step and the FastCall
+that the compiled step inlines, for FMI 2.0 and 3.0 alike (fmi3DoStep included, with its terminateSimulation
+and earlyReturn flags). Value-reference and value arrays are allocated once per reader or writer; fmpy has
+declared the C functions' argument types. String and Binary values, which are not C numbers, go through fmpy.
+"""
+from __future__ import annotations
+
+import ctypes
+from collections.abc import Callable, Sequence
+from typing import Any
+
+from cosim.core.component import Buffer, FastCall, FastFunction, Fetch, Flush, H, T
+from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.variables import TYPES
+
+ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string": "", "binary": b"",
+        "clock": False}
+
+
+class FastPaths:
+    """The fast-path half of FMUComponent (cosim.fmi.cosimulation), which provides instance, dll, is_fmi3,
+    variable(), _function(), _call(), _normalised(), _offsets(), _arrays and _status_error()."""
+
+    def _real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
+        vrs = []
+        for n in names:
+            var = self.variable(n)
+            if var.type != "Float64":
+                raise ConfigError(f"component {self.name!r}: {what} of {n!r} ({var.type}) "
+                                  "is only supported for Float64 (Real) variables")
+            vrs.append(var.vr)
+        return (ctypes.c_uint * len(vrs))(*vrs)
+
+    def _typed_vrs(self, names: Sequence[str], what: str) -> tuple[str, ctypes.Array]:
+        """The one type of `names` (a reader or writer moves one type) and their value references."""
+        vars_ = [self.variable(n) for n in names]
+        types = sorted({v.type for v in vars_})
+        if len(types) > 1:
+            raise ConfigError(f"component {self.name!r}: {what} mixes the types {', '.join(types)}; "
+                              "a reader or writer moves variables of one type")
+        type_ = types[0] if types else "Float64"
+        self._function("get" if what == "reading" else "set", type_)
+        return type_, (ctypes.c_uint * len(vars_))(*(v.vr for v in vars_))
+
+    def _slow_reader(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        """String and Binary: a list refreshed through fmpy (values are Python objects, not C numbers)."""
+        kind, fn, vrs = TYPES[type_].kind, self._function("get", type_), [self.variable(n).vr for n in names]
+        buf: list = [ZERO[kind]] * len(names)
+
+        def fetch() -> None:
+            buf[:] = self._normalised(kind, self._call(fn, vrs))
+        return buf, fetch
+
+    def _slow_writer(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        fn, vrs = self._function("set", type_), [self.variable(n).vr for n in names]
+        buf: list = [ZERO[TYPES[type_].kind]] * len(names)
+
+        def flush() -> None:
+            self._call(fn, vrs, list(buf))
+        return buf, flush
+
+    def _has_elements(self, names: Sequence[str]) -> bool:
+        return self.is_fmi3 and any("size" in self.variable(n).extra for n in names)
+
+    def _plan(self, names: Sequence[str], what: str) -> tuple[ctypes.Array, int, list[tuple[int, int]], dict]:
+        """For names that include array elements: the distinct value references, the number of values of
+        one call on all of them, (name index, position in that call) pairs, and each vr's offset."""
+        self._real_vrs(names, what)
+        vars_ = [self.variable(n) for n in names]
+        offsets, total = self._offsets(vars_)
+        places = [(i, offsets[v.vr] + v.extra.get("element", 0)) for i, v in enumerate(vars_)]
+        return (ctypes.c_uint * len(offsets))(*offsets), total, places, offsets
+
+    def _array_reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        vr, total, places, _ = self._plan(names, "reading")
+        nvr = len(vr)
+        buf = (ctypes.c_double * len(names))()
+        scratch = (ctypes.c_double * total)()
+        inst, f = self.instance, self.dll.fmi3GetFloat64
+
+        def fetch() -> None:
+            st = f(inst, vr, nvr, scratch, total)
+            if st > 1:
+                raise self._status_error("fmi3GetFloat64", st)
+            for i, p in places:
+                buf[i] = scratch[p]
+        return buf, fetch
+
+    def _array_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        vr, total, places, offsets = self._plan(names, "writing")
+        nvr = len(vr)
+        buf = (ctypes.c_double * len(names))()
+        scratch = (ctypes.c_double * total)()
+        arrays = [(offsets[a], offsets[a] + len(values), values) for a, values in self._arrays.items()
+                  if a in offsets]
+        inst, f = self.instance, self.dll.fmi3SetFloat64
+
+        def flush() -> None:
+            for start, end, values in arrays:
+                scratch[start:end] = values
+            for i, p in places:
+                scratch[p] = buf[i]
+            st = f(inst, vr, nvr, scratch, total)
+            if st > 1:
+                raise self._status_error("fmi3SetFloat64", st)
+            for start, end, values in arrays:
+                values[:] = scratch[start:end]
+        return buf, flush
+
+    def _c_function(self, verb: str, type_: str) -> tuple[Any, str, Any]:
+        """The library's get/set function for a numeric type, its name and the C type of one value."""
+        info = TYPES[type_]
+        fname = f"fmi3{verb}{info.call3}" if self.is_fmi3 else f"fmi2{verb}{info.call2}"
+        return getattr(self.dll, fname), fname, info.c3 if self.is_fmi3 else info.c2
+
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        """A typed C buffer (one type per reader) refreshed by one call; String and Binary: a list."""
+        if self._has_elements(names):
+            return self._array_reader(names)
+        type_, vr = self._typed_vrs(names, "reading")
+        if not TYPES[type_].numeric:
+            return self._slow_reader(type_, names)
+        n = len(names)
+        f, fname, ctype = self._c_function("Get", type_)
+        buf = (ctype * n)()
+        inst = self.instance
+        return buf, self._fast_call(f, (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
+
+    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """A typed C buffer (one type per writer) pushed by one call; String and Binary: a list."""
+        if self._has_elements(names):
+            return self._array_writer(names)
+        type_, vr = self._typed_vrs(names, "writing")
+        if not TYPES[type_].numeric:
+            return self._slow_writer(type_, names)
+        n = len(names)
+        f, fname, ctype = self._c_function("Set", type_)
+        buf = (ctype * n)()
+        inst = self.instance
+        return buf, self._fast_call(f, (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
+
+    def stepper(self) -> Any:
+        """do_step(t, h) as one C call (a FastFunction, inlined by the compiled step); Discard, Error and Fatal
+        raise through status_error, FMI 3.0's terminateSimulation and earlyReturn through _step_flags."""
+        inst = self.instance
+        if not self.is_fmi3:
+            return self._fast_call(self.dll.fmi2DoStep, (inst, T, H, 1), "fmi2DoStep")
+        flags = [ctypes.c_bool() for _ in range(3)]
+        last = ctypes.c_double()
+        p_event, p_term, p_early = (ctypes.pointer(x) for x in flags)
+        p_last = ctypes.pointer(last)
+
+        def on_flag(t: float, h: float) -> None:
+            self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
+        return self._fast_call(self.dll.fmi3DoStep, (inst, T, H, True, p_event, p_term, p_early, p_last),
+                               "fmi3DoStep", flags=(flags[1], flags[2]), on_flag=on_flag)
+
+    def _fast_call(self, func: Any, args: tuple, name: str, flags: tuple = (),
+                   on_flag: Callable[[float, float], None] | None = None) -> FastFunction:
+        """The FastCall and, for the interpreted path, a Python function doing the same: call, check the status,
+        test the flags. T and H in `args` stand for the call's (t, h)."""
+        fast = FastCall(func, args, name, flags, on_flag)
+        status_error = self._status_error
+        if T in args:   # (..., T, H, ...): the step's time and step size in that place
+            i = args.index(T)
+            before, after = args[:i], args[i + 2:]
+
+            def call(t: float, h: float) -> None:
+                st = func(*before, t, h, *after)
+                if st > 1:
+                    raise status_error(name, st)
+                if on_flag is not None and any(f.value for f in flags):
+                    on_flag(t, h)
+        else:
+            def call() -> None:
+                st = func(*args)
+                if st > 1:
+                    raise status_error(name, st)
+        return FastFunction(call, fast)
+
+    def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
+        """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
+        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then, as
+        FMPy does, the run ends at lastSuccessfulTime (else at t + h)."""
+        if terminate:
+            raise self._terminated(last if early and last < t + h else t + h)
+        raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
+                             f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
+                             f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
+
+    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        if not self.can_interpolate_inputs or self.is_fmi3:
+            raise ComponentError(f"component {self.name!r} cannot interpolate inputs "
+                                 f"({'FMI 3.0 co-simulation has no input-derivative call' if self.is_fmi3 else 'canInterpolateInputs is false'})")
+        vr = self._real_vrs(names, "input derivatives")
+        n = len(names)
+        buf = (ctypes.c_double * n)()
+        order = (ctypes.c_int * n)(*([1] * n))
+        inst, f = self.instance, self.dll.fmi2SetRealInputDerivatives
+
+        def flush() -> None:
+            st = f(inst, vr, n, order, buf)
+            if st > 1:
+                raise self._status_error("fmi2SetRealInputDerivatives", st)
+        return buf, flush

@@ -1,0 +1,117 @@
+"""An FMU's modelDescription.xml (as fmpy reads it) turned into what the engine uses: variables, interfaces and
+capabilities.
+
+FMI 3.0 types are mapped onto the type table of cosim.core.variables; an FMI 3.0 array becomes one scalar
+Variable per element. FMPy's model_description.py is the reader; this module only translates.
+"""
+from __future__ import annotations
+
+import itertools
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from cosim.core.component import Capabilities
+from cosim.core.variables import TYPES, Variable, type_name
+
+
+def _start_value(raw: Any, type_: str) -> Any:
+    """A model description's start (or min/max) text as a value of the type; None stays None."""
+    if raw is None:
+        return None
+    kind = TYPES[type_].kind
+    try:
+        if kind == "float":
+            return float(raw)
+        if kind in ("integer", "enumeration"):
+            return int(raw)
+        if kind == "boolean":
+            return raw in (True, "true", "1", 1)
+        if kind == "binary":
+            return bytes.fromhex(str(raw).removeprefix("0x"))
+    except (TypeError, ValueError):
+        return raw
+    return raw
+
+
+def _items(sv: Any) -> tuple[tuple[str, int], ...]:
+    """An Enumeration's (item name, value) pairs from its declared type."""
+    declared = getattr(sv, "declaredType", None)
+    return tuple((item.name, int(item.value)) for item in (getattr(declared, "items", None) or ()))
+
+
+def _shape(sv: Any, by_vr: Mapping[int, Any], sizes: Mapping[int, int] | None = None) -> tuple[int, ...]:
+    """The array's dimensions: fixed `start` sizes, or the value of the structural parameter named (its value
+    in `sizes` when the user set it, else its start value)."""
+    sizes = sizes or {}
+    return tuple(int(d.start) if d.start is not None else
+                 int(sizes.get(d.valueReference, by_vr[d.valueReference].start)) for d in sv.dimensions)
+
+
+def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = None) -> dict[str, Variable]:
+    """The model description's variables as cosim Variables (FMI 3 types mapped onto FMI 2 names).
+
+    An FMI 3 array becomes one scalar Variable per element, `name[i]` (`name[i,j]` for 2-D, row-major,
+    0-based), sharing the array's value reference; extra["element"] is the flat index, extra["size"]
+    the number of elements.
+    """
+    out: dict[str, Variable] = {}
+    by_vr = {sv.valueReference: sv for sv in md.modelVariables}
+    for sv in md.modelVariables:
+        type_ = type_name(sv.type)
+        kind = TYPES[type_].kind
+        unit = sv.unit or (sv.declaredType.unit if sv.declaredType is not None else None) or ""
+        bounds = kind in ("float", "integer")
+        common = dict(vr=sv.valueReference, type=type_, causality=sv.causality or "local",
+                      variability=sv.variability or ("continuous" if kind == "float" else "discrete"), unit=unit,
+                      description=sv.description or "", min=_start_value(sv.min, type_) if bounds else None,
+                      max=_start_value(sv.max, type_) if bounds else None,
+                      items=_items(sv) if kind == "enumeration" else ())
+        if not (is_fmi3 and sv.dimensions):
+            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
+                                    extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
+            continue
+        shape = _shape(sv, by_vr, sizes)
+        indices = list(itertools.product(*(range(n) for n in shape)))
+        starts = str(sv.start).split() if sv.start is not None and kind != "string" else []
+        if len(starts) == 1:
+            starts *= len(indices)
+        for k, index in enumerate(indices):
+            name = f"{sv.name}[{','.join(map(str, index))}]"
+            out[name] = Variable(name=name, start=_start_value(starts[k], type_) if k < len(starts) else None,
+                                 extra={"fmi_type": sv.type, "initial": sv.initial, "element": k,
+                                        "size": len(indices)}, **common)
+    return out
+
+
+def interfaces(md: Any) -> list[str]:
+    """The FMI interfaces an FMU offers, by their names in the standard."""
+    return [label for label, iface in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
+                                       ("scheduled execution", getattr(md, "scheduledExecution", None)))
+            if iface is not None]
+
+
+def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
+    """The message for an FMU with neither co-simulation nor model exchange."""
+    if getattr(md, "scheduledExecution", None) is not None:
+        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
+                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
+    return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
+
+
+def capabilities(md: Any, interface: str) -> Capabilities:
+    """The capability flags of the FMU's `interface` ("co-simulation" or "model-exchange"), as one object
+    that every wrapper (renaming, isolation) passes on whole."""
+    is_fmi3 = md.fmiVersion.startswith("3")
+    if interface == "model-exchange":   # the integrator takes any communication step; inputs are held over it
+        return Capabilities(can_get_set_state=bool(md.modelExchange.canGetAndSetFMUstate))
+    cs = md.coSimulation
+    fixed = getattr(cs, "fixedInternalStepSize", None) if is_fmi3 else None
+    return Capabilities(
+        can_get_set_state=bool(cs.canGetAndSetFMUstate),
+        # FMI 3.0 co-simulation dropped input derivatives (canInterpolateInputs): inputs are held
+        can_interpolate_inputs=not is_fmi3 and bool(getattr(cs, "canInterpolateInputs", False)),
+        max_output_derivative_order=int(getattr(cs, "maxOutputDerivativeOrder", 0) or 0),
+        can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
+        fixed_internal_step=float(fixed) if fixed else None,
+        might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))

@@ -1,0 +1,78 @@
+"""Opening an FMU: the right component for what it offers and what the scenario asks (co-simulation or model
+exchange), and the checks that tell which interfaces an FMU has.
+
+A new FMU interface is a component module in cosim/fmi/ plus a branch in `open_fmu`.
+"""
+from __future__ import annotations
+
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from cosim.core.errors import ConfigError, did_you_mean
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.model_description import interfaces, unsupported_interface  # noqa: F401 (part of this module's API)
+from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent  # noqa: F401
+
+
+def model_exchange_only(path: str | Path) -> bool:
+    """Whether the FMU at `path` offers model exchange but not co-simulation."""
+    import fmpy
+
+    md = fmpy.read_model_description(str(path), validate=False)
+    return md.coSimulation is None and md.modelExchange is not None
+
+
+def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:
+    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU (for tests)."""
+    import re
+
+    dst = Path(dst)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                text = re.sub(r"<CoSimulation\b[^>]*/>", "", text)
+                text = re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S)
+                data = text.encode("utf-8")
+            zout.writestr(item, data)
+    return dst
+
+
+INTERFACES = ("auto", "co-simulation", "model-exchange")
+
+
+def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: bool = True,
+             solver: Mapping[str, Any] | None = None) -> FMUComponent:
+    """The FMU at `path` as a component: co-simulation when it has it (or is asked to), else model exchange.
+
+    `solver` (method, rtol, atol, max_step, event_tolerance) configures the model-exchange integrator.
+    """
+    import fmpy
+
+    if interface not in INTERFACES:
+        raise ConfigError(f"component {name!r}: interface {interface!r} is not one of {INTERFACES}"
+                          f"{did_you_mean(interface, INTERFACES)}")
+    use_me = interface == "model-exchange"
+    if interface == "auto" and Path(path).is_file() and zipfile.is_zipfile(path):
+        try:
+            use_me = model_exchange_only(path)
+        except Exception:
+            use_me = False
+    if interface == "co-simulation" or not use_me:
+        if solver:
+            md = fmpy.read_model_description(str(path), validate=False) if Path(path).is_file() else None
+            if md is not None and md.coSimulation is not None:
+                raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs; this one runs "
+                                  "as co-simulation (set interface = \"model-exchange\" to integrate it here)")
+        return FMUComponent(name, path, validate=validate)
+    options = dict(solver or {})
+    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance"}
+    if unknown:
+        raise ConfigError(f"component {name!r}: solver: unknown key {sorted(unknown)[0]!r} "
+                          "(known: method, rtol, atol, max_step, event_tolerance)")
+    if "method" in options:
+        options["solver"] = options.pop("method")
+    return MEComponent(name, path, validate=validate, **options)
