@@ -14,6 +14,7 @@ from typing import Any
 
 from cosim.core.component import Buffer, Capabilities, Component, Fetch, Flush
 from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.tomlfile import flatten_dotted
 from cosim.core.variables import Variable
 
 
@@ -22,7 +23,7 @@ def parse_map(table: Any, where: str) -> dict[str, tuple[str, str | None]]:
     if not isinstance(table, dict):
         raise ConfigError(f"{where}: map must be a table {{ scenario_name = \"fmu_name\" }}")
     out: dict[str, tuple[str, str | None]] = {}
-    for key, value in _flatten_keys(table).items():
+    for key, value in flatten_dotted(table, leaf=_is_target).items():
         if isinstance(value, str):
             out[key] = (value, None)
         elif isinstance(value, dict) and isinstance(value.get("name"), str) and set(value) <= {"name", "unit"}:
@@ -36,15 +37,9 @@ def parse_map(table: Any, where: str) -> dict[str, tuple[str, str | None]]:
     return out
 
 
-def _flatten_keys(table: dict, prefix: str = "") -> dict[str, Any]:
-    """Dotted scenario names written unquoted become nested tables in TOML; undo that (but keep {name, unit})."""
-    out: dict[str, Any] = {}
-    for k, v in table.items():
-        if isinstance(v, dict) and not (isinstance(v.get("name"), str) and set(v) <= {"name", "unit"}):
-            out.update(_flatten_keys(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
+def _is_target(value: dict) -> bool:
+    """{name, unit}: one map target, not a level of dotted scenario names written unquoted."""
+    return isinstance(value.get("name"), str) and set(value) <= {"name", "unit"}
 
 
 class RenamedComponent(Component):
@@ -103,6 +98,10 @@ class RenamedComponent(Component):
     @property
     def capabilities(self) -> Capabilities:  # type: ignore[override]
         return self.inner.capabilities
+
+    def inner_names(self) -> Mapping[str, str]:
+        """Scenario name -> the inner component's own name, for every variable."""
+        return self.to_inner
 
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]

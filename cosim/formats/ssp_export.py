@@ -122,7 +122,7 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
 
 def _fmu_names(comp: Any) -> Mapping[str, str]:
     """Scenario name -> the FMU's own name (SSP names connectors as the FMU declares them)."""
-    return comp.to_inner if isinstance(comp, RenamedComponent) else {n: n for n in comp.variables}
+    return comp.inner_names() if isinstance(comp, RenamedComponent) else {n: n for n in comp.variables}
 
 
 def _component_fmu(spec: ComponentSpec, python_fmus: bool, tmp: Path) -> Path:
