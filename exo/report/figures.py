@@ -1,0 +1,115 @@
+"""The report's figures: the loop's picture and, per case and controller, force, zoom, error, control and gain."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+
+from cosim.formats.diagram import scenario_picture
+from cosim.studies.plots import scenario_units
+from exo.report.spec import _Spec
+
+
+def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Path) -> list[str]:
+    """Figs 5/6 layout per case and controller: overall, zoom, error, control; plus adaptive gains."""
+    if comp.get("figures", True) is False:
+        return []
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    sig = S.signals
+    ref, ctl = sig.get("reference"), sig.get("control")
+    scale = float(sig.get("control_scale", 1.0))
+    fu, cu = sig.get("force_unit", ""), sig.get("control_unit", "")
+    md: list[str] = []
+    for case in S.cases:
+        if not case.get("figures", False):
+            continue
+        act = case.get("actual", sig.get("actual"))          # a case may plot another force (the delivered one)
+        for ctrl in ctrls:
+            o = results.get(("cmp", comp["name"], case["name"], ctrl))
+            if o is None or o.frame is None:
+                continue
+            df = o.frame
+            t = df["time"].to_numpy()
+            lab = S.controllers[ctrl].get("label", ctrl)
+            fig, ax = plt.subplots(4, 1, figsize=(8, 10))
+            if ref in df and act in df:
+                _force_axes(S, case, ax, t, df, ref, act, fu)
+            for ekey in case.get("errors", []):
+                e = S.errors[ekey]
+                if e["signal"] in df and e["minus"] in df:
+                    ax[2].plot(t, df[e["signal"]] - df[e["minus"]], lw=0.7, label=e.get("label", ekey))
+            ax[2].axvspan(*S.window, color="0.93")
+            tw = (t >= S.window[0]) & (t <= S.window[1])
+            peak = max((float(np.max(np.abs(df[S.errors[k]["signal"]][tw] - df[S.errors[k]["minus"]][tw])))
+                        for k in case.get("errors", []) if S.errors[k]["signal"] in df and tw.any()), default=0.0)
+            if peak > 0.0 and math.isfinite(peak):
+                ax[2].set_ylim(-1.5 * peak, 1.5 * peak)          # the steady state; the transient is clipped
+            ax[2].set_ylabel(f"error [{fu}]")
+            ax[2].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False)
+            if ctl in df:
+                ax[3].plot(t, df[ctl] * scale, "r", lw=0.7)
+                ax[3].set_ylabel(f"control [{cu}]")
+            ax[3].set_xlabel("time [s]")
+            for a, letter in zip(ax, "abcd"):
+                a.grid(alpha=0.3)
+                a.set_title(f"{letter})", loc="left", fontsize=9)
+            fig.suptitle(f"{lab}, {case.get('label', case['name'])}\n{comp.get('label', comp['name'])}", fontsize=10)
+            fig.tight_layout()
+            name = f"fig_{comp['name']}_{case['name']}_{ctrl}.png"
+            fig.savefig(out_dir / name, dpi=90)
+            plt.close(fig)
+            md.append(f"![{lab}, {case['name']}]({name})")
+            md += _gain_figure(S, comp, case, ctrl, df, t, lab, out_dir)
+    return md + [""] if md else []
+
+
+def _force_axes(S: _Spec, case: dict, ax, t, df, ref: str, act: str, fu: str) -> None:
+    """Panels a) and b): desired and actual force, overall and zoomed (the zoom marked in a)."""
+    ax[0].plot(t, df[ref], "k--", lw=1, label="desired")
+    ax[0].plot(t, df[act], "b", lw=0.8, label="actual")
+    ax[0].set_ylabel(f"force [{fu}]")
+    ax[0].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    z0, z1 = case.get("zoom", [S.window[0], min(S.window[1], S.window[0] + 0.2)])
+    m = (t >= z0) & (t <= z1)
+    if not m.any():                                  # zoom outside a shortened (quick) run
+        z0, z1 = S.window[1] - 0.2 * (S.window[1] - S.window[0]), S.window[1]
+        m = (t >= z0) & (t <= z1)
+    ax[1].plot(t[m], df[ref][m], "k--", lw=1)
+    ax[1].plot(t[m], df[act][m], "b", lw=0.8)
+    ax[1].set_ylabel(f"zoom [{fu}]")
+    ax[0].axvspan(z0, z1, color="0.85")
+
+
+def _gain_figure(S: _Spec, comp: dict, case: dict, ctrl: str, df, t, lab: str, out_dir: Path) -> list[str]:
+    """The adaptive gain over time, for a controller whose spec names a `gain` signal."""
+    import matplotlib.pyplot as plt
+
+    md: list[str] = []
+    gain = S.controllers[ctrl].get("gain")
+    if gain and gain in df:
+        unit = scenario_units(S.scenario(case, ctrl)).get(gain)
+        fig, a = plt.subplots(figsize=(8, 3))
+        a.plot(t, df[gain], lw=0.8)
+        a.set_xlabel("time [s]")
+        a.set_ylabel(f"{gain} [{unit}]" if unit else gain)
+        a.grid(alpha=0.3)
+        a.set_title(f"{lab} adaptive gain, {case.get('label', case['name'])}\n"
+                    f"{comp.get('label', comp['name'])}", fontsize=10)
+        fig.tight_layout()
+        gname = f"fig_{comp['name']}_{case['name']}_{ctrl}_gain.png"
+        fig.savefig(out_dir / gname, dpi=90)
+        plt.close(fig)
+        md.append(f"![{lab} gain, {case['name']}]({gname})")
+    return md
+
+
+def _system_figure(scenario: Path, out_dir: Path) -> list[str]:
+    """The loop's picture (cosim graph) for the report's first scenario."""
+    target = scenario_picture(scenario, out_dir / "system.png")
+    return ["## The loop", "", f"![The loop of {scenario.name}: boxes numbered in stepping order, the loop in colour]"
+            f"({target.name})", "", f"The system of `{scenario.name}` (`cosim graph`; DOT text: `-o system.dot`).", ""]

@@ -1,0 +1,146 @@
+"""The tuned comparison: one differential-evolution study per controller, judged on every case; its section."""
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+from cosim.formats.load import load_scenario
+from cosim.studies.optimization import Study, optimize, variables_from_table
+from cosim.studies.sweep import Sweep, run_sweep
+from exo.report.spec import _Spec
+from exo.report.tables import _effort_metrics, _error_expr, _fmt, _md_table, _pm, _reduction, _spread, _write_csv
+
+
+def _tune(S: _Spec, ctrl: str, out_dir: Path, scheduler: Any = None):
+    """One controller's study on the tuning case (cosim.studies.optimization), resumable from out_dir/tuning/<ctrl>."""
+    t = S.tuning
+    case = S.case_by_name[t["case"]]
+    scenario = S.scenario(case, ctrl)
+    ekey = case.get("errors", list(S.errors))[0]
+    metrics = {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
+               **_effort_metrics(S)}
+    variables = variables_from_table(t["variables"].get(ctrl, {}), f"{S.path}: [tuning.variables.{ctrl}]")
+    given = {f"{name}.{k}": v for name, comp in load_scenario(scenario).components.items()
+             for k, v in comp.parameters.items()}
+    start = {v.name: given[v.name] for v in variables if v.name in given}
+    study = Study(scenario, variables, metrics, t["objective"], window=S.window, stop_time=S.stop,
+                  evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
+                  seed=int(t.get("seed", 0)), start=start if len(start) == len(variables) else None,
+                  replicates={t["seed_parameter"]: list(t["seeds"])} if t["case"] in t.get("noisy", []) else {},
+                  where=f"{S.path}: [tuning] {ctrl}")
+    return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
+
+
+def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
+           scheduler: Any = None) -> dict[tuple[str, str], Any]:
+    """Every case run with each controller's tuned parameters (over the seeds on noisy cases): summaries."""
+    t = S.tuning
+    out = {}
+    for case in S.cases:
+        errs = case.get("errors", list(S.errors))
+        metrics = {}
+        for e in errs:
+            metrics.update({f"{e}_rms": f"rms({_error_expr(S, e)})", f"{e}_max": f"max(abs({_error_expr(S, e)}))"})
+        metrics.update(_effort_metrics(S))
+        grid = {t["seed_parameter"]: list(t["seeds"])} if case["name"] in t.get("noisy", []) else {}
+        for ctrl, best in tuned.items():
+            if ctrl not in case["scenarios"]:
+                continue
+            sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics=metrics, window=S.window,
+                          stop_time=S.stop, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
+            out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
+                                                  workers=S.workers if grid else 1, scheduler=scheduler)
+    return out
+
+
+def _command(S: _Spec, scenario: Path, params: dict[str, Any]) -> str:
+    """The `cosim run` line that reproduces a tuned run (exact values: shortest round-trip repr)."""
+    try:
+        shown = os.path.relpath(scenario)
+    except ValueError:
+        shown = str(scenario)
+    sets = " ".join(f"--set {k}={v!r}" for k, v in params.items())
+    return f"cosim run {shown} --stop-time {S.stop!r} {sets} -o results/tuned.csv"
+
+
+def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_dir: Path) -> list[str]:
+    """Tables (error, effort, chattering per case and controller; tuned parameters and commands) and the
+    convergence figure of the tuned comparison; writes tuned.csv."""
+    t = S.tuning
+    lab = {c: S.controllers[c].get("label", c) for c in ctrls}
+    cu = S.signals.get("control_unit", "")
+    budget = {c: len(r.history) for c, r in studies.items()}
+    md = [f"### Tuned comparison: error, effort and chattering (tuned on {t['case']}, judged on every case)", "",
+          f"Each controller: differential evolution, seed {t.get('seed', 0)}, population {t.get('population')}, "
+          + ", ".join(f"{lab[c]} {n} evaluations" for c, n in budget.items())
+          + f"; objective `{t['objective']}` on the {t['case']} case (e = its first error, u in {cu}, "
+          f"u_tv = total variation of u per second). Noisy cases: mean ± standard deviation over "
+          f"{len(t.get('seeds', []))} values of {t.get('seed_parameter')}.", ""]
+    header = ["case", "error", "controller", "RMS", "max", f"u RMS [{cu}]", f"u peak [{cu}]",
+              f"u TV [{cu}/s]", "RMS vs " + lab[ctrls[0]] + " %"]
+    rows, csv_rows = [], []
+    for case in S.cases:
+        for ekey in case.get("errors", list(S.errors)):
+            base_rms = None
+            for ctrl in ctrls:
+                summary = judged.get((case["name"], ctrl))
+                if summary is None:
+                    continue
+                ok = summary[summary["status"] == "ok"]
+                stats = {m: _spread(ok[m]) for m in (f"{ekey}_rms", f"{ekey}_max", "u_rms", "u_peak", "u_tv")}
+                rms = stats[f"{ekey}_rms"]
+                if ctrl == ctrls[0]:
+                    base_rms = rms[0]
+                red = _reduction(base_rms, rms[0]) if base_rms is not None and ctrl != ctrls[0] else math.nan
+                failed = len(summary) - len(ok)
+                rows.append([case.get("label", case["name"]) + (" (tuning case)" if case["name"] == t["case"] else ""),
+                             S.errors[ekey].get("label", ekey), lab[ctrl]]
+                            + [_pm(st[0], st[1], st[4]) for st in stats.values()] + [_fmt(red, 2)]
+                            + ([f"{failed} runs failed"] if failed else []))
+                csv_rows.append([case["name"], ekey, ctrl, rms[4], *[x for st in stats.values() for x in st[:4]],
+                                 red])
+    md += [_md_table(header, rows), ""]
+    _write_csv(out_dir / "tuned.csv", ["case", "error", "controller", "runs"]
+               + [f"{m}_{s}" for m in ("rms", "max", "u_rms", "u_peak", "u_tv") for s in ("mean", "std", "min", "max")]
+               + ["rms_reduction_pct"], csv_rows)
+    md += ["Tuned parameters (bounds in the spec; `cosim run` lines below reproduce the tuning-case runs):", ""]
+    names = []
+    for r in studies.values():
+        names += [v.name for v in r.study.variables if v.name not in names]
+    prow = [[name] + [next((f"{_fmt(float(r.best[name]), 4)} (in {v.low:g} .. {v.high:g})"
+                            for v in r.study.variables if v.name == name), "") for r in studies.values()]
+            for name in names]
+    md += [_md_table(["parameter"] + [lab[c] for c in studies], prow), ""]
+    md += ["Objective of the best point: " + ", ".join(
+        f"{lab[c]} {r.value:.4g} (" + ", ".join(f"{k} {v:.4g}" for k, v in r.metrics.items()) + ")"
+        for c, r in studies.items()), ""]
+    case = S.case_by_name[t["case"]]
+    md += ["```sh"] + [_command(S, S.scenario(case, c), r.best) for c, r in studies.items()] + ["```", ""]
+    _convergence_figure(S, studies, lab, out_dir)
+    md += ["![convergence of the tuning studies](fig_tuning_convergence.png)", ""]
+    return md
+
+
+def _convergence_figure(S: _Spec, studies: dict, lab: dict[str, str], out_dir: Path) -> None:
+    """fig_tuning_convergence.png: the best objective so far against evaluations, per controller."""
+    t = S.tuning
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    for c, r in studies.items():
+        x, y = r.convergence()
+        ax.plot(x, y, lw=1.2, label=lab[c])
+    ax.set_yscale("log")
+    ax.set_xlabel("evaluations")
+    ax.set_ylabel("best objective so far [N]")
+    ax.set_title(f"tuning on {t['case']}: differential evolution, same budget", fontsize=10, loc="left")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig_tuning_convergence.png", dpi=90)
+    plt.close(fig)
