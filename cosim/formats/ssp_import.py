@@ -105,11 +105,8 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
     The step comes from `step`, else the OSP baseStepSize annotation, else the smallest default step
     of the FMUs; without any of these the package cannot run at a fixed step and ConfigError says so.
     """
-    import fmpy
-
     path = Path(path)
     ssd_file = _ssd_path(path)
-    base = ssd_file.parent
     where = str(path)
     try:
         root = ET.parse(ssd_file).getroot()
@@ -120,31 +117,39 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
     system = root.find("ssd:System", NS)
     if system is None:
         raise ConfigError(f"{where}: no ssd:System")
+    components, renamed, default_steps, hints = _read_components(system, ssd_file.parent, where)
+    connections = _read_connections(system, renamed, where)
+    experiment, order, per_comp, output = _read_experiment(root.find("ssd:DefaultExperiment", NS), where, step,
+                                                           stop_time, default_steps)
+    for name, h in hints.items():
+        mult = h / experiment.step
+        if abs(mult - round(mult)) > 1e-9 * max(1.0, mult) or round(mult) < 1:
+            raise ConfigError(f"{where}: component {name!r}: step size hint {h!r} s is not a whole multiple of the "
+                              f"base step {experiment.step!r} s")
+        components[name].step_multiplier = int(round(mult))
+    for name, approx in per_comp.items():
+        if name in components:
+            components[name].input_approximation = approx
+    notes = [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
+    apply_overrides(components, overrides)
+    return Scenario(path=path, experiment=experiment, components=components, connections=connections,
+                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
+
+
+def _read_components(system: ET.Element, base: Path, where: str) -> tuple[dict[str, ComponentSpec], dict, list, dict]:
+    """The FMU components: their specs, the names our map annotation renames (component -> FMU name -> scenario
+    name), the FMUs' default steps and the OSP step size hints."""
+    import fmpy
 
     components: dict[str, ComponentSpec] = {}
-    renamed: dict[str, dict[str, str]] = {}   # component -> FMU name -> scenario name (from a stored map)
+    renamed: dict[str, dict[str, str]] = {}
     default_steps: list[float] = []
     hints: dict[str, float] = {}
     elements = system.find("ssd:Elements", NS)
     for el in (list(elements) if elements is not None else []):
-        kind = el.tag.split("}")[-1]
         name = el.get("name", "")
         cwhere = f"{where}: component {name!r}"
-        if kind == "System":
-            raise ConfigError(f"{cwhere}: nested systems are not supported; flatten the SSP")
-        if kind != "Component":
-            raise ConfigError(f"{cwhere}: element {kind} is not supported (FMU components only)")
-        type_ = el.get("type", FMU_TYPE)
-        if type_ != FMU_TYPE:
-            raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
-        source = el.get("source")
-        if not source:
-            raise ConfigError(f"{cwhere}: no source")
-        if "://" in source and not source.startswith("file:"):
-            raise ConfigError(f"{cwhere}: source {source!r} is a remote URI; only FMUs inside the package are supported")
-        fmu = (base / source.removeprefix("file:")).resolve()
-        if not fmu.is_file():
-            raise ConfigError(f"{cwhere}: FMU {source!r} not found in the package")
+        fmu = _component_source(el, base, cwhere)
         params: dict[str, Any] = {}
         for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
             params.update(_parameters(binding, base, cwhere))
@@ -162,7 +167,31 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
             renamed[name] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
             spec.parameters = {renamed[name].get(k, k): v for k, v in spec.parameters.items()}
         components[name] = spec
+    return components, renamed, default_steps, hints
 
+
+def _component_source(el: ET.Element, base: Path, cwhere: str) -> Path:
+    """The FMU file of an ssd:Component inside the package (other elements and remote sources are refused)."""
+    kind = el.tag.split("}")[-1]
+    if kind == "System":
+        raise ConfigError(f"{cwhere}: nested systems are not supported; flatten the SSP")
+    if kind != "Component":
+        raise ConfigError(f"{cwhere}: element {kind} is not supported (FMU components only)")
+    type_ = el.get("type", FMU_TYPE)
+    if type_ != FMU_TYPE:
+        raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
+    source = el.get("source")
+    if not source:
+        raise ConfigError(f"{cwhere}: no source")
+    if "://" in source and not source.startswith("file:"):
+        raise ConfigError(f"{cwhere}: source {source!r} is a remote URI; only FMUs inside the package are supported")
+    fmu = (base / source.removeprefix("file:")).resolve()
+    if not fmu.is_file():
+        raise ConfigError(f"{cwhere}: FMU {source!r} not found in the package")
+    return fmu
+
+
+def _read_connections(system: ET.Element, renamed: dict[str, dict[str, str]], where: str) -> list[dict[str, Any]]:
     connections: list[dict[str, Any]] = []
     conns = system.find("ssd:Connections", NS)
     for i, c in enumerate(list(conns) if conns is not None else []):
@@ -180,23 +209,29 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         if c.find("ssc:ConversionBase", NS) is not None or c.find("ssc:MapTransformation", NS) is not None:
             raise ConfigError(f"{cw}only linear transformations are supported")
         connections.append(conn)
+    return connections
 
-    de = root.find("ssd:DefaultExperiment", NS)
+
+def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop_time: float | None,
+                     default_steps: list[float]) -> tuple[Experiment, list[str], dict[str, str], OutputSpec]:
+    """ssd:DefaultExperiment with the OSP step and our annotation: the experiment, the stepping order, the
+    per-component input approximations and [output]."""
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
     stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
     algorithm, approximation, order, per_comp = "jacobi", "zoh", [], {}
     output = OutputSpec()
     if de is not None:
-        fs = de.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+        annotation = "ssd:Annotations/ssc:Annotation[@type='{}']/"
+        fs = de.find(annotation.format(OSP_ANNOTATION) + "osp:Algorithm/osp:FixedStepAlgorithm", NS)
         if step is None and fs is not None:
             step = float(fs.get("baseStepSize"))
-        ours = de.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Experiment", NS)
+        ours = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Experiment", NS)
         if ours is not None:
             algorithm = ours.get("algorithm", algorithm)
             approximation = ours.get("inputApproximation", approximation)
             order = ours.get("order", "").split()
             per_comp = dict(item.split(":", 1) for item in ours.get("componentInputApproximation", "").split())
-        out = de.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Output", NS)
+        out = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Output", NS)
         if out is not None:
             variables = out.get("variables")
             output = OutputSpec(variables=None if variables is None else json.loads(variables),
@@ -211,21 +246,9 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
-    for name, h in hints.items():
-        mult = h / step
-        if abs(mult - round(mult)) > 1e-9 * max(1.0, mult) or round(mult) < 1:
-            raise ConfigError(f"{where}: component {name!r}: step size hint {h!r} s is not a whole multiple of the "
-                              f"base step {step!r} s")
-        components[name].step_multiplier = int(round(mult))
-    for name, approx in per_comp.items():
-        if name in components:
-            components[name].input_approximation = approx
     experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation)
     experiment.check(f"{where}: DefaultExperiment: ")
-    notes = [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
-    apply_overrides(components, overrides)
-    return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
+    return experiment, order, per_comp, output
 
 
 def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
