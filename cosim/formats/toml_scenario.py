@@ -53,29 +53,8 @@ def _expect(value: Any, types: type | tuple[type, ...], where: str, what: str) -
 
 def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tuple[Path, ...] = ()) -> ComponentSpec:
     _check_keys(table, COMPONENT_KEYS, where)
-    merged: dict[str, Any] = {}
-    params: dict[str, Any] = {}
-    fmu_dir = cls_dir = base_dir
-    if "config" in table:
-        cfg_path = Path(_expect(table["config"], str, f"{where}: config", "a path"))
-        cfg_path = cfg_path if cfg_path.is_absolute() else (base_dir / cfg_path)
-        cfg_path = cfg_path.resolve()
-        if cfg_path in seen:
-            raise ConfigError(f"{where}: config {str(cfg_path)!r} includes itself")
-        base = _component_spec(name, read_toml(cfg_path), cfg_path.parent, str(cfg_path), seen + (cfg_path,))
-        params.update(base.parameters)
-        merged.update({"step_multiplier": base.step_multiplier, "input_approximation": base.input_approximation,
-                       "fmi_version": base.fmi_version, "validate": base.validate,
-                       "interface": base.interface, "map": base.map, "solver": base.solver})
-        merged.update({k: getattr(base, k) for k in ("isolate", "timeout") if getattr(base, k) is not None})
-        if base.fmu is not None:
-            merged["fmu"] = base.fmu
-        if base.cls is not None:
-            merged["class"] = base.cls
-        if base.source is not None:
-            merged["source"] = base.source
-            merged.update(base.source_options)
-        fmu_dir = cls_dir = base.base_dir
+    merged, params, fmu_dir = _config_chain(name, table, base_dir, where, seen)
+    cls_dir = fmu_dir
     if "fmu" in table or "class" in table or "source" in table:
         merged.pop("fmu", None)
         merged.pop("class", None)
@@ -126,6 +105,35 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
                          source=source, source_options=_source_options(merged, where),
                          base_dir=fmu_dir if fmu is not None else cls_dir, where=where)
+
+
+def _config_chain(name: str, table: dict, base_dir: Path, where: str,
+                  seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Any], Path]:
+    """The keys and parameters the table's `config` file gives (itself read as a component table, so configs
+    may include configs), and the folder its paths are relative to; ({}, {}, base_dir) without a config."""
+    merged: dict[str, Any] = {}
+    params: dict[str, Any] = {}
+    if "config" not in table:
+        return merged, params, base_dir
+    cfg_path = Path(_expect(table["config"], str, f"{where}: config", "a path"))
+    cfg_path = cfg_path if cfg_path.is_absolute() else (base_dir / cfg_path)
+    cfg_path = cfg_path.resolve()
+    if cfg_path in seen:
+        raise ConfigError(f"{where}: config {str(cfg_path)!r} includes itself")
+    base = _component_spec(name, read_toml(cfg_path), cfg_path.parent, str(cfg_path), seen + (cfg_path,))
+    params.update(base.parameters)
+    merged.update({"step_multiplier": base.step_multiplier, "input_approximation": base.input_approximation,
+                   "fmi_version": base.fmi_version, "validate": base.validate,
+                   "interface": base.interface, "map": base.map, "solver": base.solver})
+    merged.update({k: getattr(base, k) for k in ("isolate", "timeout") if getattr(base, k) is not None})
+    if base.fmu is not None:
+        merged["fmu"] = base.fmu
+    if base.cls is not None:
+        merged["class"] = base.cls
+    if base.source is not None:
+        merged["source"] = base.source
+        merged.update(base.source_options)
+    return merged, params, base.base_dir
 
 
 def _source_options(merged: dict, where: str) -> dict[str, Any]:
