@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -243,3 +244,20 @@ class MEComponent(FMUComponent):
 def _crossed(z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
     """Indicators that changed sign (or reached zero from a non-zero value)."""
     return ((z0 > 0) & (z1 <= 0)) | ((z0 < 0) & (z1 >= 0))
+
+
+def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:
+    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU (for tests)."""
+    import re
+
+    dst = Path(dst)
+    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
+        for item in zin.infolist():
+            data = zin.read(item.filename)
+            if item.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                text = re.sub(r"<CoSimulation\b[^>]*/>", "", text)
+                text = re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S)
+                data = text.encode("utf-8")
+            zout.writestr(item, data)
+    return dst

@@ -13,7 +13,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.model_description import interfaces, unsupported_interface  # noqa: F401 (part of this module's API)
-from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent  # noqa: F401
+from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent, strip_co_simulation  # noqa: F401
 
 
 def model_exchange_only(path: str | Path) -> bool:
@@ -22,23 +22,6 @@ def model_exchange_only(path: str | Path) -> bool:
 
     md = fmpy.read_model_description(str(path), validate=False)
     return md.coSimulation is None and md.modelExchange is not None
-
-
-def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:
-    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU (for tests)."""
-    import re
-
-    dst = Path(dst)
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                text = data.decode("utf-8")
-                text = re.sub(r"<CoSimulation\b[^>]*/>", "", text)
-                text = re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S)
-                data = text.encode("utf-8")
-            zout.writestr(item, data)
-    return dst
 
 
 INTERFACES = ("auto", "co-simulation", "model-exchange")

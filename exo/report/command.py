@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
@@ -25,20 +24,20 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from cosim.cli.options import Elapsed, _output_dir, progress
+    from cosim.cli.options import Elapsed, _output_dir, progress, shown
     from cosim.core.errors import ConfigError
     from exo.report import make_report
 
     spec = Path(args.spec) if args.spec else DEFAULT_REPORT_SPEC
     if not spec.is_file():
-        raise ConfigError(f"report spec not found: {os.path.normpath(spec)!r}" + (
+        raise ConfigError(f"report spec not found: {shown(spec)!r}" + (
             "" if args.spec else " (the default spec ships with the repository's scenarios/; give a spec path)"))
     out = _output_dir(args.output)
     if not args.quiet:
-        print(f"report: running the scenarios of {os.path.normpath(spec)}{' (quick)' if args.quick else ''} into "
-              f"{os.path.normpath(out)}; this takes {'seconds' if args.quick else 'about a minute'} ...",
+        print(f"report: running the scenarios of {shown(spec)}{' (quick)' if args.quick else ''} into "
+              f"{shown(out)}; this takes {'seconds' if args.quick else 'about a minute'} ...",
               file=sys.stderr)
     with Elapsed(enabled=progress(args.quiet), label="report"):
         md = make_report(spec, out, quick=args.quick, scheduler=args.scheduler, resume=args.resume)
-    print(f"report: {os.path.normpath(md)}")
+    print(f"report: {shown(md)}")
     return 0
