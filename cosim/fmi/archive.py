@@ -7,7 +7,6 @@ message lists the platforms it has).
 """
 from __future__ import annotations
 
-import contextlib
 import os
 import platform
 import posixpath
@@ -15,7 +14,6 @@ import shutil
 import sys
 import tempfile
 import zipfile
-from collections.abc import Iterator
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -171,16 +169,6 @@ def unpack(path: str | Path, prefix: str) -> str:
         remove(folder)
         raise
     return folder
-
-
-@contextlib.contextmanager
-def extracted(path: str | Path, prefix: str) -> Iterator[str]:
-    """The zip archive `path` unpacked into a temporary folder that is removed on leaving the block."""
-    folder = unpack(path, prefix)
-    try:
-        yield folder
-    finally:
-        remove(folder)
 
 
 def remove(folder: str | None) -> None:
