@@ -109,11 +109,15 @@ class FastPaths:
                 values[:] = scratch[start:end]
         return buf, flush
 
-    def _c_function(self, verb: str, type_: str) -> tuple[Any, str, Any]:
-        """The library's get/set function for a numeric type, its name and the C type of one value."""
+    def _typed_call(self, verb: str, type_: str, vr: ctypes.Array) -> tuple[Buffer, FastFunction]:
+        """A buffer of the type's C values and one fmi2/fmi3 Get or Set call moving all of them."""
         info = TYPES[type_]
         fname = f"fmi3{verb}{info.call3}" if self.is_fmi3 else f"fmi2{verb}{info.call2}"
-        return getattr(self.dll, fname), fname, info.c3 if self.is_fmi3 else info.c2
+        n = len(vr)
+        buf = ((info.c3 if self.is_fmi3 else info.c2) * n)()
+        inst = self.instance
+        return buf, self._fast_call(getattr(self.dll, fname),
+                                    (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
         """A typed C buffer (one type per reader) refreshed by one call; String and Binary: a list."""
@@ -122,11 +126,7 @@ class FastPaths:
         type_, vr = self._typed_vrs(names, "reading")
         if not TYPES[type_].numeric:
             return self._slow_reader(type_, names)
-        n = len(names)
-        f, fname, ctype = self._c_function("Get", type_)
-        buf = (ctype * n)()
-        inst = self.instance
-        return buf, self._fast_call(f, (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
+        return self._typed_call("Get", type_, vr)
 
     def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """A typed C buffer (one type per writer) pushed by one call; String and Binary: a list."""
@@ -135,11 +135,7 @@ class FastPaths:
         type_, vr = self._typed_vrs(names, "writing")
         if not TYPES[type_].numeric:
             return self._slow_writer(type_, names)
-        n = len(names)
-        f, fname, ctype = self._c_function("Set", type_)
-        buf = (ctype * n)()
-        inst = self.instance
-        return buf, self._fast_call(f, (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
+        return self._typed_call("Set", type_, vr)
 
     def stepper(self) -> Any:
         """do_step(t, h) as one C call (a FastFunction, inlined by the compiled step); Discard, Error and Fatal
