@@ -6,7 +6,6 @@ the stepper as C calls) cosim.fmi.fast_calls.
 """
 from __future__ import annotations
 
-import math
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -18,7 +17,7 @@ from cosim.core.variables import TYPES, Variable, convert
 from cosim.fmi import archive
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import capabilities, read_variables, unsupported_interface
+from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
 
 _variables = read_variables   # the name tests import
 
@@ -297,7 +296,7 @@ class FMUComponent(FastPaths, Component):
             if var.variability not in ("fixed", "tunable"):
                 raise ConfigError(f"component {self.name!r}: structural parameter {n!r} is {var.variability} "
                                   "and cannot be set")
-            low, high = self._declared_range(var)
+            low, high = declared_range(self.path, var)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or value != int(value) \
                     or not low <= value <= high:
                 raise ConfigError(f"component {self.name!r}: structural parameter {n!r} = {value!r} must be a whole "
@@ -307,22 +306,6 @@ class FMUComponent(FastPaths, Component):
         self._arrays = {}
         self._reset_arrays()
         self._pending = {n: v for n, v in self._pending.items() if n in self._variables}
-
-    def _declared_range(self, var: Variable) -> tuple[float, float]:
-        """min and max of a structural parameter as declared (read from the XML: fmpy keeps no min/max for the
-        unsigned types); a size is never negative."""
-        import xml.etree.ElementTree as ET
-        import zipfile
-
-        low, high = var.min, var.max
-        if low is None or high is None:
-            with zipfile.ZipFile(self.path) as zf:
-                root = ET.fromstring(zf.read("modelDescription.xml"))
-            for element in root.iter():
-                if element.get("name") == var.name and element.get("valueReference") == str(var.vr):
-                    low = float(element.get("min")) if low is None and element.get("min") else low
-                    high = float(element.get("max")) if high is None and element.get("max") else high
-        return max(0.0, low if low is not None else 0.0), high if high is not None else math.inf
 
     def _apply(self, values: Mapping[str, Any]) -> None:
         for key, vars_ in self._by_type(list(values)).items():

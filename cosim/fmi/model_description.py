@@ -7,6 +7,9 @@ Variable per element. FMPy's model_description.py is the reader; this module onl
 from __future__ import annotations
 
 import itertools
+import math
+import xml.etree.ElementTree as ET
+import zipfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -115,3 +118,17 @@ def capabilities(md: Any, interface: str) -> Capabilities:
         can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
         fixed_internal_step=float(fixed) if fixed else None,
         might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
+
+
+def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
+    """min and max of a structural parameter as declared (read from the XML: fmpy keeps no min/max for the
+    unsigned types); a size is never negative."""
+    low, high = var.min, var.max
+    if low is None or high is None:
+        with zipfile.ZipFile(path) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+        for element in root.iter():
+            if element.get("name") == var.name and element.get("valueReference") == str(var.vr):
+                low = float(element.get("min")) if low is None and element.get("min") else low
+                high = float(element.get("max")) if high is None and element.get("max") else high
+    return max(0.0, low if low is not None else 0.0), high if high is not None else math.inf
