@@ -28,7 +28,8 @@ _NAMES = {
     "Manipulator": "cosim.master.manipulators",
     "load": "cosim.formats.load",
     "FMUComponent": "cosim.fmi.cosimulation",
-    "load_scenario": "cosim.formats.scenario",
+    "load": "cosim.formats.load",
+    "load_scenario": "cosim.formats.load",
 }
 
 __all__ = sorted(_NAMES)

@@ -8,6 +8,7 @@ message lists the platforms it has).
 from __future__ import annotations
 
 import os
+import platform
 import posixpath
 import shutil
 import sys
@@ -105,15 +106,26 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
 
 
 def platform_folder(fmi_version: str) -> str:
-    """binaries/<folder> for this machine and FMI version (linux64, x86_64-linux, ...)."""
-    from fmus.build import platform_folder as folder
+    """binaries/<folder> for this machine and FMI version: linux64 style (FMI 2.0), x86_64-linux style (FMI 3.0)."""
+    machine = platform.machine().lower()
+    arch3 = {"amd64": "x86_64", "x86_64": "x86_64", "arm64": "aarch64", "aarch64": "aarch64",
+             "i386": "x86", "i686": "x86"}.get(machine, machine)
+    bits = "64" if sys.maxsize > 2 ** 32 else "32"
+    system = sys.platform
+    if fmi_version.startswith("2"):
+        prefix = "win" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
+        return prefix + bits
+    os_name = "windows" if system.startswith("win") else "darwin" if system == "darwin" else "linux"
+    return f"{arch3}-{os_name}"
 
-    return folder("2.0" if fmi_version.startswith("2") else "3.0")
+
+def shared_library_suffix() -> str:
+    """The file suffix of a shared library on this platform."""
+    return ".dll" if sys.platform.startswith("win") else ".dylib" if sys.platform == "darwin" else ".so"
 
 
 def binary_entry(fmi_version: str, model_identifier: str) -> str:
-    suffix = ".dll" if sys.platform.startswith("win") else ".dylib" if sys.platform == "darwin" else ".so"
-    return f"binaries/{platform_folder(fmi_version)}/{model_identifier}{suffix}"
+    return f"binaries/{platform_folder(fmi_version)}/{model_identifier}{shared_library_suffix()}"
 
 
 def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name: str | None = None) -> None:
@@ -134,18 +146,25 @@ def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name
 
 def extract(path: str | Path, name: str) -> str:
     """Extract the FMU into a new temporary folder cosim-<name>-*; the caller removes it (remove())."""
-    path = Path(path)
     check_archive(path, name)
-    folder = temp_folder(f"cosim-{name}-")
+    return unpack(path, f"cosim-{name}-")
+
+
+def unpack(path: str | Path, prefix: str) -> str:
+    """Extract the zip archive `path` into a new temporary folder (temp_folder: removed by remove(), or at
+    the latest when this process exits). An entry that would land outside it, or a damaged archive, is an
+    FMUError and leaves nothing behind."""
+    folder = temp_folder(prefix)
     try:
         with zipfile.ZipFile(path) as zf:
-            root = Path(folder).resolve()
-            for info in zf.infolist():
-                target = (root / info.filename).resolve()
-                if root not in target.parents and target != root:
-                    raise FMUError(f"component {name!r}: {str(path)!r} is refused: the archive entry "
-                                   f"{info.filename!r} would be written outside the extraction folder")
+            bad = [n for n in zf.namelist() if unsafe_entry(n)]
+            if bad:
+                raise FMUError(f"{str(path)!r} is refused: the archive entry {bad[0]!r} would be written outside "
+                               "the extraction folder (absolute path or '..')")
             zf.extractall(folder)
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
+        remove(folder)
+        raise FMUError(f"{str(path)!r} is a damaged or truncated zip archive ({exc})") from None
     except BaseException:
         remove(folder)
         raise
