@@ -96,6 +96,7 @@ def pair_raw(stop: float) -> None:
 def pair_engine(stop: float) -> None:
     from cosim.fmi.cosimulation import FMUComponent
     from cosim.core.system import System
+    from cosim.master.simulation import simulate
 
     system = System()
     system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=parameters("shank")))
@@ -103,8 +104,8 @@ def pair_engine(stop: float) -> None:
                             parameters={**parameters("hydraulic_servo"), "F_L0": 300.0}))
     system.connect("hydraulic_servo.F_rod", "shank.F_cyl")
     system.connect("shank.xc_dot", "hydraulic_servo.xc_dot")
-    system.simulate(start=0.0, stop=stop, step=STEP, algorithm="gauss-seidel",
-                    record=["shank.phi", "hydraulic_servo.F_L"])
+    simulate(system, start=0.0, stop=stop, step=STEP, algorithm="gauss-seidel",
+             record=["shank.phi", "hydraulic_servo.F_L"])
 
 
 def measure(run: Callable[[float], None], stop: float, repeat: int) -> float:

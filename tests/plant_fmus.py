@@ -10,8 +10,8 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
+from paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 
 
 def build(name: str, fmi_version: str = "2.0") -> Path:

@@ -4,8 +4,9 @@ from __future__ import annotations
 import subprocess
 import zipfile
 from pathlib import Path
+from paths import TESTS
 
-RAW = Path(__file__).resolve().parent / "fmus_raw"
+RAW = TESTS / "fmus_raw"
 
 
 def build_raw_fmu(folder: Path, out_dir: Path, fmi_version: str = "3.0") -> Path:

@@ -19,13 +19,12 @@ from __future__ import annotations
 import math
 import tomllib
 from collections.abc import Callable, Mapping
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
 from scipy.integrate import solve_ivp
+from paths import ROOT
 
-ROOT = Path(__file__).resolve().parents[1]
 STATE_NAMES = ("F_L", "x_v", "phi", "phi_dot")
 
 

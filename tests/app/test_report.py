@@ -1,0 +1,130 @@
+"""exo.report on a tiny spec: tables, CSVs and figures are written, tuning studies run, their parameters reproduce."""
+import csv
+import os
+import shlex
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from exo.report import make_report
+from paths import ROOT
+
+SCEN = ROOT / "scenarios"
+
+
+def _spec(tmp_path: Path) -> Path:
+    s = f'''
+title = "tiny"
+stop = 0.3
+window = [0.2, 0.3]
+workers = 2
+[controllers.smc]
+label = "SMC"
+[controllers.rbf]
+label = "RBF-SMC"
+gain = "controller.K"
+[signals]
+reference = "reference.F_d"
+actual = "sensor.F_L_sample"
+control = "controller.u"
+[errors.load]
+label = "F_L - F_d"
+signal = "sensor.F_L_sample"
+minus = "reference.F_d"
+[[cases]]
+name = "p2"
+label = "2 Hz"
+scenarios = {{ smc = "{SCEN / 'paper_smc_2hz.toml'}", rbf = "{SCEN / 'paper_rbf_2hz.toml'}" }}
+errors = ["load"]
+paper = {{ load = {{ smc = 3.2, rbf = 1.6, reduction = 50.0 }} }}
+figures = true
+[[comparisons]]
+name = "op"
+label = "operating point"
+overrides.smc = {{ "controller.K" = 5.0e6 }}
+overrides.rbf = {{ "controller.bias" = 5.0e6 }}
+[[comparisons]]
+name = "tuned"
+tune = true
+figures = false
+[tuning]
+case = "p2"
+objective = "e_rms + 0.0 * (u_rms + u_peak + u_tv + e_max)"
+evaluations = 10
+population = 5
+seed = 1
+seed_parameter = "sensor.seed"
+seeds = [0, 1]
+noisy = ["p2"]
+[tuning.variables.smc]
+"controller.K" = {{ low = 1.0e5, high = 5.0e6, scale = "log" }}
+"controller.use_acceleration" = {{ low = 0.0, high = 1.0, integer = true }}
+[tuning.variables.rbf]
+"controller.eta" = {{ low = 1.0, high = 1.0e3, scale = "log" }}
+"controller.n_nodes" = {{ low = 1, high = 5, integer = true }}
+[robustness]
+settings = "op"
+cases = ["p2"]
+variations = [{{ label = "K_q +20 %", scale = {{ "plant.K_q" = 1.2 }} }}]
+'''
+    p = tmp_path / "spec.toml"
+    p.write_text(s)
+    return p
+
+
+@pytest.fixture(scope="module")
+def report(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("report")
+    return make_report(_spec(tmp), tmp / "out")
+
+
+def test_report_writes_tables_figures_and_runs(report):
+    md, out = report, report.parent
+    text = md.read_text()
+    assert "operating point" in text and "Tuned parameters" in text and "Robustness" in text
+    assert (out / "fig_op_p2_smc.png").stat().st_size > 1000
+    assert (out / "fig_op_p2_rbf_gain.png").exists()
+    assert not (out / "fig_tuned_p2_smc.png").exists()
+    assert (out / "fig_tuning_convergence.png").stat().st_size > 1000
+    rows = list(csv.reader(open(out / "comparison.csv")))
+    assert rows[0][:3] == ["comparison", "case", "error"]
+    assert len(rows) == 3
+    smc_max = float(rows[1][3])
+    assert 0.0 < smc_max < 20.0
+    # the same budget for both studies; the scenario's own point (K = 5e6) is evaluated first and the low gain
+    # K = 1e5 cannot finish the reaching phase in 0.2 s, so the tuned SMC is at least as good as K = 5e6
+    hist = {c: pd.read_csv(out / "tuning" / c / "history.csv") for c in ("smc", "rbf")}
+    assert len(hist["smc"]) == len(hist["rbf"]) == 10
+    assert hist["smc"]["controller.K"].iloc[0] == pytest.approx(5.0e6, rel=1e-12)
+    assert hist["smc"]["best"].iloc[-1] <= hist["smc"]["objective"].iloc[0]
+    assert hist["smc"]["objective"].max() > 5 * hist["smc"]["best"].iloc[-1]
+    tuned = pd.read_csv(out / "tuned.csv")
+    assert list(tuned["controller"]) == ["smc", "rbf"] and (tuned["runs"] == 2).all()
+    smc = tuned[tuned["controller"] == "smc"].iloc[0]
+    assert smc["rms_mean"] == hist["smc"]["best"].iloc[-1] and smc["rms_std"] == 0.0   # ideal sensor: seeds agree
+    assert len(list((out / "runs").glob("*.csv"))) == 2 * 2 + 2
+    rob = list(csv.reader(open(out / "robustness.csv")))
+    assert len(rob) == 2 and rob[1][2] == "K_q +20 %"
+
+
+def test_tuned_parameters_reproduce_with_cosim_run(report, tmp_path):
+    """The printed `cosim run --set ...` line, run on its own, gives the reported steady-state RMS error."""
+    out, text = report.parent, report.read_text()
+    tuned = pd.read_csv(out / "tuned.csv").set_index("controller")
+    lines = [ln for ln in text.splitlines() if ln.startswith("cosim run ")]
+    assert len(lines) == 2
+    for line, ctrl in zip(lines, ("smc", "rbf")):
+        args = shlex.split(line)
+        csv_path = tmp_path / f"{ctrl}.csv"
+        args[args.index("-o") + 1] = str(csv_path)
+        proc = subprocess.run([sys.executable, "-m", "cosim.cli", *args[1:], "--quiet"], capture_output=True,
+                              text=True, cwd=os.getcwd())
+        assert proc.returncode == 0, proc.stderr
+        df = pd.read_csv(csv_path)
+        m = (df["time"] >= 0.2 - 1e-9) & (df["time"] <= 0.3 + 1e-9)
+        e = (df["sensor.F_L_sample"] - df["reference.F_d"])[m].to_numpy()
+        assert np.sqrt(np.mean(e * e)) == pytest.approx(tuned.loc[ctrl, "rms_mean"], rel=1e-8)
