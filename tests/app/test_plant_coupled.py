@@ -178,7 +178,7 @@ step = 1e-3
 algorithm = "gauss-seidel"
 order = ["shank", "hydraulic_servo"]
 [components.command]
-class = "test_plant_coupled:SineCommand"
+class = "app.test_plant_coupled:SineCommand"
 [components.shank]
 config = "{ref.ROOT / 'components' / 'shank.toml'}"
 [components.hydraulic_servo]
