@@ -208,8 +208,6 @@ def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, 
     import pandas as pd
     from scipy.optimize import differential_evolution
 
-    from cosim.studies.sweep import Sweep, run_sweep
-
     folder = Path(out_dir) if out_dir is not None else None
     names = [v.name for v in study.variables]
     rows: list[dict[str, Any]] = []
@@ -217,24 +215,7 @@ def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, 
 
     def evaluate(x: np.ndarray) -> np.ndarray:
         points = [study.point(col) for col in np.atleast_2d(x.T)]
-        batch = rows[-1]["batch"] + 1 if rows else 0
-        sweep = Sweep(study.scenario, grid=study.replicates, cases=points, fixed=study.fixed, metrics=study.metrics,
-                      window=study.window, stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
-        summary = run_sweep(sweep, out_dir=folder, workers=workers, scheduler=scheduler)
-        values = np.full(len(points), FAILED)
-        for i, point in enumerate(points):
-            runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
-            failed = runs[runs["status"] != "ok"]
-            ok = failed.empty
-            metrics = {m: float(runs[m].mean()) for m in study.metrics} if ok else {}
-            value = study.objective_value(metrics) if ok else math.nan
-            if math.isfinite(value):
-                values[i] = value
-                best[0] = min(best[0], value)
-            rows.append({"evaluation": len(rows) + 1, "batch": batch, **point,
-                         **{m: metrics.get(m, math.nan) for m in study.metrics}, "objective": value,
-                         "best": best[0], "status": "ok" if ok else "failed",
-                         "error": "" if ok else failed["error"].iloc[0]})
+        values = _generation(study, points, rows, best, folder, workers, scheduler)
         if progress:
             import sys
             print(f"{study.where}: {len(rows)} of {study.evaluations} evaluations, best {best[0]:.6g}",
@@ -261,6 +242,33 @@ def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, 
     top = ok.loc[ok["objective"].astype(float).idxmin()]
     return StudyResult(best={n: _plain(top[n]) for n in names}, value=float(top["objective"]),
                        metrics={m: float(top[m]) for m in study.metrics}, history=history, study=study)
+
+
+def _generation(study: Study, points: list[dict[str, Any]], rows: list[dict[str, Any]], best: list[float],
+                folder: Path | None, workers: int, scheduler: Any) -> np.ndarray:
+    """Evaluate one population as one sweep (replicates x points); append a history row per point (updating
+    best[0]); return the objective values (FAILED for a point whose runs did not all succeed)."""
+    from cosim.studies.sweep import Sweep, run_sweep
+
+    batch = rows[-1]["batch"] + 1 if rows else 0
+    sweep = Sweep(study.scenario, grid=study.replicates, cases=points, fixed=study.fixed, metrics=study.metrics,
+                  window=study.window, stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
+    summary = run_sweep(sweep, out_dir=folder, workers=workers, scheduler=scheduler)
+    values = np.full(len(points), FAILED)
+    for i, point in enumerate(points):
+        runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
+        failed = runs[runs["status"] != "ok"]
+        ok = failed.empty
+        metrics = {m: float(runs[m].mean()) for m in study.metrics} if ok else {}
+        value = study.objective_value(metrics) if ok else math.nan
+        if math.isfinite(value):
+            values[i] = value
+            best[0] = min(best[0], value)
+        rows.append({"evaluation": len(rows) + 1, "batch": batch, **point,
+                     **{m: metrics.get(m, math.nan) for m in study.metrics}, "objective": value,
+                     "best": best[0], "status": "ok" if ok else "failed",
+                     "error": "" if ok else failed["error"].iloc[0]})
+    return values
 
 
 def _plain(value: Any) -> Any:

@@ -17,6 +17,7 @@ import os
 import socket
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -306,6 +307,7 @@ def run_case(task: RunTask) -> dict[str, Any]:
     except Exception as exc:
         row["status"] = "failed"
         row["error"] = _message(exc)
+        row["traceback"] = traceback.format_exc()    # from the worker's process: the master shows it under --debug
     if task.csv is not None and Path(task.csv).exists():
         if row["status"] == "ok" and not task.keep_csv:
             Path(task.csv).unlink()
