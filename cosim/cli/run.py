@@ -1,0 +1,102 @@
+"""`cosim run` and `cosim validate`: a scenario (TOML or SSP) run to its CSV, or checked without stepping."""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _output_file, add_set, overrides_from, plural,
+                               progress, shown)
+from cosim.core.errors import ConfigError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    r = sub.add_parser("run", help="run a scenario and write its CSV")
+    r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
+    r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
+                   "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
+    add_set(r)
+    r.add_argument("--stop-time", type=float, metavar="SECONDS",
+                   help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--isolate-all", action="store_true",
+                   help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
+                   "message); model-exchange FMUs stay in the master process, with a note")
+    r.add_argument("--timeout", type=float, metavar="SECONDS",
+                   help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
+    r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check a scenario without running it")
+    v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
+    add_set(v, "override a parameter, as cosim run --set (repeatable)")
+    v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
+    v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
+    v.set_defaults(func=cmd_validate)
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from cosim.formats.load import load
+    from cosim.master.timeout import RunTimeout
+
+    _expect_kind(args.scenario, "run")
+    sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
+              isolate=True if args.isolate_all else None)
+    csv = Path(args.output) if args.output else sc.csv_path()
+    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
+    if args.timeout is not None and not args.timeout > 0:
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
+    execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    execution.timeout = args.timeout
+    execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
+    try:
+        result = execution.execute()
+    except RunTimeout as exc:
+        print(f"error: {exc} (--timeout)", file=sys.stderr)
+        return EXIT_TIMEOUT
+    finally:
+        rows = execution.recorder.rows_written
+        if rows and execution.result.steps < sc.experiment.n_steps and execution.result.terminated is None:
+            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+    _summary(args.scenario, sc, execution, result, csv)
+    return 0
+
+
+def _summary(path: str, sc, execution, result, csv: Path) -> None:
+    exp = sc.experiment
+    sim = exp.stop - exp.start
+    print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
+          f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, step {exp.step:g} s, "
+          f"{exp.start:g} .. {exp.stop:g} s")
+    speed = (f"{sim / result.wall_time:.1f}x real time" if result.wall_time >= 0.01
+             else "too short to time")   # below 10 ms the factor is timer noise
+    print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
+          f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
+    for note in dict.fromkeys(sc.notes + result.notes):   # once each, wherever the execution puts them
+        print(f"  note: {note}")
+    for comp in execution.system.components:
+        warned = comp.warnings_note()
+        if warned:
+            print(f"  note: {warned}")
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    """Every check `run` makes before its first step (the run is prepared and initialised, not stepped)."""
+    from cosim.formats.load import load
+
+    _expect_kind(args.scenario, "validate")
+    sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
+    execution = sc.execution(csv=False, keep=False)
+    result = execution.validate()
+    system = execution.system
+    order, cycles = system.stepping_order()
+    print(f"{args.scenario}: OK")
+    print(f"  components ({len(order)}), stepping order: {' -> '.join(order)}")
+    for cyc in cycles:
+        print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
+    print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
+          f"; algorithm: {sc.experiment.algorithm}")
+    for note in result.notes:
+        print(f"  note: {note}")
+    return 0
