@@ -25,6 +25,7 @@ LEVELS = {"core": 0, "master": 1, "fmi": 1, "formats": 2, "studies": 3, "cli": 4
 MAX_MODULE_LINES = 400
 MAX_FUNCTION_LINES = 60
 # Probes of component methods the contract (cosim.core.component.Component) declares with a default.
+ENTRY_POINT_GROUPS = ("cosim.commands", "cosim.fmu_resolvers")
 PROBED = ("status_error", "reset", "warnings_note", "to_inner", "inline", "model_description", "capabilities",
           "log_tail", "inner_names")
 
@@ -229,6 +230,8 @@ def test_the_dotted_module_names_in_the_docs_exist():
     for doc in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]:
         for i, line in enumerate(doc.read_text().splitlines(), 1):
             for name in dotted.findall(line):
+                if name in ENTRY_POINT_GROUPS:
+                    continue
                 parts = name.split(".")
                 k = max(n for n in range(1, len(parts) + 1) if ".".join(parts[:n]) in MODULES)
                 rest = parts[k:]

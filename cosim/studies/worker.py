@@ -106,7 +106,7 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 
 def _build(task: RunTask) -> _Entry:
-    from cosim.core.component import PythonComponent
+    from cosim.core.component import Component, PythonComponent
     from cosim.formats.scenario import load_scenario
 
     global _blas
@@ -123,7 +123,7 @@ def _build(task: RunTask) -> _Entry:
                     entry.snapshots[name] = comp.get_state()
                 except Exception:          # state that does not deep-copy: build afresh for every run
                     entry.reusable = False
-            elif not callable(getattr(comp, "reset", None)):
+            elif type(comp).reset is Component.reset:    # the contract's default raises: it cannot reset
                 entry.reusable = False
         if entry.reusable:
             for comp in system.components:
