@@ -41,9 +41,6 @@ def peak_abs(x: Any) -> float:
     return float(np.max(np.abs(np.asarray(x, dtype=float))))
 
 
-_rms = rms
-
-
 def _reduce(fn: Callable[[Any], Any]) -> Callable[[Any], float]:
     def reduce(x: Any) -> float:
         x = np.asarray(x, dtype=float)
@@ -73,7 +70,7 @@ def _percentile(x: Any, q: Any) -> float:
 
 FUNCTIONS: dict[str, Callable[..., Any]] = {
     # reductions over the window -> one number
-    "max": _reduce(np.max), "min": _reduce(np.min), "mean": _reduce(np.mean), "rms": _reduce(_rms),
+    "max": _reduce(np.max), "min": _reduce(np.min), "mean": _reduce(np.mean), "rms": _reduce(rms),
     "std": _reduce(np.std), "var": _reduce(np.var), "sum": _reduce(np.sum), "median": _reduce(np.median),
     "ptp": _reduce(np.ptp), "first": _reduce(_first), "last": _reduce(_last),
     "percentile": _percentile,
