@@ -1,7 +1,7 @@
 """Driving a run step by step (`cosim.Simulation`), and user observers and manipulators plugged into a run.
 
 References: an uninterrupted run of the same scenario (stepping by hand changes nothing), the same change made by a
-scheduled event, and an analytic integral.
+scheduled event, and an exact sum.
 """
 from __future__ import annotations
 
@@ -31,7 +31,7 @@ def path(tmp_path):
     return out
 
 
-def test_the_issue_example_runs_as_written_and_changes_nothing(path):
+def test_the_issue_example_runs_as_written(path):
     with Simulation(load_scenario(path)) as sim:
         sim.advance_to(0.5)
         force = sim.get("plant.F_L")
@@ -42,7 +42,11 @@ def test_the_issue_example_runs_as_written_and_changes_nothing(path):
     assert len(df) == 502 and df["time"].iloc[-1] == pytest.approx(0.501)
     assert force == df.loc[500, "plant.F_L"]              # the value at t = 0.5 s, as recorded
     whole = run_scenario(load_scenario(path, stop_time=0.501), csv=False)
-    pd.testing.assert_frame_equal(df, whole)              # K was already 1e6: the same run as without stepping
+    pd.testing.assert_frame_equal(df.iloc[:501], whole.iloc[:501])    # stepping by hand to 0.5 s changes nothing
+    scheduled = load_scenario(path, stop_time=0.501)
+    scheduled.events.append(Event(0.5, {"controller.K": 1e6}))
+    pd.testing.assert_frame_equal(df, run_scenario(scheduled, csv=False))   # the set acts as an event at 0.5 s
+    assert df["controller.u"].iloc[-1] != whole["controller.u"].iloc[-1]   # K was 5e6 (components/smc.toml)
 
 
 def test_set_between_steps_is_the_same_as_a_scheduled_event(path):
@@ -94,10 +98,11 @@ class Events(Observer):
 
 
 class Push(Manipulator):
-    """Sets the integrator's free input to `value` from base step `k0` on, at every step."""
+    """Sets the integrator's free input to `value` (twice it on odd steps) from base step `k0` on, at every step."""
 
     def __init__(self, k0: int, value: float) -> None:
         self.k0, self.value = k0, value
+        self.steps: list[int] = []
 
     def start(self, execution) -> None:
         self.component = execution.system.component("i")
@@ -106,7 +111,9 @@ class Push(Manipulator):
         return max(k, self.k0)
 
     def before_step(self, k: int) -> None:
-        self.component.set({"u": self.value * (1 + k % 2)})
+        self.steps.append(k)
+        if k >= self.k0:           # before_step(0) comes always, before the start values are read
+            self.component.set({"u": self.value * (1 + k % 2)})
 
 
 def test_a_user_observer_and_manipulator_in_a_run():
@@ -114,9 +121,10 @@ def test_a_user_observer_and_manipulator_in_a_run():
     system = System()
     system.add(Integrator("i"))
     h, n = 0.125, 8
-    observer = Events()
+    observer, push = Events(), Push(3, 1.0)
     df = Execution(system, Experiment(start=0.0, stop=n * h, step=h), observers=[observer],
-                   manipulators=[Push(3, 1.0)]).run()
+                   manipulators=[push]).run()
+    assert push.steps == [0, 3, 4, 5, 6, 7]       # step 0 always, then each step next_step names
     u = [0.0 if k < 3 else 1.0 * (1 + k % 2) for k in range(n)]
     expected = np.concatenate([[0.0], np.cumsum(np.array(u) * h)])
     np.testing.assert_array_equal(df["i.y"].to_numpy(), expected)
