@@ -12,11 +12,11 @@ import os
 import re
 import subprocess
 import sys
-from collections import defaultdict
 from pathlib import Path
 
 import pytest
 
+from cosim.core.graph import strongly_connected_components
 from paths import ROOT
 
 PACKAGES = ("cosim", "fmus", "components", "exo")
@@ -74,50 +74,10 @@ def _where(a: str, b: str) -> str:
 
 
 def _cycles(graph: dict[str, dict[str, int]]) -> list[list[str]]:
-    """Strongly connected components with more than one module (Tarjan, iterative)."""
-    index: dict[str, int] = {}
-    low: dict[str, int] = {}
-    stack: list[str] = []
-    on_stack: set[str] = set()
-    result = []
-    counter = 0
-    for root in sorted(graph):
-        if root in index:
-            continue
-        work = [(root, iter(sorted(graph[root])))]
-        index[root] = low[root] = counter
-        counter += 1
-        stack.append(root)
-        on_stack.add(root)
-        while work:
-            node, children = work[-1]
-            for child in children:
-                if child not in graph:
-                    continue
-                if child not in index:
-                    index[child] = low[child] = counter
-                    counter += 1
-                    stack.append(child)
-                    on_stack.add(child)
-                    work.append((child, iter(sorted(graph[child]))))
-                    break
-                if child in on_stack:
-                    low[node] = min(low[node], index[child])
-            else:
-                work.pop()
-                if work:
-                    low[work[-1][0]] = min(low[work[-1][0]], low[node])
-                if low[node] == index[node]:
-                    scc = []
-                    while True:
-                        member = stack.pop()
-                        on_stack.discard(member)
-                        scc.append(member)
-                        if member == node:
-                            break
-                    if len(scc) > 1:
-                        result.append(sorted(scc))
-    return result
+    """The strongly connected components with more than one module: the import cycles."""
+    nodes = sorted(graph)
+    edges = [(a, b) for a in nodes for b in sorted(graph[a]) if b in graph]
+    return sorted(sorted(c) for c in strongly_connected_components(nodes, edges) if len(c) > 1)
 
 
 def _engine(name: str) -> bool:
