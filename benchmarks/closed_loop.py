@@ -12,7 +12,7 @@ import argparse
 import time
 from pathlib import Path
 
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = ["paper_smc_2hz", "paper_rbf_2hz", "paper_rbf_10hz", "rig_rbf_2hz"]

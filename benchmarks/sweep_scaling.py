@@ -16,7 +16,7 @@ import time
 from pathlib import Path
 
 from cosim.master.execution import run_scenario
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.studies.sweep import Sweep, clear_cache, run_sweep, shutdown_workers
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cosim.master.execution import run_scenario
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from paths import ROOT
 
 SCEN = ROOT / "scenarios"

@@ -7,7 +7,7 @@ import pytest
 
 from components.friction_compensation import FrictionCompensation, friction_curve, tracking_gains
 from cosim.master.execution import run_scenario
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from reference_plant import friction, hydraulic_defaults
 from paths import ROOT
 

@@ -165,7 +165,7 @@ def test_power_balance_of_the_coupling(runs) -> None:
 
 def test_component_configs_in_a_scenario(tmp_path, runs) -> None:
     """components/*.toml load through a scenario and give the same run as the parameters set in code."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     scenario = tmp_path / "plant.toml"
     scenario.write_text(f"""

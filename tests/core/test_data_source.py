@@ -14,7 +14,7 @@ from cosim import System
 from cosim.core.data_source import DataSource
 from cosim.core.errors import ConfigError
 from cosim.master.execution import run_scenario
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.master.simulation import simulate
 from paths import ROOT
 

@@ -76,7 +76,8 @@ def test_a_step_that_is_a_multiple_gives_no_note(tmp_path, capsys, sampler):
 def test_every_wrapper_passes_the_capabilities_through(build_test_fmu, sampler, version):
     from cosim.fmi.isolation.proxy import IsolatedFMUComponent
     from cosim.fmi.mapping import RenamedComponent
-    from cosim.fmi.model_exchange import MEComponent, open_fmu
+    from cosim.fmi.model_exchange import MEComponent
+    from cosim.fmi.opening import open_fmu
 
     path = sampler if version == "3.0" else build_test_fmu("first_order_lag", "2.0")
     plain = open_fmu("m", path)

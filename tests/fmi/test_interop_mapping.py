@@ -12,7 +12,7 @@ from fmpy.validation import validate_fmu
 from cosim.core.errors import ConfigError
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.mapping import RenamedComponent, parse_map
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from fmus.build import builtin_fmu
 from fmus.renamed import EXTERNAL_SERVO_NAMES, external_servo_fmu
 from paths import ROOT

@@ -16,7 +16,7 @@ from fmpy.validation import validate_fmu
 from cosim.core.component import PythonComponent
 from cosim.master.execution import Execution
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 from fmus.build import builtin_fmu

@@ -10,8 +10,9 @@ from scipy.linalg import expm
 
 from cosim.core.errors import ConfigError, FMUError
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.fmi.model_exchange import MEComponent, open_fmu, strip_co_simulation
-from cosim.formats.scenario import load_scenario
+from cosim.fmi.model_exchange import MEComponent
+from cosim.fmi.opening import open_fmu, strip_co_simulation
+from cosim.formats.load import load_scenario
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 

@@ -8,7 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent, strip_co_simulation
+from cosim.fmi.model_exchange import MEComponent
+from cosim.fmi.opening import DEFAULT_RTOL, strip_co_simulation
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 
@@ -49,7 +50,7 @@ def test_default_experiment_tolerance_reaches_the_integrator(build_test_fmu, tmp
 
 
 def test_scenario_solver_rtol_overrides_the_fmu(build_test_fmu, tmp_path):
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     tight = _with_tolerance(strip_co_simulation(build_test_fmu("dahlquist", "2.0"), tmp_path / "p.fmu"),
                             tmp_path / "tight.fmu", "1e-11")

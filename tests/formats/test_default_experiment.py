@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cosim.cli import main
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from paths import TESTS
 
 PYCOMPS = TESTS / "pycomps.py"

@@ -9,8 +9,9 @@ import numpy as np
 import pandas as pd
 
 from cosim.fmi.isolation.proxy import IsolatedFMUComponent
-from cosim.fmi.model_exchange import MEComponent, strip_co_simulation
-from cosim.formats.scenario import load_scenario
+from cosim.fmi.model_exchange import MEComponent
+from cosim.fmi.opening import strip_co_simulation
+from cosim.formats.load import load_scenario
 from cosim.formats.ssp_import import export_ssp, load_ssp
 
 SCENARIO = """

@@ -10,7 +10,7 @@ import pytest
 from cosim.cli import main
 from cosim.core.errors import CosimError
 from cosim.master.execution import run_scenario
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 
 LOOP = """
 connections = ["src.y -> lag.u"]

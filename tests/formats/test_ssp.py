@@ -12,7 +12,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.core.errors import ConfigError
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.formats.ssp_import import NS, export_ssp, load_ssp
 from interop_tools import isolated, libcosim_ssp
 from paths import ROOT

@@ -11,7 +11,7 @@ import pandas as pd
 import pytest
 
 from cosim.core.errors import ConfigError
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.formats.ssp_import import COMPONENT_OPTIONS, export_ssp, load_ssp
 from paths import ROOT
 

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from exo.report import _system_figure
-from cosim.formats.scenario import load_scenario
+from cosim.formats.load import load_scenario
 from cosim.formats.diagram import describe, scenario_picture, to_dot
 
 

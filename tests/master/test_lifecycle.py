@@ -48,7 +48,7 @@ def test_terminating_fmu_ends_the_run_normally(tmp_path, capsys, build_test_fmu,
 @pytest.mark.parametrize("version", VERSIONS)
 def test_termination_with_every_keeps_the_last_row(tmp_path, build_test_fmu, version):
     """`every = 7` would skip t = 0.3; the row at the termination time is kept anyway."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     fmu = build_test_fmu("stopper", version)
     sc = load_scenario(_scenario(tmp_path, fmu, '[output]\nevery = 7\n'))
