@@ -17,6 +17,7 @@ import os
 import socket
 import threading
 import time
+import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -105,7 +106,7 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 
 def _build(task: RunTask) -> _Entry:
-    from cosim.core.component import PythonComponent
+    from cosim.core.component import Component, PythonComponent
     from cosim.formats.scenario import load_scenario
 
     global _blas
@@ -122,7 +123,7 @@ def _build(task: RunTask) -> _Entry:
                     entry.snapshots[name] = comp.get_state()
                 except Exception:          # state that does not deep-copy: build afresh for every run
                     entry.reusable = False
-            elif not callable(getattr(comp, "reset", None)):
+            elif type(comp).reset is Component.reset:    # the contract's default raises: it cannot reset
                 entry.reusable = False
         if entry.reusable:
             for comp in system.components:
@@ -306,6 +307,7 @@ def run_case(task: RunTask) -> dict[str, Any]:
     except Exception as exc:
         row["status"] = "failed"
         row["error"] = _message(exc)
+        row["traceback"] = traceback.format_exc()    # from the worker's process: the master shows it under --debug
     if task.csv is not None and Path(task.csv).exists():
         if row["status"] == "ok" and not task.keep_csv:
             Path(task.csv).unlink()
