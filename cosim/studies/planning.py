@@ -105,7 +105,7 @@ def _run_id(scenario_bytes: bytes, stop_time: float | None, params: Mapping[str,
 
 def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     """The sweep's runs, checked against its scenario before anything runs."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     path = sweep.scenario_path()
     if not path.exists():

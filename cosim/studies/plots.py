@@ -44,7 +44,7 @@ def check_image_path(output: Path) -> None:
 
 def scenario_units(scenario: Path) -> dict[str, str]:
     """'component.variable' -> unit of every variable with a unit in the scenario's components (built, not run)."""
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     system = load_scenario(scenario).build()
     try:

@@ -107,7 +107,7 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 def _build(task: RunTask) -> _Entry:
     from cosim.core.component import Component, PythonComponent
-    from cosim.formats.scenario import load_scenario
+    from cosim.formats.load import load_scenario
 
     global _blas
     scenario = load_scenario(task.scenario, stop_time=task.stop_time)
