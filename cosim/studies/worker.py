@@ -106,7 +106,7 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 
 def _build(task: RunTask) -> _Entry:
-    from cosim.core.component import Component, PythonComponent
+    from cosim.core.component import PythonComponent
     from cosim.formats.load import load_scenario
 
     global _blas
@@ -123,7 +123,7 @@ def _build(task: RunTask) -> _Entry:
                     entry.snapshots[name] = comp.get_state()
                 except Exception:          # state that does not deep-copy: build afresh for every run
                     entry.reusable = False
-            elif type(comp).reset is Component.reset:    # the contract's default raises: it cannot reset
+            elif not _can_reset(comp):
                 entry.reusable = False
         if entry.reusable:
             for comp in system.components:
@@ -133,6 +133,15 @@ def _build(task: RunTask) -> _Entry:
         entry.free()
         raise
     return entry
+
+
+def _can_reset(comp: Any) -> bool:
+    """Whether the component's class implements reset (the contract's Component.reset, where declared, only
+    raises: such a component is built afresh for every run)."""
+    from cosim.core.component import Component
+
+    own = getattr(type(comp), "reset", None)
+    return own is not None and own is not getattr(Component, "reset", None)
 
 
 _blas: Any = None

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 
 from cosim.master.algorithm import Experiment
-from cosim.core.component import PythonComponent
+from cosim.core.component import FastFunction, PythonComponent
 from cosim.master.execution import Execution
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.master.manipulators import Event
@@ -128,8 +128,8 @@ def test_fast_path_reader_and_writer_with_elements(array_gain):
         comp.exit_initialization()
         buf, fetch = comp.reader(["sum", "y[2]", "u[0]", "y[0]", "y[2]"])
         wbuf, flush = comp.writer(["u[2]", "k[1]"])
-        assert not hasattr(fetch, "inline") and not hasattr(flush, "inline")
-        assert hasattr(comp.reader(["sum", "time"])[1], "inline")
+        assert not isinstance(fetch, FastFunction) and not isinstance(flush, FastFunction)
+        assert isinstance(comp.reader(["sum", "time"])[1], FastFunction)
         fetch()
         assert list(buf) == [10.5, 12.0, 0.5, 0.5, 12.0]
         comp.set({"u[0]": 8.0})

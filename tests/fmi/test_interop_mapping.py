@@ -9,6 +9,7 @@ import pytest
 from fmpy import read_model_description
 from fmpy.validation import validate_fmu
 
+from cosim.core.component import FastFunction
 from cosim.core.errors import ConfigError
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.mapping import RenamedComponent, parse_map
@@ -93,12 +94,13 @@ def test_map_cannot_hide_a_variable(build_test_fmu):
 
 
 def test_renamed_component_keeps_the_fast_path(build_test_fmu):
-    """Readers and steppers are the FMU's own (inlined ctypes calls), so renaming costs nothing per step."""
+    """Readers and steppers are the FMU's own (FastFunctions the compiled step inlines), so renaming costs nothing
+    per step."""
     comp = RenamedComponent(FMUComponent("lag", build_test_fmu("first_order_lag")), parse_map({"out": "y"}, "t"))
     comp.instantiate()
     try:
         _, fetch = comp.reader(["out"])
-        assert hasattr(fetch, "inline")
+        assert isinstance(fetch, FastFunction)
         assert comp.fmi_version == "2.0" and comp.can_get_set_state
     finally:
         comp.free()
