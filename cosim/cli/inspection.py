@@ -18,8 +18,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_inspect(args: argparse.Namespace) -> int:
     import fmpy
 
-    from cosim.fmi.model_description import read_variables
-    from cosim.fmi.opening import interfaces, open_fmu, unsupported_interface
+    from cosim.fmi.model_description import interfaces, read_variables, unsupported_interface
+    from cosim.fmi.opening import open_fmu
     from cosim.fmi.resolvers import resolve_fmu
 
     path = args.fmu
@@ -39,7 +39,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     print(f"  interfaces: {', '.join(interfaces(md))}")
     if comp is None:
         print(f"  cannot run: {unsupported_interface('fmu', path, md).split('; ', 1)[-1]}")
-        variables = read_variables(md)
+        variables = read_variables(md, md.fmiVersion.startswith("3"))
     else:
         print("  capabilities: " + _capabilities(comp.capabilities))
         variables = comp.variables
