@@ -140,8 +140,7 @@ def _can_reset(comp: Any) -> bool:
     raises: such a component is built afresh for every run)."""
     from cosim.core.component import Component
 
-    own = getattr(type(comp), "reset", None)
-    return own is not None and own is not getattr(Component, "reset", None)
+    return any("reset" in vars(cls) for cls in type(comp).__mro__ if cls is not Component)
 
 
 _blas: Any = None
