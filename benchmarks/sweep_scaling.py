@@ -15,7 +15,7 @@ import os
 import time
 from pathlib import Path
 
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.formats.load import load_scenario
 from cosim.studies.sweep import Sweep, clear_cache, run_sweep, shutdown_workers
 

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 
 def friction_curve(v: float, F_c: float, F_s: float, v_s: float, b: float,

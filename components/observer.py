@@ -57,7 +57,7 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 from .hydraulics import component_coefficients, declare_hydraulic_parameters
 

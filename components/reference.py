@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 GAIT_COEFFICIENTS_DEG = (-2.149, (-0.581, 7.168), (2.851, -7.660), (-2.730, 1.000), (2.092, -0.543))
 

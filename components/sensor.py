@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 _BLOCK = 4096
 

@@ -29,7 +29,7 @@ replaces the switching gain K by the network output.
 """
 from __future__ import annotations
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 from .hydraulics import component_coefficients, declare_hydraulic_parameters
 

@@ -21,7 +21,7 @@ _NAMES = {
     "Experiment": "cosim.core.experiment",
     "Event": "cosim.master.manipulators",
     "Execution": "cosim.master.execution",
-    "run_scenario": "cosim.master.execution",
+    "run_scenario": "cosim.master.simulation",
     "simulate": "cosim.master.simulation",
     "Simulation": "cosim.master.simulation",
     "Observer": "cosim.master.observers",

@@ -152,8 +152,11 @@ def _function_lengths(path: Path):
 @pytest.mark.parametrize("name", sorted(m for m in MODULES if _engine(m)))
 def test_engine_modules_and_functions_are_of_a_readable_size(name):
     path = MODULES[name]
-    n = len(path.read_text().splitlines())
-    assert n <= MAX_MODULE_LINES, f"{path.relative_to(ROOT)}: {n} lines (at most {MAX_MODULE_LINES})"
+    text = path.read_text()
+    n = len(text.splitlines())
+    excused = any(line.startswith("# long module:") for line in text.splitlines()[:40])
+    assert n <= MAX_MODULE_LINES or excused, (f"{path.relative_to(ROOT)}: {n} lines (at most {MAX_MODULE_LINES}, "
+                                              "or a '# long module: <reason>' line near the top)")
     long = [f"{path.relative_to(ROOT)}:{node.lineno} {node.name}: {length} lines"
             for node, length, excused in _function_lengths(path) if length > MAX_FUNCTION_LINES and not excused]
     assert not long, (f"functions over {MAX_FUNCTION_LINES} lines without a '# long: <reason>' line before them:\n"

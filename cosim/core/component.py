@@ -210,9 +210,3 @@ class Component(ABC):
     def inputs(self) -> list[str]:
         return [v.name for v in self.variables.values() if v.causality == "input"]
 
-
-def __getattr__(name: str) -> Any:
-    if name == "PythonComponent":     # its home is python_component.py; this old import path still works
-        from cosim.core.python_component import PythonComponent
-        return PythonComponent
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -144,6 +144,7 @@ def _load(target: str, class_dir: Path | None) -> tuple[type, str | None, Path |
     return cls, file.name, file
 
 
+# long: one linear recipe (check the class, stage its sources and requirements, build with PythonFMU) read in order
 def export_component(target: str, output: str | Path, parameters: Mapping[str, Any] | None = None,
                      class_dir: str | Path | None = None, model_name: str | None = None) -> Path:
     """Build `target` ('package.module:Class') as the FMI 2.0 co-simulation FMU `output`; return its path.

@@ -132,7 +132,7 @@ class OutputSpec:
 
 @dataclass
 class Scenario:
-    """A parsed scenario: build its system, or run it (cosim.master.execution.run_scenario)."""
+    """A parsed scenario: build its system, or run it (cosim.master.simulation.run_scenario)."""
 
     path: Path
     experiment: Experiment

@@ -281,15 +281,3 @@ def _lifecycle(comp: Any, method: str, *args: Any) -> None:
         raise ComponentError(f"component {comp.name!r}: {method} raised {type(exc).__name__}: {exc}",
                              component=comp.name) from exc
 
-
-def run_scenario(scenario: Any, csv: str | Path | None = None, progress: bool = False,
-                 keep: bool = True):
-    """Run a loaded scenario (cosim.formats.scenario.Scenario); return the recorded DataFrame.
-
-    `csv` overrides the scenario's [output] csv; pass False to write no file.
-    """
-    from cosim.master.simulation import Simulation
-
-    with Simulation(scenario, csv=csv, progress=progress, keep=keep) as sim:
-        sim.run()
-        return sim.results()

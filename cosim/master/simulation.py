@@ -169,3 +169,14 @@ def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float 
                      input_approximation=options.pop("input_approximation", "zoh"),
                      strict_fixed_step=options.pop("strict_fixed_step", False))
     return Execution(system, exp, record=record, **options).run()
+
+
+def run_scenario(scenario: Any, csv: str | Path | None = None, progress: bool = False,
+                 keep: bool = True):
+    """Run a loaded scenario (cosim.formats.scenario.Scenario); return the recorded DataFrame.
+
+    `csv` overrides the scenario's [output] csv; pass False to write no file.
+    """
+    with Simulation(scenario, csv=csv, progress=progress, keep=keep) as sim:
+        sim.run()
+        return sim.results()

@@ -106,7 +106,7 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 
 def _build(task: RunTask) -> _Entry:
-    from cosim.core.component import PythonComponent
+    from cosim.core.python_component import PythonComponent
     from cosim.formats.load import load_scenario
 
     global _blas

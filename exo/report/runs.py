@@ -9,7 +9,7 @@ from typing import Any
 
 from cosim.core.errors import ConfigError, CosimError
 from cosim.formats.load import load_scenario
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.studies.metrics import peak_abs, rms
 from exo.report.spec import _Spec
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.formats.load import load_scenario
 from paths import ROOT
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from components.friction_compensation import FrictionCompensation, friction_curve, tracking_gains
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.formats.load import load_scenario
 from reference_plant import friction, hydraulic_defaults
 from paths import ROOT

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 import reference_plant as ref
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.core.system import System
 from cosim.master.simulation import simulate

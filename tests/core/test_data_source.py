@@ -13,7 +13,7 @@ import pytest
 from cosim import System
 from cosim.core.data_source import DataSource
 from cosim.core.errors import ConfigError
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.formats.load import load_scenario
 from cosim.master.simulation import simulate
 from paths import ROOT

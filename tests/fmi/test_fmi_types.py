@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from cosim.cli import main
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 from raw_fmus import build_all_types
 
 TYPES3 = ["Float32", "Float64", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64",
@@ -378,7 +378,7 @@ def test_export_fmu_refuses_a_type_fmi2_cannot_hold(tmp_path):
     from cosim.formats.fmu_export import export_component
 
     module = tmp_path / "wide.py"
-    module.write_text("from cosim.core.component import PythonComponent\n\n\nclass Wide(PythonComponent):\n"
+    module.write_text("from cosim.core.python_component import PythonComponent\n\n\nclass Wide(PythonComponent):\n"
                       "    def __init__(self, name):\n        super().__init__(name)\n"
                       "        self.declare('n', 'output', 0, type='Int64')\n\n"
                       "    def do_step(self, t, h):\n        pass\n")

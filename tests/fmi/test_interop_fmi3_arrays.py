@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 
 from cosim.master.algorithm import Experiment
-from cosim.core.component import FastFunction, PythonComponent
+from cosim.core.component import FastFunction
+from cosim.core.python_component import PythonComponent
 from cosim.master.execution import Execution
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.master.manipulators import Event

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from fmpy.validation import validate_fmu
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 from cosim.master.execution import Execution
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.formats.load import load_scenario

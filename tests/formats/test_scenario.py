@@ -9,7 +9,7 @@ import pytest
 
 from cosim.cli import main
 from cosim.core.errors import CosimError
-from cosim.master.execution import run_scenario
+from cosim.master.simulation import run_scenario
 from cosim.formats.load import load_scenario
 
 LOOP = """

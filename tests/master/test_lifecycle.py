@@ -76,7 +76,7 @@ def test_other_components_complete_the_last_step(tmp_path, build_test_fmu):
 
 # only calls into components are component failures ---------------------------------------------------
 BAD_INIT = '''
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 
 class BadInit(PythonComponent):
@@ -197,7 +197,7 @@ def test_early_return_without_terminate_is_a_failure(tmp_path, capsys, decay):
 
 
 BAD_SET = '''
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 
 class Picky(PythonComponent):

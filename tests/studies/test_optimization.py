@@ -15,7 +15,7 @@ from cosim.core.errors import ConfigError
 from cosim.studies.optimization import Study, Variable, optimize, variables_from_table
 
 COMPONENT = '''
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 import math
 
 class Bowl(PythonComponent):

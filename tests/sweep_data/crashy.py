@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 
 class Crashy(PythonComponent):

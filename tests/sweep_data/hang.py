@@ -4,7 +4,7 @@ from __future__ import annotations
 import ctypes
 import signal
 
-from cosim.core.component import PythonComponent
+from cosim.core.python_component import PythonComponent
 
 
 class Hang(PythonComponent):

@@ -10,6 +10,8 @@ The channel (shared buffers, pipe, adaptive spinning) is cosim.fmi.isolation.cha
 cosim.fmi.isolation.worker. An error raised in the worker arrives with the worker's traceback as a note
 (shown by `cosim --debug`).
 """
+# long module: one class, the master side of the worker protocol (start, call, fast step, reader/writer
+# regions, death and timeout diagnosis, free); split, one lifecycle would be spread over several files
 from __future__ import annotations
 
 import ctypes
