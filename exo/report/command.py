@@ -35,7 +35,7 @@ def run_report(args: argparse.Namespace) -> int:
     out = _output_dir(args.output)
     if not args.quiet:
         print(f"report: running the scenarios of {shown(spec)}{' (quick)' if args.quick else ''} into "
-              f"{shown(out)}; this takes {'seconds' if args.quick else 'about a minute'} ...",
+              f"{shown(out)}; this takes {'seconds' if args.quick else 'a few minutes'} ...",
               file=sys.stderr)
     with Elapsed(enabled=progress(args.quiet), label="report"):
         md = make_report(spec, out, quick=args.quick, scheduler=args.scheduler, resume=args.resume)
