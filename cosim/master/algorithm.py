@@ -1,0 +1,226 @@
+"""Fixed-step master algorithms: Gauss-Seidel and Jacobi, multi-rate, zero-order hold or linear inputs.
+
+Before the run the algorithm prepares one reader (batched get) and one writer (batched set) per
+component and variable type, and puts them with the steppers and the connection moves into a StepPlan
+(plan.py). The step runs that plan: interpreted (step.py, for --debug) or compiled into one Python
+function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step.
+The algorithm also initialises the system: propagate, feed and refresh.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import Any, Callable
+
+from cosim.core.component import Component, FastCall, FastFunction, H, T
+from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated
+from cosim.core.experiment import Experiment
+from cosim.core.system import System
+from cosim.core.variables import TYPES
+from cosim.master.compiled_step import compile_step
+from cosim.master.failures import StepFailures
+from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
+from cosim.master.step import interpreted_step
+
+
+def _fast(fn: Any) -> Any:
+    """A callable with the old `.inline` attribute (func, args, name) as a FastFunction; until the FMU fast
+    paths return FastFunctions themselves (cosim/fmi), this is where the two meet."""
+    inline = fn.__dict__.get("inline") if hasattr(fn, "__dict__") else None
+    if inline is None or isinstance(fn, FastFunction):
+        return fn
+    func, args, name = inline
+    return FastFunction(fn, FastCall(func, tuple(T if a == "t" else H if a == "H" else a for a in args), name))
+
+
+class FixedStepAlgorithm:
+    """Builds the step plan of a system for a fixed base step: readers, writers, steppers, moves."""
+
+    def __init__(self, system: System, experiment: Experiment, observed: Sequence[tuple[str, str]] = ()) -> None:
+        self.system = system
+        self.experiment = experiment
+        self.order, self.cycles = system.stepping_order()
+        self.observed = list(observed)
+        self.notes: list[str] = []
+        self.step: Callable[[int], None] | None = None
+        self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
+        self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
+        self._readers: dict[str, list[Read]] = {}
+        self.step_plan: StepPlan | None = None
+        self.failures: StepFailures | None = None
+
+    # preparation -------------------------------------------------------------------------------------
+    def _linear_inputs(self, name: str) -> bool:
+        member = self.system.members[name]
+        wanted = member.input_approximation or self.experiment.input_approximation
+        if wanted != "linear":
+            return False
+        comp = member.component
+        if not comp.can_interpolate_inputs:
+            if member.input_approximation == "linear":
+                raise ConfigError(f"component {name!r}: input_approximation = 'linear' needs an FMU that can "
+                                  "interpolate inputs (canInterpolateInputs with fmi2SetRealInputDerivatives); "
+                                  f"{name!r} cannot: use 'zoh' for it")
+            self.notes.append(f"{name}: cannot interpolate inputs, held constant over each step (zero-order hold)")
+            return False
+        return True
+
+    def plan(self) -> StepPlan:
+        """The step plan (see plan.py); call after every component has been instantiated and initialised."""
+        exp = self.experiment
+        components = []
+        for i, n in enumerate(self.order):
+            member = self.system.members[n]
+            h = float(exp.step * member.step_multiplier)
+            self._check_fixed_step(n, member.component, exp.step * member.step_multiplier, exp.strict_fixed_step)
+            components.append(ComponentPlan(index=i, name=n, component=member.component,
+                                            multiplier=member.step_multiplier, h=h, writes=[],
+                                            step=_fast(member.component.stepper()), reads=self._reads(n)))
+        plan = StepPlan(t0=float(exp.start), h=float(exp.step), gauss_seidel=exp.algorithm == "gauss-seidel",
+                        components=components, slots=self.slots)
+        for c in components:
+            c.writes = self._writes(c, plan)
+        self.step_plan = plan
+        return plan
+
+    def _reads(self, name: str) -> list[Read]:
+        """One reader per type of the variables read from `name` (connection sources and recorded signals),
+        so each moves its values through a typed buffer in one call."""
+        by_type: dict[str, list[str]] = {}
+        wanted = [(c.src, c.src_var) for c in self.system.connections] + self.observed
+        comp = self.system.component(name)
+        for cname, var in wanted:
+            if cname != name:
+                continue
+            v = comp.variable(var)
+            if v.kind == "clock":
+                continue
+            names = by_type.setdefault(v.type, [])
+            if var not in names:
+                names.append(var)
+        reads = []
+        for type_, names in by_type.items():
+            buf, fetch = comp.reader(names)
+            reads.append(Read(buffer=buf, fetch=_fast(fetch), names=names, checked=TYPES[type_].kind == "float"))
+            for j, v in enumerate(names):
+                self.slots[(name, v)] = (buf, j)
+        self._readers[name] = reads
+        return reads
+
+    def _writes(self, c: ComponentPlan, plan: StepPlan) -> list[Write]:
+        """One writer per type of the connected inputs of component c, with the moves that fill it."""
+        by_type: dict[str, list[Any]] = {}
+        for conn in self.system.inputs_of(c.name):
+            by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
+        index = {p.name: p.index for p in plan.components}
+        writes = []
+        for type_, conns in by_type.items():
+            buf, flush = c.component.writer([conn.dst_var for conn in conns])
+            linear = type_ == "Float64" and self._linear_inputs(c.name)
+            write = Write(buffer=buf, flush=_fast(flush), moves=[])
+            if linear:
+                dbuf, dflush = c.component.derivative_writer([conn.dst_var for conn in conns])
+                write.derivative_flush = _fast(dflush)
+                previous = [0.0] * len(conns)
+            for j, conn in enumerate(conns):
+                src, src_index = self.slots[(conn.src, conn.src_var)]
+                common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
+                              converts=conn.has_conversion,
+                              to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list))
+                if linear:
+                    write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
+                                                  source_ahead=plan.gauss_seidel and index[conn.src] < c.index))
+                else:
+                    write.moves.append(Move(**common))
+            writes.append(write)
+        return writes
+
+    def prepare(self, debug: bool = False) -> None:
+        """Build the plan and its step function (interpreted with debug, else compiled) as self.step."""
+        plan = self.plan()
+        self.failures = StepFailures(plan)
+        self.terminations = self.failures.terminations
+        self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
+
+    def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
+        """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any
+        communication step and its outputs change only when a whole internal step fits. A note says so;
+        `strict_fixed_step` makes it an error."""
+        fixed = comp.fixed_internal_step
+        if not fixed:
+            return
+        n = h / fixed
+        if abs(n - round(n)) <= 1e-9 * max(1.0, n) and round(n) >= 1:
+            return
+        if strict:
+            raise ConfigError(f"component {name!r} has a fixed internal step of {fixed!r} s "
+                              f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
+                              f"multiple of it (strict_fixed_step = true): choose the base step or its "
+                              "step_multiplier accordingly")
+        self.notes.append(f"outputs of {name} change only every {fixed * 1e3:g} ms (its fixedInternalStepSize), "
+                          f"its communication step is {h * 1e3:g} ms")
+
+    def _nonfinite(self, i: int) -> None:
+        self.failures.nonfinite(i)
+
+    # initialisation ----------------------------------------------------------------------------------
+    def propagate(self, max_iterations: int = 100, rtol: float = 1e-10) -> None:
+        """Push connected values downstream in stepping order; iterate until a fixed point on cycles.
+
+        With max_iterations = 1 it is a single pass (after initialisation, to hand on the initial outputs).
+        """
+        conns = sorted(self.system.connections, key=lambda c: self.order.index(c.dst))
+        if not conns:
+            return
+        previous: list[Any] | None = None
+        for _ in range(max_iterations):
+            values = [self._transfer(c) for c in conns]
+            if previous is not None and all(
+                    (a == b) or (isinstance(a, float) and abs(a - b) <= rtol * max(1.0, abs(a), abs(b)))
+                    for a, b in zip(values, previous)):
+                return
+            if not self.cycles or max_iterations == 1:
+                return
+            previous = values
+        loops = "; ".join(" -> ".join(cyc + [cyc[0]]) for cyc in self.cycles)
+        raise ConfigError(f"initialisation did not converge in {max_iterations} passes over the loop(s) {loops}: "
+                          "the connections form an algebraic loop without a solution the master can reach; "
+                          "break the loop or give one of its inputs a start value nearer the solution")
+
+    def feed(self, name: str) -> None:
+        """Set the connected inputs of one component from the current values of their sources."""
+        for c in self.system.inputs_of(name):
+            self._transfer(c)
+
+    def _transfer(self, c: Any) -> Any:
+        """Slow path: copy one connection's value (with its gain and offset) and return it."""
+        try:
+            v = self.system.component(c.src).get([c.src_var])[0]
+        except CosimError:
+            raise
+        except Exception as exc:   # a fault of the component, not of the engine
+            raise ComponentError(f"component {c.src!r}: reading {c.src_var!r} raised {type(exc).__name__}: {exc}",
+                                 component=c.src) from exc
+        if c.has_conversion:
+            v = v * c.gain + c.offset
+        try:
+            self.system.component(c.dst).set({c.dst_var: v})
+        except CosimError:
+            raise
+        except Exception as exc:
+            raise ComponentError(f"component {c.dst!r}: setting {c.dst_var!r} = {v!r} raised {type(exc).__name__}: "
+                                 f"{exc}", component=c.dst) from exc
+        return v
+
+    def refresh(self) -> None:
+        """Read every buffer once (after initialisation), check the values, start the input histories."""
+        for i, n in enumerate(self.order):
+            for r in self._readers[n]:
+                r.fetch()
+                try:
+                    if r.checked and any(not math.isfinite(r.buffer[j]) for j in range(len(r.buffer))):
+                        self._nonfinite(i)
+                except TypeError:
+                    self._nonfinite(i)
+        for m in self.step_plan.linear_moves:
+            m.previous[m.dst_index] = m.src[m.src_index] * m.gain + m.offset

@@ -1,0 +1,283 @@
+"""An execution: the lifecycle of every component, the stepping loop, observers and manipulators.
+
+Three phases, which Execution.execute() runs in a row and Simulation (simulation.py) drives one by one:
+initialize() (instantiate ... exit_initialization, the step plan, the events due at the start, the
+observers' start), run_steps(k_end) (base steps up to k_end, in chunks with no manipulator due) and
+finish() (terminate, the observers' finish, free; also after a failure). Whatever happens, every
+component is terminated or freed, the recorder writes every row computed before a failure, and the
+failure names the component, the time and the cause.
+"""
+from __future__ import annotations
+
+import time as _time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
+from cosim.core.experiment import Experiment
+from cosim.core.system import System
+from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
+from cosim.master.observers import Observer, overrides
+from cosim.master.recorder import Recorder
+from cosim.master.timeout import RunTimeout, WallClockLimit
+
+__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
+
+
+@dataclass
+class RunResult:
+    """What a finished (or failed) run leaves: rows recorded, wall time, notes for the user."""
+
+    rows: int = 0
+    wall_time: float = 0.0
+    loop_time: float = 0.0   # the stepping loop alone, without loading and initialisation
+    steps: int = 0
+    notes: list[str] = field(default_factory=list)
+    csv: Path | None = None
+    terminated: tuple[str, float] | None = None   # (component, time) when a component ended the run early
+
+
+class Execution:
+    """Runs a system over an experiment with a recorder, extra observers, manipulators and timed changes.
+
+    `debug`: run the interpreted step (step.py) instead of the compiled one; the results are the same."""
+
+    def __init__(self, system: System, experiment: Experiment, record: Sequence[str] | None = None,
+                 csv: str | Path | None = None, every: int = 1, events: Sequence[Event] = (),
+                 observers: Sequence[Observer] = (), progress: bool = False, keep: bool = True,
+                 precision: int = 12, chunk_rows: int = 1000, reuse: bool = False, *,
+                 manipulators: Sequence[Manipulator] = (), debug: bool = False) -> None:
+        """`reuse`: the caller has instantiated the components and keeps them for further runs (cosim.studies.sweep
+        resets and reruns them): this execution neither instantiates nor frees them."""
+        experiment.check()
+        self.system = system
+        self.experiment = experiment
+        signals = system.expand(record) if record else system.all_outputs()
+        self.recorder = Recorder(signals, csv=csv, every=every, keep=keep, precision=precision,
+                                 chunk_rows=chunk_rows)
+        self.observers: list[Observer] = [self.recorder, *observers]
+        self.changes = ScheduledChanges(list(events))
+        self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
+        self.manipulators: list[Manipulator] = [self.changes, *manipulators]
+        self.algorithm = FixedStepAlgorithm(system, experiment, observed=signals)
+        self.progress = progress
+        self.reuse = reuse
+        self.debug = debug
+        self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
+        self.result = RunResult(csv=Path(csv) if csv is not None else None)
+        self.k = 0                           # the next base step to take
+        self._members: list[Any] = []
+        self._instantiated: list[Any] = []
+        self._started: list[Any] = []
+        self._limit = WallClockLimit(None)
+        self._wall0 = 0.0
+
+    @property
+    def ended(self) -> bool:
+        """A component asked to end the run (the last row is recorded)."""
+        return bool(self.algorithm.terminations)
+
+    def run(self):
+        """Run to the stop time and return the recorded signals as a pandas DataFrame."""
+        self.execute()
+        return self.recorder.dataframe()
+
+    def validate(self) -> RunResult:
+        """Everything a run does before its first step (instantiate, set parameters and start values,
+        initialise, prepare readers, writers and the step, apply the events due at the start, start the
+        observers), then terminate and free: no step is taken and nothing is written. A run whose
+        validate() passed does not fail for a configuration reason."""
+        return self.execute(steps=False)
+
+    def execute(self, steps: bool = True) -> RunResult:
+        ok = False
+        try:
+            self.initialize()
+            if steps:
+                self.run_steps(self.experiment.n_steps)
+            ok = True
+        finally:
+            self.finish(ok)
+        return self.result
+
+    # phases ----------------------------------------------------------------------------------------
+    def initialize(self) -> None:
+        """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
+        exp, alg = self.experiment, self.algorithm
+        self._members = members = [self.system.component(n) for n in alg.order]
+        self._wall0 = _time.perf_counter()
+        self._limit = WallClockLimit(self.timeout)
+        self._limit.arm()
+        with self._failures():
+            for comp in members:
+                if not self.reuse:
+                    self._instantiated.append(comp)
+                    _lifecycle(comp, "instantiate")
+            for comp in members:
+                _lifecycle(comp, "setup", exp.start, exp.stop)
+            for comp in members:
+                _lifecycle(comp, "enter_initialization")
+            alg.propagate()
+            for name, comp in zip(alg.order, members):
+                alg.feed(name)
+                _lifecycle(comp, "exit_initialization")
+            alg.propagate(max_iterations=1)
+            alg.prepare(debug=self.debug)
+            for m in self.manipulators:
+                m.start(self)
+                self._started.append(m)
+                m.before_step(0)     # always: what is due at the start is set before the start values are read
+            alg.refresh()
+            for obs in self.observers:
+                obs.start(self)
+                self._started.append(obs)
+
+    def run_steps(self, k_end: int) -> None:
+        """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
+        k_end = min(k_end, self.experiment.n_steps)
+        if self.ended or self.k >= k_end:
+            return
+        with self._failures():
+            self._loop(k_end)
+
+    def finish(self, ok: bool = True) -> None:
+        """Terminate (after a successful run), tell observers and manipulators, free every component."""
+        try:
+            if ok:
+                with self._failures():
+                    for comp in self._members:
+                        _lifecycle(comp, "terminate")
+        finally:
+            self._limit.disarm()
+            for obs in self._started:
+                try:
+                    obs.finish()
+                except Exception:
+                    pass
+            self._started = []
+            for comp in reversed(self._instantiated):
+                comp.free()
+            self._instantiated = []
+            self.result.wall_time = _time.perf_counter() - self._wall0
+            self.result.rows = self.recorder.rows_written
+            self.result.notes = list(self.algorithm.notes)
+
+    @contextmanager
+    def _failures(self) -> Iterator[None]:
+        """What a failure says: the time and step it happened at."""
+        exp = self.experiment
+        try:
+            yield
+        except SimulationTerminated as exc:   # not from a step (those end the loop): during initialisation
+            raise ComponentError(f"{exc} during initialisation, before the first step", component=exc.component,
+                                 time=exp.start) from None
+        except CosimError as exc:
+            self._annotate(exc)
+            raise
+        except RunTimeout as exc:
+            k = getattr(self, "_k", 0)
+            if exc.time is None:
+                exc.time = exp.start + k * exp.step
+                exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
+            raise
+
+    # the loop ----------------------------------------------------------------------------------------
+    def _loop(self, k_end: int) -> None:
+        n = self.experiment.n_steps
+        step, record = self.algorithm.step, self.recorder.after_step
+        after = [f for o in self.observers[1:] if (f := overrides(o, "after_step"))]
+        before = [f for o in self.observers if (f := overrides(o, "before_step"))]
+        manipulators = self.manipulators
+        ended = self.algorithm.terminations
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=n, initial=self.k, unit="step", unit_scale=True, leave=False, mininterval=0.5)
+        chunk = max(1, n // 200)
+        k = kk = self.k
+        limit = self._limit
+        loop0 = _time.perf_counter()
+        try:
+            while k < k_end and not ended:
+                kk = k
+                limit.check()
+                due = k_end
+                for m in manipulators:
+                    if k and m.next_step(k) == k:     # step 0: initialize() did it
+                        m.before_step(k)
+                    d = m.next_step(k + 1)
+                    if d is not None and d < due:
+                        due = d
+                stop = min(k_end, k + chunk, due)
+                if after or before:
+                    for kk in range(k, stop):
+                        for f in before:
+                            f(kk)
+                        step(kk)
+                        if ended:
+                            break
+                        record(kk)
+                        for f in after:
+                            f(kk)
+                else:
+                    for kk in range(k, stop):
+                        step(kk)
+                        if ended:
+                            break
+                        record(kk)
+                if bar is not None:
+                    bar.update(stop - k)
+                k = stop
+        except BaseException:
+            self._k = kk
+            raise
+        finally:
+            self.result.loop_time += _time.perf_counter() - loop0
+            if bar is not None:
+                bar.close()
+        if ended:
+            self._end_early(kk, after)
+            self.k = kk + 1
+        else:
+            self.k = k
+            self.result.steps = k
+
+    def _end_early(self, k: int, after: Sequence[Any]) -> None:
+        """A component asked to end the run in base step k: that step's row is the last one, at the time the
+        component stopped (FMI lastSuccessfulTime; the end of the step when it did not say or went past it)."""
+        exp = self.experiment
+        t0, t1 = exp.start + k * exp.step, exp.start + (k + 1) * exp.step
+        first = self.algorithm.terminations[0]
+        time = first.time if first.time is not None and t0 < first.time < t1 else t1
+        self.recorder.record_at(time)
+        for f in after:
+            f(k)
+        self.result.steps = k + 1
+        self.result.terminated = (first.component or "?", time)
+        who = ", ".join(repr(e.component) for e in self.algorithm.terminations)
+        self.algorithm.notes.append(f"component{'s' if len(self.algorithm.terminations) > 1 else ''} {who} asked to "
+                                    f"end the simulation; the run ended normally at t = {time:.12g} s "
+                                    f"(step {k + 1} of {exp.n_steps}), before the stop time {exp.stop:g} s")
+
+    def _annotate(self, exc: CosimError) -> None:
+        if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):
+            k = self._k
+            exc.time = self.experiment.start + k * self.experiment.step
+            exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+
+
+def _lifecycle(comp: Any, method: str, *args: Any) -> None:
+    """A lifecycle call into a component: whatever it raises becomes a ComponentError naming it (faults of the
+    engine itself are not wrapped, so they reach the CLI as internal errors)."""
+    try:
+        getattr(comp, method)(*args)
+    except (CosimError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        raise ComponentError(f"component {comp.name!r}: {method} raised {type(exc).__name__}: {exc}",
+                             component=comp.name) from exc
+

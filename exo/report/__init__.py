@@ -1,0 +1,202 @@
+"""Comparison reports: run a set of scenarios for two or more controllers and tabulate and plot the errors.
+
+Everything specific to an application is in the spec file (TOML, see scenarios/paper_report.toml); this module only
+knows the vocabulary of the spec:
+
+* ``stop``, ``window = [t0, t1]`` (the steady-state window), ``workers``, ``[quick]`` (stop, window, cases: the
+  names kept, variations: how many robustness variations, evaluations/population/seeds: the tuning budget);
+* ``[controllers.KEY]`` with ``label`` and optionally ``gain`` (a signal plotted over time); the first controller
+  is the baseline the others' reductions are computed against;
+* ``[errors.KEY]``: ``signal - minus``, each a recorded "component.variable" column;
+* ``[[cases]]``: ``name``, ``label``, ``scenarios = {controller: path}``, ``errors`` (keys), ``paper`` (the published
+  values per error: one number per controller and/or ``reduction`` in percent), ``zoom``, ``figures``;
+* ``[[comparisons]]``: ``name``, ``label``, ``overrides.<controller> = {...}``, or ``tune = true``: every case run
+  with each controller's parameters from the ``[tuning]`` study;
+* ``[tuning]``: ``case`` (tuned there, on its first error), ``evaluations`` (the same budget for every controller),
+  ``population``, ``seed``, ``objective`` (an expression over the run metrics ``e_rms``, ``e_max`` of the error and
+  ``u_rms``, ``u_peak``, ``u_tv`` of the ``[signals] control`` signal times ``control_scale``; ``u_tv`` is its total
+  variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds; a noisy
+  tuning case is also tuned on the mean over them), and
+  ``[tuning.variables.<controller>]`` with ``"comp.var" = { low, high, scale = "log", integer = true }``;
+* ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
+  scale multiplying the value the scenario gives a parameter; a variation's own ``cases`` replace the table's;
+* a case's ``actual`` replaces ``[signals] actual`` in its figures.
+
+Tuning is a differential-evolution study per controller (cosim.studies.optimization: batches of sweep cases; with
+``resume``, from the journals in ``out_dir/tuning/<controller>``); the tuned parameters are then judged on every
+case (sweeps over the seeds of the noisy cases). The comparison and robustness runs, whose whole recordings the figures need, go through the
+engine (cosim.formats.scenario.load_scenario, cosim.master.simulation.run_scenario) in parallel processes.
+Outputs in ``out_dir``: ``report.md``, ``comparison.csv``, ``tuned.csv`` (the tuned comparison per case, controller
+and error, mean and spread over seeds), ``tuning/<controller>/history.csv`` (every evaluation of a study),
+``robustness.csv``, PNG figures and ``runs/*.csv`` (every comparison and robustness run).
+"""
+from __future__ import annotations
+
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+from cosim.core.errors import ConfigError
+from exo.report.figures import _figures, _system_figure  # noqa: F401 (_system_figure: tests use it from here)
+from exo.report.runs import Job, _prebuild, _robustness_cases, _run_all, _scaled
+from exo.report.spec import _Spec
+from exo.report.tables import _fmt, _md_table, _reduction, _write_csv
+from exo.report.tuning import _judge, _tune, _tuned_section
+
+
+def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any = None, resume: bool = False) -> Path:
+    """Run everything the spec asks for and write the report; returns the path of the Markdown file.
+
+    scheduler: a Dask scheduler address (or distributed.Client) for the tuning and judging sweeps; the runs whose
+    recordings the figures need stay on local processes. resume: keep the tuning journals of an earlier report in
+    out_dir and run only what they lack (a run's id hashes the scenario file, not the component configs or code
+    it uses: resume only when those are unchanged); by default they are cleared first."""
+    spec = Path(spec)
+    out_dir = Path(out_dir)
+    S = _Spec(spec, quick)
+    if not resume and (out_dir / "tuning").is_dir():
+        shutil.rmtree(out_dir / "tuning")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir / "runs").mkdir(exist_ok=True)
+    ctrls = list(S.controllers)
+    _prebuild(S)
+    studies = {}      # 1. tuning studies, judged on every case
+    if any(c.get("tune") for c in S.comparisons):
+        case = S.case_by_name[S.tuning["case"]]
+        studies = {ctrl: _tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
+                   if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
+    tuned = {ctrl: r.best for ctrl, r in studies.items()}
+    judged = _judge(S, tuned, out_dir, scheduler) if studies else {}
+    rob_settings = _robustness_settings(S)
+    jobs = _comparison_jobs(S, tuned, ctrls) + _robustness_jobs(S, tuned, ctrls, rob_settings)
+    results = _run_all(jobs, S.errors, S.window, S.workers)    # 2. comparisons and robustness
+    for key, o in results.items():                             # 3. write
+        if o.frame is not None:
+            o.frame.to_csv(out_dir / "runs" / ("_".join(str(k) for k in key[1:]) + ".csv"), index=False)
+    md: list[str] = [f"# {S.title}", ""]
+    if S.notes:
+        md += [S.notes, ""]
+    md += [f"Runs of {S.stop:g} s; steady-state window {S.window[0]:g} .. {S.window[1]:g} s."
+           + (" **Quick mode** (short runs, tiny tuning budget): not for conclusions." if quick else ""), ""]
+    md += _system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)
+    md += _comparison_sections(S, results, ctrls, studies, judged, out_dir)
+    if rob_settings:
+        md += _robustness_section(S, results, ctrls, rob_settings, out_dir)
+    md += ["Files: comparison.csv, tuned.csv, tuning/<controller>/history.csv (every tuning evaluation), "
+           "robustness.csv, runs/*.csv (one per comparison/robustness run).", ""]
+    path = out_dir / "report.md"
+    path.write_text("\n".join(md))
+    return path
+
+
+def _overrides_for(comp: dict, tuned: dict[str, dict[str, Any]], ctrl: str) -> dict[str, Any]:
+    """A controller's parameters in a comparison: the tuned ones, or the comparison's own overrides."""
+    if comp.get("tune"):
+        return dict(tuned.get(ctrl, {}))
+    return dict(comp.get("overrides", {}).get(ctrl, {}))
+
+
+def _comparison_jobs(S: _Spec, tuned: dict, ctrls: list[str]) -> list[Job]:
+    return [Job(("cmp", comp["name"], case["name"], ctrl), S.scenario(case, ctrl), _overrides_for(comp, tuned, ctrl),
+                S.stop)
+            for comp in S.comparisons for case in S.cases for ctrl in ctrls if ctrl in case["scenarios"]]
+
+
+def _robustness_settings(S: _Spec) -> list[str]:
+    """[robustness] settings: the comparisons whose parameters the robustness runs use, checked."""
+    settings = S.robustness.get("settings", [])
+    settings = [settings] if isinstance(settings, str) else list(settings)
+    names = {c["name"] for c in S.comparisons}
+    for sname in settings:
+        if sname not in names:
+            raise ConfigError(f"{S.path}: [robustness] settings: unknown comparison {sname!r}")
+    return settings
+
+
+def _robustness_variations(S: _Spec, cname: str) -> list[tuple[int, dict]]:
+    """The (index, variation) pairs that apply to the case `cname`."""
+    rob = S.robustness
+    return [(vi, var) for vi, var in enumerate(rob.get("variations", []))
+            if cname in var.get("cases", rob.get("cases", []))]
+
+
+def _robustness_jobs(S: _Spec, tuned: dict, ctrls: list[str], settings: list[str]) -> list[Job]:
+    comp_by_name = {c["name"]: c for c in S.comparisons}
+    jobs = []
+    for sname in settings:
+        for cname in _robustness_cases(S.robustness):
+            case = S.case_by_name.get(cname)
+            if case is None:
+                raise ConfigError(f"{S.path}: [robustness] cases: unknown case {cname!r}")
+            for vi, var in _robustness_variations(S, cname):
+                for ctrl in ctrls:
+                    if ctrl not in case["scenarios"]:
+                        continue
+                    ov = _overrides_for(comp_by_name[sname], tuned, ctrl)
+                    ov.update(_scaled(S.scenario(case, ctrl), var.get("scale", {}), S.path))
+                    jobs.append(Job(("rob", sname, cname, vi, ctrl), S.scenario(case, ctrl), ov, S.stop))
+    return jobs
+
+
+def _metrics_of(results: dict, key: tuple, ekey: str) -> tuple[float, float]:
+    o = results.get(key)
+    return o.metrics.get(ekey, (math.nan, math.nan)) if o else (math.nan, math.nan)
+
+
+def _comparison_header(S: _Spec, ctrls: list[str]) -> list[str]:
+    label = {c: S.controllers[c].get("label", c) for c in ctrls}
+    header = ["comparison", "case", "error"]
+    header += [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
+    header += [f"{label[c]} reduction of {m} %" for c in ctrls[1:] for m in ("max", "RMS")]
+    return header + [f"paper {label[c]}" for c in ctrls] + ["paper reduction %"]
+
+
+def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dict, judged: dict,
+                         out_dir: Path) -> list[str]:
+    """One section per comparison: its table (also comparison.csv), failed runs, tuned section and figures."""
+    header = _comparison_header(S, ctrls)
+    md: list[str] = []
+    csv_rows: list[list[Any]] = []
+    for comp in S.comparisons:
+        md += [f"## {comp.get('label', comp['name'])}", ""]
+        rows = []
+        for case in S.cases:
+            for ekey in case.get("errors", list(S.errors)):
+                per = {c: _metrics_of(results, ("cmp", comp["name"], case["name"], c), ekey) for c in ctrls}
+                vals: list[Any] = [x for c in ctrls for x in per[c]]
+                for c in ctrls[1:]:
+                    vals += [_reduction(per[ctrls[0]][0], per[c][0]), _reduction(per[ctrls[0]][1], per[c][1])]
+                paper = case.get("paper", {}).get(ekey, {})
+                vals += [paper.get(c) for c in ctrls] + [paper.get("reduction")]
+                labels = [case.get("label", case["name"]), S.errors[ekey].get("label", ekey)]
+                csv_rows.append([comp["name"], *labels, *vals])
+                rows.append(labels + [_fmt(v) if not isinstance(v, str) else v for v in vals])
+        md += [_md_table(header[1:], rows), ""]
+        md += [f"* run {k[2]} / {k[3]} failed: {o.error}" for k, o in results.items()
+               if k[0] == "cmp" and k[1] == comp["name"] and o.error]
+        if comp.get("tune") and studies:
+            md += _tuned_section(S, studies, judged, ctrls, out_dir)
+        md += _figures(S, comp, results, ctrls, out_dir)
+    _write_csv(out_dir / "comparison.csv", header, csv_rows)
+    return md
+
+
+def _robustness_section(S: _Spec, results: dict, ctrls: list[str], settings: list[str], out_dir: Path) -> list[str]:
+    """The robustness table (also robustness.csv): each setting, case and variation, the first error."""
+    label = {c: S.controllers[c].get("label", c) for c in ctrls}
+    header = ["settings", "case", "variation", "error"] + [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
+    header += [f"{label[c]} reduction of RMS %" for c in ctrls[1:]]
+    rows = []
+    for sname in settings:
+        for cname in _robustness_cases(S.robustness):
+            case = S.case_by_name[cname]
+            ekey = case.get("errors", list(S.errors))[0]
+            for vi, var in _robustness_variations(S, cname):
+                per = {c: _metrics_of(results, ("rob", sname, cname, vi, c), ekey) for c in ctrls}
+                vals = [x for c in ctrls for x in per[c]] + [_reduction(per[ctrls[0]][1], per[c][1]) for c in ctrls[1:]]
+                rows.append([sname, case.get("label", cname), var.get("label", str(vi)),
+                             S.errors[ekey].get("label", ekey)] + vals)
+    _write_csv(out_dir / "robustness.csv", header, rows)
+    return ["## Robustness: plant off from the model the observer and controller assume", "",
+            _md_table(header, [r[:4] + [_fmt(v) for v in r[4:]] for r in rows]), ""]
