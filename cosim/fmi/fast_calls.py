@@ -115,9 +115,11 @@ class FastPaths:
         fname = f"fmi3{verb}{info.call3}" if self.is_fmi3 else f"fmi2{verb}{info.call2}"
         n = len(vr)
         buf = ((info.c3 if self.is_fmi3 else info.c2) * n)()
-        inst = self.instance
-        return buf, self._fast_call(getattr(self.dll, fname),
-                                    (inst, vr, n, buf, n) if self.is_fmi3 else (inst, vr, n, buf), fname)
+        arrays = (ctypes.addressof(vr), n, ctypes.addressof(buf)) + ((n,) if self.is_fmi3 else ())
+        void, size = ctypes.c_void_p, ctypes.c_size_t
+        sizes = (void, size, void, size) if self.is_fmi3 else (void, size, void)
+        call = ctypes.CFUNCTYPE(ctypes.c_int, void, *sizes)(ctypes.cast(getattr(self.dll, fname), void).value)
+        return buf, self._fast_call(call, (self.instance, *arrays), fname, keep=(vr, buf))
 
     def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
         """A typed C buffer (one type per reader) refreshed by one call; String and Binary: a list."""
@@ -145,19 +147,23 @@ class FastPaths:
             return self._fast_call(self.dll.fmi2DoStep, (inst, T, H, 1), "fmi2DoStep")
         flags = [ctypes.c_bool() for _ in range(3)]
         last = ctypes.c_double()
-        p_event, p_term, p_early = (ctypes.pointer(x) for x in flags)
-        p_last = ctypes.pointer(last)
 
         def on_flag(t: float, h: float) -> None:
             self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
-        return self._fast_call(self.dll.fmi3DoStep, (inst, T, H, True, p_event, p_term, p_early, p_last),
-                               "fmi3DoStep", flags=(flags[1], flags[2]), on_flag=on_flag)
+        # fmpy's prototypes convert every pointer argument on every call (0.8 us for fmi3DoStep's four); the same
+        # functions through prototypes of plain addresses take integers (FastCall.keep holds what they point to)
+        void = ctypes.c_void_p
+        do_step = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_double, ctypes.c_double, ctypes.c_int, void, void,
+                                   void, void)(ctypes.cast(self.dll.fmi3DoStep, void).value)
+        addresses = tuple(ctypes.addressof(x) for x in (*flags, last))
+        return self._fast_call(do_step, (inst, T, H, 1, *addresses), "fmi3DoStep", flags=(flags[1], flags[2]),
+                               on_flag=on_flag, keep=(*flags, last))
 
     def _fast_call(self, func: Any, args: tuple, name: str, flags: tuple = (),
-                   on_flag: Callable[[float, float], None] | None = None) -> FastFunction:
+                   on_flag: Callable[[float, float], None] | None = None, keep: tuple = ()) -> FastFunction:
         """The FastCall and, for the interpreted path, a Python function doing the same: call, check the status,
         test the flags. T and H in `args` stand for the call's (t, h)."""
-        fast = FastCall(func, args, name, flags, on_flag)
+        fast = FastCall(func, args, name, flags, on_flag, keep)
         status_error = self._status_error
         if T in args:   # (..., T, H, ...): the step's time and step size in that place
             i = args.index(T)

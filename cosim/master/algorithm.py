@@ -12,7 +12,7 @@ import math
 from collections.abc import Sequence
 from typing import Any, Callable
 
-from cosim.core.component import Component, FastCall, FastFunction, H, T
+from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
@@ -22,15 +22,6 @@ from cosim.master.failures import StepFailures
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
-
-def _fast(fn: Any) -> Any:
-    """A callable with the old `.inline` attribute (func, args, name) as a FastFunction; until the FMU fast
-    paths return FastFunctions themselves (cosim/fmi), this is where the two meet."""
-    inline = fn.__dict__.get("inline") if hasattr(fn, "__dict__") else None
-    if inline is None or isinstance(fn, FastFunction):
-        return fn
-    func, args, name = inline
-    return FastFunction(fn, FastCall(func, tuple(T if a == "t" else H if a == "H" else a for a in args), name))
 
 
 class FixedStepAlgorithm:
@@ -75,7 +66,7 @@ class FixedStepAlgorithm:
             self._check_fixed_step(n, member.component, exp.step * member.step_multiplier, exp.strict_fixed_step)
             components.append(ComponentPlan(index=i, name=n, component=member.component,
                                             multiplier=member.step_multiplier, h=h, writes=[],
-                                            step=_fast(member.component.stepper()), reads=self._reads(n)))
+                                            step=member.component.stepper(), reads=self._reads(n)))
         plan = StepPlan(t0=float(exp.start), h=float(exp.step), gauss_seidel=exp.algorithm == "gauss-seidel",
                         components=components, slots=self.slots)
         for c in components:
@@ -101,7 +92,7 @@ class FixedStepAlgorithm:
         reads = []
         for type_, names in by_type.items():
             buf, fetch = comp.reader(names)
-            reads.append(Read(buffer=buf, fetch=_fast(fetch), names=names, checked=TYPES[type_].kind == "float"))
+            reads.append(Read(buffer=buf, fetch=fetch, names=names, checked=TYPES[type_].kind == "float"))
             for j, v in enumerate(names):
                 self.slots[(name, v)] = (buf, j)
         self._readers[name] = reads
@@ -117,10 +108,10 @@ class FixedStepAlgorithm:
         for type_, conns in by_type.items():
             buf, flush = c.component.writer([conn.dst_var for conn in conns])
             linear = type_ == "Float64" and self._linear_inputs(c.name)
-            write = Write(buffer=buf, flush=_fast(flush), moves=[])
+            write = Write(buffer=buf, flush=flush, moves=[])
             if linear:
                 dbuf, dflush = c.component.derivative_writer([conn.dst_var for conn in conns])
-                write.derivative_flush = _fast(dflush)
+                write.derivative_flush = dflush
                 previous = [0.0] * len(conns)
             for j, conn in enumerate(conns):
                 src, src_index = self.slots[(conn.src, conn.src_var)]

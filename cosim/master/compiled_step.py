@@ -48,6 +48,8 @@ class _Code:
                 self.env[f"{key}_{j}"] = a
                 names.append(f"{key}_{j}")
         self.env[key] = fast.func
+        if fast.keep:
+            self.env[f"{key}_keep"] = fast.keep   # what the integer arguments point to, alive with the step
         lines = [f"s = {key}({', '.join(names)})", "if s > 1:", f"    bad_status({i}, {fast.name!r}, s)"]
         if fast.flags:
             for q, flag in enumerate(fast.flags):
