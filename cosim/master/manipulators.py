@@ -87,19 +87,10 @@ class ScheduledChanges(Manipulator):
                     var = comp.variable(vname)
                 except ConfigError as exc:
                     raise ConfigError(f"{ev.where}: {exc}") from None
-                if (cname, vname) in driven:
-                    raise ConfigError(f"{ev.where}: {signal} is driven by a connection; an event can only change "
-                                      "unconnected inputs and tunable parameters")
-                if not var.settable("running"):
-                    raise ConfigError(f"{ev.where}: {signal} is a {var.variability} {var.causality}; only inputs and "
-                                      "tunable parameters can change during a run")
                 if ev.duration and var.kind != "float":
                     raise ConfigError(f"{ev.where}: {signal} is {var.type}; only Float64 and Float32 (Real) "
                                       "variables can be ramped")
-                try:
-                    value = convert(value, var)
-                except BadValue as exc:
-                    raise ConfigError(f"{ev.where}: {cname}.{exc}") from None
+                value = run_time_value(signal, var, value, (cname, vname) in driven, f"{ev.where}: ")
                 self._pending.append(_Action(k, comp, vname, value, k_end))
         self._pending.sort(key=lambda a: a.k)
 
@@ -127,6 +118,21 @@ class ScheduledChanges(Manipulator):
             r.comp.set({r.var: r.start_value + (float(r.target) - r.start_value) * frac})
             if frac >= 1.0:
                 self._ramps.remove(r)
+
+
+def run_time_value(signal: str, var: Any, value: Any, driven: bool, where: str) -> Any:
+    """`value` converted for `var`, if `signal` may change during a run (an event, Simulation.set): an input no
+    connection drives, or a tunable parameter."""
+    if driven:
+        raise ConfigError(f"{where}{signal} is driven by a connection; only unconnected inputs and tunable "
+                          "parameters can change during a run")
+    if not var.settable("running"):
+        raise ConfigError(f"{where}{signal} is a {var.variability} {var.causality}; only inputs and tunable "
+                          "parameters can change during a run")
+    try:
+        return convert(value, var)
+    except BadValue as exc:
+        raise ConfigError(f"{where}{signal.partition('.')[0]}.{exc}") from None
 
 
 def _grid_index(t: float, start: float, step: float, where: str) -> int:

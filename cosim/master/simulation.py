@@ -19,9 +19,8 @@ from typing import Any, Protocol
 from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.core.experiment import Experiment
 from cosim.core.system import System, parse_signal
-from cosim.core.variables import BadValue, convert
 from cosim.master.execution import Execution, RunResult
-from cosim.master.manipulators import Manipulator
+from cosim.master.manipulators import Manipulator, run_time_value
 from cosim.master.observers import Observer
 
 
@@ -133,16 +132,7 @@ class Simulation:
         system = self.execution.system
         comp = system.component(cname, "set: ")
         var = comp.variable(vname)
-        if (cname, var.name) in system.driven_inputs():
-            raise ConfigError(f"set: {signal} is driven by a connection; only unconnected inputs and tunable "
-                              "parameters can be set during a run")
-        if not var.settable("running"):
-            raise ConfigError(f"set: {signal} is a {var.variability} {var.causality}; only inputs and tunable "
-                              "parameters can change during a run")
-        try:
-            value = convert(value, var)
-        except BadValue as exc:
-            raise ConfigError(f"set: {cname}.{exc}") from None
+        value = run_time_value(signal, var, value, (cname, var.name) in system.driven_inputs(), "set: ")
         try:
             comp.set({var.name: value})
         except CosimError:
