@@ -179,6 +179,9 @@ class Component(ABC):
     def set_state(self, state: Any) -> None:
         raise ComponentError(f"component {self.name!r} cannot restore a state (canGetAndSetFMUstate is false)")
 
+    def free_state(self, state: Any) -> None:
+        """Release a state taken by get_state that is no longer needed (FMI free state); default: nothing."""
+
     # errors and notes -----------------------------------------------------------------------------
     def status_error(self, function: str, status: int) -> CosimError:
         """The error for a fast call that returned `status` > 1 (Discard, Error, Fatal)."""

@@ -384,6 +384,10 @@ class FMUComponent(FastPaths, Component):
             super().set_state(state)
         self._call("setFMUState" if self.is_fmi3 else "setFMUstate", state)
 
+    def free_state(self, state: Any) -> None:
+        if self.can_get_set_state and state is not None:
+            self._call("freeFMUState" if self.is_fmi3 else "freeFMUstate", state)
+
     def reset(self) -> None:
         """Return to the state after instantiation (fmi2Reset / fmi3Reset): start values from the model
         description; values set before instantiation and not yet applied are dropped too."""

@@ -155,3 +155,6 @@ class RenamedComponent(Component):
 
     def set_state(self, state: Any) -> None:
         self.inner.set_state(state)
+
+    def free_state(self, state: Any) -> None:
+        self.inner.free_state(state)

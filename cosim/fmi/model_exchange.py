@@ -240,6 +240,9 @@ class MEComponent(FMUComponent):
         super().set_state(fmu_state)
         self._x = x.copy()
 
+    def free_state(self, state: Any) -> None:
+        super().free_state(state[0])
+
 
 def _crossed(z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
     """Indicators that changed sign (or reached zero from a non-zero value)."""

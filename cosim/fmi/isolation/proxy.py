@@ -399,6 +399,10 @@ class IsolatedFMUComponent(Component):
             super().set_state(state)
         self._call("_set_state", state)
 
+    def free_state(self, state: Any) -> None:
+        if self.can_get_set_state and self._proc is not None and self._dead is None:
+            self._call("_free_state", state)
+
     def warnings_note(self) -> str | None:
         """The hosted FMU's warning summary (kept from the worker when it is freed)."""
         if self._proc is not None and self._dead is None:

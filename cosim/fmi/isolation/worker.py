@@ -63,12 +63,15 @@ class _Worker:
 
     def _get_state(self) -> int:
         state = self.comp.get_state()
-        key = len(self.states) + 1
+        key = max(self.states, default=0) + 1
         self.states[key] = state
         return key
 
     def _set_state(self, key: int) -> None:
         self.comp.set_state(self.states[key])
+
+    def _free_state(self, key: int) -> None:
+        self.comp.free_state(self.states.pop(key))
 
     def _exit(self) -> None:
         try:
