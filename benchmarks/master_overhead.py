@@ -7,8 +7,10 @@ FMU and step), (2) the same FMI calls made straight into the library with preall
 arrays: the cheapest loop Python can drive. The ratio is engine / baseline; below 1 means the
 engine is faster than that loop.
 
-The versions table: the same chain with FMI 2.0 and FMI 3.0 builds of the FMU (3.0/2.0 should be about 1),
-and the interpreted step (cosim --debug run) against the compiled one.
+The versions table: the same chain with FMI 2.0 and FMI 3.0 builds of the FMU, and the interpreted step
+(cosim --debug run) against the compiled one. From Python, FMI 3.0 costs about 1.25x FMI 2.0 per component-step:
+its calls take more arguments (fmi3DoStep 8 against fmi2DoStep's 4, every get and set one more), and ctypes
+converts each argument on every call (60-100 ns each, measured on a no-op C function); both inline alike.
 
 The types table is the cost of a connection by variable type: a chain of N all-types Feedthrough
 FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String

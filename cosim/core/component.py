@@ -43,8 +43,8 @@ H = _StepArg("H")
 class FastCall:
     """A C function the compiled step may call directly. It returns an FMI status: 0 OK, 1 Warning,
     > 1 fails via Component.status_error(name, status). `args` are passed as given, except T and H.
-    `flags` (ctypes bools) are tested after the call; if any is set, `on_flag(t, H)` runs (FMI 3.0
-    terminateSimulation / earlyReturn). `keep` holds the C buffers whose addresses `args` pass as plain
+    `flags` (ctypes values: bools, or one word covering several) are tested after the call; if any is set,
+    `on_flag(t, H)` runs (FMI 3.0 terminateSimulation / earlyReturn). `keep` holds the C buffers whose addresses `args` pass as plain
     integers (the cheapest argument ctypes converts), so they live as long as the call."""
 
     func: Callable[..., int]

@@ -145,19 +145,22 @@ class FastPaths:
         inst = self.instance
         if not self.is_fmi3:
             return self._fast_call(self.dll.fmi2DoStep, (inst, T, H, 1), "fmi2DoStep")
-        flags = [ctypes.c_bool() for _ in range(3)]
-        last = ctypes.c_double()
+        # terminateSimulation and earlyReturn (fmi3Boolean: one byte each) side by side in one 16-bit word, so
+        # a single load after each step tells whether either is set
+        event, pair, last = ctypes.c_bool(), ctypes.c_uint16(), ctypes.c_double()
+        terminate, early = ctypes.c_bool.from_buffer(pair, 0), ctypes.c_bool.from_buffer(pair, 1)
 
         def on_flag(t: float, h: float) -> None:
-            self._step_flags(t, h, flags[1].value, flags[2].value, last.value)
+            self._step_flags(t, h, terminate.value, early.value, last.value)
         # fmpy's prototypes convert every pointer argument on every call (0.8 us for fmi3DoStep's four); the same
         # functions through prototypes of plain addresses take integers (FastCall.keep holds what they point to)
         void = ctypes.c_void_p
         do_step = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_double, ctypes.c_double, ctypes.c_int, void, void,
                                    void, void)(ctypes.cast(self.dll.fmi3DoStep, void).value)
-        addresses = tuple(ctypes.addressof(x) for x in (*flags, last))
-        return self._fast_call(do_step, (inst, T, H, 1, *addresses), "fmi3DoStep", flags=(flags[1], flags[2]),
-                               on_flag=on_flag, keep=(*flags, last))
+        base = ctypes.addressof(pair)
+        addresses = (ctypes.addressof(event), base, base + 1, ctypes.addressof(last))
+        return self._fast_call(do_step, (inst, T, H, 1, *addresses), "fmi3DoStep", flags=(pair,),
+                               on_flag=on_flag, keep=(event, pair, last))
 
     def _fast_call(self, func: Any, args: tuple, name: str, flags: tuple = (),
                    on_flag: Callable[[float, float], None] | None = None, keep: tuple = ()) -> FastFunction:
