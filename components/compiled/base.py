@@ -35,7 +35,8 @@ from cosim.core.variables import convert
 # int32_t step(double t, double h, double *state, const double *inputs, double *outputs)
 STEP_SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.float64),
                              types.CPointer(types.float64), types.CPointer(types.float64))
-STEP_PROTOTYPE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+STEP_PROTOTYPE = ctypes.PYFUNCTYPE(      # holds the GIL: a cheaper call than CFUNCTYPE
+    ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
                                   ctypes.c_void_p, ctypes.c_void_p)
 SIZE = 0          # state[SIZE] = len(state)
 
