@@ -35,16 +35,17 @@ from cosim.core.variables import convert
 # int32_t step(double t, double h, double *state, const double *inputs, double *outputs)
 STEP_SIGNATURE = types.int32(types.float64, types.float64, types.CPointer(types.float64),
                              types.CPointer(types.float64), types.CPointer(types.float64))
-STEP_PROTOTYPE = ctypes.PYFUNCTYPE(      # holds the GIL: a cheaper call than CFUNCTYPE
-    ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
-                                  ctypes.c_void_p, ctypes.c_void_p)
+STEP_PROTOTYPE = ctypes.PYFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p,
+                                   ctypes.c_void_p, ctypes.c_void_p)   # keeps the GIL: cheaper than CFUNCTYPE
 SIZE = 0          # state[SIZE] = len(state)
 
 
 def _view(array: np.ndarray, start: int = 0, n: int | None = None) -> ctypes.Array:
     """A ctypes double array over array[start:start + n] (the same memory: items read and written as floats)."""
     n = len(array) - start if n is None else n
-    return (ctypes.c_double * n).from_address(array.ctypes.data + 8 * start)
+    view = (ctypes.c_double * n).from_address(array.ctypes.data + 8 * start)
+    view.array = array               # the memory lives as long as the view
+    return view
 
 
 class CompiledComponent(PythonComponent):

@@ -18,9 +18,11 @@ import numpy as np
 from numba import carray, cfunc, njit
 
 from components.reference import GaitReference, SineReference
+from components.reference import moment_arm as plain_moment_arm
 
 from .base import STEP_SIGNATURE, CompiledComponent
 
+moment_arm = njit(cache=True)(plain_moment_arm)                      # Eqs A3-A4: the Python function, compiled
 F_D, F_D_DOT, F_D_DDOT = range(3)                                   # the sine's outputs
 (SIZE, AMPLITUDE, PHASE, OFFSET, W, N_SINE) = range(6)              # the sine's state slots
 
@@ -80,16 +82,7 @@ def gait(t, s, o):
         phi += a * c + b * sn
         dphi += nw * (b * c - a * sn)
         ddphi -= nw * nw * (a * c + b * sn)
-    # moment_arm(phi, l1, l2, theta): Eqs A3-A4
-    l1, l2 = s[L1], s[L2]
-    psi = phi - s[THETA]
-    half_b = l1 * l2
-    l = math.sqrt(l1 * l1 + l2 * l2 - 2.0 * half_b * math.cos(psi))
-    M = half_b * math.sin(psi) / l
-    p = half_b * math.cos(psi) - M * M
-    dM = p / l
-    dp = -M * l - 2.0 * M * dM
-    ddM = (dp * l - p * M) / (l * l)
+    _, M, dM, ddM = moment_arm(phi, s[L1], s[L2], s[THETA])
     # force(phi): Eq A5
     Gm = s[G]
     sp = math.sin(phi)
