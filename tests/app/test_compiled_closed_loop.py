@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import dataclasses
+import re
 
 import numpy as np
 import pytest
@@ -54,7 +55,7 @@ def test_the_compiled_loop_agrees_with_the_python_loop_to_1e_9(name):
     assert np.abs(e).max() < 10.0           # it is the paper's loop: it tracks (tests/app/test_closed_loop.py)
 
 
-@pytest.mark.parametrize("name", [*PAPER, "rig_rbf_2hz"])
+@pytest.mark.parametrize("name", [*PAPER, "rig_rbf_2hz", "gait_smc"])
 def test_with_the_python_observer_the_compiled_loop_is_byte_identical(name):
     plain = run_scenario(_scenario(name), csv=False)
     sc = _compiled_except(_scenario(name), {"observer"})
@@ -72,3 +73,40 @@ def test_the_compiled_and_the_interpreted_master_step_drive_compiled_components_
         ex.debug = debug
         frames.append(ex.run())
     assert frames[0].to_numpy().tobytes() == frames[1].to_numpy().tobytes()
+
+
+def _scenario_text(name: str, compiled_configs: set[str], events: str = "") -> str:
+    """The scenario's text with absolute config paths (it may live anywhere), chosen configs swapped for their
+    compiled twins (components/*_compiled.toml), and `events` appended."""
+    text = (ROOT / "scenarios" / f"{name}.toml").read_text()
+    text = re.sub(r'"\.\./components/(\w+)\.toml"',
+                  lambda m: f'"{ROOT}/components/{m[1]}{"_compiled" if m[1] in compiled_configs else ""}.toml"', text)
+    return text.replace('csv = "../results/', 'csv = "results/') + events
+
+
+EVENTS = """
+[[events]]
+time = 0.1
+set = { "reference.amplitude" = 100.0, "controller.c" = 1500.0 }
+[[events]]
+time = 0.2
+ramp = { "reference.amplitude" = 250.0 }
+duration = 0.1
+"""
+
+
+@pytest.mark.parametrize("name, configs", [("paper_smc_2hz", {"sensor_ideal", "smc", "reference"}),
+                                           ("rig_rbf_2hz", {"sensor", "rbf_smc", "reference"})])
+def test_compiled_configs_select_the_compiled_classes_and_events_reach_them(tmp_path, name, configs):
+    """A scenario chooses a compiled component by its config (components/smc_compiled.toml and its twins); set and
+    ramp events on parameters the compiled steps read give the plain loop's bytes."""
+    plain_file, fast_file = tmp_path / "plain.toml", tmp_path / "fast.toml"
+    plain_file.write_text(_scenario_text(name, set(), EVENTS))
+    fast_file.write_text(_scenario_text(name, configs, EVENTS))
+    fast_sc = load_scenario(fast_file, stop_time=0.4)
+    assert _compiled_classes(fast_sc) == {"sensor", "controller", "reference"}
+    plain = run_scenario(load_scenario(plain_file, stop_time=0.4), csv=False)
+    fast = run_scenario(fast_sc, csv=False)
+    assert plain.to_numpy().tobytes() == fast.to_numpy().tobytes()
+    late = fast["time"] > 0.35
+    assert np.abs(fast["reference.F_d"][late]).max() > 200.0         # the ramp to 250 N arrived
