@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ConfigError, did_you_mean
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -20,6 +21,7 @@ class Experiment:
     algorithm: str = "gauss-seidel"
     input_approximation: str = "zoh"
     strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
+    coupling: Coupling | None = None  # iterate the loops within each macro step (cosim.master.coupling)
 
     @property
     def n_steps(self) -> int:
@@ -44,3 +46,7 @@ class Experiment:
                               f"{did_you_mean(self.algorithm, ALGORITHMS)}")
         if self.input_approximation not in INPUT_APPROXIMATIONS:
             raise ConfigError(f"{where}input_approximation {self.input_approximation!r} is not 'zoh' or 'linear'")
+        if self.coupling is not None:
+            if not isinstance(self.coupling, Coupling):
+                raise ConfigError(f"{where}coupling must be a Coupling, not {self.coupling!r}")
+            self.coupling.check(f"{where}coupling: ")

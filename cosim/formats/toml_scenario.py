@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 from typing import Any
 
+from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import Experiment
 from cosim.core.system import parse_connection
@@ -21,7 +22,8 @@ from cosim.master.manipulators import Event
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step")
+                   "strict_fixed_step", "coupling")
+COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_nonconvergence")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units")
@@ -262,12 +264,27 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
     if "strict_fixed_step" in exp_table:
         exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")
+    if "coupling" in exp_table:
+        exp_values["coupling"] = _coupling(exp_table["coupling"], f"{where}: [experiment.coupling]")
     if stop_time is not None:
         _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
     if all(k in exp_values for k in ("start", "stop", "step")):
         Experiment(**exp_values).check(f"{where}: [experiment] ")
     return exp_values
+
+
+def _coupling(table: Any, where: str) -> Coupling:
+    """[experiment.coupling]: the keys checked by name and type, the values by Coupling.check."""
+    _check_keys(table, COUPLING_KEYS, where)
+    types = {"iterate": (bool, "true or false"), "max_iterations": (int, "a whole number >= 1"),
+             "tolerance": ((int, float), "a positive number"), "acceleration": (str, "'none', 'aitken' or 'iqn-ils'"),
+             "on_nonconvergence": (str, "'fail' or 'warn'")}
+    for key, value in table.items():
+        _expect(value, types[key][0], f"{where} {key}", types[key][1])
+    coupling = Coupling(**{k: float(v) if k == "tolerance" else v for k, v in table.items()})
+    coupling.check(f"{where} ")
+    return coupling
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:

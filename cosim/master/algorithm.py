@@ -18,6 +18,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
+from cosim.master.coupling import IteratedStep, iterated_step
 from cosim.master.failures import StepFailures
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
@@ -39,6 +40,7 @@ class FixedStepAlgorithm:
         self._readers: dict[str, list[Read]] = {}
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
+        self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
 
     # preparation -------------------------------------------------------------------------------------
     def _linear_inputs(self, name: str) -> bool:
@@ -132,6 +134,16 @@ class FixedStepAlgorithm:
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
+        coupling = self.experiment.coupling
+        if coupling is not None and coupling.iterate:
+            self.iterated = iterated_step(plan, self.failures, self.system, self.cycles, coupling, self.notes)
+            if self.iterated is not None:
+                self.step = self.iterated
+
+    def finish(self) -> None:
+        """After the run (also a failed one), before the components are freed: release saved states, add notes."""
+        if self.iterated is not None:
+            self.notes += self.iterated.finish()
 
     def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
         """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any

@@ -159,6 +159,7 @@ class Execution:
                 except Exception:
                     pass
             self._started = []
+            self.algorithm.finish()
             for comp in reversed(self._instantiated):
                 comp.free()
             self._instantiated = []
