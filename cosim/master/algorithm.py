@@ -136,7 +136,8 @@ class FixedStepAlgorithm:
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
         coupling = self.experiment.coupling
         if coupling is not None and coupling.iterate:
-            self.iterated = iterated_step(plan, self.failures, self.system, self.cycles, coupling, self.notes)
+            self.iterated = iterated_step(plan, self.failures, self.system, self.cycles, coupling, self.notes,
+                                          debug)
             if self.iterated is not None:
                 self.step = self.iterated
 

@@ -25,8 +25,9 @@ at the start of the step to x over the step, so the converged step interpolates 
 """
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 
@@ -37,33 +38,35 @@ from cosim.core.variables import TYPES
 from cosim.master.acceleration import acceleration
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.failures import StepFailures
-from cosim.master.plan import ComponentPlan, LinearMove, Move, StepPlan, Write
-from cosim.master.step import do_step, fetch, transfer
+from cosim.master.compiled_step import compile_step
+from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
+from cosim.master.step import Step, interpreted_step
 
 WHY = "iterative coupling ([experiment.coupling] iterate = true)"
 
 
-def _guarded(failures: StepFailures, action: Callable[..., None], c: ComponentPlan, *args: object) -> None:
-    try:
-        action(c, *args)
-    except BaseException as exc:   # StepFailures.fail re-raises what is not a component failure
-        failures.fail(c.index, exc)
+def _nothing() -> None:
+    """The fetch of a buffer the master fills itself (the iterate, a loop's outer values)."""
 
 
-def _run(cs: Sequence[ComponentPlan], t: float, gauss_seidel: bool, failures: StepFailures) -> None:
-    """One try of the macro step of the components cs, in the plain algorithm's order."""
-    if gauss_seidel:
-        for c in cs:
-            _guarded(failures, transfer, c)
-            _guarded(failures, do_step, c, t)
-            _guarded(failures, fetch, c, failures)
-    else:
-        for c in cs:
-            _guarded(failures, transfer, c)
-        for c in cs:
-            _guarded(failures, do_step, c, t)
-        for c in cs:
-            _guarded(failures, fetch, c, failures)
+def sub_step(plan: StepPlan, components: list[ComponentPlan], failures: StepFailures, debug: bool) -> Step:
+    """step(k) of some of the plan's components (or copies of them), compiled or (debug) interpreted.
+
+    Moves may read buffers no component in `components` owns (other components' readers, the master's own
+    lists): the first component carries them as reads without a fetch, so the compiled step names them."""
+    owned = {id(r.buffer) for c in components for r in c.reads}
+    foreign: dict[int, Any] = {}
+    for c in components:
+        for w in c.writes:
+            for m in w.moves:
+                if id(m.src) not in owned:
+                    foreign.setdefault(id(m.src), m.src)
+    if foreign:
+        first = components[0]
+        reads = first.reads + [Read(buffer=b, fetch=_nothing, names=[], checked=False) for b in foreign.values()]
+        components = [replace(first, reads=reads), *components[1:]]
+    sub = StepPlan(t0=plan.t0, h=plan.h, gauss_seidel=plan.gauss_seidel, components=components, slots={})
+    return interpreted_step(sub, failures) if debug else compile_step(sub, failures)
 
 
 @dataclass(slots=True)
@@ -86,116 +89,128 @@ class Loop:
     """One strongly connected set of components, iterated within each macro step."""
 
     def __init__(self, plan: StepPlan, members: list[ComponentPlan], system: System, coupling: Coupling,
-                 failures: StepFailures) -> None:
+                 failures: StepFailures, debug: bool) -> None:
         self.members = members
         self.names = [c.name for c in members]
         self.label = " -> ".join(self.names + [self.names[0]])
         self.gauss_seidel = plan.gauss_seidel
         self.coupling = coupling
-        self.failures = failures
         pos = {n: i for i, n in enumerate(self.names)}
         self.torn: list[_Torn] = []
         self.x: list[float] = []          # the iterate: what the torn moves write
-        self.stepped = [self._copy(c, pos, system) for c in members]
+        self.outer: list[Any] = []        # the values of the sources outside the loop, taken before the step
+        self.outer_moves: list[Move] = []
+        self._outer_index: dict[int, int] = {}
+        self.try_step = sub_step(plan, [self._copy(c, pos, system, True) for c in members], failures, debug)
+        self.plain_step = sub_step(plan, [self._copy(c, pos, system, False) for c in members], failures, debug)
         self.checkpoint = Checkpoint(plan, self.names)
-        self.peak = np.zeros(len(self.torn))
+        self.peak = [0.0] * len(self.torn)
         self.method = acceleration(coupling.acceleration)
         self.periodic = all(c.multiplier == 1 for c in members)
-        self.last: np.ndarray | None = None     # the converged x of the last step and of the one before
-        self.before: np.ndarray | None = None
+        self.last: list[float] | None = None     # the converged x of the last step and of the one before
+        self.before: list[float] | None = None
         self.steps = self.iterations = self.most = 0
         self.failed = 0
         self.worst: tuple[float, float] = (0.0, 0.0)    # (relative residual, time) of the worst failed step
 
-    def _copy(self, c: ComponentPlan, pos: dict[str, int], system: System) -> ComponentPlan:
-        """c with its torn moves reading the iterate x instead of their source."""
+    def _copy(self, c: ComponentPlan, pos: dict[str, int], system: System, tear: bool) -> ComponentPlan:
+        """c with its moves from outside the loop reading `outer` and, if `tear`, its torn moves reading x."""
         writes = []
         for w, conns in zip(c.writes, _connections(system, c)):
-            moves = []
+            moves: list[Move] = []
             for m, conn in zip(w.moves, conns):
                 real = TYPES[c.component.variable(conn.dst_var).type].kind == "float"
-                torn = conn.src in pos and real and (not self.gauss_seidel or pos[conn.src] >= pos[c.name])
-                if not torn:
-                    moves.append(m)
-                    continue
-                j = len(self.torn)
-                self.torn.append(_Torn(m, pos[c.name], pos[conn.src], str(conn)))
-                self.x.append(0.0)
-                if isinstance(m, LinearMove):
-                    moves.append(LinearMove(src=self.x, src_index=j, dst_index=m.dst_index, previous=m.previous,
-                                            derivative=m.derivative, inv_h=m.inv_h, source_ahead=True))
+                if conn.src not in pos:
+                    if id(m) not in self._outer_index:
+                        self._outer_index[id(m)] = len(self.outer)
+                        self.outer.append(m.src[m.src_index])
+                        self.outer_moves.append(m)
+                    moves.append(replace(m, src=self.outer, src_index=self._outer_index[id(m)]))
+                elif tear and real and (not self.gauss_seidel or pos[conn.src] >= pos[c.name]):
+                    j = len(self.torn)
+                    self.torn.append(_Torn(m, pos[c.name], pos[conn.src], str(conn)))
+                    self.x.append(0.0)
+                    if isinstance(m, LinearMove):   # interpolate from the value at t to x
+                        moves.append(LinearMove(src=self.x, src_index=j, dst_index=m.dst_index, previous=m.previous,
+                                                derivative=m.derivative, inv_h=m.inv_h, source_ahead=True))
+                    else:
+                        moves.append(Move(src=self.x, src_index=j, dst_index=m.dst_index))
                 else:
-                    moves.append(Move(src=self.x, src_index=j, dst_index=m.dst_index))
+                    moves.append(m)
             writes.append(Write(buffer=w.buffer, flush=w.flush, moves=moves, derivative_flush=w.derivative_flush))
-        return ComponentPlan(index=c.index, name=c.name, component=c.component, multiplier=c.multiplier, h=c.h,
-                             writes=writes, step=c.step, reads=c.reads)
+        return replace(c, writes=writes)
 
-    def _delivered(self) -> np.ndarray:
+    def take_outer(self) -> None:
+        """The values of the loop's sources outside it, as the plain step would read them now."""
+        outer = self.outer
+        for j, m in enumerate(self.outer_moves):
+            outer[j] = m.src[m.src_index]
+
+    def _delivered(self) -> list[float]:
         """G: what each torn connection would write now."""
-        out = np.empty(len(self.torn))
-        for j, tm in enumerate(self.torn):
+        out = []
+        for tm in self.torn:
             m = tm.move
             v = m.src[m.src_index]
-            out[j] = v * m.gain + m.offset if m.converts else v
+            out.append(v * m.gain + m.offset if m.converts else v)
         return out
 
     def step(self, k: int, t: float) -> None:
-        """The loop's macro step from t (base step k), iterated to the tolerance."""
-        if self.periodic:
-            originals, stepped, active = self.members, self.stepped, None
-        else:
-            due = [i for i, c in enumerate(self.members) if k % c.multiplier == 0]
-            originals = [self.members[i] for i in due]
-            stepped = [self.stepped[i] for i in due]
-            active = np.array([tm.dst in due and tm.src in due for tm in self.torn])
-            if not active.any():     # no torn input changes within this step: nothing to iterate
-                _run(originals, t, self.gauss_seidel, self.failures)
+        """The loop's macro step from t (base step k), iterated to the tolerance (take_outer() before)."""
+        active = None
+        if not self.periodic:
+            due = {i for i, c in enumerate(self.members) if k % c.multiplier == 0}
+            active = [tm.dst in due and tm.src in due for tm in self.torn]
+            if not any(active):     # no torn input changes within this step: nothing to iterate
+                self.plain_step(k)
                 return
-        cp, x, tol = self.checkpoint, self.x, self.coupling.tolerance
+        cp, x, tol, peak = self.checkpoint, self.x, self.coupling.tolerance, self.peak
         cp.save()
         g = self._delivered()
-        x0 = g if self.last is None else g + (self.last - self.before)   # extrapolated
-        x[:] = x0.tolist()
-        self.method.start(np.where(np.maximum(self.peak, np.abs(g)) > 0.0, np.maximum(self.peak, np.abs(g)), 1.0))
+        if self.last is None:
+            x[:] = g
+        else:                       # extrapolated from the last two steps
+            x[:] = [gj + a - b for gj, a, b in zip(g, self.last, self.before)]
+        self.method.start(np.array([max(p, abs(v)) or 1.0 for p, v in zip(peak, g)]))
         n = self.coupling.max_iterations
         for it in range(1, n + 1):
-            _run(stepped, t, self.gauss_seidel, self.failures)
-            xa, g = np.array(x), self._delivered()
-            r = np.abs(g - xa)
-            bound = tol * np.maximum(np.maximum(self.peak, np.abs(xa)), np.abs(g))
-            if active is not None:
-                r[~active] = 0.0
-            if np.all(r <= bound):
+            self.try_step(k)
+            g = self._delivered()
+            worst, where = 0.0, 0
+            for j, (xj, gj) in enumerate(zip(x, g)):
+                bound = tol * max(peak[j], abs(xj), abs(gj))
+                excess = abs(gj - xj) / bound if bound > 0.0 else (0.0 if gj == xj else math.inf)
+                if excess > worst and (active is None or active[j]):
+                    worst, where = excess, j
+            if worst <= 1.0:
                 self.method.accept()
                 break
             if it == n:
-                self._not_converged(t, r, bound, it)
+                self._not_converged(t, worst * tol, where, abs(g[where] - x[where]), it)
                 break
             cp.restore()
-            x[:] = self.method.next(xa, g).tolist()
-        xa = np.array(x)
-        self.peak = np.maximum(self.peak, np.abs(xa))
+            x[:] = self.method.next(np.array(x), np.array(g)).tolist()
+        for j, xj in enumerate(x):
+            if abs(xj) > peak[j]:
+                peak[j] = abs(xj)
         if self.periodic:
-            self.before, self.last = (xa if self.last is None else self.last), xa
+            self.before, self.last = (x[:] if self.last is None else self.last), x[:]
         self.steps += 1
         self.iterations += it
         self.most = max(self.most, it)
 
-    def _not_converged(self, t: float, r: np.ndarray, bound: np.ndarray, iterations: int) -> None:
-        rel = r / np.where(bound > 0.0, bound / self.coupling.tolerance, 1.0)
-        j = int(np.argmax(rel))
+    def _not_converged(self, t: float, rel: float, j: int, residual: float, iterations: int) -> None:
         if self.coupling.on_nonconvergence == "warn":
             self.failed += 1
-            if rel[j] > self.worst[0]:
-                self.worst = (float(rel[j]), t)
+            if rel > self.worst[0]:
+                self.worst = (rel, t)
             return
-        exc = ComponentError(
+        raise ComponentError(
             f"iterative coupling of the loop {self.label} did not converge at t = {t:.6g} s: after {iterations} "
-            f"iterations the residual of {self.torn[j].label} is {r[j]:.3g} ({rel[j]:.3g} relative to its scale, "
+            f"iterations the residual of {self.torn[j].label} is {residual:.3g} ({rel:.3g} relative to its scale, "
             f"tolerance {self.coupling.tolerance:g}); raise max_iterations, loosen the tolerance, try "
             "acceleration = 'iqn-ils' or a shorter step, or set on_nonconvergence = 'warn' to go on",
             component=self.names[self.torn[j].dst], time=t)
-        raise exc
 
     def notes(self) -> list[str]:
         c = self.coupling
@@ -213,40 +228,44 @@ class Loop:
 class IteratedStep:
     """step(k) with the loops iterated; the other components step once as in the plain algorithm."""
 
-    def __init__(self, plan: StepPlan, failures: StepFailures, loops: list[Loop]) -> None:
+    def __init__(self, plan: StepPlan, failures: StepFailures, loops: list[Loop], debug: bool) -> None:
         self.plan = plan
-        self.failures = failures
         self.loops = loops
         loop_of = {c.name: lp for lp in loops for c in lp.members}
-        self.blocks: list[ComponentPlan | Loop] = []    # stepping order, a loop where its first member is
+        self.blocks: list[Step | Loop] = []   # in stepping order: loops and runs of the other components
+        run: list[ComponentPlan] = []
         for c in plan.components:
             lp = loop_of.get(c.name)
             if lp is None:
-                self.blocks.append(c)
-            elif lp not in self.blocks:
+                run.append(c)
+                continue
+            if run and plan.gauss_seidel:
+                self.blocks.append(sub_step(plan, run, failures, debug))
+                run = []
+            if lp not in self.blocks:
                 self.blocks.append(lp)
-        self.plain = [c for c in plan.components if c.name not in loop_of]
+        self.rest = sub_step(plan, run, failures, debug) if run else None
+        if plan.gauss_seidel and self.rest is not None:
+            self.blocks.append(self.rest)
         self.finished = False
 
     def __call__(self, k: int) -> None:
-        plan, failures = self.plan, self.failures
+        plan = self.plan
         t = plan.t0 + k * plan.h
         if plan.gauss_seidel:
             for b in self.blocks:
                 if isinstance(b, Loop):
+                    b.take_outer()
                     b.step(k, t)
-                elif k % b.multiplier == 0:
-                    _run((b,), t, True, failures)
+                else:
+                    b(k)
             return
-        due = [c for c in self.plain if k % c.multiplier == 0]
-        for c in due:
-            _guarded(failures, transfer, c)
-        for c in due:
-            _guarded(failures, do_step, c, t)
-        for lp in reversed(self.loops):    # downstream first: every loop reads its sources' values at t
+        for lp in self.loops:       # Jacobi: every loop reads its outer sources at t, as the others do
+            lp.take_outer()
+        if self.rest is not None:
+            self.rest(k)
+        for lp in self.loops:
             lp.step(k, t)
-        for c in due:
-            _guarded(failures, fetch, c, failures)
 
     def finish(self) -> list[str]:
         """Free the loops' saved states; the notes on iterations and non-convergence (once)."""
@@ -261,7 +280,7 @@ class IteratedStep:
 
 
 def iterated_step(plan: StepPlan, failures: StepFailures, system: System, cycles: list[list[str]],
-                  coupling: Coupling, notes: list[str]) -> IteratedStep | None:
+                  coupling: Coupling, notes: list[str], debug: bool = False) -> IteratedStep | None:
     """The iterated step of `plan`, or None (with a note) when no loop has a Real input to iterate.
 
     Refuses (ConfigError) when a component on a loop cannot save and restore its state."""
@@ -272,7 +291,7 @@ def iterated_step(plan: StepPlan, failures: StepFailures, system: System, cycles
     refuse_without_state(plan, [n for cyc in cycles for n in cyc], WHY)
     loops = []
     for cyc in cycles:
-        lp = Loop(plan, [c for c in plan.components if c.name in cyc], system, coupling, failures)
+        lp = Loop(plan, [c for c in plan.components if c.name in cyc], system, coupling, failures, debug)
         if lp.torn:
             loops.append(lp)
         else:
@@ -280,6 +299,4 @@ def iterated_step(plan: StepPlan, failures: StepFailures, system: System, cycles
                          "once as without iterate")
     if not loops:
         return None
-    position = {c.name: i for i, c in enumerate(plan.components)}
-    loops.sort(key=lambda lp: position[lp.names[0]])
-    return IteratedStep(plan, failures, loops)
+    return IteratedStep(plan, failures, loops, debug)

@@ -323,3 +323,34 @@ def test_scenario_coupling_reaches_the_run(tmp_path: Path) -> None:
     df = sc.execution(csv=False).run()
     t = df["time"].to_numpy()[1:]
     np.testing.assert_allclose(df["p.y"].to_numpy()[1:], exact(t, 0.5, 0.8), rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_interpreted_iterated_step_equals_the_compiled_one(algorithm: str) -> None:
+    """cosim --debug runs the loops' tries through step.py: the same numbers as the compiled tries."""
+    runs = []
+    for debug in (False, True):
+        ex = Execution(plant(), Experiment(0.0, 0.1, 1e-3, algorithm, input_approximation="linear",
+                                           coupling=Coupling(acceleration="iqn-ils")), record=PLANT_SIGNALS,
+                       debug=debug)
+        runs.append(ex.run())
+    np.testing.assert_array_equal(runs[0].to_numpy(), runs[1].to_numpy())
+
+
+def test_multirate_loop_iterates_only_when_both_sides_step() -> None:
+    """q steps every second base step: in between, p steps once against q's held output (nothing to iterate)."""
+    a, c = 0.5, 0.8
+    system = System()
+    p = system.add(Affine("p"))
+    q = system.add(Affine("q"), step_multiplier=2)
+    p.a, p.amplitude, q.a, q.b = a, 1.0, c, D
+    system.connect("p.y", "q.u")
+    system.connect("q.y", "p.u")
+    ex = execution(system, coupling=Coupling())
+    df = ex.run()
+    lp = ex.algorithm.iterated.loops[0]
+    assert lp.steps == round(STOP / STEP) // 2
+    t, y1, y2 = (df[k].to_numpy() for k in ("time", "p.y", "q.y"))
+    odd = np.arange(2, len(t), 2)          # rows after a step where only p stepped (k = 1, 3, ...)
+    np.testing.assert_allclose(y1[odd], a * y2[odd] + np.sin(3.0 * t[odd]), rtol=0, atol=1e-14)
+    np.testing.assert_array_equal(y2[odd], y2[odd - 1])
