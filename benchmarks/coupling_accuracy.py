@@ -1,8 +1,9 @@
 """Accuracy and cost of the coupling settings on the plant pair (valve + shank) against the monolithic plant.
 
 The pair of tests/app/test_plant_coupled.py (u = 2 mA sin(2 pi 2 t), 1 s, shank first inside the loop) under
-Gauss-Seidel, Jacobi, iterated Jacobi and iterated Gauss-Seidel ([experiment.coupling], Aitken), each with
-zero-order hold and with linear input interpolation (both FMUs can interpolate inputs), at 1, 0.5 and 0.1 ms.
+Gauss-Seidel, Jacobi, iterated Jacobi (IQN-ILS) and iterated Gauss-Seidel (Aitken; [experiment.coupling] with
+its default tolerance 1e-9), each with zero-order hold and with linear input interpolation (both FMUs can
+interpolate inputs), and Gauss-Seidel with only the shank's force interpolated, at 1, 0.5 and 0.1 ms.
 Errors are the maximum absolute differences of F_L and phi at the communication points against
 tests/reference_plant.py; wall time is the stepping loop alone (best of --repeat runs) and its ratio to
 Gauss-Seidel at 0.1 ms in the same run. Prints a Markdown table (docs/model.md, "Iterative coupling on the plant
@@ -22,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 
 import reference_plant as ref                                                  # noqa: E402
-from app.test_plant_coupled import AMPLITUDE, FREQUENCY, SineCommand, max_errors  # noqa: E402
+from app.test_plant_coupled import AMPLITUDE, FREQUENCY, SineCommand, held_command, max_errors  # noqa: E402
 from cosim.core.coupling_settings import Coupling                                # noqa: E402
 from cosim.core.experiment import Experiment                                     # noqa: E402
 from cosim.core.system import System                                             # noqa: E402
@@ -45,12 +46,14 @@ class Row:
 
 
 def plant_pair(approximation: str) -> System:
+    """The pair with input_approximation `approximation` on both FMUs, or "shank-linear": linear on the shank's
+    F_cyl only (the valve's command held, as a 1 kHz DAC holds it in the closed loop)."""
+    shank, valve = ("linear", "zoh") if approximation == "shank-linear" else (approximation, approximation)
     system = System()
     system.add(SineCommand())
-    system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=ref.shank_defaults()),
-               input_approximation=approximation)
+    system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=ref.shank_defaults()), input_approximation=shank)
     system.add(FMUComponent("hydraulic_servo", builtin_fmu("hydraulic_servo"), parameters=ref.hydraulic_defaults()),
-               input_approximation=approximation)
+               input_approximation=valve)
     system.order = ["shank", "hydraulic_servo"]
     system.connect("command.u", "hydraulic_servo.u")
     system.connect("hydraulic_servo.F_rod", "shank.F_cyl")
@@ -77,18 +80,39 @@ def measure(setting: str, algorithm: str, step: float, approximation: str, coupl
 SETTINGS: list[tuple[str, str, str, Coupling | None]] = [
     ("Gauss-Seidel", "gauss-seidel", "zoh", None),
     ("Jacobi", "jacobi", "zoh", None),
-    ("iterated Jacobi", "jacobi", "zoh", Coupling(acceleration="aitken")),
-    ("iterated Gauss-Seidel", "gauss-seidel", "zoh", Coupling(acceleration="aitken")),
+    ("iterated Jacobi (IQN-ILS)", "jacobi", "zoh", Coupling(acceleration="iqn-ils")),
+    ("iterated Gauss-Seidel (Aitken)", "gauss-seidel", "zoh", Coupling(acceleration="aitken")),
     ("Gauss-Seidel, linear inputs", "gauss-seidel", "linear", None),
+    ("Gauss-Seidel, linear F_cyl only", "gauss-seidel", "shank-linear", None),
     ("Jacobi, linear inputs", "jacobi", "linear", None),
-    ("iterated Jacobi, linear inputs", "jacobi", "linear", Coupling(acceleration="aitken")),
-    ("iterated Gauss-Seidel, linear inputs", "gauss-seidel", "linear", Coupling(acceleration="aitken")),
+    ("iterated Jacobi (IQN-ILS), linear inputs", "jacobi", "linear", Coupling(acceleration="iqn-ils")),
+    ("iterated Gauss-Seidel (Aitken), linear inputs", "gauss-seidel", "linear", Coupling(acceleration="aitken")),
 ]
 
 
 def coupling_rows(reference, stop: float, repeat: int, steps=STEPS) -> list[Row]:
     return [measure(name, alg, h, approx, coupling, reference, stop, repeat)
             for name, alg, approx, coupling in SETTINGS for h in steps]
+
+
+HELD_SETTINGS: list[tuple[str, str, str, Coupling | None]] = [
+    ("Gauss-Seidel", "gauss-seidel", "zoh", None),
+    ("Gauss-Seidel, linear F_cyl only", "gauss-seidel", "shank-linear", None),
+    ("iterated Gauss-Seidel (Aitken)", "gauss-seidel", "zoh", Coupling(acceleration="aitken")),
+    ("iterated Gauss-Seidel (Aitken), linear F_cyl only", "gauss-seidel", "shank-linear",
+     Coupling(acceleration="aitken")),
+    ("Jacobi", "jacobi", "zoh", None),
+    ("iterated Jacobi (IQN-ILS)", "jacobi", "zoh", Coupling(acceleration="iqn-ils")),
+]
+
+
+def held_rows(stop: float, repeat: int, step: float = 1e-3) -> list[Row]:
+    """The closed loop's case: the valve's command held over each step (a 1 kHz DAC), so the errors are
+    against the monolithic plant driven by exactly that held command: the coupling's own error."""
+    t = np.linspace(0.0, stop, round(stop / 1e-4) + 1)
+    refs = {lead: ref.solve_monolithic(held_command(step, lead), t) for lead in (0, 1)}
+    return [measure(name, alg, step, approx, coupling, refs[1 if alg == "gauss-seidel" else 0], stop, repeat)
+            for name, alg, approx, coupling in HELD_SETTINGS]
 
 
 def step_control_rows(reference, stop: float, repeat: int) -> list[Row]:
@@ -100,8 +124,9 @@ def step_control_rows(reference, stop: float, repeat: int) -> list[Row]:
 ROW_SOURCES: list[Callable[..., list[Row]]] = [coupling_rows, step_control_rows]
 
 
-def table(rows: list[Row]) -> str:
-    base = next(r.wall for r in rows if (r.setting, r.step) == BASELINE)
+def table(rows: list[Row], base: float | None = None) -> str:
+    if base is None:
+        base = next(r.wall for r in rows if (r.setting, r.step) == BASELINE)
     lines = ["| setting | step [ms] | max err F_L [N] | max err phi [rad] | tries per step | loop wall [s] | "
              "wall / GS 0.1 ms |", "|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -120,6 +145,9 @@ def main() -> None:
     reference = ref.solve_monolithic(ref.sine_command(AMPLITUDE, FREQUENCY), np.linspace(0.0, args.stop, n + 1))
     rows = [r for source in ROW_SOURCES for r in source(reference, args.stop, args.repeat)]
     print(table(rows))
+    print("\nCommand held over each step (the closed loop's case), against the plant driven by the held command:\n")
+    held = held_rows(args.stop, args.repeat)
+    print(table(held, base=next(r.wall for r in rows if (r.setting, r.step) == BASELINE)))
 
 
 if __name__ == "__main__":

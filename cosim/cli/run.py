@@ -93,8 +93,11 @@ def cmd_validate(args: argparse.Namespace) -> int:
     order, cycles = system.stepping_order()
     print(f"{args.scenario}: OK")
     print(f"  components ({len(order)}), stepping order: {' -> '.join(order)}")
+    c = sc.experiment.coupling
+    iterated = (f" (iterated: {c.acceleration}, tolerance {c.tolerance:g}, at most {c.max_iterations} tries)"
+                if c is not None and c.iterate else "")
     for cyc in cycles:
-        print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
+        print(f"  loop: {' -> '.join(cyc + [cyc[0]])}{iterated}")
     print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
           f"; algorithm: {sc.experiment.algorithm}")
     for note in result.notes:
