@@ -223,7 +223,8 @@ def _ssd_text(scenario: Scenario, system: Any, elements: list[str], connections:
         f'baseStepSize="{exp.step!r}"/></osp:Algorithm></ssc:Annotation>',
         f'      <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Experiment algorithm="{exp.algorithm}" '
         f'inputApproximation="{exp.input_approximation}" order={quoteattr(order)} '
-        f'componentInputApproximation={quoteattr(approx_attr)}/>{_output_element(scenario.output)}</ssc:Annotation>',
+        f'componentInputApproximation={quoteattr(approx_attr)}{_coupling_attr(exp)}/>{_output_element(scenario.output)}'
+        '</ssc:Annotation>',
         "    </ssd:Annotations>",
         "  </ssd:DefaultExperiment>",
         "</ssd:SystemStructureDescription>", ""])
@@ -237,6 +238,13 @@ def _zip(files: dict[str, bytes | Path], target: Path) -> None:
             data = files[arcname]
             zf.writestr(zipfile.ZipInfo(arcname, date_time=(1980, 1, 1, 0, 0, 0)),
                         data.read_bytes() if isinstance(data, Path) else data, zipfile.ZIP_DEFLATED)
+
+
+def _coupling_attr(exp: Any) -> str:
+    """[experiment.coupling] as a JSON attribute of cosim:Experiment ("" without it)."""
+    if exp.coupling is None:
+        return ""
+    return f" coupling={quoteattr(json.dumps({k: getattr(exp.coupling, k) for k in exp.coupling.__slots__}))}"
 
 
 def _output_element(out: OutputSpec) -> str:

@@ -13,6 +13,7 @@ import zipfile
 from pathlib import Path
 from typing import Any
 
+from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ConfigError, FMUError
 from cosim.core.experiment import Experiment
 from cosim.core.variables import TYPES, type_name
@@ -218,7 +219,7 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
     per-component input approximations and [output]."""
     start = float(de.get("startTime", 0.0)) if de is not None else 0.0
     stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
-    algorithm, approximation, order, per_comp = "jacobi", "zoh", [], {}
+    algorithm, approximation, order, per_comp, coupling = "jacobi", "zoh", [], {}, None
     output = OutputSpec()
     if de is not None:
         annotation = "ssd:Annotations/ssc:Annotation[@type='{}']/"
@@ -231,6 +232,12 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
             approximation = ours.get("inputApproximation", approximation)
             order = ours.get("order", "").split()
             per_comp = dict(item.split(":", 1) for item in ours.get("componentInputApproximation", "").split())
+            if ours.get("coupling"):
+                try:
+                    coupling = Coupling(**json.loads(ours.get("coupling")))
+                except (ValueError, TypeError) as exc:
+                    raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's coupling "
+                                      f"{ours.get('coupling')!r} is not [experiment.coupling] as JSON: {exc}") from None
         out = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Output", NS)
         if out is not None:
             variables = out.get("variables")
@@ -246,7 +253,8 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
         stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
-    experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation)
+    experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation,
+                            coupling=coupling)
     experiment.check(f"{where}: DefaultExperiment: ")
     return experiment, order, per_comp, output
 

@@ -354,3 +354,33 @@ def test_multirate_loop_iterates_only_when_both_sides_step() -> None:
     odd = np.arange(2, len(t), 2)          # rows after a step where only p stepped (k = 1, 3, ...)
     np.testing.assert_allclose(y1[odd], a * y2[odd] + np.sin(3.0 * t[odd]), rtol=0, atol=1e-14)
     np.testing.assert_array_equal(y2[odd], y2[odd - 1])
+
+
+def test_coupling_survives_the_ssp_round_trip(tmp_path: Path) -> None:
+    from cosim.formats.ssp_import import export_ssp, load_ssp
+
+    scenario = tmp_path / "pair.toml"
+    scenario.write_text(f"""
+connections = ["plant.F_rod -> shank.F_cyl", "shank.xc_dot -> plant.xc_dot"]
+[experiment]
+start = 0.0
+stop = 0.05
+step = 1e-3
+[experiment.coupling]
+max_iterations = 7
+tolerance = 1e-8
+acceleration = "iqn-ils"
+on_nonconvergence = "warn"
+[components.plant]
+config = "{ref.ROOT / 'components' / 'hydraulic_servo.toml'}"
+[components.shank]
+config = "{ref.ROOT / 'components' / 'shank.toml'}"
+""")
+    original = load_scenario(scenario)
+    imported = load_ssp(export_ssp(original, tmp_path / "pair.ssp"))
+    assert imported.experiment.coupling == original.experiment.coupling == Coupling(
+        max_iterations=7, tolerance=1e-8, acceleration="iqn-ils", on_nonconvergence="warn")
+    plain = tmp_path / "plain.toml"
+    plain.write_text(scenario.read_text().split("[experiment.coupling]")[0] + "[components.plant]" +
+                     scenario.read_text().split("[components.plant]")[1])
+    assert load_ssp(export_ssp(load_scenario(plain), tmp_path / "plain.ssp")).experiment.coupling is None
