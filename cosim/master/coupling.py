@@ -19,9 +19,10 @@ moved as in the plain step. Components outside loops step once, in the plain alg
 converged outputs (Gauss-Seidel) or the values at the start of the step (Jacobi).
 
 The master sets the torn inputs itself, through copies of the loop's ComponentPlans whose torn moves read
-the iterate x; the copies run through the interpreted step's helpers (step.py), so neither the compiled nor
-the interpreted step changes. A torn linear input (input_approximation = "linear") interpolates from its value
-at the start of the step to x over the step, so the converged step interpolates between consistent values.
+the iterate x (and whose moves from outside the loop read the values taken before the step). The copies are a
+sub-plan of the step plan, run by compile_step (interpreted_step with --debug): neither step changes. A torn
+linear input (input_approximation = "linear") interpolates from its value at the start of the step to x over the
+step, so the converged step interpolates between consistent values.
 """
 from __future__ import annotations
 
@@ -37,8 +38,8 @@ from cosim.core.system import System
 from cosim.core.variables import TYPES
 from cosim.master.acceleration import acceleration
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
-from cosim.master.failures import StepFailures
 from cosim.master.compiled_step import compile_step
+from cosim.master.failures import StepFailures
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import Step, interpreted_step
 
