@@ -96,6 +96,7 @@ class Loop:
         self.label = " -> ".join(self.names + [self.names[0]])
         self.gauss_seidel = plan.gauss_seidel
         self.coupling = coupling
+        self.terminations = failures.terminations
         pos = {n: i for i, n in enumerate(self.names)}
         self.torn: list[_Torn] = []
         self.x: list[float] = []          # the iterate: what the torn moves write
@@ -173,7 +174,7 @@ class Loop:
         else:                       # extrapolated from the last two steps
             x[:] = [gj + a - b for gj, a, b in zip(g, self.last, self.before)]
         self.method.start(np.array([max(p, abs(v)) or 1.0 for p, v in zip(peak, g)]))
-        n = self.coupling.max_iterations
+        n, ended = self.coupling.max_iterations, len(self.terminations)
         for it in range(1, n + 1):
             self.try_step(k)
             g = self._delivered()
@@ -190,6 +191,7 @@ class Loop:
                 self._not_converged(t, worst * tol, where, abs(g[where] - x[where]), it)
                 break
             cp.restore()
+            del self.terminations[ended:]   # a request to end the run from a rejected try is rolled back too
             x[:] = self.method.next(np.array(x), np.array(g)).tolist()
         for j, xj in enumerate(x):
             if abs(xj) > peak[j]:
@@ -275,7 +277,10 @@ class IteratedStep:
         self.finished = True
         notes = []
         for lp in self.loops:
-            lp.checkpoint.free()
+            try:
+                lp.checkpoint.free()
+            except Exception:   # after a failure the FMU may refuse; the run's own error is what counts
+                pass
             notes += lp.notes()
         return notes
 

@@ -384,3 +384,33 @@ config = "{ref.ROOT / 'components' / 'shank.toml'}"
     plain.write_text(scenario.read_text().split("[experiment.coupling]")[0] + "[components.plant]" +
                      scenario.read_text().split("[components.plant]")[1])
     assert load_ssp(export_ssp(load_scenario(plain), tmp_path / "plain.ssp")).experiment.coupling is None
+
+
+class CountingAffine(Affine):
+    """An Affine that counts the states it hands out and gets back to free (in the class: a restored state
+    would bring back the instance's own counters)."""
+
+    taken: list[int] = []
+    freed: list[int] = []
+
+    def get_state(self):
+        state = super().get_state()
+        CountingAffine.taken.append(id(state))
+        return state
+
+    def free_state(self, state) -> None:
+        CountingAffine.freed.append(id(state))
+
+
+@pytest.mark.parametrize("fail", [False, True])
+def test_every_saved_state_is_freed_at_the_end(fail: bool) -> None:
+    CountingAffine.taken, CountingAffine.freed = [], []
+    coupling = Coupling(acceleration="none", max_iterations=3) if fail else Coupling()
+    ex = execution(loop(0.9, 0.99, first=CountingAffine), coupling=coupling)
+    if fail:
+        with pytest.raises(ComponentError):
+            ex.run()
+    else:
+        ex.run()
+    assert len(CountingAffine.taken) == (1 if fail else round(STOP / STEP))
+    assert sorted(CountingAffine.taken) == sorted(CountingAffine.freed)
