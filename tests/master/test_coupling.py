@@ -17,7 +17,7 @@ import pytest
 import reference_plant as ref
 from app.test_plant_coupled import AMPLITUDE, FREQUENCY, SineCommand, max_errors
 from cosim.core.coupling_settings import Coupling
-from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.errors import ComponentError, ConfigError, SimulationTerminated
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.fmi.cosimulation import FMUComponent
@@ -414,3 +414,28 @@ def test_every_saved_state_is_freed_at_the_end(fail: bool) -> None:
         ex.run()
     assert len(CountingAffine.taken) == (1 if fail else round(STOP / STEP))
     assert sorted(CountingAffine.taken) == sorted(CountingAffine.freed)
+
+
+class EndsOnFirstCall(Affine):
+    """Asks to end the simulation in its first do_step ever (counted in the class: a restore cannot undo it)."""
+
+    calls = 0
+
+    def do_step(self, t: float, h: float) -> None:
+        super().do_step(t, h)
+        EndsOnFirstCall.calls += 1
+        if EndsOnFirstCall.calls == 1:
+            raise SimulationTerminated("p: done", component="p")
+
+
+def test_a_request_to_end_from_a_rejected_try_is_rolled_back() -> None:
+    """The first try of step 0 starts from inconsistent inputs and is rejected: its request to end the run goes
+    with it. Without iteration the same request ends the run after one step."""
+    EndsOnFirstCall.calls = 0
+    ex = execution(loop(0.5, 0.8, first=EndsOnFirstCall), coupling=Coupling())
+    df = ex.run()
+    assert ex.result.terminated is None and len(df) == round(STOP / STEP) + 1
+    EndsOnFirstCall.calls = 0
+    ex = execution(loop(0.5, 0.8, first=EndsOnFirstCall))
+    df = ex.run()
+    assert ex.result.terminated is not None and len(df) == 2
