@@ -12,11 +12,12 @@ from cosim.core.python_component import PythonComponent
 
 
 class Affine(PythonComponent):
-    """y = a u + b + amplitude sin(omega t), valid at the end of each step (output after do_step from t: t + h)."""
+    """y = a u + v + b + amplitude sin(omega t), valid at the end of each step (output after do_step from t: t + h)."""
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.declare("u", "input", 0.0)
+        self.declare("v", "input", 0.0)
         self.declare("y", "output", 0.0)
         self.declare("a", "parameter", 0.5)
         self.declare("b", "parameter", 0.0)
@@ -25,7 +26,7 @@ class Affine(PythonComponent):
         self.steps = 0
 
     def _y(self, t: float) -> float:
-        return self.a * self.u + self.b + self.amplitude * math.sin(self.omega * t)
+        return self.a * self.u + self.v + self.b + self.amplitude * math.sin(self.omega * t)
 
     def exit_initialization(self) -> None:
         self.y = self._y(0.0)

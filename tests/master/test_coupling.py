@@ -439,3 +439,22 @@ def test_a_request_to_end_from_a_rejected_try_is_rolled_back() -> None:
     ex = execution(loop(0.5, 0.8, first=EndsOnFirstCall))
     df = ex.run()
     assert ex.result.terminated is not None and len(df) == 2
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_components_outside_the_loop_step_once_in_the_plain_order(algorithm: str) -> None:
+    """src -> (p <-> q) -> g: src and g step once. Gauss-Seidel: the loop sees src at the end of the step and g
+    the loop's converged output; Jacobi: both see the values at the start of the step, as in a plain step."""
+    a, c = 0.5, 0.8
+    system = loop(a, c)
+    src = system.add(Affine("src"))
+    g = system.add(Gain("g"))
+    src.a, src.amplitude, src.omega, g.k = 0.0, 1.0, 5.0, 2.0
+    system.connect("src.y", "p.v")
+    system.connect("p.y", "g.u")
+    df = execution(system, algorithm, Coupling(tolerance=1e-12, acceleration="iqn-ils")).run()
+    t, y1, gy = (df[k].to_numpy() for k in ("time", "p.y", "g.y"))
+    v = np.sin(5.0 * (t[1:] if algorithm == "gauss-seidel" else t[:-1]))
+    np.testing.assert_allclose(y1[1:], exact(t[1:], a, c) + v / (1 - a * c), rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(gy[1:], 2.0 * (y1[1:] if algorithm == "gauss-seidel" else y1[:-1]))
+    assert system.component("src").steps == round(STOP / STEP)
