@@ -6,8 +6,9 @@ its default tolerance 1e-9), each with zero-order hold and with linear input int
 interpolate inputs), and Gauss-Seidel with only the shank's force interpolated, at 1, 0.5 and 0.1 ms.
 Errors are the maximum absolute differences of F_L and phi at the communication points against
 tests/reference_plant.py; wall time is the stepping loop alone (best of --repeat runs) and its ratio to
-Gauss-Seidel at 0.1 ms in the same run. Prints a Markdown table (docs/model.md, "Iterative coupling on the plant
-pair"). Run: python benchmarks/coupling_accuracy.py [--repeat 2] [--stop 1.0]
+Gauss-Seidel at 0.1 ms in the same run. Prints Markdown tables (docs/model.md, "Iterative coupling on the plant
+pair"): that one, the same at 1 ms with the command held over each step (the closed loop's case), and the tries per
+step of each acceleration. Run: python benchmarks/coupling_accuracy.py [--repeat 2] [--stop 1.0]
 """
 from __future__ import annotations
 
@@ -115,6 +116,21 @@ def held_rows(stop: float, repeat: int, step: float = 1e-3) -> list[Row]:
             for name, alg, approx, coupling in HELD_SETTINGS]
 
 
+def acceleration_table(stop: float, step: float = 1e-3) -> str:
+    """Tries per macro step of each acceleration, iterated Gauss-Seidel and Jacobi with linear inputs."""
+    lines = ["| acceleration | Gauss-Seidel: tries per step (most) | Jacobi: tries per step (most) |", "|---|---|---|"]
+    for acc in ("none", "aitken", "iqn-ils"):
+        cells = []
+        for alg in ("gauss-seidel", "jacobi"):
+            ex = Execution(plant_pair("linear"), Experiment(0.0, stop, step, alg, coupling=Coupling(acceleration=acc)),
+                           record=["shank.phi"])
+            ex.run()
+            lp = ex.algorithm.iterated.loops[0]
+            cells.append(f"{lp.iterations / lp.steps:.2f} ({lp.most})")
+        lines.append(f"| {acc} | {cells[0]} | {cells[1]} |")
+    return "\n".join(lines)
+
+
 def step_control_rows(reference, stop: float, repeat: int) -> list[Row]:
     """STEP-CONTROL ROWS GO HERE: engineer stepcontrol's settings ([experiment.step_control], method "error" and
     "energy"), measured like `measure` does, one Row each (the lead merges them in). Until then: none."""
@@ -148,6 +164,8 @@ def main() -> None:
     print("\nCommand held over each step (the closed loop's case), against the plant driven by the held command:\n")
     held = held_rows(args.stop, args.repeat)
     print(table(held, base=next(r.wall for r in rows if (r.setting, r.step) == BASELINE)))
+    print("\nTries per step by acceleration (1 ms, linear inputs):\n")
+    print(acceleration_table(args.stop))
 
 
 if __name__ == "__main__":
