@@ -5,6 +5,7 @@ import math
 from dataclasses import dataclass
 
 from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.step_control_settings import StepControl
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
 INPUT_APPROXIMATIONS = ("zoh", "linear")
@@ -20,6 +21,8 @@ class Experiment:
     algorithm: str = "gauss-seidel"
     input_approximation: str = "zoh"
     strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
+    step_control: StepControl | None = None   # variable communication steps (cosim/master/step_control.py)
+    real_time: float | None = None            # pace the run: simulated time runs FACTOR times as fast as the wall clock
 
     @property
     def n_steps(self) -> int:
@@ -44,3 +47,9 @@ class Experiment:
                               f"{did_you_mean(self.algorithm, ALGORITHMS)}")
         if self.input_approximation not in INPUT_APPROXIMATIONS:
             raise ConfigError(f"{where}input_approximation {self.input_approximation!r} is not 'zoh' or 'linear'")
+        if self.step_control is not None:
+            self.step_control.check(f"{where}step_control: ")
+        if self.real_time is not None and (not isinstance(self.real_time, (int, float)) or isinstance(
+                self.real_time, bool) or not (math.isfinite(self.real_time) and self.real_time > 0)):
+            raise ConfigError(f"{where}real_time must be a positive factor (1.0 = real time, 2.0 = twice as fast), "
+                              f"not {self.real_time!r}")

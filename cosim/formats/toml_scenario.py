@@ -11,6 +11,7 @@ from typing import Any
 
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import Experiment
+from cosim.core.step_control_settings import StepControl
 from cosim.core.system import parse_connection
 from cosim.core.tomlfile import flatten_dotted, read_toml
 from cosim.fmi.mapping import parse_map
@@ -21,7 +22,8 @@ from cosim.master.manipulators import Event
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step")
+                   "strict_fixed_step", "step_control", "real_time")
+STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units")
@@ -262,12 +264,34 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
     if "strict_fixed_step" in exp_table:
         exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")
+    if "step_control" in exp_table:
+        exp_values["step_control"] = _step_control(exp_table["step_control"], f"{where}: [experiment.step_control]")
+    if "real_time" in exp_table:
+        exp_values["real_time"] = float(_expect(exp_table["real_time"], (int, float), f"{where}: [experiment] real_time",
+                                                "a positive factor (1.0 = real time, 2.0 = twice as fast)"))
     if stop_time is not None:
         _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
     if all(k in exp_values for k in ("start", "stop", "step")):
         Experiment(**exp_values).check(f"{where}: [experiment] ")
     return exp_values
+
+
+def _step_control(table: Any, where: str) -> StepControl:
+    """[experiment.step_control]: tolerance, min_step, max_step, method and bonds, checked."""
+    _check_keys(table, STEP_CONTROL_KEYS, where)
+    values: dict[str, Any] = {}
+    for key in ("tolerance", "min_step", "max_step"):
+        if key in table:
+            values[key] = float(_expect(table[key], (int, float), f"{where} {key}", "a positive number"))
+    if "method" in table:
+        values["method"] = _expect(table["method"], str, f"{where} method", "\"error\" or \"energy\"")
+    if "bonds" in table:
+        bonds = _expect(table["bonds"], list, f"{where} bonds", 'a list of pairs [["a.effort", "b.flow"], ...]')
+        values["bonds"] = tuple(tuple(b) if isinstance(b, list) else b for b in bonds)
+    control = StepControl(**values)
+    control.check(f"{where} ")
+    return control
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:

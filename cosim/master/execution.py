@@ -22,7 +22,9 @@ from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.observers import Observer, overrides
+from cosim.master.real_time import RealTimePacer
 from cosim.master.recorder import Recorder
+from cosim.master.step_control import VariableStepLoop
 from cosim.master.timeout import RunTimeout, WallClockLimit
 
 __all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
@@ -60,6 +62,8 @@ class Execution:
         self.recorder = Recorder(signals, csv=csv, every=every, keep=keep, precision=precision,
                                  chunk_rows=chunk_rows)
         self.observers: list[Observer] = [self.recorder, *observers]
+        if experiment.real_time is not None:
+            self.observers.append(RealTimePacer(experiment.real_time))
         self.changes = ScheduledChanges(list(events))
         self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
         self.manipulators: list[Manipulator] = [self.changes, *manipulators]
@@ -70,6 +74,7 @@ class Execution:
         self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
         self.result = RunResult(csv=Path(csv) if csv is not None else None)
         self.k = 0                           # the next base step to take
+        self.variable_steps: VariableStepLoop | None = None   # [experiment.step_control]: the loop that runs instead
         self._members: list[Any] = []
         self._instantiated: list[Any] = []
         self._started: list[Any] = []
@@ -127,6 +132,8 @@ class Execution:
                 _lifecycle(comp, "exit_initialization")
             alg.propagate(max_iterations=1)
             alg.prepare(debug=self.debug)
+            if exp.step_control is not None:
+                self.variable_steps = VariableStepLoop(self)
             for m in self.manipulators:
                 m.start(self)
                 self._started.append(m)
@@ -142,6 +149,11 @@ class Execution:
         if self.ended or self.k >= k_end:
             return
         with self._failures():
+            if self.variable_steps is not None:
+                exp = self.experiment
+                self.variable_steps.run_until(exp.stop if k_end == exp.n_steps else exp.start + k_end * exp.step)
+                self.k = k_end
+                return
             self._loop(k_end)
 
     def finish(self, ok: bool = True) -> None:
@@ -159,12 +171,24 @@ class Execution:
                 except Exception:
                     pass
             self._started = []
+            if self.variable_steps is not None:
+                self._end_variable_steps()
             for comp in reversed(self._instantiated):
                 comp.free()
             self._instantiated = []
             self.result.wall_time = _time.perf_counter() - self._wall0
             self.result.rows = self.recorder.rows_written
             self.result.notes = list(self.algorithm.notes)
+
+    def _end_variable_steps(self) -> None:
+        """The step-control summary note; its saved states released before the components are freed."""
+        loop = self.variable_steps
+        if loop.accepted:
+            self.algorithm.notes.append(loop.summary())
+        try:
+            loop.free()
+        except Exception:
+            pass    # a component that failed may not release a state; freeing it releases everything
 
     @contextmanager
     def _failures(self) -> Iterator[None]:

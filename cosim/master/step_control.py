@@ -1,0 +1,363 @@
+"""Step-size control: the master chooses each communication step from an error estimate, rolls rejected
+steps back and grows the step after accepted ones ([experiment.step_control]).
+
+One macro step from t to t + h runs the algorithm's plan with a step h given per call (Gauss-Seidel or
+Jacobi, inputs held over the step: zero-order hold), then judges it:
+
+- method "error": the held input of every continuous coupling is wrong by up to the change of its source
+  over the step, so the estimate is that change, in a mixed absolute/relative norm,
+  err = max_i |y_i(t + h) - y_i(t)| / (tolerance * (1 + peak_i)), peak_i = max |y_i| seen so far.
+  It is O(h) (zero-order hold is a first-order coupling): exponent q = 1 below.
+- method "energy": power bonds as in ECCO (Sadjina et al. 2017, "Energy conservation and power bonds in
+  co-simulations", and libcosim's ecco_algorithm). A bond ("a.F", "b.v") couples a.F -> b's input F_in and
+  b.v -> a's input v_in; after the step the power leaving a is P_a = F * v_in, the power entering b is
+  P_b = F_in * v, and the energy residual of the bond over the step is dE = h (P_a - P_b). With
+  E = h max(|P_a|, |P_b|), err = sqrt(mean over bonds of (|dE| / (tolerance * (1 + |E|)))^2). dE is O(h^2):
+  q = 2.
+
+A step with err <= 1 is accepted; else every component and every plan buffer is restored from the Checkpoint
+taken before the step, and the step is tried again shorter. The controller is the elementary one,
+h_new = h * clamp(0.9 * err^(-1/q), 0.2, 2) (no growth right after a rejection), clamped to
+[min_step, max_step]. A step at min_step is accepted even above the tolerance, and counted.
+
+Break points, which a step never crosses: the stop time (and any time run_until is asked for), the base steps
+at which a manipulator (timed events, ramps) acts, and the sample instants of components with a fixed sample
+time: step_multiplier N > 1 (period N * [experiment] step) or, else, a declared fixedInternalStepSize. Such a
+component steps exactly one period from each of its sample instants, in the macro step that starts there (as in
+fixed-step multi-rate), holds its inputs in between, and is left out of the error estimate (its held outputs
+change by design; no step size makes that smaller). It may be one that cannot handle variable steps: it always
+gets the same step.
+"""
+from __future__ import annotations
+
+import math
+import time as _time
+from collections.abc import Callable
+from typing import Any
+
+from cosim.core.errors import ComponentError, ConfigError, CosimError
+from cosim.core.variables import TYPES
+from cosim.master.checkpoint import Checkpoint, refuse_without_state
+from cosim.master.observers import overrides
+from cosim.master.plan import ComponentPlan, StepPlan
+from cosim.master.step import _python, fetch, transfer
+from cosim.master.timeout import RunTimeout
+
+SAFETY, SHRINK, GROW = 0.9, 0.2, 2.0
+_EPS = 1e-9     # relative: times closer than this (of the step) are the same instant
+
+
+def sample_period(c: ComponentPlan, base_step: float) -> float | None:
+    """The fixed sample time of c (None: it follows the variable step)."""
+    if c.multiplier > 1:
+        return base_step * c.multiplier
+    return c.component.fixed_internal_step or None
+
+
+class VariableStepLoop:
+    """The variable-step loop of one Execution (made after its plan is prepared: the refusals come before a run,
+    so `cosim validate` reports them too)."""
+
+    def __init__(self, execution: Any) -> None:
+        self.execution = execution
+        exp = execution.experiment
+        self.control = control = exp.step_control
+        alg = execution.algorithm
+        plan: StepPlan = alg.step_plan
+        self.plan = plan
+        self.failures = alg.failures
+        self.t0, self.base = float(exp.start), float(exp.step)
+        coupling = getattr(exp, "coupling", None)
+        if coupling is not None and getattr(coupling, "iterate", False):
+            raise ConfigError("[experiment.step_control] and [experiment.coupling] iterate = true cannot be combined "
+                              "(iterating inside a controlled step is not supported): use one of them")
+        self.period = [sample_period(c, self.base) for c in plan.components]
+        self._refuse(plan)
+        self.checkpoint = Checkpoint(plan)
+        self.q = 2.0 if control.method == "energy" else 1.0
+        self.estimate: Callable[[float], float] = self._energy if control.method == "energy" else self._error
+        if control.method == "energy":
+            self._bonds = [self._bond(plan, b) for b in control.bonds]
+        else:
+            self._signals = self._coupling_signals(plan)
+            self._y0 = [0.0] * len(self._signals)
+            self._peak = [0.0] * len(self._signals)
+        self.t = self.t0
+        self.h = min(max(self.base, control.min_step), control.max_step)
+        self.accepted = self.rejected = self.forced = 0
+        self._started = False
+        self.smallest, self.largest = math.inf, 0.0
+
+    # refusals and bookkeeping ---------------------------------------------------------------------
+    def _refuse(self, plan: StepPlan) -> None:
+        if plan.linear_moves:
+            names = sorted({c.name for c in plan.components for w in c.writes for m in w.moves
+                            if m in plan.linear_moves})
+            raise ConfigError(f"[experiment.step_control] holds inputs over each step (zero-order hold); "
+                              f"input_approximation = 'linear' ({', '.join(map(repr, names))}) is not supported "
+                              "with it: use 'zoh'")
+        fixed = [c.name for c, p in zip(plan.components, self.period)
+                 if p is None and not c.component.capabilities.can_handle_variable_step]
+        if fixed:
+            raise ConfigError(f"[experiment.step_control] changes the communication step; "
+                              f"{', '.join(map(repr, fixed))} cannot handle variable steps "
+                              "(canHandleVariableCommunicationStepSize is false): give it a fixed sample time "
+                              "(step_multiplier > 1) or run without step control")
+        refuse_without_state(plan, [c.name for c in plan.components],
+                             "[experiment.step_control] (rollback of rejected steps)")
+
+    def _input_slot(self, plan: StepPlan, conn: Any) -> tuple[Any, int]:
+        """The writer buffer and index that hold the value `conn` moved into its destination."""
+        src, index = plan.slots[(conn.src, conn.src_var)]
+        for c in plan.components:
+            if c.name != conn.dst:
+                continue
+            for w in c.writes:
+                for m in w.moves:
+                    if m.src is src and m.src_index == index and (m.gain, m.offset) == (conn.gain, conn.offset):
+                        return w.buffer, m.dst_index
+        raise AssertionError(f"no move for {conn}")   # every connection has one (algorithm._writes)
+
+    def _coupling_signals(self, plan: StepPlan) -> list[tuple[Any, int]]:
+        """The source slots of the continuous float couplings between components that follow the step."""
+        system = self.execution.system
+        sampled = {c.name for c, p in zip(plan.components, self.period) if p is not None}
+        out: list[tuple[Any, int]] = []
+        for conn in system.connections:
+            var = system.component(conn.src).variable(conn.src_var)
+            if conn.src in sampled or conn.dst in sampled or TYPES[var.type].kind != "float" \
+                    or var.variability != "continuous":
+                continue
+            slot = plan.slots[(conn.src, conn.src_var)]
+            if all(s[0] is not slot[0] or s[1] != slot[1] for s in out):
+                out.append(slot)
+        return out
+
+    def _bond(self, plan: StepPlan, bond: tuple[str, str]) -> tuple[Any, int, Any, int, Any, int, Any, int]:
+        """(F out, v in of a, F in of b, v out) slots of a bond ("a.F", "b.v"), or a ConfigError naming it."""
+        system = self.execution.system
+        where = f"[experiment.step_control] bonds [{bond[0]!r}, {bond[1]!r}]"
+        (a, f), (b, v) = (s.split(".", 1) for s in bond)
+        for comp, var in ((a, f), (b, v)):
+            if comp not in system.members:
+                raise ConfigError(f"{where}: no component {comp!r}")
+            if system.component(comp).variable(var).causality != "output":
+                raise ConfigError(f"{where}: {comp}.{var} is not an output")
+        f_to_b = [c for c in system.connections if (c.src, c.src_var, c.dst) == (a, f, b)]
+        v_to_a = [c for c in system.connections if (c.src, c.src_var, c.dst) == (b, v, a)]
+        if not f_to_b or not v_to_a:
+            missing = f"{a}.{f} -> {b}.<input>" if not f_to_b else f"{b}.{v} -> {a}.<input>"
+            raise ConfigError(f"{where}: a power bond needs both connections {a}.{f} -> {b} and {b}.{v} -> {a}; "
+                              f"there is no {missing}")
+        f_out, v_out = plan.slots[(a, f)], plan.slots[(b, v)]
+        return (*f_out, *self._input_slot(plan, v_to_a[0]), *self._input_slot(plan, f_to_b[0]), *v_out)
+
+    # estimators ---------------------------------------------------------------------------------------
+    def _start_values(self) -> None:
+        if self.control.method == "error":
+            y0 = self._y0
+            for i, (buf, j) in enumerate(self._signals):
+                y0[i] = buf[j]
+
+    def _error(self, h: float) -> float:
+        tol, err = self.control.tolerance, 0.0
+        for (buf, j), y0, peak in zip(self._signals, self._y0, self._peak):
+            e = abs(buf[j] - y0) / (tol * (1.0 + peak))
+            if e > err:
+                err = e
+        return err
+
+    def _energy(self, h: float) -> float:
+        tol, total = self.control.tolerance, 0.0
+        for fb, fj, vib, vij, fib, fij, vb, vj in self._bonds:
+            p_a, p_b = fb[fj] * vib[vij], fib[fij] * vb[vj]
+            level = h * max(abs(p_a), abs(p_b))
+            total += (h * abs(p_a - p_b) / (tol * (1.0 + level))) ** 2
+        return math.sqrt(total / len(self._bonds))
+
+    def _accepted(self) -> None:
+        if self.control.method == "error":
+            peak = self._peak
+            for i, (buf, j) in enumerate(self._signals):
+                a = abs(buf[j])
+                if a > peak[i]:
+                    peak[i] = a
+
+    # the step --------------------------------------------------------------------------------------
+    def _guarded(self, action: Callable[..., None], c: ComponentPlan, *args: Any) -> None:
+        try:
+            action(c, *args)
+        except BaseException as exc:
+            self.failures.fail(c.index, exc)
+
+    def _do_step(self, c: ComponentPlan, t: float, h: float) -> None:
+        _python(c.step)(t, h)
+
+    def step(self, t: float, h: float) -> None:
+        """One macro step from t of size h: every component that follows the step steps h; a component with a
+        sample time steps its period when t is one of its sample instants, else it holds."""
+        due = []
+        for c, p in zip(self.plan.components, self.period):
+            if p is None:
+                due.append((c, h))
+            else:
+                n = (t - self.t0) / p
+                if abs(n - round(n)) <= _EPS * max(1.0, n):
+                    due.append((c, p))
+        guarded, failures = self._guarded, self.failures
+        if self.plan.gauss_seidel:
+            for c, hc in due:
+                guarded(transfer, c)
+                guarded(self._do_step, c, t, hc)
+                guarded(fetch, c, failures)
+        else:
+            for c, _ in due:
+                guarded(transfer, c)
+            for c, hc in due:
+                guarded(self._do_step, c, t, hc)
+            for c, _ in due:
+                guarded(fetch, c, failures)
+
+    # break points ----------------------------------------------------------------------------------
+    def _next_sample(self, t: float) -> float:
+        nxt = math.inf
+        for p in self.period:
+            if p is not None:
+                n = math.floor((t - self.t0) / p + _EPS) + 1
+                nxt = min(nxt, self.t0 + n * p)
+        return nxt
+
+    def _grid_index(self, t: float) -> int:
+        """The first base step at or after t."""
+        return math.ceil((t - self.t0) / self.base - _EPS)
+
+    def _manipulate(self, t: float) -> float:
+        """Apply the manipulators due at t; return the time the next one is due (inf: none)."""
+        k = self._grid_index(t)
+        on_grid = abs(self.t0 + k * self.base - t) <= _EPS * self.base
+        nxt = math.inf
+        for m in self.execution.manipulators:
+            d = m.next_step(k)
+            if d == k and on_grid:
+                if k:                      # step 0: initialize() did it
+                    m.before_step(k)
+                d = m.next_step(k + 1)
+            if d is not None:
+                nxt = min(nxt, self.t0 + d * self.base)
+        return nxt
+
+    # the loop --------------------------------------------------------------------------------------
+    def run_until(self, t_end: float) -> None:
+        """Take accepted steps from self.t up to t_end (a break point), or until a component ends the run."""
+        ex = self.execution
+        if not self._started:        # the peaks of the coupling signals start at their initial values
+            self._accepted()
+            self._started = True
+        control, cp, ended = self.control, self.checkpoint, self.failures.terminations
+        record = ex.recorder.record_at
+        every = ex.recorder.every
+        after = [f for o in ex.observers[1:] if (f := overrides(o, "after_step"))]
+        before = [f for o in ex.observers if (f := overrides(o, "before_step"))]
+        limit = ex._limit
+        bar = None
+        if ex.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=ex.experiment.stop - self.t0, initial=self.t - self.t0, unit="s", leave=False,
+                       mininterval=0.5, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated")
+        loop0 = _time.perf_counter()
+        t = self.t
+        try:
+            while t_end - t > _EPS * self.base and not ended:
+                limit.check()
+                brk = min(t_end, self._manipulate(t), self._next_sample(t))
+                for f in before:
+                    f(self.accepted)
+                span, h = brk - t, self.h
+                if span <= h * (1.0 + _EPS):
+                    h = span
+                elif span < 2.0 * h:
+                    h = 0.5 * span
+                self._start_values()
+                cp.save()
+                after_rejection = False
+                while True:
+                    self.step(t, h)
+                    if ended:
+                        break
+                    err = self.estimate(h)
+                    if err <= 1.0 or h <= control.min_step * (1.0 + _EPS):
+                        if err > 1.0:
+                            self.forced += 1
+                        break
+                    self.rejected += 1
+                    after_rejection = True
+                    cp.restore()
+                    h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY * err ** (-1.0 / self.q))))
+                if ended:
+                    self._end_early(t, h, after)
+                    break
+                t_new = brk if h == span else t + h
+                self._accepted()
+                self.accepted += 1
+                self.smallest, self.largest = min(self.smallest, h), max(self.largest, h)
+                factor = max(SHRINK, min(1.0 if after_rejection else GROW,
+                                         SAFETY * err ** (-1.0 / self.q) if err > 0 else GROW))
+                # a step shortened to a break point says nothing against the step proposed before it
+                self.h = min(control.max_step, max(control.min_step, h * factor,
+                                                   self.h if h < self.h and not after_rejection else 0.0))
+                t = self.t = t_new
+                if self.accepted % every == 0 or t_end - t <= _EPS * self.base:
+                    record(t)
+                for f in after:
+                    f(self.accepted - 1)
+                if bar is not None:
+                    bar.update(h)
+        except CosimError as exc:
+            self._annotate(exc, t)
+            raise
+        except RunTimeout as exc:
+            if exc.time is None:
+                exc.time = t
+                exc.args = (f"{exc.args[0]} at t = {t:.6g} s (step control, {self.accepted} accepted steps)",)
+            raise
+        finally:
+            ex.result.loop_time += _time.perf_counter() - loop0
+            ex.result.steps = self.accepted
+            if bar is not None:
+                bar.close()
+
+    def _annotate(self, exc: CosimError, t: float) -> None:
+        if isinstance(exc, ComponentError) and exc.time is None:
+            exc.time = t
+            exc.args = (f"{exc.args[0]} at t = {t:.6g} s (step control: in the step after {self.accepted} "
+                        "accepted steps)",)
+
+    def _end_early(self, t: float, h: float, after: list[Any]) -> None:
+        """A component asked to end the run in the step from t: as Execution._end_early, at the actual times."""
+        first = self.failures.terminations[0]
+        end = first.time if first.time is not None and t < first.time < t + h else t + h
+        self.execution.recorder.record_at(end)
+        self.accepted += 1
+        self.t = end
+        for f in after:
+            f(self.accepted - 1)
+        ex = self.execution
+        ex.result.terminated = (first.component or "?", end)
+        who = ", ".join(repr(e.component) for e in self.failures.terminations)
+        ex.algorithm.notes.append(f"component{'s' if len(self.failures.terminations) > 1 else ''} {who} asked to "
+                                  f"end the simulation; the run ended normally at t = {end:.12g} s, before the "
+                                  f"stop time {ex.experiment.stop:g} s")
+
+    def summary(self) -> str:
+        """The note for the run summary: accepted and rejected steps, the smallest and the largest step."""
+        c = self.control
+        text = (f"step control ({c.method}, tolerance {c.tolerance:g}): {self.accepted} accepted steps, "
+                f"{self.rejected} rejected")
+        if self.accepted:
+            text += f"; step {self.smallest:.3g} .. {self.largest:.3g} s"
+        if self.forced:
+            text += f"; {self.forced} steps at min_step = {c.min_step:g} s were above the tolerance"
+        return text
+
+    def free(self) -> None:
+        self.checkpoint.free()
