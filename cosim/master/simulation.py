@@ -157,7 +157,8 @@ def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float 
     """Run the system and return the recorded signals as a pandas DataFrame (see Execution for the options)."""
     exp = Experiment(start=start, stop=stop, step=step, algorithm=algorithm,
                      input_approximation=options.pop("input_approximation", "zoh"),
-                     strict_fixed_step=options.pop("strict_fixed_step", False))
+                     strict_fixed_step=options.pop("strict_fixed_step", False),
+                     step_control=options.pop("step_control", None), real_time=options.pop("real_time", None))
     return Execution(system, exp, record=record, **options).run()
 
 

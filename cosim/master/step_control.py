@@ -107,7 +107,8 @@ class VariableStepLoop:
                              "[experiment.step_control] (rollback of rejected steps)")
 
     def _input_slot(self, plan: StepPlan, conn: Any) -> tuple[Any, int]:
-        """The writer buffer and index that hold the value `conn` moved into its destination."""
+        """The writer buffer and index that hold the value `conn` moved into its destination (gain * source +
+        offset)."""
         src, index = plan.slots[(conn.src, conn.src_var)]
         for c in plan.components:
             if c.name != conn.dst:
@@ -133,8 +134,9 @@ class VariableStepLoop:
                 out.append(slot)
         return out
 
-    def _bond(self, plan: StepPlan, bond: tuple[str, str]) -> tuple[Any, int, Any, int, Any, int, Any, int]:
-        """(F out, v in of a, F in of b, v out) slots of a bond ("a.F", "b.v"), or a ConfigError naming it."""
+    def _bond(self, plan: StepPlan, bond: tuple[str, str]) -> tuple[Any, ...]:
+        """The slots of a bond ("a.F", "b.v"): F out, v in of a, F in of b, v out, each input with the connection's
+        gain and offset (the residual compares the source quantities), or a ConfigError naming the bond."""
         system = self.execution.system
         where = f"[experiment.step_control] bonds [{bond[0]!r}, {bond[1]!r}]"
         (a, f), (b, v) = (s.split(".", 1) for s in bond)
@@ -150,7 +152,11 @@ class VariableStepLoop:
             raise ConfigError(f"{where}: a power bond needs both connections {a}.{f} -> {b} and {b}.{v} -> {a}; "
                               f"there is no {missing}")
         f_out, v_out = plan.slots[(a, f)], plan.slots[(b, v)]
-        return (*f_out, *self._input_slot(plan, v_to_a[0]), *self._input_slot(plan, f_to_b[0]), *v_out)
+        v_in, f_in = v_to_a[0], f_to_b[0]
+        if v_in.gain == 0.0 or f_in.gain == 0.0:
+            raise ConfigError(f"{where}: a bond's connections need a nonzero gain")
+        return (*f_out, *self._input_slot(plan, v_in), v_in.gain, v_in.offset,
+                *self._input_slot(plan, f_in), f_in.gain, f_in.offset, *v_out)
 
     # estimators ---------------------------------------------------------------------------------------
     def _start_values(self) -> None:
@@ -169,8 +175,8 @@ class VariableStepLoop:
 
     def _energy(self, h: float) -> float:
         tol, total = self.control.tolerance, 0.0
-        for fb, fj, vib, vij, fib, fij, vb, vj in self._bonds:
-            p_a, p_b = fb[fj] * vib[vij], fib[fij] * vb[vj]
+        for fb, fj, vib, vij, vg, vo, fib, fij, fg, fo, vb, vj in self._bonds:
+            p_a, p_b = fb[fj] * (vib[vij] - vo) / vg, (fib[fij] - fo) / fg * vb[vj]
             level = h * max(abs(p_a), abs(p_b))
             total += (h * abs(p_a - p_b) / (tol * (1.0 + level))) ** 2
         return math.sqrt(total / len(self._bonds))
