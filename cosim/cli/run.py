@@ -2,6 +2,8 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import math
 import sys
 from pathlib import Path
 
@@ -24,6 +26,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
                    help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
+    r.add_argument("--real-time", nargs="?", const=1.0, type=float, metavar="FACTOR",
+                   help="pace the run by the wall clock, FACTOR times as fast as real time (no value: 1.0); late "
+                   "steps are counted in the summary (also [experiment] real_time)")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
@@ -47,17 +52,24 @@ def cmd_run(args: argparse.Namespace) -> int:
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
     if args.timeout is not None and not args.timeout > 0:
         raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
+    if args.real_time is not None:
+        if not (math.isfinite(args.real_time) and args.real_time > 0):
+            raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = twice as "
+                              "fast)")
+        sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
+    ok = False
     try:
         result = execution.execute()
+        ok = True
     except RunTimeout as exc:
         print(f"error: {exc} (--timeout)", file=sys.stderr)
         return EXIT_TIMEOUT
     finally:
         rows = execution.recorder.rows_written
-        if rows and execution.result.steps < sc.experiment.n_steps and execution.result.terminated is None:
+        if rows and not ok and execution.result.terminated is None:
             print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
     return 0
@@ -66,8 +78,11 @@ def cmd_run(args: argparse.Namespace) -> int:
 def _summary(path: str, sc, execution, result, csv: Path) -> None:
     exp = sc.experiment
     sim = exp.stop - exp.start
+    control = exp.step_control
+    step = (f"variable step {control.min_step:g} .. {control.max_step:g} s" if control is not None
+            else f"step {exp.step:g} s")
     print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
-          f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, step {exp.step:g} s, "
+          f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, {step}, "
           f"{exp.start:g} .. {exp.stop:g} s")
     speed = (f"{sim / result.wall_time:.1f}x real time" if result.wall_time >= 0.01
              else "too short to time")   # below 10 ms the factor is timer noise
@@ -97,6 +112,10 @@ def cmd_validate(args: argparse.Namespace) -> int:
         print(f"  loop: {' -> '.join(cyc + [cyc[0]])}")
     print(f"  connections: {len(system.connections)}; steps: {sc.experiment.n_steps} of {sc.experiment.step:g} s"
           f"; algorithm: {sc.experiment.algorithm}")
+    control = sc.experiment.step_control
+    if control is not None:
+        print(f"  step control: method {control.method}, tolerance {control.tolerance:g}, step "
+              f"{control.min_step:g} .. {control.max_step:g} s (the steps above: the initial step)")
     for note in result.notes:
         print(f"  note: {note}")
     return 0
