@@ -84,7 +84,7 @@ class VariableStepLoop:
             self._peak = [0.0] * len(self._signals)
         self.t = self.t0
         self.h = min(max(self.base, control.min_step), control.max_step)
-        self.accepted = self.rejected = self.forced = 0
+        self.accepted = self.rejected = self.forced = self.jumps = 0
         self._started = False
         self.smallest, self.largest = math.inf, 0.0
 
@@ -285,20 +285,7 @@ class VariableStepLoop:
                     h = 0.5 * span
                 self._start_values()
                 cp.save()
-                after_rejection = False
-                while True:
-                    self.step(t, h)
-                    if ended:
-                        break
-                    err = self.estimate(h)
-                    if err <= 1.0 or h <= control.min_step * (1.0 + _EPS):
-                        if err > 1.0:
-                            self.forced += 1
-                        break
-                    self.rejected += 1
-                    after_rejection = True
-                    cp.restore()
-                    h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY * err ** (-1.0 / self.q))))
+                h, err, retried, jump = self._take(t, h)
                 if ended:
                     self._end_early(t, h, after)
                     break
@@ -306,11 +293,12 @@ class VariableStepLoop:
                 self._accepted()
                 self.accepted += 1
                 self.smallest, self.largest = min(self.smallest, h), max(self.largest, h)
-                factor = max(SHRINK, min(1.0 if after_rejection else GROW,
-                                         SAFETY * err ** (-1.0 / self.q) if err > 0 else GROW))
-                # a step shortened to a break point says nothing against the step proposed before it
-                self.h = min(control.max_step, max(control.min_step, h * factor,
-                                                   self.h if h < self.h and not after_rejection else 0.0))
+                if not jump:      # after a jump: go on with the step proposed before it
+                    factor = max(SHRINK, min(1.0 if retried else GROW,
+                                             SAFETY * err ** (-1.0 / self.q) if err > 0 else GROW))
+                    # a step shortened to a break point says nothing against the step proposed before it
+                    self.h = min(control.max_step, max(control.min_step, h * factor,
+                                                       self.h if h < self.h and not retried else 0.0))
                 t = self.t = t_new
                 if self.accepted % every == 0 or t_end - t <= _EPS * self.base:
                     record(t)
@@ -331,6 +319,34 @@ class VariableStepLoop:
             ex.result.steps = self.accepted
             if bar is not None:
                 bar.close()
+
+    def _take(self, t: float, h: float) -> tuple[float, float, bool, bool]:
+        """Step from t, shorter after each rejection, until accepted: (h, err, retried, jump). The try is accepted
+        when err <= 1, at min_step (counted in `forced`), or when the error did not fall with the step (a jump
+        in a coupling signal, such as friction reversing with the velocity, which no step size removes: counted in
+        `jumps`): err > err_before * (h / h_before)^(q / 2), half-way (in logarithms) between what a smooth
+        signal gives, (h / h_before)^q, and no change at all."""
+        control, ended = self.control, self.failures.terminations
+        before: tuple[float, float] | None = None
+        retried = False
+        while True:
+            self.step(t, h)
+            if ended:
+                return h, 0.0, retried, False
+            err = self.estimate(h)
+            if err <= 1.0:
+                return h, err, retried, False
+            if h <= control.min_step * (1.0 + _EPS):
+                self.forced += 1
+                return h, err, retried, False
+            if before is not None and err > before[0] * (h / before[1]) ** (0.5 * self.q):
+                self.jumps += 1
+                return h, err, retried, True
+            self.rejected += 1
+            retried = True
+            before = (err, h)
+            self.checkpoint.restore()
+            h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY * err ** (-1.0 / self.q))))
 
     def _annotate(self, exc: CosimError, t: float) -> None:
         if isinstance(exc, ComponentError) and exc.time is None:
@@ -363,6 +379,9 @@ class VariableStepLoop:
             text += f"; step {self.smallest:.3g} .. {self.largest:.3g} s"
         if self.forced:
             text += f"; {self.forced} steps at min_step = {c.min_step:g} s were above the tolerance"
+        if self.jumps:
+            text += (f"; {self.jumps} steps accepted above the tolerance because their error did not fall with the "
+                     "step (a jump in a coupling signal)")
         return text
 
     def free(self) -> None:

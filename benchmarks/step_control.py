@@ -1,0 +1,96 @@
+"""Step control on the plant pair (hydraulic_servo + shank FMUs) against the monolithic reference.
+
+    python benchmarks/step_control.py [--stop 1.0] [--quick]
+
+The pair of tests/app/test_plant_coupled.py: u = 2 mA sin(2 pi 2 t) into the valve, F_rod -> shank.F_cyl,
+shank.xc_dot -> valve.xc_dot, Gauss-Seidel with the shank first. Each row: steps taken (with step control:
+accepted + rejected, every one a macro step of both FMUs), max |F_L - F_L,ref| and max |phi - phi_ref| over the
+row's output times (the reference is solved at exactly those times), wall time of the run. Fixed steps first
+(the rows of benchmarks/coupling_accuracy.py with them), then step control ("error" and "energy" on the bond
+F_rod / xc_dot) over a range of tolerances; the last lines name the cheapest setting of each kind that reaches
+0.5 N.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT / "tests")]
+
+import reference_plant as ref  # noqa: E402
+from app.test_plant_coupled import AMPLITUDE, FREQUENCY, SineCommand  # noqa: E402
+from cosim.core.experiment import Experiment  # noqa: E402
+from cosim.core.step_control_settings import StepControl  # noqa: E402
+from cosim.core.system import System  # noqa: E402
+from cosim.fmi.cosimulation import FMUComponent  # noqa: E402
+from cosim.master.execution import Execution  # noqa: E402
+from fmus.build import builtin_fmu  # noqa: E402
+
+TARGET = 0.5          # N, the issue's goal for step control
+FIXED = (1e-3, 5e-4, 2.5e-4, 2e-4, 1.25e-4, 1e-4)
+BOND = (("hydraulic_servo.F_rod", "shank.xc_dot"),)
+
+
+def plant() -> System:
+    system = System()
+    system.add(SineCommand())
+    system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=ref.shank_defaults()))
+    system.add(FMUComponent("hydraulic_servo", builtin_fmu("hydraulic_servo"), parameters=ref.hydraulic_defaults()))
+    system.order = ["shank", "hydraulic_servo"]
+    system.connect("command.u", "hydraulic_servo.u")
+    system.connect("hydraulic_servo.F_rod", "shank.F_cyl")
+    system.connect("shank.xc_dot", "hydraulic_servo.xc_dot")
+    return system
+
+
+def run(stop: float, step: float, control: StepControl | None) -> dict:
+    ex = Execution(plant(), Experiment(stop=stop, step=step, algorithm="gauss-seidel", step_control=control),
+                   record=["hydraulic_servo.F_L", "shank.phi"])
+    wall = time.perf_counter()
+    df = ex.run()
+    wall = time.perf_counter() - wall
+    t = df["time"].to_numpy()
+    reference = ref.solve_monolithic(ref.sine_command(AMPLITUDE, FREQUENCY), t)
+    loop = ex.variable_steps
+    return {"steps": ex.result.steps if loop is None else loop.accepted + loop.rejected,
+            "rejected": 0 if loop is None else loop.rejected,
+            "F_L": float(np.abs(df["hydraulic_servo.F_L"].to_numpy() - reference["hydraulic_servo.F_L"].to_numpy()).max()),
+            "phi": float(np.abs(df["shank.phi"].to_numpy() - reference["shank.phi"].to_numpy()).max()),
+            "wall": wall, "h": (loop.smallest, loop.largest) if loop is not None else (step, step)}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--stop", type=float, default=1.0, help="simulated time, s")
+    p.add_argument("--quick", action="store_true", help="fewer rows")
+    args = p.parse_args(argv)
+    rows = [(f"Gauss-Seidel, fixed {h * 1e3:g} ms", run(args.stop, h, None)) for h in
+            (FIXED[:1] + FIXED[-1:] if args.quick else FIXED)]
+    tolerances = {"error": (3e-4, 1e-4) if args.quick else (1e-3, 3e-4, 1.5e-4, 1e-4),
+                  "energy": (1e-4,) if args.quick else (1e-4, 1e-5, 1e-6)}
+    for method, tols in tolerances.items():
+        for tol in tols:
+            control = StepControl(tolerance=tol, min_step=1e-6, max_step=1e-3, method=method,
+                                  bonds=BOND if method == "energy" else ())
+            rows.append((f"step control {method}, tolerance {tol:g}", run(args.stop, 1e-4, control)))
+    print(f"plant pair, u = 2 mA sin(2 pi 2 t), {args.stop:g} s, Gauss-Seidel (shank first); machine: shared")
+    print()
+    print("| setting | steps taken (rejected) | step, ms | max \\|F_L error\\|, N | max \\|phi error\\|, rad | wall, s |")
+    print("|---|---|---|---|---|---|")
+    for name, r in rows:
+        print(f"| {name} | {r['steps']} ({r['rejected']}) | {r['h'][0] * 1e3:.3g} .. {r['h'][1] * 1e3:.3g} | "
+              f"{r['F_L']:.3f} | {r['phi']:.2e} | {r['wall']:.2f} |")
+    print()
+    for kind in ("fixed", "step control error", "step control energy"):
+        ok = [(r["steps"], name) for name, r in rows if (kind in name) and r["F_L"] <= TARGET]
+        print(f"cheapest {kind} reaching {TARGET} N: " + ("{1} ({0} steps)".format(*min(ok)) if ok else "none"))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
