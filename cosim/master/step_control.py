@@ -2,23 +2,17 @@
 steps back and grows the step after accepted ones ([experiment.step_control]).
 
 One macro step from t to t + h runs the algorithm's plan with a step h given per call (Gauss-Seidel or
-Jacobi, inputs held over the step: zero-order hold), then judges it:
+Jacobi; inputs held over the step, or with input_approximation = "linear" interpolated from a source that is
+already at t + h and extrapolated with the slope of the last accepted step from one that is not), then judges it
+with the estimate of `method` (cosim/master/step_error.py: "error", the coupling signals' change or
+extrapolation error; "energy", the energy residual of power bonds as in ECCO).
 
-- method "error": the held input of every continuous coupling is wrong by up to the change of its source
-  over the step, so the estimate is that change, in a mixed absolute/relative norm,
-  err = max_i |y_i(t + h) - y_i(t)| / (tolerance * (1 + peak_i)), peak_i = max |y_i| seen so far.
-  It is O(h) (zero-order hold is a first-order coupling): exponent q = 1 below.
-- method "energy": power bonds as in ECCO (Sadjina et al. 2017, "Energy conservation and power bonds in
-  co-simulations", and libcosim's ecco_algorithm). A bond ("a.F", "b.v") couples a.F -> b's input F_in and
-  b.v -> a's input v_in; after the step the power leaving a is P_a = F * v_in, the power entering b is
-  P_b = F_in * v, and the energy residual of the bond over the step is dE = h (P_a - P_b). With
-  E = h max(|P_a|, |P_b|), err = sqrt(mean over bonds of (|dE| / (tolerance * (1 + |E|)))^2). dE is O(h^2):
-  q = 2.
-
-A step with err <= 1 is accepted; else every component and every plan buffer is restored from the Checkpoint
-taken before the step, and the step is tried again shorter. The controller is the elementary one,
-h_new = h * clamp(0.9 * err^(-1/q), 0.2, 2) (no growth right after a rejection), clamped to
-[min_step, max_step]. A step at min_step is accepted even above the tolerance, and counted.
+The estimate err is the ratio of the step taken to the largest one the tolerance allows. A step with err <= 1 is
+accepted; else every component and every plan buffer is restored from the Checkpoint taken before the step, and
+the step is tried again shorter. The controller is the elementary one, h_new = h * clamp(0.9 / err, 0.2, 2)
+(that is h * clamp(0.9 * eps^(-1/q), 0.2, 2) for the estimate eps of order q; no growth right after a
+rejection), clamped to [min_step, max_step]. A step at min_step is accepted even above the tolerance, and so is
+one whose error did not fall when it was shortened (a jump): both are counted.
 
 Break points, which a step never crosses: the stop time (and any time run_until is asked for), the base steps
 at which a manipulator (timed events, ramps) acts, and the sample instants of components with a fixed sample
@@ -36,11 +30,11 @@ from collections.abc import Callable
 from typing import Any
 
 from cosim.core.errors import ComponentError, ConfigError, CosimError
-from cosim.core.variables import TYPES
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.observers import overrides
-from cosim.master.plan import ComponentPlan, StepPlan
+from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
 from cosim.master.step import _python, fetch, transfer
+from cosim.master.step_error import CouplingError, EnergyResidual
 from cosim.master.timeout import RunTimeout
 
 SAFETY, SHRINK, GROW = 0.9, 0.2, 2.0
@@ -74,28 +68,28 @@ class VariableStepLoop:
         self.period = [sample_period(c, self.base) for c in plan.components]
         self._refuse(plan)
         self.checkpoint = Checkpoint(plan)
-        self.q = 2.0 if control.method == "energy" else 1.0
-        self.estimate: Callable[[float], float] = self._energy if control.method == "energy" else self._error
-        if control.method == "energy":
-            self._bonds = [self._bond(plan, b) for b in control.bonds]
-        else:
-            self._signals = self._coupling_signals(plan)
-            self._y0 = [0.0] * len(self._signals)
-            self._peak = [0.0] * len(self._signals)
+        followers = {c.name for c, p in zip(plan.components, self.period) if p is None}
+        self.error = (EnergyResidual(execution.system, plan, control.bonds, control.tolerance)
+                      if control.method == "energy" else
+                      CouplingError(execution.system, plan, followers, control.tolerance))
+        self._linear = plan.linear_moves
         self.t = self.t0
         self.h = min(max(self.base, control.min_step), control.max_step)
+        self.h_prev = self.h           # the last accepted step: linear inputs extrapolate the slope over it
         self.accepted = self.rejected = self.forced = self.jumps = 0
         self._started = False
         self.smallest, self.largest = math.inf, 0.0
 
     # refusals and bookkeeping ---------------------------------------------------------------------
     def _refuse(self, plan: StepPlan) -> None:
-        if plan.linear_moves:
-            names = sorted({c.name for c in plan.components for w in c.writes for m in w.moves
-                            if m in plan.linear_moves})
-            raise ConfigError(f"[experiment.step_control] holds inputs over each step (zero-order hold); "
-                              f"input_approximation = 'linear' ({', '.join(map(repr, names))}) is not supported "
-                              "with it: use 'zoh'")
+        sampled = [c for c, p in zip(plan.components, self.period) if p is not None]
+        sources = {id(r.buffer) for c in sampled for r in c.reads}
+        mixed = sorted({c.name for c in plan.components for w in c.writes for m in w.moves if isinstance(
+            m, LinearMove) and (c in sampled or id(m.src) in sources)})
+        if mixed:
+            raise ConfigError(f"[experiment.step_control]: input_approximation = 'linear' on a connection into or "
+                              f"from a component with a fixed sample time ({', '.join(map(repr, mixed))}) is not "
+                              "supported: use 'zoh' for it")
         fixed = [c.name for c, p in zip(plan.components, self.period)
                  if p is None and not c.component.capabilities.can_handle_variable_step]
         if fixed:
@@ -106,88 +100,11 @@ class VariableStepLoop:
         refuse_without_state(plan, [c.name for c in plan.components],
                              "[experiment.step_control] (rollback of rejected steps)")
 
-    def _input_slot(self, plan: StepPlan, conn: Any) -> tuple[Any, int]:
-        """The writer buffer and index that hold the value `conn` moved into its destination (gain * source +
-        offset)."""
-        src, index = plan.slots[(conn.src, conn.src_var)]
-        for c in plan.components:
-            if c.name != conn.dst:
-                continue
-            for w in c.writes:
-                for m in w.moves:
-                    if m.src is src and m.src_index == index and (m.gain, m.offset) == (conn.gain, conn.offset):
-                        return w.buffer, m.dst_index
-        raise AssertionError(f"no move for {conn}")   # every connection has one (algorithm._writes)
-
-    def _coupling_signals(self, plan: StepPlan) -> list[tuple[Any, int]]:
-        """The source slots of the continuous float couplings between components that follow the step."""
-        system = self.execution.system
-        sampled = {c.name for c, p in zip(plan.components, self.period) if p is not None}
-        out: list[tuple[Any, int]] = []
-        for conn in system.connections:
-            var = system.component(conn.src).variable(conn.src_var)
-            if conn.src in sampled or conn.dst in sampled or TYPES[var.type].kind != "float" \
-                    or var.variability != "continuous":
-                continue
-            slot = plan.slots[(conn.src, conn.src_var)]
-            if all(s[0] is not slot[0] or s[1] != slot[1] for s in out):
-                out.append(slot)
-        return out
-
-    def _bond(self, plan: StepPlan, bond: tuple[str, str]) -> tuple[Any, ...]:
-        """The slots of a bond ("a.F", "b.v"): F out, v in of a, F in of b, v out, each input with the connection's
-        gain and offset (the residual compares the source quantities), or a ConfigError naming the bond."""
-        system = self.execution.system
-        where = f"[experiment.step_control] bonds [{bond[0]!r}, {bond[1]!r}]"
-        (a, f), (b, v) = (s.split(".", 1) for s in bond)
-        for comp, var in ((a, f), (b, v)):
-            if comp not in system.members:
-                raise ConfigError(f"{where}: no component {comp!r}")
-            if system.component(comp).variable(var).causality != "output":
-                raise ConfigError(f"{where}: {comp}.{var} is not an output")
-        f_to_b = [c for c in system.connections if (c.src, c.src_var, c.dst) == (a, f, b)]
-        v_to_a = [c for c in system.connections if (c.src, c.src_var, c.dst) == (b, v, a)]
-        if not f_to_b or not v_to_a:
-            missing = f"{a}.{f} -> {b}.<input>" if not f_to_b else f"{b}.{v} -> {a}.<input>"
-            raise ConfigError(f"{where}: a power bond needs both connections {a}.{f} -> {b} and {b}.{v} -> {a}; "
-                              f"there is no {missing}")
-        f_out, v_out = plan.slots[(a, f)], plan.slots[(b, v)]
-        v_in, f_in = v_to_a[0], f_to_b[0]
-        if v_in.gain == 0.0 or f_in.gain == 0.0:
-            raise ConfigError(f"{where}: a bond's connections need a nonzero gain")
-        return (*f_out, *self._input_slot(plan, v_in), v_in.gain, v_in.offset,
-                *self._input_slot(plan, f_in), f_in.gain, f_in.offset, *v_out)
-
-    # estimators ---------------------------------------------------------------------------------------
-    def _start_values(self) -> None:
-        if self.control.method == "error":
-            y0 = self._y0
-            for i, (buf, j) in enumerate(self._signals):
-                y0[i] = buf[j]
-
-    def _error(self, h: float) -> float:
-        tol, err = self.control.tolerance, 0.0
-        for (buf, j), y0, peak in zip(self._signals, self._y0, self._peak):
-            e = abs(buf[j] - y0) / (tol * (1.0 + peak))
-            if e > err:
-                err = e
-        return err
-
-    def _energy(self, h: float) -> float:
-        tol, total = self.control.tolerance, 0.0
-        for fb, fj, vib, vij, vg, vo, fib, fij, fg, fo, vb, vj in self._bonds:
-            p_a, p_b = fb[fj] * (vib[vij] - vo) / vg, (fib[fij] - fo) / fg * vb[vj]
-            level = h * max(abs(p_a), abs(p_b))
-            total += (h * abs(p_a - p_b) / (tol * (1.0 + level))) ** 2
-        return math.sqrt(total / len(self._bonds))
-
-    def _accepted(self) -> None:
-        if self.control.method == "error":
-            peak = self._peak
-            for i, (buf, j) in enumerate(self._signals):
-                a = abs(buf[j])
-                if a > peak[i]:
-                    peak[i] = a
+    def _slopes(self, h: float) -> None:
+        """Linear inputs over a step of h: interpolate from a source that is ahead over h, extrapolate the slope of
+        the last accepted step from one that is not (the plan's moves take 1/H from these fields)."""
+        for m in self._linear:
+            m.inv_h = 1.0 / h if m.source_ahead else 1.0 / self.h_prev
 
     # the step --------------------------------------------------------------------------------------
     def _guarded(self, action: Callable[..., None], c: ComponentPlan, *args: Any) -> None:
@@ -257,62 +174,33 @@ class VariableStepLoop:
         """Take accepted steps from self.t up to t_end (a break point), or until a component ends the run."""
         ex = self.execution
         if not self._started:        # the peaks of the coupling signals start at their initial values
-            self._accepted()
+            self.error.start()
+            self.error.accepted()
             self._started = True
-        control, cp, ended = self.control, self.checkpoint, self.failures.terminations
-        record = ex.recorder.record_at
-        every = ex.recorder.every
+        ended = self.failures.terminations
         after = [f for o in ex.observers[1:] if (f := overrides(o, "after_step"))]
         before = [f for o in ex.observers if (f := overrides(o, "before_step"))]
-        limit = ex._limit
         bar = None
         if ex.progress:
             from tqdm import tqdm
             bar = tqdm(total=ex.experiment.stop - self.t0, initial=self.t - self.t0, unit="s", leave=False,
                        mininterval=0.5, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated")
         loop0 = _time.perf_counter()
-        t = self.t
         try:
-            while t_end - t > _EPS * self.base and not ended:
-                limit.check()
-                brk = min(t_end, self._manipulate(t), self._next_sample(t))
+            while t_end - self.t > _EPS * self.base and not ended:
+                ex._limit.check()
                 for f in before:
                     f(self.accepted)
-                span, h = brk - t, self.h
-                if span <= h * (1.0 + _EPS):
-                    h = span
-                elif span < 2.0 * h:
-                    h = 0.5 * span
-                self._start_values()
-                cp.save()
-                h, err, retried, jump = self._take(t, h)
-                if ended:
-                    self._end_early(t, h, after)
-                    break
-                t_new = brk if h == span else t + h
-                self._accepted()
-                self.accepted += 1
-                self.smallest, self.largest = min(self.smallest, h), max(self.largest, h)
-                if not jump:      # after a jump: go on with the step proposed before it
-                    factor = max(SHRINK, min(1.0 if retried else GROW,
-                                             SAFETY * err ** (-1.0 / self.q) if err > 0 else GROW))
-                    # a step shortened to a break point says nothing against the step proposed before it
-                    self.h = min(control.max_step, max(control.min_step, h * factor,
-                                                       self.h if h < self.h and not retried else 0.0))
-                t = self.t = t_new
-                if self.accepted % every == 0 or t_end - t <= _EPS * self.base:
-                    record(t)
-                for f in after:
-                    f(self.accepted - 1)
+                h = self._macro_step(t_end, after)
                 if bar is not None:
                     bar.update(h)
         except CosimError as exc:
-            self._annotate(exc, t)
+            self._annotate(exc, self.t)
             raise
         except RunTimeout as exc:
             if exc.time is None:
-                exc.time = t
-                exc.args = (f"{exc.args[0]} at t = {t:.6g} s (step control, {self.accepted} accepted steps)",)
+                exc.time = self.t
+                exc.args = (f"{exc.args[0]} at t = {self.t:.6g} s (step control, {self.accepted} accepted steps)",)
             raise
         finally:
             ex.result.loop_time += _time.perf_counter() - loop0
@@ -320,33 +208,65 @@ class VariableStepLoop:
             if bar is not None:
                 bar.close()
 
+    def _macro_step(self, t_end: float, after: list[Any]) -> float:
+        """One accepted macro step from self.t, recorded and observed; the step taken."""
+        t, control = self.t, self.control
+        brk = min(t_end, self._manipulate(t), self._next_sample(t))
+        span, h = brk - t, self.h
+        if span <= h * (1.0 + _EPS):
+            h = span
+        elif span < 2.0 * h:
+            h = 0.5 * span
+        self.error.start()
+        self.checkpoint.save()
+        h, err, retried, jump = self._take(t, h)
+        if self.failures.terminations:
+            self._end_early(t, h, after)
+            return h
+        self.error.accepted()
+        self.h_prev = h
+        self.accepted += 1
+        self.smallest, self.largest = min(self.smallest, h), max(self.largest, h)
+        if not jump:      # after a jump: go on with the step proposed before it
+            factor = max(SHRINK, min(1.0 if retried else GROW, SAFETY / err if err > 0 else GROW))
+            # a step shortened to a break point says nothing against the step proposed before it
+            self.h = min(control.max_step, max(control.min_step, h * factor,
+                                               self.h if h < self.h and not retried else 0.0))
+        self.t = t = brk if h == span else t + h
+        if self.accepted % self.execution.recorder.every == 0 or t_end - t <= _EPS * self.base:
+            self.execution.recorder.record_at(t)
+        for f in after:
+            f(self.accepted - 1)
+        return h
+
     def _take(self, t: float, h: float) -> tuple[float, float, bool, bool]:
         """Step from t, shorter after each rejection, until accepted: (h, err, retried, jump). The try is accepted
         when err <= 1, at min_step (counted in `forced`), or when the error did not fall with the step (a jump
         in a coupling signal, such as friction reversing with the velocity, which no step size removes: counted in
-        `jumps`): err > err_before * (h / h_before)^(q / 2), half-way (in logarithms) between what a smooth
-        signal gives, (h / h_before)^q, and no change at all."""
+        `jumps`): err > err_before * (h / h_before)^(1/2), half-way (in logarithms) between what a smooth
+        signal gives, h / h_before (err is a step ratio, see _error), and no change at all."""
         control, ended = self.control, self.failures.terminations
         before: tuple[float, float] | None = None
         retried = False
         while True:
+            self._slopes(h)
             self.step(t, h)
             if ended:
                 return h, 0.0, retried, False
-            err = self.estimate(h)
+            err = self.error.estimate(h, self.h_prev)
             if err <= 1.0:
                 return h, err, retried, False
             if h <= control.min_step * (1.0 + _EPS):
                 self.forced += 1
                 return h, err, retried, False
-            if before is not None and err > before[0] * (h / before[1]) ** (0.5 * self.q):
+            if before is not None and err > before[0] * math.sqrt(h / before[1]):
                 self.jumps += 1
                 return h, err, retried, True
             self.rejected += 1
             retried = True
             before = (err, h)
             self.checkpoint.restore()
-            h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY * err ** (-1.0 / self.q))))
+            h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY / err)))
 
     def _annotate(self, exc: CosimError, t: float) -> None:
         if isinstance(exc, ComponentError) and exc.time is None:

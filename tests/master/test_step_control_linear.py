@@ -214,10 +214,27 @@ def test_refuses_a_component_with_a_fixed_step_unless_it_is_sampled(fmu, tmp_pat
     Execution(system, Experiment(stop=1.0, step=1e-3, step_control=StepControl())).validate()
 
 
-def test_refuses_linear_inputs(fmu) -> None:
-    ex = Execution(pair(fmu), Experiment(stop=1.0, step=1e-3, input_approximation="linear",
-                                         step_control=StepControl()))
-    with pytest.raises(ConfigError, match=r"input_approximation = 'linear' \('p', 'q'\).*'zoh'"):
+@pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
+def test_linear_inputs_with_fewer_steps_than_the_fixed_step(fmu, algorithm: str) -> None:
+    """input_approximation = "linear": slopes over the variable steps, a second-order estimate; measured 71 steps
+    (Jacobi) against 1000 for the fixed step of the same accuracy (5 ms)."""
+    ex, df = run(pair(fmu), algorithm=algorithm, input_approximation="linear",
+                 step_control=StepControl(tolerance=1e-3, max_step=0.5))
+    loop = ex.variable_steps
+    err = max_error(df)
+    assert err < 1e-3
+    zoh = run(pair(fmu), algorithm=algorithm, step_control=StepControl(tolerance=1e-3, max_step=0.5))[0]
+    assert (loop.accepted + loop.rejected) * 5 < zoh.variable_steps.accepted
+    fixed = [run(pair(fmu), step=h, algorithm=algorithm, input_approximation="linear") for h in (1e-2, 5e-3, 2e-3)]
+    reached = next(f.result.steps for f, d in fixed if max_error(d) <= err)
+    assert (loop.accepted + loop.rejected) * 5 < reached, (loop.accepted + loop.rejected, reached)
+
+
+def test_refuses_linear_inputs_at_a_sample_time(fmu) -> None:
+    ex = Execution(pair(fmu, multiplier=2), Experiment(stop=1.0, step=1e-3, input_approximation="linear",
+                                                       step_control=StepControl()))
+    with pytest.raises(ConfigError, match=r"'linear' on a connection into or from a component with a fixed sample "
+                                          r"time \('p', 'q'\).*'zoh'"):
         ex.validate()
 
 
