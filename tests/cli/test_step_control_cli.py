@@ -1,5 +1,5 @@
 """`cosim run` and `cosim validate` with [experiment.step_control] and --real-time, on the linear feedback pair of
-tests/fmus/linear_first_order (the numbers against scipy.linalg.expm are in tests/master/test_step_control_linear.py)."""
+tests/fmus/first_order_lag (the numbers against scipy.linalg.expm are in tests/master/test_step_control_linear.py)."""
 from __future__ import annotations
 
 import subprocess
@@ -33,11 +33,11 @@ algorithm = "jacobi"
 
 [components.p]
 fmu = "{fmu}"
-parameters = {{ a = 20.0, b = 5.0, x0 = 1.0 }}
+parameters = {{ T = 0.05, K = 0.25, y0 = 1.0, max_substep = 2e-4 }}
 
 [components.q]
 fmu = "{q_fmu or fmu}"
-parameters = {{ a = 0.5, b = 1.0 }}
+parameters = {{ T = 2.0, K = 2.0, max_substep = 2e-4 }}
 
 [output]
 csv = "pair.csv"
@@ -47,7 +47,7 @@ csv = "pair.csv"
 
 @pytest.fixture(scope="module")
 def fmu(build_test_fmu) -> Path:
-    return build_test_fmu("linear_first_order")
+    return build_test_fmu("first_order_lag")
 
 
 def test_run_prints_accepted_rejected_smallest_largest(fmu, tmp_path) -> None:

@@ -1,7 +1,9 @@
-"""Step-size control on a linear feedback pair of FMUs (tests/fmus/linear_first_order) against scipy.linalg.expm.
+"""Step-size control on a linear feedback pair of FMUs against scipy.linalg.expm.
 
-x1' = -a1 x1 + b1 u1, u1 = -x2 and x2' = -a2 x2 + b2 u2, u2 = x1: a fast mode (a1 = 20 1/s) that dies out in the
-first 0.3 s and a slow one that lasts the run. A fixed step must be small enough for the start everywhere; step
+x1' = -a1 x1 + b1 u1, u1 = -x2 and x2' = -a2 x2 + b2 u2, u2 = x1, each half the test FMU tests/fmus/first_order_lag
+(T y' = K u - y: T = 1/a, K = b/a; RK4 sub-steps of at most 0.2 ms, so its own error is far below the coupling's,
+and its state saves and restores): a fast mode (a1 = 20 1/s) that dies out in the first 0.3 s and a slow one
+that lasts the run. A fixed step must be small enough for the start everywhere; step
 control takes small steps only while the coupling signals change fast.
 """
 from __future__ import annotations
@@ -25,6 +27,8 @@ from patched_fmus import patch_model_description
 A1, B1, A2, B2, STOP = 20.0, 5.0, 0.5, 1.0, 5.0
 MATRIX = np.array([[-A1, -B1], [B2, -A2]])
 FIXED_STEPS = (1e-2, 5e-3, 2e-3, 1e-3, 5e-4, 2e-4)
+P = {"T": 1 / A1, "K": B1 / A1, "y0": 1.0, "max_substep": 2e-4}
+Q = {"T": 1 / A2, "K": B2 / A2, "y0": 0.0, "max_substep": 2e-4}
 
 
 class Meter(PythonComponent):
@@ -44,8 +48,8 @@ class Meter(PythonComponent):
 
 def pair(fmu, version: str = "2.0", meter: bool = False, multiplier: int = 1) -> System:
     system = System()
-    system.add(FMUComponent("p", fmu, parameters={"a": A1, "b": B1, "x0": 1.0}))
-    system.add(FMUComponent("q", fmu, parameters={"a": A2, "b": B2, "x0": 0.0}), multiplier)
+    system.add(FMUComponent("p", fmu, parameters=P))
+    system.add(FMUComponent("q", fmu, parameters=Q), multiplier)
     system.connect("q.y", "p.u", gain=-1.0)
     system.connect("p.y", "q.u")
     if meter:
@@ -69,7 +73,7 @@ def run(system: System, step: float = 1e-3, algorithm: str = "jacobi", **kw) -> 
 
 @pytest.fixture(scope="module")
 def fmu(build_test_fmu):
-    return build_test_fmu("linear_first_order")
+    return build_test_fmu("first_order_lag")
 
 
 @pytest.mark.parametrize("algorithm", ["jacobi", "gauss-seidel"])
@@ -100,7 +104,7 @@ def test_tighter_tolerance_smaller_error(fmu) -> None:
 def test_fmi3_pair_gives_the_fmi2_result(fmu, build_test_fmu) -> None:
     control = StepControl(tolerance=1e-3, max_step=0.5)
     df2 = run(pair(fmu), step_control=control)[1]
-    df3 = run(pair(build_test_fmu("linear_first_order", "3.0")), step_control=control)[1]
+    df3 = run(pair(build_test_fmu("first_order_lag", "3.0")), step_control=control)[1]
     np.testing.assert_array_equal(df2.to_numpy(), df3.to_numpy())
 
 
@@ -162,8 +166,8 @@ def test_sample_instants_are_break_points(fmu) -> None:
             return step
 
     system = System()
-    system.add(FMUComponent("p", fmu, parameters={"a": A1, "b": B1, "x0": 1.0}))
-    system.add(Probe("q", fmu, parameters={"a": A2, "b": B2, "x0": 0.0}), 5)
+    system.add(FMUComponent("p", fmu, parameters=P))
+    system.add(Probe("q", fmu, parameters=Q), 5)
     system.connect("q.y", "p.u", gain=-1.0)
     system.connect("p.y", "q.u")
     ex = Execution(system, Experiment(stop=0.5, step=1e-3, step_control=StepControl(tolerance=1e-3, max_step=0.1)))
@@ -207,8 +211,8 @@ def test_refuses_a_component_with_a_fixed_step_unless_it_is_sampled(fmu, tmp_pat
     with pytest.raises(ConfigError, match=r"'p', 'q' cannot handle variable steps.*step_multiplier"):
         ex.validate()
     system = System()
-    system.add(FMUComponent("p", fmu, parameters={"a": A1, "b": B1, "x0": 1.0}))
-    system.add(FMUComponent("q", fixed, parameters={"a": A2, "b": B2, "x0": 0.0}), 2)   # a sample time: accepted
+    system.add(FMUComponent("p", fmu, parameters=P))
+    system.add(FMUComponent("q", fixed, parameters=Q), 2)   # a sample time: accepted
     system.connect("q.y", "p.u", gain=-1.0)
     system.connect("p.y", "q.u")
     Execution(system, Experiment(stop=1.0, step=1e-3, step_control=StepControl())).validate()
