@@ -223,7 +223,8 @@ def _ssd_text(scenario: Scenario, system: Any, elements: list[str], connections:
         f'baseStepSize="{exp.step!r}"/></osp:Algorithm></ssc:Annotation>',
         f'      <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Experiment algorithm="{exp.algorithm}" '
         f'inputApproximation="{exp.input_approximation}" order={quoteattr(order)} '
-        f'componentInputApproximation={quoteattr(approx_attr)}/>{_output_element(scenario.output)}</ssc:Annotation>',
+        f'componentInputApproximation={quoteattr(approx_attr)}/>{_output_element(scenario.output)}'
+        f'{_step_control_element(exp)}</ssc:Annotation>',
         "    </ssd:Annotations>",
         "  </ssd:DefaultExperiment>",
         "</ssd:SystemStructureDescription>", ""])
@@ -237,6 +238,16 @@ def _zip(files: dict[str, bytes | Path], target: Path) -> None:
             data = files[arcname]
             zf.writestr(zipfile.ZipInfo(arcname, date_time=(1980, 1, 1, 0, 0, 0)),
                         data.read_bytes() if isinstance(data, Path) else data, zipfile.ZIP_DEFLATED)
+
+
+def _step_control_element(exp: Any) -> str:
+    """[experiment.step_control] and real_time (read back by ssp_import._step_control)."""
+    out = "" if exp.real_time is None else f'<cosim:RealTime factor="{exp.real_time!r}"/>'
+    c = exp.step_control
+    if c is not None:
+        out += (f'<cosim:StepControl tolerance="{c.tolerance!r}" minStep="{c.min_step!r}" maxStep="{c.max_step!r}" '
+                f'method="{c.method}" bonds={quoteattr(json.dumps([list(b) for b in c.bonds]))}/>')
+    return out
 
 
 def _output_element(out: OutputSpec) -> str:

@@ -15,6 +15,7 @@ from typing import Any
 
 from cosim.core.errors import ConfigError, FMUError
 from cosim.core.experiment import Experiment
+from cosim.core.step_control_settings import StepControl
 from cosim.core.variables import TYPES, type_name
 from cosim.fmi import archive
 from cosim.fmi.mapping import parse_map
@@ -220,6 +221,7 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
     stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
     algorithm, approximation, order, per_comp = "jacobi", "zoh", [], {}
     output = OutputSpec()
+    control: dict[str, Any] = {}
     if de is not None:
         annotation = "ssd:Annotations/ssc:Annotation[@type='{}']/"
         fs = de.find(annotation.format(OSP_ANNOTATION) + "osp:Algorithm/osp:FixedStepAlgorithm", NS)
@@ -231,6 +233,8 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
             approximation = ours.get("inputApproximation", approximation)
             order = ours.get("order", "").split()
             per_comp = dict(item.split(":", 1) for item in ours.get("componentInputApproximation", "").split())
+        control = _step_control(de.find(annotation.format(COSIM_ANNOTATION) + "cosim:StepControl", NS),
+                                de.find(annotation.format(COSIM_ANNOTATION) + "cosim:RealTime", NS))
         out = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Output", NS)
         if out is not None:
             variables = out.get("variables")
@@ -246,9 +250,23 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
         stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
-    experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation)
+    experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation,
+                            **control)
     experiment.check(f"{where}: DefaultExperiment: ")
     return experiment, order, per_comp, output
+
+
+def _step_control(element: ET.Element | None, real_time: ET.Element | None) -> dict[str, Any]:
+    """The step_control and real_time our export stored (checked with the experiment)."""
+    out: dict[str, Any] = {}
+    if element is not None:
+        out["step_control"] = StepControl(
+            tolerance=float(element.get("tolerance")), min_step=float(element.get("minStep")),
+            max_step=float(element.get("maxStep")), method=element.get("method"),
+            bonds=tuple(tuple(b) for b in json.loads(element.get("bonds", "[]"))))
+    if real_time is not None:
+        out["real_time"] = float(real_time.get("factor"))
+    return out
 
 
 def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:

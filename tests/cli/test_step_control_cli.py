@@ -99,3 +99,18 @@ def test_real_time_option_and_key(fmu, tmp_path) -> None:
     assert "note: paced at real time" in done.stdout
     bad = cosim("run", path, "--real-time", "-2", cwd=tmp_path)
     assert bad.returncode == 2 and "--real-time -2.0: give a positive factor" in bad.stderr
+
+
+def test_ssp_keeps_step_control_and_real_time(fmu, tmp_path) -> None:
+    from cosim.formats.load import load_scenario
+    from cosim.formats.ssp_import import export_ssp, load_ssp
+
+    path = scenario(tmp_path, fmu, "tolerance = 1e-3\nmethod = 'energy'\nbonds = [['p.y', 'q.y']]",
+                    extra="real_time = 8.0")
+    original = load_scenario(path, stop_time=0.2)
+    imported = load_ssp(export_ssp(original, tmp_path / "pair.ssp"))
+    assert imported.experiment == original.experiment
+    assert imported.experiment.step_control.bonds == (("p.y", "q.y"),)
+    a = original.execution(csv=False).run()
+    b = imported.execution(csv=False).run()
+    assert a.to_numpy().tobytes() == b.to_numpy().tobytes()
