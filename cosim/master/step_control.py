@@ -244,7 +244,7 @@ class VariableStepLoop:
         when err <= 1, at min_step (counted in `forced`), or when the error did not fall with the step (a jump
         in a coupling signal, such as friction reversing with the velocity, which no step size removes: counted in
         `jumps`): err > err_before * (h / h_before)^(1/2), half-way (in logarithms) between what a smooth
-        signal gives, h / h_before (err is a step ratio, see _error), and no change at all."""
+        signal gives, h / h_before (err is a step ratio, see step_error.py), and no change at all."""
         control, ended = self.control, self.failures.terminations
         before: tuple[float, float] | None = None
         retried = False
