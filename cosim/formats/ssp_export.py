@@ -224,7 +224,7 @@ def _ssd_text(scenario: Scenario, system: Any, elements: list[str], connections:
         f'      <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Experiment algorithm="{exp.algorithm}" '
         f'inputApproximation="{exp.input_approximation}" order={quoteattr(order)} '
         f'componentInputApproximation={quoteattr(approx_attr)}{_coupling_attr(exp)}/>{_output_element(scenario.output)}'
-        '</ssc:Annotation>',
+        f'{_step_control_element(exp)}</ssc:Annotation>',
         "    </ssd:Annotations>",
         "  </ssd:DefaultExperiment>",
         "</ssd:SystemStructureDescription>", ""])
@@ -245,6 +245,16 @@ def _coupling_attr(exp: Any) -> str:
     if exp.coupling is None:
         return ""
     return f" coupling={quoteattr(json.dumps({k: getattr(exp.coupling, k) for k in exp.coupling.__slots__}))}"
+
+
+def _step_control_element(exp: Any) -> str:
+    """[experiment.step_control] and real_time (read back by ssp_import._step_control)."""
+    out = "" if exp.real_time is None else f'<cosim:RealTime factor="{exp.real_time!r}"/>'
+    c = exp.step_control
+    if c is not None:
+        out += (f'<cosim:StepControl tolerance="{c.tolerance!r}" minStep="{c.min_step!r}" maxStep="{c.max_step!r}" '
+                f'method="{c.method}" bonds={quoteattr(json.dumps([list(b) for b in c.bonds]))}/>')
+    return out
 
 
 def _output_element(out: OutputSpec) -> str:

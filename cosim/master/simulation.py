@@ -158,7 +158,8 @@ def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float 
     exp = Experiment(start=start, stop=stop, step=step, algorithm=algorithm,
                      input_approximation=options.pop("input_approximation", "zoh"),
                      strict_fixed_step=options.pop("strict_fixed_step", False),
-                     coupling=options.pop("coupling", None))
+                     coupling=options.pop("coupling", None),
+                     step_control=options.pop("step_control", None), real_time=options.pop("real_time", None))
     return Execution(system, exp, record=record, **options).run()
 
 
