@@ -61,8 +61,7 @@ class VariableStepLoop:
         self.plan = plan
         self.failures = alg.failures
         self.t0, self.base = float(exp.start), float(exp.step)
-        coupling = getattr(exp, "coupling", None)
-        if coupling is not None and getattr(coupling, "iterate", False):
+        if exp.coupling is not None and exp.coupling.iterate:
             raise ConfigError("[experiment.step_control] and [experiment.coupling] iterate = true cannot be combined "
                               "(iterating inside a controlled step is not supported): use one of them")
         self.period = [sample_period(c, self.base) for c in plan.components]

@@ -132,21 +132,13 @@ class = "{__file__}:Follower"
 
 
 def test_refuses_iterative_coupling() -> None:
-    """[experiment.coupling] iterate = true (issue 13's other half) inside a controlled step is refused by name; the
-    experiment here stands in for the one with the coupling field."""
-    from dataclasses import dataclass
-    from types import SimpleNamespace
-    from typing import Any
-
+    """[experiment.coupling] iterate = true inside a controlled step is refused by name."""
+    from cosim.core.coupling_settings import Coupling
     from cosim.core.errors import ConfigError
 
-    @dataclass(frozen=True)
-    class WithCoupling(Experiment):
-        coupling: Any = None
-
-    exp = WithCoupling(stop=1.0, step=1e-3, step_control=CONTROL, coupling=SimpleNamespace(iterate=True))
+    exp = Experiment(stop=1.0, step=1e-3, step_control=CONTROL, coupling=Coupling(iterate=True))
     with pytest.raises(ConfigError, match=r"step_control\] and \[experiment.coupling\] iterate = true cannot be "
                                           "combined"):
         Execution(system(), exp).validate()
-    Execution(system(), WithCoupling(stop=1.0, step=1e-3, step_control=CONTROL,
-                                     coupling=SimpleNamespace(iterate=False))).validate()
+    Execution(system(), Experiment(stop=1.0, step=1e-3, step_control=CONTROL,
+                         coupling=Coupling(iterate=False))).validate()
