@@ -20,6 +20,7 @@ class Experiment:
     algorithm: str = "gauss-seidel"
     input_approximation: str = "zoh"
     strict_fixed_step: bool = False   # a communication step that is no multiple of an FMU's fixedInternalStepSize is an error
+    native: bool = True   # run the step plan in the native kernel where it can (cosim.master.native)
 
     @property
     def n_steps(self) -> int:

@@ -200,10 +200,8 @@ class FastPaths:
         n = len(names)
         buf = (ctypes.c_double * n)()
         order = (ctypes.c_int * n)(*([1] * n))
-        inst, f = self.instance, self.dll.fmi2SetRealInputDerivatives
-
-        def flush() -> None:
-            st = f(inst, vr, n, order, buf)
-            if st > 1:
-                raise self._status_error("fmi2SetRealInputDerivatives", st)
-        return buf, flush
+        void = ctypes.c_void_p
+        call = ctypes.CFUNCTYPE(ctypes.c_int, void, void, ctypes.c_size_t, void, void)(
+            ctypes.cast(self.dll.fmi2SetRealInputDerivatives, void).value)
+        args = (self.instance, ctypes.addressof(vr), n, ctypes.addressof(order), ctypes.addressof(buf))
+        return buf, self._fast_call(call, args, "fmi2SetRealInputDerivatives", keep=(vr, order, buf))

@@ -20,6 +20,7 @@ from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.native import native_run
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.observers import Observer, overrides
 from cosim.master.recorder import Recorder
@@ -67,6 +68,8 @@ class Execution:
         self.progress = progress
         self.reuse = reuse
         self.debug = debug
+        self.native = experiment.native     # the native kernel where it can run (never with debug)
+        self._native: Any = None
         self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
         self.result = RunResult(csv=Path(csv) if csv is not None else None)
         self.k = 0                           # the next base step to take
@@ -135,6 +138,8 @@ class Execution:
             for obs in self.observers:
                 obs.start(self)
                 self._started.append(obs)
+            if self.native and not self.debug:
+                self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
@@ -189,6 +194,9 @@ class Execution:
     def _loop(self, k_end: int) -> None:
         n = self.experiment.n_steps
         step, record = self.algorithm.step, self.recorder.after_step
+        native = self._native
+        if native is not None:                # the kernel records the rows itself
+            step, record = native.step, _nothing
         after = [f for o in self.observers[1:] if (f := overrides(o, "after_step"))]
         before = [f for o in self.observers if (f := overrides(o, "before_step"))]
         manipulators = self.manipulators
@@ -198,6 +206,8 @@ class Execution:
             from tqdm import tqdm
             bar = tqdm(total=n, initial=self.k, unit="step", unit_scale=True, leave=False, mininterval=0.5)
         chunk = max(1, n // 200)
+        if native is not None and bar is None:   # Python runs between chunks only (Ctrl-C, the time limit)
+            chunk = max(chunk, 10_000)
         k = kk = self.k
         limit = self._limit
         loop0 = _time.perf_counter()
@@ -223,6 +233,12 @@ class Execution:
                         record(kk)
                         for f in after:
                             f(kk)
+                elif native is not None:
+                    try:
+                        kk = native.run(k, stop)
+                    except BaseException:
+                        kk = native.k
+                        raise
                 else:
                     for kk in range(k, stop):
                         step(kk)
@@ -268,6 +284,10 @@ class Execution:
             k = self._k
             exc.time = self.experiment.start + k * self.experiment.step
             exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+
+
+def _nothing(k: int) -> None:
+    pass
 
 
 def _lifecycle(comp: Any, method: str, *args: Any) -> None:

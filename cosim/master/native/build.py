@@ -1,0 +1,85 @@
+"""Building the native kernel on first use: kernel.c compiled with the system C compiler into a shared library,
+cached under a name that holds the hash of its source and flags, in the folder the plant FMUs are built into
+($COSIM_BUILD_DIR, else build/fmus in a source checkout, else ~/.cache/cosim/fmus)."""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shlex
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).resolve().parent / "kernel.c"
+CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")
+_loaded: dict[Path, ctypes.CDLL] = {}
+
+
+class NativeUnavailable(Exception):
+    """The kernel cannot be used here (no compiler, a failed build, a plan it cannot run); the text says why."""
+
+
+def _compiler() -> list[str]:
+    """$CC if set (it must exist), else cc, gcc or clang on PATH."""
+    cc = os.environ.get("CC")
+    if cc:
+        command = shlex.split(cc)
+        if command and (shutil.which(command[0]) or Path(command[0]).is_file()):
+            return command
+        raise NativeUnavailable(f"the C compiler in $CC ({cc!r}) was not found")
+    for name in ("cc", "gcc", "clang"):
+        path = shutil.which(name)
+        if path:
+            return [path]
+    raise NativeUnavailable("no C compiler found (looked for $CC, cc, gcc and clang)")
+
+
+def _build_dir() -> Path:
+    env = os.environ.get("COSIM_BUILD_DIR")
+    if env:
+        return Path(env).expanduser()
+    repo = Path(__file__).resolve().parents[3]
+    if (repo / "pyproject.toml").is_file():
+        return repo / "build" / "fmus"
+    return Path.home() / ".cache" / "cosim" / "fmus"
+
+
+def _suffix() -> str:
+    return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+
+
+def library_path() -> Path:
+    """Where the kernel built from the current source is cached."""
+    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+    return _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
+
+
+def load_kernel() -> ctypes.CDLL:
+    """The kernel library, compiled on first use; NativeUnavailable when it cannot be built."""
+    path = library_path()
+    if path in _loaded:
+        return _loaded[path]
+    if not path.is_file():
+        command = _compiler()   # checked first: a missing $CC is reported even when a build is cached elsewhere
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+        os.close(fd)
+        try:
+            full = [*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial]
+            try:
+                done = subprocess.run(full, capture_output=True, text=True)
+            except OSError as exc:
+                raise NativeUnavailable(f"could not run the C compiler {command[0]!r}: {exc}") from None
+            if done.returncode != 0:
+                raise NativeUnavailable(f"compiling the kernel failed: {done.stderr.strip()[:500]}")
+            os.replace(partial, path)
+        finally:
+            Path(partial).unlink(missing_ok=True)
+    lib = ctypes.CDLL(str(path))
+    lib.cosim_run.restype = ctypes.c_int32
+    lib.cosim_run.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32)
+    _loaded[path] = lib
+    return lib

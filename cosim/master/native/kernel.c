@@ -1,0 +1,186 @@
+/* The native stepping kernel: the master's step plan as a table of operations, run for many base steps per call.
+
+   cosim/master/native/tables.py turns a StepPlan into `op_t` entries (one per move, FMI call, finite check,
+   native component step or Python callback) in the order the Python step runs them; this file runs them with
+   the same arithmetic, in the same order, so the results are byte-identical. It returns to Python at the end
+   of the requested range, when the recorder's chunk is full and when anything goes wrong (a bad status, an FMI
+   3.0 flag, a non-finite output, a failing native component): Python then raises or notes exactly what the
+   Python step would, and resumes the step after the operation that stopped.
+
+   Built with -ffp-contract=off: `a * b + c` must round twice, as Python does. */
+#include <stdbool.h>
+#include <stdint.h>
+
+enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
+enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
+enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK };
+
+typedef struct {
+    void *p;
+    int64_t type;
+} val_t;
+
+typedef struct {
+    int32_t kind, comp, mult, src_type, dst_type, converts, ahead, nargs;
+    void *fn, *src, *dst, *prev, *deriv;
+    uint64_t a[6];
+    double gain, offset, inv_h, H;
+} op_t;
+
+typedef struct {
+    int64_t nops;
+    op_t *ops;
+    double t0, h;
+    int64_t every, nf, no, rows, pos;
+    double *fbuf;      /* the recorder's chunk of float columns (time first), row-major */
+    int64_t *obuf;     /* the other columns (integers, Booleans), row-major; Python copies them into its list */
+    val_t *frec, *orec;
+    int64_t k, op, status;   /* where and why the last call stopped */
+} kernel_t;
+
+typedef int (*call4_t)(uint64_t, uint64_t, uint64_t, uint64_t);
+typedef int (*call5_t)(uint64_t, uint64_t, uint64_t, uint64_t, uint64_t);
+typedef int (*step2_t)(void *, double, double, int);
+typedef int (*step3_t)(void *, double, double, bool, bool *, bool *, bool *, double *);
+typedef int32_t (*native_t)(double, double, double *, const double *, double *);
+typedef int32_t (*callback_t)(int64_t, int32_t);
+
+static int is_float(int64_t type) { return type == T_F64 || type == T_F32; }
+
+static double get_f(const void *p, int64_t type) {
+    return type == T_F64 ? *(const double *)p : (double)*(const float *)p;
+}
+
+static int64_t get_i(const void *p, int64_t type) {
+    switch (type) {
+    case T_I8: return *(const int8_t *)p;
+    case T_U8: return *(const uint8_t *)p;
+    case T_I16: return *(const int16_t *)p;
+    case T_U16: return *(const uint16_t *)p;
+    case T_I32: return *(const int32_t *)p;
+    case T_U32: return *(const uint32_t *)p;
+    case T_I64: return *(const int64_t *)p;
+    case T_U64: return (int64_t)*(const uint64_t *)p;
+    case T_BOOL: return *(const bool *)p ? 1 : 0;
+    default: return 0;
+    }
+}
+
+static void put_i(void *p, int64_t type, int64_t v) {
+    switch (type) {
+    case T_I8: *(int8_t *)p = (int8_t)v; break;
+    case T_U8: *(uint8_t *)p = (uint8_t)v; break;
+    case T_I16: *(int16_t *)p = (int16_t)v; break;
+    case T_U16: *(uint16_t *)p = (uint16_t)v; break;
+    case T_I32: *(int32_t *)p = (int32_t)v; break;
+    case T_U32: *(uint32_t *)p = (uint32_t)v; break;
+    case T_I64: *(int64_t *)p = v; break;
+    case T_U64: *(uint64_t *)p = (uint64_t)v; break;
+    case T_BOOL: *(bool *)p = v != 0; break;
+    default: break;
+    }
+}
+
+static void move(const op_t *o) {
+    if (is_float(o->dst_type)) {
+        double v = get_f(o->src, o->src_type);
+        if (o->converts)
+            v = v * o->gain + o->offset;
+        if (o->dst_type == T_F64)
+            *(double *)o->dst = v;
+        else
+            *(float *)o->dst = (float)v;
+    } else {
+        put_i(o->dst, o->dst_type, get_i(o->src, o->src_type));
+    }
+}
+
+static void linear(const op_t *o) {
+    double v = *(const double *)o->src, *prev = (double *)o->prev;
+    if (o->converts)
+        v = v * o->gain + o->offset;
+    *(double *)o->dst = o->ahead ? *prev : v;
+    *(double *)o->deriv = (v - *prev) * o->inv_h;
+    *prev = v;
+}
+
+static int finite_sum(const op_t *o) {
+    const val_t *v = (const val_t *)o->src;
+    double x = get_f(v[0].p, v[0].type);
+    for (int32_t j = 1; j < o->nargs; j++)
+        x = x + get_f(v[j].p, v[j].type);
+    return !(x - x != 0.0);
+}
+
+/* One operation at time t of base step k: R_DONE when fine, else why it stopped (K->status says more). */
+static int run_op(kernel_t *K, const op_t *o, double t, int64_t k) {
+    int s;
+    const uint64_t *a = o->a;
+    switch (o->kind) {
+    case OP_MOVE: move(o); return R_DONE;
+    case OP_LINEAR: linear(o); return R_DONE;
+    case OP_CALL:
+        s = o->nargs == 4 ? ((call4_t)o->fn)(a[0], a[1], a[2], a[3]) : ((call5_t)o->fn)(a[0], a[1], a[2], a[3], a[4]);
+        break;
+    case OP_STEP2: s = ((step2_t)o->fn)((void *)a[0], t, o->H, (int)a[1]); break;
+    case OP_STEP3:
+        s = ((step3_t)o->fn)((void *)a[0], t, o->H, a[1] != 0, (bool *)a[2], (bool *)a[3], (bool *)a[4],
+                             (double *)a[5]);
+        if (s > 1)
+            break;
+        if (*(bool *)a[3] || *(bool *)a[4])
+            return R_FLAG;
+        return R_DONE;
+    case OP_CHECK: return finite_sum(o) ? R_DONE : R_NONFINITE;
+    case OP_NATIVE:
+        K->status = ((native_t)o->fn)(t, o->H, (double *)a[0], (const double *)a[1], (double *)a[2]);
+        return K->status ? R_NATIVE : R_DONE;
+    case OP_CALLBACK:
+        K->status = ((callback_t)o->fn)(k, (int32_t)a[0]);
+        return K->status ? R_CALLBACK : R_DONE;
+    default: return R_DONE;
+    }
+    K->status = s;
+    return s > 1 ? R_STATUS : R_DONE;
+}
+
+static void record(kernel_t *K, int64_t k) {
+    double *row = K->fbuf + K->pos * K->nf;
+    row[0] = K->t0 + (double)(k + 1) * K->h;
+    for (int64_t q = 1; q < K->nf; q++)
+        row[q] = get_f(K->frec[q - 1].p, K->frec[q - 1].type);
+    int64_t *other = K->obuf + K->pos * K->no;
+    for (int64_t q = 0; q < K->no; q++)
+        other[q] = get_i(K->orec[q].p, K->orec[q].type);
+    K->pos++;
+}
+
+/* Base steps k .. k_end - 1, the first from operation `first` on; rows recorded when `recording`. */
+int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t recording) {
+    for (; k < k_end; k++) {
+        double t = K->t0 + (double)k * K->h;
+        for (int64_t j = first; j < K->nops; j++) {
+            const op_t *o = &K->ops[j];
+            if (o->mult != 1 && k % o->mult)
+                continue;
+            int r = run_op(K, o, t, k);
+            if (r != R_DONE) {
+                K->k = k;
+                K->op = j;
+                return r;
+            }
+        }
+        first = 0;
+        if (recording && (k + 1) % K->every == 0) {
+            record(K, k);
+            if (K->pos == K->rows) {
+                K->k = k;
+                return R_FULL;
+            }
+        }
+    }
+    K->k = k;
+    return R_DONE;
+}
+
+int32_t cosim_kernel_version(void) { return 1; }

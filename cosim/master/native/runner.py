@@ -1,0 +1,122 @@
+"""Running chunks of base steps in the native kernel, with the recorder's rows written by the kernel.
+
+`NativeRun.run(k, stop)` takes the base steps k .. stop - 1 in C and returns the last step it took. When the
+kernel stops at an operation (a bad status, an FMI 3.0 flag, a non-finite output, a failing native component),
+the same StepFailures as the Python step decides: it raises the same error, or notes a request to end the run;
+then the kernel finishes that step from the next operation, as the Python step does.
+"""
+from __future__ import annotations
+
+import ctypes
+from array import array
+from typing import Any
+
+import numpy as np
+
+from cosim.core.errors import ComponentError
+from cosim.core.variables import TYPES
+from cosim.master.failures import StepFailures
+from cosim.master.native.build import NativeUnavailable, load_kernel
+from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val, address, c_type
+from cosim.master.plan import StepPlan
+
+R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
+
+
+class NativeRun:
+    """The kernel with the tables of one plan; attach(recorder) before the first run."""
+
+    def __init__(self, plan: StepPlan, failures: StepFailures) -> None:
+        self.lib = load_kernel()
+        self.plan = plan
+        self.failures = failures
+        self.operations = Operations(plan)
+        self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h)
+        self.recorder: Any = None
+        self.k = 0        # the step the last run stopped at (an error names it)
+
+    def attach(self, recorder: Any) -> None:
+        """Write the recorder's rows from the kernel: float columns into its chunk, the others through an int64
+        chunk copied into its list; NativeUnavailable when a column is not in a C buffer of the plan."""
+        floats, others = [], []
+        for j, (c, v) in enumerate(recorder.signals, start=1):
+            slot = self.plan.slots.get((c, v))
+            kind = TYPES[recorder._types[j]].kind
+            code = c_type(slot[0]) if slot is not None else None
+            if code is None or (kind == "float") != (code in FLOATS) or code == T_U64:   # no int64 image
+                raise NativeUnavailable(f"{c}.{v} is not recorded from a C buffer")
+            (floats if kind == "float" else others).append((address(*slot), code))
+        if not isinstance(recorder._buffer, array):
+            raise NativeUnavailable("the recorder's chunk is not an array of doubles")
+        self.recorder = recorder
+        self._frec = (Val * max(1, len(floats)))(*floats)
+        self._orec = (Val * max(1, len(others)))(*others)
+        self._obuf = np.zeros(max(1, recorder._no * recorder.chunk_rows), dtype=np.int64)
+        kern = self.kernel
+        kern.every, kern.nf, kern.no, kern.rows = recorder.every, recorder._nf, recorder._no, recorder.chunk_rows
+        kern.fbuf = recorder._buffer.buffer_info()[0]
+        kern.obuf = self._obuf.ctypes.data
+        kern.frec, kern.orec = self._frec, self._orec
+
+    def step(self, k: int) -> None:
+        """One base step k, its row recorded (the loop for observers that need every step)."""
+        self.run(k, k + 1)
+
+    def run(self, k: int, stop: int) -> int:
+        """Base steps k .. stop - 1 (fewer when a component ends the run): the last step taken."""
+        ops = self.operations
+        for previous, copy in ops.histories:
+            copy[:] = previous
+        try:
+            return self._run(k, stop)
+        finally:
+            for previous, copy in ops.histories:
+                previous[:] = copy[:]
+
+    def _run(self, k: int, stop: int) -> int:
+        kern, ended, rec = self.kernel, self.failures.terminations, self.recorder
+        first, recording, end = 0, 1, stop
+        while True:
+            kern.pos = pos = rec._pos[0]
+            r = self.lib.cosim_run(ctypes.byref(kern), k, end, first, recording)
+            self.k = kern.k
+            self._rows(pos)
+            if r == R_DONE:
+                return end - 1
+            if r == R_FULL:
+                rec._flush_chunk()
+                if kern.k + 1 >= end:
+                    return kern.k
+                k, first = kern.k + 1, 0
+                continue
+            k = kern.k
+            self._stopped(r, kern.op, k)
+            first = kern.op + 1        # the rest of step k, as the Python step goes on after a request to end
+            if ended:
+                recording, end = 0, k + 1
+
+    def _rows(self, pos: int) -> None:
+        """The rows the kernel wrote since `pos`: its position into the recorder, other columns into its list."""
+        rec, end = self.recorder, self.kernel.pos
+        if rec._no and end > pos:
+            no = rec._no
+            rec._objects[pos * no:end * no] = self._obuf[pos * no:end * no].tolist()
+        rec._pos[0] = end
+
+    def _stopped(self, reason: int, j: int, k: int) -> None:
+        """The kernel stopped at operation j of step k: what the Python step does there (raise, or note an end)."""
+        entry, failures = self.operations.entries[j], self.failures
+        c = self.plan.components[entry.comp]
+        t = self.plan.t0 + k * self.plan.h
+        status = self.kernel.status
+        try:
+            if reason == R_NONFINITE:
+                failures.nonfinite(entry.comp)
+            elif reason == R_STATUS:
+                failures.bad_status(entry.comp, entry.name, status)
+            if reason in (R_STATUS, R_FLAG) and entry.fast.flags and any(f.value for f in entry.fast.flags):
+                entry.fast.on_flag(t, c.h)
+            if reason == R_NATIVE:
+                raise ComponentError(f"component {c.name!r}: {entry.native.error(status)}", component=c.name)
+        except BaseException as exc:
+            failures.fail(entry.comp, exc)

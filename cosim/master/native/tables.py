@@ -1,0 +1,173 @@
+"""The step plan as the kernel's table of operations (kernel.c's op_t), in the order the Python step runs them.
+
+Gauss-Seidel: per component its moves and flushes, its step, its fetches and the finite check; Jacobi: every
+component's moves and flushes, then every step, then every fetch (compiled_step.py, the same order). A plan
+entry the kernel cannot run (a buffer that is not a C array, a call that is not a plain FMI function) makes
+`operations` raise NativeUnavailable with the component and the reason.
+"""
+from __future__ import annotations
+
+import ctypes
+from dataclasses import dataclass
+from typing import Any
+
+from cosim.core.component import FastFunction, H, T
+from cosim.master.native.build import NativeUnavailable
+from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
+
+(T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL) = range(11)
+(OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK) = range(8)
+FLOATS = (T_F64, T_F32)
+_CODES = {"d": T_F64, "f": T_F32, "b": T_I8, "B": T_U8, "h": T_I16, "H": T_U16, "?": T_BOOL}
+_INTS = {(4, True): T_I32, (4, False): T_U32, (8, True): T_I64, (8, False): T_U64}
+
+
+class Val(ctypes.Structure):
+    _fields_ = [("p", ctypes.c_void_p), ("type", ctypes.c_int64)]
+
+
+class Op(ctypes.Structure):
+    _fields_ = [(n, ctypes.c_int32) for n in ("kind", "comp", "mult", "src_type", "dst_type", "converts", "ahead",
+                                              "nargs")] + \
+               [(n, ctypes.c_void_p) for n in ("fn", "src", "dst", "prev", "deriv")] + \
+               [("a", ctypes.c_uint64 * 6)] + [(n, ctypes.c_double) for n in ("gain", "offset", "inv_h", "H")]
+
+
+class Kernel(ctypes.Structure):
+    _fields_ = [("nops", ctypes.c_int64), ("ops", ctypes.POINTER(Op)), ("t0", ctypes.c_double),
+                ("h", ctypes.c_double)] + [(n, ctypes.c_int64) for n in ("every", "nf", "no", "rows", "pos")] + \
+               [("fbuf", ctypes.c_void_p), ("obuf", ctypes.c_void_p), ("frec", ctypes.POINTER(Val)),
+                ("orec", ctypes.POINTER(Val))] + [(n, ctypes.c_int64) for n in ("k", "op", "status")]
+
+
+def c_type(buffer: Any) -> int | None:
+    """The kernel's code for the element type of a ctypes array, None for anything else (a Python list)."""
+    if not isinstance(buffer, ctypes.Array):
+        return None
+    element = buffer._type_
+    code = getattr(element, "_type_", None)
+    if code in _CODES:
+        return _CODES[code]
+    if code in ("i", "I", "l", "L", "q", "Q"):
+        return _INTS.get((ctypes.sizeof(element), code.islower()))
+    return None
+
+
+def address(buffer: Any, j: int) -> int:
+    return ctypes.addressof(buffer) + j * ctypes.sizeof(buffer._type_)
+
+
+@dataclass
+class Entry:
+    """What Python needs to know about one operation when the kernel stops at it."""
+
+    comp: int
+    name: str = ""                 # the FMI function, for a status error
+    fast: Any = None               # the FastCall (fmi3DoStep: its flags and on_flag)
+    native: Any = None             # the NativeStep of an OP_NATIVE
+
+
+class Operations:
+    """The ops table, the Python side of each op, the linear-input histories the kernel keeps in C arrays."""
+
+    def __init__(self, plan: StepPlan) -> None:
+        self.plan = plan
+        self.ops: list[Op] = []
+        self.entries: list[Entry] = []
+        self.keep: list[Any] = []
+        self.histories: list[tuple[list[float], Any]] = []   # (the plan's list, the kernel's copy)
+        self._history: dict[int, Any] = {}
+        if plan.gauss_seidel:
+            for c in plan.components:
+                self._moves(c), self._step(c), self._fetches(c)
+        else:
+            for part in (self._moves, self._step, self._fetches):
+                for c in plan.components:
+                    part(c)
+
+    def _add(self, c: ComponentPlan, kind: int, entry: Entry | None = None, **fields: Any) -> Op:
+        op = Op(kind=kind, comp=c.index, mult=c.multiplier, H=c.h, **fields)
+        self.ops.append(op)
+        self.entries.append(entry or Entry(c.index))
+        return op
+
+    def _refuse(self, c: ComponentPlan, why: str) -> None:
+        raise NativeUnavailable(f"{c.name}: {why}")
+
+    def _call(self, c: ComponentPlan, fn: Any, what: str) -> None:
+        if not isinstance(fn, FastFunction):
+            self._refuse(c, f"its {what} is Python code")
+        fast = fn.fast
+        args, entry = fast.args, Entry(c.index, fast.name, fast)
+        try:
+            pointer = ctypes.cast(fast.func, ctypes.c_void_p).value
+        except ctypes.ArgumentError:
+            pointer = None
+        if pointer is None:
+            self._refuse(c, f"its {what} ({fast.name}) is not a C function")
+        self.keep.append(fast)
+        plain = all(isinstance(a, int) and not isinstance(a, bool) for a in args if a is not T and a is not H)
+        if plain and T not in args and len(args) in (4, 5):
+            op = self._add(c, OP_CALL, entry, fn=pointer, nargs=len(args))
+            op.a[:len(args)] = [a & 0xFFFFFFFFFFFFFFFF for a in args]
+        elif plain and fast.name == "fmi2DoStep" and len(args) == 4 and args[1:3] == (T, H):
+            op = self._add(c, OP_STEP2, entry, fn=pointer)
+            op.a[:2] = [args[0], args[3]]
+        elif plain and fast.name == "fmi3DoStep" and len(args) == 8 and args[1:3] == (T, H):
+            op = self._add(c, OP_STEP3, entry, fn=pointer)
+            op.a[:] = [args[0], args[3], *args[4:]]
+        else:
+            self._refuse(c, f"its {what} ({fast.name}) is not a call the kernel knows")
+
+    def _moves(self, c: ComponentPlan) -> None:
+        for w in c.writes:
+            dst_type = c_type(w.buffer)
+            if dst_type is None:
+                self._refuse(c, "its inputs are not in C buffers")
+            for m in w.moves:
+                src_type = c_type(m.src)
+                if src_type is None or (src_type in FLOATS) != (dst_type in FLOATS):
+                    self._refuse(c, "an input connected from a value that is not in a C buffer")
+                fields = dict(src=address(m.src, m.src_index), dst=address(w.buffer, m.dst_index),
+                              src_type=src_type, dst_type=dst_type, converts=int(m.converts), gain=m.gain,
+                              offset=m.offset)
+                if isinstance(m, LinearMove):
+                    if src_type != T_F64 or dst_type != T_F64 or c_type(m.derivative) != T_F64:
+                        self._refuse(c, "a linear input that is not Float64 in C buffers")
+                    previous = self._copy_of(m.previous)
+                    self._add(c, OP_LINEAR, prev=address(previous, m.dst_index),
+                              deriv=address(m.derivative, m.dst_index), ahead=int(m.source_ahead),
+                              inv_h=m.inv_h, **fields)
+                else:
+                    self._add(c, OP_MOVE, **fields)
+            self._call(c, w.flush, "input flush")
+            if w.derivative_flush is not None:
+                self._call(c, w.derivative_flush, "input-derivative flush")
+
+    def _copy_of(self, previous: list[float]) -> Any:
+        if id(previous) not in self._history:
+            copy = (ctypes.c_double * len(previous))(*previous)
+            self._history[id(previous)] = copy
+            self.histories.append((previous, copy))
+        return self._history[id(previous)]
+
+    def _step(self, c: ComponentPlan) -> None:
+        self._call(c, c.step, "step")
+
+    def _fetches(self, c: ComponentPlan) -> None:
+        values = []
+        for r in c.reads:
+            if c_type(r.buffer) is None:
+                self._refuse(c, "its outputs are not read into C buffers")
+            self._call(c, r.fetch, "output fetch")
+            if r.checked:
+                values += [(address(r.buffer, j), c_type(r.buffer)) for j in range(len(r.names))]
+        if values:
+            table = (Val * len(values))(*values)
+            self.keep.append(table)
+            self._add(c, OP_CHECK, src=ctypes.addressof(table), nargs=len(values))
+
+    def table(self) -> Any:
+        ops = (Op * len(self.ops))(*self.ops)
+        self.keep.append(ops)
+        return ops
