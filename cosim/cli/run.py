@@ -24,6 +24,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
                    help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
+    r.add_argument("--no-native", action="store_true",
+                   help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
@@ -50,6 +52,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
+    execution.native = execution.native and not args.no_native
     try:
         result = execution.execute()
     except RunTimeout as exc:

@@ -21,7 +21,7 @@ from cosim.master.manipulators import Event
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step")
+                   "strict_fixed_step", "native")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units")
@@ -262,12 +262,20 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
     if "strict_fixed_step" in exp_table:
         exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")
+    exp_values.update(_native(exp_table, where))
     if stop_time is not None:
         _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
     if all(k in exp_values for k in ("start", "stop", "step")):
         Experiment(**exp_values).check(f"{where}: [experiment] ")
     return exp_values
+
+
+def _native(exp_table: dict, where: str) -> dict[str, bool]:
+    """[experiment] native = true | false: the native kernel where it can run (the default), or the Python step."""
+    if "native" not in exp_table:
+        return {}
+    return {"native": _expect(exp_table["native"], bool, f"{where}: [experiment] native", "true or false")}
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:
