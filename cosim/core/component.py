@@ -11,10 +11,13 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.errors import ComponentError, ConfigError, CosimError, did_you_mean
 from cosim.core.variables import Variable
+
+if TYPE_CHECKING:                       # numpy stays out of the engine's import until a component needs it
+    from cosim.core.native import NativeStep
 
 Buffer = Any            # a mutable sequence of values: list for Python components, typed ctypes array for FMUs
 Fetch = Callable[[], None]
@@ -181,6 +184,16 @@ class Component(ABC):
 
     def free_state(self, state: Any) -> None:
         """Release a state taken by get_state that is no longer needed (FMI free state); default: nothing."""
+
+    # native stepping ------------------------------------------------------------------------------
+    def native_step(self) -> NativeStep | None:
+        """The component's step as a C function over its own arrays (cosim.core.native.NativeStep), which a
+        native stepping kernel calls directly instead of do_step; None (the default) when it has none.
+
+        Called by the engine after exit_initialization, once per run. A component that returns one keeps its
+        Python contract working on the same arrays (its do_step calls the same C function), so the Python step
+        and the kernel give identical numbers and get_state/set_state roll both back."""
+        return None
 
     # errors and notes -----------------------------------------------------------------------------
     def status_error(self, function: str, status: int) -> CosimError:

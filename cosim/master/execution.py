@@ -139,7 +139,7 @@ class Execution:
                 obs.start(self)
                 self._started.append(obs)
             if self.native and not self.debug:
-                self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
+                self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""

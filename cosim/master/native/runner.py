@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 from array import array
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -17,7 +18,7 @@ from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
-from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val, address, c_type
+from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
 
 R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
@@ -26,11 +27,11 @@ R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
 class NativeRun:
     """The kernel with the tables of one plan; attach(recorder) before the first run."""
 
-    def __init__(self, plan: StepPlan, failures: StepFailures) -> None:
+    def __init__(self, plan: StepPlan, failures: StepFailures, input_names: Callable[[str], list[str]]) -> None:
         self.lib = load_kernel()
         self.plan = plan
         self.failures = failures
-        self.operations = Operations(plan)
+        self.operations = Operations(plan, input_names)
         self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h)
         self.recorder: Any = None
         self.k = 0        # the step the last run stopped at (an error names it)
@@ -42,10 +43,10 @@ class NativeRun:
         for j, (c, v) in enumerate(recorder.signals, start=1):
             slot = self.plan.slots.get((c, v))
             kind = TYPES[recorder._types[j]].kind
-            code = c_type(slot[0]) if slot is not None else None
-            if code is None or (kind == "float") != (code in FLOATS) or code == T_U64:   # no int64 image
+            where = self.operations.where(*slot) if slot is not None else None
+            if where is None or (kind == "float") != (where[1] in FLOATS) or where[1] == T_U64:   # no int64 image
                 raise NativeUnavailable(f"{c}.{v} is not recorded from a C buffer")
-            (floats if kind == "float" else others).append((address(*slot), code))
+            (floats if kind == "float" else others).append(where)
         if not isinstance(recorder._buffer, array):
             raise NativeUnavailable("the recorder's chunk is not an array of doubles")
         self.recorder = recorder
@@ -72,6 +73,8 @@ class NativeRun:
         finally:
             for previous, copy in ops.histories:
                 previous[:] = copy[:]
+            for fetch in ops.native_reads:    # the plan's readers of native components, for Python after the run
+                fetch()
 
     def _run(self, k: int, stop: int) -> int:
         kern, ended, rec = self.kernel, self.failures.terminations, self.recorder

@@ -8,8 +8,11 @@ entry the kernel cannot run (a buffer that is not a C array, a call that is not 
 from __future__ import annotations
 
 import ctypes
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
+
+import numpy as np
 
 from cosim.core.component import FastFunction, H, T
 from cosim.master.native.build import NativeUnavailable
@@ -68,15 +71,24 @@ class Entry:
 
 
 class Operations:
-    """The ops table, the Python side of each op, the linear-input histories the kernel keeps in C arrays."""
+    """The ops table, the Python side of each op, the linear-input histories the kernel keeps in C arrays.
 
-    def __init__(self, plan: StepPlan) -> None:
+    A component with a NativeStep is stepped through its C function: the kernel writes its `inputs`, reads its
+    `outputs` (wherever the plan reads it from), and `native_reads` are the plan's readers to refresh after a run."""
+
+    def __init__(self, plan: StepPlan, input_names: Callable[[str], list[str]]) -> None:
         self.plan = plan
         self.ops: list[Op] = []
         self.entries: list[Entry] = []
         self.keep: list[Any] = []
         self.histories: list[tuple[list[float], Any]] = []   # (the plan's list, the kernel's copy)
         self._history: dict[int, Any] = {}
+        self.natives: dict[int, Any] = {}
+        self.native_reads: list[Any] = []
+        self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
+        self._input_names = input_names
+        for c in plan.components:
+            self._native(c)
         if plan.gauss_seidel:
             for c in plan.components:
                 self._moves(c), self._step(c), self._fetches(c)
@@ -119,16 +131,56 @@ class Operations:
         else:
             self._refuse(c, f"its {what} ({fast.name}) is not a call the kernel knows")
 
+    def _native(self, c: ComponentPlan) -> None:
+        """c's NativeStep, if it has one: where the plan's readers of c find its values in `outputs`."""
+        ns = c.component.native_step()
+        if ns is None:
+            return
+        for a, names in ((ns.state, None), (ns.inputs, ns.input_names), (ns.outputs, ns.output_names)):
+            if a.dtype != np.float64 or not a.flags.c_contiguous or (names is not None and len(a) != len(names)):
+                self._refuse(c, "its native step's arrays are not C-contiguous float64 of the declared length")
+        self.natives[c.index] = ns
+        self.keep.append(ns)
+        for r in c.reads:
+            for j, name in enumerate(r.names):
+                if name not in ns.output_names:
+                    self._refuse(c, f"{name} is read but is no output of its native step")
+                self._redirect[(id(r.buffer), j)] = (ns.outputs.ctypes.data + 8 * ns.output_names.index(name), T_F64)
+            self.native_reads.append(r.fetch)
+
+    def where(self, buffer: Any, j: int) -> tuple[int, int] | None:
+        """The address and kernel type of the value the plan holds in buffer[j] (None: not in C memory)."""
+        if (id(buffer), j) in self._redirect:
+            return self._redirect[(id(buffer), j)]
+        code = c_type(buffer)
+        return None if code is None else (address(buffer, j), code)
+
+    def _native_moves(self, c: ComponentPlan, ns: Any) -> None:
+        names = self._input_names(c.name)
+        moves = [m for w in c.writes for m in w.moves]
+        if len(c.writes) > 1 or len(moves) != len(names) or any(n not in ns.input_names for n in names):
+            self._refuse(c, "its connected inputs are not the Float64 inputs of its native step")
+        for m, name in zip(moves, names):
+            src = self.where(m.src, m.src_index)
+            if src is None or src[1] not in FLOATS or isinstance(m, LinearMove):
+                self._refuse(c, "an input connected from a value that is not in C memory")
+            self._add(c, OP_MOVE, src=src[0], src_type=src[1], dst=ns.inputs.ctypes.data + 8 * ns.input_names.index(name),
+                      dst_type=T_F64, converts=int(m.converts), gain=m.gain, offset=m.offset)
+
     def _moves(self, c: ComponentPlan) -> None:
+        if c.index in self.natives:
+            self._native_moves(c, self.natives[c.index])
+            return
         for w in c.writes:
             dst_type = c_type(w.buffer)
             if dst_type is None:
                 self._refuse(c, "its inputs are not in C buffers")
             for m in w.moves:
-                src_type = c_type(m.src)
-                if src_type is None or (src_type in FLOATS) != (dst_type in FLOATS):
+                src = self.where(m.src, m.src_index)
+                if src is None or (src[1] in FLOATS) != (dst_type in FLOATS):
                     self._refuse(c, "an input connected from a value that is not in a C buffer")
-                fields = dict(src=address(m.src, m.src_index), dst=address(w.buffer, m.dst_index),
+                src_type = src[1]
+                fields = dict(src=src[0], dst=address(w.buffer, m.dst_index),
                               src_type=src_type, dst_type=dst_type, converts=int(m.converts), gain=m.gain,
                               offset=m.offset)
                 if isinstance(m, LinearMove):
@@ -152,16 +204,22 @@ class Operations:
         return self._history[id(previous)]
 
     def _step(self, c: ComponentPlan) -> None:
-        self._call(c, c.step, "step")
+        ns = self.natives.get(c.index)
+        if ns is None:
+            self._call(c, c.step, "step")
+            return
+        op = self._add(c, OP_NATIVE, Entry(c.index, native=ns), fn=ns.address)
+        op.a[:3] = [ns.state.ctypes.data, ns.inputs.ctypes.data, ns.outputs.ctypes.data]
 
     def _fetches(self, c: ComponentPlan) -> None:
         values = []
         for r in c.reads:
-            if c_type(r.buffer) is None:
-                self._refuse(c, "its outputs are not read into C buffers")
-            self._call(c, r.fetch, "output fetch")
+            if c.index not in self.natives:
+                if c_type(r.buffer) is None:
+                    self._refuse(c, "its outputs are not read into C buffers")
+                self._call(c, r.fetch, "output fetch")
             if r.checked:
-                values += [(address(r.buffer, j), c_type(r.buffer)) for j in range(len(r.names))]
+                values += [self.where(r.buffer, j) for j in range(len(r.names))]
         if values:
             table = (Val * len(values))(*values)
             self.keep.append(table)
