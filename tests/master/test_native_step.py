@@ -195,18 +195,29 @@ def test_without_a_compiler_the_python_step_runs_with_a_note(build_test_fmu, tmp
     assert _native_note(notes).endswith("the compiled Python step runs")
 
 
-def test_a_python_component_makes_the_system_fall_back_with_a_note(build_test_fmu, tmp_path):
-    from pycomps import Gain
+def test_a_string_output_of_a_python_component_makes_the_system_fall_back(build_test_fmu, tmp_path):
+    from cosim.core.python_component import PythonComponent
+
+    class Label(PythonComponent):
+        def __init__(self, name: str) -> None:
+            super().__init__(name)
+            self.declare("u", "input", 0.0)
+            self.declare("text", "output", "low")
+
+        def do_step(self, t: float, h: float) -> None:
+            self.text = "high" if self.u > 0.5 else "low"
 
     def make() -> System:
         system = System()
-        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0")))
-        system.add(Gain("g"))
+        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0"), parameters={"y0": 1.0}))
+        system.add(Label("g"))
         system.connect("a.y", "g.u")
         return system
-    data, notes, _, _ = _run(make, tmp_path, "native", dict(start=0.0, stop=0.1, step=0.01))
-    assert data == _run(make, tmp_path, "compiled", dict(start=0.0, stop=0.1, step=0.01))[0]
-    assert "native stepping unavailable (g: " in _native_note(notes)
+    data, notes, _, _ = _run(make, tmp_path, "native", dict(start=0.0, stop=1.0, step=0.01))
+    assert data == _run(make, tmp_path, "compiled", dict(start=0.0, stop=1.0, step=0.01))[0]
+    assert b"high" in data and b"low" in data
+    assert _native_note(notes) == ("native stepping unavailable (g: its string outputs have no C image): "
+                                   "the compiled Python step runs")
 
 
 def test_the_scenario_key_and_the_command_line(build_test_fmu, tmp_path, capsys):

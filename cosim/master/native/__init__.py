@@ -26,5 +26,8 @@ def native_run(plan: StepPlan, failures: StepFailures, system: Any, recorder: An
     except NativeUnavailable as exc:
         notes.append(f"native stepping unavailable ({exc}): the compiled Python step runs")
         return None
-    notes.append(f"native stepping: {', '.join(c.name for c in plan.components)} in C")
+    called = run.operations.called_back
+    native = [c.name for c in plan.components if c.name not in called]
+    notes.append(f"native stepping: {', '.join(native) or 'no component'} in C"
+                 + (f"; {', '.join(called)} called back from C" if called else ""))
     return run

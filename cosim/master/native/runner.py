@@ -18,6 +18,7 @@ from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
+from cosim.master.native.callbacks import PythonBlocks
 from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
 
@@ -27,11 +28,13 @@ R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
 class NativeRun:
     """The kernel with the tables of one plan; attach(recorder) before the first run."""
 
-    def __init__(self, plan: StepPlan, failures: StepFailures, input_names: Callable[[str], list[str]]) -> None:
+    def __init__(self, plan: StepPlan, failures: StepFailures, input_names: Callable[[str], list[str]],
+                 callbacks: bool = True) -> None:
         self.lib = load_kernel()
         self.plan = plan
         self.failures = failures
-        self.operations = Operations(plan, input_names)
+        self.python = PythonBlocks(plan, failures) if callbacks else None
+        self.operations = Operations(plan, input_names, self.python)
         self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h)
         self.recorder: Any = None
         self.k = 0        # the step the last run stopped at (an error names it)
@@ -44,6 +47,8 @@ class NativeRun:
             slot = self.plan.slots.get((c, v))
             kind = TYPES[recorder._types[j]].kind
             where = self.operations.where(*slot) if slot is not None else None
+            if isinstance(slot[0] if slot else None, list) and kind != "float":   # the recorder checks what it gets
+                raise NativeUnavailable(f"{c}.{v} ({recorder._types[j]}) is recorded from Python")
             if where is None or (kind == "float") != (where[1] in FLOATS) or where[1] == T_U64:   # no int64 image
                 raise NativeUnavailable(f"{c}.{v} is not recorded from a C buffer")
             (floats if kind == "float" else others).append(where)
@@ -68,6 +73,8 @@ class NativeRun:
         ops = self.operations
         for previous, copy in ops.histories:
             copy[:] = previous
+        if self.python is not None:
+            self.python.sync()
         try:
             return self._run(k, stop)
         finally:
@@ -109,6 +116,11 @@ class NativeRun:
     def _stopped(self, reason: int, j: int, k: int) -> None:
         """The kernel stopped at operation j of step k: what the Python step does there (raise, or note an end)."""
         entry, failures = self.operations.entries[j], self.failures
+        if reason == R_CALLBACK:
+            error, self.python.error = self.python.error, None
+            if error is not None:
+                raise error
+            return                              # ENDED: a Python component asked to end the run
         c = self.plan.components[entry.comp]
         t = self.plan.t0 + k * self.plan.h
         status = self.kernel.status

@@ -60,6 +60,27 @@ def address(buffer: Any, j: int) -> int:
     return ctypes.addressof(buffer) + j * ctypes.sizeof(buffer._type_)
 
 
+def _spec(fn: Any) -> tuple[int, int, list[int]] | None:
+    """(op kind, function address, the op's integer arguments) of a fast call the kernel can make, else None."""
+    if not isinstance(fn, FastFunction):
+        return None
+    fast = fn.fast
+    args = fast.args
+    try:
+        pointer = ctypes.cast(fast.func, ctypes.c_void_p).value
+    except ctypes.ArgumentError:
+        return None
+    if pointer is None or not all(isinstance(a, int) and not isinstance(a, bool) for a in args if a is not T and a is not H):
+        return None
+    if T not in args and H not in args and len(args) in (4, 5):
+        return OP_CALL, pointer, [a & 0xFFFFFFFFFFFFFFFF for a in args]
+    if fast.name == "fmi2DoStep" and len(args) == 4 and args[1:3] == (T, H):
+        return OP_STEP2, pointer, [args[0], args[3]]
+    if fast.name == "fmi3DoStep" and len(args) == 8 and args[1:3] == (T, H):
+        return OP_STEP3, pointer, [args[0], args[3], *args[4:]]
+    return None
+
+
 @dataclass
 class Entry:
     """What Python needs to know about one operation when the kernel stops at it."""
@@ -76,7 +97,7 @@ class Operations:
     A component with a NativeStep is stepped through its C function: the kernel writes its `inputs`, reads its
     `outputs` (wherever the plan reads it from), and `native_reads` are the plan's readers to refresh after a run."""
 
-    def __init__(self, plan: StepPlan, input_names: Callable[[str], list[str]]) -> None:
+    def __init__(self, plan: StepPlan, input_names: Callable[[str], list[str]], python: Any = None) -> None:
         self.plan = plan
         self.ops: list[Op] = []
         self.entries: list[Entry] = []
@@ -87,49 +108,72 @@ class Operations:
         self.native_reads: list[Any] = []
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
         self._input_names = input_names
+        self.python = python
+        self.called_back: list[str] = []
         for c in plan.components:
             self._native(c)
-        if plan.gauss_seidel:
-            for c in plan.components:
-                self._moves(c), self._step(c), self._fetches(c)
-        else:
-            for part in (self._moves, self._step, self._fetches):
-                for c in plan.components:
-                    part(c)
+        for c in plan.components:
+            why = None if c.index in self.natives else self._not_drivable(c)
+            if why is not None and python is None:
+                self._refuse(c, why)
+            if why is not None:
+                self.called_back.append(c.name)
+                self._redirect.update(python.mirror(c))
+        native_buffers = {id(r.buffer) for c in plan.components if c.index in self.natives for r in c.reads}
+        for c in plan.components:
+            if c.name in self.called_back and any(id(m.src) in native_buffers for w in c.writes for m in w.moves):
+                self._refuse(c, "it is called back and reads a native component, whose readers lag in a run")
+        parts = (self._moves, self._step, self._fetches)
+        for c, part in ([(c, p) for c in plan.components for p in parts] if plan.gauss_seidel else
+                        [(c, p) for p in parts for c in plan.components]):
+            if c.name in self.called_back:
+                python.add(c, part.__name__)
+            else:
+                part(c)
+        self._close()
 
     def _add(self, c: ComponentPlan, kind: int, entry: Entry | None = None, **fields: Any) -> Op:
+        self._close()
         op = Op(kind=kind, comp=c.index, mult=c.multiplier, H=c.h, **fields)
         self.ops.append(op)
         self.entries.append(entry or Entry(c.index))
         return op
 
+    def _close(self) -> None:
+        """The Python parts added since the last op, as one callback op."""
+        block = self.python.close() if self.python is not None else None
+        if block is not None:
+            op = Op(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
+            op.a[0] = block
+            self.ops.append(op)
+            self.entries.append(Entry(-1))
+
+    def _not_drivable(self, c: ComponentPlan) -> str | None:
+        """Why the kernel cannot drive c itself (None: it can)."""
+        for w in c.writes:
+            if c_type(w.buffer) is None:
+                return "its inputs are not in C buffers"
+            for fn in (w.flush, w.derivative_flush):
+                if fn is not None and _spec(fn) is None:
+                    return "its inputs are set by Python code"
+        if _spec(c.step) is None:
+            return "its step is Python code"
+        for r in c.reads:
+            if c_type(r.buffer) is None or _spec(r.fetch) is None:
+                return "its outputs are not read into C buffers"
+        return None
+
     def _refuse(self, c: ComponentPlan, why: str) -> None:
         raise NativeUnavailable(f"{c.name}: {why}")
 
     def _call(self, c: ComponentPlan, fn: Any, what: str) -> None:
-        if not isinstance(fn, FastFunction):
-            self._refuse(c, f"its {what} is Python code")
-        fast = fn.fast
-        args, entry = fast.args, Entry(c.index, fast.name, fast)
-        try:
-            pointer = ctypes.cast(fast.func, ctypes.c_void_p).value
-        except ctypes.ArgumentError:
-            pointer = None
-        if pointer is None:
-            self._refuse(c, f"its {what} ({fast.name}) is not a C function")
-        self.keep.append(fast)
-        plain = all(isinstance(a, int) and not isinstance(a, bool) for a in args if a is not T and a is not H)
-        if plain and T not in args and len(args) in (4, 5):
-            op = self._add(c, OP_CALL, entry, fn=pointer, nargs=len(args))
-            op.a[:len(args)] = [a & 0xFFFFFFFFFFFFFFFF for a in args]
-        elif plain and fast.name == "fmi2DoStep" and len(args) == 4 and args[1:3] == (T, H):
-            op = self._add(c, OP_STEP2, entry, fn=pointer)
-            op.a[:2] = [args[0], args[3]]
-        elif plain and fast.name == "fmi3DoStep" and len(args) == 8 and args[1:3] == (T, H):
-            op = self._add(c, OP_STEP3, entry, fn=pointer)
-            op.a[:] = [args[0], args[3], *args[4:]]
-        else:
-            self._refuse(c, f"its {what} ({fast.name}) is not a call the kernel knows")
+        spec = _spec(fn)
+        if spec is None:
+            self._refuse(c, f"its {what} is not a C call the kernel knows")
+        kind, pointer, a = spec
+        self.keep.append(fn.fast)
+        op = self._add(c, kind, Entry(c.index, fn.fast.name, fn.fast), fn=pointer, nargs=len(a))
+        op.a[:len(a)] = a
 
     def _native(self, c: ComponentPlan) -> None:
         """c's NativeStep, if it has one: where the plan's readers of c find its values in `outputs`."""

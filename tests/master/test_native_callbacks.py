@@ -1,0 +1,112 @@
+"""Python components inside a native run: the kernel calls them back (cosim/master/native/callbacks.py) and the
+CSV, the errors and the end of the run are those of the Python step."""
+from __future__ import annotations
+
+import pytest
+from pycomps import Faulty, Gain, StepLog
+
+from cosim.core.errors import ComponentError, SimulationTerminated
+from cosim.core.experiment import Experiment
+from cosim.core.python_component import PythonComponent
+from cosim.core.system import System
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.master.execution import Execution
+
+WAYS = ("native", "compiled", "interpreted")
+
+
+def _run(make, tmp_path, way: str, **exp):
+    csv = tmp_path / f"{way}.csv"
+    experiment = Experiment(**{"start": 0.0, "stop": 0.3, "step": 0.01, **exp}, native=way == "native")
+    execution = Execution(make(), experiment, csv=csv, keep=False, debug=way == "interpreted", chunk_rows=8)
+    try:
+        execution.execute()
+        error = None
+    except ComponentError as exc:
+        error = str(exc)
+    notes = [n for n in execution.result.notes if n.startswith("native stepping")]
+    return csv.read_bytes(), notes, error, execution.result.terminated
+
+
+def _all_ways(make, tmp_path, **exp):
+    runs = {way: _run(make, tmp_path, way, **exp) for way in WAYS}
+    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
+    assert runs["native"][2:] == runs["compiled"][2:] == runs["interpreted"][2:]
+    return runs["native"]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("approximation", ["zoh", "linear"])
+def test_python_components_called_back_give_the_python_step_s_bytes(build_test_fmu, tmp_path, algorithm,
+                                                                    approximation):
+    def make() -> System:
+        system = System()
+        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0"), parameters={"y0": 1.0, "T": 0.05}))
+        system.add(Gain("g"), step_multiplier=2)
+        system.add(FMUComponent("b", build_test_fmu("first_order_lag", "3.0"), parameters={"T": 0.02}))
+        system.add(StepLog("log"), step_multiplier=3)
+        system.connect("a.y", "g.u", gain=-2.0, offset=0.5)
+        system.connect("g.y", "b.u")
+        system.connect("b.y", "a.u")
+        system.connect("b.y", "log.u")
+        return system
+    data, notes, error, _ = _all_ways(make, tmp_path, algorithm=algorithm, input_approximation=approximation)
+    assert error is None and data.count(b"\n") == 32
+    assert notes == ["native stepping: a, b in C; g, log called back from C"]
+
+
+@pytest.mark.parametrize("mode, message", [(0, "raised RuntimeError: the model diverged"),
+                                           (1, "non-finite value: y = nan"), (2, "non-finite value: y = inf")])
+def test_a_failing_python_component_fails_the_native_run_as_the_python_step(build_test_fmu, tmp_path, mode,
+                                                                           message):
+    def make() -> System:
+        system = System()
+        system.add(Faulty("f"))
+        f = system.component("f")
+        f.fail_time, f.mode = 0.2, mode
+        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0")))
+        system.connect("f.y", "a.u")
+        return system
+    data, notes, error, _ = _all_ways(make, tmp_path)
+    assert message in error and "component 'f'" in error and "t = 0.2 s (step 20 of 30)" in error
+    assert notes == ["native stepping: a in C; f called back from C"]
+
+
+class Ender(PythonComponent):
+    """Asks to end the run in the step that reaches `at`."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.declare("y", "output", 0.0)
+        self.declare("at", "parameter", 0.125)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.y = t + h
+        if t + h >= self.at:
+            raise SimulationTerminated(f"{self.name} is done", time=self.at)
+
+
+def test_a_python_component_ending_the_run_inside_the_kernel(build_test_fmu, tmp_path):
+    def make() -> System:
+        system = System()
+        system.add(Ender("e"))
+        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0")))
+        system.connect("e.y", "a.u")
+        return system
+    data, _, error, terminated = _all_ways(make, tmp_path)
+    assert error is None and terminated == ("e", pytest.approx(0.125))
+    assert data.decode().splitlines()[-1].startswith("0.125,0.13,")
+
+
+def test_the_paper_loop_runs_natively_with_its_python_components_called_back(tmp_path, capsys):
+    from cosim.cli import main
+    from paths import ROOT
+
+    scenario = ROOT / "scenarios" / "paper_smc_2hz.toml"
+    a, b = tmp_path / "a.csv", tmp_path / "b.csv"
+    assert main(["run", str(scenario), "-o", str(a), "--quiet", "--stop-time", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "note: native stepping: shank, plant in C; reference, sensor, observer, controller called back" in out
+    assert main(["run", str(scenario), "-o", str(b), "--quiet", "--stop-time", "0.2", "--no-native"]) == 0
+    assert "native stepping" not in capsys.readouterr().out
+    assert a.read_bytes() == b.read_bytes()
