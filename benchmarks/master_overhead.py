@@ -1,6 +1,10 @@
 """Master overhead: microseconds per component-step for a chain of N FMUs, engine vs hand-written fmpy loops.
 
-    python benchmarks/master_overhead.py [--steps 10000] [--types-only] [--versions-only]
+    python benchmarks/master_overhead.py [--steps 10000] [--types-only] [--versions-only] [--native-only]
+
+The native table: the native kernel (cosim/master/native, the default), the compiled Python step
+([experiment] native = false), a plain C loop over the same FMU instances (compiled here: the floor, what a
+master written in C pays) and libcosim (libcosimpy, when installed), all on the same chain in one run.
 
 Baselines, on the same FMUs and step: (1) fmpy's high-level API (setReal/doStep/getReal per
 FMU and step), (2) the same FMI calls made straight into the library with preallocated ctypes
@@ -35,15 +39,17 @@ ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
 
 
-def engine(fmu: Path, n: int, steps: int, debug: bool = False) -> float:
+def engine(fmu: Path, n: int, steps: int, debug: bool = False, native: bool = False) -> float:
     system = System()
     for i in range(n):
         system.add(FMUComponent(f"lag{i}", fmu, parameters={"T": 0.1, "y0": 1.0, "n_substeps": 1}))
     for i in range(1, n):
         system.connect(f"lag{i - 1}.y", f"lag{i}.u")
     from cosim.master.execution import Execution, Experiment
-    ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"lag{n - 1}.y"], debug=debug)
-    return ex.execute().loop_time
+    ex = Execution(system, Experiment(0.0, steps * H, H, native=native), record=[f"lag{n - 1}.y"], debug=debug)
+    result = ex.execute()
+    assert not native or any(note.endswith(" in C") for note in result.notes), result.notes
+    return result.loop_time
 
 
 def _slaves(fmu: Path, n: int, tmp: str):
@@ -109,6 +115,112 @@ def raw_ctypes(fmu: Path, n: int, steps: int) -> float:
     return wall
 
 
+FLOOR_C = r"""
+#include <stddef.h>
+#include <stdint.h>
+typedef int (*real_t)(void *, const unsigned *, size_t, double *);
+typedef int (*step_t)(void *, double, double, int);
+/* The chain in C: per step and FMU set u from the previous y, fmi2DoStep, get y; the last y kept per step. */
+int chain(int n, void **inst, void **set, void **step, void **get, unsigned vu, unsigned vy, int64_t steps,
+          double h, double *y, double *kept) {
+    for (int64_t k = 0; k < steps; k++) {
+        double t = (double)k * h;
+        for (int i = 0; i < n; i++) {
+            if (i && ((real_t)set[i])(inst[i], &vu, 1, &y[i - 1]) > 1) return 1;
+            if (((step_t)step[i])(inst[i], t, h, 1) > 1) return 1;
+            if (((real_t)get[i])(inst[i], &vy, 1, &y[i]) > 1) return 1;
+        }
+        kept[k % 1000] = y[n - 1];
+    }
+    return 0;
+}
+"""
+
+
+def _floor_library(tmp: str) -> ctypes.CDLL:
+    import subprocess
+
+    from fmus.build import find_compiler
+
+    src, lib = Path(tmp) / "floor.c", Path(tmp) / "floor.so"
+    src.write_text(FLOOR_C)
+    subprocess.run([*find_compiler(), "-O2", "-shared", "-fPIC", str(src), "-o", str(lib)], check=True)
+    return ctypes.CDLL(str(lib))
+
+
+def c_floor(fmu: Path, n: int, steps: int) -> float:
+    """The chain stepped by a plain C loop over the same FMU instances (set, doStep, get through their addresses)."""
+    tmp = tempfile.mkdtemp()
+    slaves, vr = _slaves(fmu, n, tmp)
+    lib = _floor_library(tmp)
+    pointers = ctypes.c_void_p * n
+
+    def table(name: str):
+        return pointers(*(ctypes.cast(getattr(s.dll, name), ctypes.c_void_p).value for s in slaves))
+    inst = pointers(*(s.component for s in slaves))
+    y, kept = (ctypes.c_double * n)(), (ctypes.c_double * 1000)()
+    lib.chain.argtypes = (ctypes.c_int, pointers, pointers, pointers, pointers, ctypes.c_uint, ctypes.c_uint,
+                          ctypes.c_int64, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p)
+    sets, doSteps, gets = table("fmi2SetReal"), table("fmi2DoStep"), table("fmi2GetReal")
+    t0 = time.perf_counter()
+    status = lib.chain(n, inst, sets, doSteps, gets, vr["u"], vr["y"], steps, H, y, kept)
+    wall = time.perf_counter() - t0
+    assert status == 0
+    for s in slaves:
+        s.terminate()
+        s.freeInstance()
+    shutil.rmtree(tmp, ignore_errors=True)
+    return wall
+
+
+def libcosim_chain(fmu: Path, n: int, steps: int) -> float | None:
+    """The chain in libcosim (libcosimpy), every step simulated in C++; None when libcosimpy is not installed."""
+    try:
+        from libcosimpy.CosimExecution import CosimExecution
+        from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+        from libcosimpy.CosimSlave import CosimLocalSlave
+    except ImportError:
+        return None
+    log_output_level(CosimLogLevel.FATAL)    # the FMI Library's complaints about the FMU's XML are not ours here
+    ex = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))
+    index = []
+    for i in range(n):
+        index.append(ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmu), instance_name=f"lag{i}")))
+    refs = {v.name.decode(): v.reference for v in ex.slave_variables(index[0])}
+    for i in index:
+        ex.real_initial_value(i, refs["T"], 0.1)
+        ex.real_initial_value(i, refs["y0"], 1.0)
+        ex.integer_initial_value(i, refs["n_substeps"], 1)
+    for a, b in zip(index, index[1:]):
+        ex.connect_real_variables(a, refs["y"], b, refs["u"])
+    ex.step(1)    # initialisation outside the timing
+    t0 = time.perf_counter()
+    ex.step(steps)
+    return time.perf_counter() - t0
+
+
+def native_table(fmu: Path, steps: int, repeat: int) -> None:
+    print(f"\nthe native kernel against a C loop over the same FMUs and libcosim; {steps} steps, best of {repeat}; "
+          "us per component-step")
+    print(f"{'N':>3} | {'C floor':>7} | {'native':>7} | {'compiled':>8} | {'libcosim':>8} | {'native/floor':>12} | "
+          f"{'compiled/native':>15} | {'libcosim/native':>15}")
+    print("-" * 96)
+    missing = False
+    for n in (1, 4, 16):
+        us = {}
+        for label, fn in (("floor", c_floor), ("native", lambda f, n_, s: engine(f, n_, s, native=True)),
+                          ("compiled", engine), ("libcosim", libcosim_chain)):
+            times = [fn(fmu, n, steps) for _ in range(repeat)]
+            us[label] = None if None in times else min(times) / (n * steps) * 1e6
+        missing = us["libcosim"] is None
+        lc = "-" if missing else f"{us['libcosim']:.3f}"
+        lc_ratio = "-" if missing else f"{us['libcosim'] / us['native']:.1f}"
+        print(f"{n:>3} | {us['floor']:>7.3f} | {us['native']:>7.3f} | {us['compiled']:>8.3f} | {lc:>8} | "
+              f"{us['native'] / us['floor']:>12.2f} | {us['compiled'] / us['native']:>15.1f} | {lc_ratio:>15}")
+    if missing:
+        print("libcosim: libcosimpy is not installed (pip install libcosimpy), its column is empty")
+
+
 def typed_chain(fmu: Path, n: int, steps: int, type_: str) -> float:
     """Loop time of N all-types FMUs chained through their `type_` input and output."""
     from cosim.master.execution import Execution, Experiment
@@ -118,7 +230,7 @@ def typed_chain(fmu: Path, n: int, steps: int, type_: str) -> float:
         system.add(FMUComponent(f"m{i}", fmu))
     for i in range(1, n):
         system.connect(f"m{i - 1}.{type_}_output", f"m{i}.{type_}_input")
-    ex = Execution(system, Experiment(0.0, steps * H, H), record=[f"m{n - 1}.{type_}_output"])
+    ex = Execution(system, Experiment(0.0, steps * H, H, native=False), record=[f"m{n - 1}.{type_}_output"])
     return ex.execute().loop_time
 
 
@@ -166,7 +278,13 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="best of R runs")
     ap.add_argument("--types-only", action="store_true", help="only the table by connection type")
     ap.add_argument("--versions-only", action="store_true", help="only the FMI 2.0 / 3.0 / interpreted table")
+    ap.add_argument("--native-only", action="store_true", help="only the native kernel / C floor / libcosim table")
     args = ap.parse_args()
+    if args.native_only:
+        with tempfile.TemporaryDirectory() as d:
+            native_table(build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", out_dir=Path(d)), args.steps,
+                         args.repeat)
+        return
     if args.versions_only:
         versions_table(args.steps, args.repeat)
         return
@@ -185,6 +303,7 @@ def main() -> None:
                 us[label] = min(fn(fmu, n, args.steps) for _ in range(args.repeat)) / (n * args.steps) * 1e6
             print(f"{n:>3} | {us['engine']:>8.2f} | {us['fmpy']:>8.2f} | {us['raw']:>10.2f} | "
                   f"{us['engine'] / us['fmpy']:>11.2f} | {us['engine'] / us['raw']:>10.2f}")
+        native_table(fmu, args.steps, args.repeat)
     versions_table(args.steps, args.repeat)
     types_table(args.steps, args.repeat)
 

@@ -191,6 +191,7 @@ class Execution:
             raise
 
     # the loop ----------------------------------------------------------------------------------------
+    # long: the one stepping loop, its three forms (observers of every step, native chunks, Python chunks) side by side
     def _loop(self, k_end: int) -> None:
         n = self.experiment.n_steps
         step, record = self.algorithm.step, self.recorder.after_step

@@ -72,7 +72,7 @@ class PythonBlocks:
         if not self._lines:
             return None
         body, self._lines = ["t = t0 + k * h", *self._lines], []
-        self.blocks.append(compile_function("block", ["k"], body, self.code.env, "<cosim-native-callback>"))
+        self.blocks.append(compile_function("block", ["k"], body, self.code.env, "<cosim-step-callback>"))
         return len(self.blocks) - 1
 
     def sync(self) -> None:
