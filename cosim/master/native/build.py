@@ -57,28 +57,36 @@ def library_path() -> Path:
     return _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
 
 
+def _build(path: Path) -> None:
+    """Compile kernel.c into `path` (through a temporary file, so concurrent first runs do not collide)."""
+    command = _compiler()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    os.close(fd)
+    try:
+        try:
+            done = subprocess.run([*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial], capture_output=True,
+                                  text=True)
+        except OSError as exc:
+            raise NativeUnavailable(f"could not run the C compiler {command[0]!r}: {exc}") from None
+        if done.returncode != 0:
+            raise NativeUnavailable(f"compiling the kernel failed: {done.stderr.strip()[:500]}")
+        os.replace(partial, path)
+    finally:
+        Path(partial).unlink(missing_ok=True)
+
+
 def load_kernel() -> ctypes.CDLL:
     """The kernel library, compiled on first use; NativeUnavailable when it cannot be built."""
     path = library_path()
     if path in _loaded:
         return _loaded[path]
-    if not path.is_file():
-        command = _compiler()   # checked first: a missing $CC is reported even when a build is cached elsewhere
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-        os.close(fd)
-        try:
-            full = [*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial]
-            try:
-                done = subprocess.run(full, capture_output=True, text=True)
-            except OSError as exc:
-                raise NativeUnavailable(f"could not run the C compiler {command[0]!r}: {exc}") from None
-            if done.returncode != 0:
-                raise NativeUnavailable(f"compiling the kernel failed: {done.stderr.strip()[:500]}")
-            os.replace(partial, path)
-        finally:
-            Path(partial).unlink(missing_ok=True)
-    lib = ctypes.CDLL(str(path))
+    try:
+        if not path.is_file():
+            _build(path)
+        lib = ctypes.CDLL(str(path))
+    except OSError as exc:        # a folder that cannot be written, a library that does not load
+        raise NativeUnavailable(f"the kernel cannot be built or loaded in {path.parent}: {exc}") from None
     lib.cosim_run.restype = ctypes.c_int32
     lib.cosim_run.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32)
     _loaded[path] = lib

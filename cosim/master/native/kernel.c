@@ -182,5 +182,3 @@ int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t 
     K->k = k;
     return R_DONE;
 }
-
-int32_t cosim_kernel_version(void) { return 1; }
