@@ -169,3 +169,23 @@ def test_events_on_a_native_component_reach_its_arrays(build_test_fmu, lag_step,
     events = [Event(0.1, {"c.T": 0.5}), Event(0.2, {"c.T": 0.01}, duration=0.05)]
     runs = {way: _run(make, tmp_path, way, events=events) for way in ("native", "compiled")}
     assert runs["native"][0] == runs["compiled"][0]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_a_python_component_called_back_reads_a_native_component(build_test_fmu, lag_step, tmp_path, algorithm):
+    from pycomps import Gain
+
+    def make() -> System:
+        system = System()
+        system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0"), parameters={"y0": 1.0, "T": 0.1}))
+        system.add(CLag("c", lag_step))
+        system.add(Gain("g"), step_multiplier=2)
+        system.add(FMUComponent("b", build_test_fmu("first_order_lag", "3.0"), parameters={"T": 0.02}))
+        system.connect("a.y", "c.u")
+        system.connect("c.y", "g.u")
+        system.connect("g.y", "b.u")
+        system.connect("b.y", "a.u", gain=-0.5)
+        return system
+    runs = {way: _run(make, tmp_path, way, algorithm) for way in ("native", "compiled", "interpreted")}
+    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
+    assert "native stepping: a, c, b in C; g called back from C" in runs["native"][1]

@@ -34,6 +34,8 @@ class PythonBlocks:
         self.error: BaseException | None = None
         self._lines: list[str] = []
         self._copies: dict[int, list[str]] = {}
+        self._native_fetch: dict[int, str] = {}     # id of a native component's reader buffer -> its fetch's name
+        self._refresh: list[str] = []
         self._function = CALLBACK(self._call)
         self.address = ctypes.cast(self._function, ctypes.c_void_p).value
 
@@ -56,11 +58,19 @@ class PythonBlocks:
         self._copies[c.index] = copies
         return where
 
+    def native_readers(self, fetches: dict[int, Any]) -> None:
+        """The readers of native components (the kernel does not fill them during a run), by buffer id."""
+        for q, (key, fetch) in enumerate(fetches.items()):
+            self.code.env[f"nf{q}"] = fetch
+            self._native_fetch[key] = f"nf{q}"
+
     def add(self, c: ComponentPlan, part: str) -> None:
         """One part of c (`_moves`, `_step` or `_fetches`) at the end of the current block."""
         code = self.code
         if part == "_moves":
             lines = _try(c, code.move_lines(c))
+            stale = [self._native_fetch[id(m.src)] for w in c.writes for m in w.moves if id(m.src) in self._native_fetch]
+            self._refresh += [f"{name}()" for name in dict.fromkeys(stale) if f"{name}()" not in self._refresh]
         elif part == "_step":
             lines = _try(c, code.step_lines(c))
         else:
@@ -71,7 +81,7 @@ class PythonBlocks:
         """The lines added since the last close as one block; its number (None: no lines)."""
         if not self._lines:
             return None
-        body, self._lines = ["t = t0 + k * h", *self._lines], []
+        body, self._lines, self._refresh = ["t = t0 + k * h", *self._refresh, *self._lines], [], []
         self.blocks.append(compile_function("block", ["k"], body, self.code.env, "<cosim-step-callback>"))
         return len(self.blocks) - 1
 

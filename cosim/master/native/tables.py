@@ -119,10 +119,9 @@ class Operations:
             if why is not None:
                 self.called_back.append(c.name)
                 self._redirect.update(python.mirror(c))
-        native_buffers = {id(r.buffer) for c in plan.components if c.index in self.natives for r in c.reads}
-        for c in plan.components:
-            if c.name in self.called_back and any(id(m.src) in native_buffers for w in c.writes for m in w.moves):
-                self._refuse(c, "it is called back and reads a native component, whose readers lag in a run")
+        if self.called_back:    # a called-back component reading a native one refreshes that reader first
+            python.native_readers({id(r.buffer): r.fetch for c in plan.components if c.index in self.natives
+                                   for r in c.reads})
         parts = (self._moves, self._step, self._fetches)
         for c, part in ([(c, p) for c in plan.components for p in parts] if plan.gauss_seidel else
                         [(c, p) for p in parts for c in plan.components]):
