@@ -8,10 +8,8 @@
    Python step would, and resumes the step after the operation that stopped.
 
    Built with -ffp-contract=off: `a * b + c` must round twice, as Python does. */
-#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
-#include <stdio.h>
 
 enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
 enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
@@ -183,25 +181,4 @@ int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t 
     }
     K->k = k;
     return R_DONE;
-}
-
-/* Rows of doubles as CSV text, each value as printf's "%.*g" (Python's "%.*g" % x: both correctly rounded, the
-   same rules for the exponent), NaN as "nan" whatever its sign. The length written, -1 when `cap` is too small. */
-int64_t cosim_format(const double *x, int64_t rows, int64_t cols, int32_t precision, char *out, int64_t cap) {
-    char *p = out, *end = out + cap;
-    for (int64_t r = 0; r < rows; r++) {
-        for (int64_t c = 0; c < cols; c++) {
-            double v = x[r * cols + c];
-            if (end - p < precision + 40)
-                return -1;
-            if (isnan(v)) {
-                p[0] = 'n', p[1] = 'a', p[2] = 'n';
-                p += 3;
-            } else {
-                p += snprintf(p, (size_t)(end - p), "%.*g", precision, v);
-            }
-            *p++ = c + 1 < cols ? ',' : '\n';
-        }
-    }
-    return p - out;
 }
