@@ -56,6 +56,8 @@ class Recorder(Observer):
         # run that a component ended early)
         self.record_at: Callable[[float], None] = lambda t: None
         self._types: list[str] = ["Float64"] * len(self.columns)
+        # a faster writer of the float-only chunk as CSV text, the same as np.savetxt with `fmt` (the native kernel's)
+        self.format_floats: Callable[[np.ndarray], str] | None = None
 
     def start(self, execution: Any) -> None:
         alg = execution.algorithm
@@ -124,7 +126,9 @@ class Recorder(Observer):
         if self.keep:
             self._chunks.append((block.copy(), objects))
         if self._file is not None:
-            if not self._no:
+            if not self._no and self.format_floats is not None:
+                self._file.write(self.format_floats(block))
+            elif not self._no:
                 np.savetxt(self._file, block, fmt=self.fmt, delimiter=",")
             else:
                 self._file.write(self._csv_rows(block, objects, rows))

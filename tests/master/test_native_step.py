@@ -241,3 +241,24 @@ def test_the_scenario_key_and_the_command_line(build_test_fmu, tmp_path, capsys)
     path.write_text(text.replace("NATIVE", 'native = "yes"\n'))
     assert main(["run", str(path), "-o", str(tmp_path / "bad.csv")]) == 2
     assert "[experiment] native must be true or false, not 'yes'" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("precision", [1, 3, 6, 12, 17, 25])
+def test_the_kernel_formats_float_rows_as_numpy_savetxt(precision):
+    """The recorder's float-only chunks are formatted in C in a native run: the text of np.savetxt, value for value."""
+    import io
+
+    import numpy as np
+
+    from cosim.master.native.runner import csv_text
+
+    rng = np.random.default_rng(14)
+    special = [0.0, -0.0, 1.0, -1.0, 0.1, 1e-5, 1e-4, 123456789012.0, 1e16, 1e-300, 5e-324, 2.5, 0.5e-4,
+               1.7976931348623157e308, float("nan"), -float("nan"), float("inf"), -float("inf"), 9.9999999999995, 0.15,
+               1 / 3]
+    values = np.concatenate([special, rng.normal(size=200) * 10.0 ** rng.integers(-20, 20, size=200)])
+    block = values[: len(values) // 7 * 7].reshape(-1, 7)
+    expected = io.StringIO()
+    np.savetxt(expected, block, fmt=f"%.{precision}g", delimiter=",")
+
+    assert csv_text(block, precision) == expected.getvalue()

@@ -65,8 +65,8 @@ def _build(path: Path) -> None:
     os.close(fd)
     try:
         try:
-            done = subprocess.run([*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial], capture_output=True,
-                                  text=True)
+            done = subprocess.run([*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial, "-lm"],
+                                  capture_output=True, text=True)
         except OSError as exc:
             raise NativeUnavailable(f"could not run the C compiler {command[0]!r}: {exc}") from None
         if done.returncode != 0:
@@ -89,5 +89,8 @@ def load_kernel() -> ctypes.CDLL:
         raise NativeUnavailable(f"the kernel cannot be built or loaded in {path.parent}: {exc}") from None
     lib.cosim_run.restype = ctypes.c_int32
     lib.cosim_run.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32)
+    lib.cosim_format.restype = ctypes.c_int64
+    lib.cosim_format.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p,
+                                 ctypes.c_int64)
     _loaded[path] = lib
     return lib

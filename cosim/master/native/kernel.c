@@ -8,8 +8,11 @@
    Python step would, and resumes the step after the operation that stopped.
 
    Built with -ffp-contract=off: `a * b + c` must round twice, as Python does. */
+#include <float.h>
+#include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
+#include <stdio.h>
 
 enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
 enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
@@ -181,4 +184,107 @@ int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t 
     }
     K->k = k;
     return R_DONE;
+}
+
+/* One value as printf's "%.*g" would write it, fast: the value scaled to P digits in long double arithmetic (one
+   rounding, 10^k exact), rounded to an integer when the scaled value is clearly not near a tie; -1 (use printf)
+   for zero, non-finite values, precisions above 17, extreme exponents and near-ties. */
+#define MAXK (LDBL_MANT_DIG >= 64 ? 27 : 22)
+
+static int fast_g(double v, int P, char *out) {
+    static long double pow10[28];
+    static uint64_t ipow10[19];
+    if (pow10[0] == 0.0L) {
+        long double p = 1.0L;
+        for (int i = 0; i < 28; i++, p *= 10.0L)
+            pow10[i] = p;
+        uint64_t q = 1;
+        for (int i = 0; i < 19; i++, q *= 10)
+            ipow10[i] = q;
+    }
+    if (P < 1 || P > 17 || v == 0.0 || !isfinite(v))
+        return -1;
+    double a = fabs(v);
+    int e = (int)floor(log10(a)), k = 0;
+    long double s = 0.0L;
+    for (int attempt = 0; attempt < 3; attempt++) {
+        k = P - 1 - e;
+        if (k > MAXK || k < -MAXK)
+            return -1;
+        s = k >= 0 ? (long double)a * pow10[k] : (long double)a / pow10[-k];
+        if (s >= pow10[P])
+            e++;
+        else if (s < pow10[P - 1])
+            e--;
+        else
+            break;
+    }
+    if (s >= pow10[P] || s < pow10[P - 1])
+        return -1;
+    long double r = floorl(s), frac = s - r;
+    if (fabsl(frac - 0.5L) <= 8.0L * s * LDBL_EPSILON)
+        return -1;
+    uint64_t n = (uint64_t)r + (frac > 0.5L);
+    if (n == ipow10[P]) {
+        n /= 10;
+        e++;
+    }
+    char d[20];
+    for (int i = P - 1; i >= 0; i--, n /= 10)
+        d[i] = (char)('0' + n % 10);
+    int nd = P;
+    while (nd > 1 && d[nd - 1] == '0')
+        nd--;
+    char *p = out;
+    if (v < 0)
+        *p++ = '-';
+    if (e < -4 || e >= P) {
+        *p++ = d[0];
+        if (nd > 1) {
+            *p++ = '.';
+            for (int i = 1; i < nd; i++)
+                *p++ = d[i];
+        }
+        p += sprintf(p, "e%c%02d", e < 0 ? '-' : '+', e < 0 ? -e : e);
+    } else if (e >= 0) {
+        for (int i = 0; i <= e; i++)
+            *p++ = i < nd ? d[i] : '0';
+        if (nd > e + 1) {
+            *p++ = '.';
+            for (int i = e + 1; i < nd; i++)
+                *p++ = d[i];
+        }
+    } else {
+        *p++ = '0';
+        *p++ = '.';
+        for (int i = 0; i < -e - 1; i++)
+            *p++ = '0';
+        for (int i = 0; i < nd; i++)
+            *p++ = d[i];
+    }
+    return (int)(p - out);
+}
+
+/* Rows of doubles as CSV text, each value as printf's "%.*g" (Python's "%.*g" % x: both correctly rounded, the
+   same rules for the exponent), NaN as "nan" whatever its sign. The length written, -1 when `cap` is too small. */
+int64_t cosim_format(const double *x, int64_t rows, int64_t cols, int32_t precision, char *out, int64_t cap) {
+    char *p = out, *end = out + cap;
+    for (int64_t r = 0; r < rows; r++) {
+        for (int64_t c = 0; c < cols; c++) {
+            double v = x[r * cols + c];
+            if (end - p < precision + 40)
+                return -1;
+            int n = fast_g(v, precision, p);
+            if (n >= 0) {
+                p += n;
+            } else if (isnan(v)) {
+                p[0] = 'n', p[1] = 'a', p[2] = 'n';
+                p += 3;
+            } else {
+                p += snprintf(p, (size_t)(end - p), "%.*g", precision, v);
+            }
+            *p++ = c + 1 < cols ? ',' : '\n';
+        }
+    }
+    return p - out;
 }

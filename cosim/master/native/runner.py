@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import ctypes
 from array import array
+from functools import partial
 from collections.abc import Callable
 from typing import Any
 
@@ -23,6 +24,16 @@ from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
 
 R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
+
+
+def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
+    """Rows of floats as CSV text, formatted in C: what np.savetxt(fmt=f"%.{precision}g", delimiter=",") writes.
+    `out`: a ctypes char buffer to reuse (large enough: precision + 40 bytes a value)."""
+    rows, cols = block.shape
+    if out is None or len(out) < rows * cols * (precision + 40):
+        out = ctypes.create_string_buffer(int(rows * cols * (precision + 40)) + 1)
+    n = load_kernel().cosim_format(np.ascontiguousarray(block).ctypes.data, rows, cols, precision, out, len(out))
+    return ctypes.string_at(out, n).decode("ascii")
 
 
 class NativeRun:
@@ -63,6 +74,9 @@ class NativeRun:
         kern.fbuf = recorder._buffer.buffer_info()[0]
         kern.obuf = self._obuf.ctypes.data
         kern.frec, kern.orec = self._frec, self._orec
+        if not recorder._no:
+            out = ctypes.create_string_buffer(recorder.chunk_rows * recorder._nf * (recorder.precision + 40) + 1)
+            recorder.format_floats = partial(csv_text, precision=recorder.precision, out=out)
 
     def step(self, k: int) -> None:
         """One base step k, its row recorded (the loop for observers that need every step)."""
