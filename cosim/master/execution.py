@@ -20,8 +20,8 @@ from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
-from cosim.master.native import native_run
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
+from cosim.master.native import native_run
 from cosim.master.observers import Observer, overrides
 from cosim.master.recorder import Recorder
 from cosim.master.timeout import RunTimeout, WallClockLimit

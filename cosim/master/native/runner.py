@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import ctypes
 from array import array
-from functools import partial
 from collections.abc import Callable
+from functools import partial
 from typing import Any
 
 import numpy as np
