@@ -29,15 +29,19 @@ def sweep(runs: int, stop_time: float) -> Sweep:
     return Sweep(SCENARIO, grid={"controller.c": gains}, metrics=METRICS, stop_time=stop_time)
 
 
-def direct(sw: Sweep) -> float:
+def direct(sw: Sweep, native: bool = True) -> float:
     """Each case as a user would run it by hand: load, build, run and free the scenario in this process
-    (with BLAS limited to one thread, as the sweep's runs are)."""
+    (with BLAS limited to one thread, as the sweep's runs are); `native` = false: the compiled Python step."""
+    from dataclasses import replace
+
     from threadpoolctl import threadpool_limits
 
     t0 = time.perf_counter()
     with threadpool_limits(1):
         for case in sw.design():
-            run_scenario(load_scenario(SCENARIO, overrides=case, stop_time=sw.stop_time), csv=False)
+            sc = load_scenario(SCENARIO, overrides=case, stop_time=sw.stop_time)
+            sc.experiment = replace(sc.experiment, native=native)
+            run_scenario(sc, csv=False)
     return time.perf_counter() - t0
 
 
@@ -76,6 +80,7 @@ def measure(sw: Sweep, label: str) -> list[tuple[str, str, float, int]]:
     rows = []
     direct(sweep(2, sw.stop_time))   # warm the imports and the FMU build cache of this process
     rows.append((label, "in-process run_scenario (reference)", direct(sw), n))
+    rows.append((label, "in-process, [experiment] native = false", direct(sw, native=False), n))
     clear_cache()
     rows.append((label, "sweep, 1 worker (this process)", timed(sw, workers=1), n))
     shutdown_workers()
@@ -105,7 +110,7 @@ def main() -> None:
     base: dict[str, float] = {}
     ref: dict[str, float] = {}
     for label, mode, wall, n in rows:
-        if mode.startswith("in-process"):
+        if mode.startswith("in-process run_scenario"):
             ref[label] = wall / n
         if mode.startswith("sweep, 1 worker"):
             base[label] = wall
