@@ -50,7 +50,8 @@ def _same(make, tmp_path, exp, **options):
     for way in ("compiled", "interpreted"):
         other = runs[way]
         assert other[0] == native[0], way
-        assert [n for n in other[1] if not n.startswith("native")] == [n for n in native[1] if n != _native_note(native[1])]
+        note = _native_note(native[1])
+        assert [n for n in other[1] if not n.startswith("native")] == [n for n in native[1] if n != note]
         assert str(other[2]) == str(native[2]), way
         assert other[3].result.terminated == native[3].result.terminated
     return native

@@ -69,7 +69,8 @@ class PythonBlocks:
         code = self.code
         if part == "_moves":
             lines = _try(c, code.move_lines(c))
-            stale = [self._native_fetch[id(m.src)] for w in c.writes for m in w.moves if id(m.src) in self._native_fetch]
+            fetch = self._native_fetch
+            stale = [fetch[id(m.src)] for w in c.writes for m in w.moves if id(m.src) in fetch]
             self._refresh += [f"{name}()" for name in dict.fromkeys(stale) if f"{name}()" not in self._refresh]
         elif part == "_step":
             lines = _try(c, code.step_lines(c))

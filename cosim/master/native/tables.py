@@ -1,9 +1,10 @@
 """The step plan as the kernel's table of operations (kernel.c's op_t), in the order the Python step runs them.
 
 Gauss-Seidel: per component its moves and flushes, its step, its fetches and the finite check; Jacobi: every
-component's moves and flushes, then every step, then every fetch (compiled_step.py, the same order). A plan
-entry the kernel cannot run (a buffer that is not a C array, a call that is not a plain FMI function) makes
-`operations` raise NativeUnavailable with the component and the reason.
+component's moves and flushes, then every step, then every fetch (compiled_step.py, the same order). An FMU is
+driven through its fast calls, a component with a NativeStep through its C function; any other component's parts
+go to Python callbacks (callbacks.py). What the kernel cannot run at all (mismatched buffers, a callback that
+cannot be mirrored) makes Operations raise NativeUnavailable with the component and the reason.
 """
 from __future__ import annotations
 
@@ -70,7 +71,8 @@ def _spec(fn: Any) -> tuple[int, int, list[int]] | None:
         pointer = ctypes.cast(fast.func, ctypes.c_void_p).value
     except ctypes.ArgumentError:
         return None
-    if pointer is None or not all(isinstance(a, int) and not isinstance(a, bool) for a in args if a is not T and a is not H):
+    plain = all(isinstance(a, int) and not isinstance(a, bool) for a in args if a is not T and a is not H)
+    if pointer is None or not plain:
         return None
     if T not in args and H not in args and len(args) in (4, 5):
         return OP_CALL, pointer, [a & 0xFFFFFFFFFFFFFFFF for a in args]
@@ -207,8 +209,9 @@ class Operations:
             src = self.where(m.src, m.src_index)
             if src is None or src[1] not in FLOATS or isinstance(m, LinearMove):
                 self._refuse(c, "an input connected from a value that is not in C memory")
-            self._add(c, OP_MOVE, src=src[0], src_type=src[1], dst=ns.inputs.ctypes.data + 8 * ns.input_names.index(name),
-                      dst_type=T_F64, converts=int(m.converts), gain=m.gain, offset=m.offset)
+            dst = ns.inputs.ctypes.data + 8 * ns.input_names.index(name)
+            self._add(c, OP_MOVE, src=src[0], src_type=src[1], dst=dst, dst_type=T_F64, converts=int(m.converts),
+                      gain=m.gain, offset=m.offset)
 
     def _moves(self, c: ComponentPlan) -> None:
         if c.index in self.natives:
