@@ -164,6 +164,7 @@ class Execution:
                 except Exception:
                     pass
             self._started = []
+            self._native = None                  # its tables point into the components' buffers
             for comp in reversed(self._instantiated):
                 comp.free()
             self._instantiated = []
