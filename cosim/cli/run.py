@@ -29,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--real-time", nargs="?", const=1.0, type=float, metavar="FACTOR",
                    help="pace the run by the wall clock, FACTOR times as fast as real time (no value: 1.0); late "
                    "steps are counted in the summary (also [experiment] real_time)")
+    r.add_argument("--no-native", action="store_true",
+                   help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
@@ -61,6 +63,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
+    execution.native = execution.native and not args.no_native
     try:
         result = execution.execute()
         ok = True

@@ -25,6 +25,7 @@ class Experiment:
     coupling: Coupling | None = None  # iterate the loops within each macro step (cosim.master.coupling)
     step_control: StepControl | None = None   # variable communication steps (cosim/master/step_control.py)
     real_time: float | None = None            # pace the run: simulated time runs FACTOR times as fast as the wall clock
+    native: bool = True   # run the step plan in the native kernel where it can (cosim.master.native)
 
     @property
     def n_steps(self) -> int:

@@ -23,7 +23,7 @@ from cosim.master.manipulators import Event
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step", "coupling", "step_control", "real_time")
+                   "strict_fixed_step", "coupling", "step_control", "real_time", "native")
 COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_nonconvergence")
 STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
@@ -273,6 +273,7 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
     if "real_time" in exp_table:
         exp_values["real_time"] = float(_expect(exp_table["real_time"], (int, float), f"{where}: [experiment] real_time",
                                                 "a positive factor (1.0 = real time, 2.0 = twice as fast)"))
+    exp_values.update(_native(exp_table, where))
     if stop_time is not None:
         _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
@@ -309,6 +310,13 @@ def _step_control(table: Any, where: str) -> StepControl:
     control = StepControl(**values)
     control.check(f"{where} ")
     return control
+
+
+def _native(exp_table: dict, where: str) -> dict[str, bool]:
+    """[experiment] native = true | false: the native kernel where it can run (the default), or the Python step."""
+    if "native" not in exp_table:
+        return {}
+    return {"native": _expect(exp_table["native"], bool, f"{where}: [experiment] native", "true or false")}
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:
