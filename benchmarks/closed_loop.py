@@ -3,8 +3,10 @@
     python benchmarks/closed_loop.py [--stop 3.0] [--repeat 3]
 
 Each scenario runs with the plain Python components and with their compiled variants (components/compiled/,
-chosen by components.compiled.compiled), and, as the floor, as one numba function (benchmarks/loop_monolith.py:
-the FMUs' plant equations and the compiled components' steps, no master). The share per component is the time
+chosen by components.compiled.compiled), each on the compiled Python step ([experiment] native = false) and in
+the native kernel (cosim/master/native: FMUs and compiled components called from C, plain Python components called
+back), and, as the floor, as one numba function (benchmarks/loop_monolith.py: the FMUs' plant equations and the
+compiled components' steps, no master). The share per component is the time
 inside its do_step, measured in a second, instrumented run (each stepper wrapped with a clock; a compiled
 component's step is then its Python do_step, not the direct C call of the uninstrumented run). The master's share
 is the rest of the loop: moving values between the components (batched get/set), checking them, recording.
@@ -13,6 +15,7 @@ The uninstrumented runs (best of --repeat) give the real-time factors.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import time
 from pathlib import Path
@@ -36,8 +39,10 @@ def timed(stepper, totals: dict, name: str):
     return step
 
 
-def run(name: str, stop: float, instrument: bool, variant=lambda sc: sc) -> tuple[float, dict[str, float]]:
+def run(name: str, stop: float, instrument: bool, variant=lambda sc: sc, native: bool = False
+        ) -> tuple[float, dict[str, float]]:
     sc = variant(load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=stop))
+    sc.experiment = dataclasses.replace(sc.experiment, native=native)
     ex = sc.execution(csv=False, keep=False)
     totals: dict[str, float] = {}
     if instrument:
@@ -66,22 +71,26 @@ def main() -> None:
     print(f"{args.stop:g} s simulated at 1 ms; real-time factor = simulated s / wall s of the stepping loop")
     run("paper_rbf_2hz", 0.01, instrument=False, variant=compiled)      # compiled code loaded before timing
     rows = []
+    variants = (("Python components", lambda sc: sc), ("compiled components", compiled))
     for name in SCENARIOS:
-        loops = {}
-        for title, variant in (("Python components", lambda sc: sc), ("compiled components", compiled)):
-            loops[title] = min(run(name, args.stop, False, variant)[0] for _ in range(args.repeat))
-            shares(title, name, args.stop, loops[title], variant)
+        factors = []
+        for title, variant in variants:
+            for native in (False, True):
+                loop = min(run(name, args.stop, False, variant, native)[0] for _ in range(args.repeat))
+                factors.append(args.stop / loop)
+                if not native:
+                    shares(f"{title}, Python step", name, args.stop, loop, variant)
         floor = best_time(name, args.stop, args.repeat) if name.startswith("paper_") else math.nan
-        rows.append((name, *(args.stop / t for t in loops.values()), args.stop / floor, loops["compiled components"] / floor))
+        rows.append((name, *factors, args.stop / floor))
     print("\nreal-time factor (simulated s per wall s), best of", args.repeat)
-    print(f"| {'scenario':<15} | {'Python components':>17} | {'compiled (Python step)':>22} | {'monolith (numba)':>16} "
-          f"| {'compiled / monolith':>19} |")
-    print("|" + "-" * 17 + "|" + "|".join("-" * (w + 1) + ":" for w in (17, 22, 16, 19)) + "|")
-    for name, py, comp, mono, ratio in rows:
-        mono_s = f"{mono:.0f}x" if mono == mono else "-"
-        ratio_s = f"{ratio:.1f}" if ratio == ratio else "-"
-        print(f"| {name:<15} | {py:>16.0f}x | {comp:>21.0f}x | {mono_s:>16} | {ratio_s:>19} |")
-
+    heads = ("Python, Python step", "Python, native", "compiled, Python step", "compiled, native",
+             "monolith (numba)", "monolith / compiled native")
+    print("| scenario | " + " | ".join(heads) + " |")
+    print("|---|" + "---:|" * len(heads))
+    for name, *factors, mono in rows:
+        cells = [f"{f:.0f}x" for f in factors]
+        cells += [f"{mono:.0f}x", f"{mono / factors[3]:.1f}"] if mono == mono else ["-", "-"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
 
 if __name__ == "__main__":
     main()

@@ -30,7 +30,7 @@ C_KEYWORDS = frozenset(
     "while bool true false".split())
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
-MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook"}
+MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name"}
 GENERATION_TOOL = "cosim fmus builder"
@@ -71,6 +71,7 @@ class ModelSpec:
     n_substeps: int = 1
     max_substep: float = 0.0
     step_hook: bool = False
+    derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
     token: str = ""
 
     @property
@@ -128,7 +129,8 @@ def load_model(source_dir: Path) -> ModelSpec:
         name=name, description=model.get("description", ""), source_dir=source_dir, variables=[],
         start_time=float(experiment.get("start", 0.0)), stop_time=float(experiment.get("stop", 1.0)),
         step_size=float(experiment.get("step", 0.01)), n_substeps=int(model.get("n_substeps", 1)),
-        max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)))
+        max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
+        derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -306,6 +308,7 @@ def generate_header(spec: ModelSpec) -> str:
 #define MODEL_N_REAL_INPUTS {len(real_inputs)}
 #define MODEL_N_VARIABLES {len(spec.variables)}
 #define MODEL_HAS_STEP_HOOK {int(spec.step_hook)}
+#define MODEL_DERIVATIVES_USE_OUTPUTS {int(spec.derivatives_use_outputs)}
 
 typedef struct Model {{
     double time;

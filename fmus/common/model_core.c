@@ -121,9 +121,13 @@ static int stage(ModelCore *c, double t0, double dt, const double x[], double k[
     set_inputs_at(c, dt);
     for (int i = 0; i < MODEL_N_STATES; i++)
         *field(&c->m, MODEL_STATE_OFFSETS[i]) = x[i];
+#if MODEL_DERIVATIVES_USE_OUTPUTS
     status = model_outputs(&c->m);
     if (status < MODEL_ERROR)
         status = worst(status, model_derivatives(&c->m));
+#else   /* the outputs feed no derivative: computed once, at the end of the step (evaluate_now) */
+    status = model_derivatives(&c->m);
+#endif
     if (status >= MODEL_ERROR)
         return status;
     for (int i = 0; i < MODEL_N_STATES; i++) {
