@@ -131,10 +131,22 @@ def acceleration_table(stop: float, step: float = 1e-3) -> str:
     return "\n".join(lines)
 
 
+CONTROLLED = (1e-2, 1e-3)   # tolerances of step control ("error", linear inputs, max_step 5 ms): 0.39 / 0.24 N
+
+
 def step_control_rows(reference, stop: float, repeat: int) -> list[Row]:
-    """STEP-CONTROL ROWS GO HERE: engineer stepcontrol's settings ([experiment.step_control], method "error" and
-    "energy"), measured like `measure` does, one Row each (the lead merges them in). Until then: none."""
-    return []
+    """Step control (benchmarks/step_control.py, which has the full range): "error" with linear inputs; the step
+    column is max_step, the tries column the steps taken (rejected included) per millisecond simulated."""
+    from step_control import MAX_STEP, run
+    from cosim.core.step_control_settings import StepControl
+
+    rows = []
+    for tol in CONTROLLED:
+        control = StepControl(tolerance=tol, min_step=1e-6, max_step=MAX_STEP["linear"], method="error")
+        r = min((run(stop, 1e-3, control, "linear") for _ in range(repeat)), key=lambda r: r["loop"])
+        rows.append(Row(f"step control (error, tolerance {tol:g}), linear inputs", MAX_STEP["linear"], r["F_L"],
+                        r["phi"], r["loop"], r["steps"] / (stop * 1e3)))
+    return rows
 
 
 ROW_SOURCES: list[Callable[..., list[Row]]] = [coupling_rows, step_control_rows]

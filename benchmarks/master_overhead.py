@@ -14,7 +14,8 @@ engine is faster than that loop.
 The versions table: the same chain with FMI 2.0 and FMI 3.0 builds of the FMU, and the interpreted step
 (cosim --debug run) against the compiled one. From Python, FMI 3.0 costs about 1.25x FMI 2.0 per component-step:
 its calls take more arguments (fmi3DoStep 8 against fmi2DoStep's 4, every get and set one more), and ctypes
-converts each argument on every call (60-100 ns each, measured on a no-op C function); both inline alike.
+converts each argument on every call (60-100 ns each, measured on a no-op C function); both inline alike. In
+the native kernel (the default), which calls the FMUs from C, FMI 3.0 costs 1.1x FMI 2.0.
 
 The types table is the cost of a connection by variable type: a chain of N all-types Feedthrough
 FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String
@@ -261,16 +262,19 @@ def types_table(steps: int, repeat: int) -> None:
 def versions_table(steps: int, repeat: int) -> None:
     with tempfile.TemporaryDirectory() as d:
         fmus = {v: build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", v, out_dir=Path(d)) for v in ("2.0", "3.0")}
-        print(f"\nFMI 2.0 vs FMI 3.0 builds of the same FMU, compiled vs interpreted step (FMI 2.0); "
-              f"{steps} steps, best of {repeat}; us per component-step")
-        print(f"{'N':>3} | {'FMI 2.0':>8} | {'FMI 3.0':>8} | {'3.0/2.0':>7} | {'interpreted':>11} | {'interp/comp':>11}")
-        print("-" * 63)
+        print(f"\nFMI 2.0 vs FMI 3.0 builds of the same FMU on the compiled Python step and in the native kernel, "
+              f"compiled vs interpreted step (FMI 2.0); {steps} steps, best of {repeat}; us per component-step")
+        print(f"{'N':>3} | {'FMI 2.0':>8} | {'FMI 3.0':>8} | {'3.0/2.0':>7} | {'native 2.0':>10} | {'native 3.0':>10} | "
+              f"{'3.0/2.0':>7} | {'interpreted':>11} | {'interp/comp':>11}")
+        print("-" * 106)
         for n in (1, 4, 16):
             us = {}
-            for label, fmu, debug in (("2.0", fmus["2.0"], False), ("3.0", fmus["3.0"], False),
-                                      ("interp", fmus["2.0"], True)):
-                us[label] = min(engine(fmu, n, steps, debug) for _ in range(repeat)) / (n * steps) * 1e6
+            for label, fmu, debug, native in (("2.0", fmus["2.0"], False, False), ("3.0", fmus["3.0"], False, False),
+                                              ("n2.0", fmus["2.0"], False, True), ("n3.0", fmus["3.0"], False, True),
+                                              ("interp", fmus["2.0"], True, False)):
+                us[label] = min(engine(fmu, n, steps, debug, native) for _ in range(repeat)) / (n * steps) * 1e6
             print(f"{n:>3} | {us['2.0']:>8.2f} | {us['3.0']:>8.2f} | {us['3.0'] / us['2.0']:>7.2f} | "
+                  f"{us['n2.0']:>10.3f} | {us['n3.0']:>10.3f} | {us['n3.0'] / us['n2.0']:>7.2f} | "
                   f"{us['interp']:>11.2f} | {us['interp'] / us['2.0']:>11.2f}")
 
 

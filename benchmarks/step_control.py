@@ -23,13 +23,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path[:0] = [str(ROOT / "tests")]
 
 import reference_plant as ref  # noqa: E402
-from app.test_plant_coupled import AMPLITUDE, FREQUENCY, SineCommand  # noqa: E402
+from app.test_plant_coupled import AMPLITUDE, FREQUENCY  # noqa: E402
+from coupling_accuracy import plant_pair  # noqa: E402
 from cosim.core.experiment import Experiment  # noqa: E402
 from cosim.core.step_control_settings import StepControl  # noqa: E402
-from cosim.core.system import System  # noqa: E402
-from cosim.fmi.cosimulation import FMUComponent  # noqa: E402
 from cosim.master.execution import Execution  # noqa: E402
-from fmus.build import builtin_fmu  # noqa: E402
 
 TARGET = 0.5          # N, the goal for step control
 FIXED = (1e-3, 5e-4, 2.5e-4, 2e-4, 1.25e-4, 1e-4)
@@ -38,20 +36,8 @@ MAX_STEP = {"zoh": 1e-3, "linear": 5e-3}
 BOND = (("hydraulic_servo.F_rod", "shank.xc_dot"),)
 
 
-def plant() -> System:
-    system = System()
-    system.add(SineCommand())
-    system.add(FMUComponent("shank", builtin_fmu("shank"), parameters=ref.shank_defaults()))
-    system.add(FMUComponent("hydraulic_servo", builtin_fmu("hydraulic_servo"), parameters=ref.hydraulic_defaults()))
-    system.order = ["shank", "hydraulic_servo"]
-    system.connect("command.u", "hydraulic_servo.u")
-    system.connect("hydraulic_servo.F_rod", "shank.F_cyl")
-    system.connect("shank.xc_dot", "hydraulic_servo.xc_dot")
-    return system
-
-
 def run(stop: float, step: float, control: StepControl | None, inputs: str) -> dict:
-    ex = Execution(plant(), Experiment(stop=stop, step=step, algorithm="gauss-seidel", input_approximation=inputs,
+    ex = Execution(plant_pair(inputs), Experiment(stop=stop, step=step, algorithm="gauss-seidel", input_approximation=inputs,
                                        step_control=control), record=["hydraulic_servo.F_L", "shank.phi"])
     wall = time.perf_counter()
     df = ex.run()
@@ -63,7 +49,7 @@ def run(stop: float, step: float, control: StepControl | None, inputs: str) -> d
             "rejected": 0 if loop is None else loop.rejected,
             "F_L": float(np.abs(df["hydraulic_servo.F_L"].to_numpy() - reference["hydraulic_servo.F_L"].to_numpy()).max()),
             "phi": float(np.abs(df["shank.phi"].to_numpy() - reference["shank.phi"].to_numpy()).max()),
-            "wall": wall, "h": (loop.smallest, loop.largest) if loop is not None else (step, step)}
+            "wall": wall, "loop": ex.result.loop_time, "h": (loop.smallest, loop.largest) if loop is not None else (step, step)}
 
 
 def settings(quick: bool) -> list[tuple[str, str, float, StepControl | None, str]]:
