@@ -18,6 +18,7 @@ import zipfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from cosim.core import compiler
 from cosim.core.errors import BuildError, ConfigError, did_you_mean
 from cosim.fmi.archive import platform_folder, shared_library_suffix  # noqa: F401 (names tests and callers use)
 
@@ -43,20 +44,13 @@ def fmi_headers_dir() -> Path:
 
 
 def find_compiler() -> list[str]:
-    """The C compiler command: $CC if set, else cc or gcc on PATH; BuildError when there is none."""
-    cc = os.environ.get("CC")
-    if cc:
-        command = shlex.split(cc)
-        if command and (shutil.which(command[0]) or Path(command[0]).is_file()):
-            return command
-        raise BuildError(f"the C compiler in $CC ({cc!r}) was not found; set CC to an installed "
-                         "compiler (e.g. CC=gcc) or unset it to use cc/gcc from PATH")
-    for name in ("cc", "gcc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return [path]
-    raise BuildError("no C compiler found (looked for $CC, cc, gcc and clang on PATH); install one "
-                     "(e.g. `apt-get install gcc`) or set CC to the compiler to use")
+    """The C compiler command (cosim.core.compiler); BuildError, saying what to do, when there is none."""
+    try:
+        return compiler.find_compiler()
+    except compiler.CompilerNotFound as exc:
+        hint = ("set CC to an installed compiler (e.g. CC=gcc) or unset it to use cc/gcc from PATH"
+                if os.environ.get("CC") else "install one (e.g. `apt-get install gcc`) or set CC to the compiler to use")
+        raise BuildError(f"{exc}; {hint}") from None
 
 
 def _fmu_name(spec: ModelSpec, fmi_version: str) -> str:

@@ -137,7 +137,7 @@ def test_importing_the_fmu_builder_loads_no_engine_and_no_numpy():
     out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=env, capture_output=True, text=True,
                          check=True).stdout
     loaded = set(ast.literal_eval(out.strip()))
-    assert loaded <= {"cosim", "cosim.core", "cosim.core.errors", "cosim.fmi", "cosim.fmi.archive"}, loaded
+    assert loaded <= {"cosim", "cosim.core", "cosim.core.compiler", "cosim.core.errors", "cosim.fmi", "cosim.fmi.archive"}, loaded
 
 
 def _function_lengths(path: Path):

@@ -6,12 +6,12 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import os
-import shlex
-import shutil
 import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+from cosim.core.compiler import CompilerNotFound, find_compiler
 
 SOURCE = Path(__file__).resolve().parent / "kernel.c"
 CFLAGS = ("-std=c99", "-O2", "-fPIC", "-ffp-contract=off", "-Wall", "-Wextra")
@@ -23,18 +23,10 @@ class NativeUnavailable(Exception):
 
 
 def _compiler() -> list[str]:
-    """$CC if set (it must exist), else cc, gcc or clang on PATH."""
-    cc = os.environ.get("CC")
-    if cc:
-        command = shlex.split(cc)
-        if command and (shutil.which(command[0]) or Path(command[0]).is_file()):
-            return command
-        raise NativeUnavailable(f"the C compiler in $CC ({cc!r}) was not found")
-    for name in ("cc", "gcc", "clang"):
-        path = shutil.which(name)
-        if path:
-            return [path]
-    raise NativeUnavailable("no C compiler found (looked for $CC, cc, gcc and clang)")
+    try:
+        return find_compiler()
+    except CompilerNotFound as exc:
+        raise NativeUnavailable(str(exc)) from None
 
 
 def _build_dir() -> Path:
