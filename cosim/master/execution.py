@@ -294,21 +294,27 @@ class Execution:
             self.result.steps = k
 
     def _end_early(self, k: int, after: Sequence[Any]) -> None:
-        """A component asked to end the run in base step k: that step's row is the last one, at the time the
-        component stopped (FMI lastSuccessfulTime; the end of the step when it did not say or went past it)."""
+        """A component asked to end the run in base step k: that step's row is the last one."""
         exp = self.experiment
-        t0, t1 = exp.start + k * exp.step, exp.start + (k + 1) * exp.step
+        self.end_early(exp.start + k * exp.step, exp.start + (k + 1) * exp.step, k, after,
+                       f" (step {k + 1} of {exp.n_steps})")
+        self.result.steps = k + 1
+
+    def end_early(self, t0: float, t1: float, k: int, after: Sequence[Any], where: str = "") -> float:
+        """A component asked to end the run in the step from t0 to t1 (observers' step number k): the last row is at
+        the time it stopped (FMI lastSuccessfulTime; t1 when it did not say or went past it), with a note; that
+        time. The variable-step loop (step_control.py) ends this way too."""
         first = self.algorithm.terminations[0]
         time = first.time if first.time is not None and t0 < first.time < t1 else t1
         self.recorder.record_at(time)
         for f in after:
             f(k)
-        self.result.steps = k + 1
         self.result.terminated = (first.component or "?", time)
         who = ", ".join(repr(e.component) for e in self.algorithm.terminations)
         self.algorithm.notes.append(f"component{'s' if len(self.algorithm.terminations) > 1 else ''} {who} asked to "
-                                    f"end the simulation; the run ended normally at t = {time:.12g} s "
-                                    f"(step {k + 1} of {exp.n_steps}), before the stop time {exp.stop:g} s")
+                                    f"end the simulation; the run ended normally at t = {time:.12g} s{where}, "
+                                    f"before the stop time {self.experiment.stop:g} s")
+        return time
 
     def _annotate(self, exc: CosimError) -> None:
         if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):

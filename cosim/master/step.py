@@ -43,8 +43,8 @@ def transfer(c: ComponentPlan) -> None:
             _python(w.derivative_flush)()
 
 
-def do_step(c: ComponentPlan, t: float) -> None:
-    _python(c.step)(t, c.h)
+def do_step(c: ComponentPlan, t: float, h: float) -> None:
+    _python(c.step)(t, h)
 
 
 def fetch(c: ComponentPlan, failures: StepFailures) -> None:
@@ -66,29 +66,36 @@ def fetch(c: ComponentPlan, failures: StepFailures) -> None:
         failures.nonfinite(c.index)
 
 
+def take_steps(due: list[tuple[ComponentPlan, float]], t: float, gauss_seidel: bool, failures: StepFailures) -> None:
+    """The components in `due` step from t, each by its own h: in a row (Gauss-Seidel: transfer, step and fetch
+    one after the other) or side by side (Jacobi: all transfers, then all steps, then all fetches)."""
+
+    if gauss_seidel:
+        for c, h in due:
+            _guarded(failures, transfer, c)
+            _guarded(failures, do_step, c, t, h)
+            _guarded(failures, fetch, c, failures)
+    else:
+        for c, _ in due:
+            _guarded(failures, transfer, c)
+        for c, h in due:
+            _guarded(failures, do_step, c, t, h)
+        for c, _ in due:
+            _guarded(failures, fetch, c, failures)
+
+
+def _guarded(failures: StepFailures, action: Callable[..., None], c: ComponentPlan, *args: object) -> None:
+    try:
+        action(c, *args)
+    except BaseException as exc:   # StepFailures.fail re-raises what is not a component failure
+        failures.fail(c.index, exc)
+
+
 def interpreted_step(plan: StepPlan, failures: StepFailures) -> Step:
     """A step(k) that advances every component due at base step k from t0 + k h."""
 
-    def guarded(action: Callable[..., None], c: ComponentPlan, *args: object) -> None:
-        try:
-            action(c, *args)
-        except BaseException as exc:   # StepFailures.fail re-raises what is not a component failure
-            failures.fail(c.index, exc)
-
     def step(k: int) -> None:
-        t = plan.t0 + k * plan.h
-        due = [c for c in plan.components if k % c.multiplier == 0]
-        if plan.gauss_seidel:
-            for c in due:
-                guarded(transfer, c)
-                guarded(do_step, c, t)
-                guarded(fetch, c, failures)
-        else:
-            for c in due:
-                guarded(transfer, c)
-            for c in due:
-                guarded(do_step, c, t)
-            for c in due:
-                guarded(fetch, c, failures)
+        due = [(c, c.h) for c in plan.components if k % c.multiplier == 0]
+        take_steps(due, plan.t0 + k * plan.h, plan.gauss_seidel, failures)
 
     return step

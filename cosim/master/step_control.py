@@ -26,14 +26,13 @@ from __future__ import annotations
 
 import math
 import time as _time
-from collections.abc import Callable
 from typing import Any
 
 from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.observers import overrides
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
-from cosim.master.step import _python, fetch, transfer
+from cosim.master.step import take_steps
 from cosim.master.step_error import CouplingError, EnergyResidual
 from cosim.master.timeout import RunTimeout
 
@@ -106,15 +105,6 @@ class VariableStepLoop:
             m.inv_h = 1.0 / h if m.source_ahead else 1.0 / self.h_prev
 
     # the step --------------------------------------------------------------------------------------
-    def _guarded(self, action: Callable[..., None], c: ComponentPlan, *args: Any) -> None:
-        try:
-            action(c, *args)
-        except BaseException as exc:
-            self.failures.fail(c.index, exc)
-
-    def _do_step(self, c: ComponentPlan, t: float, h: float) -> None:
-        _python(c.step)(t, h)
-
     def step(self, t: float, h: float) -> None:
         """One macro step from t of size h: every component that follows the step steps h; a component with a
         sample time steps its period when t is one of its sample instants, else it holds."""
@@ -126,19 +116,7 @@ class VariableStepLoop:
                 n = (t - self.t0) / p
                 if abs(n - round(n)) <= _EPS * max(1.0, n):
                     due.append((c, p))
-        guarded, failures = self._guarded, self.failures
-        if self.plan.gauss_seidel:
-            for c, hc in due:
-                guarded(transfer, c)
-                guarded(self._do_step, c, t, hc)
-                guarded(fetch, c, failures)
-        else:
-            for c, _ in due:
-                guarded(transfer, c)
-            for c, hc in due:
-                guarded(self._do_step, c, t, hc)
-            for c, _ in due:
-                guarded(fetch, c, failures)
+        take_steps(due, t, self.plan.gauss_seidel, self.failures)
 
     # break points ----------------------------------------------------------------------------------
     def _next_sample(self, t: float) -> float:
@@ -274,20 +252,9 @@ class VariableStepLoop:
                         "accepted steps)",)
 
     def _end_early(self, t: float, h: float, after: list[Any]) -> None:
-        """A component asked to end the run in the step from t: as Execution._end_early, at the actual times."""
-        first = self.failures.terminations[0]
-        end = first.time if first.time is not None and t < first.time < t + h else t + h
-        self.execution.recorder.record_at(end)
+        """A component asked to end the run in the step from t: as in the fixed-step loop, at the actual times."""
+        self.t = self.execution.end_early(t, t + h, self.accepted, after)
         self.accepted += 1
-        self.t = end
-        for f in after:
-            f(self.accepted - 1)
-        ex = self.execution
-        ex.result.terminated = (first.component or "?", end)
-        who = ", ".join(repr(e.component) for e in self.failures.terminations)
-        ex.algorithm.notes.append(f"component{'s' if len(self.failures.terminations) > 1 else ''} {who} asked to "
-                                  f"end the simulation; the run ended normally at t = {end:.12g} s, before the "
-                                  f"stop time {ex.experiment.stop:g} s")
 
     def summary(self) -> str:
         """The note for the run summary: accepted and rejected steps, the smallest and the largest step."""
