@@ -119,7 +119,7 @@ class FixedStepAlgorithm:
                 src, src_index = self.slots[(conn.src, conn.src_var)]
                 common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
                               converts=conn.has_conversion,
-                              to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list))
+                              to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list), connection=conn)
                 if linear:
                     write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
                                                   source_ahead=plan.gauss_seidel and index[conn.src] < c.index))
@@ -136,8 +136,7 @@ class FixedStepAlgorithm:
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
         coupling = self.experiment.coupling
         if coupling is not None and coupling.iterate:
-            self.iterated = iterated_step(plan, self.failures, self.system, self.cycles, coupling, self.notes,
-                                          debug)
+            self.iterated = iterated_step(plan, self.failures, self.cycles, coupling, self.notes, debug)
             if self.iterated is not None:
                 self.step = self.iterated
 

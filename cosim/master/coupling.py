@@ -34,7 +34,6 @@ import numpy as np
 
 from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ComponentError
-from cosim.core.system import System
 from cosim.core.variables import TYPES
 from cosim.master.acceleration import acceleration
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
@@ -78,18 +77,10 @@ class _Torn:
     label: str          # "a.y -> b.u", for messages
 
 
-def _connections(system: System, c: ComponentPlan) -> list[list]:
-    """The connections behind c's writes and moves, grouped as FixedStepAlgorithm._writes groups them."""
-    by_type: dict[str, list] = {}
-    for conn in system.inputs_of(c.name):
-        by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
-    return list(by_type.values())
-
-
 class Loop:
     """One strongly connected set of components, iterated within each macro step."""
 
-    def __init__(self, plan: StepPlan, members: list[ComponentPlan], system: System, coupling: Coupling,
+    def __init__(self, plan: StepPlan, members: list[ComponentPlan], coupling: Coupling,
                  failures: StepFailures, debug: bool) -> None:
         self.members = members
         self.names = [c.name for c in members]
@@ -103,8 +94,8 @@ class Loop:
         self.outer: list[Any] = []        # the values of the sources outside the loop, taken before the step
         self.outer_moves: list[Move] = []
         self._outer_index: dict[int, int] = {}
-        self.try_step = sub_step(plan, [self._copy(c, pos, system, True) for c in members], failures, debug)
-        self.plain_step = sub_step(plan, [self._copy(c, pos, system, False) for c in members], failures, debug)
+        self.try_step = sub_step(plan, [self._copy(c, pos, True) for c in members], failures, debug)
+        self.plain_step = sub_step(plan, [self._copy(c, pos, False) for c in members], failures, debug)
         self.checkpoint = Checkpoint(plan, self.names)
         self.peak = [0.0] * len(self.torn)
         self.method = acceleration(coupling.acceleration)
@@ -115,12 +106,13 @@ class Loop:
         self.failed = 0
         self.worst: tuple[float, float] = (0.0, 0.0)    # (relative residual, time) of the worst failed step
 
-    def _copy(self, c: ComponentPlan, pos: dict[str, int], system: System, tear: bool) -> ComponentPlan:
+    def _copy(self, c: ComponentPlan, pos: dict[str, int], tear: bool) -> ComponentPlan:
         """c with its moves from outside the loop reading `outer` and, if `tear`, its torn moves reading x."""
         writes = []
-        for w, conns in zip(c.writes, _connections(system, c)):
+        for w in c.writes:
             moves: list[Move] = []
-            for m, conn in zip(w.moves, conns):
+            for m in w.moves:
+                conn = m.connection
                 real = TYPES[c.component.variable(conn.dst_var).type].kind == "float"
                 if conn.src not in pos:
                     if id(m) not in self._outer_index:
@@ -285,7 +277,7 @@ class IteratedStep:
         return notes
 
 
-def iterated_step(plan: StepPlan, failures: StepFailures, system: System, cycles: list[list[str]],
+def iterated_step(plan: StepPlan, failures: StepFailures, cycles: list[list[str]],
                   coupling: Coupling, notes: list[str], debug: bool = False) -> IteratedStep | None:
     """The iterated step of `plan`, or None (with a note) when no loop has a Real input to iterate.
 
@@ -297,7 +289,7 @@ def iterated_step(plan: StepPlan, failures: StepFailures, system: System, cycles
     refuse_without_state(plan, [n for cyc in cycles for n in cyc], WHY)
     loops = []
     for cyc in cycles:
-        lp = Loop(plan, [c for c in plan.components if c.name in cyc], system, coupling, failures, debug)
+        lp = Loop(plan, [c for c in plan.components if c.name in cyc], coupling, failures, debug)
         if lp.torn:
             loops.append(lp)
         else:

@@ -26,6 +26,7 @@ class Move:
     offset: float = 0.0
     converts: bool = False      # the connection has a gain or an offset (Connection.has_conversion)
     to_bool: bool = False       # a Boolean (a C int in FMI 2.0) into a Python component's list: bool(value)
+    connection: Any = None      # the system's Connection it carries (iterative coupling and step control read it)
 
 
 @dataclass(slots=True)

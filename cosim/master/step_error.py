@@ -27,13 +27,10 @@ from cosim.master.plan import LinearMove, StepPlan
 
 def _move(plan: StepPlan, conn: Any) -> tuple[Any, Any]:
     """The writer buffer of `conn`'s destination and the move that fills it (gain * source + offset)."""
-    src, index = plan.slots[(conn.src, conn.src_var)]
     for c in plan.components:
-        if c.name != conn.dst:
-            continue
         for w in c.writes:
             for m in w.moves:
-                if m.src is src and m.src_index == index and (m.gain, m.offset) == (conn.gain, conn.offset):
+                if m.connection is conn:
                     return w.buffer, m
     raise AssertionError(f"no move for {conn}")   # every connection has one (algorithm._writes)
 
