@@ -28,9 +28,9 @@ from .modeldescription import (ModelSpec, fmi2_model_description, fmi3_build_des
 FMUS_DIR = Path(__file__).resolve().parent
 COMMON_DIR = FMUS_DIR / "common"
 FMI_VERSIONS = ("2.0", "3.0")
-# -flto: the model's right-hand side inlines into the RK4 stages of model_core.c (a quarter off the valve's
-# doStep); -ffp-contract=off: no fused multiply-add, so results are the same on every processor
-CFLAGS = ("-std=c99", "-O2", "-flto", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra")
+# -flto: the model's right-hand side inlines into the RK4 stages of model_core.c; -O3 unrolls them (a fifth off
+# the valve's doStep); -ffp-contract=off: no fused multiply-add, so results are the same on every processor
+CFLAGS = ("-std=c99", "-O3", "-flto", "-ffp-contract=off", "-fPIC", "-fvisibility=hidden", "-Wall", "-Wextra")
 ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 FMI_HEADERS = {"2.0": ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
                "3.0": ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}

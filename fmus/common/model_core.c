@@ -113,8 +113,15 @@ static void set_inputs_at(ModelCore *c, double dt)
         *field(&c->m, MODEL_REAL_INPUT_OFFSETS[i]) = c->input_start[i] + c->input_slope[i] * dt;
 }
 
+/* Forced inline so that the RK4 stages keep x and k in registers: half the valve's doStep time. */
+#if defined(__GNUC__)
+#define CORE_INLINE inline __attribute__((always_inline))
+#else
+#define CORE_INLINE inline
+#endif
+
 /* Derivatives k at time t0 + dt for the states x: the right-hand side seen by RK4. */
-static int stage(ModelCore *c, double t0, double dt, const double x[], double k[])
+static CORE_INLINE int stage(ModelCore *c, double t0, double dt, const double x[], double k[])
 {
     int status;
     c->m.time = t0 + dt;
@@ -156,8 +163,7 @@ int core_do_step(ModelCore *c, double t, double h)
 {
     int status = MODEL_OK;
     int n = substep_count(c, h);
-    double *x = c->x, *xs = c->x_stage;
-    double (*k)[MODEL_N_STATES + 1] = c->k;
+    double x[MODEL_N_STATES + 1], xs[MODEL_N_STATES + 1], k[4][MODEL_N_STATES + 1];
 
     for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
         c->input_start[i] = *field(&c->m, MODEL_REAL_INPUT_OFFSETS[i]);

@@ -31,9 +31,6 @@ typedef struct {
     bool dirty;                                  /* values changed since the last evaluation */
     double input_slope[MODEL_N_REAL_INPUTS + 1]; /* du/dt set by the importer for the next step */
     double input_start[MODEL_N_REAL_INPUTS + 1];
-    double x[MODEL_N_STATES + 1];
-    double x_stage[MODEL_N_STATES + 1];
-    double k[4][MODEL_N_STATES + 1];
 } ModelCore;
 
 /* Put the instance in its just-instantiated state: start values, no input derivatives. */
