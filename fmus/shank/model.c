@@ -14,6 +14,9 @@
  *   xc_ddot  = dM/dphi phi_dot^2 + M phi''
  *
  * F_cyl > 0 extends the cylinder; the power it delivers, F_cyl xc_dot, equals the joint power M F_cyl phi_dot.
+ *
+ * l1, l2 and the angles alpha1 = atan2(x2, x1), alpha2 = atan2(x4, x3) are calculated parameters, set once at
+ * initialisation; an RK4 stage needs only M (model_derivatives), the outputs are computed once per step.
  */
 #include <math.h>
 
@@ -23,18 +26,44 @@ typedef struct {
     double l, M, dM;
 } Geometry;
 
+/* l1, l2 and the angles of d1 and d2 (at phi = 0), which depend on the parameters only. */
+static void constants(Model *m)
+{
+    m->l1 = hypot(m->x1, m->x2);
+    m->l2 = hypot(m->x3, m->x4);
+    m->alpha1 = atan2(m->x2, m->x1);
+    m->alpha2 = atan2(m->x4, m->x3);
+}
+
+static double included_angle(const Model *m, double phi)
+{
+    return phi + m->alpha2 - m->alpha1;
+}
+
+static double length(const Model *m, double k, double cos_psi)
+{
+    return sqrt(m->l1 * m->l1 + m->l2 * m->l2 - 2.0 * k * cos_psi);
+}
+
 static Geometry geometry(const Model *m, double phi)
 {
-    const double l1 = hypot(m->x1, m->x2);
-    const double l2 = hypot(m->x3, m->x4);
-    const double psi = phi + atan2(m->x4, m->x3) - atan2(m->x2, m->x1);
-    const double k = l1 * l2;
+    const double psi = included_angle(m, phi);
+    const double k = m->l1 * m->l2;
     Geometry g;
 
-    g.l = sqrt(l1 * l1 + l2 * l2 - 2.0 * k * cos(psi));
+    g.l = length(m, k, cos(psi));
     g.M = k * sin(psi) / g.l;
     g.dM = (k * cos(psi) - g.M * g.M) / g.l;
     return g;
+}
+
+/* M alone: all an RK4 stage needs (the core calls model_derivatives without model_outputs). */
+static double moment_arm(const Model *m, double phi)
+{
+    const double psi = included_angle(m, phi);
+    const double k = m->l1 * m->l2;
+
+    return k * sin(psi) / length(m, k, cos(psi));
 }
 
 static double joint_acceleration(const Model *m, double M)
@@ -46,7 +75,8 @@ int model_initialize(Model *m)
 {
     if (!(m->J > 0.0))
         return model_fail(m, "joint inertia J = %g kg.m2 must be positive", m->J);
-    if (!(hypot(m->x1, m->x2) > 0.0) || !(hypot(m->x3, m->x4) > 0.0))
+    constants(m);
+    if (!(m->l1 > 0.0) || !(m->l2 > 0.0))
         return model_fail(m, "mounting points d1 = (x1, x2) and d2 = (x3, x4) must not lie on the joint axis");
 
     m->phi = m->phi0;
@@ -72,6 +102,6 @@ int model_outputs(Model *m)
 int model_derivatives(Model *m)
 {
     m->der_phi = m->phi_dot;
-    m->der_phi_dot = joint_acceleration(m, m->M);
+    m->der_phi_dot = joint_acceleration(m, moment_arm(m, m->phi));
     return MODEL_OK;
 }
