@@ -89,8 +89,9 @@ def fmpy_fmu(fmu: Path, step: float, inputs: Mapping[str, np.ndarray], outputs: 
 def isolated(fn, *args, timeout: float = 300.0):
     """fn(*args) in a fresh (spawned) Python process; its return value, or AssertionError with its traceback.
 
-    Used for runs that load PythonFMU FMUs in-process: such processes sometimes abort in glibc at
-    interpreter exit (docs/interop.md), which must not take the test session down with them.
+    Used for runs that load PythonFMU FMUs in-process: freed by fmpy or libcosim rather than by the engine,
+    their libraries write into freed memory at exit and the process may abort in glibc (docs/interop.md),
+    which must not take the test session down with it.
     """
     import multiprocessing
 

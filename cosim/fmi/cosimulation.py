@@ -14,7 +14,7 @@ from typing import Any
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
-from cosim.fmi import archive
+from cosim.fmi import archive, pythonfmu_teardown
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
@@ -170,9 +170,9 @@ class FMUComponent(FastPaths, Component):
         if fmu is not None:
             try:
                 if fmu.component:
-                    fmu.freeInstance()
-                else:
-                    fmu.freeLibrary()
+                    (fmu.fmi3FreeInstance if self.is_fmi3 else fmu.fmi2FreeInstance)(fmu.component)
+                    pythonfmu_teardown.release_python_state(fmu.dll)
+                fmu.freeLibrary()
             except Exception:
                 pass
         if getattr(self, "_unzipdir", None) is not None:
