@@ -1,5 +1,6 @@
 """Sweep throughput: runs per second on 1 and 2 workers, the speed-up, and the per-run overhead of the sweep
-machinery against running the scenario in-process with run_scenario (load, build, instantiate, run, free).
+machinery against running the scenario in-process with run_scenario (load, build, instantiate, run, free), each
+in the native kernel and on the Python step ([experiment] native = false).
 
     python benchmarks/sweep_scaling.py [--runs 8] [--stop-time 50] [--short-runs 40]
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import tempfile
 import time
 from pathlib import Path
 
@@ -24,23 +26,30 @@ SCENARIO = ROOT / "scenarios" / "paper_smc_2hz.toml"
 METRICS = {"e_rms": "rms(sensor.F_L_sample - reference.F_d)", "e_max": "max(abs(sensor.F_L_sample - reference.F_d))"}
 
 
-def sweep(runs: int, stop_time: float) -> Sweep:
+def sweep(runs: int, stop_time: float, scenario: Path = SCENARIO) -> Sweep:
     gains = [2000.0 + 2000.0 * i / max(1, runs - 1) for i in range(runs)]
-    return Sweep(SCENARIO, grid={"controller.c": gains}, metrics=METRICS, stop_time=stop_time)
+    return Sweep(scenario, grid={"controller.c": gains}, metrics=METRICS, stop_time=stop_time)
 
 
-def direct(sw: Sweep, native: bool = True) -> float:
+def python_step_scenario(folder: Path) -> Path:
+    """A copy of SCENARIO in `folder` with [experiment] native = false (its ../ paths made absolute)."""
+    text = SCENARIO.read_text().replace('"../', f'"{ROOT.as_posix()}/')
+    if "[experiment]\n" not in text:
+        raise SystemExit(f"{SCENARIO}: no [experiment] table to add native = false to")
+    path = folder / SCENARIO.name
+    path.write_text(text.replace("[experiment]\n", "[experiment]\nnative = false\n", 1))
+    return path
+
+
+def direct(sw: Sweep) -> float:
     """Each case as a user would run it by hand: load, build, run and free the scenario in this process
-    (with BLAS limited to one thread, as the sweep's runs are); `native` = false: the compiled Python step."""
-    from dataclasses import replace
-
+    (with BLAS limited to one thread, as the sweep's runs are)."""
     from threadpoolctl import threadpool_limits
 
     t0 = time.perf_counter()
     with threadpool_limits(1):
         for case in sw.design():
-            sc = load_scenario(SCENARIO, overrides=case, stop_time=sw.stop_time)
-            sc.experiment = replace(sc.experiment, native=native)
+            sc = load_scenario(sw.scenario, overrides=case, stop_time=sw.stop_time)
             run_scenario(sc, csv=False)
     return time.perf_counter() - t0
 
@@ -75,17 +84,20 @@ def parallel_capacity() -> float:
     return 2.0 * one / two
 
 
-def measure(sw: Sweep, label: str) -> list[tuple[str, str, float, int]]:
-    n = len(sw.design())
+def measure(runs: int, stop_time: float, python_step: Path) -> list[tuple[str, str, float, int]]:
+    label = f"{runs} runs x {stop_time:g} s"
     rows = []
-    direct(sweep(2, sw.stop_time))   # warm the imports and the FMU build cache of this process
-    rows.append((label, "in-process run_scenario (reference)", direct(sw), n))
-    rows.append((label, "in-process, [experiment] native = false", direct(sw, native=False), n))
-    clear_cache()
-    rows.append((label, "sweep, 1 worker (this process)", timed(sw, workers=1), n))
-    shutdown_workers()
-    rows.append((label, "sweep, 2 worker processes, cold", timed(sw, workers=2), n))
-    rows.append((label, "sweep, 2 worker processes, warm", min(timed(sw, workers=2) for _ in range(2)), n))
+    for step, scenario in (("native", SCENARIO), ("Python step", python_step)):
+        sw = sweep(runs, stop_time, scenario)
+        n = len(sw.design())
+        direct(sweep(2, stop_time, scenario))   # warm the imports and the FMU build cache of this process
+        rows.append((label, step, "in-process run_scenario (reference)", direct(sw), n))
+        clear_cache()
+        rows.append((label, step, "sweep, 1 worker (this process)", timed(sw, workers=1), n))
+        shutdown_workers()
+        rows.append((label, step, "sweep, 2 worker processes, cold", timed(sw, workers=2), n))
+        rows.append((label, step, "sweep, 2 worker processes, warm", min(timed(sw, workers=2) for _ in range(2)),
+                     n))
     return rows
 
 
@@ -98,28 +110,37 @@ def main() -> None:
     capacity = parallel_capacity()
     print(f"{SCENARIO.name}, {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}, "
           f"parallel capacity for two processes {capacity:.2f} (2.00 = two idle cores)")
-    rows = measure(sweep(args.runs, args.stop_time), f"{args.runs} runs x {args.stop_time:g} s")
-    rows += measure(sweep(args.short_runs, 0.05), f"{args.short_runs} runs x 0.05 s")
-    shutdown_workers()
+    with tempfile.TemporaryDirectory() as folder:
+        python_step = python_step_scenario(Path(folder))
+        rows = measure(args.runs, args.stop_time, python_step)
+        rows += measure(args.short_runs, 0.05, python_step)
+        shutdown_workers()
     capacity = parallel_capacity()
     print(f"after: load average {os.getloadavg()[0]:.2f}, parallel capacity {capacity:.2f} "
           "(other jobs on the machine limit the speed-up to it)")
     print()
-    head = ("runs", "mode", "wall s", "runs/s", "s/run", "speed-up", "overhead/run")
-    print(f"{head[0]:<20} {head[1]:<38} {head[2]:>8} {head[3]:>8} {head[4]:>8} {head[5]:>9} {head[6]:>13}")
-    base: dict[str, float] = {}
-    ref: dict[str, float] = {}
-    for label, mode, wall, n in rows:
-        if mode.startswith("in-process run_scenario"):
-            ref[label] = wall / n
+    head = ("runs", "step", "mode", "wall s", "runs/s", "s/run", "speed-up", "overhead/run", "native gain")
+    print(f"{head[0]:<18} {head[1]:<12} {head[2]:<36} {head[3]:>7} {head[4]:>7} {head[5]:>7} {head[6]:>8} "
+          f"{head[7]:>12} {head[8]:>11}")
+    base: dict[tuple[str, str], float] = {}
+    ref: dict[tuple[str, str], float] = {}
+    native: dict[tuple[str, str], float] = {}
+    for label, step, mode, wall, n in rows:
+        if mode.startswith("in-process"):
+            ref[label, step] = wall / n
         if mode.startswith("sweep, 1 worker"):
-            base[label] = wall
-        speed = f"{base[label] / wall:.2f}" if label in base and not mode.startswith("in-process") else ""
-        over = f"{(wall / n - ref[label]) * 1e3:+.1f} ms" if not mode.startswith("in-process") else ""
-        print(f"{label:<20} {mode:<38} {wall:8.2f} {n / wall:8.2f} {wall / n:8.3f} {speed:>9} {over:>13}")
+            base[label, step] = wall
+        if step == "native":
+            native[label, mode] = wall
+        speed = f"{base[label, step] / wall:.2f}" if (label, step) in base and not mode.startswith("in-") else ""
+        over = f"{(wall / n - ref[label, step]) * 1e3:+.1f} ms" if not mode.startswith("in-process") else ""
+        gain = f"{wall / native[label, mode]:.2f}" if step != "native" else ""
+        print(f"{label:<18} {step:<12} {mode:<36} {wall:7.2f} {n / wall:7.2f} {wall / n:7.3f} {speed:>8} "
+              f"{over:>12} {gain:>11}")
     print("\nspeed-up: against the sweep on 1 worker; overhead/run: wall time per run minus the in-process "
           "reference's (negative: reusing instances saves more than the sweep costs; for several workers it is "
-          "per run of the whole sweep, so it includes the parallel gain)")
+          "per run of the whole sweep, so it includes the parallel gain); native gain: the Python step's wall time over "
+          "the native kernel's for the same mode")
 
 
 if __name__ == "__main__":
