@@ -1,0 +1,153 @@
+"""FMI 3.0 early return through the native kernel's own flag path (kernel.c OP_STEP3 -> R_FLAG -> runner._stopped).
+
+tests/fmus_raw/early_decay (x' = -x, stepped exactly, scalar variables only, so the kernel drives it in C) stops a
+step early at t_end (earlyReturn and terminateSimulation: the run ends normally at lastSuccessfulTime) or at
+t_early (earlyReturn alone, which breaks the standard: the importer instantiates with earlyReturnAllowed = false).
+Each case runs with `[experiment] native = true` and `native = false` and must give the same exit code, stdout
+notes, stderr and CSV bytes; the reference for the values is exp(-t). Every native run must say "m in C", so a
+silent fall-back to the Python step fails the test.
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.cli import main
+from cosim.core.errors import ComponentError
+from cosim.core.experiment import Experiment
+from cosim.core.system import System
+from cosim.fmi.cosimulation import FMUComponent
+from cosim.formats.load import load_scenario
+from cosim.master.execution import Execution
+from raw_fmus import RAW, build_raw_fmu
+
+EARLY = ("component 'm': fmi3DoStep returned early (earlyReturn = true, lastSuccessfulTime = 0.25 s) although the "
+         "importer did not allow early return (earlyReturnAllowed = false)")
+
+
+@pytest.fixture(scope="module")
+def decay(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return build_raw_fmu(RAW / "early_decay", tmp_path_factory.mktemp("early_decay"))
+
+
+class Run(NamedTuple):
+    code: int
+    out: str
+    err: str           # the CSV's path replaced by <csv>
+    csv: bytes
+    note: str          # the native-stepping note of the same scenario run through the API
+
+
+def _native_note(notes: list[str]) -> str:
+    return next((n for n in notes if n.startswith("native stepping")), "")
+
+
+def _notes(out: str) -> list[str]:
+    """The notes `cosim run` printed (its summary's other lines hold the wall time)."""
+    return [line[len("  note: "):] for line in out.splitlines() if line.startswith("  note: ")]
+
+
+def _run(tmp_path: Path, capsys: pytest.CaptureFixture, decay: Path, parameters: str, native: bool) -> Run:
+    """`cosim run` of m = early_decay (stop 1 s, step 0.1 s) with `parameters`; the CLI prints no notes when a run
+    fails, so the note comes from the same scenario run through Execution (its CSV must be the CLI's, byte for byte)."""
+    folder = tmp_path / ("native" if native else "python")
+    folder.mkdir()
+    path = folder / "s.toml"
+    path.write_text(f"[experiment]\nstart = 0.0\nstop = 1.0\nstep = 0.1\nnative = {str(native).lower()}\n"
+                    f'[components.m]\nfmu = "{decay}"\nparameters = {{ {parameters} }}\n')
+    csv = folder / "out.csv"
+    code = main(["run", str(path), "-o", str(csv), "--quiet"])
+    out, err = capsys.readouterr()
+    execution = load_scenario(path).execution(csv=folder / "api.csv", keep=False)
+    try:
+        execution.execute()
+    except ComponentError:
+        pass
+    assert (folder / "api.csv").read_bytes() == csv.read_bytes()
+    return Run(code, out, err.replace(str(csv), "<csv>"), csv.read_bytes(), _native_note(execution.result.notes))
+
+
+def _both(tmp_path, capsys, decay, parameters: str) -> Run:
+    """The native and the Python-step run: the kernel drove m in C, and both wrote the same bytes and messages."""
+    native, python = (_run(tmp_path, capsys, decay, parameters, flag) for flag in (True, False))
+    assert native.note == "native stepping: m in C", native.note
+    assert python.note == ""
+    assert native.code == python.code
+    assert native.csv == python.csv
+    assert native.err == python.err
+    assert [n for n in _notes(native.out) if not n.startswith("native stepping")] == _notes(python.out)
+    return native
+
+
+def test_terminate_inside_a_step_ends_at_last_successful_time(tmp_path, capsys, decay):
+    """t_end = 0.25 s inside the step 0.2 -> 0.3: the last row is at 0.25 s with the FMU's x there."""
+    run = _both(tmp_path, capsys, decay, "t_end = 0.25")
+    assert run.code == 0 and run.err == ""
+    assert "note: native stepping: m in C" in run.out
+    assert "component 'm' asked to end the simulation; the run ended normally at t = 0.25 s (step 3 of 10)" in run.out
+    df = pd.read_csv(tmp_path / "native" / "out.csv")
+    np.testing.assert_allclose(df["time"], [0.0, 0.1, 0.2, 0.25], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(df["m.x"], np.exp(-df["time"]), rtol=1e-11)
+
+
+def test_early_return_without_terminate_fails_after_writing_the_rows_before(tmp_path, capsys, decay):
+    """t_early = 0.25 s: exit code 1, the error naming m, lastSuccessfulTime and the failing step; rows to 0.2 s."""
+    run = _both(tmp_path, capsys, decay, "t_early = 0.25")
+    assert run.code == 1
+    error = next(line for line in run.err.splitlines() if line.startswith("error: "))
+    assert error.startswith(f"error: {EARLY}; FMU log: ") and error.endswith(" at t = 0.2 s (step 2 of 10)"), error
+    assert "3 rows computed before the failure are in <csv>" in run.err
+    df = pd.read_csv(tmp_path / "native" / "out.csv")
+    np.testing.assert_allclose(df["time"], [0.0, 0.1, 0.2], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(df["m.x"], np.exp(-df["time"]), rtol=1e-11)
+
+
+# in a system: another FMU after it, both algorithms, multi-rate, chunk boundaries ---------------------------------
+CASES = [(algorithm, multiplier, rows) for algorithm in ("gauss-seidel", "jacobi") for multiplier in (1, 2)
+         for rows in (1, 2, 3)]
+
+
+def _execute(decay: Path, lag: Path, parameters: dict, native: bool, csv: Path, algorithm: str, multiplier: int,
+             rows: int) -> tuple[bytes, list[str], str, Execution]:
+    system = System()
+    system.add(FMUComponent("m", decay, parameters=parameters), step_multiplier=multiplier)
+    system.add(FMUComponent("lag", lag, parameters={"T": 0.05}))
+    system.connect("m.x", "lag.u", gain=2.0)
+    execution = Execution(system, Experiment(start=0.0, stop=1.0, step=0.1, algorithm=algorithm, native=native),
+                          csv=csv, keep=False, chunk_rows=rows)
+    error = ""
+    try:
+        execution.execute()
+    except ComponentError as exc:
+        error = str(exc)
+    return csv.read_bytes(), execution.result.notes, error, execution
+
+
+@pytest.mark.parametrize("algorithm, multiplier, rows", CASES, ids=[f"{a}-x{m}-rows{r}" for a, m, r in CASES])
+@pytest.mark.parametrize("flag", ["t_end", "t_early"])
+def test_in_a_system_the_kernel_ends_or_fails_as_the_python_step(tmp_path, build_test_fmu, decay, flag, algorithm,
+                                                                 multiplier, rows):
+    """m stops at 0.25 s (in its step from 0.2 s, also when it steps 0.2 s at a time); the lag stepped after it
+    completes the base step; chunks of 1-3 rows put a flush right before the stopping step or not."""
+    lag = build_test_fmu("first_order_lag", "2.0")
+    native, python = (_execute(decay, lag, {flag: 0.25}, way, tmp_path / f"{way}.csv", algorithm, multiplier, rows)
+                      for way in (True, False))
+    assert _native_note(native[1]) == "native stepping: m, lag in C", native[1]
+    assert native[0] == python[0]
+    assert native[2] == python[2]
+    assert [n for n in native[1] if not n.startswith("native stepping")] == python[1]
+    assert native[3].result.terminated == python[3].result.terminated
+    lines = native[0].decode().splitlines()
+    header, last = lines[0].split(","), lines[-1].split(",")
+    if flag == "t_end":
+        assert native[2] == "" and native[3].result.terminated == ("m", pytest.approx(0.25))
+        assert len(lines) == 5 and float(last[0]) == 0.25
+        assert math.isclose(float(last[header.index("m.x")]), math.exp(-0.25), rel_tol=1e-11)
+    else:
+        assert native[2].startswith(EARLY) and native[2].endswith(" at t = 0.2 s (step 2 of 10)"), native[2]
+        assert len(lines) == 4 and float(last[0]) == 0.2
