@@ -10,8 +10,9 @@ silent fall-back to the Python step fails the test.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import pandas as pd
@@ -24,6 +25,7 @@ from cosim.core.system import System
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.formats.load import load_scenario
 from cosim.master.execution import Execution
+from cosim.master.observers import Observer
 from raw_fmus import RAW, build_raw_fmu
 
 EARLY = ("component 'm': fmi3DoStep returned early (earlyReturn = true, lastSuccessfulTime = 0.25 s) although the "
@@ -107,25 +109,46 @@ def test_early_return_without_terminate_fails_after_writing_the_rows_before(tmp_
     np.testing.assert_allclose(df["m.x"], np.exp(-df["time"]), rtol=1e-11)
 
 
-# in a system: another FMU after it, both algorithms, multi-rate, chunk boundaries ---------------------------------
+# in a system: another FMU after it, both algorithms, multi-rate, chunk boundaries, every k-th row, observers ------
+class Steps(Observer):
+    """The steps after which it was called."""
+
+    def __init__(self) -> None:
+        self.steps: list[int] = []
+
+    def after_step(self, k: int) -> None:
+        self.steps.append(k)
+
+
+def _compare(make: Callable[[], System], tmp_path: Path, algorithm: str = "gauss-seidel",
+             **options: Any) -> tuple[list[str], str, list[int], Execution]:
+    """make()'s system run in the kernel and on the Python step (Execution `options`): every component in C, the
+    same CSV bytes, error, notes, end and observed steps. The native run's CSV lines, error ("" if none), the steps
+    an observer saw, the execution."""
+    runs = []
+    for native in (True, False):
+        csv = tmp_path / f"{'native' if native else 'python'}.csv"
+        observer = Steps()
+        execution = Execution(make(), Experiment(start=0.0, stop=1.0, step=0.1, algorithm=algorithm, native=native),
+                              csv=csv, keep=False, observers=[observer], **options)
+        error = ""
+        try:
+            execution.execute()
+        except ComponentError as exc:
+            error = str(exc)
+        runs.append((csv.read_bytes(), error, execution.result.notes, execution.result.terminated, observer.steps))
+        if native:
+            names = ", ".join(c.name for c in execution.system.components)
+            assert _native_note(execution.result.notes) == f"native stepping: {names} in C", execution.result.notes
+            native_run = execution
+    (data, error, notes, terminated, steps), python = runs
+    assert (data, error, terminated, steps) == (python[0], python[1], python[3], python[4])
+    assert [n for n in notes if not n.startswith("native stepping")] == python[2]
+    return data.decode().splitlines(), error, steps, native_run
+
+
 CASES = [(algorithm, multiplier, rows) for algorithm in ("gauss-seidel", "jacobi") for multiplier in (1, 2)
          for rows in (1, 2, 3)]
-
-
-def _execute(decay: Path, lag: Path, parameters: dict, native: bool, csv: Path, algorithm: str, multiplier: int,
-             rows: int) -> tuple[bytes, list[str], str, Execution]:
-    system = System()
-    system.add(FMUComponent("m", decay, parameters=parameters), step_multiplier=multiplier)
-    system.add(FMUComponent("lag", lag, parameters={"T": 0.05}))
-    system.connect("m.x", "lag.u", gain=2.0)
-    execution = Execution(system, Experiment(start=0.0, stop=1.0, step=0.1, algorithm=algorithm, native=native),
-                          csv=csv, keep=False, chunk_rows=rows)
-    error = ""
-    try:
-        execution.execute()
-    except ComponentError as exc:
-        error = str(exc)
-    return csv.read_bytes(), execution.result.notes, error, execution
 
 
 @pytest.mark.parametrize("algorithm, multiplier, rows", CASES, ids=[f"{a}-x{m}-rows{r}" for a, m, r in CASES])
@@ -135,19 +158,58 @@ def test_in_a_system_the_kernel_ends_or_fails_as_the_python_step(tmp_path, build
     """m stops at 0.25 s (in its step from 0.2 s, also when it steps 0.2 s at a time); the lag stepped after it
     completes the base step; chunks of 1-3 rows put a flush right before the stopping step or not."""
     lag = build_test_fmu("first_order_lag", "2.0")
-    native, python = (_execute(decay, lag, {flag: 0.25}, way, tmp_path / f"{way}.csv", algorithm, multiplier, rows)
-                      for way in (True, False))
-    assert _native_note(native[1]) == "native stepping: m, lag in C", native[1]
-    assert native[0] == python[0]
-    assert native[2] == python[2]
-    assert [n for n in native[1] if not n.startswith("native stepping")] == python[1]
-    assert native[3].result.terminated == python[3].result.terminated
-    lines = native[0].decode().splitlines()
+
+    def make() -> System:
+        system = System()
+        system.add(FMUComponent("m", decay, parameters={flag: 0.25}), step_multiplier=multiplier)
+        system.add(FMUComponent("lag", lag, parameters={"T": 0.05}))
+        system.connect("m.x", "lag.u", gain=2.0)
+        return system
+    lines, error, _, execution = _compare(make, tmp_path, algorithm, chunk_rows=rows)
     header, last = lines[0].split(","), lines[-1].split(",")
     if flag == "t_end":
-        assert native[2] == "" and native[3].result.terminated == ("m", pytest.approx(0.25))
+        assert error == "" and execution.result.terminated == ("m", pytest.approx(0.25))
         assert len(lines) == 5 and float(last[0]) == 0.25
         assert math.isclose(float(last[header.index("m.x")]), math.exp(-0.25), rel_tol=1e-11)
     else:
-        assert native[2].startswith(EARLY) and native[2].endswith(" at t = 0.2 s (step 2 of 10)"), native[2]
+        assert error.startswith(EARLY) and error.endswith(" at t = 0.2 s (step 2 of 10)"), error
         assert len(lines) == 4 and float(last[0]) == 0.2
+
+
+def _decays(decay: Path, **parameters: dict[str, float]) -> System:
+    """One early_decay per keyword, with those parameters, not connected."""
+    system = System()
+    for name, values in parameters.items():
+        system.add(FMUComponent(name, decay, parameters=values))
+    return system
+
+
+@pytest.mark.parametrize("flag", ["t_end", "t_early"])
+def test_every_third_row_and_an_observer_of_every_step(tmp_path, decay, flag):
+    """With an observer of every step the kernel runs one step per call: the end at 0.55 s keeps its row (every = 3
+    would skip it) and the observer sees step 5; an early return fails there, the observer saw steps 0-4."""
+    lines, error, steps, _ = _compare(lambda: _decays(decay, m={flag: 0.55}), tmp_path, every=3)
+    if flag == "t_end":
+        assert error == "" and [line.split(",")[0] for line in lines[1:]] == ["0", "0.3", "0.55"]
+        assert steps == [0, 1, 2, 3, 4, 5]
+    else:
+        assert error.startswith(EARLY.replace("0.25 s", "0.55 s")) and error.endswith(" at t = 0.5 s (step 5 of 10)")
+        assert [line.split(",")[0] for line in lines[1:]] == ["0", "0.3"] and steps == [0, 1, 2, 3, 4]
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("a, b, outcome", [
+    ("t_end", "t_early", "b fails"), ("t_early", "t_end", "a fails"), ("t_end", "t_end", "both end")])
+def test_two_fmus_stopping_in_the_same_step(tmp_path, decay, algorithm, a, b, outcome):
+    """After the first stop in a step the kernel goes on from the next operation and meets the second: an end then
+    a failure fails, a failure fails at once, two ends at the same time end the run once, at that time."""
+    lines, error, steps, execution = _compare(lambda: _decays(decay, a={a: 0.25}, b={b: 0.25}), tmp_path, algorithm)
+    if outcome == "both end":
+        assert error == "" and execution.result.terminated == ("a", pytest.approx(0.25))
+        assert "components 'a', 'b' asked to end the simulation; the run ended normally at t = 0.25 s" in \
+            " ".join(execution.result.notes)
+        assert lines[-1].split(",")[0] == "0.25" and steps == [0, 1, 2]
+    else:
+        name = outcome[0]
+        assert error.startswith(EARLY.replace("'m'", repr(name))), error
+        assert len(lines) == 4 and steps == [0, 1]
