@@ -34,7 +34,12 @@ EARLY = ("component 'm': fmi3DoStep returned early (earlyReturn = true, lastSucc
 
 @pytest.fixture(scope="module")
 def decay(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return build_raw_fmu(RAW / "early_decay", tmp_path_factory.mktemp("early_decay"))
+    """early_decay.fmu, which passes fmpy's validation (every run here loads it validated, as `cosim run` does)."""
+    from fmpy.validation import validate_fmu
+
+    fmu = build_raw_fmu(RAW / "early_decay", tmp_path_factory.mktemp("early_decay"))
+    assert validate_fmu(str(fmu)) == []
+    return fmu
 
 
 class Run(NamedTuple):
