@@ -302,10 +302,10 @@ class Execution:
 
     def end_early(self, t0: float, t1: float, k: int, after: Sequence[Any], where: str = "") -> float:
         """A component asked to end the run in the step from t0 to t1 (observers' step number k): the last row is at
-        the time it stopped (FMI lastSuccessfulTime; t1 when it did not say or went past it), with a note; that
-        time. The variable-step loop (step_control.py) ends this way too."""
-        first = self.algorithm.terminations[0]
-        time = first.time if first.time is not None and t0 < first.time < t1 else t1
+        the time it stopped (FMI lastSuccessfulTime; t1 when it did not say or went past it; the earliest such time
+        when several asked), with a note; that time. The variable-step loop (step_control.py) ends this way too."""
+        first = min(self.algorithm.terminations, key=lambda e: _stop_time(e, t0, t1))
+        time = _stop_time(first, t0, t1)
         self.recorder.record_at(time)
         for f in after:
             f(k)
@@ -321,6 +321,11 @@ class Execution:
             k = self._k
             exc.time = self.experiment.start + k * self.experiment.step
             exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+
+
+def _stop_time(request: SimulationTerminated, t0: float, t1: float) -> float:
+    """Where a request to end the run in the step from t0 to t1 puts the last row."""
+    return request.time if request.time is not None and t0 < request.time < t1 else t1
 
 
 def _nothing(k: int) -> None:

@@ -218,3 +218,15 @@ def test_two_fmus_stopping_in_the_same_step(tmp_path, decay, algorithm, a, b, ou
         name = outcome[0]
         assert error.startswith(EARLY.replace("'m'", repr(name))), error
         assert len(lines) == 4 and steps == [0, 1]
+
+
+@pytest.mark.parametrize("order", ["ab", "ba"])
+def test_two_fmus_ending_at_different_times_in_one_step_end_at_the_earlier(tmp_path, decay, order):
+    """a stops at 0.25 s, b at 0.22 s, in the same step: the run ends at 0.22 s, whichever of them steps first (the
+    last row's time does not depend on the order of the components), in the kernel as on the Python step."""
+    stops = {"a": {"t_end": 0.25}, "b": {"t_end": 0.22}}
+    lines, error, _, execution = _compare(lambda: _decays(decay, **{n: stops[n] for n in order}), tmp_path)
+    assert error == "" and execution.result.terminated == ("b", pytest.approx(0.22))
+    header, last = lines[0].split(","), lines[-1].split(",")
+    assert float(last[0]) == 0.22
+    assert math.isclose(float(last[header.index("b.x")]), math.exp(-0.22), rel_tol=1e-11)
