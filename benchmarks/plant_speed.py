@@ -1,12 +1,15 @@
 """Simulated seconds per wall-clock second of the plant FMUs at a 1 ms communication step.
 
-Rows: each FMU alone in a raw fmpy loop (set inputs, doStep, get outputs every step), the coupled pair in a raw
-fmpy loop, and the coupled pair on the cosim engine (Gauss-Seidel). Run: python benchmarks/plant_speed.py
+Rows: each FMU's doStep alone in a plain C loop (inputs held; compiled here: the FMU's own cost, no Python), each
+FMU alone in a raw fmpy loop (set inputs, doStep, get outputs every step), the coupled pair in a raw fmpy loop, and
+the coupled pair on the cosim engine (Gauss-Seidel). Run: python benchmarks/plant_speed.py
 """
 from __future__ import annotations
 
 import argparse
+import ctypes
 import math
+import subprocess
 import shutil
 import tempfile
 import time
@@ -52,6 +55,41 @@ class Raw:
         self.fmu.terminate()
         self.fmu.freeInstance()
         shutil.rmtree(self.dir, ignore_errors=True)
+
+
+DOSTEP_C = r"""
+typedef int (*step_t)(void *, double, double, int);
+int steps(void *inst, void *step, long n, double h) {
+    for (long k = 0; k < n; k++)
+        if (((step_t)step)(inst, (double)k * h, h, 1) > 1) return 1;
+    return 0;
+}
+"""
+
+
+def _c_loop() -> ctypes.CDLL:
+    from fmus.build import find_compiler
+
+    tmp = Path(tempfile.mkdtemp(prefix="bench_"))
+    (tmp / "loop.c").write_text(DOSTEP_C)
+    subprocess.run([*find_compiler(), "-O2", "-shared", "-fPIC", str(tmp / "loop.c"), "-o", str(tmp / "loop.so")],
+                   check=True)
+    lib = ctypes.CDLL(str(tmp / "loop.so"))
+    lib.steps.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_long, ctypes.c_double)
+    return lib
+
+
+def c_loop(name: str, inputs: dict[str, float], opened: list[Raw]) -> Callable[[float], None]:
+    """fmi2DoStep of an instance of the FMU `name` (instantiated here, outside the timing, and put in `opened`)
+    called from C, its inputs held at `inputs`."""
+    lib, r = _c_loop(), Raw(name)
+    opened.append(r)
+    r.fmu.setReal(r.refs(*inputs), list(inputs.values()))
+    step = ctypes.cast(r.fmu.dll.fmi2DoStep, ctypes.c_void_p).value
+
+    def run(stop: float) -> None:
+        assert lib.steps(r.fmu.component, step, int(round(stop / STEP)), STEP) == 0
+    return run
 
 
 def hydraulic_alone(stop: float) -> None:
@@ -125,15 +163,22 @@ def main() -> None:
     args = parser.parse_args()
     builtin_fmu("hydraulic_servo")
     builtin_fmu("shank")
-    cases = [("hydraulic_servo alone (raw fmpy, 20 RK4 sub-steps/step)", hydraulic_alone),
+    opened: list[Raw] = []
+    cases = [("hydraulic_servo doStep in a C loop (20 RK4 sub-steps/step)",
+              c_loop("hydraulic_servo", {"u": 2e-3, "xc_dot": 0.01}, opened)),
+             ("shank doStep in a C loop (2 RK4 sub-steps/step)", c_loop("shank", {"F_cyl": 500.0}, opened)),
+             ("hydraulic_servo alone (raw fmpy, 20 RK4 sub-steps/step)", hydraulic_alone),
              ("shank alone (raw fmpy, 2 RK4 sub-steps/step)", shank_alone),
              ("coupled pair (raw fmpy loop, Gauss-Seidel)", pair_raw),
              ("coupled pair (cosim engine, Gauss-Seidel)", pair_engine)]
     print(f"communication step {STEP * 1e3:g} ms, {args.stop:g} s simulated per run, best of {args.repeat}\n")
-    print(f"| {'case':<56} | sim s / wall s |")
-    print(f"|{'-' * 58}|----------------|")
+    print(f"| {'case':<60} | sim s / wall s | us per step |")
+    print(f"|{'-' * 62}|----------------|-------------|")
     for label, run in cases:
-        print(f"| {label:<56} | {measure(run, args.stop, args.repeat):14.1f} |")
+        rate = measure(run, args.stop, args.repeat)
+        print(f"| {label:<60} | {rate:14.1f} | {STEP / rate * 1e6:11.3f} |")
+    for r in opened:
+        r.close()
 
 
 if __name__ == "__main__":
