@@ -187,8 +187,8 @@ class FastPaths:
 
     def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
         """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
-        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then, as
-        FMPy does, the run ends at lastSuccessfulTime (else at t + h)."""
+        earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then the run
+        ends at lastSuccessfulTime (else at t + h), where the FMU's values are."""
         if terminate:
             raise self._terminated(last if early and last < t + h else t + h)
         raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "

@@ -177,7 +177,7 @@ def _decay_run(tmp_path: Path, decay: Path, parameters: str) -> tuple[int, str, 
 
 def test_early_return_with_terminate_ends_at_last_successful_time(tmp_path, capsys, decay):
     """tests/fmus_raw/array_decay stops at t_end = 0.25 s inside the step 0.2 -> 0.3, returns early and asks to
-    terminate: the last row is at lastSuccessfulTime, with the FMU's values there (FMPy's rule)."""
+    terminate: the last row is at lastSuccessfulTime, with the FMU's values there."""
     code, _, df = _decay_run(tmp_path, decay, "t_end = 0.25")
     assert code == 0
     assert "the run ended normally at t = 0.25 s (step 3 of 10)" in capsys.readouterr().out
