@@ -74,8 +74,17 @@ def cmd_run(args: argparse.Namespace) -> int:
         rows = execution.recorder.rows_written
         if rows and not ok and execution.result.terminated is None:
             print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+        if not ok:      # what the summary would have said (the stepping path, the FMUs' warnings) helps here too
+            for note in _notes(sc, execution, execution.result):
+                print(f"note: {note}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
     return 0
+
+
+def _notes(sc, execution, result) -> list[str]:
+    """The scenario's and the run's notes, once each, then the warnings each component logged."""
+    warned = (comp.warnings_note() for comp in execution.system.components)
+    return [*dict.fromkeys(sc.notes + result.notes), *filter(None, warned)]
 
 
 def _summary(path: str, sc, execution, result, csv: Path) -> None:
@@ -91,12 +100,8 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
-    for note in dict.fromkeys(sc.notes + result.notes):   # once each, wherever the execution puts them
+    for note in _notes(sc, execution, result):
         print(f"  note: {note}")
-    for comp in execution.system.components:
-        warned = comp.warnings_note()
-        if warned:
-            print(f"  note: {warned}")
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

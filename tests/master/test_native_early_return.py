@@ -23,7 +23,6 @@ from cosim.core.errors import ComponentError
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.formats.load import load_scenario
 from cosim.master.execution import Execution
 from cosim.master.observers import Observer
 from raw_fmus import RAW, build_raw_fmu
@@ -45,23 +44,23 @@ def decay(tmp_path_factory: pytest.TempPathFactory) -> Path:
 class Run(NamedTuple):
     code: int
     out: str
-    err: str           # the CSV's path replaced by <csv>
+    err: str           # the CSV's path replaced by <csv>, without the native-stepping note
     csv: bytes
-    note: str          # the native-stepping note of the same scenario run through the API
+    note: str          # the native-stepping note (in the summary, or on stderr after a failure)
 
 
 def _native_note(notes: list[str]) -> str:
     return next((n for n in notes if n.startswith("native stepping")), "")
 
 
-def _notes(out: str) -> list[str]:
-    """The notes `cosim run` printed (its summary's other lines hold the wall time)."""
-    return [line[len("  note: "):] for line in out.splitlines() if line.startswith("  note: ")]
+def _notes(out: str, err: str) -> list[str]:
+    """The notes `cosim run` printed: in its summary, or on stderr after a failure."""
+    return [line[len("  note: "):] for line in out.splitlines() if line.startswith("  note: ")] + \
+        [line[len("note: "):] for line in err.splitlines() if line.startswith("note: ")]
 
 
 def _run(tmp_path: Path, capsys: pytest.CaptureFixture, decay: Path, parameters: str, native: bool) -> Run:
-    """`cosim run` of m = early_decay (stop 1 s, step 0.1 s) with `parameters`; the CLI prints no notes when a run
-    fails, so the note comes from the same scenario run through Execution (its CSV must be the CLI's, byte for byte)."""
+    """`cosim run` of m = early_decay (stop 1 s, step 0.1 s) with `parameters`."""
     folder = tmp_path / ("native" if native else "python")
     folder.mkdir()
     path = folder / "s.toml"
@@ -70,13 +69,10 @@ def _run(tmp_path: Path, capsys: pytest.CaptureFixture, decay: Path, parameters:
     csv = folder / "out.csv"
     code = main(["run", str(path), "-o", str(csv), "--quiet"])
     out, err = capsys.readouterr()
-    execution = load_scenario(path).execution(csv=folder / "api.csv", keep=False)
-    try:
-        execution.execute()
-    except ComponentError:
-        pass
-    assert (folder / "api.csv").read_bytes() == csv.read_bytes()
-    return Run(code, out, err.replace(str(csv), "<csv>"), csv.read_bytes(), _native_note(execution.result.notes))
+    note = _native_note(_notes(out, err))
+    err = "".join(line for line in err.replace(str(csv), "<csv>").splitlines(keepends=True)
+                  if not line.startswith("note: native stepping"))
+    return Run(code, out, err, csv.read_bytes(), note)
 
 
 def _both(tmp_path, capsys, decay, parameters: str) -> Run:
@@ -87,7 +83,7 @@ def _both(tmp_path, capsys, decay, parameters: str) -> Run:
     assert native.code == python.code
     assert native.csv == python.csv
     assert native.err == python.err
-    assert [n for n in _notes(native.out) if not n.startswith("native stepping")] == _notes(python.out)
+    assert [n for n in _notes(native.out, "") if not n.startswith("native stepping")] == _notes(python.out, "")
     return native
 
 
