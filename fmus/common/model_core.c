@@ -116,6 +116,8 @@ static void set_inputs_at(ModelCore *c, double dt)
 /* Forced inline so that the RK4 stages keep x and k in registers: half the valve's doStep time. */
 #if defined(__GNUC__)
 #define CORE_INLINE inline __attribute__((always_inline))
+#elif defined(_MSC_VER)
+#define CORE_INLINE __forceinline
 #else
 #define CORE_INLINE inline
 #endif
