@@ -10,7 +10,8 @@ import traceback
 
 from cosim.cli import export, graph, inspection, plot, plugins, run, sweep
 from cosim.cli.options import EXIT_BAD_INPUT, EXIT_FAILURE, EXIT_TIMEOUT
-from cosim.core.errors import ComponentError, ConfigError, CosimError
+from cosim.core import interrupts
+from cosim.core.errors import ComponentError, ConfigError, CosimError, OutputError
 
 __all__ = ["main", "build_parser", "EXIT_FAILURE", "EXIT_BAD_INPUT", "EXIT_TIMEOUT"]
 
@@ -42,17 +43,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    with interrupts.handled():      # SIGTERM and SIGHUP end a command as Ctrl-C does: files whole, temp removed
+        try:
+            args = build_parser().parse_args(argv)
+        except KeyboardInterrupt as exc:
+            return _interrupted(exc)
+        return _command(args)
+
+
+def _command(args: argparse.Namespace) -> int:
     try:
         return args.func(args)
     except ConfigError as exc:
         return _error(args, exc, EXIT_BAD_INPUT)
     except CosimError as exc:
-        return _error(args, exc, EXIT_FAILURE if isinstance(exc, ComponentError) else EXIT_BAD_INPUT)
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        failed = isinstance(exc, (ComponentError, OutputError))
+        return _error(args, exc, EXIT_FAILURE if failed else EXIT_BAD_INPUT)
+    except KeyboardInterrupt as exc:
+        return _interrupted(exc)
     except BrokenPipeError:   # the reader of our output went away (`cosim inspect X | head`)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
@@ -62,6 +70,11 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback; "
               "please report it)", file=sys.stderr)
         return EXIT_FAILURE
+
+
+def _interrupted(exc: KeyboardInterrupt) -> int:
+    print(str(exc) or "interrupted", file=sys.stderr)
+    return interrupts.exit_code(exc)
 
 
 def _error(args: argparse.Namespace, exc: CosimError, code: int) -> int:

@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import math
 import sys
+import time
 from pathlib import Path
 
 from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _output_file, add_set, overrides_from, plural,
@@ -44,36 +45,49 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
+    from cosim.core.interrupts import exit_code
     from cosim.formats.load import load
-    from cosim.master.timeout import RunTimeout
+    from cosim.master.timeout import RunTimeout, WallClockLimit
 
     _expect_kind(args.scenario, "run")
-    sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
-              isolate=True if args.isolate_all else None)
-    csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
-    if args.timeout is not None and not args.timeout > 0:
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
-    if args.real_time is not None:
-        if not (math.isfinite(args.real_time) and args.real_time > 0):
-            raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = twice as "
-                              "fast)")
-        sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
-    execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
-    execution.timeout = args.timeout
+    limit = WallClockLimit(args.timeout, time.perf_counter())      # loading many FMUs counts too
+    limit.arm()
+    try:
+        sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
+                  isolate=True if args.isolate_all else None)
+        csv = Path(args.output) if args.output else sc.csv_path()
+        csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
+        if args.real_time is not None:
+            if not (math.isfinite(args.real_time) and args.real_time > 0):
+                raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = "
+                                  "twice as fast)")
+            sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
+        execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    except RunTimeout as exc:
+        print(f"error: {exc} while loading {args.scenario} (--timeout)", file=sys.stderr)
+        return EXIT_TIMEOUT
+    finally:
+        limit.disarm()
+    execution.timeout, execution.timeout_since = args.timeout, limit.since
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
-    ok = False
+    ok = interrupted = False
     execution.native = execution.native and not args.no_native
     try:
         result = execution.execute()
         ok = True
-    except RunTimeout as exc:
-        print(f"error: {exc} (--timeout)", file=sys.stderr)
-        return EXIT_TIMEOUT
+    except KeyboardInterrupt as exc:      # Ctrl-C, SIGTERM, SIGHUP, --timeout: the rows so far are kept
+        interrupted = True
+        print(f"error: {exc} (--timeout)" if isinstance(exc, RunTimeout) else
+              str(exc) or "interrupted", file=sys.stderr)
+        return exit_code(exc)
     finally:
         rows = execution.recorder.rows_written
-        if rows and not ok and execution.result.terminated is None:
-            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+        if not ok and execution.result.terminated is None:
+            why = "the interruption" if interrupted else "the failure"
+            print(f"{plural(rows, 'row')} computed before {why} {'is' if rows == 1 else 'are'} in {shown(csv)}",
+                  file=sys.stderr)
         if not ok:      # what the summary would have said (the stepping path, the FMUs' warnings) helps here too
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)

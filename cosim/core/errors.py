@@ -30,6 +30,14 @@ class ComponentError(CosimError):
         self.time = time
 
 
+class OutputError(CosimError):
+    """Results could not be written (disk full, file size limit): the run failed, what was written is whole."""
+
+    def __init__(self, message: str, path: object = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class SimulationTerminated(CosimError):
     """A component asked to end the simulation (FMI terminateSimulation): a normal end of the run, not a failure.
 

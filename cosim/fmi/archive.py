@@ -37,7 +37,10 @@ def temp_folder(prefix: str) -> str:
     if _CLEANUP_PID[:1] != [pid]:
         from multiprocessing import util
 
+        from cosim.core import interrupts
+
         util.Finalize(None, _remove_leftovers, exitpriority=1)
+        interrupts.on_emergency(_remove_leftovers)     # the watchdog ends the process without exit hooks
         _CLEANUP_PID[:] = [pid]
     return folder
 

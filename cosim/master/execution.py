@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from cosim.core import interrupts
 from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
@@ -75,6 +76,7 @@ class Execution:
         self.native = experiment.native     # the native kernel where it can run (never with debug)
         self._native: Any = None
         self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
+        self.timeout_since: float | None = None   # the perf_counter() time it counts from (default: initialize())
         self.result = RunResult(csv=Path(csv) if csv is not None else None)
         self.k = 0                           # the next base step to take
         self.variable_steps: VariableStepLoop | None = None   # [experiment.step_control]: the loop that runs instead
@@ -83,6 +85,7 @@ class Execution:
         self._started: list[Any] = []
         self._limit = WallClockLimit(None)
         self._wall0 = 0.0
+        self._unhook: Any = _nothing_at_all
 
     @property
     def ended(self) -> bool:
@@ -102,23 +105,31 @@ class Execution:
         return self.execute(steps=False)
 
     def execute(self, steps: bool = True) -> RunResult:
+        """Initialise, run every step, finish. In the main thread, SIGTERM and SIGHUP end the run as Ctrl-C does
+        (cosim.core.interrupts): rows kept, components freed, then Interrupted (a KeyboardInterrupt) is raised."""
         ok = False
-        try:
-            self.initialize()
-            if steps:
-                self.run_steps(self.experiment.n_steps)
-            ok = True
-        finally:
-            self.finish(ok)
+        with interrupts.handled():
+            try:
+                self.initialize()
+                if steps:
+                    self.run_steps(self.experiment.n_steps)
+                ok = True
+            finally:
+                self.finish(ok)
         return self.result
 
     # phases ----------------------------------------------------------------------------------------
     def initialize(self) -> None:
         """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
+        with interrupts.handled():
+            self._initialize()
+        self._unhook = interrupts.on_emergency(self._rescue)
+
+    def _initialize(self) -> None:
         exp, alg = self.experiment, self.algorithm
         self._members = members = [self.system.component(n) for n in alg.order]
         self._wall0 = _time.perf_counter()
-        self._limit = WallClockLimit(self.timeout)
+        self._limit = WallClockLimit(self.timeout, self.timeout_since)
         self._limit.arm()
         with self._failures():
             for comp in members:
@@ -151,13 +162,15 @@ class Execution:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:
                 self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
+                if self._native is not None:
+                    self._native.check = self._limit.check
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
         k_end = min(k_end, self.experiment.n_steps)
         if self.ended or self.k >= k_end:
             return
-        with self._failures():
+        with interrupts.handled(), self._failures():
             if self.variable_steps is not None:
                 exp = self.experiment
                 self.variable_steps.run_until(exp.stop if k_end == exp.n_steps else exp.start + k_end * exp.step)
@@ -174,11 +187,14 @@ class Execution:
                         _lifecycle(comp, "terminate")
         finally:
             self._limit.disarm()
+            self._unhook()
+            self._unhook = _nothing_at_all
+            error = None
             for obs in self._started:
                 try:
                     obs.finish()
-                except Exception:
-                    pass
+                except Exception as exc:      # raised once everything is freed: a lost CSV is a failed run
+                    error = error or exc
             self._started = []
             self.algorithm.finish()
             if self.variable_steps is not None:
@@ -190,6 +206,19 @@ class Execution:
             self.result.wall_time = _time.perf_counter() - self._wall0
             self.result.rows = self.recorder.rows_written
             self.result.notes = list(self.algorithm.notes)
+        if error is not None:
+            raise error
+
+    def _rescue(self) -> str:
+        """For the watchdog, when the main thread is stuck in a call that does not return: the call, and the rows
+        recorded so far written."""
+        native = self._native
+        where = native.call_in_progress() if native is not None else interrupts.call_in_progress()
+        if native is not None:
+            native.rescue_rows()
+        self.recorder.finish()
+        csv = self.recorder.csv
+        return where + (f"; the {self.recorder.rows_written} rows computed before it are in {csv}" if csv else "")
 
     def _end_variable_steps(self) -> None:
         """The step-control summary note; its saved states released before the components are freed."""
@@ -329,6 +358,10 @@ def _stop_time(request: SimulationTerminated, t0: float, t1: float) -> float:
 
 
 def _nothing(k: int) -> None:
+    pass
+
+
+def _nothing_at_all() -> None:
     pass
 
 

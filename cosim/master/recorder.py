@@ -2,14 +2,17 @@
 from __future__ import annotations
 
 import numbers
+import os
 from array import array
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any, Callable, TextIO
+from typing import Any, BinaryIO, Callable
 
 import numpy as np
 
+from cosim.core import interrupts
 from cosim.core.codegen import compile_function
+from cosim.core.errors import OutputError
 from cosim.core.variables import TYPES
 from cosim.master.observers import Observer
 
@@ -28,7 +31,10 @@ class Recorder(Observer):
     """Stores chosen signals into preallocated chunks and streams each full chunk to CSV.
 
     Rows are written and flushed chunk by chunk, so when a run fails every row computed before the
-    failing step is on disk. ``every`` records every k-th base step (the start time is always kept).
+    failing step is on disk. Each chunk is formatted first, taken out of the buffer, then written in one unbuffered
+    write with signals held, so an interrupt never writes a row twice; a write that fails (disk full, file size
+    limit) is an OutputError naming the file, and the file is cut after its last complete row. ``every`` records
+    every k-th base step (the start time is always kept).
 
     Every type is recorded as what it is: floats with ``precision`` significant digits (Float32 with
     the shortest text that reads back as the same Float32), integers and Enumerations as whole numbers,
@@ -49,7 +55,8 @@ class Recorder(Observer):
         self.precision = precision
         self.fmt = f"%.{precision}g"
         self._chunks: list[tuple[np.ndarray, list]] = []
-        self._file: TextIO | None = None
+        self._file: BinaryIO | None = None
+        self._size = 0            # bytes of the CSV that hold complete rows
         self.rows_written = 0
         self.after_step: Callable[[int], None] = lambda k: None
         # record_at(t): the current values as one row at time t, whatever `every` says (the last row of a
@@ -74,8 +81,9 @@ class Recorder(Observer):
         self._pos = [0]
         if self.csv is not None:
             self.csv.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.csv, "w", newline="")
-            self._file.write(",".join(self.columns) + "\n")
+            with interrupts.held:      # a CSV that exists has its header
+                self._file = open(self.csv, "wb", buffering=0)
+                self._write(",".join(self.columns) + "\n", 0)
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
                                "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
                                "wrong": self._wrong}
@@ -118,24 +126,49 @@ class Recorder(Observer):
                              component=c)
 
     def _flush_chunk(self) -> None:
-        rows = self._pos[0]
-        if rows == 0:
-            return
-        block = np.frombuffer(self._buffer, dtype=np.float64, count=rows * self._nf).reshape(rows, self._nf)
-        objects = self._objects[:rows * self._no]
-        if self.keep:
-            self._chunks.append((block.copy(), objects))
-        if self._file is not None:
-            if not self._no and self.format_floats is not None:
-                self._file.write(self.format_floats(block))
-            elif not self._no:
-                np.savetxt(self._file, block, fmt=self.fmt, delimiter=",")
+        with interrupts.held:
+            rows = self._pos[0]
+            if rows == 0:
+                return
+            block = np.frombuffer(self._buffer, dtype=np.float64, count=rows * self._nf).reshape(rows, self._nf)
+            objects = self._objects[:rows * self._no]
+            text = self._text(block, objects, rows) if self._file is not None else None
+            self._pos[0] = 0
+            if self.keep:
+                self._chunks.append((block.copy(), objects))
+            if text is None:
+                self.rows_written += rows
             else:
-                self._file.write(self._csv_rows(block, objects, rows))
-            self._file.flush()
-        self.rows_written += rows
-        self._pos[0] = 0
+                self._write(text, rows)
 
+    def _text(self, block: np.ndarray, objects: list, rows: int) -> str:
+        if self._no:
+            return self._csv_rows(block, objects, rows)
+        if self.format_floats is not None:
+            return self.format_floats(block)
+        line = ",".join([self.fmt] * self._nf) + "\n"      # what np.savetxt(fmt=fmt, delimiter=",") writes
+        return "".join([line % tuple(row) for row in block.tolist()])
+
+    def _write(self, text: str, rows: int) -> None:
+        """`text` (`rows` rows) at the end of the CSV; on a failed write the file ends at its last complete row."""
+        data, done = text.encode("utf-8"), 0
+        try:
+            while done < len(data):
+                done += self._file.write(memoryview(data)[done:]) or 0
+        except OSError as exc:
+            kept = data.rfind(b"\n", 0, done) + 1
+            self.rows_written += data.count(b"\n", 0, kept) if rows else 0
+            file, self._file = self._file, None
+            try:
+                os.ftruncate(file.fileno(), self._size + kept)
+            except OSError:
+                pass                    # /dev/full, a pipe: nothing to cut
+            file.close()
+            reason = os.strerror(exc.errno).lower() if exc.errno else str(exc)
+            raise OutputError(f"{reason} writing {self.csv}: it ends after its last complete row "
+                              f"({self.rows_written} rows)", path=self.csv) from None
+        self._size += len(data)
+        self.rows_written += rows
     def _csv_rows(self, block: np.ndarray, objects: list, rows: int) -> str:
         columns: list[list[str] | None] = [None] * len(self.columns)
         for q, j in enumerate(self._float_cols):
@@ -160,11 +193,13 @@ class Recorder(Observer):
         return "".join(",".join(row) + "\n" for row in zip(*columns))
 
     def finish(self) -> None:
-        if hasattr(self, "_pos"):
-            self._flush_chunk()
-        if self._file is not None:
-            self._file.close()
-            self._file = None
+        try:
+            if hasattr(self, "_pos"):
+                self._flush_chunk()
+        finally:
+            if self._file is not None:
+                self._file.close()
+                self._file = None
 
     def observe(self, k: int) -> None:
         """The old name of after_step."""

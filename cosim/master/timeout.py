@@ -1,4 +1,5 @@
-"""The wall-clock limit of a run: SIGALRM in the main thread, deadline checks between chunks elsewhere."""
+"""The wall-clock limit of a run: SIGALRM in the main thread (delivered as cosim.core.interrupts delivers every signal
+that ends a run), deadline checks between chunks elsewhere."""
 from __future__ import annotations
 
 import signal
@@ -6,10 +7,14 @@ import threading
 import time as _time
 from typing import Any
 
+from cosim.core.interrupts import EXIT_TIMEOUT, deliver
+
 
 class RunTimeout(KeyboardInterrupt):
     """A run went past its wall-clock limit (Execution.timeout). An interruption, like Ctrl-C: the rows
     computed so far are kept, and `time` is the simulation time reached."""
+
+    exit_code = EXIT_TIMEOUT
 
     def __init__(self, limit: float, time: float | None = None) -> None:
         super().__init__(f"the run reached its time limit of {limit:g} s (wall clock)")
@@ -22,23 +27,26 @@ class WallClockLimit:
     never returns) in the main thread; elsewhere (Dask worker threads) the loop calls check() between
     chunks of steps. A limit of None does nothing."""
 
-    def __init__(self, limit: float | None) -> None:
+    def __init__(self, limit: float | None, since: float | None = None) -> None:
+        """`since`: the perf_counter() time the limit counts from (default: when armed)."""
         self.limit = limit
+        self.since = since
         self.deadline: float | None = None
         self._previous: tuple[Any, ...] = ()
 
     def arm(self) -> None:
-        self.deadline = None if self.limit is None else _time.perf_counter() + self.limit
+        now = _time.perf_counter()
+        self.deadline = None if self.limit is None else (now if self.since is None else self.since) + self.limit
         if self.limit is None or not hasattr(signal, "setitimer") or \
                 threading.current_thread() is not threading.main_thread():
             return
         limit = self.limit
 
         def expired(signum: int, frame: Any) -> None:
-            raise RunTimeout(limit)
+            deliver(RunTimeout(limit), signum, frame)
 
         self._previous = (signal.signal(signal.SIGALRM, expired),)
-        signal.setitimer(signal.ITIMER_REAL, limit)
+        signal.setitimer(signal.ITIMER_REAL, max(self.deadline - now, 1e-3))
 
     def check(self) -> None:
         if self.deadline is not None and _time.perf_counter() > self.deadline:

@@ -6,6 +6,7 @@ import contextlib
 import math
 import os
 import signal
+import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -69,8 +70,9 @@ def _pool(workers: int) -> tuple[Any, str]:
             atexit.register(_remove_markers)
         markers = tempfile.mkdtemp(prefix="cosim-sweep-")
         # spawn: a fresh interpreter per worker, no native state inherited from this process
+        main = threading.current_thread() is threading.main_thread()
         pool = ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn"),
-                                   initializer=init_pool_worker, initargs=(markers, os.getpid()))
+                                   initializer=init_pool_worker, initargs=(markers, os.getpid(), main))
         found = _POOLS[workers] = (pool, markers)
     return found
 

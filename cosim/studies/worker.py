@@ -23,6 +23,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.errors import ConfigError, CosimError, did_you_mean
+from cosim.core.interrupts import die_with_parent
 from cosim.studies.metrics import CompiledMetric, Metric, compile_metric, evaluate_metrics
 
 __all__ = ["RunTask", "run_case", "clear_cache", "worker_stats"]
@@ -256,13 +257,17 @@ def _metrics(metrics: tuple[Metric, ...]) -> list[CompiledMetric]:
 _marker_dir: str | None = None
 
 
-def init_pool_worker(marker_dir: str, master: int | None = None) -> None:
+def init_pool_worker(marker_dir: str, master: int | None = None, main_thread: bool = False) -> None:
     """Initializer of local pool workers: each run is announced in `marker_dir` while it runs, so that after
-    a worker crash the parent knows which run was in it. The worker stops when its `master` process is gone."""
+    a worker crash the parent knows which run was in it. The worker stops when its `master` process is gone: a
+    thread watches it, and (Linux, a pool made in the master's main thread) the kernel kills the worker even
+    when it is stuck in C holding the GIL."""
     global _marker_dir
     _marker_dir = marker_dir
     Path(marker_dir, f"ready-{os.getpid()}").touch()
     parent = os.getppid() if master is None else master
+    if main_thread:
+        die_with_parent(parent)
 
     def orphaned() -> None:          # the master was killed (SIGKILL, OOM): stop, even in the middle of a run
         while os.getppid() == parent:

@@ -303,7 +303,7 @@ def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path):
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
     assert run.returncode == 130, err
-    assert "interrupted" in err and "6 rows computed before the failure" in err
+    assert "interrupted" in err and "6 rows computed before the interruption" in err
     assert list(pd.read_csv(csv)["time"]) == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
 
 

@@ -20,6 +20,7 @@ import os
 import pickle
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -107,7 +108,8 @@ class IsolatedFMUComponent(Component):
         self._hdr = _Header.from_buffer(self._mm)
         to_worker_r, to_worker_w = os.pipe()
         to_master_r, to_master_w = os.pipe()
-        env = dict(os.environ, TMPDIR=self._folder, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+        env = dict(os.environ, TMPDIR=self._folder, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
+                   COSIM_MAIN_THREAD_PARENT=str(int(threading.current_thread() is threading.main_thread())))
         code = "from cosim.fmi.isolation.worker import main; main()"
         try:
             self._proc = subprocess.Popen(
@@ -148,6 +150,12 @@ class IsolatedFMUComponent(Component):
                               "(per-call timeout; set 'timeout' in the component's table to allow longer); "
                               "the isolated FMU process was stopped", component=self.name)
 
+    def _interrupted(self, what: str) -> None:
+        """Ctrl-C (or SIGTERM, the time limit) between a command and its reply: the channel is out of step, so the
+        worker is stopped instead of being asked anything more (free() then only removes its folder)."""
+        self._kill()
+        self._dead = f"was stopped: the run was interrupted during {what}"
+
     def _kill(self) -> None:
         proc = self._proc
         if proc is not None and proc.poll() is None:
@@ -187,7 +195,11 @@ class IsolatedFMUComponent(Component):
             raise self._died(what) from None
         self._dirty = 0
         self._stale = True
-        kind, payload = pickle.loads(self._receive(what, timeout or self.timeout))
+        try:
+            kind, payload = pickle.loads(self._receive(what, timeout or self.timeout))
+        except KeyboardInterrupt:
+            self._interrupted(what)
+            raise
         if kind == "error":
             raise self._rebuild(payload)
         return payload
@@ -220,22 +232,26 @@ class IsolatedFMUComponent(Component):
         hdr.op, hdr.dirty = op, self._dirty
         self._dirty = 0
         period = 0.0 if self.channel == "pipe" else self._policy.spin_for()
-        if not period:   # the pipe channel, or shm while spinning does not pay: a message and a blocking reply
-            try:
-                self._conn.send_bytes(_MSG_STEP if op == OP_STEP else _MSG_FETCH)
-            except OSError:
-                raise self._died(what) from None
-            self._receive(what, self.timeout)
-        else:
-            self._seq += 1
-            hdr.seq = seq = self._seq
-            if hdr.sleeping:
+        try:
+            if not period:   # the pipe channel, or shm while spinning does not pay: a message and a blocking reply
                 try:
-                    self._conn.send_bytes(_MSG_WAKE)
+                    self._conn.send_bytes(_MSG_STEP if op == OP_STEP else _MSG_FETCH)
                 except OSError:
                     raise self._died(what) from None
-            if hdr.reply != seq:
-                self._spin(seq, what, period)
+                self._receive(what, self.timeout)
+            else:
+                self._seq += 1
+                hdr.seq = seq = self._seq
+                if hdr.sleeping:
+                    try:
+                        self._conn.send_bytes(_MSG_WAKE)
+                    except OSError:
+                        raise self._died(what) from None
+                if hdr.reply != seq:
+                    self._spin(seq, what, period)
+        except KeyboardInterrupt:
+            self._interrupted(what)
+            raise
         self._stale = False
         if hdr.status:
             raise self._last_error()

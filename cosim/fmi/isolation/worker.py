@@ -17,6 +17,7 @@ import traceback
 from typing import Any
 
 from cosim.core import errors
+from cosim.core.interrupts import die_with_parent
 from cosim.core.component import Buffer, Fetch, Flush
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.isolation.channel import (OP_FETCH, OP_STEP, SPIN_SECONDS, _Duplex, _Header, _MSG_DONE, _MSG_FETCH,
@@ -192,7 +193,13 @@ def main() -> None:
     """Entry point of the worker process: argv = read fd, write fd, channel file, channel, component name."""
     from multiprocessing.connection import Connection
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    # the master takes Ctrl-C, a closed terminal and SIGTERM sent to the whole group, and stops this process; it
+    # also ends when the master's pipe closes, or (Linux) when the master dies while the FMU hangs in C
+    for name in ("SIGINT", "SIGHUP", "SIGTERM"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), signal.SIG_IGN)
+    if os.environ.get("COSIM_MAIN_THREAD_PARENT") == "1":
+        die_with_parent()
     read_fd, write_fd, channel_file, channel, name = sys.argv[1:6]
     conn = _Duplex(Connection(int(read_fd), writable=False), Connection(int(write_fd), readable=False))
     with open(channel_file, "r+b") as f:

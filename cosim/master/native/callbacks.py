@@ -4,7 +4,8 @@ Each part of such a component (its moves and flush, its step, its fetch and fini
 step's own generated code (compiled_step._Code), so it computes what the Python step computes; consecutive
 parts, in plan order, become one callback. After its fetch, a component's outputs are copied into C mirrors,
 which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again in Python
-once the kernel has returned; a request to end the run tells the kernel to stop after that step.
+once the kernel has returned; a request to end the run tells the kernel to stop after that step. Signals wait
+while the kernel runs (cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
 """
 from __future__ import annotations
 
@@ -20,7 +21,8 @@ from cosim.master.native.tables import T_F64, T_I64
 from cosim.master.plan import ComponentPlan, StepPlan
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64, ctypes.c_int32)
-FAILED, ENDED = 1, 2
+# what a callback returns; ctypes returns 0 (UNFINISHED) for an exception that escaped it, and the kernel stops
+UNFINISHED, DONE, FAILED, ENDED = 0, 1, 2, 3
 
 
 class PythonBlocks:
@@ -97,4 +99,4 @@ class PythonBlocks:
         except BaseException as exc:      # raised again in Python by the run (nothing may cross into C)
             self.error = exc
             return FAILED
-        return ENDED if self.failures.terminations else 0
+        return ENDED if self.failures.terminations else DONE

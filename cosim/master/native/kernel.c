@@ -8,15 +8,23 @@
    Python step would, and resumes the step after the operation that stopped.
 
    Built with -ffp-contract=off: `a * b + c` must round twice, as Python does. */
+#define _POSIX_C_SOURCE 200809L   /* clock_gettime under -std=c99 */
 #include <float.h>
 #include <math.h>
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
+#ifdef _WIN32
+#include <windows.h>
+#else
+#include <time.h>
+#endif
 
 enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
 enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
-enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK };
+enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD };
+enum { CB_UNFINISHED, CB_DONE };   /* a callback returns CB_DONE when its block ran to the end; ctypes gives 0 for
+                                      an exception that escaped it, so an unfinished block always stops the kernel */
 
 typedef struct {
     void *p;
@@ -38,7 +46,9 @@ typedef struct {
     double *fbuf;      /* the recorder's chunk of float columns (time first), row-major */
     int64_t *obuf;     /* the other columns (integers, Booleans), row-major; Python copies them into its list */
     val_t *frec, *orec;
-    int64_t k, op, status;   /* where and why the last call stopped */
+    volatile int64_t k, op;  /* where the kernel is (during a call) and where the last call stopped */
+    int64_t status;          /* why it stopped */
+    double slice;            /* seconds of wall clock before the kernel returns between two steps (0: never) */
 } kernel_t;
 
 typedef int (*call4_t)(uint64_t, uint64_t, uint64_t, uint64_t);
@@ -140,7 +150,7 @@ static int run_op(kernel_t *K, const op_t *o, double t, int64_t k) {
         return K->status ? R_NATIVE : R_DONE;
     case OP_CALLBACK:
         K->status = ((callback_t)o->fn)(k, (int32_t)a[0]);
-        return K->status ? R_CALLBACK : R_DONE;
+        return K->status == CB_DONE ? R_DONE : R_CALLBACK;
     default: return R_DONE;
     }
     K->status = s;
@@ -158,14 +168,32 @@ static void record(kernel_t *K, int64_t k) {
     K->pos++;
 }
 
-/* Base steps k .. k_end - 1, the first from operation `first` on; rows recorded when `recording`. */
+static double seconds(void) {
+#ifdef _WIN32
+    LARGE_INTEGER f, c;
+    QueryPerformanceFrequency(&f);
+    QueryPerformanceCounter(&c);
+    return (double)c.QuadPart / (double)f.QuadPart;
+#else
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+#endif
+}
+
+/* Base steps k .. k_end - 1, the first from operation `first` on; rows recorded when `recording`. The clock is read
+   every `stride` steps, a stride that doubles while a read finds less than 0.1 ms passed and halves above 0.4 ms. */
 int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t recording) {
+    double until = K->slice > 0 ? seconds() + K->slice : 0.0, last = until - K->slice;
+    int64_t stride = 1, tick = 0;
     for (; k < k_end; k++) {
         double t = K->t0 + (double)k * K->h;
+        K->k = k;
         for (int64_t j = first; j < K->nops; j++) {
             const op_t *o = &K->ops[j];
             if (o->mult != 1 && k % o->mult)
                 continue;
+            K->op = j;
             int r = run_op(K, o, t, k);
             if (r != R_DONE) {
                 K->k = k;
@@ -180,6 +208,19 @@ int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t 
                 K->k = k;
                 return R_FULL;
             }
+        }
+        if (until > 0 && ++tick >= stride && k + 1 < k_end) {
+            double now = seconds();
+            tick = 0;
+            if (now >= until) {
+                K->k = k;
+                return R_YIELD;
+            }
+            if (now - last < 1e-4 && stride < (1 << 20))
+                stride *= 2;
+            else if (now - last > 4e-4 && stride > 1)
+                stride /= 2;
+            last = now;
         }
     }
     K->k = k;

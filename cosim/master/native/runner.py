@@ -4,6 +4,9 @@
 kernel stops at an operation (a bad status, an FMI 3.0 flag, a non-finite output, a failing native component),
 the same StepFailures as the Python step decides: it raises the same error, or notes a request to end the run;
 then the kernel finishes that step from the next operation, as the Python step does.
+
+Signals wait while the kernel runs (cosim.core.interrupts.held); the kernel returns every SLICE seconds between two
+steps, where a pending Ctrl-C, SIGTERM or time limit is raised once the rows of the steps taken are the recorder's.
 """
 from __future__ import annotations
 
@@ -15,15 +18,17 @@ from typing import Any
 
 import numpy as np
 
+from cosim.core import interrupts
 from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
-from cosim.master.native.callbacks import PythonBlocks
+from cosim.master.native.callbacks import UNFINISHED, PythonBlocks
 from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
 
-R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK = range(7)
+R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD = range(8)
+SLICE = 0.002     # s of wall clock after which the kernel returns between two steps (signals, the time limit)
 
 
 def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
@@ -46,9 +51,12 @@ class NativeRun:
         self.failures = failures
         self.python = PythonBlocks(plan, failures) if callbacks else None
         self.operations = Operations(plan, input_names, self.python)
-        self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h)
+        self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h,
+                             slice=SLICE)
         self.recorder: Any = None
         self.k = 0        # the step the last run stopped at (an error names it)
+        self.check: Callable[[], None] = _nothing    # the time limit's check outside the main thread (no SIGALRM)
+        self._pos0 = 0    # the recorder's position when the current kernel call began
 
     def attach(self, recorder: Any) -> None:
         """Write the recorder's rows from the kernel: float columns into its chunk, the others through an int64
@@ -90,7 +98,8 @@ class NativeRun:
         if self.python is not None:
             self.python.sync()
         try:
-            return self._run(k, stop)
+            with interrupts.held:
+                return self._run(k, stop)
         finally:
             for previous, copy in ops.histories:
                 previous[:] = copy[:]
@@ -101,14 +110,19 @@ class NativeRun:
         kern, ended, rec = self.kernel, self.failures.terminations, self.recorder
         first, recording, end = 0, 1, stop
         while True:
-            kern.pos = pos = rec._pos[0]
+            kern.pos = self._pos0 = pos = rec._pos[0]
             r = self.lib.cosim_run(ctypes.byref(kern), k, end, first, recording)
             self.k = kern.k
             self._rows(pos)
             if r == R_DONE:
                 return end - 1
-            if r == R_FULL:
-                rec._flush_chunk()
+            if r == R_FULL or r == R_YIELD:
+                if r == R_FULL:
+                    rec._flush_chunk()
+                else:
+                    self.k = kern.k + 1             # the step an interruption stops before
+                    interrupts.raise_pending()
+                    self.check()
                 if kern.k + 1 >= end:
                     return kern.k
                 k, first = kern.k + 1, 0
@@ -118,6 +132,20 @@ class NativeRun:
             first = kern.op + 1        # the rest of step k, as the Python step goes on after a request to end
             if ended:
                 recording, end = 0, k + 1
+
+    def call_in_progress(self) -> str:
+        """The call the kernel is in now (for one that does not return): the component, the function, the time."""
+        kern, plan = self.kernel, self.plan
+        entry = self.operations.entries[kern.op]
+        at = f"at t = {plan.t0 + kern.k * plan.h:.6g} s (step {kern.k})"
+        if entry.comp < 0:
+            return f"a Python component called back from the kernel did not return {at}"
+        what = entry.name or ("its native step" if entry.native is not None else "a call")
+        return f"component {plan.components[entry.comp].name!r} did not return from {what} {at}"
+
+    def rescue_rows(self) -> None:
+        """The rows the kernel wrote in the current call, the recorder's (the call will not return)."""
+        self._rows(self._pos0)
 
     def _rows(self, pos: int) -> None:
         """The rows the kernel wrote since `pos`: its position into the recorder, other columns into its list."""
@@ -132,8 +160,13 @@ class NativeRun:
         entry, failures = self.operations.entries[j], self.failures
         if reason == R_CALLBACK:
             error, self.python.error = self.python.error, None
+            if isinstance(error, KeyboardInterrupt):
+                interrupts.raise_pending()            # the signal the callback was stopped for
             if error is not None:
                 raise error
+            if self.kernel.status == UNFINISHED:   # an exception escaped the callback (ctypes printed it)
+                interrupts.raise_pending()
+                raise KeyboardInterrupt("a Python component called back from the kernel was interrupted")
             return                              # ENDED: a Python component asked to end the run
         c = self.plan.components[entry.comp]
         t = self.plan.t0 + k * self.plan.h
@@ -149,3 +182,7 @@ class NativeRun:
                 raise ComponentError(f"component {c.name!r}: {entry.native.error(status)}", component=c.name)
         except BaseException as exc:
             failures.fail(entry.comp, exc)
+
+
+def _nothing() -> None:
+    pass

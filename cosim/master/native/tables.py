@@ -41,7 +41,8 @@ class Kernel(ctypes.Structure):
     _fields_ = [("nops", ctypes.c_int64), ("ops", ctypes.POINTER(Op)), ("t0", ctypes.c_double),
                 ("h", ctypes.c_double)] + [(n, ctypes.c_int64) for n in ("every", "nf", "no", "rows", "pos")] + \
                [("fbuf", ctypes.c_void_p), ("obuf", ctypes.c_void_p), ("frec", ctypes.POINTER(Val)),
-                ("orec", ctypes.POINTER(Val))] + [(n, ctypes.c_int64) for n in ("k", "op", "status")]
+                ("orec", ctypes.POINTER(Val))] + [(n, ctypes.c_int64) for n in ("k", "op", "status")] + \
+               [("slice", ctypes.c_double)]
 
 
 def c_type(buffer: Any) -> int | None:

@@ -1,0 +1,152 @@
+"""Ctrl-C, SIGTERM and --timeout at random moments on every step path of `cosim run`: each run ends with 130, 143 or
+124, says so, and leaves a CSV whose rows are exactly a clean run's first rows (nothing skipped, nothing written twice,
+every row it reports in the file). Issue 23, defects 1-3c; docs/robustness.md, "Interrupts".
+
+The trials of all paths run at the same time (a few processes at once), with moments drawn from a seeded generator.
+"""
+from __future__ import annotations
+
+import os
+import random
+import re
+import signal
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import pytest
+
+from paths import ROOT, TESTS
+
+PYCOMPS = (TESTS / "pycomps.py").as_posix()
+COSIM = [sys.executable, "-m", "cosim.cli"]
+EXPECTED = {"SIGINT": (130, "interrupted"), "SIGTERM": (143, "terminated by SIGTERM"),
+            "timeout": (124, "time limit")}
+
+
+def _fixed(ramp: str, lag: Path, python: bool) -> str:
+    """A ramp into two lag FMUs, with a Python lag between them (called back from the kernel) when `python`."""
+    middle = (f'[components.m]\nclass = "{PYCOMPS}:ExactLag"\nparameters = {{ T = 0.3 }}\n' if python else
+              f'[components.m]\nfmu = "{lag.as_posix()}"\nparameters = {{ T = 0.3 }}\n')
+    return f"""connections = [{{ from = "src.y", to = "a.u", gain = 2.0 }}, {{ from = "a.y", to = "m.u", gain = 2.0 }},
+               {{ from = "m.y", to = "b.u", gain = 0.5 }}]
+[experiment]
+stop = 100000.0
+step = 0.001
+{ramp}
+[components.a]
+fmu = "{lag.as_posix()}"
+parameters = {{ T = 0.5 }}
+{middle}
+[components.b]
+fmu = "{lag.as_posix()}"
+parameters = {{ T = 0.2 }}
+"""
+
+
+@pytest.fixture(scope="module")
+def scenarios(build_test_fmu, tmp_path_factory) -> dict[str, tuple[Path, list[str]]]:
+    """Path name -> (scenario, extra options)."""
+    lag, crasher = build_test_fmu("first_order_lag"), build_test_fmu("crasher")
+    folder = tmp_path_factory.mktemp("interrupts")
+    c_ramp = f'[components.src]\nfmu = "{crasher.as_posix()}"\n'          # y = t, mode 0: never misbehaves
+    py_ramp = f'[components.src]\nclass = "{PYCOMPS}:Clock"\n'
+    texts = {"c_only": _fixed(c_ramp, lag, python=False), "called_back": _fixed(py_ramp, lag, python=True),
+             "step_control": f"""connections = [{{ from = "src.y", to = "p.u", gain = 2.0 }}]
+[experiment]
+stop = 100000.0
+step = 1e-3
+[experiment.step_control]
+tolerance = 1e-6
+min_step = 1e-6
+max_step = 1e-3
+{c_ramp}
+[components.p]
+fmu = "{lag.as_posix()}"
+parameters = {{ T = 0.05, max_substep = 2e-4 }}
+"""}
+    for name, text in texts.items():
+        (folder / f"{name}.toml").write_text(text)
+    return {"kernel": (folder / "c_only.toml", []),
+            "kernel_callback": (folder / "called_back.toml", []),
+            "compiled": (folder / "called_back.toml", ["--no-native"]),
+            "interpreted": (folder / "called_back.toml", ["--debug"]),
+            "isolated": (folder / "called_back.toml", ["--isolate-all"]),
+            "step_control": (folder / "step_control.toml", [])}
+
+
+def _lines(csv: Path) -> int:
+    try:
+        return csv.read_bytes().count(b"\n")
+    except FileNotFoundError:
+        return 0
+
+
+def _trial(scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path) -> tuple[int, str]:
+    """One interrupted run: the signal `moment` s after the first rows are in the CSV, or --timeout `moment`."""
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    extra = ["--timeout", f"{moment:.3f}"] if kind == "timeout" else []
+    run = subprocess.Popen([*COSIM, "run", str(scenario), *options, *extra, "-o", str(csv), "--quiet"], cwd=ROOT,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
+                           env=env)
+    try:
+        if kind != "timeout":
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and run.poll() is None and _lines(csv) < 2:   # the first chunk is out
+                time.sleep(0.01)
+            time.sleep(moment)
+            run.send_signal(getattr(signal, kind))
+        _, err = run.communicate(timeout=60)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    return run.returncode, err
+
+
+def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scenarios, tmp_path):
+    rng = random.Random(23)
+    trials = []
+    for path, (scenario, options) in scenarios.items():
+        for kind in ("SIGINT", "SIGTERM", "timeout"):
+            moment = rng.uniform(1.5, 3.0) if kind == "timeout" else rng.uniform(0.0, 0.6)
+            trials.append((path, scenario, options, kind, moment, tmp_path / f"{path}-{len(trials)}.csv"))
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    with ThreadPoolExecutor(4) as pool:
+        outcomes = list(pool.map(lambda t: _trial(t[1], t[2], t[3], t[4], t[5], temp), trials))
+    reached: dict[str, float] = {}
+    for (path, _, _, kind, moment, csv), (code, err) in zip(trials, outcomes):
+        what = f"{path}, {kind} at {moment:.2f} s: {err}"
+        assert (code, EXPECTED[kind][1] in err) == (EXPECTED[kind][0], True), what
+        for bad in ("Traceback", "Exception ignored", "internal error", "failure"):
+            assert bad not in err, what
+        if csv.exists():
+            lines = csv.read_text().splitlines()
+            said = re.search(r"(\d+) rows? computed before the interruption", err)
+            assert said and int(said.group(1)) == len(lines) - 1, what
+            if len(lines) > 1:
+                reached[path] = max(reached.get(path, 0.0), float(lines[-1].split(",")[0]))
+        else:
+            assert kind == "timeout" and "while loading" in err, what
+    assert not list(temp.iterdir()), "temporary folders left behind"
+    assert len(reached) == len(scenarios), f"paths without a row before the interruption: {reached}"
+    # the clean runs, just past the furthest interruption; the compiled, interpreted, isolated and called-back paths
+    # write the same bytes (tests/master/test_step_equivalence.py), so one run of their scenario is their reference
+    for scenario in dict.fromkeys(s for s, _ in scenarios.values()):
+        paths = [p for p, (s, _) in scenarios.items() if s == scenario]
+        last = max(reached[p] for p in paths)
+        clean = tmp_path / f"{scenario.stem}-clean.csv"
+        stop = [] if "step_control" in paths else ["--stop-time", f"{last + 0.01:.3f}"]
+        if "step_control" in paths:    # the same steps up to where the trials got, without the stop clipping them
+            scenario.write_text(scenario.read_text().replace("stop = 100000.0", f"stop = {last + 1:.3f}"))
+        done = subprocess.run([*COSIM, "run", str(scenario), *stop, "-o", str(clean), "--quiet"],
+                              cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        expected = clean.read_text().splitlines()
+        for (p, _, _, kind, moment, csv) in trials:
+            if p in paths and csv.exists():
+                lines = csv.read_text().splitlines()
+                assert lines == expected[:len(lines)], f"{p}, {kind} at {moment:.2f} s"
