@@ -23,7 +23,7 @@ from paths import ROOT, TESTS
 PYCOMPS = (TESTS / "pycomps.py").as_posix()
 COSIM = [sys.executable, "-m", "cosim.cli"]
 EXPECTED = {"SIGINT": (130, "interrupted"), "SIGTERM": (143, "terminated by SIGTERM"),
-            "timeout": (124, "time limit")}
+            "SIGHUP": (129, "terminated by SIGHUP"), "timeout": (124, "time limit")}
 
 
 def _fixed(ramp: str, lag: Path, python: bool) -> str:
@@ -84,20 +84,22 @@ def _lines(csv: Path) -> int:
         return 0
 
 
-def _trial(scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path) -> tuple[int, str]:
-    """One interrupted run: the signal `moment` s after the first rows are in the CSV, or --timeout `moment`."""
+def _trial(scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path,
+           ready: int = 2) -> tuple[int, str]:
+    """One interrupted run: the signal `moment` s after the CSV has `ready` lines (2: the first chunk of rows is out),
+    or --timeout `moment`."""
     env = {**os.environ, "TMPDIR": str(tmp)}
     extra = ["--timeout", f"{moment:.3f}"] if kind == "timeout" else []
     run = subprocess.Popen([*COSIM, "run", str(scenario), *options, *extra, "-o", str(csv), "--quiet"], cwd=ROOT,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
-                           env=env)
+                           env=env, start_new_session=True)
     try:
         if kind != "timeout":
             deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and run.poll() is None and _lines(csv) < 2:   # the first chunk is out
+            while time.monotonic() < deadline and run.poll() is None and _lines(csv) < ready:
                 time.sleep(0.01)
             time.sleep(moment)
-            run.send_signal(getattr(signal, kind))
+            os.killpg(run.pid, getattr(signal, kind))     # the whole group, as a terminal does (isolated workers too)
         _, err = run.communicate(timeout=60)
     finally:
         if run.poll() is None:
@@ -110,8 +112,8 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
     rng = random.Random(23)
     trials = []
     for path, (scenario, options) in scenarios.items():
-        for kind in ("SIGINT", "SIGTERM", "timeout"):
-            moment = rng.uniform(1.5, 3.0) if kind == "timeout" else rng.uniform(0.0, 0.6)
+        for kind in ("SIGINT", "SIGTERM", "timeout", *(["SIGHUP"] if path == "kernel_callback" else [])):
+            moment = rng.uniform(1.0, 2.0) if kind == "timeout" else rng.uniform(0.0, 0.6)
             trials.append((path, scenario, options, kind, moment, tmp_path / f"{path}-{len(trials)}.csv"))
     temp = tmp_path / "tmp"
     temp.mkdir()
@@ -130,7 +132,7 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
             if len(lines) > 1:
                 reached[path] = max(reached.get(path, 0.0), float(lines[-1].split(",")[0]))
         else:
-            assert kind == "timeout" and "while loading" in err, what
+            assert kind == "timeout" and ("while loading" in err or "0 rows computed" in err), what   # not started
     assert not list(temp.iterdir()), "temporary folders left behind"
     assert len(reached) == len(scenarios), f"paths without a row before the interruption: {reached}"
     # the clean runs, just past the furthest interruption; the compiled, interpreted, isolated and called-back paths
@@ -150,3 +152,45 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
             if p in paths and csv.exists():
                 lines = csv.read_text().splitlines()
                 assert lines == expected[:len(lines)], f"{p}, {kind} at {moment:.2f} s"
+
+
+def _lag_chain(folder: Path, lag: Path, substep: float, stop: float) -> Path:
+    path = folder / "chain.toml"
+    fmu = f'fmu = "{lag.as_posix()}"\nparameters = {{ T = 0.5, max_substep = {substep} }}\n'
+    path.write_text(f'connections = ["a.y -> b.u"]\n[experiment]\nstop = {stop}\nstep = 0.01\n'
+                    f'[components.a]\n{fmu}[components.b]\n{fmu}')
+    return path
+
+
+def test_the_kernel_takes_the_time_limit_between_two_steps_of_one_long_call(build_test_fmu, tmp_path):
+    """Every step in C (two FMUs whose doStep takes about a millisecond), 10,000 steps: one call into the kernel
+    would take half a minute or more. --timeout 1.5 stops it between two steps (the kernel returns every 2 ms),
+    with every row computed in the CSV and no watchdog needed."""
+    scenario = _lag_chain(tmp_path, build_test_fmu("first_order_lag"), 1e-7, 100.0)
+    csv = tmp_path / "out.csv"
+    done = subprocess.run([*COSIM, "run", str(scenario), "--timeout", "1.5", "-o", str(csv), "--quiet"], cwd=ROOT,
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == 124, done.stderr
+    assert "could not stop" not in done.stderr and "native stepping: a, b in C" in done.stderr, done.stderr
+    reached = float(re.search(r"at t = ([\d.]+) s \(step (\d+)", done.stderr).group(1))
+    lines = csv.read_text().splitlines()
+    assert float(lines[-1].split(",")[0]) == pytest.approx(reached)        # the rows of every step taken
+    assert len(lines) - 1 == round(reached / 0.01) + 1
+
+
+@pytest.mark.parametrize("kind", ["timeout", "SIGINT"])
+def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, kind):
+    """The crasher FMU spins forever in doStep from t = 0.5 s, in process: the signal cannot be taken, so the
+    watchdog writes the rows, names the call, removes the extracted FMU and ends the run (124 / 130)."""
+    scenario = tmp_path / "hang.toml"
+    scenario.write_text(f'[experiment]\nstop = 10.0\nstep = 0.01\n[components.c]\n'
+                        f'fmu = "{build_test_fmu("crasher").as_posix()}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
+    csv, temp = tmp_path / "out.csv", tmp_path / "tmp"
+    temp.mkdir()
+    code, err = _trial(scenario, [], kind, 1.0, csv, temp, ready=1)
+    assert code == EXPECTED[kind][0], err
+    assert "component 'c' did not return from fmi2DoStep at t = 0.49 s" in err and "isolate = true" in err, err
+    times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
+    assert times == pytest.approx([0.01 * k for k in range(50)])
+    assert "the 50 rows computed before it are in" in err
+    assert not list(temp.iterdir())

@@ -307,21 +307,27 @@ def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path):
     assert list(pd.read_csv(csv)["time"]) == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
 
 
-def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path, sig):
+    """Ctrl-C, or SIGTERM (kill, a CI time-out): exit 130 / 143, the summary so far, no cosim-sweep-* folder left."""
     sweep = tmp_path / "stuck.toml"
     sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [0, 1]\n"h.gain" = [1.0, 2.0, 3.0, 4.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
     out = tmp_path / "out"
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
-                               "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                              env={**os.environ, "TMPDIR": str(temp)})
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not ((out / "runs.jsonl").exists()
                                                and (out / "runs.jsonl").read_text().count("\n") >= 4):
         time.sleep(0.05)
     time.sleep(0.5)                       # the fifth run (h.hang = 1) spins
-    master.send_signal(signal.SIGINT)
+    master.send_signal(sig)
     master.communicate(timeout=60)
-    assert master.returncode == 130
+    assert master.returncode == 128 + sig
+    assert not list(temp.glob("cosim-sweep-*"))
     assert list(pd.read_csv(out / "summary.csv")["case"]) == [0, 1, 2, 3]
     done = cosim("sweep", str(sweep), "-o", str(out), "--workers", "1", "--timeout", "1", "--quiet")
     assert done.returncode == 0, done.stderr
