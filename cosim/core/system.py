@@ -31,9 +31,17 @@ class Connection:
         return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}{conv}"
 
 
-def parse_signal(text: str, where: str = "") -> tuple[str, str]:
-    """'component.variable' -> (component, variable); the variable name may itself contain dots."""
-    comp, dot, var = text.strip().partition(".")
+def parse_signal(text: str, where: str = "", components: Iterable[str] = ()) -> tuple[str, str]:
+    """'component.variable' -> (component, variable); the variable name may itself contain dots.
+
+    A component name may contain dots too (an SSP's nested systems, flattened: 'sub.gain'): the longest of
+    `components` the text starts with is the component."""
+    text = text.strip()
+    known = [n for n in components if "." in n and text.startswith(n + ".")]
+    if known:
+        comp = max(known, key=len)
+        return comp, text[len(comp) + 1:]
+    comp, dot, var = text.partition(".")
     if not dot or not comp or not var:
         raise ConfigError(f"{where}{text!r} is not of the form 'component.variable'")
     return comp, var
@@ -69,8 +77,9 @@ class System:
 
     def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None) -> Component:
         name = component.name
-        if not name or "." in name or name in self.members:
-            raise ConfigError(f"component name {name!r} must be non-empty, unique and without '.'")
+        if not name or "" in name.split(".") or name in self.members:
+            raise ConfigError(f"component name {name!r} must be non-empty and unique, and its '.'-separated parts "
+                              "non-empty")
         if not isinstance(step_multiplier, int) or isinstance(step_multiplier, bool) or step_multiplier < 1:
             raise ConfigError(f"component {name!r}: step_multiplier must be a whole number >= 1, "
                               f"not {step_multiplier!r}")
@@ -93,8 +102,8 @@ class System:
     def connect(self, src: str, dst: str, gain: float = 1.0, offset: float = 0.0, where: str = "") -> Connection:
         """Connect 'a.y' to 'b.u' after checking names, causality, type, units and single driver."""
         from_file, where = bool(where), where or f"connection {src} -> {dst}: "
-        sc, sv = parse_signal(src, where)
-        dc, dv = parse_signal(dst, where)
+        sc, sv = parse_signal(src, where, self.members)
+        dc, dv = parse_signal(dst, where, self.members)
         svar = _variable(self.component(sc, where), sv, where)
         dvar = _variable(self.component(dc, where), dv, where)
         if svar.causality != "output":
@@ -149,6 +158,18 @@ class System:
             if not dot:
                 raise ConfigError(f"{where}{pat!r} is not of the form 'component.variable' (wildcards allowed)")
             comps = [n for n in self.members if fnmatchcase(n, cpat)]
+            if not comps and any("." in n for n in self.members):   # dotted names (flattened SSP systems)
+                exact = [n for n in self.members if pat.startswith(n + ".")]
+                if exact:
+                    cpat = max(exact, key=len)
+                    comps, vpat = [cpat], pat[len(cpat) + 1:]
+                else:
+                    matched = [(n, v) for n, v in self.all_outputs() if fnmatchcase(f"{n}.{v}", pat)]
+                    if not matched:
+                        raise ConfigError(f"{where}{pat!r} matches no output"
+                                          f"{did_you_mean(pat, [f'{n}.{v}' for n, v in self.all_outputs()])}")
+                    result += [m for m in matched if m not in result]
+                    continue
             if not comps:
                 raise ConfigError(f"{where}{pat!r}: unknown component {cpat!r}{did_you_mean(cpat, self.members)}")
             found = False

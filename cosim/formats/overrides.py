@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.system import parse_signal
 from cosim.core.tomlfile import parse_value
 
 
@@ -25,9 +26,10 @@ def apply_overrides(components: dict[str, Any], overrides: dict[str, Any] | None
     components' parameters; the values are checked against their variables when the components are built."""
     for key, value in (overrides or {}).items():
         option = value if isinstance(value, SetOption) else None
-        comp, dot, var = key.partition(".")
-        if not dot or not comp or not var:
-            raise ConfigError(_malformed_set(option.option if option else key))
+        try:
+            comp, var = parse_signal(key, components=components)    # 'sub.gain.k' for a flattened SSP system
+        except ConfigError:
+            raise ConfigError(_malformed_set(option.option if option else key)) from None
         if comp not in components:
             raise ConfigError(f"--set {option.option if option else key}: unknown component {comp!r}"
                               f"{did_you_mean(comp, components)}")
