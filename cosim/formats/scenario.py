@@ -128,6 +128,7 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
 @dataclass
@@ -169,7 +170,7 @@ class Scenario:
     def check_output_variables(self, system: System) -> None:
         """[output] variables against the built system; a typo names the file and the key."""
         if self.output.variables:
-            where = f"{self.path}: [output] variables: "
+            where = self.output.where or f"{self.path}: [output] variables: "
             try:
                 system.expand(self.output.variables, where)
             except ConfigError as exc:   # a variable's own error does not say where the name was written

@@ -30,13 +30,8 @@ from cosim.core.variables import TYPES, convert, type_name
 from cosim.fmi.mapping import RenamedComponent
 from cosim.formats.fmu_export import export_component
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario
+from cosim.formats.ssp_xml import NS
 
-NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-      "cosim": "https://github.com/exo-cosim/ssp-annotations"}
 OSP_ANNOTATION = "com.opensimulationplatform"
 COSIM_ANNOTATION = "org.exo-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"

@@ -1,5 +1,13 @@
 """SSP 1.0 import: an .ssp package (ours or another tool's), an .ssd file or an unpacked folder read as a Scenario.
 
+Other tools' packages arrive hierarchical: systems nested in systems, system-level connectors that signals and
+parameters pass through, parameter bindings (inline, ``.ssv``, ``.ssm`` mappings) on systems and components.
+The import flattens them: a component of system ``sub`` is the component ``sub.name`` (its variables
+``sub.name.variable``), a chain of connections through system connectors becomes one connection between the
+FMU variables it joins (linear transformations composed), and a value bound to a system connector reaches
+the component variables that connector feeds. Every element and attribute is read or refused by name
+(cosim.formats.ssp_xml), so nothing in a package is ignored silently.
+
 Our own packages (cosim.formats.ssp_export) carry what SSP has no element for in annotations of type
 ``org.exo-cosim`` (algorithm, order, input approximation, the component options and ``[output]``); they are read
 back here, so a round trip gives the scenario again, option for option. A package is unpacked into a temporary
@@ -8,13 +16,15 @@ folder (cosim.fmi.archive) that lives as long as the process: the scenario's FMU
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 import zipfile
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from cosim.core.coupling_settings import Coupling
-from cosim.core.errors import ConfigError, FMUError
+from cosim.core.errors import ConfigError, FMUError, did_you_mean
 from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.variables import TYPES, type_name
@@ -22,82 +32,63 @@ from cosim.fmi import archive
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface, isolate_if_possible
-from cosim.formats.ssp_export import (COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_TYPE, NS, OSP_ANNOTATION,  # noqa: F401
+from cosim.formats.ssp_export import (COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_TYPE, OSP_ANNOTATION,  # noqa: F401
                                       export_ssp)
+from cosim.formats.ssp_parameters import Value, binding_values
+from cosim.formats.ssp_xml import NS, Document, tag
 
 __all__ = ["COMPONENT_OPTIONS", "NS", "export_ssp", "is_ssp", "load_ssp"]   # export_ssp: both directions from here
 
-# SSP 1.0 connector and parameter types by kind (SSP 1.0 has one Real and one Integer; Enumerations
-# travel as their item number)
+KINDS = ("input", "output", "parameter", "calculatedParameter")      # ssd:Connector kind (inout: FMI 1.0 only)
+IMPLEMENTATIONS = {"any": "auto", "CoSimulation": "co-simulation", "ModelExchange": "model-exchange"}
+_SCHEME = re.compile(r"[A-Za-z][A-Za-z0-9+.-]*:")   # a URI scheme, or a Windows drive (C:)
+Node = tuple[str, str]        # (component or system path, connector): one end of a connection
 
 
-# export --------------------------------------------------------------------------------------------
+class Package:
+    """The folder a package was unpacked to (or holds the .ssd): file names written in it resolved, and
+    confined to it: an absolute path, a URI or '..' leading out of the package is refused."""
+
+    def __init__(self, root: Path, label: str) -> None:
+        self.root, self.label = root.resolve(), label
+
+    def file(self, source: str, where: str, what: str) -> Path:
+        name = source[5:] if source.lower().startswith("file:") else source
+        if name.startswith("//") or _SCHEME.match(name) or name.startswith(("/", "\\")):
+            raise ConfigError(f"{where}: {what} {source!r} is a URI or an absolute path; only files inside the "
+                              "package are allowed (a relative path such as resources/x.fmu)")
+        path = (self.root / name).resolve()
+        try:
+            path.relative_to(self.root)
+        except ValueError:
+            raise ConfigError(f"{where}: {what} {source!r} leads outside the package; only files inside it are "
+                              "allowed") from None
+        if not path.is_file():
+            raise ConfigError(f"{where}: {what} {source!r} not found in the package")
+        return path
+
+    def relative(self, file: Path) -> str:
+        return file.relative_to(self.root).as_posix()
 
 
-def _ssd_path(path: Path) -> Path:
-    """The .ssd to read for `path`: an .ssp archive (extracted to a temp dir), a folder or an .ssd file."""
+def _ssd_path(path: Path) -> tuple[Path, Path]:
+    """The .ssd to read for `path` (an .ssp archive, extracted to a temp dir, a folder or an .ssd file) and the
+    package's root folder."""
     if path.is_dir():
-        ssd = path / "SystemStructure.ssd"
+        ssd, root = path / "SystemStructure.ssd", path
     elif path.suffix.lower() == ".ssd":
-        ssd = path
+        ssd, root = path, path.parent
     elif zipfile.is_zipfile(path):
         try:
             folder = archive.unpack(path, f"cosim-ssp-{path.stem}-")
         except FMUError as exc:
             raise ConfigError(f"{path}: SSP package: {exc}") from None
-        ssd = Path(folder) / "SystemStructure.ssd"
+        ssd, root = Path(folder) / "SystemStructure.ssd", Path(folder)
     else:
         raise ConfigError(f"{str(path)!r} is not an SSP package (a zip archive), an .ssd file or a folder")
     if not ssd.is_file():
         raise ConfigError(f"{path}: no SystemStructure.ssd in the package")
-    return ssd
-
-
-def _parameters(binding: ET.Element, base: Path, where: str) -> dict[str, Any]:
-    source = binding.get("source")
-    if source is not None:
-        if source.startswith("#"):
-            raise ConfigError(f"{where}: parameter binding source {source!r} (a fragment reference) is not supported")
-        file = base / source
-        if not file.is_file():
-            raise ConfigError(f"{where}: parameter file {source!r} not found in the package")
-        root = ET.parse(file).getroot()
-        psets = [root] if root.tag == f"{{{NS['ssv']}}}ParameterSet" else root.findall("ssv:ParameterSet", NS)
-    else:
-        psets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
-    if binding.find("ssd:ParameterMapping", NS) is not None:
-        raise ConfigError(f"{where}: parameter mappings (ssm) are not supported; give the values under their FMU names")
-    prefix = binding.get("prefix", "")
-    values: dict[str, Any] = {}
-    for pset in psets:
-        for p in pset.findall("ssv:Parameters/ssv:Parameter", NS):
-            name = p.get("name", "")
-            if prefix and name.startswith(prefix):
-                name = name[len(prefix):]
-            for child in p:
-                kind = child.tag.split("}")[-1]
-                raw = child.get("value")
-                if raw is None:
-                    continue
-                family = TYPES[type_name(kind)].kind if kind in TYPES or kind in ("Real", "Integer") else None
-                try:
-                    if family == "float":
-                        values[name] = float(raw)
-                    elif family == "integer":
-                        values[name] = int(raw)
-                    elif family == "boolean":
-                        values[name] = {"true": True, "false": False, "1": True, "0": False}[raw.strip().lower()]
-                    elif family in ("string", "enumeration"):
-                        values[name] = raw      # an Enumeration value is its item name
-                    elif family == "binary":
-                        values[name] = bytes.fromhex(raw)
-                    else:
-                        family = None
-                except (ValueError, KeyError):
-                    raise ConfigError(f"{where}: parameter {name!r}: {raw!r} is not a valid {kind} value") from None
-                if family is None:
-                    raise ConfigError(f"{where}: parameter {name!r} has type {kind}, which is not supported")
-    return values
+    return ssd, root
 
 
 def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_time: float | None = None,
@@ -108,145 +99,304 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
     of the FMUs; without any of these the package cannot run at a fixed step and ConfigError says so.
     """
     path = Path(path)
-    ssd_file = _ssd_path(path)
+    ssd_file, root_dir = _ssd_path(path)
     where = str(path)
-    try:
-        root = ET.parse(ssd_file).getroot()
-    except ET.ParseError as exc:
-        raise ConfigError(f"{where}: SystemStructure.ssd is not well-formed XML: {exc}") from None
-    if root.tag != f"{{{NS['ssd']}}}SystemStructureDescription":
+    package = Package(root_dir, where)
+    doc = Document.read(ssd_file, f"{where}: {package.relative(ssd_file)}" if path.is_file() and
+                        path.suffix.lower() != ".ssd" else str(ssd_file))
+    root = doc.root
+    if tag(root) != "ssd:SystemStructureDescription":
         raise ConfigError(f"{where}: the root element is {root.tag}, not ssd:SystemStructureDescription (SSP 1.0)")
-    system = root.find("ssd:System", NS)
-    if system is None:
-        raise ConfigError(f"{where}: no ssd:System")
-    components, renamed, default_steps, hints = _read_components(system, ssd_file.parent, where)
-    connections = _read_connections(system, renamed, where)
-    experiment, order, per_comp, output = _read_experiment(root.find("ssd:DefaultExperiment", NS), where, step,
+    doc.check(root)
+    doc.attr(root, "version", required=True)
+    _check_annotations(doc, root)
+    systems = root.findall("ssd:System", NS)
+    if len(systems) != 1:
+        raise ConfigError(f"{doc.where(root)}: holds {len(systems)} ssd:System elements; it takes exactly one")
+    flat = _Flattener(doc, package)
+    flat.system(systems[0], "", 0)
+    components, connections, notes = flat.result()
+    default_steps = [s for s in flat.default_steps if s]
+    experiment, order, per_comp, output = _read_experiment(doc, root.find("ssd:DefaultExperiment", NS), where, step,
                                                            stop_time, default_steps)
-    for name, h in hints.items():
+    for name, h in flat.hints.items():
         mult = h / experiment.step
         if abs(mult - round(mult)) > 1e-9 * max(1.0, mult) or round(mult) < 1:
             raise ConfigError(f"{where}: component {name!r}: step size hint {h!r} s is not a whole multiple of the "
                               f"base step {experiment.step!r} s")
         components[name].step_multiplier = int(round(mult))
     for name, approx in per_comp.items():
-        if name in components:
-            components[name].input_approximation = approx
-    notes = [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
+        if name not in components:
+            raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's componentInputApproximation names "
+                              f"{name!r}, which is not a component{did_you_mean(name, components)}")
+        components[name].input_approximation = approx
+    notes += [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
     apply_overrides(components, overrides)
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
                     output=output, events=[], order=[n for n in order if n in components], notes=notes)
 
 
-def _read_components(system: ET.Element, base: Path, where: str) -> tuple[dict[str, ComponentSpec], dict, list, dict]:
-    """The FMU components: their specs, the names our map annotation renames (component -> FMU name -> scenario
-    name), the FMUs' default steps and the OSP step size hints."""
-    import fmpy
+@dataclass
+class _Edge:
+    start: Node
+    gain: float
+    offset: float
+    where: str
 
-    components: dict[str, ComponentSpec] = {}
-    renamed: dict[str, dict[str, str]] = {}
-    default_steps: list[float] = []
-    hints: dict[str, float] = {}
-    elements = system.find("ssd:Elements", NS)
-    for el in (list(elements) if elements is not None else []):
-        name = el.get("name", "")
-        cwhere = f"{where}: component {name!r}"
-        fmu = _component_source(el, base, cwhere)
-        params: dict[str, Any] = {}
-        for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-            params.update(_parameters(binding, base, cwhere))
-        hint = el.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:StepSizeHint", NS)
-        if hint is not None:
-            hints[name] = float(hint.get("value"))
-        md = fmpy.read_model_description(str(fmu), validate=False)
+
+@dataclass
+class _Flattener:
+    """Walks the system tree once, collecting components, connections between nodes and bound values, then
+    joins them into the flat scenario (`result`)."""
+
+    doc: Document
+    package: Package
+    components: dict[str, ComponentSpec] = field(default_factory=dict)
+    renamed: dict[str, dict[str, str]] = field(default_factory=dict)   # component -> FMU name -> scenario name
+    default_steps: list[float] = field(default_factory=list)
+    hints: dict[str, float] = field(default_factory=dict)
+    connectors: dict[str, dict[str, str]] = field(default_factory=dict)   # system path -> connector -> kind
+    children: dict[str, dict[str, tuple[str, str]]] = field(default_factory=dict)   # system -> name -> (kind, path)
+    edges: dict[Node, _Edge] = field(default_factory=dict)                # end node -> the connection into it
+    bound: dict[str, list[tuple[int, str, Value]]] = field(default_factory=dict)   # component -> (depth, var, v)
+    system_values: dict[Node, tuple[int, Value]] = field(default_factory=dict)
+
+    def system(self, el: ET.Element, path: str, depth: int) -> None:
+        doc = self.doc
+        doc.check(el)
+        doc.attr(el, "name", required=True)
+        _check_annotations(doc, el)
+        self.connectors[path] = self._connectors(el)
+        self.children[path] = {}
+        for elements in el.findall("ssd:Elements", NS):
+            doc.check(elements)
+            for child in elements:
+                doc.check(child)
+                name = doc.attr(child, "name", required=True)
+                if name in self.children[path] or name in self.connectors[path]:
+                    raise ConfigError(f"{doc.where(child)}: a second element named {name!r} in the same system; "
+                                      "element and connector names must be unique")
+                flat = f"{path}.{name}" if path else name
+                if flat in self.components or flat in self.connectors:
+                    raise ConfigError(f"{doc.where(child)}: its flattened name {flat!r} is taken by another "
+                                      "element")
+                kind = "system" if tag(child) == "ssd:System" else "component"
+                self.children[path][name] = (kind, flat)
+                if kind == "system":
+                    self.system(child, flat, depth + 1)
+                else:
+                    self.component(child, flat, depth + 1)
+        for name, value in self._bindings(el):
+            self._bind(path, name, value, depth, doc.where(el))
+        for conns in el.findall("ssd:Connections", NS):
+            doc.check(conns)
+            for c in conns:
+                self._connection(c, path)
+
+    def _connectors(self, el: ET.Element) -> dict[str, str]:
+        out: dict[str, str] = {}
+        for conns in el.findall("ssd:Connectors", NS):
+            self.doc.check(conns)
+            for c in conns:
+                self.doc.check(c)
+                name = self.doc.attr(c, "name", required=True)
+                if name in out:
+                    raise ConfigError(f"{self.doc.where(c)}: a second connector named {name!r}")
+                out[name] = self.doc.attr(c, "kind", required=True, choices=KINDS)
+                for t in c:
+                    if tag(t) != "ssd:ConnectorGeometry":
+                        self.doc.check(t)
+        return out
+
+    def _bindings(self, el: ET.Element) -> list[tuple[str, Value]]:
+        """(name, value) of every ssd:ParameterBinding of `el`, in document order (a later one overrides)."""
+        out: list[tuple[str, Value]] = []
+        for bindings in el.findall("ssd:ParameterBindings", NS):
+            self.doc.check(bindings)
+            for b in bindings:
+                out += binding_values(self.doc, b, self.package).items()
+        return out
+
+    def component(self, el: ET.Element, flat: str, depth: int) -> None:
+        import fmpy
+
+        doc = self.doc
+        cwhere = doc.where(el)
+        _check_annotations(doc, el)
+        type_ = doc.attr(el, "type", default=FMU_TYPE)
+        if type_ != FMU_TYPE:
+            raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
+        fmu = self.package.file(doc.attr(el, "source", required=True), cwhere, "source")
+        self._connectors(el)
+        try:
+            md = fmpy.read_model_description(str(fmu), validate=False)
+        except Exception as exc:      # fmpy's errors for a damaged FMU are of many kinds
+            raise ConfigError(f"{cwhere}: {fmu.name} is not a readable FMU: {exc}") from None
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
-            default_steps.append(float(md.defaultExperiment.stepSize))
-        spec = ComponentSpec(name=name, fmu=fmu, parameters=params, base_dir=base,
-                             fmi_version=md.fmiVersion, where=cwhere)
+            self.default_steps.append(float(md.defaultExperiment.stepSize))
+        spec = ComponentSpec(name=flat, fmu=fmu, base_dir=fmu.parent, fmi_version=md.fmiVersion, where=cwhere)
+        implementation = doc.attr(el, "implementation", default="any", choices=tuple(IMPLEMENTATIONS))
+        spec.interface = IMPLEMENTATIONS[implementation]
+        self.bound[flat] = [(depth, name, value) for name, value in self._bindings(el)]
+        for ann in el.findall(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']", NS):
+            hint = ann.find("osp:StepSizeHint", NS)
+            if hint is not None:
+                self.hints[flat] = doc.attr(hint, "value", kind=float, required=True)
         ours = el.find(f"ssd:Annotations/ssc:Annotation[@type='{COSIM_ANNOTATION}']/cosim:Component", NS)
         if ours is not None:
-            _apply_options(spec, ours.get("options", "{}"), cwhere)
-            renamed[name] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
-            spec.parameters = {renamed[name].get(k, k): v for k, v in spec.parameters.items()}
-        components[name] = spec
-    return components, renamed, default_steps, hints
+            _apply_options(spec, doc.attr(ours, "options", default="{}"), cwhere)
+            self.renamed[flat] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
+        self.components[flat] = spec
+
+    def _bind(self, system: str, name: str, value: Value, depth: int, where: str) -> None:
+        """A value a system's binding gives `name` (its connector, or element.name inside it)."""
+        if name in self.connectors[system]:
+            node = (system, name)
+            if node not in self.system_values or self.system_values[node][0] >= depth:
+                self.system_values[node] = (depth, value)
+            return
+        inside = [c for c in self.children[system] if name.startswith(c + ".")]
+        if not inside:
+            known = [*self.connectors[system], *(f"{c}.*" for c in self.children[system])]
+            raise ConfigError(f"{value.where}: parameter {name!r} names no connector of the system and no "
+                              f"element inside it{did_you_mean(name, known)}")
+        child = max(inside, key=len)
+        kind, flat = self.children[system][child]
+        rest = name[len(child) + 1:]
+        if kind == "system":
+            self._bind(flat, rest, value, depth, where)
+        else:
+            self.bound[flat].append((depth, rest, value))
+
+    def _node(self, system: str, element: str | None, connector: str, where: str) -> Node:
+        if element is None:
+            if connector not in self.connectors[system]:
+                raise ConfigError(f"{where}: the system has no connector {connector!r}"
+                                  f"{did_you_mean(connector, self.connectors[system])}")
+            return (system, connector)
+        if element not in self.children[system]:
+            raise ConfigError(f"{where}: no element {element!r} in the system{did_you_mean(element, self.children[system])}")
+        kind, flat = self.children[system][element]
+        if kind == "system" and connector not in self.connectors[flat]:
+            raise ConfigError(f"{where}: system {element!r} has no connector {connector!r}"
+                              f"{did_you_mean(connector, self.connectors[flat])}")
+        return (flat, connector)
+
+    def _connection(self, c: ET.Element, system: str) -> None:
+        doc = self.doc
+        doc.check(c)
+        cw = doc.where(c)
+        start = self._node(system, doc.attr(c, "startElement"), doc.attr(c, "startConnector", required=True), cw)
+        end = self._node(system, doc.attr(c, "endElement"), doc.attr(c, "endConnector", required=True), cw)
+        if doc.attr(c, "suppressUnitConversion", kind=bool, default=False):
+            raise ConfigError(f"{cw}: suppressUnitConversion=\"true\" is not supported (units are checked; give the "
+                              "connection an ssc:LinearTransformation that converts)")
+        _check_annotations(doc, c)
+        gain, offset = 1.0, 0.0
+        for lt in c.findall("ssc:LinearTransformation", NS):
+            doc.check(lt)
+            gain = doc.attr(lt, "factor", kind=float, default=1.0)
+            offset = doc.attr(lt, "offset", kind=float, default=0.0)
+        if end in self.edges:
+            raise ConfigError(f"{cw}: {'.'.join(filter(None, end))} is already driven by "
+                              f"{'.'.join(filter(None, self.edges[end].start))}; a connector takes one connection")
+        self.edges[end] = _Edge(start, gain, offset, cw)
+
+    def result(self) -> tuple[dict[str, ComponentSpec], list[dict[str, Any]], list[str]]:
+        """The components with their parameters, the connections between FMU variables, and notes."""
+        connections: list[dict[str, Any]] = []
+        used: set[Node] = set()
+        for end, edge in self.edges.items():
+            if end[0] not in self.components:
+                continue           # ends at a system connector: part of a chain traced from its far end
+            start, gain, offset, seen = edge.start, edge.gain, edge.offset, {end}
+            while start[0] not in self.components and start in self.edges and start not in seen:
+                seen.add(start)
+                prev = self.edges[start]
+                start, gain, offset = prev.start, gain * prev.gain, gain * prev.offset + offset
+            if start in seen:
+                raise ConfigError(f"{edge.where}: the connections through system connectors form a loop")
+            dst = f"{end[0]}.{self._name(end)}"
+            if start[0] in self.components:
+                conn: dict[str, Any] = {"from": f"{start[0]}.{self._name(start)}", "to": dst, "where": edge.where}
+                if (gain, offset) != (1.0, 0.0):
+                    conn.update(gain=gain, offset=offset)
+                connections.append(conn)
+            elif start in self.system_values:
+                used.add(start)
+                depth, value = self.system_values[start]
+                if (gain, offset) != (1.0, 0.0):
+                    if TYPES[type_name(value.kind)].kind != "float":
+                        raise ConfigError(f"{edge.where}: a linear transformation applies to Real values; "
+                                          f"{value.where} binds {value.kind}")
+                    value = value._replace(value=gain * value.value + offset)
+                self.bound[end[0]].append((depth, end[1], value))
+        notes = [f"{'.'.join(filter(None, node))} = {v.value!r} is bound to a system connector that feeds no "
+                 "component" for node, (_, v) in self.system_values.items() if node not in used]
+        for name, spec in self.components.items():
+            ordered = sorted(self.bound[name], key=lambda b: -b[0])      # stable: document order within a level
+            rename = self.renamed.get(name, {})
+            spec.parameters = {rename.get(var, var): value.value for _, var, value in ordered}
+        return self.components, connections, notes
+
+    def _name(self, node: Node) -> str:
+        return self.renamed.get(node[0], {}).get(node[1], node[1])
 
 
-def _component_source(el: ET.Element, base: Path, cwhere: str) -> Path:
-    """The FMU file of an ssd:Component inside the package (other elements and remote sources are refused)."""
-    kind = el.tag.split("}")[-1]
-    if kind == "System":
-        raise ConfigError(f"{cwhere}: nested systems are not supported; flatten the SSP")
-    if kind != "Component":
-        raise ConfigError(f"{cwhere}: element {kind} is not supported (FMU components only)")
-    type_ = el.get("type", FMU_TYPE)
-    if type_ != FMU_TYPE:
-        raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
-    source = el.get("source")
-    if not source:
-        raise ConfigError(f"{cwhere}: no source")
-    if "://" in source and not source.startswith("file:"):
-        raise ConfigError(f"{cwhere}: source {source!r} is a remote URI; only FMUs inside the package are supported")
-    fmu = (base / source.removeprefix("file:")).resolve()
-    if not fmu.is_file():
-        raise ConfigError(f"{cwhere}: FMU {source!r} not found in the package")
-    return fmu
+def _check_annotations(doc: Document, el: ET.Element) -> None:
+    for anns in el.findall("ssd:Annotations", NS):
+        doc.check(anns)
+        for a in anns:
+            doc.check(a)
 
 
-def _read_connections(system: ET.Element, renamed: dict[str, dict[str, str]], where: str) -> list[dict[str, Any]]:
-    connections: list[dict[str, Any]] = []
-    conns = system.find("ssd:Connections", NS)
-    for i, c in enumerate(list(conns) if conns is not None else []):
-        cw = f"{where}: connection {i}: "
-        if c.get("startElement") is None or c.get("endElement") is None:
-            raise ConfigError(f"{cw}connections to the system's own connectors are not supported")
-        src, dst = c.get("startElement"), c.get("endElement")
-        src_var = renamed.get(src, {}).get(c.get("startConnector"), c.get("startConnector"))
-        dst_var = renamed.get(dst, {}).get(c.get("endConnector"), c.get("endConnector"))
-        conn: dict[str, Any] = {"from": f"{src}.{src_var}", "to": f"{dst}.{dst_var}", "where": cw}
-        lt = c.find("ssc:LinearTransformation", NS)
-        if lt is not None:
-            conn["gain"] = float(lt.get("factor", 1.0))
-            conn["offset"] = float(lt.get("offset", 0.0))
-        if c.find("ssc:ConversionBase", NS) is not None or c.find("ssc:MapTransformation", NS) is not None:
-            raise ConfigError(f"{cw}only linear transformations are supported")
-        connections.append(conn)
-    return connections
-
-
-def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop_time: float | None,
-                     default_steps: list[float]) -> tuple[Experiment, list[str], dict[str, str], OutputSpec]:
+def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: float | None,
+                     stop_time: float | None, default_steps: list[float]
+                     ) -> tuple[Experiment, list[str], dict[str, str], OutputSpec]:
     """ssd:DefaultExperiment with the OSP step and our annotation: the experiment, the stepping order, the
     per-component input approximations and [output]."""
-    start = float(de.get("startTime", 0.0)) if de is not None else 0.0
-    stop = float(de.get("stopTime")) if de is not None and de.get("stopTime") else None
+    start, stop = 0.0, None
     algorithm, approximation, order, per_comp, coupling = "jacobi", "zoh", [], {}, None
     output = OutputSpec()
     control: dict[str, Any] = {}
     if de is not None:
+        doc.check(de)
+        _check_annotations(doc, de)
+        start = doc.attr(de, "startTime", kind=float, default=0.0)
+        stop = doc.attr(de, "stopTime", kind=float)
         annotation = "ssd:Annotations/ssc:Annotation[@type='{}']/"
-        fs = de.find(annotation.format(OSP_ANNOTATION) + "osp:Algorithm/osp:FixedStepAlgorithm", NS)
-        if step is None and fs is not None:
-            step = float(fs.get("baseStepSize"))
+        osp = de.find(annotation.format(OSP_ANNOTATION) + "osp:Algorithm", NS)
+        if osp is not None:
+            algorithms = [tag(a) for a in osp]
+            if algorithms != ["osp:FixedStepAlgorithm"]:
+                raise ConfigError(f"{doc.where(osp)}: the OSP algorithm {', '.join(algorithms) or '(none)'} is not "
+                                  "supported; osp:FixedStepAlgorithm is")
+            fixed = osp.find("osp:FixedStepAlgorithm", NS)
+            base = doc.attr(fixed, "baseStepSize", kind=float, required=True)
+            step = base if step is None else step
         ours = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Experiment", NS)
         if ours is not None:
-            algorithm = ours.get("algorithm", algorithm)
-            approximation = ours.get("inputApproximation", approximation)
-            order = ours.get("order", "").split()
-            per_comp = dict(item.split(":", 1) for item in ours.get("componentInputApproximation", "").split())
+            algorithm = doc.attr(ours, "algorithm", default=algorithm)
+            approximation = doc.attr(ours, "inputApproximation", default=approximation)
+            order = doc.attr(ours, "order", default="").split()
+            items = doc.attr(ours, "componentInputApproximation", default="").split()
+            if any(":" not in item for item in items):
+                raise ConfigError(f"{doc.where(ours)}: componentInputApproximation={' '.join(items)!r} is not a "
+                                  "list of component:approximation")
+            per_comp = dict(item.rsplit(":", 1) for item in items)
             if ours.get("coupling"):
                 try:
                     coupling = Coupling(**json.loads(ours.get("coupling")))
                 except (ValueError, TypeError) as exc:
                     raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's coupling "
                                       f"{ours.get('coupling')!r} is not [experiment.coupling] as JSON: {exc}") from None
-        control = _step_control(de.find(annotation.format(COSIM_ANNOTATION) + "cosim:StepControl", NS),
+        control = _step_control(doc, de.find(annotation.format(COSIM_ANNOTATION) + "cosim:StepControl", NS),
                                 de.find(annotation.format(COSIM_ANNOTATION) + "cosim:RealTime", NS))
         out = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Output", NS)
         if out is not None:
-            variables = out.get("variables")
-            output = OutputSpec(variables=None if variables is None else json.loads(variables),
-                                every=int(out.get("every", 1)), precision=int(out.get("precision", 12)))
+            output = OutputSpec(variables=_json(doc, out, "variables", list),
+                                every=doc.attr(out, "every", kind=int, default=1),
+                                precision=doc.attr(out, "precision", kind=int, default=12))
     if step is None and default_steps:
         step = min(default_steps)
     if step is None:
@@ -263,16 +413,32 @@ def _read_experiment(de: ET.Element | None, where: str, step: float | None, stop
     return experiment, order, per_comp, output
 
 
-def _step_control(element: ET.Element | None, real_time: ET.Element | None) -> dict[str, Any]:
+def _json(doc: Document, el: ET.Element, name: str, kind: type) -> Any:
+    """A JSON attribute our export wrote (None when absent), checked to be of `kind`."""
+    raw = doc.attr(el, name)
+    if raw is None:
+        return None
+    try:
+        value = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{doc.where(el)}: {name}={raw!r} is not JSON: {exc}") from None
+    if not isinstance(value, kind):
+        raise ConfigError(f"{doc.where(el)}: {name}={raw!r} is not a JSON {kind.__name__}")
+    return value
+
+
+def _step_control(doc: Document, element: ET.Element | None, real_time: ET.Element | None) -> dict[str, Any]:
     """The step_control and real_time our export stored (checked with the experiment)."""
     out: dict[str, Any] = {}
     if element is not None:
         out["step_control"] = StepControl(
-            tolerance=float(element.get("tolerance")), min_step=float(element.get("minStep")),
-            max_step=float(element.get("maxStep")), method=element.get("method"),
-            bonds=tuple(tuple(b) for b in json.loads(element.get("bonds", "[]"))))
+            tolerance=doc.attr(element, "tolerance", kind=float, required=True),
+            min_step=doc.attr(element, "minStep", kind=float, required=True),
+            max_step=doc.attr(element, "maxStep", kind=float, required=True),
+            method=doc.attr(element, "method", required=True),
+            bonds=tuple(tuple(b) for b in _json(doc, element, "bonds", list) or []))
     if real_time is not None:
-        out["real_time"] = float(real_time.get("factor"))
+        out["real_time"] = doc.attr(real_time, "factor", kind=float, required=True)
     return out
 
 

@@ -214,8 +214,8 @@ def test_import_errors(tmp_path, build_test_fmu):
             zf.write(build_test_fmu("first_order_lag", "2.0"), "resources/lag.fmu")
         return path
 
-    nested = FOREIGN.replace('<ssd:Component name="b"', '<ssd:System name="inner"/><ssd:Component name="b"')
-    with pytest.raises(ConfigError, match="nested systems"):
+    nested = FOREIGN.replace('<ssd:Component name="b"', '<ssd:System/><ssd:Component name="b"')
+    with pytest.raises(ConfigError, match="<ssd:System>: attribute 'name' is missing"):
         load_ssp(package(nested, "nested.ssp"))
     missing = FOREIGN.replace('source="resources/lag.fmu" type', 'source="resources/none.fmu" type')
     with pytest.raises(ConfigError, match="not found in the package"):
