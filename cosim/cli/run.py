@@ -31,6 +31,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "steps are counted in the summary (also [experiment] real_time)")
     r.add_argument("--no-native", action="store_true",
                    help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
+    r.add_argument("--record", action="append", metavar="PATTERN",
+                   help="record these signals instead of [output] variables: shell patterns over component.variable "
+                   "(repeatable or comma-separated; 'plant.*', 'sub.*.y')")
+    add_no_validate(r)
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
@@ -39,6 +43,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
     add_set(v, "override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
+    add_no_validate(v)
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_validate)
 
@@ -50,6 +55,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _expect_kind(args.scenario, "run")
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
               isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
     if args.timeout is not None and not args.timeout > 0:
@@ -81,6 +87,25 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def add_no_validate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-validate", action="store_true",
+                        help="load every FMU without fmpy's model-description validation (as validate = false "
+                        "per component; for an SSP's FMUs with a harmless schema deviation)")
+
+
+def _command_line_options(sc, args: argparse.Namespace) -> None:
+    """--no-validate and --record, applied to the loaded scenario (TOML or SSP alike)."""
+    if args.no_validate:
+        for spec in sc.components.values():
+            spec.validate = False
+    record = getattr(args, "record", None)
+    if record:
+        patterns = [p.strip() for arg in record for p in arg.split(",")]
+        if not all(patterns):
+            raise ConfigError(f"--record {','.join(record)!r}: an empty pattern; give component.variable patterns")
+        sc.output = dataclasses.replace(sc.output, variables=patterns, where="--record: ")
+
+
 def _notes(sc, execution, result) -> list[str]:
     """The scenario's and the run's notes, once each, then the warnings each component logged."""
     warned = (comp.warnings_note() for comp in execution.system.components)
@@ -110,6 +135,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     _expect_kind(args.scenario, "validate")
     sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     execution = sc.execution(csv=False, keep=False)
     result = execution.validate()
     system = execution.system
