@@ -1,6 +1,7 @@
 """SSP 1.0 export: a scenario written as an .ssp package (cosim.formats.ssp_import reads it back).
 
-An exported package holds ``SystemStructure.ssd`` (one system: FMU components with their connectors,
+An exported package holds ``SystemStructure.ssd`` (one flat system; a scenario imported from a nested package
+keeps its flattened component names such as ``sub.g``: FMU components with their connectors,
 parameter bindings, connections with linear transformations, and the default experiment) and the
 FMUs under ``resources/``. Parameter values are inline ``ssd:ParameterValues`` or, on request, one
 ``.ssv`` file per component. The fixed step goes into the Open Simulation Platform annotation
