@@ -26,7 +26,7 @@ def fmu_build_dir() -> Path:
 def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     """`build_test_fmu(name, fmi_version="2.0") -> Path` of the FMU for tests/fmus/<name>, built once per session.
 
-    Test models: first_order_lag, dahlquist, gain, integrator, counter, crasher, stopper, deadline, sampler
+    Test models: first_order_lag, dahlquist, gain, twin, integrator, counter, crasher, stopper, deadline, sampler
     (see tests/fmus/*/model.toml).
     """
     from fmus.build import build_fmu

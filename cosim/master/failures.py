@@ -35,7 +35,8 @@ class StepFailures:
         self.fail(i, self.plan.components[i].component.status_error(function, status))
 
     def nonfinite(self, i: int) -> None:
-        """A float output of component i is not a finite number: name the variables."""
+        """The sum of component i's float outputs is not finite (the steps' one test per component): fail naming
+        the variables that are not finite numbers, or return when none is (finite values whose sum overflows)."""
         c = self.plan.components[i]
         values = [(v, r.buffer[j]) for r in c.reads if r.checked for j, v in enumerate(r.names)]
         wrong = [f"{v} = {x!r}" for v, x in values if not isinstance(x, (int, float)) or isinstance(x, bool)]
@@ -43,4 +44,6 @@ class StepFailures:
             raise ComponentError(f"component {c.name!r} produced a value that is not a number for a Float64/Float32 "
                                  f"output: {', '.join(wrong)}", component=c.name)
         bad = [f"{v} = {x!r}" for v, x in values if not math.isfinite(x)]
+        if not bad:
+            return
         raise ComponentError(f"component {c.name!r} produced a non-finite value: {', '.join(bad)}", component=c.name)

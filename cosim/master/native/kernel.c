@@ -107,12 +107,19 @@ static void linear(const op_t *o) {
     *prev = v;
 }
 
+/* Whether every checked output is finite: one sum in the common case; when the sum is not finite (a NaN or
+   an infinity among the values, or finite values whose sum overflows, 1e308 + 1e308), each value on its own. */
 static int finite_sum(const op_t *o) {
     const val_t *v = (const val_t *)o->src;
     double x = get_f(v[0].p, v[0].type);
     for (int32_t j = 1; j < o->nargs; j++)
         x = x + get_f(v[j].p, v[j].type);
-    return !(x - x != 0.0);
+    if (!(x - x != 0.0))
+        return 1;
+    for (int32_t j = 0; j < o->nargs; j++)
+        if (!isfinite(get_f(v[j].p, v[j].type)))
+            return 0;
+    return 1;
 }
 
 /* One operation at time t of base step k: R_DONE when fine, else why it stopped (K->status says more). */
