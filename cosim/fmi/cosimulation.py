@@ -368,6 +368,13 @@ class FMUComponent(FastPaths, Component):
     def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
 
+    def native_step(self) -> None:
+        """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
+        return None
+
+    def inner_names(self) -> Mapping[str, str]:
+        return {n: n for n in self._variables}
+
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)
         buf[:] = list(derivatives)

@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.component import Buffer, Capabilities, Component, Fetch, Flush
-from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.errors import ConfigError, CosimError, did_you_mean
 from cosim.core.tomlfile import flatten_dotted
 from cosim.core.variables import Variable
+
+if TYPE_CHECKING:
+    from cosim.core.native import NativeStep
 
 
 def parse_map(table: Any, where: str) -> dict[str, tuple[str, str | None]]:
@@ -45,8 +48,11 @@ def _is_target(value: dict) -> bool:
 class RenamedComponent(Component):
     """`inner` with its variables renamed by `mapping` (scenario name -> inner name).
 
-    Readers, writers and the stepper are the inner component's own, so the fast path is unchanged.
-    Any other attribute (model_description, is_fmi3, ...) is the inner component's.
+    Readers, writers and the stepper are the inner component's own, so the fast path is unchanged. Every
+    method and attribute of Component is forwarded here explicitly (a default of Component's would hide the
+    inner one's: __getattr__ never fires for a name Component defines; tests/fmi/test_wrapper_contract.py
+    checks it), except those computed from `variables` (variable, inputs, outputs) and `capabilities`.
+    Any other attribute (is_fmi3, reset, ...) is the inner component's, through __getattr__.
     """
 
     def __init__(self, inner: Component, mapping: Mapping[str, str | tuple[str, str | None]], where: str = "") -> None:
@@ -98,6 +104,10 @@ class RenamedComponent(Component):
     @property
     def capabilities(self) -> Capabilities:  # type: ignore[override]
         return self.inner.capabilities
+
+    @property
+    def model_description(self) -> Any:  # type: ignore[override]
+        return self.inner.model_description
 
     def inner_names(self) -> Mapping[str, str]:
         """Scenario name -> the inner component's own name, for every variable."""
@@ -158,3 +168,21 @@ class RenamedComponent(Component):
 
     def free_state(self, state: Any) -> None:
         self.inner.free_state(state)
+
+    def native_step(self) -> NativeStep | None:
+        """The inner component's native step, its input and output names the scenario's."""
+        ns = self.inner.native_step()
+        if ns is None:
+            return None
+        outer = {inner: name for name, inner in self.to_inner.items()}
+        return dataclasses.replace(ns, input_names=tuple(outer[n] for n in ns.input_names),
+                                   output_names=tuple(outer[n] for n in ns.output_names))
+
+    def status_error(self, function: str, status: int) -> CosimError:
+        return self.inner.status_error(function, status)
+
+    def warnings_note(self) -> str | None:
+        return self.inner.warnings_note()
+
+    def log_tail(self) -> str:
+        return self.inner.log_tail()

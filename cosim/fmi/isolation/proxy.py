@@ -27,7 +27,7 @@ from typing import Any
 
 from cosim.core import errors
 from cosim.core.component import Buffer, Component, Fetch, Flush
-from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.core.variables import TYPES, Variable
 from cosim.fmi import archive
 from cosim.fmi.cosimulation import FMUComponent
@@ -402,6 +402,19 @@ class IsolatedFMUComponent(Component):
     def free_state(self, state: Any) -> None:
         if self.can_get_set_state and self._proc is not None and self._dead is None:
             self._call("_free_state", state)
+
+    def native_step(self) -> None:
+        """None: the FMU steps in the worker, through the channel (stepper)."""
+        return None
+
+    def inner_names(self) -> Mapping[str, str]:
+        return self._meta.inner_names()
+
+    def status_error(self, function: str, status: int) -> CosimError:
+        """The hosted FMU's own error for `status` (a request to end the run, its log), made in the worker."""
+        if self._proc is None or self._dead is not None:
+            return super().status_error(function, status)
+        return self._rebuild(self._call("_status_error", function, status))
 
     def warnings_note(self) -> str | None:
         """The hosted FMU's warning summary (kept from the worker when it is freed)."""

@@ -57,6 +57,9 @@ class _Worker:
     def _last_error(self) -> tuple:
         return self.last_error
 
+    def _status_error(self, function: str, status: int) -> tuple:
+        return _error_payload(self.comp.status_error(function, status), trace=False)
+
     def _drop_regions(self) -> None:
         self.readers.clear()
         self.writers.clear()
@@ -208,7 +211,7 @@ def main() -> None:
         os._exit(0)
 
 
-def _error_payload(exc: BaseException) -> tuple:
+def _error_payload(exc: BaseException, trace: bool = True) -> tuple:
     """What the master needs to raise the error again: class name, message, time (a termination's) and this
-    process's traceback."""
-    return (type(exc).__name__, str(exc), getattr(exc, "time", None), traceback.format_exc())
+    process's traceback (of the exception being handled; none for an error made, not raised)."""
+    return (type(exc).__name__, str(exc), getattr(exc, "time", None), traceback.format_exc() if trace else "")
