@@ -1,7 +1,7 @@
 """SSP 1.0 export: a scenario written as an .ssp package (cosim.formats.ssp_import reads it back).
 
-An exported package holds ``SystemStructure.ssd`` (one flat system; a scenario imported from a nested package
-keeps its flattened component names such as ``sub.g``: FMU components with their connectors,
+An exported package holds ``SystemStructure.ssd`` (the system, nested where component names are dotted as
+importing a nested package makes them, cosim.formats.ssp_hierarchy: FMU components with their connectors,
 parameter bindings, connections with linear transformations, and the default experiment) and the
 FMUs under ``resources/``. Parameter values are inline ``ssd:ParameterValues`` or, on request, one
 ``.ssv`` file per component. The fixed step goes into the Open Simulation Platform annotation
@@ -31,6 +31,7 @@ from cosim.core.variables import TYPES, convert, type_name
 from cosim.fmi.mapping import RenamedComponent
 from cosim.formats.fmu_export import export_component
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario
+from cosim.formats.ssp_hierarchy import Routes, local, nested, system_lines
 from cosim.formats.ssp_xml import NS
 
 OSP_ANNOTATION = "com.opensimulationplatform"
@@ -98,8 +99,9 @@ def export_ssp(scenario: Scenario, target: str | Path, parameter_values: str = "
 def _write_package(scenario: Scenario, system: Any, target: Path, parameter_values: str, python_fmus: bool) -> Path:
     files: dict[str, bytes | Path] = {}      # archive name -> contents or the file to copy
     sources: dict[Path, str] = {}            # FMU file -> its archive name
-    elements: list[str] = []
+    elements: dict[str, list[str]] = {}           # component -> its ssd:Component lines
     fmu_names: dict[str, Mapping[str, str]] = {}   # component -> scenario name -> FMU name
+    hierarchy = nested(scenario.components)
     with tempfile.TemporaryDirectory(prefix="cosim-ssp-") as tmp:
         for name, spec in scenario.components.items():
             comp = system.component(name)
@@ -108,10 +110,14 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
             if path not in sources:
                 sources[path] = _resource_name(path, set(sources.values()))
                 files[sources[path]] = path
-            elements += _component_element(scenario, system, spec, comp, sources[path], fmu_names[name],
-                                           parameter_values, files)
-        files["SystemStructure.ssd"] = _ssd_text(scenario, system, elements,
-                                                 _connection_elements(system, fmu_names)).encode()
+            elements[name] = _component_element(scenario, system, spec, comp, sources[path], fmu_names[name],
+                                                parameter_values, files, local(name) if hierarchy else name)
+        routes = Routes()
+        for c in system.connections:
+            var = system.component(c.src).variable(c.src_var)
+            routes.add(c, fmu_names[c.src][c.src_var], fmu_names[c.dst][c.dst_var], _type_element(var), not hierarchy)
+        files["SystemStructure.ssd"] = _ssd_text(scenario, system, system_lines(scenario.path.stem, "", elements,
+                                                                                routes)).encode()
         _zip(files, target)
     return target
 
@@ -144,17 +150,17 @@ def _resource_name(path: Path, taken: set[str]) -> str:
 
 
 def _component_element(scenario: Scenario, system: Any, spec: ComponentSpec, comp: Any, source: str,
-                       to_inner: Mapping[str, str], parameter_values: str, files: dict) -> list[str]:
-    """One ssd:Component: connectors, parameter bindings (inline or an .ssv file added to `files`), annotations."""
+                       to_inner: Mapping[str, str], parameter_values: str, files: dict, local: str) -> list[str]:
+    """One ssd:Component named `local` in its system: connectors, parameter bindings (inline or an .ssv file
+    added to `files`), annotations."""
     name = spec.name
-    lines = [f'      <ssd:Component name={quoteattr(name)} type="{FMU_TYPE}" source={quoteattr(source)}>',
+    lines = [f'      <ssd:Component name={quoteattr(local)} type="{FMU_TYPE}" source={quoteattr(source)}>',
              "        <ssd:Connectors>"]
     for var in comp.variables.values():
         if var.causality not in ("input", "output", "parameter") or var.kind == "clock":
             continue
-        unit = f" unit={quoteattr(var.unit)}" if var.unit and var.kind == "float" else ""
         lines.append(f"          <ssd:Connector name={quoteattr(to_inner[var.name])} kind=\"{var.causality}\">"
-                     f"<ssc:{_SSC_TYPES[var.kind]}{unit}/></ssd:Connector>")
+                     f"{_type_element(var)}</ssd:Connector>")
     lines.append("        </ssd:Connectors>")
     values = []
     if spec.fmu is not None:
@@ -186,20 +192,13 @@ def _component_element(scenario: Scenario, system: Any, spec: ComponentSpec, com
     return lines + ["      </ssd:Component>"]
 
 
-def _connection_elements(system: Any, fmu_names: Mapping[str, Mapping[str, str]]) -> list[str]:
-    connections = []
-    for c in system.connections:
-        attrs = (f"startElement={quoteattr(c.src)} startConnector={quoteattr(fmu_names[c.src][c.src_var])} "
-                 f"endElement={quoteattr(c.dst)} endConnector={quoteattr(fmu_names[c.dst][c.dst_var])}")
-        if c.has_conversion:
-            connections.append(f"      <ssd:Connection {attrs}><ssc:LinearTransformation factor=\"{c.gain!r}\" "
-                               f"offset=\"{c.offset!r}\"/></ssd:Connection>")
-        else:
-            connections.append(f"      <ssd:Connection {attrs}/>")
-    return connections
+def _type_element(var: Any) -> str:
+    """The ssc type element of a connector for `var` (with its unit)."""
+    unit = f" unit={quoteattr(var.unit)}" if var.unit and var.kind == "float" else ""
+    return f"<ssc:{_SSC_TYPES[var.kind]}{unit}/>"
 
 
-def _ssd_text(scenario: Scenario, system: Any, elements: list[str], connections: list[str]) -> str:
+def _ssd_text(scenario: Scenario, system: Any, system_xml: list[str]) -> str:
     """SystemStructure.ssd: the system and the default experiment with the OSP and exo-cosim annotations."""
     exp = scenario.experiment
     order = " ".join(scenario.order)
@@ -209,10 +208,7 @@ def _ssd_text(scenario: Scenario, system: Any, elements: list[str], connections:
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<ssd:SystemStructureDescription " + " ".join(f'xmlns:{p}="{u}"' for p, u in NS.items() if p != "ssm")
         + f' version="1.0" name={quoteattr(scenario.path.stem)} generationTool="exo-cosim">',
-        f"  <ssd:System name={quoteattr(scenario.path.stem)}>",
-        "    <ssd:Elements>", *elements, "    </ssd:Elements>",
-        *(["    <ssd:Connections>", *connections, "    </ssd:Connections>"] if connections else []),
-        "  </ssd:System>",
+        *system_xml,
         f'  <ssd:DefaultExperiment startTime="{exp.start!r}" stopTime="{exp.stop!r}">',
         "    <ssd:Annotations>",
         f'      <ssc:Annotation type="{OSP_ANNOTATION}"><osp:Algorithm><osp:FixedStepAlgorithm '

@@ -132,8 +132,12 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         components[name].input_approximation = approx
     notes += [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
     apply_overrides(components, overrides)
+    unknown = [n for n in order if n not in components]
+    if unknown:
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's order names {unknown[0]!r}, which is not a "
+                          f"component{did_you_mean(unknown[0], components)}")
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
+                    output=output, events=[], order=order, notes=notes)
 
 
 @dataclass
@@ -397,6 +401,8 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
             output = OutputSpec(variables=_json(doc, out, "variables", list),
                                 every=doc.attr(out, "every", kind=int, default=1),
                                 precision=doc.attr(out, "precision", kind=int, default=12))
+            if output.every < 1:
+                raise ConfigError(f"{doc.where(out)}: every={output.every!r} must be >= 1")
     if step is None and default_steps:
         step = min(default_steps)
     if step is None:
@@ -448,9 +454,21 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
         options = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not JSON: {exc}") from None
+    if not isinstance(options, dict):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not a JSON object: {text!r}")
     unknown = set(options) - set(COMPONENT_OPTIONS)
     if unknown:
         raise ConfigError(f"{where}: unknown {COSIM_ANNOTATION} options {sorted(unknown)}; known: {COMPONENT_OPTIONS}")
+    kinds = {"solver": (dict,), "validate": (bool,), "isolate": (bool, type(None)), "map": (dict,),
+             "timeout": (int, float, type(None))}
+    for key, allowed in kinds.items():
+        if key in options and (not isinstance(options[key], allowed) or key == "timeout" and
+                               isinstance(options[key], bool)):
+            raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option {key} = {options[key]!r} is not "
+                              f"{' or '.join('null' if t is type(None) else t.__name__ for t in allowed)}")
+    if not all(isinstance(v, str) or isinstance(v, list) and len(v) == 2 for v in options.get("map", {}).values()):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option map = {options['map']!r} is not a map of names "
+                          "to 'name' or ['name', 'unit']")
     spec.interface = _interface(options.get("interface", spec.interface), where)
     spec.solver = dict(options.get("solver", {}))
     spec.validate = bool(options.get("validate", True))

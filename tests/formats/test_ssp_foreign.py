@@ -195,9 +195,20 @@ def test_nested_systems_are_flattened(package):
 
 
 def test_round_trip_of_a_nested_package(package, tmp_path):
-    """Import -> export -> import gives the same flat system, and the same CSV byte for byte."""
+    """Import -> export -> import gives the same system, and the same CSV byte for byte; the export keeps the
+    hierarchy (g inside system sub, reached through sub's connectors)."""
+    import xml.etree.ElementTree as ET
+
+    from cosim.formats.ssp_xml import NS
+
     first = load_ssp(package(NESTED, files={"resources/sink.ssv": SINK_SSV}))
-    again = load_ssp(export_ssp(first, tmp_path / "again.ssp"))
+    exported = export_ssp(first, tmp_path / "again.ssp")
+    root = ET.fromstring(zipfile.ZipFile(exported).read("SystemStructure.ssd"))
+    sub = root.find("ssd:System/ssd:Elements/ssd:System[@name='sub']", NS)
+    assert [c.get("name") for c in sub.findall("ssd:Elements/ssd:Component", NS)] == ["g"]
+    assert {(c.get("name"), c.get("kind")) for c in sub.findall("ssd:Connectors/ssd:Connector", NS)} == \
+        {("g.u", "input"), ("g.y", "output")}
+    again = load_ssp(exported)
     assert {n: s.parameters for n, s in again.components.items()} == \
         {n: s.parameters for n, s in first.components.items()}
     strip = lambda conns: sorted((c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0)) for c in conns)
@@ -245,6 +256,16 @@ CONNECTED = HEAD + """<ssd:System name="Root"><ssd:Elements>""" + gain("a") + ga
   <ssd:Connections><ssd:Connection startElement="a" startConnector="y" endElement="b" endConnector="u">
     <ssc:LinearTransformation factor="2.0"/></ssd:Connection></ssd:Connections></ssd:System>""" + TAIL
 
+
+
+def _ours(element: str) -> str:
+    """CONNECTED with our own experiment annotation holding `element`."""
+    return CONNECTED.replace('<ssc:Annotation type="org.openmodelica">',
+                             '<ssc:Annotation type="org.exo-cosim">' + element + "</ssc:Annotation>"
+                             '<ssc:Annotation type="org.openmodelica">').replace(
+        "xmlns:oms=", 'xmlns:cosim="https://github.com/exo-cosim/ssp-annotations" xmlns:oms=')
+
+
 MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('factor="2.0"', 'factor="two"'), r"line \d+: <ssc:LinearTransformation>: factor='two' is not a number"),
     (CONNECTED.replace(' startConnector="y"', ""), "attribute 'startConnector' is missing"),
@@ -283,6 +304,13 @@ MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="resources/../../gain.fmu"', 1),
      "leads outside the package"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="http://example.org/gain.fmu"', 1), "a URI"),
+    (_ours('<cosim:Output every="0"/>'), "every=0 must be >= 1"),
+    (_ours('<cosim:Output every="often"/>'), "every='often' is not an integer"),
+    (_ours('<cosim:Experiment order="a c"/>'), "order names 'c', which is not a component"),
+    (_ours("").replace("</ssd:Connectors>\n  <ssd:ElementGeometry",
+                       "</ssd:Connectors><ssd:Annotations><ssc:Annotation type=\"org.exo-cosim\"><cosim:Component "
+                       "options='{\"validate\": \"no\"}'/></ssc:Annotation></ssd:Annotations>\n  <ssd:ElementGeometry", 1),
+     "option validate = 'no' is not bool"),
     (CONNECTED.replace('<?xml version="1.0" encoding="UTF-8"?>',
                        '<?xml version="1.0"?><!DOCTYPE x [<!ENTITY e "e">]>'), "DOCTYPE"),
 ]
@@ -306,3 +334,40 @@ def test_a_symlink_out_of_an_unpacked_package_is_refused(tmp_path, build_test_fm
     (folder / "SystemStructure.ssd").write_text(CONNECTED)
     with pytest.raises(ConfigError, match="leads outside the package"):
         load_ssp(folder)
+
+
+DEEP = HEAD + """<ssd:System name="Root"><ssd:Elements>
+  <ssd:System name="A"><ssd:Connectors><ssd:Connector name="o" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors>
+    <ssd:Elements>
+      <ssd:System name="B"><ssd:Connectors><ssd:Connector name="o" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors><ssd:Elements>""" + gain("g1", inline(("offset", "Real", "2"))) + gain("g3") + """</ssd:Elements>
+        <ssd:Connections><ssd:Connection startElement="g1" startConnector="y" endConnector="o"/>
+          <ssd:Connection startElement="g1" startConnector="y" endElement="g3" endConnector="u"/></ssd:Connections>
+      </ssd:System></ssd:Elements>
+    <ssd:Connections><ssd:Connection startElement="B" startConnector="o" endConnector="o"/></ssd:Connections>
+  </ssd:System>
+  <ssd:System name="C"><ssd:Connectors><ssd:Connector name="i" kind="input"><ssc:Real/></ssd:Connector></ssd:Connectors>
+    <ssd:Elements>""" + gain("g2", inline(("k", "Real", "3"))) + """</ssd:Elements>
+    <ssd:Connections><ssd:Connection startConnector="i" endElement="g2" endConnector="u"/></ssd:Connections>
+  </ssd:System>
+  """ + gain("g4") + """
+</ssd:Elements><ssd:Connections>
+  <ssd:Connection startElement="A" startConnector="o" endElement="C" endConnector="i">
+    <ssc:LinearTransformation factor="0.5" offset="0.25"/></ssd:Connection>
+  <ssd:Connection startElement="A" startConnector="o" endElement="g4" endConnector="u"/>
+</ssd:Connections></ssd:System>""" + TAIL
+
+
+def test_two_levels_deep_and_back(package, tmp_path):
+    """A.B.g1 feeds C.g2 through three system connectors (x 0.5 + 0.25), A.B.g3 inside B and g4 at the root:
+    g2.y = 3 (0.5 * 2 + 0.25) = 3.75; exported and imported again, the same connections and CSV bytes."""
+    first = load_ssp(package(DEEP))
+    strip = lambda conns: sorted((c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0)) for c in conns)
+    assert strip(first.connections) == [("A.B.g1.y", "A.B.g3.u", 1.0, 0.0), ("A.B.g1.y", "C.g2.u", 0.5, 0.25),
+                                        ("A.B.g1.y", "g4.u", 1.0, 0.0)]
+    again = load_ssp(export_ssp(first, tmp_path / "deep.ssp"))
+    assert strip(again.connections) == strip(first.connections)
+    a = first.execution(csv=tmp_path / "a.csv").execute()
+    again.execution(csv=tmp_path / "b.csv").execute()
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert pd.read_csv(tmp_path / "a.csv")["C.g2.y"].iloc[-1] == 3.75 and a.rows == 11
