@@ -165,7 +165,7 @@ int core_do_step(ModelCore *c, double t, double h)
 {
     int status = MODEL_OK;
     int n = substep_count(c, h);
-    double x[MODEL_N_STATES + 1], xs[MODEL_N_STATES + 1], k[4][MODEL_N_STATES + 1];
+    double x[MODEL_N_STATES + 1], xs[MODEL_N_STATES + 1], k[4][MODEL_N_STATES + 1] = {{0.0}};   /* zeroed: the error path reads k before it returns */
 
     for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
         c->input_start[i] = *field(&c->m, MODEL_REAL_INPUT_OFFSETS[i]);
