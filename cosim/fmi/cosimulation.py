@@ -331,10 +331,8 @@ class FMUComponent(FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-
     def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        """The error for a bad status; for fmi2DoStep returning Discard with fmi2Terminated true, the
-        (normal) end of the simulation the FMU asked for instead."""
+        """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
             ended = self._fmi2_terminated()
@@ -353,7 +351,6 @@ class FMUComponent(FastPaths, Component):
         """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
         (fmi2Terminated)) with the time it reached (fmi2LastSuccessfulTime), or None if it did not ask."""
         from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
-
         try:
             if not self._fmu.getBooleanStatus(fmi2Terminated):
                 return None
@@ -367,10 +364,6 @@ class FMUComponent(FastPaths, Component):
 
     def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
-
-    def native_step(self) -> None:
-        """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
-        return None
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}

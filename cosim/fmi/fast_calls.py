@@ -23,6 +23,10 @@ class FastPaths:
     """The fast-path half of FMUComponent (cosim.fmi.cosimulation), which provides instance, dll, is_fmi3,
     variable(), _function(), _call(), _normalised(), _offsets(), _arrays and _status_error()."""
 
+    def native_step(self) -> None:
+        """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
+        return None
+
     def _real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
         vrs = []
         for n in names:
