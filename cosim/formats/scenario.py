@@ -158,6 +158,7 @@ class Scenario:
                 system.add(comp, spec.step_multiplier, spec.input_approximation)
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
+            self.refuse_set_on_driven_inputs(system)
             system.stepping_order()
             self.check_output_variables(system)
         except BaseException:
@@ -165,6 +166,19 @@ class Scenario:
                 comp.free()
             raise
         return system
+
+    def refuse_set_on_driven_inputs(self, system: System) -> None:
+        """--set on an input a connection drives would be overwritten by the connection before the first step, so the
+        run would ignore it silently (Simulation.set refuses the same)."""
+        for spec in self.components.values():
+            for key, option in spec.set_options.items():
+                var = system.component(spec.name).variables.get(key)
+                driver = next((c for c in system.inputs_of(spec.name) if var is not None and c.dst_var == var.name),
+                              None)
+                if driver is not None:
+                    raise ConfigError(f"--set {option.option}: {spec.name}.{key} is driven by the connection from "
+                                      f"{driver.src}.{driver.src_var}, which overwrites it every step; set the "
+                                      "source instead, or remove the connection")
 
     def check_output_variables(self, system: System) -> None:
         """[output] variables against the built system; a typo names the file and the key."""

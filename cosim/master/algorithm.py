@@ -147,7 +147,8 @@ class FixedStepAlgorithm:
 
     def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
         """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any
-        communication step and its outputs change only when a whole internal step fits. A note says so;
+        communication step. What it does with a partial internal step (wait for a whole one, as tests/fmus/sampler,
+        or interpolate, or take a shorter one) it does not declare, so the note says only what is known;
         `strict_fixed_step` makes it an error."""
         fixed = comp.fixed_internal_step
         if not fixed:
@@ -160,8 +161,9 @@ class FixedStepAlgorithm:
                               f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
                               f"multiple of it (strict_fixed_step = true): choose the base step or its "
                               "step_multiplier accordingly")
-        self.notes.append(f"outputs of {name} change only every {fixed * 1e3:g} ms (its fixedInternalStepSize), "
-                          f"its communication step is {h * 1e3:g} ms")
+        self.notes.append(f"{name} declares a fixedInternalStepSize of {fixed * 1e3:g} ms; its communication step of "
+                          f"{h * 1e3:g} ms is no whole multiple of it, so how its outputs follow depends on how the "
+                          "FMU handles the partial internal step (strict_fixed_step = true makes this an error)")
 
     def _nonfinite(self, i: int) -> None:
         self.failures.nonfinite(i)

@@ -16,7 +16,8 @@ one whose error did not fall when it was shortened (a jump): both are counted.
 
 Break points, which a step never crosses: the stop time (and any time run_until is asked for), the base steps
 at which a manipulator (timed events, ramps) acts, and the sample instants of components with a fixed sample
-time: step_multiplier N > 1 (period N * [experiment] step) or, else, a declared fixedInternalStepSize. Such a
+time: step_multiplier N > 1 (period N * [experiment] step) or, for an FMU that cannot handle variable steps, its
+declared fixedInternalStepSize (an FMU that can follows the variable step, whatever its internal step). Such a
 component steps exactly one period from each of its sample instants, in the macro step that starts there (as in
 fixed-step multi-rate), holds its inputs in between, and is left out of the error estimate (its held outputs
 change by design; no step size makes that smaller). It may be one that cannot handle variable steps: it always
@@ -41,9 +42,15 @@ _EPS = 1e-9     # relative: times closer than this (of the step) are the same in
 
 
 def sample_period(c: ComponentPlan, base_step: float) -> float | None:
-    """The fixed sample time of c (None: it follows the variable step)."""
+    """The fixed sample time of c (None: it follows the variable step).
+
+    An FMU's fixedInternalStepSize is no sample time (FMI 3.0: it takes any communication step), so it is one
+    only for an FMU that cannot handle variable steps: stepping it by its internal step is the one way to run it.
+    """
     if c.multiplier > 1:
         return base_step * c.multiplier
+    if c.component.capabilities.can_handle_variable_step:
+        return None
     return c.component.fixed_internal_step or None
 
 
@@ -268,6 +275,11 @@ class VariableStepLoop:
         if self.jumps:
             text += (f"; {self.jumps} steps accepted above the tolerance because their error did not fall with the "
                      "step (a jump in a coupling signal)")
+        held = [f"{c.name} (every {p * 1e3:g} ms)" for c, p in zip(self.plan.components, self.period)
+                if p is not None and c.multiplier == 1]
+        if held:
+            text += (f"; stepped by their fixedInternalStepSize with inputs held in between, as they cannot handle "
+                     f"variable steps: {', '.join(held)}")
         return text
 
     def free(self) -> None:

@@ -47,7 +47,8 @@ def test_a_1ms_scenario_runs_with_a_10ms_fixed_internal_step(tmp_path, capsys, s
     code, _, df = _run(tmp_path, sampler, table)
     out = capsys.readouterr().out
     assert code == 0
-    assert "outputs of m change only every 10 ms (its fixedInternalStepSize), its communication step is 1 ms" in out
+    assert ("m declares a fixedInternalStepSize of 10 ms; its communication step of 1 ms is no whole multiple of it"
+            in out)
     assert len(df) == 36
     t = df["time"].to_numpy()
     reached = np.array([0.01 * math.floor(x / 0.01 + 1e-9) for x in t])
