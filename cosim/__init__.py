@@ -1,7 +1,7 @@
 """cosim: a fixed-step FMI co-simulation engine for FMUs and Python components.
 
     from cosim import load_scenario, run_scenario
-    df = run_scenario(load_scenario("scenarios/paper_smc_2hz.toml"))
+    df = run_scenario(load_scenario("scenarios/paper_smc_2hz.toml"))   # csv=True also writes [output] csv
 
 or build a system in code with System, FMUComponent and PythonComponent subclasses.
 

@@ -36,14 +36,17 @@ class Simulation:
     `source` is an Execution or anything with .execution(csv=, progress=, keep=) (a Scenario). Entering
     initialises every component and starts observers and manipulators; leaving terminates and frees them
     (also after an error). Between, step(n) and advance_to(t) take base steps, get/set read and change
-    values, results() gives the rows recorded so far. Events, observers and manipulators run as in a run."""
+    values, results() gives the rows recorded so far. Events, observers and manipulators run as in a run.
+
+    No file is written unless asked, as fmpy.simulate_fmu: `csv` = a path writes there, True writes to the
+    scenario's [output] csv (which `cosim run` uses); None or False writes none."""
 
     def __init__(self, source: Execution | ExecutionSource, *, csv: str | Path | None | bool = None,
                  progress: bool = False, debug: bool = False, timeout: float | None = None,
                  observers: Sequence[Observer] = (), manipulators: Sequence[Manipulator] = (),
                  keep: bool = True) -> None:
         execution = source if isinstance(source, Execution) else \
-            source.execution(csv=csv, progress=progress, keep=keep)
+            source.execution(csv=_csv_target(csv), progress=progress, keep=keep)
         execution.debug = execution.debug or debug
         if timeout is not None:
             execution.timeout = timeout
@@ -99,6 +102,9 @@ class Simulation:
         k = max(0, math.ceil((t - exp.start) / exp.step - 1e-9))
         if k > exp.n_steps:
             raise ConfigError(f"advance_to({t!r}): past the stop time {exp.stop:g} s")
+        if k < self.execution.k:
+            raise ConfigError(f"advance_to({t!r}): the simulation is already at t = {self.time:.12g} s and cannot go "
+                              "back in time")
         self.execution.run_steps(k)
 
     def run(self) -> RunResult:
@@ -152,6 +158,13 @@ class Simulation:
             raise ConfigError("the simulation is not running: use it as `with Simulation(...) as sim:`")
 
 
+def _csv_target(csv: str | Path | bool | None) -> str | Path | None | bool:
+    """Simulation's `csv` as Scenario.execution takes it (None there is the scenario's [output] csv)."""
+    if csv is True:
+        return None
+    return False if csv is None or csv is False else csv
+
+
 def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
              algorithm: str = "gauss-seidel", record: Sequence[str] | None = None, **options):
     """Run the system and return the recorded signals as a pandas DataFrame (see Execution for the options)."""
@@ -163,11 +176,11 @@ def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float 
     return Execution(system, exp, record=record, **options).run()
 
 
-def run_scenario(scenario: Any, csv: str | Path | None = None, progress: bool = False,
+def run_scenario(scenario: Any, csv: str | Path | bool | None = None, progress: bool = False,
                  keep: bool = True):
     """Run a loaded scenario (cosim.formats.scenario.Scenario); return the recorded DataFrame.
 
-    `csv` overrides the scenario's [output] csv; pass False to write no file.
+    No file unless asked: `csv` = a path writes the CSV there, True to the scenario's [output] csv.
     """
     with Simulation(scenario, csv=csv, progress=progress, keep=keep) as sim:
         sim.run()

@@ -86,3 +86,32 @@ fmu = "{gain_fixed_step}"
     df = pd.read_csv(tmp_path / "o.csv")
     assert (df["g.y"] - df["time"]).abs().max() < 1e-12
     assert df["time"].diff().max() > 0.05
+
+
+def test_simulation_writes_no_csv_unless_asked(tmp_path):
+    """Simulation and run_scenario write no file by default (one overwrote a user's results/...csv)."""
+    from cosim import Simulation, load_scenario, run_scenario
+
+    path = tmp_path / "lag.toml"
+    path.write_text(LAG + '\n[output]\ncsv = "kept.csv"\n')
+    (tmp_path / "kept.csv").write_text("the user's own results\n")
+    with Simulation(load_scenario(path)) as sim:
+        sim.run()
+    df = run_scenario(load_scenario(path))
+    assert (tmp_path / "kept.csv").read_text() == "the user's own results\n"
+    with Simulation(load_scenario(path), csv=tmp_path / "asked.csv") as sim:
+        sim.run()
+    assert pd.read_csv(tmp_path / "asked.csv")["lag.y"].iloc[-1] == pytest.approx(df["lag.y"].iloc[-1], rel=1e-11)
+    run_scenario(load_scenario(path), csv=True)
+    assert pd.read_csv(tmp_path / "kept.csv")["lag.y"].iloc[-1] == pytest.approx(df["lag.y"].iloc[-1], rel=1e-11)
+
+
+def test_advance_to_a_past_time_is_an_error(lag):
+    from cosim import ConfigError, Simulation, load_scenario
+
+    with Simulation(load_scenario(lag)) as sim:
+        sim.advance_to(0.5)
+        with pytest.raises(ConfigError, match=r"advance_to\(0.2\): the simulation is already at t = 0.5 s"):
+            sim.advance_to(0.2)
+        sim.advance_to(0.5)          # the present is not the past
+        assert sim.time == pytest.approx(0.5)

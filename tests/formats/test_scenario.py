@@ -51,7 +51,7 @@ def scenario(tmp_path):
 def test_scenario_runs_with_config_merge_and_relative_paths(scenario):
     sc = load_scenario(scenario)
     assert sc.components["lag"].parameters == {"T": 0.25, "K": 3.0}
-    df = run_scenario(sc)
+    df = run_scenario(sc, csv=True)
     t = df["time"].to_numpy()
     np.testing.assert_allclose(df["lag.y"], 6.0 * (1 - np.exp(-t / 0.25)), atol=1e-12)
     on_disk = pd.read_csv(scenario.parent / "out" / "run.csv")
