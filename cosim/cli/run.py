@@ -14,12 +14,15 @@ from cosim.core.errors import ConfigError
 
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("run", help="run a scenario and write its CSV")
-    r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
+    r.add_argument("scenario", help="scenario file (.toml), an SSP package (.ssp, .ssd, or its folder), or an FMU "
+                   "(.fmu: run alone on its DefaultExperiment, as fmpy simulate does)")
     r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
                    "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
     add_set(r)
     r.add_argument("--stop-time", type=float, metavar="SECONDS",
                    help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
+    r.add_argument("--plot", action="store_true",
+                   help="also draw every recorded signal against time, into the CSV's name with .png")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
@@ -36,7 +39,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario without running it")
-    v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
+    v.add_argument("scenario", help="scenario file (.toml), an SSP package, or an FMU (.fmu)")
     add_set(v, "override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
@@ -60,6 +63,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                               "fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
@@ -78,6 +82,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
+    if args.plot:
+        from cosim.studies.plots import plot_csv
+
+        print(f"  plot -> {shown(plot_csv(csv, units=units))}")
     return 0
 
 

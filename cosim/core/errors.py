@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
+from pathlib import Path
 
 
 class CosimError(Exception):
@@ -51,3 +52,18 @@ def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     if candidates and len(candidates) <= 12:
         return " (known: " + ", ".join(candidates) + ")"
     return ""
+
+
+def nearby_files(path: str | Path, suffixes: Iterable[str] = ()) -> str:
+    """' (did you mean ...?)' over the files next to a missing `path` (with one of `suffixes`, else any), or ''."""
+    path = Path(path)
+    folder = path.parent
+    if not folder.is_dir():
+        return ""
+    wanted = {s.lower() for s in suffixes}
+    names = {f.stem: f.name for f in folder.iterdir() if f.is_file() and (not wanted or f.suffix.lower() in wanted)}
+    close = [names[n] for n in difflib.get_close_matches(path.stem, names, n=3, cutoff=0.6)]
+    close = close or [n for n in names.values() if n.lower() == path.name.lower()]
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(str(folder / c)) for c in close) + "?)"

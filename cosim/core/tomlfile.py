@@ -5,7 +5,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from cosim.core.errors import ConfigError
+from cosim.core.errors import ConfigError, nearby_files
 
 
 def read_toml(path: Path, what: str = "file") -> dict:
@@ -14,11 +14,27 @@ def read_toml(path: Path, what: str = "file") -> dict:
         with open(path, "rb") as f:
             return tomllib.load(f)
     except FileNotFoundError:
-        raise ConfigError(f"{what} not found: {str(path)!r}") from None
+        raise ConfigError(f"{what} not found: {str(path)!r}{nearby_files(path, ('.toml',))}") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{path}: TOML syntax error: {exc}") from None
     except IsADirectoryError:
         raise ConfigError(f"{str(path)!r} is a folder, not a TOML file") from None
+    except UnicodeDecodeError as exc:
+        raise ConfigError(_not_text(path, exc)) from None
+
+
+def _not_text(path: Path, exc: UnicodeDecodeError) -> str:
+    """What a file that is not UTF-8 text is: a zip archive (an FMU, an SSP package), binary data, or text in
+    another encoding (the line and byte that are not UTF-8)."""
+    data = exc.object
+    if data[:4] == b"PK\x03\x04":
+        return (f"{path}: is a zip archive (an FMU or an SSP package?), not a TOML file; an FMU runs alone as "
+                "`cosim run model.fmu`, a package as `cosim run system.ssp`: give it its .fmu or .ssp name")
+    if b"\x00" in data[:8192]:
+        return f"{path}: is a binary file, not a TOML text file"
+    line = data.count(b"\n", 0, exc.start) + 1
+    return (f"{path}: line {line}: byte 0x{data[exc.start]:02x} is not UTF-8; TOML files must be UTF-8 text "
+            "(this one is probably Latin-1 or Windows-1252): save it as UTF-8")
 
 
 def flatten_dotted(values: dict, leaf: Any = None, prefix: str = "") -> dict[str, Any]:

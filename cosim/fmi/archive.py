@@ -17,7 +17,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from cosim.core.errors import FMUError
+from cosim.core.errors import FMUError, nearby_files
 
 ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
 
@@ -65,7 +65,7 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
     path = Path(path)
     where = _where(path, name)
     if not path.exists():
-        raise FMUError(f"{where}FMU file {str(path)!r} does not exist")
+        raise FMUError(f"{where}FMU file {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}")
     if path.is_dir():
         raise FMUError(f"{where}{str(path)!r} is a folder; give the .fmu file")
     with open(path, "rb") as f:

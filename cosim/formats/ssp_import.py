@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.coupling_settings import Coupling
-from cosim.core.errors import ConfigError, FMUError
+from cosim.core.errors import ConfigError, FMUError, nearby_files
 from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.variables import TYPES, type_name
@@ -36,6 +36,8 @@ __all__ = ["COMPONENT_OPTIONS", "NS", "export_ssp", "is_ssp", "load_ssp"]   # ex
 
 def _ssd_path(path: Path) -> Path:
     """The .ssd to read for `path`: an .ssp archive (extracted to a temp dir), a folder or an .ssd file."""
+    if not path.exists():
+        raise ConfigError(f"file not found: {str(path)!r}{nearby_files(path, ('.ssp', '.ssd'))}")
     if path.is_dir():
         ssd = path / "SystemStructure.ssd"
     elif path.suffix.lower() == ".ssd":

@@ -15,6 +15,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.system import parse_connection
 from cosim.core.tomlfile import flatten_dotted, read_toml
+from cosim.fmi.archive import check_archive
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
@@ -192,6 +193,8 @@ def _default_experiment(components: dict[str, ComponentSpec], missing: list[str]
     for name, spec in components.items():
         if spec.fmu is None:
             continue
+        if not spec.resolve_fmu().exists():
+            check_archive(spec.resolve_fmu(), name)     # a missing FMU is reported as such, not as a missing stop
         try:
             de = fmpy.read_model_description(str(spec.resolve_fmu()), validate=False).defaultExperiment
         except Exception:

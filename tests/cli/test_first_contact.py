@@ -115,3 +115,108 @@ def test_advance_to_a_past_time_is_an_error(lag):
             sim.advance_to(0.2)
         sim.advance_to(0.5)          # the present is not the past
         assert sim.time == pytest.approx(0.5)
+
+
+# an FMU where a scenario goes ------------------------------------------------------------------------------
+def _fmpy_agrees(fmu: Path, csv: Path, start_values: dict | None = None) -> None:
+    """The CSV of `cosim run FMU` against fmpy.simulate_fmu on the same FMU and DefaultExperiment."""
+    import fmpy
+    import numpy as np
+
+    reference = fmpy.simulate_fmu(str(fmu), start_values=start_values or {})
+    df = pd.read_csv(csv)
+    np.testing.assert_allclose(df["time"], reference["time"], rtol=0, atol=1e-12)
+    for name in reference.dtype.names[1:]:
+        ref = reference[name].astype(float)
+        np.testing.assert_allclose(df[f"{fmu.stem}.{name}"], ref, rtol=1e-10, atol=1e-12 * max(1.0, abs(ref).max()))
+
+
+@pytest.mark.parametrize("model,version,values", [("dahlquist", "2.0", {}), ("first_order_lag", "3.0", {"u": 1.0}),
+                                                  ("counter", "3.0", {"increment": 3})])
+def test_run_an_fmu_alone_as_fmpy_simulate_does(build_test_fmu, tmp_path, capsys, model, version, values):
+    fmu = build_test_fmu(model, version)
+    csv = tmp_path / "out.csv"
+    sets = [a for k, v in values.items() for a in ("--set", f"{fmu.stem}.{k}={v}")]
+    assert main(["run", str(fmu), "-o", str(csv), "--quiet", *sets]) == 0
+    assert f"{fmu.name}: 1 component" in capsys.readouterr().out
+    _fmpy_agrees(fmu, csv, values)
+
+
+def test_run_a_plant_fmu_alone_as_fmpy_simulate_does(tmp_path):
+    from cosim.fmi.resolvers import resolve_fmu
+
+    fmu = resolve_fmu("builtin:hydraulic_servo", "3.0", tmp_path)
+    assert main(["run", str(fmu), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    _fmpy_agrees(fmu, tmp_path / "o.csv")
+
+
+def _without_step_size(build_test_fmu, tmp_path: Path, fixed: str | None) -> Path:
+    from patched_fmus import patch_model_description
+
+    def edit(xml: bytes) -> bytes:
+        xml = xml.replace(b' stepSize="0.1"', b"")
+        return xml.replace(b"<CoSimulation", f'<CoSimulation fixedInternalStepSize="{fixed}"'.encode(), 1) if fixed \
+            else xml
+    return patch_model_description(build_test_fmu("dahlquist", "3.0"), tmp_path / "nostep.fmu", edit)
+
+
+@pytest.mark.parametrize("fixed,step,note", [("0.025", 0.025, "the FMU's fixedInternalStepSize"),
+                                             (None, 0.002, "chosen as FMPy does")])
+def test_the_step_of_an_fmu_without_a_step_size(build_test_fmu, tmp_path, capsys, fixed, step, note):
+    """No DefaultExperiment stepSize: the fixedInternalStepSize, else FMPy's automatic step (1 s -> 2 ms, as
+    fmpy's auto_interval), each with a note."""
+    fmu = _without_step_size(build_test_fmu, tmp_path, fixed)
+    assert main(["run", str(fmu), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert f"step {step:g} s" in out and note in out
+    assert pd.read_csv(tmp_path / "o.csv")["time"].diff().iloc[1] == pytest.approx(step)
+
+
+def test_the_automatic_step_is_fmpys():
+    from fmpy.simulation import auto_interval
+
+    from cosim.formats.fmu_scenario import automatic_step
+
+    for span in (0.1, 0.3, 1.0, 2.0, 3.5, 10.0, 60.0, 1000.0):
+        assert automatic_step(span) == pytest.approx(auto_interval(span), rel=1e-12), span
+
+
+def test_run_an_fmu_with_plot_stop_time_and_validate_and_graph(build_test_fmu, tmp_path, capsys):
+    fmu = build_test_fmu("first_order_lag", "2.0")
+    csv = tmp_path / "lag.csv"
+    assert main(["run", str(fmu), "-o", str(csv), "--quiet", "--stop-time", "2", "--plot"]) == 0
+    assert (tmp_path / "lag.png").stat().st_size > 1000
+    assert pd.read_csv(csv)["time"].iloc[-1] == 2.0
+    assert main(["validate", str(fmu)]) == 0
+    assert "OK" in capsys.readouterr().out
+    assert main(["graph", str(fmu), "-o", str(tmp_path / "g.dot")]) == 0
+    assert "first_order_lag" in (tmp_path / "g.dot").read_text()
+
+
+@pytest.mark.parametrize("command", ["run", "validate", "graph"])
+@pytest.mark.parametrize("content,fragment", [(b"# caf\xe9 au lait\n[experiment]\nstop = 1.0\n",
+                                               "line 1: byte 0xe9 is not UTF-8"),
+                                              (b"\x7fELF\x02\x01\x00\x00\x00\x00\xff\xfe", "is a binary file"),
+                                              (b"PK\x03\x04\x14\x00\x00\x00\xc1\xff", "is a zip archive")],
+                         ids=["latin-1", "binary", "zip"])
+def test_a_file_that_is_not_utf8_text_where_a_scenario_goes(tmp_path, capsys, command, content, fragment):
+    path = tmp_path / "s.toml"
+    path.write_bytes(content)
+    out = ["-o", str(tmp_path / "o.png")] if command == "graph" else []
+    _refused(capsys, [command, str(path), *out], str(path), fragment)
+
+
+def test_a_missing_fmu_is_a_missing_file_with_did_you_mean(build_test_fmu, tmp_path, capsys):
+    import shutil
+
+    shutil.copy(build_test_fmu("dahlquist", "2.0"), tmp_path / "dahlquist.fmu")
+    (tmp_path / "s.toml").write_text('[components.m]\nfmu = "dahlquis.fmu"\n')      # no stop, no step
+    err = _refused(capsys, ["run", str(tmp_path / "s.toml")], "dahlquis.fmu' does not exist",
+                   "did you mean", "dahlquist.fmu")
+    assert "DefaultExperiment" not in err
+    _refused(capsys, ["run", str(tmp_path / "dahlquis.fmu")], "does not exist", "dahlquist.fmu")
+
+
+@pytest.mark.parametrize("name", ["nosuch.ssp", "nosuch.toml"])
+def test_validate_a_missing_file_says_file_not_found(tmp_path, capsys, name):
+    _refused(capsys, ["validate", str(tmp_path / name)], "file not found")
