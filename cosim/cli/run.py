@@ -14,12 +14,15 @@ from cosim.core.errors import ConfigError
 
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("run", help="run a scenario and write its CSV")
-    r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
+    r.add_argument("scenario", help="scenario file (.toml), an SSP package (.ssp, .ssd, or its folder), or an FMU "
+                   "(.fmu: run alone on its DefaultExperiment, as fmpy simulate does)")
     r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
                    "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
     add_set(r)
     r.add_argument("--stop-time", type=float, metavar="SECONDS",
                    help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
+    r.add_argument("--plot", action="store_true",
+                   help="also draw every recorded signal against time, into the CSV's name with .png")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
@@ -31,14 +34,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "steps are counted in the summary (also [experiment] real_time)")
     r.add_argument("--no-native", action="store_true",
                    help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
+    r.add_argument("--record", action="append", metavar="PATTERN",
+                   help="record these signals instead of [output] variables: shell patterns over component.variable "
+                   "(repeatable or comma-separated; 'plant.*', 'sub.*.y')")
+    add_no_validate(r)
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario without running it")
-    v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
+    v.add_argument("scenario", help="scenario file (.toml), an SSP package, or an FMU (.fmu)")
     add_set(v, "override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
+    add_no_validate(v)
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_validate)
 
@@ -50,6 +58,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     _expect_kind(args.scenario, "run")
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
               isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
     if args.timeout is not None and not args.timeout > 0:
@@ -60,6 +69,7 @@ def cmd_run(args: argparse.Namespace) -> int:
                               "fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
@@ -78,7 +88,30 @@ def cmd_run(args: argparse.Namespace) -> int:
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
+    if args.plot:
+        from cosim.studies.plots import plot_csv
+
+        print(f"  plot -> {shown(plot_csv(csv, units=units))}")
     return 0
+
+
+def add_no_validate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-validate", action="store_true",
+                        help="load every FMU without fmpy's model-description validation (as validate = false "
+                        "per component; for an SSP's FMUs with a harmless schema deviation)")
+
+
+def _command_line_options(sc, args: argparse.Namespace) -> None:
+    """--no-validate and --record, applied to the loaded scenario (TOML or SSP alike)."""
+    if args.no_validate:
+        for spec in sc.components.values():
+            spec.validate = False
+    record = getattr(args, "record", None)
+    if record:
+        patterns = [p.strip() for arg in record for p in arg.split(",")]
+        if not all(patterns):
+            raise ConfigError(f"--record {','.join(record)!r}: an empty pattern; give component.variable patterns")
+        sc.output = dataclasses.replace(sc.output, variables=patterns, where="--record: ")
 
 
 def _notes(sc, execution, result) -> list[str]:
@@ -110,6 +143,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     _expect_kind(args.scenario, "validate")
     sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     execution = sc.execution(csv=False, keep=False)
     result = execution.validate()
     system = execution.system
