@@ -1,6 +1,7 @@
 """SSP 1.0 export: a scenario written as an .ssp package (cosim.formats.ssp_import reads it back).
 
-An exported package holds ``SystemStructure.ssd`` (one system: FMU components with their connectors,
+An exported package holds ``SystemStructure.ssd`` (one flat system; a scenario imported from a nested package
+keeps its flattened component names such as ``sub.g``: FMU components with their connectors,
 parameter bindings, connections with linear transformations, and the default experiment) and the
 FMUs under ``resources/``. Parameter values are inline ``ssd:ParameterValues`` or, on request, one
 ``.ssv`` file per component. The fixed step goes into the Open Simulation Platform annotation
@@ -30,13 +31,8 @@ from cosim.core.variables import TYPES, convert, type_name
 from cosim.fmi.mapping import RenamedComponent
 from cosim.formats.fmu_export import export_component
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario
+from cosim.formats.ssp_xml import NS
 
-NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
-      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
-      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
-      "ssm": "http://ssp-standard.org/SSP1/SystemStructureParameterMapping",
-      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
-      "cosim": "https://github.com/exo-cosim/ssp-annotations"}
 OSP_ANNOTATION = "com.opensimulationplatform"
 COSIM_ANNOTATION = "org.exo-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
