@@ -24,7 +24,7 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.coupling_settings import Coupling
-from cosim.core.errors import ConfigError, FMUError, did_you_mean
+from cosim.core.errors import ConfigError, FMUError, did_you_mean, nearby_files
 from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.variables import TYPES, type_name
@@ -74,6 +74,8 @@ class Package:
 def _ssd_path(path: Path) -> tuple[Path, Path]:
     """The .ssd to read for `path` (an .ssp archive, extracted to a temp dir, a folder or an .ssd file) and the
     package's root folder."""
+    if not path.exists():
+        raise ConfigError(f"file not found: {str(path)!r}{nearby_files(path, ('.ssp', '.ssd'))}")
     if path.is_dir():
         ssd, root = path / "SystemStructure.ssd", path
     elif path.suffix.lower() == ".ssd":
