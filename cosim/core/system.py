@@ -9,6 +9,7 @@ from cosim.core.component import Component
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import ALGORITHMS, INPUT_APPROXIMATIONS  # noqa: F401  (their home is core.experiment)
 from cosim.core.graph import stepping_order
+from cosim.core.variables import Variable
 
 
 @dataclass(frozen=True, slots=True)
@@ -112,9 +113,15 @@ class System:
         if dvar.causality != "input":
             raise ConfigError(f"{where}{dst} is {dvar.causality!r}, not an input; a connection must end at an "
                               f"input (inputs of {dc!r}: {', '.join(self.component(dc).inputs()) or 'none'})")
-        if svar.type != dvar.type:
+        if svar.type != dvar.type and {svar.kind, dvar.kind} != {"integer", "enumeration"}:
             raise ConfigError(f"{where}type mismatch: {src} is {svar.type}, {dst} is {dvar.type}; a connection "
-                              "joins variables of the same type (no value is converted silently)")
+                              "joins variables of the same type, or an integer and an Enumeration (no value is "
+                              "converted silently)")
+        if svar.kind == "enumeration" and dvar.kind == "integer":
+            wide = [f"{n} ({v})" for n, v in svar.items if not dvar.info.lo <= v <= dvar.info.hi]
+            if wide:
+                raise ConfigError(f"{where}{src} has items {', '.join(wide)} outside {dst}'s {dvar.type} range "
+                                  f"[{dvar.info.lo}, {dvar.info.hi}]")
         if svar.kind == "clock":
             raise ConfigError(f"{where}{src} is a Clock; clocked connections are not supported")
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (gain, offset)):
@@ -193,6 +200,18 @@ class System:
     def all_outputs(self) -> list[tuple[str, str]]:
         return [(n, v) for n, m in self.members.items() for v in m.component.outputs()
                 if m.component.variables[v].kind != "clock"]
+
+
+def checked_items(src: Variable, dst: Variable) -> dict[int, str] | None:
+    """{value: item name} of the Enumeration `dst`, the values a connection from `src` may carry into it; None
+    when `dst` is no Enumeration or every value of `src` is one of them already (an Enumeration with no other
+    items). FMI 2.0 passes an Enumeration as an Integer and other masters connect the two: each value is checked."""
+    if dst.kind != "enumeration" or not dst.items:
+        return None
+    allowed = {v: n for n, v in dst.items}
+    if src.kind == "enumeration" and src.items and all(v in allowed for _, v in src.items):
+        return None
+    return allowed
 
 
 def _variable(comp: Component, name: str, where: str):

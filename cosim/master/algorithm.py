@@ -15,11 +15,11 @@ from typing import Any, Callable
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
-from cosim.core.system import System
+from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
-from cosim.master.failures import StepFailures
+from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
@@ -117,8 +117,10 @@ class FixedStepAlgorithm:
                 previous = [0.0] * len(conns)
             for j, conn in enumerate(conns):
                 src, src_index = self.slots[(conn.src, conn.src_var)]
+                allowed = checked_items(self.system.component(conn.src).variable(conn.src_var),
+                                        c.component.variable(conn.dst_var))
                 common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
-                              converts=conn.has_conversion,
+                              converts=conn.has_conversion, allowed=allowed,
                               to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list), connection=conn)
                 if linear:
                     write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
@@ -208,8 +210,12 @@ class FixedStepAlgorithm:
                                  component=c.src) from exc
         if c.has_conversion:
             v = v * c.gain + c.offset
+        dst = self.system.component(c.dst)
+        allowed = checked_items(self.system.component(c.src).variable(c.src_var), dst.variable(c.dst_var))
+        if allowed is not None and v not in allowed:
+            raise not_an_item(c, allowed, v)
         try:
-            self.system.component(c.dst).set({c.dst_var: v})
+            dst.set({c.dst_var: v})
         except CosimError:
             raise
         except Exception as exc:

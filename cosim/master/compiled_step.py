@@ -11,7 +11,7 @@ from typing import Any
 
 from cosim.core.codegen import compile_function
 from cosim.core.component import FastFunction, H, T
-from cosim.master.failures import StepFailures
+from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
 from cosim.master.step import Step
 
@@ -71,6 +71,11 @@ class _Code:
                 elif m.to_bool:
                     s = f"tobool({s})"
                 j = m.dst_index
+                if m.allowed is not None:     # into an Enumeration: the value must be one of its items
+                    self.env[f"{key}c{j}"], self.env[f"{key}a{j}"], self.env["notitem"] = m.connection, m.allowed, \
+                        not_an_item
+                    lines += [f"v = {s}", f"if v not in {key}a{j}:", f"    raise notitem({key}c{j}, {key}a{j}, v)"]
+                    s = "v"
                 if not isinstance(m, LinearMove):
                     lines.append(f"{key}[{j}] = {s}")
                     continue

@@ -2,9 +2,18 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 
 from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
+from cosim.core.system import Connection
 from cosim.master.plan import StepPlan
+
+
+def not_an_item(conn: Connection, items: Mapping[int, str], value: object) -> ComponentError:
+    """The error for a value `conn` carries into an Enumeration that is none of its `items` (value: name)."""
+    listed = ", ".join(f"{name} ({v})" for v, name in items.items())
+    return ComponentError(f"connection {conn}: {value!r} is not a value of the Enumeration {conn.dst}.{conn.dst_var} "
+                          f"(one of {listed})", component=conn.dst)
 
 
 class StepFailures:

@@ -27,6 +27,7 @@ class Move:
     converts: bool = False      # the connection has a gain or an offset (Connection.has_conversion)
     to_bool: bool = False       # a Boolean (a C int in FMI 2.0) into a Python component's list: bool(value)
     connection: Any = None      # the system's Connection it carries (iterative coupling and step control read it)
+    allowed: dict[int, str] | None = None   # into an Enumeration: its items (value: name), checked per value
 
 
 @dataclass(slots=True)

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from cosim.core.component import FastFunction
-from cosim.master.failures import StepFailures
+from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
 
 Step = Callable[[int], None]
@@ -27,6 +27,8 @@ def transfer(c: ComponentPlan) -> None:
         buf = w.buffer
         for m in w.moves:
             v = m.src[m.src_index]
+            if m.allowed is not None and v not in m.allowed:
+                raise not_an_item(m.connection, m.allowed, v)
             if m.converts:
                 v = v * m.gain + m.offset
             elif m.to_bool:

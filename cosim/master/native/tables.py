@@ -154,6 +154,8 @@ class Operations:
         for w in c.writes:
             if c_type(w.buffer) is None:
                 return "its inputs are not in C buffers"
+            if any(m.allowed is not None for m in w.moves):
+                return "an input is an Enumeration whose items Python checks"
             for fn in (w.flush, w.derivative_flush):
                 if fn is not None and _spec(fn) is None:
                     return "its inputs are set by Python code"
