@@ -18,6 +18,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_inspect(args: argparse.Namespace) -> int:
     import fmpy
 
+    from cosim.fmi.archive import check_container
     from cosim.fmi.model_description import interfaces, read_variables, unsupported_interface
     from cosim.fmi.opening import open_fmu
     from cosim.fmi.resolvers import resolve_fmu
@@ -25,6 +26,7 @@ def cmd_inspect(args: argparse.Namespace) -> int:
     path = args.fmu
     if not Path(path).exists():              # builtin:NAME and other registered prefixes
         path = str(resolve_fmu(path, args.fmi_version, Path(".")))
+    check_container(path, "fmu")   # before fmpy reads it: never a FIFO, a device or a zip bomb
     try:
         md = fmpy.read_model_description(path, validate=False)
     except Exception:

@@ -1,14 +1,18 @@
 """FMU archives checked before anything is loaded, and extracted only into a folder that is always removed.
 
 Each check turns one way an FMU file can be broken into an FMUError a user can act on: the file is
-missing, is not a zip, is a truncated zip, has an entry that would land outside the extraction
-folder, lacks or has a malformed modelDescription.xml, or has no binary for this platform (the
-message lists the platforms it has).
+missing, is not a regular file (a folder, device, FIFO), is not a zip, is a truncated zip, has an entry
+that would land outside the extraction folder, is encrypted or compressed by a method Python cannot read,
+would unpack to more than the size limits allow (a zip bomb), lacks or has a malformed
+modelDescription.xml, names its library by a path that leaves binaries/<platform>/, or has no binary for
+this platform (the message lists the platforms it has). FMU and SSP archives share these checks.
 """
 from __future__ import annotations
 
 import os
 import platform
+import re
+import stat
 import posixpath
 import shutil
 import sys
@@ -60,14 +64,90 @@ def unsafe_entry(entry: str) -> bool:
     return ".." in posixpath.normpath(entry).split("/")
 
 
-def check_archive(path: str | Path, name: str | None = None) -> None:
-    """Refuse a missing, non-zip, truncated or unsafe FMU, or one without a well-formed modelDescription.xml."""
+# Zip-bomb limits, checked on the sizes the archive declares before anything is decompressed (zipfile never
+# writes more than an entry declares: a lie fails its CRC check). Raised by environment variables.
+LIMITS = {"COSIM_ARCHIVE_MAX_TOTAL": 2 << 30,   # bytes unpacked in all
+          "COSIM_ARCHIVE_MAX_ENTRY": 1 << 30,   # bytes unpacked by one entry
+          "COSIM_ARCHIVE_MAX_RATIO": 200}       # unpacked / packed size of an entry above 1 MiB
+_RATIO_FROM = 1 << 20
+_UNITS = {"": 1, "k": 1 << 10, "kib": 1 << 10, "m": 1 << 20, "mib": 1 << 20, "g": 1 << 30, "gib": 1 << 30,
+          "t": 1 << 40, "tib": 1 << 40}
+_READABLE = (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED, zipfile.ZIP_BZIP2, zipfile.ZIP_LZMA)
+_METHODS = {9: "deflate64", 6: "implode", 93: "zstandard", 95: "xz", 98: "ppmd"}
+
+
+def limit(variable: str) -> int:
+    """A zip-bomb limit: the environment variable (a number, for sizes with KiB, MiB, GiB or TiB) or its default."""
+    text = os.environ.get(variable)
+    if text is None:
+        return LIMITS[variable]
+    match = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([a-zA-Z]*)\s*", text)
+    unit = match.group(2).lower() if match else None
+    if match is None or unit not in _UNITS or (unit and variable.endswith("RATIO")):
+        from cosim.core.errors import ConfigError
+
+        raise ConfigError(f"{variable}={text!r}: give a positive number" + (
+            "" if variable.endswith("RATIO") else " of bytes, optionally with KiB, MiB, GiB or TiB (e.g. 4GiB)"))
+    return int(float(match.group(1)) * _UNITS[unit])
+
+
+def _too_big(size: int, variable: str, what: str) -> str:
+    return (f"{what} {size:,} bytes, more than {variable} = {limit(variable):,} allows (refused before extracting, "
+            f"as a zip bomb would be; if the archive is genuine, raise the limit: {variable}=...)")
+
+
+def check_entries(zf: zipfile.ZipFile, path: Path, where: str = "") -> None:
+    """Refuse an archive that cannot be extracted safely: an entry outside the folder, an encrypted entry, an
+    unreadable compression method, or sizes beyond the zip-bomb limits."""
+    infos = zf.infolist()
+    bad = [i.filename for i in infos if unsafe_entry(i.filename)]
+    if bad:
+        raise FMUError(f"{where}{str(path)!r} is refused: the archive entry {bad[0]!r} would be written "
+                       "outside the extraction folder (absolute path or '..')")
+    for info in infos:
+        if info.flag_bits & 0x1:
+            raise FMUError(f"{where}{str(path)!r}: the archive entry {info.filename!r} is encrypted; give an archive "
+                           "without a password")
+        if info.compress_type not in _READABLE:
+            method = _METHODS.get(info.compress_type, f"method {info.compress_type}")
+            raise FMUError(f"{where}{str(path)!r}: the archive entry {info.filename!r} is compressed with "
+                           f"{method}, which cannot be read; zip it again with deflate (the default of zip tools)")
+        if info.file_size > limit("COSIM_ARCHIVE_MAX_ENTRY"):
+            raise FMUError(f"{where}{str(path)!r}: " + _too_big(info.file_size, "COSIM_ARCHIVE_MAX_ENTRY",
+                                                                 f"the entry {info.filename!r} unpacks to"))
+        ratio = info.file_size / max(info.compress_size, 1)
+        if info.file_size > _RATIO_FROM and ratio > limit("COSIM_ARCHIVE_MAX_RATIO"):
+            raise FMUError(f"{where}{str(path)!r}: the entry {info.filename!r} unpacks to {ratio:.0f} times its "
+                           f"packed size, more than COSIM_ARCHIVE_MAX_RATIO = {limit('COSIM_ARCHIVE_MAX_RATIO')} "
+                           "allows (refused before extracting, as a zip bomb would be; if the archive is genuine, "
+                           "raise the limit: COSIM_ARCHIVE_MAX_RATIO=...)")
+    total = sum(i.file_size for i in infos)
+    if total > limit("COSIM_ARCHIVE_MAX_TOTAL"):
+        raise FMUError(f"{where}{str(path)!r}: " + _too_big(total, "COSIM_ARCHIVE_MAX_TOTAL", "the archive unpacks to"))
+
+
+def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> None:
+    """Refuse a path that is missing or is not a regular file (a folder, a device such as /dev/zero, a FIFO,
+    a socket): reading one could block forever or never end."""
+    try:
+        mode = path.stat().st_mode
+    except FileNotFoundError:
+        raise FMUError(f"{where}{what} {str(path)!r} does not exist") from None
+    except OSError as exc:
+        raise FMUError(f"{where}{what} {str(path)!r} cannot be read ({exc.strerror or exc})") from None
+    if stat.S_ISDIR(mode):
+        raise FMUError(f"{where}{str(path)!r} is a folder; give the {what.split()[0]} file")
+    if not stat.S_ISREG(mode):
+        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or
+                stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+        raise FMUError(f"{where}{str(path)!r} is {kind}, not a regular file; give the {what.split()[0]} file")
+
+
+def check_container(path: str | Path, name: str | None = None) -> None:
+    """The checks of an FMU file that read no entry: a regular file, a complete zip, entries safe to extract."""
     path = Path(path)
     where = _where(path, name)
-    if not path.exists():
-        raise FMUError(f"{where}FMU file {str(path)!r} does not exist")
-    if path.is_dir():
-        raise FMUError(f"{where}{str(path)!r} is a folder; give the .fmu file")
+    check_regular_file(path, where)
     with open(path, "rb") as f:
         magic = f.read(4)
     if not zipfile.is_zipfile(path):
@@ -77,11 +157,19 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
         raise FMUError(f"{where}{str(path)!r} is not an FMU (not a zip archive)")
     try:
         with zipfile.ZipFile(path) as zf:
+            check_entries(zf, path, where)
+    except (zipfile.BadZipFile, EOFError, OSError) as exc:
+        raise FMUError(f"{where}{str(path)!r} is a truncated or damaged zip archive ({exc})") from None
+
+
+def check_archive(path: str | Path, name: str | None = None) -> None:
+    """Refuse a missing, non-zip, truncated or unsafe FMU, or one without a well-formed modelDescription.xml."""
+    path = Path(path)
+    where = _where(path, name)
+    check_container(path, name)
+    try:
+        with zipfile.ZipFile(path) as zf:
             names = zf.namelist()
-            bad = [n for n in names if unsafe_entry(n)]
-            if bad:
-                raise FMUError(f"{where}{str(path)!r} is refused: the archive entry {bad[0]!r} would be written "
-                               "outside the extraction folder (absolute path or '..')")
             if "modelDescription.xml" not in names:
                 shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
                 raise FMUError(f"{where}{str(path)!r} has no modelDescription.xml at its root "
@@ -128,6 +216,25 @@ def binary_entry(fmi_version: str, model_identifier: str) -> str:
     return f"binaries/{platform_folder(fmi_version)}/{model_identifier}{shared_library_suffix()}"
 
 
+def check_identifier(path: str | Path, fmi_version: str, model_identifier: str, name: str | None = None) -> None:
+    """Refuse a modelIdentifier that is not a plain file name: the library it names must lie in the archive's
+    binaries/<platform>/ (an absolute path or '..' would load, and run, a library from anywhere)."""
+    ident = str(model_identifier)
+    if not ident or ident in (".", "..") or any(ch in ident for ch in '/\\:\0') or os.path.isabs(ident):
+        raise FMUError(f"{_where(Path(path), name)}{str(path)!r} is refused: its modelIdentifier {ident!r} is not a "
+                       f"plain name, so the library would not be {binary_entry(fmi_version, 'NAME')} inside the "
+                       "FMU (the standard asks for a C identifier)")
+
+
+def library_inside(folder: str, fmi_version: str, model_identifier: str, name: str | None = None) -> None:
+    """After extraction: the library file resolves inside folder/binaries/<platform>/ (no link leads out)."""
+    platform_dir = Path(folder, "binaries", platform_folder(fmi_version)).resolve()
+    library = Path(folder, binary_entry(fmi_version, model_identifier)).resolve()
+    if library.parent != platform_dir:
+        raise FMUError(f"{_where(Path(folder), name)}the library {binary_entry(fmi_version, model_identifier)!r} "
+                       f"resolves to {str(library)!r}, outside the FMU's {platform_dir.name} folder; refused")
+
+
 def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name: str | None = None) -> None:
     """Refuse an FMU without a shared library for this platform; say which platforms it has."""
     path = Path(path)
@@ -157,10 +264,7 @@ def unpack(path: str | Path, prefix: str) -> str:
     folder = temp_folder(prefix)
     try:
         with zipfile.ZipFile(path) as zf:
-            bad = [n for n in zf.namelist() if unsafe_entry(n)]
-            if bad:
-                raise FMUError(f"{str(path)!r} is refused: the archive entry {bad[0]!r} would be written outside "
-                               "the extraction folder (absolute path or '..')")
+            check_entries(zf, Path(path))
             zf.extractall(folder)
     except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
         remove(folder)

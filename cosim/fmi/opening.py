@@ -20,6 +20,9 @@ def model_exchange_only(path: str | Path) -> bool:
     """Whether the FMU at `path` offers model exchange but not co-simulation."""
     import fmpy
 
+    from cosim.fmi.archive import check_container
+
+    check_container(path)          # never read a FIFO, a device or a zip bomb
     md = fmpy.read_model_description(str(path), validate=False)
     return md.coSimulation is None and md.modelExchange is not None
 
