@@ -52,6 +52,17 @@ def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path
     return path
 
 
+def _not_an_input(path: Path, inputs: list[Path], option: str = "-o") -> Path:
+    """Refuse an output file that is one of the run's inputs (the scenario, a config, an FMU, a data file):
+    writing there would destroy it."""
+    target = path.resolve()
+    for f in inputs:
+        if Path(f).resolve() == target:
+            raise ConfigError(f"{option} {shown(path)}: is an input of the run (it would be overwritten); give "
+                              "another file name, e.g. " + shown(path.with_name(path.stem + "-results.csv")))
+    return path
+
+
 def _output_dir(path: str | Path, option: str = "-o") -> Path:
     """Refuse an output folder that is an existing file or lies under one."""
     path = Path(path)

@@ -7,8 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _output_file, add_set, overrides_from, plural,
-                               progress, shown)
+from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
+                               plural, progress, shown)
 from cosim.core.errors import ConfigError
 
 
@@ -51,9 +51,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
               isolate=True if args.isolate_all else None)
     csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
-    if args.timeout is not None and not args.timeout > 0:
-        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
+    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+                        "-o" if args.output else "[output] csv")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive, finite number of seconds (no --timeout: "
+                          "no limit)")
     if args.real_time is not None:
         if not (math.isfinite(args.real_time) and args.real_time > 0):
             raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = twice as "

@@ -9,6 +9,7 @@ from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.step_control_settings import StepControl
 
 ALGORITHMS = ("gauss-seidel", "jacobi")
+MAX_STEPS = 2 ** 53     # the step index k is exact in float64 (t = start + k * step) and in the kernel's int64
 INPUT_APPROXIMATIONS = ("zoh", "linear")
 
 
@@ -41,6 +42,10 @@ class Experiment:
         if self.stop <= self.start:
             raise ConfigError(f"{where}stop ({self.stop!r}) must be after start ({self.start!r})")
         n = (self.stop - self.start) / self.step
+        if not n <= MAX_STEPS:
+            raise ConfigError(f"{where}stop - start = {self.stop - self.start!r} s in steps of {self.step!r} s is "
+                              f"{n:.3g} steps, more than a run can count (at most 2**53 = {MAX_STEPS:.3g}, where "
+                              "times k * step stay exact); choose a larger step or a shorter span")
         if abs(n - round(n)) > 1e-6 * max(1.0, n):
             raise ConfigError(f"{where}the span stop - start = {self.stop - self.start!r} s is not a whole multiple "
                               f"of step = {self.step!r} s ({n:.6g} steps); choose stop = "

@@ -56,6 +56,15 @@ class Member:
     input_approximation: str | None = None   # None: the experiment's setting
 
 
+def check_component_name(name: str, where: str = "") -> None:
+    """Refuse a component name that cannot head a column `name.variable` safely: empty, with a '.', a double
+    quote or a control character (a line break would split the CSV header in most tools, a quote needs escaping
+    in every file it is written to). A comma is fine: CSV fields are quoted where needed."""
+    if not name or "." in name or '"' in name or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ConfigError(f"{where}component name {name!r} must be non-empty and without '.', '\"', line breaks "
+                          "or other control characters (letters, digits and '_' are safe everywhere)")
+
+
 @dataclass
 class System:
     """Components and connections, with the checks a user needs before a run.
@@ -69,8 +78,9 @@ class System:
 
     def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None) -> Component:
         name = component.name
-        if not name or "." in name or name in self.members:
-            raise ConfigError(f"component name {name!r} must be non-empty, unique and without '.'")
+        check_component_name(name)
+        if name in self.members:
+            raise ConfigError(f"component name {name!r} is given twice; each component needs its own name")
         if not isinstance(step_multiplier, int) or isinstance(step_multiplier, bool) or step_multiplier < 1:
             raise ConfigError(f"component {name!r}: step_multiplier must be a whole number >= 1, "
                               f"not {step_multiplier!r}")

@@ -43,6 +43,7 @@ class ComponentSpec:
     base_dir: Path = Path(".")
     where: str = ""
     set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption)   # variable -> its --set, for messages
+    configs: tuple[Path, ...] = ()          # the config files merged into this spec, outermost first
 
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
@@ -78,6 +79,18 @@ class ComponentSpec:
     def resolve_fmu(self) -> Path:
         """The FMU's path: `prefix:name` (builtin:...) through its resolver, else relative to base_dir."""
         return resolve_fmu(self.fmu, self.fmi_version, self.base_dir)
+
+    def input_files(self) -> list[Path]:
+        """The files this component is read from: its configs, its FMU or data file, the .py file of its class."""
+        files = list(self.configs)
+        if self.fmu is not None:
+            files.append(self.resolve_fmu())
+        if self.source is not None:
+            files.append(self.resolve_source())
+        module = str(self.cls or "").partition(":")[0]
+        if module.endswith(".py"):
+            files.append(Path(module) if Path(module).is_absolute() else self.base_dir / module)
+        return files
 
     def resolve_source(self) -> Path:
         path = Path(str(self.source))
@@ -142,6 +155,10 @@ class Scenario:
     events: list[Event]
     order: list[str]
     notes: list[str] = field(default_factory=list)   # what loading decided for the user (e.g. not isolated)
+
+    def input_files(self) -> list[Path]:
+        """Every file the scenario is read from: itself, then each component's (configs, FMUs, data, .py)."""
+        return [self.path, *(f for spec in self.components.values() for f in spec.input_files())]
 
     def csv_path(self) -> Path:
         """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""

@@ -13,13 +13,15 @@ from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
-from cosim.core.system import parse_connection
+from cosim.core.system import check_component_name, parse_connection
 from cosim.core.tomlfile import flatten_dotted, read_toml
+from cosim.fmi.archive import check_container
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
                                     isolate_if_possible)
 from cosim.master.manipulators import Event
+from cosim.master.recorder import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
@@ -35,14 +37,11 @@ EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
 
 
-
-
-
-def _check_keys(table: Any, allowed: tuple[str, ...], where: str) -> dict:
+def _check_keys(table: Any, allowed: tuple[str, ...] | None, where: str) -> dict:
     if not isinstance(table, dict):
         raise ConfigError(f"{where} must be a table, not {type(table).__name__}")
     for key in table:
-        if key not in allowed:
+        if allowed is not None and key not in allowed:
             raise ConfigError(f"{where}: unknown key {key!r}{did_you_mean(key, allowed)}")
     return table
 
@@ -57,7 +56,7 @@ def _expect(value: Any, types: type | tuple[type, ...], where: str, what: str) -
 
 def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tuple[Path, ...] = ()) -> ComponentSpec:
     _check_keys(table, COMPONENT_KEYS, where)
-    merged, params, fmu_dir = _config_chain(name, table, base_dir, where, seen)
+    merged, params, fmu_dir, configs = _config_chain(name, table, base_dir, where, seen)
     cls_dir = fmu_dir
     if "fmu" in table or "class" in table or "source" in table:
         merged.pop("fmu", None)
@@ -70,7 +69,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
-        params.update(flatten_dotted(_check_keys(table["parameters"], tuple(table["parameters"]), f"{where}: parameters")))
+        params.update(flatten_dotted(_check_keys(table["parameters"], None, f"{where}: parameters")))
     kinds = [k for k in ("fmu", "class", "source") if k in merged]
     if len(kinds) > 1:
         raise ConfigError(f"{where}: give one of 'fmu', 'class' or 'source', not {' and '.join(repr(k) for k in kinds)}")
@@ -101,24 +100,25 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         raise ConfigError(f"{where}: fmi_version must be \"2.0\" or \"3.0\", not {fmi_version!r}")
     return ComponentSpec(name=name, fmu=fmu, cls=cls, parameters=params, step_multiplier=mult,
                          input_approximation=merged.get("input_approximation"), fmi_version=fmi_version,
-                         validate=bool(merged.get("validate", True)),
+                         validate=_expect(merged.get("validate", True), bool, f"{where}: validate", "true or false"),
                          interface=_interface(merged.get("interface", "auto"), where),
                          map={**merged.get("map", {}), **(parse_map(table["map"], where) if "map" in table else {})},
                          solver=dict(_expect(merged.get("solver", {}), dict, f"{where}: solver",
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
                          source=source, source_options=_source_options(merged, where),
-                         base_dir=fmu_dir if fmu is not None else cls_dir, where=where)
+                         base_dir=fmu_dir if fmu is not None else cls_dir, where=where, configs=configs)
 
 
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,
-                  seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Any], Path]:
+                  seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Any], Path, tuple[Path, ...]]:
     """The keys and parameters the table's `config` file gives (itself read as a component table, so configs
-    may include configs), and the folder its paths are relative to; ({}, {}, base_dir) without a config."""
+    may include configs), the folder its paths are relative to and the config files read;
+    ({}, {}, base_dir, ()) without a config."""
     merged: dict[str, Any] = {}
     params: dict[str, Any] = {}
     if "config" not in table:
-        return merged, params, base_dir
+        return merged, params, base_dir, ()
     cfg_path = Path(_expect(table["config"], str, f"{where}: config", "a path"))
     cfg_path = cfg_path if cfg_path.is_absolute() else (base_dir / cfg_path)
     cfg_path = cfg_path.resolve()
@@ -137,7 +137,7 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
     if base.source is not None:
         merged["source"] = base.source
         merged.update(base.source_options)
-    return merged, params, base.base_dir
+    return merged, params, base.base_dir, (cfg_path, *base.configs)
 
 
 def _source_options(merged: dict, where: str) -> dict[str, Any]:
@@ -189,10 +189,9 @@ def _default_experiment(components: dict[str, ComponentSpec], missing: list[str]
 
     attrs = {"start": "startTime", "stop": "stopTime", "step": "stepSize"}
     given: dict[str, dict[str, float]] = {k: {} for k in missing}
-    for name, spec in components.items():
-        if spec.fmu is None:
-            continue
+    for name, spec in ((n, s) for n, s in components.items() if s.fmu is not None):
         try:
+            check_container(spec.resolve_fmu())   # never read a FIFO, a device or a zip bomb
             de = fmpy.read_model_description(str(spec.resolve_fmu()), validate=False).defaultExperiment
         except Exception:
             continue   # an FMU that cannot be read is reported when it is loaded
@@ -314,15 +313,16 @@ def _step_control(table: Any, where: str) -> StepControl:
 
 def _native(exp_table: dict, where: str) -> dict[str, bool]:
     """[experiment] native = true | false: the native kernel where it can run (the default), or the Python step."""
-    if "native" not in exp_table:
-        return {}
-    return {"native": _expect(exp_table["native"], bool, f"{where}: [experiment] native", "true or false")}
+    return {"native": _expect(exp_table["native"], bool, f"{where}: [experiment] native", "true or false")} \
+        if "native" in exp_table else {}
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:
     if not comps_table:
         raise ConfigError(f"{where}: no [components.NAME] table; a scenario needs at least one component")
-    _check_keys(comps_table, tuple(comps_table), f"{where}: [components]")
+    _check_keys(comps_table, None, f"{where}: [components]")
+    for name in comps_table:
+        check_component_name(name, f"{where}: [components]: ")
     return {name: _component_spec(name, table, base_dir, f"{where}: [components.{name}]")
             for name, table in comps_table.items()}
 
@@ -375,9 +375,8 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     _expect(every, int, f"{where}: [output] every", "a whole number >= 1")
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")
-    precision = out_table.get("precision", 12)
-    _expect(precision, int, f"{where}: [output] precision", "a whole number of significant digits")
-    return OutputSpec(csv=csv, variables=variables, every=every, precision=precision)
+    return OutputSpec(csv=csv, variables=variables, every=every,
+                      precision=check_precision(out_table.get("precision", 12), f"{where}: [output] precision"))
 
 
 def _events(raw_events: Any, where: str) -> list[Event]:
@@ -393,7 +392,7 @@ def _events(raw_events: Any, where: str) -> list[Event]:
         if "ramp" in ev and "duration" not in ev:
             raise ConfigError(f"{ewhere}: a ramp needs 'duration' (s)")
         table = ev.get("set", ev.get("ramp"))
-        values = flatten_dotted(_check_keys(table, tuple(table), ewhere))
+        values = flatten_dotted(_check_keys(table, None, ewhere))
         duration = float(ev.get("duration", 0.0)) if "ramp" in ev else 0.0
         events.append(Event(time=float(_expect(ev["time"], (int, float), f"{ewhere}: time", "a number")),
                             values=values, duration=duration, where=ewhere))

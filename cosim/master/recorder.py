@@ -10,6 +10,7 @@ from typing import Any, Callable, TextIO
 import numpy as np
 
 from cosim.core.codegen import compile_function
+from cosim.core.errors import ConfigError
 from cosim.core.variables import TYPES
 from cosim.master.observers import Observer
 
@@ -17,8 +18,20 @@ _ACCEPTED = {"integer": numbers.Integral, "enumeration": numbers.Integral,
              "boolean": (bool, numbers.Integral, np.bool_), "string": str, "binary": bytes}
 
 
+MAX_PRECISION = 17    # significant digits that write every float64 exactly; more only adds noise digits
+
+
+def check_precision(precision: object, where: str = "precision") -> int:
+    """The number of significant digits of recorded floats: a whole number from 1 to MAX_PRECISION."""
+    if not isinstance(precision, int) or isinstance(precision, bool) or not 1 <= precision <= MAX_PRECISION:
+        raise ConfigError(f"{where} must be a whole number of significant digits from 1 to {MAX_PRECISION} "
+                          f"({MAX_PRECISION} writes every float exactly), not {precision!r}")
+    return precision
+
+
 def _csv_text(value: str) -> str:
-    """A String value as one CSV field: quoted (quotes doubled) when it holds a comma, quote or line break."""
+    """A String value or a column name as one CSV field (RFC 4180): quoted, quotes doubled, when it holds a comma,
+    quote or line break (or leading or trailing blanks, which readers may strip)."""
     if any(ch in value for ch in ',"\r\n') or value != value.strip():
         return '"' + value.replace('"', '""') + '"'
     return value
@@ -46,7 +59,7 @@ class Recorder(Observer):
         self.every = every
         self.chunk_rows = chunk_rows
         self.keep = keep
-        self.precision = precision
+        self.precision = check_precision(precision)
         self.fmt = f"%.{precision}g"
         self._chunks: list[tuple[np.ndarray, list]] = []
         self._file: TextIO | None = None
@@ -73,9 +86,13 @@ class Recorder(Observer):
         self._objects: list = [None] * (no * self.chunk_rows)
         self._pos = [0]
         if self.csv is not None:
-            self.csv.parent.mkdir(parents=True, exist_ok=True)
-            self._file = open(self.csv, "w", newline="")
-            self._file.write(",".join(self.columns) + "\n")
+            try:
+                self.csv.parent.mkdir(parents=True, exist_ok=True)
+                self._file = open(self.csv, "w", newline="")
+            except OSError as exc:
+                raise ConfigError(f"cannot write the CSV {str(self.csv)!r}: {exc.strerror or exc}; give another "
+                                  "output file (-o, [output] csv)") from None
+            self._file.write(",".join(map(_csv_text, self.columns)) + "\n")
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
                                "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
                                "wrong": self._wrong}

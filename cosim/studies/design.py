@@ -222,8 +222,8 @@ class Sweep:
         self.cases = cases
         self.random = {k: _distribution(v, f"{w}: [random.parameters] {k}") for k, v in self.random.items()}
         for key, value, what in (("samples", self.samples, "a whole number >= 0"),
-                                 ("seed", self.seed, "a whole number")):
-            if not isinstance(value, int) or isinstance(value, bool) or (key == "samples" and value < 0):
+                                 ("seed", self.seed, "a whole number >= 0")):
+            if not isinstance(value, int) or isinstance(value, bool) or value < 0:
                 raise ConfigError(f"{w}: [random] {key} must be {what}, not {value!r}")
         if self.random and self.samples < 1:
             raise ConfigError(f"{w}: [random] has parameters but samples = {self.samples}; give samples >= 1")
