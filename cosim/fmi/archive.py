@@ -191,6 +191,9 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
     if root.tag != "fmiModelDescription" or not root.get("fmiVersion"):
         raise FMUError(f"{where}modelDescription.xml of {str(path)!r} is not an FMI model description "
                        f"(root element <{root.tag}>, fmiVersion {root.get('fmiVersion')!r})")
+    for interface in root:
+        if interface.tag in ("CoSimulation", "ModelExchange", "ScheduledExecution"):
+            check_identifier(path, root.get("fmiVersion", ""), interface.get("modelIdentifier", ""), name)
 
 
 def platform_folder(fmi_version: str) -> str:
@@ -251,10 +254,18 @@ def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name
                    + ("; it ships C sources, so it could be recompiled for this platform" if has_sources else ""))
 
 
-def extract(path: str | Path, name: str) -> str:
-    """Extract the FMU into a new temporary folder cosim-<name>-*; the caller removes it (remove())."""
+def extract(path: str | Path, name: str, library: tuple[str, str] | None = None) -> str:
+    """Extract the FMU into a new temporary folder cosim-<name>-*; the caller removes it (remove()).
+    `library` = (fmiVersion, modelIdentifier): the library that will be loaded must resolve inside the folder."""
     check_archive(path, name)
-    return unpack(path, f"cosim-{name}-")
+    folder = unpack(path, f"cosim-{name}-")
+    if library is not None:
+        try:
+            library_inside(folder, *library, name)
+        except BaseException:
+            remove(folder)
+            raise
+    return folder
 
 
 def unpack(path: str | Path, prefix: str) -> str:

@@ -58,7 +58,6 @@ class FMUComponent(FastPaths, Component):
         iface = md.coSimulation if self.interface == "co-simulation" else md.modelExchange
         if iface is None:
             raise FMUError(self._missing_interface(md))
-        archive.check_identifier(self.path, md.fmiVersion, iface.modelIdentifier, name)
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.is_fmi3 = md.fmiVersion.startswith("3")
@@ -94,9 +93,8 @@ class FMUComponent(FastPaths, Component):
         identifier = self._interface.modelIdentifier
         archive.check_binary(self.path, md.fmiVersion, identifier, self.name)
         self._reset_arrays()
-        self._unzipdir = archive.extract(self.path, self.name)
+        self._unzipdir = archive.extract(self.path, self.name, (md.fmiVersion, identifier))
         try:
-            archive.library_inside(self._unzipdir, md.fmiVersion, identifier, self.name)
             guid = md.instantiationToken if self.is_fmi3 else md.guid
             try:
                 self._fmu = self._fmpy_class()(guid=guid, unzipDirectory=self._unzipdir, modelIdentifier=identifier,
