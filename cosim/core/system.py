@@ -31,9 +31,17 @@ class Connection:
         return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}{conv}"
 
 
-def parse_signal(text: str, where: str = "") -> tuple[str, str]:
-    """'component.variable' -> (component, variable); the variable name may itself contain dots."""
-    comp, dot, var = text.strip().partition(".")
+def parse_signal(text: str, where: str = "", components: Iterable[str] = ()) -> tuple[str, str]:
+    """'component.variable' -> (component, variable); the variable name may itself contain dots.
+
+    A component name may contain dots too (an SSP's nested systems, flattened: 'sub.gain'): the longest of
+    `components` the text starts with is the component."""
+    text = text.strip()
+    known = [n for n in components if "." in n and text.startswith(n + ".")]
+    if known:
+        comp = max(known, key=len)
+        return comp, text[len(comp) + 1:]
+    comp, dot, var = text.partition(".")
     if not dot or not comp or not var:
         raise ConfigError(f"{where}{text!r} is not of the form 'component.variable'")
     return comp, var
@@ -57,12 +65,13 @@ class Member:
 
 
 def check_component_name(name: str, where: str = "") -> None:
-    """Refuse a component name that cannot head a column `name.variable` safely: empty, with a '.', a double
-    quote or a control character (a line break would split the CSV header in most tools, a quote needs escaping
-    in every file it is written to). A comma is fine: CSV fields are quoted where needed."""
-    if not name or "." in name or '"' in name or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
-        raise ConfigError(f"{where}component name {name!r} must be non-empty and without '.', '\"', line breaks "
-                          "or other control characters (letters, digits and '_' are safe everywhere)")
+    """Refuse a component name that cannot head a column `name.variable` safely: empty, with an empty
+    '.'-separated part (dots are allowed: a flattened SSP system's 'sub.gain'), a double quote or a control
+    character (a line break splits the CSV header in most tools, a quote needs escaping in every file it is
+    written to). A comma is fine: CSV fields are quoted where needed."""
+    if not name or "" in name.split(".") or '"' in name or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ConfigError(f"{where}component name {name!r} must be non-empty, without an empty '.'-separated part, "
+                          "'\"', line breaks or other control characters (letters, digits and '_' are safe everywhere)")
 
 
 @dataclass
@@ -103,8 +112,8 @@ class System:
     def connect(self, src: str, dst: str, gain: float = 1.0, offset: float = 0.0, where: str = "") -> Connection:
         """Connect 'a.y' to 'b.u' after checking names, causality, type, units and single driver."""
         from_file, where = bool(where), where or f"connection {src} -> {dst}: "
-        sc, sv = parse_signal(src, where)
-        dc, dv = parse_signal(dst, where)
+        sc, sv = parse_signal(src, where, self.members)
+        dc, dv = parse_signal(dst, where, self.members)
         svar = _variable(self.component(sc, where), sv, where)
         dvar = _variable(self.component(dc, where), dv, where)
         if svar.causality != "output":
@@ -159,6 +168,18 @@ class System:
             if not dot:
                 raise ConfigError(f"{where}{pat!r} is not of the form 'component.variable' (wildcards allowed)")
             comps = [n for n in self.members if fnmatchcase(n, cpat)]
+            if not comps and any("." in n for n in self.members):   # dotted names (flattened SSP systems)
+                exact = [n for n in self.members if pat.startswith(n + ".")]
+                if exact:
+                    cpat = max(exact, key=len)
+                    comps, vpat = [cpat], pat[len(cpat) + 1:]
+                else:
+                    matched = [(n, v) for n, v in self.all_outputs() if fnmatchcase(f"{n}.{v}", pat)]
+                    if not matched:
+                        raise ConfigError(f"{where}{pat!r} matches no output"
+                                          f"{did_you_mean(pat, [f'{n}.{v}' for n, v in self.all_outputs()])}")
+                    result += [m for m in matched if m not in result]
+                    continue
             if not comps:
                 raise ConfigError(f"{where}{pat!r}: unknown component {cpat!r}{did_you_mean(cpat, self.members)}")
             found = False

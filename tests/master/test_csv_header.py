@@ -84,8 +84,8 @@ def test_every_odd_name_reads_back_as_its_own_column(odd_scenario, tmp_path):
         np.testing.assert_allclose([float(r[2 + i]) for r in rows[1:]], (i + 1) * t, rtol=1e-11, err_msg=n)
 
 
-@pytest.mark.parametrize("name", ['a"b', "a\nb", "a\rb", "tab\tx", "a.b"])
-def test_a_component_name_with_a_quote_a_line_break_or_a_dot_is_refused_at_load(name, tmp_path, capsys):
+@pytest.mark.parametrize("name", ['a"b', "a\nb", "a\rb", "tab\tx", "a..b"])
+def test_a_component_name_with_a_quote_a_line_break_or_an_empty_part_is_refused_at_load(name, tmp_path, capsys):
     key = name.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n").replace("\r", "\\r").replace("\t", "\\t")
     path = tmp_path / "s.toml"
     path.write_text(f'[experiment]\nstop = 0.1\nstep = 0.1\n[components."{key}"]\nclass = "x.py:Y"\n')
