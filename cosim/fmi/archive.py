@@ -21,7 +21,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from cosim.core.errors import FMUError
+from cosim.core.errors import FMUError, nearby_files
 
 ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
 
@@ -147,7 +147,14 @@ def check_container(path: str | Path, name: str | None = None) -> None:
     """The checks of an FMU file that read no entry: a regular file, a complete zip, entries safe to extract."""
     path = Path(path)
     where = _where(path, name)
+<<<<<<< HEAD
     check_regular_file(path, where)
+=======
+    if not path.exists():
+        raise FMUError(f"{where}FMU file {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}")
+    if path.is_dir():
+        raise FMUError(f"{where}{str(path)!r} is a folder; give the .fmu file")
+>>>>>>> main
     with open(path, "rb") as f:
         magic = f.read(4)
     if not zipfile.is_zipfile(path):

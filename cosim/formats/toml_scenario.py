@@ -15,7 +15,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.system import check_component_name, parse_connection
 from cosim.core.tomlfile import flatten_dotted, read_toml
-from cosim.fmi.archive import check_container
+from cosim.fmi.archive import check_archive, check_container
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
@@ -190,6 +190,8 @@ def _default_experiment(components: dict[str, ComponentSpec], missing: list[str]
     attrs = {"start": "startTime", "stop": "stopTime", "step": "stepSize"}
     given: dict[str, dict[str, float]] = {k: {} for k in missing}
     for name, spec in ((n, s) for n, s in components.items() if s.fmu is not None):
+        if not spec.resolve_fmu().exists():
+            check_archive(spec.resolve_fmu(), name)     # a missing FMU is reported as such, not as a missing stop
         try:
             check_container(spec.resolve_fmu())   # never read a FIFO, a device or a zip bomb
             de = fmpy.read_model_description(str(spec.resolve_fmu()), validate=False).defaultExperiment
@@ -371,8 +373,7 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     variables = out_table.get("variables")
     if variables is not None:
         _expect(variables, list, f"{where}: [output] variables", "a list of 'component.variable' patterns")
-    every = out_table.get("every", 1)
-    _expect(every, int, f"{where}: [output] every", "a whole number >= 1")
+    every = _expect(out_table.get("every", 1), int, f"{where}: [output] every", "a whole number >= 1")
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")
     return OutputSpec(csv=csv, variables=variables, every=every,
