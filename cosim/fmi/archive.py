@@ -132,7 +132,7 @@ def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> N
     try:
         mode = path.stat().st_mode
     except FileNotFoundError:
-        raise FMUError(f"{where}{what} {str(path)!r} does not exist") from None
+        raise FMUError(f"{where}{what} {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}") from None
     except OSError as exc:
         raise FMUError(f"{where}{what} {str(path)!r} cannot be read ({exc.strerror or exc})") from None
     if stat.S_ISDIR(mode):
@@ -147,14 +147,7 @@ def check_container(path: str | Path, name: str | None = None) -> None:
     """The checks of an FMU file that read no entry: a regular file, a complete zip, entries safe to extract."""
     path = Path(path)
     where = _where(path, name)
-<<<<<<< HEAD
     check_regular_file(path, where)
-=======
-    if not path.exists():
-        raise FMUError(f"{where}FMU file {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}")
-    if path.is_dir():
-        raise FMUError(f"{where}{str(path)!r} is a folder; give the .fmu file")
->>>>>>> main
     with open(path, "rb") as f:
         magic = f.read(4)
     if not zipfile.is_zipfile(path):
