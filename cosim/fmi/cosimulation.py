@@ -93,7 +93,7 @@ class FMUComponent(FastPaths, Component):
         identifier = self._interface.modelIdentifier
         archive.check_binary(self.path, md.fmiVersion, identifier, self.name)
         self._reset_arrays()
-        self._unzipdir = archive.extract(self.path, self.name)
+        self._unzipdir = archive.extract(self.path, self.name, (md.fmiVersion, identifier))
         try:
             guid = md.instantiationToken if self.is_fmi3 else md.guid
             try:
