@@ -1,7 +1,9 @@
 """A built-in source component that plays a recorded time series (CSV or Parquet) into the system.
 
 Each chosen column becomes a Real output. Between samples the value is held (``"hold"``, zero-order
-hold) or interpolated linearly (``"linear"``). With ``repeat`` the series repeats with the period
+hold) or interpolated linearly (``"linear"``). A time written twice is a step (as in FMPy's input
+files): the first of the two rows holds until that time (the end of a linear segment), the second
+from it on. With ``repeat`` the series repeats with the period
 last time - first time: the last row closes the cycle and the next cycle starts at the first row's
 value. Data times are simulation times in seconds.
 
@@ -90,10 +92,7 @@ class DataSource(PythonComponent):
         times = self._numbers(frame, time_column)
         if len(times) < 2:
             raise ConfigError(f"{where}: {self.source}: needs at least two rows, has {len(times)}")
-        for k in range(1, len(times)):
-            if not times[k] > times[k - 1]:
-                raise ConfigError(f"{where}: {self.source}: time must increase: row {k + 1} ({time_column} = "
-                                  f"{times[k]!r}) does not come after row {k} ({times[k - 1]!r})")
+        self._check_times(times, time_column, repeat)
         self.times = times
         self.t_first, self.t_last = times[0], times[-1]
         self.period = times[-1] - times[0]
@@ -104,13 +103,37 @@ class DataSource(PythonComponent):
         for out, col in outputs.items():
             y = self._numbers(frame, col)
             self._values[out] = y
-            self._slopes[out] = ([(y[k + 1] - y[k]) / (times[k + 1] - times[k]) for k in range(len(y) - 1)] + [0.0]
+            self._slopes[out] = ([(y[k + 1] - y[k]) / (times[k + 1] - times[k]) if times[k + 1] > times[k] else 0.0
+                                  for k in range(len(y) - 1)] + [0.0]
                                  if interpolation == "linear" else [0.0] * len(y))
             self.declare(out, "output", y[0], unit=units.get(out, ""),
                          description=f"{col} from {Path(self.source).name} ({interpolation})")
         self._i = 0
         self._cycle = 0
         self._step = self._compile()
+
+    def _check_times(self, times: list[float], column: str, repeat: bool) -> None:
+        """Times never decrease; a time may appear twice (a step, the way FMPy's input files write one: the first
+        row holds until that time, the second from it on), not three times, and not where no row comes before it
+        (the first time) or, with repeat, where the next cycle starts (the last time)."""
+        where = f"{self._where}: {self.source}"
+        for k in range(1, len(times)):
+            if times[k] < times[k - 1]:
+                raise ConfigError(f"{where}: time must not decrease: row {k + 1} ({column} = {times[k]!r}) comes "
+                                  f"before row {k} ({times[k - 1]!r})")
+            if times[k] != times[k - 1]:
+                continue
+            if k >= 2 and times[k - 2] == times[k]:
+                raise ConfigError(f"{where}: rows {k - 1}, {k} and {k + 1} all have {column} = {times[k]!r}; a time "
+                                  "may appear twice (a step: the first row holds until that time, the second from "
+                                  "it on), not three times")
+            if k == 1:
+                raise ConfigError(f"{where}: rows 1 and 2 both have the first {column} = {times[k]!r}; a repeated "
+                                  "time is a step from the row before it, and no row comes before the first")
+            if repeat and k == len(times) - 1:
+                raise ConfigError(f"{where}: rows {k} and {k + 1} both have the last {column} = {times[k]!r}; with "
+                                  "repeat = true the next cycle starts there at the first row's value, so row "
+                                  f"{k + 1} would never play: drop it or set repeat = false")
 
     def _numbers(self, frame: Any, column: str) -> list[float]:
         import pandas as pd

@@ -92,7 +92,7 @@ def test_outputs_declare_units_and_the_connection_check_uses_them(tmp_path: Path
     ({"time_column": "t"}, DATA, "no time column 't'"),
     ({"interpolation": "cubic"}, DATA, "interpolation 'cubic' is not one of"),
     ({"units": {"angel": "rad"}}, DATA, "units: no output 'angel'"),
-    ({}, DATA.assign(time=[0.0, 2.0, 1.0, 4.0]), r"time must increase: row 3 \(time = 1.0\) does not come after row 2"),
+    ({}, DATA.assign(time=[0.0, 2.0, 1.0, 4.0]), r"time must not decrease: row 3 \(time = 1.0\) comes before row 2"),
     ({}, DATA.assign(angle=[0.0, "x", 1.0, 2.0]), "column 'angle', row 2: 'x' is not a finite number"),
     ({}, DATA.rename(columns={"angle": "gait angle"}), "cannot be an output name"),
 ])
@@ -190,3 +190,59 @@ def test_cli_runs_the_replay_example_and_records_the_data_exactly(tmp_path: Path
                            "-o", str(out), "--quiet", "--stop-time", "2"], cwd=ROOT, capture_output=True, text=True)
     assert past.returncode == 2
     assert "valve_current.csv ends at t = 1 s but the run goes to 2 s; set repeat = true" in past.stderr
+
+
+# repeated time stamps: steps, as FMPy's input files write them (issue 22, item 8) -------------------------------
+STEPS = pd.DataFrame({"time": [0.0, 1.0, 1.0, 2.0, 3.0, 3.0, 4.0], "u": [0.0, 1.0, 5.0, 6.0, 7.0, 0.0, 2.0]})
+
+
+def _step_reference(t: np.ndarray, interpolation: str) -> np.ndarray:
+    """At a repeated time the second row applies, the first is the end of the linear segment before it:
+    row i is the last with time <= t; linear goes from row i towards row i + 1 (a later time, by that choice)."""
+    times, values = STEPS["time"].to_numpy(), STEPS["u"].to_numpy()
+    i = np.searchsorted(times, t, side="right") - 1
+    if interpolation == "hold":
+        return values[i]
+    j = np.minimum(i + 1, len(times) - 1)
+    span = np.where(j > i, times[j] - times[i], 1.0)
+    return values[i] + (values[j] - values[i]) * (t - times[i]) / span
+
+
+@pytest.mark.parametrize("interpolation", ["hold", "linear"])
+@pytest.mark.parametrize("repeat", [False, True])
+def test_a_repeated_time_is_a_step(interpolation: str, repeat: bool) -> None:
+    system = System()
+    system.add(DataSource("d", STEPS, interpolation=interpolation, repeat=repeat))
+    out = simulate(system, start=0.0, stop=8.0 if repeat else 4.0, step=0.25)
+    t = out["time"].to_numpy()
+    tau = np.mod(t, 4.0) if repeat else t             # the period is 4 s: the last row closes a cycle
+    np.testing.assert_allclose(out["d.u"], _step_reference(tau, interpolation), rtol=0, atol=1e-12)
+    at = dict(zip(t, out["d.u"]))
+    assert at[1.0] == 5.0 and at[3.0] == 0.0                          # the second row from that time on
+    assert at[0.75] == (0.0 if interpolation == "hold" else 0.75)     # the first row: the end of the segment
+    assert at[2.75] == (6.0 if interpolation == "hold" else 6.75)
+
+
+def test_a_repeated_time_plays_the_same_from_a_later_start() -> None:
+    """_locate (initialisation) agrees with the stepping: a run started on the repeated time begins after the step."""
+    system = System()
+    system.add(DataSource("d", STEPS, interpolation="linear"))
+    out = simulate(system, start=1.0, stop=2.0, step=0.25)
+    np.testing.assert_allclose(out["d.u"], _step_reference(out["time"].to_numpy(), "linear"), rtol=0, atol=1e-12)
+    assert out["d.u"].iloc[0] == 5.0
+
+
+@pytest.mark.parametrize("times, repeat, message", [
+    ([0.0, 1.0, 1.0, 1.0, 3.0, 3.5, 4.0], False, r"rows 2, 3 and 4 all have time = 1.0; a time may appear twice"),
+    ([0.0, 0.0, 1.0, 2.0, 3.0, 3.5, 4.0], False, r"rows 1 and 2 both have the first time = 0.0"),
+    ([0.0, 1.0, 1.5, 2.0, 3.0, 4.0, 4.0], True, r"rows 6 and 7 both have the last time = 4.0; with repeat = true"),
+])
+def test_repeated_times_that_cannot_be_a_step_are_errors(times: list, repeat: bool, message: str) -> None:
+    with pytest.raises(ConfigError, match=message):
+        DataSource("d", STEPS.assign(time=times), repeat=repeat)
+
+
+def test_three_equal_times_in_a_file_name_the_file_and_rows(tmp_path: Path) -> None:
+    (tmp_path / "steps.csv").write_text("time,u\n0,0\n1,1\n1,2\n1,3\n2,4\n")
+    with pytest.raises(ConfigError, match=r"data source 'd': .*steps.csv: rows 2, 3 and 4 all have time = 1.0"):
+        DataSource("d", tmp_path / "steps.csv")
