@@ -233,11 +233,18 @@ class _Flattener:
         if type_ != FMU_TYPE:
             raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
         fmu = self.package.file(doc.attr(el, "source", required=True), cwhere, "source")
-        self._connectors(el)
         try:
             md = fmpy.read_model_description(str(fmu), validate=False)
         except Exception as exc:      # fmpy's errors for a damaged FMU are of many kinds
             raise ConfigError(f"{cwhere}: {fmu.name} is not a readable FMU: {exc}") from None
+        causality = {v.name: v.causality for v in md.modelVariables}
+        for name, kind in self._connectors(el).items():   # the package's description must be the FMU's
+            if name not in causality:
+                raise ConfigError(f"{cwhere}: connector {name!r} is not a variable of {fmu.name}"
+                                  f"{did_you_mean(name, causality)}")
+            if kind != causality[name]:
+                raise ConfigError(f"{cwhere}: connector {name!r} is declared kind={kind!r}, but {fmu.name} has it "
+                                  f"as causality {causality[name]!r}")
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             self.default_steps.append(float(md.defaultExperiment.stepSize))
         spec = ComponentSpec(name=flat, fmu=fmu, base_dir=fmu.parent, fmi_version=md.fmiVersion, where=cwhere)

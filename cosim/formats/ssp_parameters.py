@@ -57,8 +57,8 @@ def binding_values(doc: Document, binding: ET.Element, package: Any) -> dict[str
     for sdoc, pset in sets:
         values.update(_parameter_set(sdoc, pset))
     prefix = doc.attr(binding, "prefix", default="")
-    if prefix:
-        values = {k[len(prefix):] if k.startswith(prefix) else k: v for k, v in values.items()}
+    if prefix:      # prepended: a set of a gain's 'k' bound with prefix "Gain1." on the system sets Gain1.k
+        values = {prefix + k: v for k, v in values.items()}
     mappings = binding.findall("ssd:ParameterMapping", NS)
     if len(mappings) > 1:
         raise ConfigError(f"{doc.where(mappings[1])}: a parameter binding takes one ssd:ParameterMapping")

@@ -87,7 +87,7 @@ SYSTEM_BOUND = HEAD + """  <ssd:System name="Root">
 """ + TAIL
 
 
-@pytest.mark.parametrize("shape", ["inline", "ssv", "ssv+ssm", "inline+inline-ssm"])
+@pytest.mark.parametrize("shape", ["inline", "ssv", "ssv+ssm", "inline+inline-ssm", "prefix"])
 def test_system_level_bindings_are_applied(package, shape):
     """OMSimulator writes the gain system's values on <ssd:System>: Gain1.k = 13, Gain1.u = 14, so y = 182."""
     files = {}
@@ -108,6 +108,9 @@ def test_system_level_bindings_are_applied(package, shape):
         bindings = ('<ssd:ParameterBindings><ssd:ParameterBinding source="resources/Root.ssv">'
                     '<ssd:ParameterMapping source="resources/Root.ssm"/></ssd:ParameterBinding>'
                     "</ssd:ParameterBindings>")
+    elif shape == "prefix":        # one gain's parameter set, bound to Gain1 on the system by its prefix
+        bindings = inline(("k", "Real", "13"), ("u", "Real", "14")).replace(
+            "<ssd:ParameterBinding>", '<ssd:ParameterBinding prefix="Gain1.">')
     else:                          # an inline ssm: 'in' is mapped (2 * 5 + 4 = 14), Gain1.k keeps its name
         mapping = ('<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
                    '<ssm:MappingEntry source="in" target="Gain1.u"><ssc:LinearTransformation factor="2.0" '
@@ -296,6 +299,10 @@ MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('<ssd:Component name="a"', '<ssd:Component name="a" color="red"', 1),
      "attribute 'color' of ssd:Component is not supported"),
     (CONNECTED.replace('endElement="b"', 'endElement="c"'), "no element 'c' in the system"),
+    (CONNECTED.replace('name="k" kind="parameter"', 'name="kk" kind="parameter"', 1),
+     "connector 'kk' is not a variable of gain.fmu \\(did you mean 'k'"),
+    (CONNECTED.replace('name="y" kind="output"', 'name="y" kind="input"', 1),
+     "connector 'y' is declared kind='input', but gain.fmu has it as causality 'output'"),
     (CONNECTED.replace('name="b"', 'name="a"'), "a second element named 'a'"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="/etc/passwd"', 1), "absolute path"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="file:///tmp/gain.fmu"', 1), "a URI"),
