@@ -179,9 +179,9 @@ class _Flattener:
             for child in elements:
                 doc.check(child)
                 name = doc.attr(child, "name", required=True)
-                if name in self.children[path] or name in self.connectors[path]:
+                if name in self.children[path]:
                     raise ConfigError(f"{doc.where(child)}: a second element named {name!r} in the same system; "
-                                      "element and connector names must be unique")
+                                      "element names must be unique")
                 flat = f"{path}.{name}" if path else name
                 if flat in self.components or flat in self.connectors:
                     raise ConfigError(f"{doc.where(child)}: its flattened name {flat!r} is taken by another "
@@ -193,7 +193,7 @@ class _Flattener:
                 else:
                     self.component(child, flat, depth + 1)
         for name, value in self._bindings(el):
-            self._bind(path, name, value, depth, doc.where(el))
+            self._bind(path, name, value, depth)
         for conns in el.findall("ssd:Connections", NS):
             doc.check(conns)
             for c in conns:
@@ -261,7 +261,7 @@ class _Flattener:
             self.renamed[flat] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
         self.components[flat] = spec
 
-    def _bind(self, system: str, name: str, value: Value, depth: int, where: str) -> None:
+    def _bind(self, system: str, name: str, value: Value, depth: int) -> None:
         """A value a system's binding gives `name` (its connector, or element.name inside it)."""
         if name in self.connectors[system]:
             node = (system, name)
@@ -277,7 +277,7 @@ class _Flattener:
         kind, flat = self.children[system][child]
         rest = name[len(child) + 1:]
         if kind == "system":
-            self._bind(flat, rest, value, depth, where)
+            self._bind(flat, rest, value, depth)
         else:
             self.bound[flat].append((depth, rest, value))
 
@@ -319,6 +319,7 @@ class _Flattener:
         """The components with their parameters, the connections between FMU variables, and notes."""
         connections: list[dict[str, Any]] = []
         used: set[Node] = set()
+        undriven: list[str] = []
         for end, edge in self.edges.items():
             if end[0] not in self.components:
                 continue           # ends at a system connector: part of a chain traced from its far end
@@ -344,7 +345,10 @@ class _Flattener:
                                           f"{value.where} binds {value.kind}")
                     value = value._replace(value=gain * value.value + offset)
                 self.bound[end[0]].append((depth, end[1], value))
-        notes = [f"{'.'.join(filter(None, node))} = {v.value!r} is bound to a system connector that feeds no "
+            else:
+                undriven.append(f"{dst} is connected to the system connector {'.'.join(filter(None, start))}, "
+                                "which nothing drives and no binding sets: it keeps its start value")
+        notes = undriven + [f"{'.'.join(filter(None, node))} = {v.value!r} is bound to a system connector that feeds no "
                  "component" for node, (_, v) in self.system_values.items() if node not in used]
         for name, spec in self.components.items():
             ordered = sorted(self.bound[name], key=lambda b: -b[0])      # stable: document order within a level

@@ -378,3 +378,43 @@ def test_two_levels_deep_and_back(package, tmp_path):
     again.execution(csv=tmp_path / "b.csv").execute()
     assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
     assert pd.read_csv(tmp_path / "a.csv")["C.g2.y"].iloc[-1] == 3.75 and a.rows == 11
+
+
+def test_map_transformations_in_a_parameter_mapping(package):
+    """ssc:IntegerMappingTransformation and BooleanMappingTransformation tables of ssc:MapEntry: 2 -> 4 and
+    false -> true; one source feeding two targets; a value the table lacks is an error naming it."""
+    mapping = ('<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
+               '<ssm:MappingEntry source="n" target="Gain1.n_substeps"><ssc:IntegerMappingTransformation>'
+               '<ssc:MapEntry source="1" target="3"/><ssc:MapEntry source="2" target="4"/>'
+               "</ssc:IntegerMappingTransformation></ssm:MappingEntry>"
+               '<ssm:MappingEntry source="on" target="Gain1.flag"><ssc:BooleanMappingTransformation>'
+               '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation></ssm:MappingEntry>'
+               '<ssm:MappingEntry source="gain" target="Gain1.k"/><ssm:MappingEntry source="gain" target="Gain1.u"/>'
+               "</ssm:ParameterMapping></ssd:ParameterMapping>")
+    bindings = inline(("n", "Integer", "2"), ("on", "Boolean", "false"), ("gain", "Real", "3"), mapping=mapping)
+    params = load_ssp(package(SYSTEM_BOUND.format(bindings=bindings))).components["Gain1"].parameters
+    assert params == {"n_substeps": 4, "flag": True, "k": 3.0, "u": 3.0}
+    without_flag = bindings.replace('<ssv:Parameter name="on"><ssv:Boolean value="false"/></ssv:Parameter>', "")
+    without_flag = without_flag[:without_flag.index('<ssm:MappingEntry source="on"')] + \
+        without_flag[without_flag.index('<ssm:MappingEntry source="gain" target="Gain1.k"/>'):]
+    np.testing.assert_array_equal(cli_run(package(SYSTEM_BOUND.format(bindings=without_flag), "ok.ssp"))["Gain1.y"],
+                                  9.0)
+    unmapped = bindings.replace('<ssv:Integer value="2"/>', '<ssv:Integer value="7"/>')
+    with pytest.raises(ConfigError, match="no ssc:MapEntry for the value 7"):
+        load_ssp(package(SYSTEM_BOUND.format(bindings=unmapped), "bad.ssp"))
+
+
+def test_root_connectors_without_a_value_are_noted(package, capsys):
+    """OMSimulator's packages give the root system connectors: an input nothing drives leaves Gain1.u at its
+    start (y = 13 * 0), a bound parameter connector that feeds nothing has no effect; both are said."""
+    ssd = HEAD + """<ssd:System name="Root"><ssd:Connectors>
+        <ssd:Connector name="Input_1" kind="input"><ssc:Real/></ssd:Connector>
+        <ssd:Connector name="spare" kind="parameter"><ssc:Real/></ssd:Connector></ssd:Connectors>
+      """ + inline(("Gain1.k", "Real", "13"), ("spare", "Real", "-40")) + "<ssd:Elements>" + gain("Gain1") + \
+        """</ssd:Elements><ssd:Connections><ssd:Connection startConnector="Input_1" endElement="Gain1" endConnector="u"/>
+      </ssd:Connections></ssd:System>""" + TAIL
+    df = cli_run(package(ssd))
+    out = capsys.readouterr().out
+    assert "Gain1.u is connected to the system connector Input_1, which nothing drives" in out
+    assert "spare = -40.0 is bound to a system connector that feeds no component" in out
+    np.testing.assert_array_equal(df["Gain1.y"], 0.0)
