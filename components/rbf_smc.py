@@ -29,9 +29,14 @@ Units: K is in N/s^2 and e in N, so eta is in 1/s^2 per step. The paper gives et
 moves K (of order 1e5-1e7 here) by less than one unit per step, i.e. not at all, so eta is a free parameter
 here (tuned by the report's study). sw(s) is sgn(s), or sat(s/boundary_layer).
 
-The network is evaluated with one vectorised numpy pass over the nodes per step.
+The distances to the nodes and the weight update are vectorised numpy passes; the exp of Eq 26 and the sum of
+Eq 27 run over the node list with the C library's exp, summed in node order. numpy's AVX-512 exp and OpenBLAS's dot
+differ from these in the last bit: with them a run's bytes would depend on the CPU, and the compiled controller
+(components.compiled.rbf_smc) would not reproduce this one.
 """
 from __future__ import annotations
+
+from math import exp
 
 import numpy as np
 
@@ -83,12 +88,16 @@ class RBFSlidingModeController(SlidingModeController):
         np.multiply(t2, t2, out=t2)
         np.add(h, t2, out=h)
         np.multiply(h, -self._inv2b2, out=h)
-        np.exp(h, out=h)
+        for j, x in enumerate(h.tolist()):
+            h[j] = exp(x)
         return h
 
     def gain(self, h: np.ndarray) -> float:
         """K-hat of Eq 27, clipped at K_min."""
-        k = float(self.W @ h) + self.bias
+        acc = 0.0
+        for w, hj in zip(self.W.tolist(), h.tolist()):
+            acc += w * hj
+        k = acc + self.bias
         return k if k > self.K_min else self.K_min
 
     def loss_gradient(self, e: float, sw: float, h: np.ndarray) -> np.ndarray:

@@ -8,8 +8,8 @@ in one pass over the nodes per step, node j:
     W_j <- W_j + momentum (W_j - W_j,prev) + eta e sw(s) h_j                          (Eq 32, dE/dW = -e sw h)
 
 and the control law of Eq 29 (the SMC's, components.compiled.smc). The expressions and their order are the
-Python controller's, so the numbers are equal byte for byte (numpy's dot product of a few nodes and its exp give
-the same bits as the sequential sum and the C library's exp; the tests check it).
+Python controller's (which also sums in node order with the C library's exp), so the numbers are equal byte for
+byte on every CPU; the tests check it.
 """
 from __future__ import annotations
 
