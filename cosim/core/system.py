@@ -9,6 +9,7 @@ from cosim.core.component import Component
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import ALGORITHMS, INPUT_APPROXIMATIONS  # noqa: F401  (their home is core.experiment)
 from cosim.core.graph import stepping_order
+from cosim.core.variables import Variable
 
 
 @dataclass(frozen=True, slots=True)
@@ -31,9 +32,17 @@ class Connection:
         return f"{self.src}.{self.src_var} -> {self.dst}.{self.dst_var}{conv}"
 
 
-def parse_signal(text: str, where: str = "") -> tuple[str, str]:
-    """'component.variable' -> (component, variable); the variable name may itself contain dots."""
-    comp, dot, var = text.strip().partition(".")
+def parse_signal(text: str, where: str = "", components: Iterable[str] = ()) -> tuple[str, str]:
+    """'component.variable' -> (component, variable); the variable name may itself contain dots.
+
+    A component name may contain dots too (an SSP's nested systems, flattened: 'sub.gain'): the longest of
+    `components` the text starts with is the component."""
+    text = text.strip()
+    known = [n for n in components if "." in n and text.startswith(n + ".")]
+    if known:
+        comp = max(known, key=len)
+        return comp, text[len(comp) + 1:]
+    comp, dot, var = text.partition(".")
     if not dot or not comp or not var:
         raise ConfigError(f"{where}{text!r} is not of the form 'component.variable'")
     return comp, var
@@ -56,6 +65,16 @@ class Member:
     input_approximation: str | None = None   # None: the experiment's setting
 
 
+def check_component_name(name: str, where: str = "") -> None:
+    """Refuse a component name that cannot head a column `name.variable` safely: empty, with an empty
+    '.'-separated part (dots are allowed: a flattened SSP system's 'sub.gain'), a double quote or a control
+    character (a line break splits the CSV header in most tools, a quote needs escaping in every file it is
+    written to). A comma is fine: CSV fields are quoted where needed."""
+    if not name or "" in name.split(".") or '"' in name or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ConfigError(f"{where}component name {name!r} must be non-empty, without an empty '.'-separated part, "
+                          "'\"', line breaks or other control characters (letters, digits and '_' are safe everywhere)")
+
+
 @dataclass
 class System:
     """Components and connections, with the checks a user needs before a run.
@@ -69,8 +88,9 @@ class System:
 
     def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None) -> Component:
         name = component.name
-        if not name or "." in name or name in self.members:
-            raise ConfigError(f"component name {name!r} must be non-empty, unique and without '.'")
+        check_component_name(name)
+        if name in self.members:
+            raise ConfigError(f"component name {name!r} is given twice; each component needs its own name")
         if not isinstance(step_multiplier, int) or isinstance(step_multiplier, bool) or step_multiplier < 1:
             raise ConfigError(f"component {name!r}: step_multiplier must be a whole number >= 1, "
                               f"not {step_multiplier!r}")
@@ -93,8 +113,8 @@ class System:
     def connect(self, src: str, dst: str, gain: float = 1.0, offset: float = 0.0, where: str = "") -> Connection:
         """Connect 'a.y' to 'b.u' after checking names, causality, type, units and single driver."""
         from_file, where = bool(where), where or f"connection {src} -> {dst}: "
-        sc, sv = parse_signal(src, where)
-        dc, dv = parse_signal(dst, where)
+        sc, sv = parse_signal(src, where, self.members)
+        dc, dv = parse_signal(dst, where, self.members)
         svar = _variable(self.component(sc, where), sv, where)
         dvar = _variable(self.component(dc, where), dv, where)
         if svar.causality != "output":
@@ -103,9 +123,15 @@ class System:
         if dvar.causality != "input":
             raise ConfigError(f"{where}{dst} is {dvar.causality!r}, not an input; a connection must end at an "
                               f"input (inputs of {dc!r}: {', '.join(self.component(dc).inputs()) or 'none'})")
-        if svar.type != dvar.type:
+        if svar.type != dvar.type and {svar.kind, dvar.kind} != {"integer", "enumeration"}:
             raise ConfigError(f"{where}type mismatch: {src} is {svar.type}, {dst} is {dvar.type}; a connection "
-                              "joins variables of the same type (no value is converted silently)")
+                              "joins variables of the same type, or an integer and an Enumeration (no value is "
+                              "converted silently)")
+        if svar.kind == "enumeration" and dvar.kind == "integer":
+            wide = [f"{n} ({v})" for n, v in svar.items if not dvar.info.lo <= v <= dvar.info.hi]
+            if wide:
+                raise ConfigError(f"{where}{src} has items {', '.join(wide)} outside {dst}'s {dvar.type} range "
+                                  f"[{dvar.info.lo}, {dvar.info.hi}]")
         if svar.kind == "clock":
             raise ConfigError(f"{where}{src} is a Clock; clocked connections are not supported")
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (gain, offset)):
@@ -149,6 +175,18 @@ class System:
             if not dot:
                 raise ConfigError(f"{where}{pat!r} is not of the form 'component.variable' (wildcards allowed)")
             comps = [n for n in self.members if fnmatchcase(n, cpat)]
+            if not comps and any("." in n for n in self.members):   # dotted names (flattened SSP systems)
+                exact = [n for n in self.members if pat.startswith(n + ".")]
+                if exact:
+                    cpat = max(exact, key=len)
+                    comps, vpat = [cpat], pat[len(cpat) + 1:]
+                else:
+                    matched = [(n, v) for n, v in self.all_outputs() if fnmatchcase(f"{n}.{v}", pat)]
+                    if not matched:
+                        raise ConfigError(f"{where}{pat!r} matches no output"
+                                          f"{did_you_mean(pat, [f'{n}.{v}' for n, v in self.all_outputs()])}")
+                    result += [m for m in matched if m not in result]
+                    continue
             if not comps:
                 raise ConfigError(f"{where}{pat!r}: unknown component {cpat!r}{did_you_mean(cpat, self.members)}")
             found = False
@@ -172,6 +210,18 @@ class System:
     def all_outputs(self) -> list[tuple[str, str]]:
         return [(n, v) for n, m in self.members.items() for v in m.component.outputs()
                 if m.component.variables[v].kind != "clock"]
+
+
+def checked_items(src: Variable, dst: Variable) -> dict[int, str] | None:
+    """{value: item name} of the Enumeration `dst`, the values a connection from `src` may carry into it; None
+    when `dst` is no Enumeration or every value of `src` is one of them already (an Enumeration with no other
+    items). FMI 2.0 passes an Enumeration as an Integer and other masters connect the two: each value is checked."""
+    if dst.kind != "enumeration" or not dst.items:
+        return None
+    allowed = {v: n for n, v in dst.items}
+    if src.kind == "enumeration" and src.items and all(v in allowed for _, v in src.items):
+        return None
+    return allowed
 
 
 def _variable(comp: Component, name: str, where: str):
