@@ -49,7 +49,24 @@ def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path
         raise ConfigError(f"{option} {shown(path)}: is a folder; give a file name in it, e.g. "
                           f"{shown(path / 'out')}{suffix}")
     _parent_not_a_file(path, option)
+    _writable(path, option)
     return path
+
+
+def _writable(path: Path, option: str) -> None:
+    """Refuse, before anything runs, an output file that cannot be written (a read-only or virtual folder such as
+    /proc, no permission): opening it for appending changes nothing; a file made by the probe is removed, its
+    folder is made as the writer would."""
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)      # the writer makes it too
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{option} {shown(path)}: cannot be written ({exc.strerror or exc}); choose a file in a "
+                          "folder you can write to") from None
+    if not existed:
+        path.unlink(missing_ok=True)
 
 
 def _output_dir(path: str | Path, option: str = "-o") -> Path:

@@ -29,9 +29,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
                    help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
-    r.add_argument("--real-time", nargs="?", const=1.0, type=float, metavar="FACTOR",
-                   help="pace the run by the wall clock, FACTOR times as fast as real time (no value: 1.0); late "
-                   "steps are counted in the summary (also [experiment] real_time)")
+    r.add_argument("--real-time", action="store_true",
+                   help="pace the run by the wall clock, as fast as real time; late steps are counted in the summary "
+                   "(also [experiment] real_time)")
+    r.add_argument("--real-time-factor", type=float, metavar="FACTOR",
+                   help="pace the run FACTOR times as fast as real time (--real-time=FACTOR and --real-time FACTOR "
+                   "say the same)")
     r.add_argument("--no-native", action="store_true",
                    help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
     r.add_argument("--record", action="append", metavar="PATTERN",
@@ -51,6 +54,32 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.set_defaults(func=cmd_validate)
 
 
+def real_time_spelling(argv: list[str]) -> list[str]:
+    """The value spellings of --real-time as --real-time-factor: `--real-time=2`, and `--real-time 2` when a number
+    follows. A bare --real-time takes no value, so `cosim run --real-time x.toml` keeps x.toml as the scenario."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg.startswith("--real-time="):
+            out.append("--real-time-factor=" + arg.partition("=")[2])
+        elif arg == "--real-time" and i + 1 < len(argv) and _number(argv[i + 1]):
+            out += ["--real-time-factor", argv[i + 1]]
+            i += 1
+        else:
+            out.append(arg)
+        i += 1
+    return out
+
+
+def _number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return not Path(text).exists()
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim.formats.load import load
     from cosim.master.timeout import RunTimeout
@@ -63,11 +92,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
     if args.timeout is not None and not args.timeout > 0:
         raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
-    if args.real_time is not None:
-        if not (math.isfinite(args.real_time) and args.real_time > 0):
-            raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = twice as "
-                              "fast)")
-        sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
+    factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
+    if factor is not None:
+        if not (math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
+        sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
     units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
     execution.timeout = args.timeout
@@ -83,7 +112,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         rows = execution.recorder.rows_written
         if rows and not ok and execution.result.terminated is None:
-            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+            print(f"{plural(rows, 'row')} computed before the failure {'is' if rows == 1 else 'are'} in {csv}",
+                  file=sys.stderr)
         if not ok:      # what the summary would have said (the stepping path, the FMUs' warnings) helps here too
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)
@@ -129,12 +159,17 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
     print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
           f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, {step}, "
           f"{exp.start:g} .. {exp.stop:g} s")
-    speed = (f"{sim / result.wall_time:.1f}x real time" if result.wall_time >= 0.01
+    speed = (f"{_factor(sim / result.wall_time)} real time" if result.wall_time >= 0.01
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
     for note in _notes(sc, execution, result):
         print(f"  note: {note}")
+
+
+def _factor(ratio: float) -> str:
+    """Simulated over wall time, in two significant digits below 10 (0.004x, not 0.0x) and whole above."""
+    return f"{ratio:.0f}x" if ratio >= 10 else f"{ratio:.2g}x"
 
 
 def cmd_validate(args: argparse.Namespace) -> int:

@@ -43,6 +43,14 @@ class SimulationTerminated(CosimError):
         self.time = time
 
 
+def locate(exc: Exception, time: float, detail: str) -> None:
+    """Add where a run failed to `exc` (a ComponentError or RunTimeout without a time): 'at t = ... s (detail)',
+    or only '(detail)' when its message already says at which t (no doubled 'at t =')."""
+    exc.time = time
+    text = str(exc.args[0]) if exc.args else ""
+    exc.args = (f"{text} ({detail})" if " at t = " in text else f"{text} at t = {time:.6g} s ({detail})",)
+
+
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean 'x'?)' for the closest candidate, or a list of what exists, or ''."""
     candidates = [str(c) for c in candidates]

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
+from cosim.core.errors import ComponentError, CosimError, SimulationTerminated, locate
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
@@ -216,8 +216,7 @@ class Execution:
         except RunTimeout as exc:
             k = getattr(self, "_k", 0)
             if exc.time is None:
-                exc.time = exp.start + k * exp.step
-                exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
+                locate(exc, exp.start + k * exp.step, f"step {k} of {exp.n_steps}")
             raise
 
     # the loop ----------------------------------------------------------------------------------------
@@ -319,8 +318,7 @@ class Execution:
     def _annotate(self, exc: CosimError) -> None:
         if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):
             k = self._k
-            exc.time = self.experiment.start + k * self.experiment.step
-            exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+            locate(exc, self.experiment.start + k * self.experiment.step, f"step {k} of {self.experiment.n_steps}")
 
 
 def _stop_time(request: SimulationTerminated, t0: float, t1: float) -> float:

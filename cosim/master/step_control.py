@@ -29,7 +29,7 @@ import math
 import time as _time
 from typing import Any
 
-from cosim.core.errors import ComponentError, ConfigError, CosimError
+from cosim.core.errors import ComponentError, ConfigError, CosimError, locate
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.observers import overrides
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
@@ -183,8 +183,7 @@ class VariableStepLoop:
             raise
         except RunTimeout as exc:
             if exc.time is None:
-                exc.time = self.t
-                exc.args = (f"{exc.args[0]} at t = {self.t:.6g} s (step control, {self.accepted} accepted steps)",)
+                locate(exc, self.t, f"step control, {self.accepted} accepted steps")
             raise
         finally:
             ex.result.loop_time += _time.perf_counter() - loop0
@@ -254,9 +253,7 @@ class VariableStepLoop:
 
     def _annotate(self, exc: CosimError, t: float) -> None:
         if isinstance(exc, ComponentError) and exc.time is None:
-            exc.time = t
-            exc.args = (f"{exc.args[0]} at t = {t:.6g} s (step control: in the step after {self.accepted} "
-                        "accepted steps)",)
+            locate(exc, t, f"step control: in the step after {self.accepted} accepted steps")
 
     def _end_early(self, t: float, h: float, after: list[Any]) -> None:
         """A component asked to end the run in the step from t: as in the fixed-step loop, at the actual times."""

@@ -220,3 +220,70 @@ def test_a_missing_fmu_is_a_missing_file_with_did_you_mean(build_test_fmu, tmp_p
 @pytest.mark.parametrize("name", ["nosuch.ssp", "nosuch.toml"])
 def test_validate_a_missing_file_says_file_not_found(tmp_path, capsys, name):
     _refused(capsys, ["validate", str(tmp_path / name)], "file not found")
+
+
+@pytest.mark.parametrize("where", ["/proc/x.csv", "/proc/sub/x.csv"])
+@pytest.mark.parametrize("command", ["run", "graph", "plot"])
+def test_an_unwritable_output_is_refused_before_anything_runs(lag, tmp_path, capsys, command, where):
+    where = where.replace(".csv", ".png") if command != "run" else where
+    if command == "plot":
+        assert main(["run", str(lag), "-o", str(tmp_path / "x.csv"), "--quiet"]) == 0
+        capsys.readouterr()
+    argv = {"run": ["run", str(lag)], "graph": ["graph", str(lag)], "plot": ["plot", str(tmp_path / "x.csv")]}
+    _refused(capsys, [*argv[command], "-o", where], f"-o {where}: cannot be written")
+
+
+@pytest.mark.parametrize("spelling,factor", [(["--real-time"], 1.0), (["--real-time", "4"], 4.0),
+                                             (["--real-time=4"], 4.0), (["--real-time-factor", "4"], 4.0)])
+def test_real_time_before_the_scenario_keeps_the_path(lag, tmp_path, capsys, monkeypatch, spelling, factor):
+    import cosim.master.real_time as real_time
+
+    seen = []
+    original = real_time.RealTimePacer.__init__
+
+    def spy(self, *args, **kwargs):
+        original(self, *args, **kwargs)
+        seen.append(self)
+    monkeypatch.setattr(real_time.RealTimePacer, "__init__", spy)
+    assert main(["run", *spelling, str(lag), "-o", str(tmp_path / "x.csv"), "--quiet", "--stop-time", "0.2"]) == 0
+    assert "real time" in capsys.readouterr().out
+    assert [p.factor for p in seen] == [factor]
+
+
+# messages ---------------------------------------------------------------------------------------------------
+FAILS_AT = '''
+from cosim.core.python_component import PythonComponent
+
+
+class FailsAt(PythonComponent):
+    def __init__(self, name):
+        super().__init__(name)
+        self.declare("y", "output", 0.0)
+
+    def do_step(self, t, h):
+        if t + h > 0.1 + 1e-12:
+            raise RuntimeError(f"diverged at t = {t + h:g} s")
+        self.y = t + h
+'''
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_one_row_and_no_doubled_time_in_a_failure(tmp_path, capsys, native):
+    (tmp_path / "fails.py").write_text(FAILS_AT)
+    (tmp_path / "s.toml").write_text(f'[experiment]\nstop = 1.0\nstep = 0.1\nnative = {str(native).lower()}\n'
+                                     f'[components.f]\nclass = "fails.py:FailsAt"\n')
+    err = _refused(capsys, ["run", str(tmp_path / "s.toml"), "-o", str(tmp_path / "o.csv"), "--quiet"],
+                   "diverged at t = 0.2 s", code=1)
+    assert err.count("at t =") == 1, err
+    assert "2 rows computed before the failure are in" in err      # t = 0 and 0.1
+    (tmp_path / "s.toml").write_text((tmp_path / "s.toml").read_text().replace("0.1 + 1e-12", "0.0"))
+    (tmp_path / "fails.py").write_text(FAILS_AT.replace("0.1 + 1e-12", "0.0"))
+    err = _refused(capsys, ["run", str(tmp_path / "s.toml"), "-o", str(tmp_path / "o.csv"), "--quiet"], code=1)
+    assert "1 row computed before the failure is in" in err
+
+
+def test_the_real_time_factor_of_a_short_run_is_not_zero():
+    from cosim.cli.run import _factor
+
+    assert [_factor(r) for r in (0.0042, 0.05, 1.0, 2.345, 17.94, 1234.5)] == \
+        ["0.0042x", "0.05x", "1x", "2.3x", "18x", "1234x"]

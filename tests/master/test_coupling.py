@@ -139,7 +139,7 @@ def test_cli_run_fails_with_the_loop_and_keeps_the_rows(tmp_path: Path) -> None:
                          text=True, timeout=120, stdin=subprocess.DEVNULL)
     assert out.returncode == 1, out.stderr
     assert "iterative coupling of the loop p -> q -> p did not converge at t = 0 s" in out.stderr
-    assert "Traceback" not in out.stderr and "1 rows computed before the failure are in" in out.stderr
+    assert "Traceback" not in out.stderr and "1 row computed before the failure is in" in out.stderr
     scenario.write_text(_scenario('max_iterations = 3\nacceleration = "none"\non_nonconvergence = "warn"\n',
                                   a=0.9, c=0.99))
     out = subprocess.run([COSIM, "run", str(scenario), "-o", str(tmp_path / "loop.csv")], capture_output=True,
