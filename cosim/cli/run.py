@@ -7,8 +7,8 @@ import math
 import sys
 from pathlib import Path
 
-from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _output_file, add_set, overrides_from, plural,
-                               progress, shown)
+from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
+                               plural, progress, shown)
 from cosim.core.errors import ConfigError
 
 
@@ -89,9 +89,11 @@ def cmd_run(args: argparse.Namespace) -> int:
               isolate=True if args.isolate_all else None)
     _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
-    if args.timeout is not None and not args.timeout > 0:
-        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
+    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+                        "-o" if args.output else "[output] csv")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive, finite number of seconds (no --timeout: "
+                          "no limit)")
     factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
     if factor is not None:
         if not (math.isfinite(factor) and factor > 0):
