@@ -20,7 +20,7 @@ from typing import Any, Callable
 
 from cosim.core.codegen import compile_function
 from cosim.core.python_component import PythonComponent
-from cosim.core.errors import ConfigError, did_you_mean
+from cosim.core.errors import ConfigError, did_you_mean, nearby_files
 
 INTERPOLATIONS = ("hold", "linear")
 
@@ -30,7 +30,8 @@ def read_table(path: Path, where: str):
     import pandas as pd
 
     if not path.is_file():
-        raise ConfigError(f"{where}: data file {str(path)!r} not found")
+        raise ConfigError(f"{where}: data file {str(path)!r} not found"
+                          f"{nearby_files(path, ('.csv', '.parquet', '.pq', '.txt'))}")
     if path.suffix.lower() in (".parquet", ".pq"):
         try:
             import pyarrow  # noqa: F401
@@ -39,9 +40,13 @@ def read_table(path: Path, where: str):
                               "or give the data as CSV") from None
         return pd.read_parquet(path)
     try:
-        return pd.read_csv(path, comment="#", skipinitialspace=True)
+        frame = pd.read_csv(path, comment="#", skipinitialspace=True)
     except Exception as exc:
         raise ConfigError(f"{where}: cannot read {str(path)!r} as CSV: {exc}") from None
+    if len(frame.columns) == 1 and ";" in str(frame.columns[0]):
+        raise ConfigError(f"{where}: {str(path)!r} is separated by ';' (its header reads {str(frame.columns[0])!r}); "
+                          "a data file is comma-separated, with a decimal point: save it with ',' between the columns")
+    return frame
 
 
 class DataSource(PythonComponent):

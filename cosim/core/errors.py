@@ -52,9 +52,11 @@ def locate(exc: Exception, time: float, detail: str) -> None:
 
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
-    """' (did you mean 'x'?)' for the closest candidate, or a list of what exists, or ''."""
+    """' (did you mean 'x'?)' for the closest candidates (one that differs only in case alone), or a list of what
+    exists, or ''."""
     candidates = [str(c) for c in candidates]
-    close = difflib.get_close_matches(str(name), candidates, n=3, cutoff=0.6)   # str: a number where a name belongs
+    same = [c for c in candidates if c.lower() == str(name).lower()]   # str: a number where a name belongs
+    close = same or difflib.get_close_matches(str(name), candidates, n=3, cutoff=0.6)   # 'F_l': 'F_L' alone
     if close:
         return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
     if candidates and len(candidates) <= 12:

@@ -287,3 +287,32 @@ def test_the_real_time_factor_of_a_short_run_is_not_zero():
 
     assert [_factor(r) for r in (0.0042, 0.05, 1.0, 2.345, 17.94, 1234.5)] == \
         ["0.0042x", "0.05x", "1x", "2.3x", "18x", "1234x"]
+
+
+# did you mean ----------------------------------------------------------------------------------------------
+def test_a_case_only_typo_suggests_the_one_name(lag, tmp_path, capsys):
+    from cosim.core.errors import did_you_mean
+
+    assert did_you_mean("F_l", ["F_d", "F_L", "F_s", "F_f", "F_c"]) == " (did you mean 'F_L'?)"
+    _refused(capsys, ["validate", str(lag), "--set", "lag.t=2"], "has no variable 't' (did you mean 'T'?)")
+
+
+SOURCE = """
+[experiment]
+stop = 1.0
+step = 0.5
+[components.d]
+source = "{file}"
+"""
+
+
+def test_a_missing_data_file_suggests_the_nearby_one(tmp_path, capsys):
+    (tmp_path / "gait.csv").write_text("time,y\n0,1\n1,2\n")
+    (tmp_path / "s.toml").write_text(SOURCE.format(file="giat.csv"))
+    _refused(capsys, ["validate", str(tmp_path / "s.toml")], "giat.csv' not found", "did you mean", "gait.csv")
+
+
+def test_a_semicolon_separated_csv_gets_a_hint(tmp_path, capsys):
+    (tmp_path / "gait.csv").write_text("time;y\n0;1,5\n1;2,5\n")
+    (tmp_path / "s.toml").write_text(SOURCE.format(file="gait.csv"))
+    _refused(capsys, ["validate", str(tmp_path / "s.toml")], "is separated by ';'", "save it with ','")
