@@ -104,6 +104,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
+    size = _projected_size(sc, execution)
+    if size:
+        print(f"note: {size}", file=sys.stderr)
     execution.native = execution.native and not args.no_native
     try:
         result = execution.execute()
@@ -169,6 +172,22 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
         print(f"  note: {note}")
 
 
+LARGE_CSV = 1e9      # bytes: a CSV this large is probably not meant (a step of 1e-9 s, every = 1)
+
+
+def _projected_size(sc, execution) -> str | None:
+    """A note when the CSV of the run would be above LARGE_CSV bytes (rows x columns x the digits of a value)."""
+    recorder = execution.recorder
+    if recorder is None:
+        return None
+    rows = sc.experiment.n_steps // recorder.every + 1
+    size = rows * len(recorder.columns) * (recorder.precision + 7)
+    if size < LARGE_CSV:
+        return None
+    return (f"the CSV will hold about {rows:.3g} rows x {len(recorder.columns)} columns, some {size / 1e9:.3g} GB: "
+            "a larger step, [output] every = k (every k-th step) or fewer [output] variables make it smaller")
+
+
 def _factor(ratio: float) -> str:
     """Simulated over wall time, in two significant digits below 10 (0.004x, not 0.0x) and whole above."""
     return f"{ratio:.0f}x" if ratio >= 10 else f"{ratio:.2g}x"
@@ -198,6 +217,6 @@ def cmd_validate(args: argparse.Namespace) -> int:
     if control is not None:
         print(f"  step control: method {control.method}, tolerance {control.tolerance:g}, step "
               f"{control.min_step:g} .. {control.max_step:g} s (the steps above: the initial step)")
-    for note in result.notes:
+    for note in [*result.notes, *filter(None, [_projected_size(sc, execution)])]:
         print(f"  note: {note}")
     return 0

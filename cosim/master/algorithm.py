@@ -23,6 +23,7 @@ from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
+SAMPLE_PERIODS = ("sample_period", "sample_time")   # parameters (s) by which a component declares its sample period
 
 
 class FixedStepAlgorithm:
@@ -66,6 +67,7 @@ class FixedStepAlgorithm:
             member = self.system.members[n]
             h = float(exp.step * member.step_multiplier)
             self._check_fixed_step(n, member.component, exp.step * member.step_multiplier, exp.strict_fixed_step)
+            self._check_sample_period(n, member.component, h)
             components.append(ComponentPlan(index=i, name=n, component=member.component,
                                             multiplier=member.step_multiplier, h=h, writes=[],
                                             step=member.component.stepper(), reads=self._reads(n)))
@@ -146,6 +148,23 @@ class FixedStepAlgorithm:
         """After the run (also a failed one), before the components are freed: release saved states, add notes."""
         if self.iterated is not None:
             self.notes += self.iterated.finish()
+
+    def _check_sample_period(self, name: str, comp: Component, h: float) -> None:
+        """A communication step longer than the sample period a component declares (a parameter sample_period or
+        sample_time in s, as the rig's sensor) is probably a mistake: it samples once a step, slower than meant."""
+        for key in SAMPLE_PERIODS:
+            var = comp.variables.get(key)
+            if var is None or var.causality != "parameter" or var.unit != "s":
+                continue
+            try:
+                period = float(comp.get([key])[0])
+            except Exception:
+                return                       # a component that cannot say its value yet: no note
+            if period > 0 and h > period * (1 + 1e-9):
+                self.notes.append(f"the communication step of {name} ({h:g} s) is longer than its {key} ({period:g} s):"
+                                  f" it samples once a step, {h / period:.3g} times less often than it is meant to; "
+                                  f"a step of at most {period:g} s is probably meant")
+            return
 
     def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
         """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any

@@ -316,3 +316,29 @@ def test_a_semicolon_separated_csv_gets_a_hint(tmp_path, capsys):
     (tmp_path / "gait.csv").write_text("time;y\n0;1,5\n1;2,5\n")
     (tmp_path / "s.toml").write_text(SOURCE.format(file="gait.csv"))
     _refused(capsys, ["validate", str(tmp_path / "s.toml")], "is separated by ';'", "save it with ','")
+
+
+# notes where a run is probably a mistake -------------------------------------------------------------------
+@pytest.mark.parametrize("step,noted", [(0.5, True), (1e-3, False)])
+def test_a_step_above_a_sample_period_gets_a_note(tmp_path, capsys, step, noted):
+    from paths import ROOT
+
+    (tmp_path / "s.toml").write_text(f'[experiment]\nstop = 1.0\nstep = {step}\n[components.sensor]\n'
+                                     f'config = "{ROOT / "components" / "sensor_ideal.toml"}"\n')
+    assert main(["validate", str(tmp_path / "s.toml")]) == 0
+    note = ("the communication step of sensor (0.5 s) is longer than its sample_period (0.001 s): it samples once a "
+            "step, 500 times less often")
+    assert (note in capsys.readouterr().out) == noted
+
+
+def test_a_huge_csv_gets_a_note(lag, tmp_path, capsys, monkeypatch):
+    (tmp_path / "tiny.toml").write_text(LAG.replace("step = 0.1", "step = 1e-9"))
+    assert main(["validate", str(tmp_path / "tiny.toml")]) == 0
+    assert "the CSV will hold about 1e+09 rows x 3 columns, some 57 GB" in capsys.readouterr().out
+    assert main(["validate", str(lag)]) == 0
+    assert "the CSV will hold" not in capsys.readouterr().out
+    import cosim.cli.run
+
+    monkeypatch.setattr(cosim.cli.run, "LARGE_CSV", 100)       # the run says it before it starts, on stderr
+    assert main(["run", str(lag), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    assert "note: the CSV will hold about 11 rows x 3 columns" in capsys.readouterr().err
