@@ -207,6 +207,7 @@ class Sweep:
     title: str = ""
     where: str = "sweep"
     timeout: float | None = None     # wall-clock limit of each run, s
+    folder: Path | None = None       # the sweep file's folder: paths in run fingerprints are relative to it
 
     def __post_init__(self) -> None:
         w = self.where
@@ -365,4 +366,4 @@ def load_sweep(path: str | Path) -> Sweep:
                  seed=rnd.get("seed", 0), fixed=table("fixed"), metrics=metrics, window=window,
                  stop_time=data.get("stop_time"), output=output, per_run_csv=per_run_csv,
                  parquet=data.get("parquet", False), reuse=data.get("reuse", True), timeout=data.get("timeout"),
-                 title=data.get("title", ""), where=where)
+                 title=data.get("title", ""), where=where, folder=base)

@@ -111,7 +111,7 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     if not path.exists():
         raise ConfigError(f"{sweep.where}: scenario {str(sweep.scenario)!r} not found")
     scenario = load_scenario(path, stop_time=sweep.stop_time)
-    resolved = _resolved(scenario)
+    resolved = _resolved(scenario, sweep.folder)
     system = _checking_system(path, scenario, sweep.stop_time, resolved)
     record = _check_against_scenario(sweep, scenario, system, csv=sweep.per_run_csv != "none")
     base = _fingerprint(scenario, resolved, system)

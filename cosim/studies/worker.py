@@ -188,7 +188,10 @@ def reload_components(scenario: Any) -> None:
     import importlib
     import sys
 
+    from cosim.studies.fingerprint import reload_project_modules
+
     for spec in scenario.components.values():
+        reload_project_modules(spec)
         module = str(spec.cls or "").partition(":")[0]
         if module and not module.endswith(".py") and module in sys.modules and not module.startswith("cosim"):
             with contextlib.suppress(Exception):    # a failing import is reported by the build that follows
