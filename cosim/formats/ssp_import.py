@@ -134,8 +134,12 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         components[name].input_approximation = approx
     notes += [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
     apply_overrides(components, overrides)
+    unknown = [n for n in order if n not in components]
+    if unknown:
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's order names {unknown[0]!r}, which is not a "
+                          f"component{did_you_mean(unknown[0], components)}")
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
+                    output=output, events=[], order=order, notes=notes)
 
 
 @dataclass
@@ -229,11 +233,18 @@ class _Flattener:
         if type_ != FMU_TYPE:
             raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
         fmu = self.package.file(doc.attr(el, "source", required=True), cwhere, "source")
-        self._connectors(el)
         try:
             md = fmpy.read_model_description(str(fmu), validate=False)
         except Exception as exc:      # fmpy's errors for a damaged FMU are of many kinds
             raise ConfigError(f"{cwhere}: {fmu.name} is not a readable FMU: {exc}") from None
+        causality = {v.name: v.causality for v in md.modelVariables}
+        for name, kind in self._connectors(el).items():   # the package's description must be the FMU's
+            if name not in causality:
+                raise ConfigError(f"{cwhere}: connector {name!r} is not a variable of {fmu.name}"
+                                  f"{did_you_mean(name, causality)}")
+            if kind != causality[name]:
+                raise ConfigError(f"{cwhere}: connector {name!r} is declared kind={kind!r}, but {fmu.name} has it "
+                                  f"as causality {causality[name]!r}")
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             self.default_steps.append(float(md.defaultExperiment.stepSize))
         spec = ComponentSpec(name=flat, fmu=fmu, base_dir=fmu.parent, fmi_version=md.fmiVersion, where=cwhere)
@@ -399,6 +410,8 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
             output = OutputSpec(variables=_json(doc, out, "variables", list),
                                 every=doc.attr(out, "every", kind=int, default=1),
                                 precision=doc.attr(out, "precision", kind=int, default=12))
+            if output.every < 1:
+                raise ConfigError(f"{doc.where(out)}: every={output.every!r} must be >= 1")
     if step is None and default_steps:
         step = min(default_steps)
     if step is None:
@@ -450,9 +463,21 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
         options = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not JSON: {exc}") from None
+    if not isinstance(options, dict):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not a JSON object: {text!r}")
     unknown = set(options) - set(COMPONENT_OPTIONS)
     if unknown:
         raise ConfigError(f"{where}: unknown {COSIM_ANNOTATION} options {sorted(unknown)}; known: {COMPONENT_OPTIONS}")
+    kinds = {"solver": (dict,), "validate": (bool,), "isolate": (bool, type(None)), "map": (dict,),
+             "timeout": (int, float, type(None))}
+    for key, allowed in kinds.items():
+        if key in options and (not isinstance(options[key], allowed) or key == "timeout" and
+                               isinstance(options[key], bool)):
+            raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option {key} = {options[key]!r} is not "
+                              f"{' or '.join('null' if t is type(None) else t.__name__ for t in allowed)}")
+    if not all(isinstance(v, str) or isinstance(v, list) and len(v) == 2 for v in options.get("map", {}).values()):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option map = {options['map']!r} is not a map of names "
+                          "to 'name' or ['name', 'unit']")
     spec.interface = _interface(options.get("interface", spec.interface), where)
     spec.solver = dict(options.get("solver", {}))
     spec.validate = bool(options.get("validate", True))
