@@ -137,4 +137,4 @@ def test_an_output_file_that_cannot_be_written_is_exit_2_naming_it(tmp_path, cap
     except OSError:
         pass
     err = exit_2(capsys, "run", str(scenario(tmp_path)), "-o", str(target), "--quiet")
-    assert f"cannot write the CSV {str(target)!r}" in err and "-o" in err
+    assert str(target) in err and "Permission denied" in err
