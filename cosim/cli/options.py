@@ -49,6 +49,34 @@ def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path
         raise ConfigError(f"{option} {shown(path)}: is a folder; give a file name in it, e.g. "
                           f"{shown(path / 'out')}{suffix}")
     _parent_not_a_file(path, option)
+    _writable(path, option)
+    return path
+
+
+def _writable(path: Path, option: str) -> None:
+    """Refuse, before anything runs, an output file that cannot be written (a read-only or virtual folder such as
+    /proc, no permission): opening it for appending changes nothing; a file made by the probe is removed, its
+    folder is made as the writer would."""
+    existed = path.exists()
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)      # the writer makes it too
+        with open(path, "ab"):
+            pass
+    except OSError as exc:
+        raise ConfigError(f"{option} {shown(path)}: cannot be written ({exc.strerror or exc}); choose a file in a "
+                          "folder you can write to") from None
+    if not existed:
+        path.unlink(missing_ok=True)
+
+
+def _not_an_input(path: Path, inputs: list[Path], option: str = "-o") -> Path:
+    """Refuse an output file that is one of the run's inputs (the scenario, a config, an FMU, a data file):
+    writing there would destroy it."""
+    target = path.resolve()
+    for f in inputs:
+        if Path(f).resolve() == target:
+            raise ConfigError(f"{option} {shown(path)}: is an input of the run (it would be overwritten); give "
+                              "another file name, e.g. " + shown(path.with_name(path.stem + "-results.csv")))
     return path
 
 

@@ -43,6 +43,7 @@ class ComponentSpec:
     base_dir: Path = Path(".")
     where: str = ""
     set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption)   # variable -> its --set, for messages
+    configs: tuple[Path, ...] = ()          # the config files merged into this spec, outermost first
 
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
@@ -78,6 +79,18 @@ class ComponentSpec:
     def resolve_fmu(self) -> Path:
         """The FMU's path: `prefix:name` (builtin:...) through its resolver, else relative to base_dir."""
         return resolve_fmu(self.fmu, self.fmi_version, self.base_dir)
+
+    def input_files(self) -> list[Path]:
+        """The files this component is read from: its configs, its FMU or data file, the .py file of its class."""
+        files = list(self.configs)
+        if self.fmu is not None:
+            files.append(self.resolve_fmu())
+        if self.source is not None:
+            files.append(self.resolve_source())
+        module = str(self.cls or "").partition(":")[0]
+        if module.endswith(".py"):
+            files.append(Path(module) if Path(module).is_absolute() else self.base_dir / module)
+        return files
 
     def resolve_source(self) -> Path:
         path = Path(str(self.source))
@@ -128,6 +141,7 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
 @dataclass
@@ -142,6 +156,10 @@ class Scenario:
     events: list[Event]
     order: list[str]
     notes: list[str] = field(default_factory=list)   # what loading decided for the user (e.g. not isolated)
+
+    def input_files(self) -> list[Path]:
+        """Every file the scenario is read from: itself, then each component's (configs, FMUs, data, .py)."""
+        return [self.path, *(f for spec in self.components.values() for f in spec.input_files())]
 
     def csv_path(self) -> Path:
         """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""
@@ -158,6 +176,7 @@ class Scenario:
                 system.add(comp, spec.step_multiplier, spec.input_approximation)
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
+            self.refuse_set_on_driven_inputs(system)
             system.stepping_order()
             self.check_output_variables(system)
         except BaseException:
@@ -166,10 +185,23 @@ class Scenario:
             raise
         return system
 
+    def refuse_set_on_driven_inputs(self, system: System) -> None:
+        """--set on an input a connection drives would be overwritten by the connection before the first step, so the
+        run would ignore it silently (Simulation.set refuses the same)."""
+        for spec in self.components.values():
+            for key, option in spec.set_options.items():
+                var = system.component(spec.name).variables.get(key)
+                driver = next((c for c in system.inputs_of(spec.name) if var is not None and c.dst_var == var.name),
+                              None)
+                if driver is not None:
+                    raise ConfigError(f"--set {option.option}: {spec.name}.{key} is driven by the connection from "
+                                      f"{driver.src}.{driver.src_var}, which overwrites it every step; set the "
+                                      "source instead, or remove the connection")
+
     def check_output_variables(self, system: System) -> None:
         """[output] variables against the built system; a typo names the file and the key."""
         if self.output.variables:
-            where = f"{self.path}: [output] variables: "
+            where = self.output.where or f"{self.path}: [output] variables: "
             try:
                 system.expand(self.output.variables, where)
             except ConfigError as exc:   # a variable's own error does not say where the name was written
