@@ -26,6 +26,7 @@ from contextlib import contextmanager
 from typing import Any
 
 GRACE = float(os.environ.get("COSIM_INTERRUPT_GRACE", "2.0"))   # s a signal may wait before the watchdog acts
+HELD_GRACE = 0.5    # s a signal may wait in a held block (normally a few ms: the kernel returns every 2 ms)
 ENDING = tuple(getattr(signal, n) for n in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, n))
 EXIT_TIMEOUT = 124
 
@@ -46,7 +47,7 @@ def exit_code(exc: BaseException) -> int:
 
 
 class _Overdue(KeyboardInterrupt):
-    """Raised in the main thread by the watchdog when a held signal waited GRACE seconds (Python code that never
+    """Raised in the main thread by the watchdog when a held signal waited HELD_GRACE seconds (Python code that never
     reaches the end of its held block: a Python component that loops forever, called back from the kernel); the
     held block turns it into the signal's own exception."""
 
@@ -189,7 +190,7 @@ class _Watchdog:
             if _state["taken"] == seen:
                 _end_process(ending[0])
             seen = _state["taken"]
-            deadline = time.monotonic() + GRACE
+            deadline = time.monotonic() + HELD_GRACE
             while _state["pending"] is not None and time.monotonic() < deadline:
                 time.sleep(0.02)
             if _state["pending"] is not None:
