@@ -85,10 +85,10 @@ def _lines(csv: Path) -> int:
 
 
 def _trial(scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path,
-           ready: int = 2) -> tuple[int, str]:
+           ready: int = 2, grace: float = 2.0) -> tuple[int, str]:
     """One interrupted run: the signal `moment` s after the CSV has `ready` lines (2: the first chunk of rows is out),
     or --timeout `moment`."""
-    env = {**os.environ, "TMPDIR": str(tmp)}
+    env = {**os.environ, "TMPDIR": str(tmp), "COSIM_INTERRUPT_GRACE": str(grace)}
     extra = ["--timeout", f"{moment:.3f}"] if kind == "timeout" else []
     run = subprocess.Popen([*COSIM, "run", str(scenario), *options, *extra, "-o", str(csv), "--quiet"], cwd=ROOT,
                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
@@ -181,13 +181,14 @@ def test_the_kernel_takes_the_time_limit_between_two_steps_of_one_long_call(buil
 @pytest.mark.parametrize("kind", ["timeout", "SIGINT"])
 def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, kind):
     """The crasher FMU spins forever in doStep from t = 0.5 s, in process: the signal cannot be taken, so the
-    watchdog writes the rows, names the call, removes the extracted FMU and ends the run (124 / 130)."""
+    watchdog (its grace cut to 0.5 s here) writes the rows, names the call, removes the extracted FMU and ends the
+    run (124 / 130)."""
     scenario = tmp_path / "hang.toml"
     scenario.write_text(f'[experiment]\nstop = 10.0\nstep = 0.01\n[components.c]\n'
                         f'fmu = "{build_test_fmu("crasher").as_posix()}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
     csv, temp = tmp_path / "out.csv", tmp_path / "tmp"
     temp.mkdir()
-    code, err = _trial(scenario, [], kind, 1.0, csv, temp, ready=1)
+    code, err = _trial(scenario, [], kind, 1.0, csv, temp, ready=1, grace=0.5)
     assert code == EXPECTED[kind][0], err
     assert "component 'c' did not return from fmi2DoStep at t = 0.49 s" in err and "isolate = true" in err, err
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]

@@ -209,27 +209,41 @@ def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sw
     assert not list(out.glob("*.tmp"))
 
 
-def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path):
+@pytest.mark.parametrize("hang", [1, 2], ids=["python-loop", "c-call-holding-the-gil"])
+def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path, hang):
+    """hang = 2: the run is stuck in C holding the GIL, where the worker's watching thread cannot run; on Linux the
+    kernel kills it when its master dies (PR_SET_PDEATHSIG)."""
     sweep = tmp_path / "stuck.toml"
-    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [1]\n"h.gain" = [1.0, 2.0]\n'
+    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [{hang}]\n"h.gain" = [1.0, 2.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(tmp_path / "out"),
                                "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+                              stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(temp)})
     workers: list[int] = []
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(workers) < 2:
+    while time.monotonic() < deadline and len(workers) < 2:     # each worker announces its run in the marker folder
         time.sleep(0.2)
-        workers = [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()
-                   and _parent(p) == master.pid and b"spawn_main" in _cmdline(p)]
-    assert len(workers) == 2
-    time.sleep(1.0)                            # both spin in their first run now
-    master.send_signal(signal.SIGKILL)
-    master.wait()
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers):
-        time.sleep(0.2)
-    assert not any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers), [(p, _state(p), _parent(Path(f"/proc/{p}"))) for p in workers]
+        workers = [int(p.name) for p in temp.glob("cosim-sweep-*/*") if p.name.isdigit()]
+    try:
+        assert len(workers) == 2
+        time.sleep(1.0)                            # both are stuck in their first run now (t = 0.05 s)
+        master.send_signal(signal.SIGKILL)
+        master.wait()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in workers), [(p, _state(p), _parent(Path(f"/proc/{p}"))) for p in workers]
+    finally:
+        master.kill()
+        master.wait()
+        for pid in filter(_alive, workers):     # what this test started ends with it, whatever it found
+            os.kill(pid, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    return Path(f"/proc/{pid}").exists() and _state(pid) != "Z"
 
 
 def _parent(proc: Path) -> int:
