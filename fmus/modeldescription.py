@@ -23,16 +23,18 @@ TYPE_ALIASES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32"
 FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "bool"}
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
-RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate")
+RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate", "next_event_time")
 C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile "
     "while bool true false".split())
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
-MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs"}
+MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs",
+              "events"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
-                 "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name"}
+                 "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
+                 "event_indicator"}
 GENERATION_TOOL = "cosim fmus builder"
 
 
@@ -54,6 +56,7 @@ class VariableSpec:
     c_name: str = ""
     derivative_of: str | None = None
     depends_on: list[str] | None = None
+    event_indicator: bool = False   # model exchange: a state event where this Real crosses zero
     glue: bool = False          # declared by the glue (time, n_substeps, max_substep), not model.c
 
 
@@ -72,6 +75,7 @@ class ModelSpec:
     max_substep: float = 0.0
     step_hook: bool = False
     derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
+    events: bool = False        # model.c defines model_event (model exchange only)
     token: str = ""
 
     @property
@@ -87,6 +91,19 @@ class ModelSpec:
     @property
     def model_exchange(self) -> bool:
         return not self.step_hook
+
+    @property
+    def co_simulation(self) -> bool:
+        """A model with events is model exchange only: the glue's fixed-step RK4 does not handle events."""
+        return not self.has_events
+
+    @property
+    def event_indicators(self) -> list[VariableSpec]:
+        return [v for v in self.variables if v.event_indicator]
+
+    @property
+    def has_events(self) -> bool:
+        return self.events or bool(self.event_indicators)
 
     def index_fmi2(self, name: str) -> int:
         """1-based position in ModelVariables (FMI 2.0 references variables by index)."""
@@ -130,7 +147,8 @@ def load_model(source_dir: Path) -> ModelSpec:
         start_time=float(experiment.get("start", 0.0)), stop_time=float(experiment.get("stop", 1.0)),
         step_size=float(experiment.get("step", 0.01)), n_substeps=int(model.get("n_substeps", 1)),
         max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
-        derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)))
+        derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)),
+        events=bool(model.get("events", False)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -192,7 +210,8 @@ def _variable(raw: dict, vr: int, where: str) -> VariableSpec:
                         initial=initial, unit=raw.get("unit", ""), start=start,
                         description=raw.get("description", ""), min=raw.get("min"), max=raw.get("max"),
                         c_name=raw.get("c_name") or c_identifier(name), derivative_of=raw.get("derivative_of"),
-                        depends_on=list(depends_on) if depends_on is not None else None)
+                        depends_on=list(depends_on) if depends_on is not None else None,
+                        event_indicator=bool(raw.get("event_indicator", False)))
 
 
 def _typed_start(start: Any, type_: str, name: str, where: str) -> Any:
@@ -253,6 +272,14 @@ def _check(spec: ModelSpec, where: str) -> None:
             if state.causality not in ("output", "local"):
                 raise ConfigError(f"{where}: state {state.name!r} must have causality output or local")
             inputs_and_states.add(state.name)
+    for v in spec.event_indicators:
+        if v.type != "Real" or v.causality not in ("output", "local") or v.variability != "continuous":
+            raise ConfigError(f"{where}: event indicator {v.name!r} must be a continuous Real output or local")
+    if spec.has_events and spec.step_hook:
+        raise ConfigError(f"{where}: a model with events (model exchange) cannot have a step_hook (co-simulation)")
+    if spec.event_indicators and not spec.events:
+        raise ConfigError(f"{where}: the model has event indicators; set events = true in [model] and define "
+                          "model_event in model.c (what happens at a zero crossing)")
     for v in spec.variables:
         for dep in v.depends_on or []:
             if dep not in inputs_and_states:
@@ -295,6 +322,7 @@ def generate_header(spec: ModelSpec) -> str:
     der_offsets = ", ".join(f"offsetof(Model, {d.c_name})" for _, d in states) or "0"
     input_offsets = ", ".join(f"offsetof(Model, {u.c_name})" for u in real_inputs) or "0"
     input_vrs = ", ".join(f"{u.vr}u" for u in real_inputs) or "0u"
+    indicator_offsets = ", ".join(f"offsetof(Model, {z.c_name})" for z in spec.event_indicators) or "0"
     return f"""/* Generated by fmus/modeldescription.py from {spec.name}/model.toml -- do not edit. */
 #ifndef COSIM_MODEL_VARIABLES_H
 #define COSIM_MODEL_VARIABLES_H
@@ -309,6 +337,8 @@ def generate_header(spec: ModelSpec) -> str:
 #define MODEL_N_VARIABLES {len(spec.variables)}
 #define MODEL_HAS_STEP_HOOK {int(spec.step_hook)}
 #define MODEL_DERIVATIVES_USE_OUTPUTS {int(spec.derivatives_use_outputs)}
+#define MODEL_HAS_EVENTS {int(spec.events)}
+#define MODEL_N_EVENT_INDICATORS {len(spec.event_indicators)}
 
 typedef struct Model {{
     double time;
@@ -317,6 +347,7 @@ typedef struct Model {{
     double max_substep;
     char message[MODEL_MESSAGE_SIZE];
     bool terminate;
+    double next_event_time;
 }} Model;
 
 #ifdef MODEL_GLUE
@@ -342,6 +373,7 @@ static const size_t MODEL_STATE_OFFSETS[MODEL_N_STATES + 1] = {{{state_offsets}}
 static const size_t MODEL_DERIVATIVE_OFFSETS[MODEL_N_STATES + 1] = {{{der_offsets}}};
 static const size_t MODEL_REAL_INPUT_OFFSETS[MODEL_N_REAL_INPUTS + 1] = {{{input_offsets}}};
 static const unsigned int MODEL_REAL_INPUT_VRS[MODEL_N_REAL_INPUTS + 1] = {{{input_vrs}}};
+static const size_t MODEL_EVENT_INDICATOR_OFFSETS[MODEL_N_EVENT_INDICATORS + 1] = {{{indicator_offsets}}};
 
 static inline void model_set_start_values(Model *m)
 {{
@@ -419,13 +451,14 @@ def fmi2_model_description(spec: ModelSpec, source_files: list[str]) -> str:
     sources = f"\n    <SourceFiles>{files}\n    </SourceFiles>\n  " if source_files else ""
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="2.0"{_attrs(modelName=spec.name, guid=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
-           ' variableNamingConvention="structured" numberOfEventIndicators="0">']
+           f' variableNamingConvention="structured" numberOfEventIndicators="{len(spec.event_indicators)}">']
     if spec.model_exchange:
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} completedIntegratorStepNotNeeded="true"'
                    f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true">{sources}</ModelExchange>')
-    out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canHandleVariableCommunicationStepSize="true"'
-               ' canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true"'
-               f' canNotUseMemoryManagementFunctions="true">{sources}</CoSimulation>')
+    if spec.co_simulation:
+        out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canHandleVariableCommunicationStepSize="true"'
+                   ' canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true"'
+                   f' canNotUseMemoryManagementFunctions="true">{sources}</CoSimulation>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')
@@ -474,9 +507,10 @@ def fmi3_model_description(spec: ModelSpec) -> str:
            ' variableNamingConvention="structured">']
     if spec.model_exchange:
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
-    out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
-               ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
-               ' hasEventMode="false" providesIntermediateUpdate="false"/>')
+    if spec.co_simulation:
+        out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
+                   ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
+                   ' hasEventMode="false" providesIntermediateUpdate="false"/>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')
@@ -507,6 +541,7 @@ def fmi3_model_description(spec: ModelSpec) -> str:
     out += [unknown("Output", v) for v in spec.variables if v.causality == "output"]
     out += [unknown("ContinuousStateDerivative", d) for _, d in spec.states]
     out += [unknown("InitialUnknown", v, with_deps=False) for v in _initial_unknowns(spec)]
+    out += [unknown("EventIndicator", z) for z in spec.event_indicators]
     out.append("  </ModelStructure>")
     out.append("</fmiModelDescription>")
     return "\n".join(out) + "\n"

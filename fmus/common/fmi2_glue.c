@@ -401,15 +401,18 @@ fmi2Status fmi2NewDiscreteStates(fmi2Component c, fmi2EventInfo *eventInfo)
     Instance *inst = c;
     if (!allowed(inst, "fmi2NewDiscreteStates", PHASE_EVENT))
         return fmi2Error;
+    bool changed;
+    double next;
+    fmi2Status status = finish(inst, core_event(&inst->core, &changed, &next));
     if (eventInfo) {
         eventInfo->newDiscreteStatesNeeded = fmi2False;
         eventInfo->terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
         eventInfo->nominalsOfContinuousStatesChanged = fmi2False;
-        eventInfo->valuesOfContinuousStatesChanged = fmi2False;
-        eventInfo->nextEventTimeDefined = fmi2False;
-        eventInfo->nextEventTime = 0.0;
+        eventInfo->valuesOfContinuousStatesChanged = changed ? fmi2True : fmi2False;
+        eventInfo->nextEventTimeDefined = next > inst->core.m.time ? fmi2True : fmi2False;
+        eventInfo->nextEventTime = next > inst->core.m.time ? next : 0.0;
     }
-    return fmi2OK;
+    return status;
 }
 
 fmi2Status fmi2EnterContinuousTimeMode(fmi2Component c)
@@ -476,14 +479,14 @@ fmi2Status fmi2GetDerivatives(fmi2Component c, fmi2Real derivatives[], size_t nx
 fmi2Status fmi2GetEventIndicators(fmi2Component c, fmi2Real eventIndicators[], size_t ni)
 {
     Instance *inst = c;
-    (void)eventIndicators;
     if (!allowed(inst, "fmi2GetEventIndicators", GET_PHASES))
         return fmi2Error;
-    if (ni != 0) {
-        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "the model has no event indicators");
+    if (ni != MODEL_N_EVENT_INDICATORS || (ni > 0 && !eventIndicators)) {
+        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi2GetEventIndicators: expected %d event indicators, "
+                 "got %zu", MODEL_N_EVENT_INDICATORS, ni);
         return reject(inst);
     }
-    return fmi2OK;
+    return finish(inst, core_get_event_indicators(&inst->core, eventIndicators));
 }
 
 fmi2Status fmi2GetContinuousStates(fmi2Component c, fmi2Real x[], size_t nx)

@@ -558,13 +558,16 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     Instance *inst = instance;
     if (!allowed(inst, "fmi3UpdateDiscreteStates", PHASE_EVENT))
         return fmi3Error;
+    bool changed;
+    double next;
+    fmi3Status status = finish(inst, core_event(&inst->core, &changed, &next));
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
-    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = fmi3False;
-    if (nextEventTimeDefined) *nextEventTimeDefined = fmi3False;
-    if (nextEventTime) *nextEventTime = 0.0;
-    return fmi3OK;
+    if (valuesOfContinuousStatesChanged) *valuesOfContinuousStatesChanged = changed ? fmi3True : fmi3False;
+    if (nextEventTimeDefined) *nextEventTimeDefined = next > inst->core.m.time ? fmi3True : fmi3False;
+    if (nextEventTime) *nextEventTime = next > inst->core.m.time ? next : 0.0;
+    return status;
 }
 
 /* model exchange ----------------------------------------------------------------------------- */
@@ -635,14 +638,14 @@ fmi3Status fmi3GetContinuousStateDerivatives(fmi3Instance instance, fmi3Float64 
 fmi3Status fmi3GetEventIndicators(fmi3Instance instance, fmi3Float64 eventIndicators[], size_t nEventIndicators)
 {
     Instance *inst = instance;
-    (void)eventIndicators;
     if (!allowed(inst, "fmi3GetEventIndicators", GET_PHASES))
         return fmi3Error;
-    if (nEventIndicators != 0) {
-        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "the model has no event indicators");
+    if (nEventIndicators != MODEL_N_EVENT_INDICATORS || (nEventIndicators > 0 && !eventIndicators)) {
+        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3GetEventIndicators: expected %d event indicators, "
+                 "got %zu", MODEL_N_EVENT_INDICATORS, nEventIndicators);
         return reject(inst);
     }
-    return fmi3OK;
+    return finish(inst, core_get_event_indicators(&inst->core, eventIndicators));
 }
 
 fmi3Status fmi3GetContinuousStates(fmi3Instance instance, fmi3Float64 continuousStates[], size_t nContinuousStates)
@@ -672,7 +675,7 @@ fmi3Status fmi3GetNumberOfEventIndicators(fmi3Instance instance, size_t *nEventI
     if (!allowed(inst, "fmi3GetNumberOfEventIndicators", PHASES_ANY))
         return fmi3Error;
     if (nEventIndicators)
-        *nEventIndicators = 0;
+        *nEventIndicators = MODEL_N_EVENT_INDICATORS;
     return fmi3OK;
 }
 

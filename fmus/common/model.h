@@ -16,6 +16,8 @@
  *                 n_substeps   default of the Integer parameter n_substeps (>= 1, default 1)
  *                 max_substep  default of the Real parameter max_substep in s (0 = no limit)
  *                 step_hook    true: model.c also defines model_step_end (co-simulation only)
+ *                 events       true: model.c also defines model_event (model exchange only: the FMU
+ *                              gets no co-simulation interface)
  *   [experiment]  start, stop, step     DefaultExperiment
  *   [[variables]] one table per scalar variable, in the order they appear in the XML:
  *                 name           FMI name; "der(x)" and "a.b" are fine (structured naming)
@@ -33,6 +35,8 @@
  *                                [] = no direct feedthrough; omitted = depends on everything.
  *                                This is what the master uses to find algebraic loops.
  *                 c_name         the struct field name, if the default below does not suit
+ *                 event_indicator true on a continuous Real output/local that model_outputs computes:
+ *                                a state event where it crosses zero (needs events = true)
  *
  * The builder (fmus/build.py) generates `model_variables.h` from model.toml.  It defines
  *
@@ -49,6 +53,8 @@
  *                                    (FMI 2.0: fmi2DoStep returns fmi2Discard, fmi2Terminated is true;
  *                                    FMI 3.0: terminateSimulation); model exchange reports it from
  *                                    completedIntegratorStep and the discrete-state update
+ *       double next_event_time;      model exchange with events: the next time event, set by
+ *                                    model_event (a value <= time: none)
  *   } Model;
  *
  * Field names are the variable names with every run of characters that are not letters, digits
@@ -80,6 +86,14 @@
  *       Called at the end of every co-simulation communication step, after outputs are updated;
  *       for discrete-time logic (counters, sampled controllers).  Such a model is co-simulation
  *       only (no model-exchange interface is generated).
+ *
+ * A model whose model.toml sets `events = true` in [model] also implements
+ *
+ *   int model_event(Model *m);
+ *       Called in event mode (fmi2NewDiscreteStates / fmi3UpdateDiscreteStates, also once right after
+ *       initialisation), at a zero crossing of an event indicator or at next_event_time: update discrete
+ *       variables, re-initialise states (a bounce), set next_event_time.  The glue reports the continuous
+ *       states as changed after every call.
  *
  * What the glue does for you: FMI 2.0 and 3.0 entry points, value references, the state machine,
  * state save/restore (a struct copy, so keep everything in the struct), logging, and in
@@ -114,6 +128,9 @@ int model_outputs(Model *m);
 int model_derivatives(Model *m);
 #if MODEL_HAS_STEP_HOOK
 int model_step_end(Model *m);
+#endif
+#if MODEL_HAS_EVENTS
+int model_event(Model *m);
 #endif
 
 /* Record a printf-style message and return MODEL_ERROR:  return model_fail(m, "T = %g must be > 0", m->T); */

@@ -235,6 +235,31 @@ int core_get_derivatives(ModelCore *c, double dx[])
     return status;
 }
 
+int core_get_event_indicators(ModelCore *c, double z[])
+{
+    int status = core_evaluate(c);
+    for (int i = 0; i < MODEL_N_EVENT_INDICATORS; i++)
+        z[i] = *field(&c->m, MODEL_EVENT_INDICATOR_OFFSETS[i]);
+    return status;
+}
+
+int core_event(ModelCore *c, bool *states_changed, double *next_time)
+{
+    int status = core_evaluate(c);
+    *states_changed = false;
+#if MODEL_HAS_EVENTS
+    if (status < MODEL_ERROR) {
+        status = worst(status, model_event(&c->m));
+        *states_changed = true;   /* model_event may re-initialise states (a bounce): say so, always */
+        c->dirty = true;
+        if (status < MODEL_ERROR)
+            status = worst(status, core_evaluate(c));
+    }
+#endif
+    *next_time = c->m.next_event_time;
+    return status;
+}
+
 /* FMU state snapshots ------------------------------------------------------------------------ */
 static int state_error(ModelCore *c, const char *fn, const char *what)
 {

@@ -63,6 +63,12 @@ void core_get_states(const ModelCore *c, double x[]);
 void core_set_states(ModelCore *c, const double x[]);
 int core_get_derivatives(ModelCore *c, double dx[]);
 
+/* Model exchange events: the event indicators (the variables model.toml marks event_indicator), and the
+ * event-mode update (model_event when the model has events).  *next_time is the next time event, or a value
+ * <= the current time when there is none. */
+int core_get_event_indicators(ModelCore *c, double z[]);
+int core_event(ModelCore *c, bool *states_changed, double *next_time);
+
 /* FMU state snapshots: a snapshot is a copy of the whole core.  Each returns MODEL_OK, or MODEL_ERROR
  * with a message naming `fn` in c->m.message.  `*state` NULL: a new snapshot is allocated. */
 int core_state_save(ModelCore *c, const char *fn, void **state);
