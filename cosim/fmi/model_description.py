@@ -106,8 +106,9 @@ def capabilities(md: Any, interface: str) -> Capabilities:
     """The capability flags of the FMU's `interface` ("co-simulation" or "model-exchange"), as one object
     that every wrapper (renaming, isolation) passes on whole."""
     is_fmi3 = md.fmiVersion.startswith("3")
-    if interface == "model-exchange":   # the integrator takes any communication step; inputs are held over it
-        return Capabilities(can_get_set_state=bool(md.modelExchange.canGetAndSetFMUstate))
+    if interface == "model-exchange":   # the integrator takes any step; inputs are held or interpolated over it
+        return Capabilities(can_get_set_state=bool(md.modelExchange.canGetAndSetFMUstate),
+                            can_interpolate_inputs=True)
     cs = md.coSimulation
     fixed = getattr(cs, "fixedInternalStepSize", None) if is_fmi3 else None
     return Capabilities(

@@ -1,40 +1,72 @@
-"""Model-exchange FMUs (FMI 2.0 and 3.0) as co-simulation components, integrated by scipy over each step.
+"""Model-exchange FMUs (FMI 2.0 and 3.0) as co-simulation components, on an integrator that lives for the run.
 
-The master sees an ordinary component: inputs are set at the communication point and held over
-the step, ``do_step(t, h)`` integrates the FMU's continuous states from t to t + h with a scipy
-``OdeSolver`` (LSODA by default, any of RK45, RK23, DOP853, Radau, BDF, LSODA) stepped one accepted
-step at a time, so that the wrapper handles the three kinds of FMI events itself:
+The master sees an ordinary component: inputs are set at the communication point and held over the step (or
+interpolated linearly, with input_approximation = "linear": the slope the master gives is applied at every
+evaluation of the right-hand side), and ``do_step(t, h)`` integrates the FMU's continuous states from t to t + h
+with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by default, BDF or Adams; or a scipy
+OdeSolver). It keeps its order and step size across communication points, so the global error follows the
+tolerance, not the number of communication steps. It starts again (order 1) only where the standard's
+trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
+change of the FMU's values from outside between steps (set: an [[events]] action).
 
-* time events: integration stops exactly at the next event time the FMU announced;
-* state events: a sign change of an event indicator across an accepted step is located by
-  bisection on the step's dense output (to `event_tolerance`), integration restarts from there;
-* step events: ``completedIntegratorStep`` asks for event mode after an accepted step.
+Events, as FMI 2.0 / 3.0 describe them:
 
-At each event the wrapper enters event mode, iterates the discrete states to a fixed point, re-reads
-the continuous states and the next time event, and restarts the solver.
+* time events: the integrator stops exactly at the nextEventTime the FMU announced;
+* state events: zero crossings of the event indicators, located by CVODE's root finding (scipy: bisection on
+  the dense output to `event_tolerance`);
+* step events: completedIntegratorStep, called where the integrator returns (each communication point and
+  each event, as FMPy does), asks for event mode.
+
+At an event the FMU enters event mode, its discrete states are iterated while newDiscreteStatesNeeded, the
+continuous states are read back and the integrator restarts. An event exactly at a communication point is
+handled before the step returns, so the outputs there are the values after the event. terminateSimulation ends
+the run at the event's time.
+
+A component whose inputs the master does not write (nothing connected into it) lets the integrator run past
+communication points and interpolates there (as FMPy does); one with connected inputs stops at every point,
+where its inputs change.
 """
 from __future__ import annotations
 
 import ctypes
 import math
 import zipfile
-from collections.abc import Mapping
+from collections import deque
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
+from cosim.core.component import Buffer, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.me_inputs import DrivenInputs
+from cosim.fmi.me_solvers import CVODE_METHODS, SCIPY_METHODS, CVodeIntegrator, ModelCalls, ScipyIntegrator
 
-SOLVERS = ("LSODA", "RK45", "RK23", "DOP853", "Radau", "BDF")
+SOLVERS = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + SCIPY_METHODS
+DEFAULT_SOLVER = "CVODE:BDF"
 DEFAULT_RTOL = 1e-6   # when neither the scenario nor the FMU's DefaultExperiment gives a tolerance
+STEP_CONTROL_RATIO = 1e-2   # under step control, the integrator's rtol is at most this times the step tolerance
+
+
+def solver_name(name: str, component: str) -> str:
+    """The canonical name of a solver given in a scenario: "cvode" / "cvode:BDF" / "cvode:Adams" for CVODE,
+    a scipy method by its name ("LSODA", as before CVODE came) or with a "scipy:" prefix; any case."""
+    key = str(name).strip().lower()
+    key = key[len("scipy:"):] if key.startswith("scipy:") else key
+    key = "cvode:bdf" if key == "cvode" else key
+    canonical = {s.lower(): s for s in SOLVERS}.get(key)
+    if canonical is None:
+        close = did_you_mean(str(name), SOLVERS)
+        raise ConfigError(f"component {component!r}: solver {name!r} is not one of {', '.join(SOLVERS)} (the "
+                          f"last {len(SCIPY_METHODS)} are scipy's, also as scipy:NAME; CVODE is CVODE:BDF)"
+                          f"{close if close.startswith(' (did you mean') else ''}")
+    return canonical
 
 
 class MEComponent(FMUComponent):
     """A model-exchange FMU run as a co-simulation component.
 
-    `solver` picks the scipy integrator; `rtol`, `atol` and `max_step` go to it. Without `rtol` the
+    `solver` picks the integrator (solver_name); `rtol`, `atol` and `max_step` go to it. Without `rtol` the
     FMU's DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol.
     Variable access, readers and writers are those of FMUComponent (the FMI get/set calls are the same).
     """
@@ -42,24 +74,23 @@ class MEComponent(FMUComponent):
     interface = "model-exchange"
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
-                 validate: bool = True, logging: bool = False, solver: str = "LSODA", rtol: float | None = None,
-                 atol: float | None = None, max_step: float = math.inf, event_tolerance: float = 1e-12) -> None:
-        canonical = {s.lower(): s for s in SOLVERS}.get(str(solver).lower())   # 'rk45' is 'RK45'
-        if canonical is None:
-            close = did_you_mean(str(solver), SOLVERS)
-            raise ConfigError(f"component {name!r}: solver {solver!r} is not one of {', '.join(SOLVERS)}"
-                              f"{close if close.startswith(' (did you mean') else ''}")
-        solver = canonical
-        self.solver = solver
+                 validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
+                 rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
+                 event_tolerance: float = 1e-12) -> None:
+        self.solver = solver_name(solver, name)
         self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
+        self.integrator: CVodeIntegrator | ScipyIntegrator | None = None
         super().__init__(name, path, parameters, validate, logging)
         md = self.model_description
         declared = md.defaultExperiment.tolerance if md.defaultExperiment is not None else None
         self.rtol = float(rtol if rtol is not None else declared if declared else DEFAULT_RTOL)
         self.atol = float(atol if atol is not None else 1e-3 * self.rtol)
+        self._atol_given = atol is not None
         self.nx = self._state_count()
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
+        self.event_log: deque[tuple[float, str]] = deque(maxlen=10_000)   # (time, kind) of the latest events
+        self._inputs = DrivenInputs(self)   # the inputs the master writes: stop at every communication point
 
     def _missing_interface(self, md: Any) -> str:
         if md.coSimulation is None:
@@ -72,6 +103,13 @@ class MEComponent(FMUComponent):
         from fmpy.fmi3 import FMU3Model
 
         return FMU3Model if self.is_fmi3 else FMU2Model
+
+    @property
+    def path_note(self) -> str:
+        """How this component is integrated, for cosim run's notes."""
+        kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
+        return (f"model exchange {self.name!r}: {kind}, rtol {self.rtol:g}, atol {self.atol:g}, right-hand side "
+                "called back from C into Python (the FMU's functions through ctypes)")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -86,10 +124,18 @@ class MEComponent(FMUComponent):
     def instantiate(self) -> None:
         super().instantiate()
         self.nx = self._state_count()
-        self._x = np.zeros(self.nx)
-        self._xbuf = (ctypes.c_double * max(self.nx, 1))()
-        self._dxbuf = (ctypes.c_double * max(self.nx, 1))()
-        self._zbuf = (ctypes.c_double * max(self.nz, 1))()
+        self._initialised = False
+        self._no_restore = True   # completedIntegratorStep's noSetFMUStatePriorToCurrentPoint
+        void = ctypes.c_void_p
+        flag = ctypes.c_bool if self.is_fmi3 else ctypes.c_int
+        self._enter, self._stop_flag = flag(), flag()
+        fname = ("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep"
+        fn = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_int, void, void)(ctypes.cast(getattr(self.dll, fname),
+                                                                                       void).value)
+        inst = ctypes.cast(self.instance, void).value
+        a, b = ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag)
+        self._completed_call = lambda no_restore: fn(inst, no_restore, a, b)
+        self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error)
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._start_time, self._stop_time = start_time, stop_time
@@ -110,14 +156,53 @@ class MEComponent(FMUComponent):
         self._next_event = math.inf
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
-        self._read_states()
+        self._make_integrator()
+        self._initialised = True
+        self._dirty = False
+
+    def _make_integrator(self) -> None:
+        if self.integrator is not None:
+            self.integrator.free()
+        common = dict(rtol=self.rtol, atol=self.atol, max_step=self.max_step, component=self.name)
+        if self.solver.startswith("CVODE:"):
+            self.integrator = CVodeIntegrator(self.calls, self._t, method=self.solver[6:], **common)
+        else:
+            self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
+                                              event_tolerance=self.event_tolerance, **common)
+
+    def limit_tolerance(self, tolerance: float) -> None:
+        """Step control at `tolerance`: integrate at least STEP_CONTROL_RATIO times tighter, so the controller's
+        estimate sees the coupling error, not the integrator's own."""
+        rtol = min(self.rtol, STEP_CONTROL_RATIO * tolerance)
+        if rtol < self.rtol:
+            self.atol = self.atol if self._atol_given and self.atol < 1e-3 * rtol else 1e-3 * rtol
+            self.rtol = rtol
+            if self.integrator is not None:
+                self._make_integrator()
 
     def stepper(self) -> Any:
         return self.do_step
 
+    def set(self, values: Mapping[str, Any]) -> None:
+        super().set(values)
+        if getattr(self, "_initialised", False):
+            self._dirty = True   # values changed from outside: the integrator starts again at the next step
+
+    def writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        written = [n for n in names if self.variable(n).causality == "input"]
+        if written:
+            self._inputs.add(written)
+        return super().writer(names)
+
+    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
+        every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
+        self._real_vrs(names, "input derivatives")
+        return self._inputs.add(names, slopes=True), lambda: None
+
     # integration ---------------------------------------------------------------------------------
     def _iterate_discrete_states(self) -> None:
-        """Event mode: update discrete states until they settle; record the next time event."""
+        """Event mode: update discrete states while the FMU asks for it; record the next time event."""
         fn = "updateDiscreteStates" if self.is_fmi3 else "newDiscreteStates"
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
@@ -130,123 +215,90 @@ class MEComponent(FMUComponent):
                                  "settle in 1000 passes", component=self.name)
         self._next_event = float(next_time) if defined else math.inf
 
-    def _read_states(self) -> None:
-        if self.nx:
-            self._call("getContinuousStates", self._xbuf, self.nx)
-            self._x = np.array(self._xbuf[:self.nx])
-
-    def _set_point(self, t: float, x: np.ndarray) -> None:
-        self._call("setTime", t)
-        if self.nx:
-            self._xbuf[:self.nx] = x.tolist()
-            self._call("setContinuousStates", self._xbuf, self.nx)
-
-    def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
-        self._set_point(t, x)
-        self._call("getContinuousStateDerivatives" if self.is_fmi3 else "getDerivatives", self._dxbuf, self.nx)
-        return np.array(self._dxbuf[:self.nx])
-
-    def _indicators(self, t: float, x: np.ndarray) -> np.ndarray:
-        if not self.nz:
-            return np.zeros(0)
-        self._set_point(t, x)
-        self._call("getEventIndicators", self._zbuf, self.nz)
-        return np.array(self._zbuf[:self.nz])
-
     def _handle_event(self, kind: str) -> None:
         self.events[kind] += 1
+        self.event_log.append((self._t, kind))
         self._call("enterEventMode")
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
-        self._read_states()
+        self.integrator.reset(self._t)
 
     def _completed_step(self) -> bool:
-        enter, terminate = self._call("completedIntegratorStep", True)
-        if terminate:
+        """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
+        allows skipping it): it is where an FMU asks to terminate between events."""
+        st = self._completed_call(self._no_restore)
+        if st > 1:
+            raise self._status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
+        if self._stop_flag.value:
             raise self._terminated(self._t)
-        return bool(enter)
-
-    def _locate(self, dense: Any, t0: float, t1: float, z0: np.ndarray, crossed: np.ndarray) -> tuple[float, np.ndarray]:
-        """Earliest crossing in [t0, t1] of the indicators `crossed`, as the first point past it."""
-        lo, hi = t0, t1
-        while hi - lo > self.event_tolerance * max(1.0, abs(hi)):
-            mid = 0.5 * (lo + hi)
-            z = self._indicators(mid, dense(mid))
-            if np.any(_crossed(z0[crossed], z[crossed])):
-                hi = mid
-            else:
-                lo = mid
-        return hi, dense(hi)
+        return bool(self._enter.value)
 
     def do_step(self, t: float, h: float) -> None:
-        from scipy import integrate
-
+        integrator = self.integrator
+        if integrator is None:
+            raise ComponentError(f"component {self.name!r} is not initialised", component=self.name)
         t_end = t + h
         self._t = t
+        inputs = self._inputs
+        driven = bool(inputs.names) or inputs.discrete
+        if driven and inputs.begin(t):
+            self._dirty = True
+        if inputs.slopes is not None:
+            self.calls.inputs = inputs.interpolate
+        if self._dirty:
+            self._restart(t)
         eps = 1e-13 * max(1.0, abs(t_end))
-        while self._t < t_end - eps:
-            t_stop = min(t_end, self._next_event)
-            time_event = self._next_event <= t_end + eps
-            if self.nx == 0:
-                self._set_point(t_stop, self._x)
-                self._t = t_stop
-                step_event = self._completed_step()
-                if time_event and abs(t_stop - self._next_event) <= eps:
-                    self._handle_event("time")
-                elif step_event:
-                    self._handle_event("step")
-                continue
-            solver = getattr(integrate, self.solver)(self._rhs, self._t, self._x, t_stop, rtol=self.rtol,
-                                                     atol=self.atol, max_step=self.max_step)
-            z_prev = self._indicators(self._t, self._x)
-            restarted = False
-            while solver.status == "running":
-                t_prev = solver.t
-                message = solver.step()
-                if solver.status == "failed":
-                    raise ComponentError(f"component {self.name!r}: {self.solver} failed at t = {solver.t:g} s "
-                                         f"({message}); FMU log: {self.log_tail()}", component=self.name)
-                z = self._indicators(solver.t, solver.y)
-                crossed = _crossed(z_prev, z)
-                if np.any(crossed):
-                    te, xe = self._locate(solver.dense_output(), t_prev, solver.t, z_prev, crossed)
-                    self._t, self._x = te, xe
-                    self._set_point(te, xe)
-                    self._completed_step()
-                    self._handle_event("state")
-                    restarted = True
-                    break
-                self._t, self._x = solver.t, solver.y.copy()
-                self._set_point(self._t, self._x)
-                if self._completed_step():
-                    self._handle_event("step")
-                    restarted = True
-                    break
-                z_prev = z
-            if restarted:
-                continue
-            self._t = t_stop
-            if time_event and abs(t_stop - self._next_event) <= eps:
+        if abs(self._next_event - t_end) <= eps:
+            t_end = self._next_event    # the event is the communication point: handle it there
+        horizon = t_end if driven else self._stop_time if self._stop_time is not None else math.inf
+        while True:
+            t_stop = min(self._next_event, max(horizon, t_end))
+            reached, root = integrator.advance(t_end, t_stop)
+            self._t = reached
+            step_event = self._completed_step()
+            if reached >= self._next_event:
                 self._handle_event("time")
-        self._set_point(t_end, self._x)
-        self._t = t_end
+            elif root:
+                self._handle_event("state")
+            elif step_event:
+                self._handle_event("step")
+            elif reached < t_end:
+                raise ComponentError(f"component {self.name!r}: {self.solver} stopped at t = {reached:.12g} s "
+                                     f"before {t_end:.12g} s without an event", component=self.name)
+            if reached >= t_end:
+                break
+        self._t = t + h
+
+    def _restart(self, t: float) -> None:
+        """The FMU's values changed from outside at t (set, set_state): states read back, integrator restarted."""
+        self._dirty = False
+        if self.nx:
+            self._call("setTime", t)
+        self.integrator.reset(t)
 
     # state ---------------------------------------------------------------------------------------
     def get_state(self) -> Any:
-        return super().get_state(), self._t, self._x.copy(), self._next_event
+        """The FMU's state with the time and next time event. The integrator's history cannot be saved, so it
+        starts again from here at the next step, as it does after set_state: a repeated step repeats exactly."""
+        self._no_restore = False
+        state = super().get_state(), self._t, self._next_event
+        self._dirty = True
+        return state
 
     def set_state(self, state: Any) -> None:
-        fmu_state, self._t, x, self._next_event = state
+        fmu_state, self._t, self._next_event = state
         super().set_state(fmu_state)
-        self._x = x.copy()
+        self._restart(self._t)
 
     def free_state(self, state: Any) -> None:
         super().free_state(state[0])
 
-
-def _crossed(z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
-    """Indicators that changed sign (or reached zero from a non-zero value)."""
-    return ((z0 > 0) & (z1 <= 0)) | ((z0 < 0) & (z1 >= 0))
+    def free(self) -> None:
+        integrator, self.integrator = getattr(self, "integrator", None), None
+        if integrator is not None:
+            self.statistics = integrator.statistics()   # steps and right-hand sides of the run, kept after it
+            integrator.free()
+        super().free()
 
 
 def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:

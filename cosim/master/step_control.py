@@ -65,6 +65,10 @@ class VariableStepLoop:
                               "(iterating inside a controlled step is not supported): use one of them")
         self.period = [sample_period(c, self.base) for c in plan.components]
         self._refuse(plan)
+        for c in plan.components:   # model exchange: the integrator's own error far below the estimate's
+            limit = getattr(c.component, "limit_tolerance", None)
+            if limit is not None:
+                limit(control.tolerance)
         self.checkpoint = Checkpoint(plan)
         followers = {c.name for c, p in zip(plan.components, self.period) if p is None}
         self.error = (EnergyResidual(execution.system, plan, control.bonds, control.tolerance)

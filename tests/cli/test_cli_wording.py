@@ -72,5 +72,5 @@ def test_solver_names_ignore_case_and_list_once(tmp_path, method, ok):
         assert p.returncode == 0, p.stderr
     else:
         assert p.returncode == 2
-        assert "solver 'euler' is not one of LSODA, RK45, RK23, DOP853, Radau, BDF" in p.stderr
+        assert "solver 'euler' is not one of CVODE:BDF, CVODE:Adams, LSODA, RK45, RK23, DOP853, Radau, BDF" in p.stderr
         assert p.stderr.count("RK45") == 1, p.stderr

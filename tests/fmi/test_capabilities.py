@@ -96,7 +96,8 @@ def test_every_wrapper_passes_the_capabilities_through(build_test_fmu, sampler, 
     assert RenamedComponent(isolated, {"x": "u"}).fixed_internal_step == caps.fixed_internal_step
     if version == "2.0":
         me = MEComponent("m", path)
-        assert me.capabilities == Capabilities(can_get_set_state=True)
+        # the wrapper interpolates inputs itself (it sets them at every evaluation of the right-hand side)
+        assert me.capabilities == Capabilities(can_get_set_state=True, can_interpolate_inputs=True)
         me.free()
     plain.free()
     isolated.free()

@@ -60,14 +60,13 @@ def test_fmi3_variable_types_and_slow_path(build_test_fmu):
         comp.free()
 
 
-@pytest.mark.parametrize("kind", ["fmi3-cs", "me"])
-def test_linear_inputs_refused_with_a_clear_message(build_test_fmu, kind):
-    """FMI 3.0 co-simulation has no input-derivative call and the ME wrapper holds inputs: asking for linear
-    input approximation on such a component is refused before the run, naming the capability."""
+def test_linear_inputs_refused_with_a_clear_message(build_test_fmu):
+    """FMI 3.0 co-simulation has no input-derivative call: asking for linear input approximation on such a
+    component is refused before the run, naming the capability. (The ME wrapper interpolates inputs itself:
+    tests/fmi/test_me_integrator.py.)"""
     system = System()
     system.add(FMUComponent("src", build_test_fmu("first_order_lag", "2.0"), parameters={"y0": 1.0}))
-    lag = build_test_fmu("first_order_lag", "3.0" if kind == "fmi3-cs" else "2.0")
-    system.add(FMUComponent("dst", lag) if kind == "fmi3-cs" else MEComponent("dst", lag), input_approximation="linear")
+    system.add(FMUComponent("dst", build_test_fmu("first_order_lag", "3.0")), input_approximation="linear")
     system.connect("src.y", "dst.u")
     with pytest.raises(ConfigError, match="cannot interpolate inputs|interpolate inputs"):
         simulate(system, 0.0, 0.1, 0.01)

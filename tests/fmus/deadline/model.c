@@ -9,8 +9,10 @@ int model_initialize(Model *m)
 
 int model_outputs(Model *m)
 {
-    if (m->time >= m->t_stop - 1e-9 * (1.0 + m->t_stop))
-        m->terminate = true;   /* sticky: once asked, the request stays */
+    /* from the time of this evaluation only: a model-exchange integrator evaluates the model ahead of the
+     * point it reports (CVODE steps past communication points and interpolates), so a latched request would
+     * end the run at a time the FMU never reached */
+    m->terminate = m->time >= m->t_stop - 1e-9 * (1.0 + m->t_stop);
     return MODEL_OK;
 }
 

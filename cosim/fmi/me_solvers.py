@@ -1,0 +1,335 @@
+"""The integrators of model-exchange FMUs (cosim.fmi.model_exchange): CVODE through the SUNDIALS libraries fmpy
+ships, or a scipy OdeSolver, each living for the whole run.
+
+An integrator is made once after initialisation and keeps its history (order, step size, Jacobian) from one
+communication point to the next; `reset` starts it again from the FMU's current states, which the component does
+only after an event, a state restore or a change of the FMU's values from outside (a `[[events]]` action).
+`advance(t_out, t_stop)` integrates towards t_out without ever stepping past t_stop (a time event, or t_out itself
+when the inputs change at communication points), stops early at the first zero crossing of an event indicator and
+returns the time reached and whether it stopped at a crossing. The states at that time are then in the FMU.
+
+The right-hand side calls the FMU through `ModelCalls`: the FMI functions as plain C prototypes taking addresses,
+so one evaluation is three C calls and no allocation.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from cosim.core.errors import ComponentError
+
+CVODE_METHODS = ("BDF", "Adams")
+SCIPY_METHODS = ("LSODA", "RK45", "RK23", "DOP853", "Radau", "BDF")
+_void, _size = ctypes.c_void_p, ctypes.c_size_t
+_VECTOR_CALL = ctypes.CFUNCTYPE(ctypes.c_int, _void, _void, _size)
+
+
+class ModelCalls:
+    """The FMU's continuous-time functions (FMI 2.0 or 3.0) as C calls on one instance, with status checks.
+
+    `inputs` (set by the component for linearly interpolated inputs) runs before each evaluation at t."""
+
+    def __init__(self, dll: Any, instance: Any, fmi3: bool, nx: int, nz: int,
+                 error: Callable[[str, int], Exception]) -> None:
+        p = "fmi3" if fmi3 else "fmi2"
+        names = {"set_x": p + "SetContinuousStates", "get_x": p + "GetContinuousStates",
+                 "get_dx": p + ("GetContinuousStateDerivatives" if fmi3 else "GetDerivatives"),
+                 "get_z": p + "GetEventIndicators"}
+        self.names = names
+        self.inst = ctypes.cast(instance, _void).value if not isinstance(instance, int) else instance
+        for key, fname in names.items():
+            setattr(self, "_" + key, _VECTOR_CALL(ctypes.cast(getattr(dll, fname), _void).value))
+        self._set_time = ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double)(
+            ctypes.cast(getattr(dll, p + "SetTime"), _void).value)
+        self.set_time_name = p + "SetTime"
+        self.nx, self.nz = nx, nz
+        self.error = error
+        self.inputs: Callable[[float], None] | None = None
+        self.failure: Exception | None = None   # the FMU's failure inside a callback, raised after CVode returns
+
+    def fail(self, function: str, status: int) -> int:
+        self.failure = self.error(function, status)
+        return -1
+
+    def set_point(self, t: float, x: int) -> int:
+        """Time, inputs and states (x: the address of nx doubles); 0, or -1 after recording the failure."""
+        st = self._set_time(self.inst, t)
+        if st > 1:
+            return self.fail(self.set_time_name, st)
+        if self.inputs is not None:
+            self.inputs(t)
+        if self.nx:
+            st = self._set_x(self.inst, x, self.nx)
+            if st > 1:
+                return self.fail(self.names["set_x"], st)
+        return 0
+
+    def derivatives(self, t: float, x: int, dx: int) -> int:
+        if self.set_point(t, x):
+            return -1
+        st = self._get_dx(self.inst, dx, self.nx)
+        return self.fail(self.names["get_dx"], st) if st > 1 else 0
+
+    def indicators(self, t: float, x: int, z: int) -> int:
+        if self.set_point(t, x):
+            return -1
+        st = self._get_z(self.inst, z, self.nz)
+        return self.fail(self.names["get_z"], st) if st > 1 else 0
+
+    def states(self, x: int) -> None:
+        """The FMU's continuous states into the nx doubles at address x."""
+        if self.nx:
+            st = self._get_x(self.inst, x, self.nx)
+            if st > 1:
+                raise self.error(self.names["get_x"], st)
+
+    def raise_failure(self) -> None:
+        failure, self.failure = self.failure, None
+        if failure is not None:
+            raise failure
+
+
+class CVodeIntegrator:
+    """CVODE (SUNDIALS 7, as shipped with fmpy): BDF or Adams-Moulton, Newton iteration with the dense linear
+    solver (difference-quotient Jacobian), root finding on the event indicators."""
+
+    def __init__(self, calls: ModelCalls, t0: float, rtol: float, atol: float, method: str = "BDF",
+                 max_step: float = math.inf, component: str = "") -> None:
+        from fmpy.sundials import cvode as cv
+        from fmpy.sundials import sundials_context as sc
+        from fmpy.sundials.libraries import sundials_cvode
+        from fmpy.sundials.nvector_serial import NV_DATA_S, N_VDestroy_Serial, N_VNew_Serial
+        from fmpy.sundials.sundials_types import SUN_COMM_NULL, SUNContext
+        from fmpy.sundials.sunlinsol_dense import SUNLinSol_Dense
+        from fmpy.sundials.sunmatrix_dense import SUNDenseMatrix
+
+        self.calls, self.component, self.method = calls, component, method
+        self._cv, self._lib = cv, sundials_cvode
+        self._destroy = N_VDestroy_Serial
+        self.nx = n = max(calls.nx, 1)   # CVODE needs one state: a model without states integrates a dummy
+        self.ctx = SUNContext()
+        self._check(sc.SUNContext_Create(SUN_COMM_NULL, ctypes.byref(self.ctx)), "SUNContext_Create")
+        self.y = N_VNew_Serial(n, self.ctx)
+        self._py = ctypes.cast(NV_DATA_S(self.y), _void).value
+        self.x = np.ctypeslib.as_array(NV_DATA_S(self.y), (n,))
+        self.x[:] = 0.0
+        calls.states(self._py)
+        self.mem = cv.CVodeCreate(cv.CV_BDF if method == "BDF" else cv.CV_ADAMS, self.ctx)
+        from_address = ctypes.c_void_p.from_address
+
+        def address(v: int) -> int:
+            """The data of serial N_Vector v: v->content->data (after sunindextype length, int own_data)."""
+            return from_address(from_address(v).value + 16).value
+        nx, rhs, roots = calls.nx, calls.derivatives, calls.indicators
+
+        def f(t: float, y: int, ydot: int, _: Any) -> int:
+            if nx:
+                return rhs(t, address(y), address(ydot))
+            ctypes.c_double.from_address(address(ydot)).value = 0.0
+            return 0
+
+        def g(t: float, y: int, gout: int, _: Any) -> int:
+            return roots(t, address(y), gout)
+        self._f = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
+        self._g = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(g)
+        self._proto("CVodeInit", [_void, _void, ctypes.c_double, _void])
+        self._proto("CVodeReInit", [_void, ctypes.c_double, _void])
+        self._proto("CVodeRootInit", [_void, ctypes.c_int, _void])
+        self._proto("CVodeSStolerances", [_void, ctypes.c_double, ctypes.c_double])
+        self._proto("CVodeSetStopTime", [_void, ctypes.c_double])
+        self._proto("CVodeClearStopTime", [_void])
+        self._proto("CVodeGetNumSteps", [_void, _void])
+        self._proto("CVodeGetNumRhsEvals", [_void, _void])
+        self._proto("CVode", [_void, ctypes.c_double, _void, _void, ctypes.c_int])
+        lib = self._lib
+        self._check(lib.CVodeInit(self.mem, self._f, t0, self.y), "CVodeInit")
+        self._check(lib.CVodeSStolerances(self.mem, rtol, atol), "CVodeSStolerances")
+        if calls.nz:
+            self._check(lib.CVodeRootInit(self.mem, calls.nz, self._g), "CVodeRootInit")
+            self._check(cv.CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
+        self.A = SUNDenseMatrix(n, n, self.ctx)
+        self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
+        from fmpy.sundials.cvode_ls import CVodeSetLinearSolver
+        self._check(CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
+        if math.isfinite(max_step):
+            self._check(cv.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
+        self._check(cv.CVodeSetMaxNumSteps(self.mem, 100_000), "CVodeSetMaxNumSteps")
+        self._tret = ctypes.c_double(t0)
+        self._tret_p = ctypes.addressof(self._tret)
+        self._count = ctypes.c_long()
+        self._stop = math.nan   # the stop time CVODE holds (it forgets it once reached)
+        self.t = t0
+
+    def _proto(self, name: str, argtypes: list) -> None:
+        fn = getattr(self._lib, name)
+        fn.argtypes, fn.restype = argtypes, ctypes.c_int
+
+    def _check(self, flag: int, function: str) -> None:
+        if flag < 0:
+            self.calls.raise_failure()
+            raise ComponentError(f"component {self.component!r}: {function} failed at t = {self.t:.12g} s "
+                                 f"(CVODE flag {flag})", component=self.component)
+
+    def reset(self, t: float) -> None:
+        """Start again at t from the FMU's states (after an event or a restore): order 1, a new first step."""
+        self.calls.states(self._py)
+        self._check(self._lib.CVodeReInit(self.mem, t, self.y), "CVodeReInit")
+        self._stop = math.nan
+        self.t = t
+
+    def advance(self, t_out: float, t_stop: float) -> tuple[float, bool]:
+        if t_stop != self._stop:
+            if math.isfinite(t_stop):
+                self._check(self._lib.CVodeSetStopTime(self.mem, t_stop), "CVodeSetStopTime")
+            else:
+                self._lib.CVodeClearStopTime(self.mem)
+            self._stop = t_stop
+        flag = self._lib.CVode(self.mem, t_out, self.y, self._tret_p, 1)   # CV_NORMAL: to t_out, interpolated
+        if flag < 0:
+            self.calls.raise_failure()
+            self._check(flag, "CVode")
+        if flag == 1:   # CV_TSTOP_RETURN: CVODE has forgotten the stop time
+            self._stop = math.nan
+        self.t = t = self._tret.value
+        if self.calls.set_point(t, self._py):
+            self.calls.raise_failure()
+        return t, flag == 2   # CV_ROOT_RETURN
+
+    def statistics(self) -> dict[str, int]:
+        out = {}
+        for key, fn in (("steps", self._lib.CVodeGetNumSteps), ("rhs", self._lib.CVodeGetNumRhsEvals)):
+            fn(self.mem, ctypes.addressof(self._count))
+            out[key] = int(self._count.value)
+        return out
+
+    def free(self) -> None:
+        mem, self.mem = getattr(self, "mem", None), None
+        if mem:
+            self._cv.CVodeFree(ctypes.byref(ctypes.c_void_p(mem)))
+            self._destroy(self.y)
+
+
+class ScipyIntegrator:
+    """A scipy OdeSolver stepping across communication points: one accepted step at a time, values between
+    steps from its dense output; zero crossings of the event indicators located by bisection on that output to
+    `event_tolerance`."""
+
+    def __init__(self, calls: ModelCalls, t0: float, rtol: float, atol: float, method: str = "LSODA",
+                 max_step: float = math.inf, component: str = "", event_tolerance: float = 1e-12) -> None:
+        self.calls, self.component, self.method = calls, component, method
+        self.rtol, self.atol, self.max_step, self.event_tolerance = rtol, atol, max_step, event_tolerance
+        n = max(calls.nx, 1)
+        self._xb, self._dxb, self._zb = (ctypes.c_double * n)(), (ctypes.c_double * n)(), \
+            (ctypes.c_double * max(calls.nz, 1))()
+        self.x = np.ctypeslib.as_array(self._xb)
+        self.x[:] = 0.0
+        self._dx = np.ctypeslib.as_array(self._dxb)
+        self._z = np.ctypeslib.as_array(self._zb)[:calls.nz]
+        self._pxb, self._pdx, self._pz = (ctypes.addressof(b) for b in (self._xb, self._dxb, self._zb))
+        self.steps = self.rhs_count = 0
+        self.reset(t0)
+
+    def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.rhs_count += 1
+        if self.calls.nx:
+            self.x[:] = x
+            if self.calls.derivatives(t, self._pxb, self._pdx):
+                self.calls.raise_failure()
+            return self._dx.copy()
+        return np.zeros(1)
+
+    def _indicators(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.x[:] = x
+        if self.calls.indicators(t, self._pxb, self._pz):
+            self.calls.raise_failure()
+        return self._z.copy()
+
+    def reset(self, t: float) -> None:
+        from scipy import integrate
+
+        self.calls.states(self._pxb)
+        self.t, x0 = t, self.x.copy()
+        self._solver = getattr(integrate, self.method)(self._rhs, t, x0, math.inf, rtol=self.rtol,
+                                                       atol=self.atol, max_step=self.max_step)
+        self._dense, self._t_prev = None, t
+        self._pending: np.ndarray | None = None   # indicators that crossed in the last step, past the last t_out
+        self._z_prev = self._indicators(t, x0) if self.calls.nz else None
+        self._land(t, False)   # the solver's first evaluations left the FMU elsewhere
+
+    def _bound(self, t_stop: float) -> None:
+        """Move the solver's end to t_stop, so it goes on from there (scipy has no call for it: t_bound and
+        status are attributes its step reads; LSODA keeps its copy as tcrit in rwork[0])."""
+        s = self._solver
+        if s.t_bound != t_stop and s.t <= t_stop:
+            s.t_bound, s.status = t_stop, "running"
+            if self.method == "LSODA":
+                s._lsoda_solver._integrator.rwork[0] = t_stop
+
+    def _value(self, t: float) -> np.ndarray:
+        s = self._solver
+        if t == s.t:
+            return s.y
+        if self._dense is None:
+            self._dense = s.dense_output()
+        return self._dense(t)
+
+    def advance(self, t_out: float, t_stop: float) -> tuple[float, bool]:
+        self._bound(t_stop)
+        s = self._solver
+        while True:
+            if self._pending is not None:
+                te = self._locate(max(self.t, self._t_prev), min(s.t, t_out), self._pending)
+                if te is not None:
+                    self._pending = None
+                    return self._land(te, True)
+            if s.t >= t_out or s.status != "running":
+                return self._land(min(t_out, s.t), False)
+            self._t_prev = s.t
+            message = s.step()
+            self.steps += 1
+            self._dense = None
+            if s.status == "failed":
+                raise ComponentError(f"component {self.component!r}: {self.method} failed at t = {s.t:g} s "
+                                     f"({message})", component=self.component)
+            if self.calls.nz:
+                z = self._indicators(s.t, s.y)
+                crossed = _crossed(self._z_prev, z)
+                if np.any(crossed):
+                    self._pending = crossed
+                self._z_prev = z
+
+    def _locate(self, lo: float, hi: float, crossed: np.ndarray) -> float | None:
+        """The first point past the earliest crossing of `crossed` in (lo, hi], or None if it lies beyond."""
+        z0 = self._indicators(lo, self._value(lo))[crossed]
+        if not np.any(_crossed(z0, self._indicators(hi, self._value(hi))[crossed])):
+            return None
+        while hi - lo > self.event_tolerance * max(1.0, abs(hi)):
+            mid = 0.5 * (lo + hi)
+            if np.any(_crossed(z0, self._indicators(mid, self._value(mid))[crossed])):
+                hi = mid
+            else:
+                lo = mid
+        return hi
+
+    def _land(self, t: float, root: bool) -> tuple[float, bool]:
+        x = self._value(t)
+        self.t = t
+        self.x[:] = x
+        if self.calls.set_point(t, self._pxb):
+            self.calls.raise_failure()
+        return t, root
+
+    def statistics(self) -> dict[str, int]:
+        return {"steps": self.steps, "rhs": self.rhs_count}
+
+    def free(self) -> None:
+        self._solver = None
+
+
+def _crossed(z0: np.ndarray, z1: np.ndarray) -> np.ndarray:
+    """Indicators that changed sign (or reached zero from a non-zero value)."""
+    return ((z0 > 0) & (z1 <= 0)) | ((z0 < 0) & (z1 >= 0))

@@ -1,0 +1,187 @@
+"""The model-exchange integrator (cosim.fmi.model_exchange, cosim.fmi.me_solvers) against exact solutions, FMI 2.0
+and 3.0, at several communication steps: the error follows the tolerance, not the number of steps.
+
+Test FMUs (tests/fmus): dahlquist (x' = lambda x), van_der_pol, bouncing_ball (state events, re-initialised
+velocity), timed_decay (a time event), state_space (x' = A x + B u, y = x).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+from scipy.integrate import solve_ivp
+
+from cosim.core.experiment import Experiment
+from cosim.core.step_control_settings import StepControl
+from cosim.core.system import System
+from cosim.fmi.model_exchange import MEComponent, solver_name
+from cosim.fmi.opening import strip_co_simulation
+from cosim.master.execution import Execution
+from cosim.master.manipulators import Event
+from cosim.master.simulation import simulate
+
+VERSIONS = ["2.0", "3.0"]
+STEPS = (1e-3, 1e-2, 1e-1)
+
+
+@pytest.fixture(scope="module")
+def me_fmu(build_test_fmu, tmp_path_factory):
+    """`me_fmu(name, version)`: the test FMU as model exchange only."""
+    out = tmp_path_factory.mktemp("me_fmus")
+
+    def make(name: str, version: str):
+        return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
+    return make
+
+
+def run_alone(comp: MEComponent, stop: float, step: float):
+    system = System()
+    system.add(comp)
+    return simulate(system, 0.0, stop, step)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("solver", ["CVODE:BDF", "CVODE:Adams", "LSODA"])
+def test_dahlquist_error_follows_the_tolerance_not_the_step(me_fmu, version, solver):
+    """x' = -x to 5 s: the relative error at the end is the same at 1 ms, 10 ms and 100 ms communication steps
+    (one integrator for the run: its steps do not depend on the communication step) and falls with rtol."""
+    path = me_fmu("dahlquist", version)
+    for rtol in (1e-6, 1e-9):
+        errors, steps = [], []
+        for h in STEPS:
+            comp = MEComponent("d", path, solver=solver, rtol=rtol)
+            df = run_alone(comp, 5.0, h)
+            errors.append(abs(df["d.x"].iloc[-1] / math.exp(-5.0) - 1.0))
+            steps.append(comp.statistics["steps"])
+        assert max(errors) < 50 * rtol, (rtol, errors)
+        assert errors[0] < 3 * errors[-1] + rtol, errors    # restarted each step, 1 ms was 20x worse than 0.1 s
+        assert max(steps) < 1.5 * min(steps), steps
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_van_der_pol_matches_a_tight_reference(me_fmu, version):
+    """Van der Pol (mu = 1) to 10 s against solve_ivp at rtol 1e-12: within 1e-4 at rtol 1e-6, 1e-6 at 1e-9."""
+    ref = solve_ivp(lambda t, x: [x[1], (1 - x[0] ** 2) * x[1] - x[0]], (0, 10), [2.0, 0.0], method="DOP853",
+                    rtol=1e-12, atol=1e-14, dense_output=True)
+    for rtol, bound in ((1e-6, 1e-4), (1e-9, 1e-6)):
+        for h in (1e-3, 1e-1):
+            df = run_alone(MEComponent("v", me_fmu("van_der_pol", version), rtol=rtol), 10.0, h)
+            exact = ref.sol(df["time"].to_numpy()).T
+            error = np.abs(df[["v.x0", "v.x1"]].to_numpy() - exact).max()
+            assert error < bound, (rtol, h, error)
+
+
+def bounce_times(h0: float = 1.0, g: float = 9.81, e: float = 0.7, v_min: float = 0.1) -> list[float]:
+    """Exact bounce times of the ball dropped from h0 at rest, until its rebound is slower than v_min."""
+    v, t, times = math.sqrt(2 * g * h0), math.sqrt(2 * h0 / g), []
+    while True:
+        times.append(t)
+        v *= e
+        if v < v_min:
+            return times
+        t += 2 * v / g
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("solver", ["CVODE:BDF", "LSODA"])
+@pytest.mark.parametrize("step", [1e-3, 1e-1])
+def test_bouncing_ball_bounces_at_the_exact_times(me_fmu, version, solver, step):
+    """State events found by root finding (CVODE) or bisection (scipy) at the exact bounce times to 1e-6 s, the
+    height between bounces on the exact parabola, the ball at rest after the last one."""
+    comp = MEComponent("b", me_fmu("bouncing_ball", version), solver=solver)
+    df = run_alone(comp, 3.0, step)
+    exact = bounce_times()
+    found = [t for t, kind in comp.event_log if kind == "state"]
+    assert len(found) == len(exact) == 11 and df["b.bounces"].iloc[-1] == 11
+    np.testing.assert_allclose(found, exact, rtol=0, atol=1e-6)
+    t = df["time"].to_numpy()
+    k = np.searchsorted(exact, t, side="right")           # bounces before t
+    starts = np.concatenate([[0.0], exact])[k]
+    v0 = np.concatenate([[0.0], math.sqrt(2 * 9.81) * 0.7 ** np.arange(1, 12)])[k]
+    v0[k == 11] = 0.0
+    height = np.where(k == 0, 1.0 - 0.5 * 9.81 * t ** 2,
+                      np.where(k == 11, 0.0, v0 * (t - starts) - 0.5 * 9.81 * (t - starts) ** 2))
+    np.testing.assert_allclose(df["b.h"], height, rtol=0, atol=1e-5)
+    assert df["b.resting"].iloc[-1]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("step", [0.1, 0.025, 0.04])
+def test_time_event_on_and_between_communication_points(me_fmu, version, step):
+    """x' = -k x, k 1 -> 3 at the time event t = 0.5 s: exact either way; where the event is a communication
+    point (steps 0.1 and 0.025) the row there has the value after the event (k = 3); at 0.04 it falls inside a
+    step."""
+    comp = MEComponent("d", me_fmu("timed_decay", version), rtol=1e-10)
+    df = run_alone(comp, 2.0, step)
+    t = df["time"].to_numpy()
+    exact = np.where(t < 0.5, np.exp(-t), math.exp(-0.5) * np.exp(-3.0 * (t - 0.5)))
+    np.testing.assert_allclose(df["d.x"], exact, rtol=1e-8, atol=1e-12)
+    np.testing.assert_array_equal(df["d.k"], np.where(t < 0.5 - 1e-9, 1.0, 3.0))
+    assert comp.events["time"] == 1 and comp.event_log[0][0] == pytest.approx(0.5, abs=1e-15)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_value_set_between_steps_restarts_the_integrator(me_fmu, version):
+    """state_space with nothing connected runs past communication points; an input set at t = 1 s (as an
+    [[events]] action does) restarts it there: x1 = 1 - exp(-(t - 1)) after, not a history computed with u = 0."""
+    comp = MEComponent("s", me_fmu("state_space", version), rtol=1e-10)
+    system = System()
+    system.add(comp)
+    df = Execution(system, Experiment(stop=2.0, step=0.1), events=[Event(1.0, {"s.u1": 1.0})]).run()
+    t = df["time"].to_numpy()
+    np.testing.assert_allclose(df["s.y1"], np.where(t <= 1.0 + 1e-9, 0.0, 1.0 - np.exp(-(t - 1.0))), atol=1e-8)
+
+
+def feedback_pair(path, approx: str) -> System:
+    """Two state_space FMUs (A = -I): x1' = -x1 + u1, u1 = -2 x2 + 1 and x2' = -x2 + u2, u2 = x1."""
+    system = System()
+    system.add(MEComponent("a", path, parameters={"x1_0": 1.0}), input_approximation=approx)
+    system.add(MEComponent("b", path), input_approximation=approx)
+    system.connect("b.y1", "a.u1", gain=-2.0, offset=1.0)
+    system.connect("a.y1", "b.u1")
+    return system
+
+
+def feedback_exact(t: float) -> np.ndarray:
+    m = np.zeros((3, 3))
+    m[:2, :2] = [[-1.0, -2.0], [1.0, -1.0]]
+    m[0, 2] = 1.0
+    return (scipy.linalg.expm(m * t) @ [1.0, 0.0, 1.0])[:2]
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_step_control_on_a_model_exchange_feedback_pair(me_fmu, version):
+    """Step control at tolerance 1e-5 with linear inputs (the wrapper interpolates them): fewer than 2,000
+    steps for 5 s, within 1e-4 of expm; the integrators run 100 times tighter than the step tolerance."""
+    system = feedback_pair(me_fmu("state_space", version), "linear")
+    ex = Execution(system, Experiment(stop=5.0, step=1e-3, step_control=StepControl(tolerance=1e-5, min_step=1e-6,
+                                                                                   max_step=0.5)))
+    df = ex.run()
+    assert system.component("a").rtol == pytest.approx(1e-7)
+    note = next(n for n in ex.result.notes if n.startswith("step control"))
+    accepted = int(note.split("): ")[1].split(" accepted")[0])
+    assert accepted < 2000, note
+    last = df.iloc[-1]
+    assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(5.0)).max() < 1e-4
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_linear_inputs_converge_at_second_order(me_fmu, version):
+    """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h."""
+    path = me_fmu("state_space", version)
+    errors = {}
+    for approx in ("linear", "zoh"):
+        for h in (1e-2, 5e-3):
+            system = feedback_pair(path, approx)
+            last = simulate(system, 0.0, 2.0, h, input_approximation=approx).iloc[-1]
+            errors[approx, h] = np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(2.0)).max()
+    assert errors["linear", 1e-2] / errors["linear", 5e-3] > 3.0, errors
+    assert 1.6 < errors["zoh", 1e-2] / errors["zoh", 5e-3] < 2.5, errors
+    assert errors["linear", 5e-3] < 0.1 * errors["zoh", 5e-3]
+
+
+def test_solver_names():
+    assert [solver_name(n, "c") for n in ("cvode", "CVODE:adams", "scipy:lsoda", "rk45", "bdf")] == \
+        ["CVODE:BDF", "CVODE:Adams", "LSODA", "RK45", "BDF"]
