@@ -1,0 +1,141 @@
+"""Model-exchange FMUs: cosim's integrator (cosim.fmi.model_exchange) against fmpy.simulate_fmu with CVode, same run.
+
+    python benchmarks/model_exchange.py [--quick] [--repeat 2] [--solver CVODE:BDF]
+
+The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, each alone, rtol 1e-6 in both tools
+(fmpy's default atol is rtol times the state's nominal, cosim's 1e-3 rtol), at communication (output) steps of
+1e-3, 1e-2 and 1e-1 s:
+
+- dahlquist x' = -x, 10 s: relative error of x(10 s) against exp(-10);
+- van_der_pol (mu = 1), 20 s: max |x - x_ref| over the output points, x_ref from solve_ivp (DOP853, rtol 1e-12);
+- bouncing_ball, 3 s: max error of the bounce times against the exact ones (fmpy: the times of its event rows);
+- state_space (3 states, A with a rotation, no input), 5 s: max |x - expm(A t) x0| over the output points.
+
+Wall time covers what a user waits for: opening (validation, extraction), initialisation, the run, the result;
+the ratio is fmpy's time over cosim's (> 1: cosim is faster), each the best of --repeat runs.
+"""
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path[:0] = [str(ROOT)]
+
+import fmpy  # noqa: E402
+from cosim.core.system import System  # noqa: E402
+from cosim.fmi.model_exchange import MEComponent  # noqa: E402
+from cosim.master.simulation import simulate  # noqa: E402
+from fmus.build import build_dir, build_fmu  # noqa: E402
+
+RTOL = 1e-6
+STEPS = (1e-3, 1e-2, 1e-1)
+STOP = {"dahlquist": 10.0, "van_der_pol": 20.0, "bouncing_ball": 3.0, "state_space": 5.0}
+A = np.array([[-1.0, -2.0, 0.0], [1.0, -1.0, 0.0], [0.0, 0.0, -0.5]])
+X0 = np.array([1.0, 0.0, 1.0])
+SS_PARAMETERS = {f"a{i + 1}{j + 1}": A[i, j] for i in range(3) for j in range(3)} | \
+    {f"x{i + 1}_0": X0[i] for i in range(3)}
+PARAMETERS = {"dahlquist": {}, "van_der_pol": {}, "bouncing_ball": {}, "state_space": SS_PARAMETERS}
+
+
+def bounce_times(h0: float = 1.0, g: float = 9.81, e: float = 0.7, v_min: float = 0.1) -> list[float]:
+    v, t, times = math.sqrt(2 * g * h0), math.sqrt(2 * h0 / g), []
+    while True:
+        times.append(t)
+        v *= e
+        if v < v_min:
+            return times
+        t += 2 * v / g
+
+
+class Reference:
+    """The exact (or tightly integrated) answer of each model, as an error function of (times, values, events)."""
+
+    def __init__(self) -> None:
+        self.vdp = solve_ivp(lambda t, x: [x[1], (1 - x[0] ** 2) * x[1] - x[0]], (0, STOP["van_der_pol"]),
+                             [2.0, 0.0], method="DOP853", rtol=1e-12, atol=1e-14, dense_output=True)
+        self.bounces = bounce_times()
+
+    def error(self, model: str, t: np.ndarray, x: np.ndarray, bounces: list[float]) -> float:
+        if model == "dahlquist":
+            return abs(x[-1, 0] / math.exp(-t[-1]) - 1.0)
+        if model == "van_der_pol":
+            return float(np.abs(x - self.vdp.sol(t).T).max())
+        if model == "bouncing_ball":
+            if len(bounces) != len(self.bounces):
+                return math.inf
+            return float(np.abs(np.array(bounces) - self.bounces).max())
+        exact = np.array([scipy.linalg.expm(A * tk) @ X0 for tk in t])
+        return float(np.abs(x - exact).max())
+
+
+OUTPUTS = {"dahlquist": ["x"], "van_der_pol": ["x0", "x1"], "bouncing_ball": ["h", "bounces"],
+           "state_space": ["y1", "y2", "y3"]}
+
+
+def run_cosim(path: Path, model: str, h: float, solver: str) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
+    wall = time.perf_counter()
+    comp = MEComponent("m", path, parameters=PARAMETERS[model], solver=solver, rtol=RTOL, validate=False)
+    system = System()
+    system.add(comp)
+    df = simulate(system, 0.0, STOP[model], h, record=[f"m.{n}" for n in OUTPUTS[model]])
+    wall = time.perf_counter() - wall
+    values = df[[f"m.{n}" for n in OUTPUTS[model]]].to_numpy()
+    bounces = [t for t, kind in comp.event_log if kind == "state"]
+    return wall, df["time"].to_numpy(), values[:, :2] if model == "bouncing_ball" else values, bounces
+
+
+def run_fmpy(path: Path, model: str, h: float) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
+    wall = time.perf_counter()
+    start = {("x0" if model == "van_der_pol" else k): v for k, v in PARAMETERS[model].items()}
+    result = fmpy.simulate_fmu(str(path), fmi_type="ModelExchange", solver="CVode", relative_tolerance=RTOL,
+                               stop_time=STOP[model], output_interval=h, output=OUTPUTS[model], start_values=start)
+    wall = time.perf_counter() - wall
+    t = result["time"]
+    values = np.column_stack([result[n] for n in OUTPUTS[model]])
+    bounces = []
+    if model == "bouncing_ball":   # fmpy records a row at each event: the time where the count first rises
+        count = result["bounces"]
+        bounces = [float(t[i]) for i in range(1, len(t)) if count[i] > count[i - 1]]
+    # rows at the output points only (fmpy adds rows at events)
+    keep = np.isclose(np.round(t / h) * h, t, rtol=0, atol=1e-9)
+    keep &= np.concatenate([[True], np.diff(t) > 0])
+    return wall, t[keep], values[keep], bounces
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--quick", action="store_true", help="the 1e-2 s step only, FMI 2.0 only")
+    parser.add_argument("--repeat", type=int, default=2, help="runs per case; the best wall time counts")
+    parser.add_argument("--solver", default="CVODE:BDF", help="cosim's solver (CVODE:BDF, CVODE:Adams, LSODA, ...)")
+    args = parser.parse_args()
+    steps = (1e-2,) if args.quick else STEPS
+    versions = ("2.0",) if args.quick else ("2.0", "3.0")
+    reference = Reference()
+    out = build_dir() / "test-fmus"
+    print(f"cosim {args.solver} vs fmpy CVode (BDF), rtol {RTOL:g}; wall: best of {args.repeat}; "
+          "ratio = fmpy wall / cosim wall")
+    print(f"{'model':<14} {'FMI':<4} {'step':>6} {'cosim error':>12} {'fmpy error':>12} {'cosim s':>8} "
+          f"{'fmpy s':>8} {'ratio':>6}")
+    for model in STOP:
+        for version in versions:
+            path = build_fmu(ROOT / "tests" / "fmus" / model, version, out_dir=out)
+            for h in steps:
+                cosim_runs = [run_cosim(path, model, h, args.solver) for _ in range(args.repeat)]
+                fmpy_runs = [run_fmpy(path, model, h) for _ in range(args.repeat)]
+                ours, theirs = min(r[0] for r in cosim_runs), min(r[0] for r in fmpy_runs)
+                e_ours = reference.error(model, *cosim_runs[0][1:])
+                e_theirs = reference.error(model, *fmpy_runs[0][1:])
+                print(f"{model:<14} {version:<4} {h:>6g} {e_ours:>12.2e} {e_theirs:>12.2e} {ours:>8.3f} "
+                      f"{theirs:>8.3f} {theirs / ours:>6.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
