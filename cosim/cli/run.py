@@ -7,40 +7,77 @@ import math
 import sys
 from pathlib import Path
 
-from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _output_file, add_set, overrides_from, plural,
-                               progress, shown)
+from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
+                               plural, progress, shown)
 from cosim.core.errors import ConfigError
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser("run", help="run a scenario and write its CSV")
-    r.add_argument("scenario", help="scenario file (.toml), or an SSP package (.ssp, .ssd, or its folder)")
+    r.add_argument("scenario", help="scenario file (.toml), an SSP package (.ssp, .ssd, or its folder), or an FMU "
+                   "(.fmu: run alone on its DefaultExperiment, as fmpy simulate does)")
     r.add_argument("-o", "--output", help="CSV file (default: the scenario's [output] csv, else "
                    "results/NAME.csv next to the scenario file; the same rule for .toml and .ssp)")
     add_set(r)
     r.add_argument("--stop-time", type=float, metavar="SECONDS",
                    help="end the run here instead of the scenario's [experiment] stop; later events are dropped")
+    r.add_argument("--plot", action="store_true",
+                   help="also draw every recorded signal against time, into the CSV's name with .png")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--isolate-all", action="store_true",
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
                    help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
-    r.add_argument("--real-time", nargs="?", const=1.0, type=float, metavar="FACTOR",
-                   help="pace the run by the wall clock, FACTOR times as fast as real time (no value: 1.0); late "
-                   "steps are counted in the summary (also [experiment] real_time)")
+    r.add_argument("--real-time", action="store_true",
+                   help="pace the run by the wall clock, as fast as real time; late steps are counted in the summary "
+                   "(also [experiment] real_time)")
+    r.add_argument("--real-time-factor", type=float, metavar="FACTOR",
+                   help="pace the run FACTOR times as fast as real time (--real-time=FACTOR and --real-time FACTOR "
+                   "say the same)")
     r.add_argument("--no-native", action="store_true",
                    help="run the compiled Python step instead of the native kernel ([experiment] native = false)")
+    r.add_argument("--record", action="append", metavar="PATTERN",
+                   help="record these signals instead of [output] variables: shell patterns over component.variable "
+                   "(repeatable or comma-separated; 'plant.*', 'sub.*.y')")
+    add_no_validate(r)
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
     r.set_defaults(func=cmd_run)
 
     v = sub.add_parser("validate", help="check a scenario without running it")
-    v.add_argument("scenario", help="scenario file (.toml), or an SSP package")
+    v.add_argument("scenario", help="scenario file (.toml), an SSP package, or an FMU (.fmu)")
     add_set(v, "override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
+    add_no_validate(v)
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_validate)
+
+
+def real_time_spelling(argv: list[str]) -> list[str]:
+    """The value spellings of --real-time as --real-time-factor: `--real-time=2`, and `--real-time 2` when a number
+    follows. A bare --real-time takes no value, so `cosim run --real-time x.toml` keeps x.toml as the scenario."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        arg = argv[i]
+        if arg.startswith("--real-time="):
+            out.append("--real-time-factor=" + arg.partition("=")[2])
+        elif arg == "--real-time" and i + 1 < len(argv) and _number(argv[i + 1]):
+            out += ["--real-time-factor", argv[i + 1]]
+            i += 1
+        else:
+            out.append(arg)
+        i += 1
+    return out
+
+
+def _number(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return not Path(text).exists()
 
 
 def cmd_run(args: argparse.Namespace) -> int:
@@ -50,16 +87,20 @@ def cmd_run(args: argparse.Namespace) -> int:
     _expect_kind(args.scenario, "run")
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
               isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _output_file(csv, "-o" if args.output else "[output] csv", ".csv")
-    if args.timeout is not None and not args.timeout > 0:
-        raise ConfigError(f"--timeout {args.timeout!r}: give a positive number of seconds")
-    if args.real_time is not None:
-        if not (math.isfinite(args.real_time) and args.real_time > 0):
-            raise ConfigError(f"--real-time {args.real_time!r}: give a positive factor (1 = real time, 2 = twice as "
-                              "fast)")
-        sc.experiment = dataclasses.replace(sc.experiment, real_time=args.real_time)
+    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+                        "-o" if args.output else "[output] csv")
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        raise ConfigError(f"--timeout {args.timeout!r}: give a positive, finite number of seconds (no --timeout: "
+                          "no limit)")
+    factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
+    if factor is not None:
+        if not (math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
+        sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
@@ -73,12 +114,36 @@ def cmd_run(args: argparse.Namespace) -> int:
     finally:
         rows = execution.recorder.rows_written
         if rows and not ok and execution.result.terminated is None:
-            print(f"{rows} rows computed before the failure are in {csv}", file=sys.stderr)
+            print(f"{plural(rows, 'row')} computed before the failure {'is' if rows == 1 else 'are'} in {csv}",
+                  file=sys.stderr)
         if not ok:      # what the summary would have said (the stepping path, the FMUs' warnings) helps here too
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
+    if args.plot:
+        from cosim.studies.plots import plot_csv
+
+        print(f"  plot -> {shown(plot_csv(csv, units=units))}")
     return 0
+
+
+def add_no_validate(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--no-validate", action="store_true",
+                        help="load every FMU without fmpy's model-description validation (as validate = false "
+                        "per component; for an SSP's FMUs with a harmless schema deviation)")
+
+
+def _command_line_options(sc, args: argparse.Namespace) -> None:
+    """--no-validate and --record, applied to the loaded scenario (TOML or SSP alike)."""
+    if args.no_validate:
+        for spec in sc.components.values():
+            spec.validate = False
+    record = getattr(args, "record", None)
+    if record:
+        patterns = [p.strip() for arg in record for p in arg.split(",")]
+        if not all(patterns):
+            raise ConfigError(f"--record {','.join(record)!r}: an empty pattern; give component.variable patterns")
+        sc.output = dataclasses.replace(sc.output, variables=patterns, where="--record: ")
 
 
 def _notes(sc, execution, result) -> list[str]:
@@ -96,12 +161,17 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
     print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
           f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, {step}, "
           f"{exp.start:g} .. {exp.stop:g} s")
-    speed = (f"{sim / result.wall_time:.1f}x real time" if result.wall_time >= 0.01
+    speed = (f"{_factor(sim / result.wall_time)} real time" if result.wall_time >= 0.01
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
     for note in _notes(sc, execution, result):
         print(f"  note: {note}")
+
+
+def _factor(ratio: float) -> str:
+    """Simulated over wall time, in two significant digits below 10 (0.004x, not 0.0x) and whole above."""
+    return f"{ratio:.0f}x" if ratio >= 10 else f"{ratio:.2g}x"
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
@@ -110,6 +180,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
 
     _expect_kind(args.scenario, "validate")
     sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
     execution = sc.execution(csv=False, keep=False)
     result = execution.validate()
     system = execution.system

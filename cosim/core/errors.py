@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import difflib
 from collections.abc import Iterable
+from pathlib import Path
 
 
 class CosimError(Exception):
@@ -42,6 +43,14 @@ class SimulationTerminated(CosimError):
         self.time = time
 
 
+def locate(exc: Exception, time: float, detail: str) -> None:
+    """Add where a run failed to `exc` (a ComponentError or RunTimeout without a time): 'at t = ... s (detail)',
+    or only '(detail)' when its message already says at which t (no doubled 'at t =')."""
+    exc.time = time
+    text = str(exc.args[0]) if exc.args else ""
+    exc.args = (f"{text} ({detail})" if " at t = " in text else f"{text} at t = {time:.6g} s ({detail})",)
+
+
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     """' (did you mean 'x'?)' for the closest candidate, or a list of what exists, or ''."""
     candidates = [str(c) for c in candidates]
@@ -51,3 +60,18 @@ def did_you_mean(name: str, candidates: Iterable[str]) -> str:
     if candidates and len(candidates) <= 12:
         return " (known: " + ", ".join(candidates) + ")"
     return ""
+
+
+def nearby_files(path: str | Path, suffixes: Iterable[str] = ()) -> str:
+    """' (did you mean ...?)' over the files next to a missing `path` (with one of `suffixes`, else any), or ''."""
+    path = Path(path)
+    folder = path.parent
+    if not folder.is_dir():
+        return ""
+    wanted = {s.lower() for s in suffixes}
+    names = {f.stem: f.name for f in folder.iterdir() if f.is_file() and (not wanted or f.suffix.lower() in wanted)}
+    close = [names[n] for n in difflib.get_close_matches(path.stem, names, n=3, cutoff=0.6)]
+    close = close or [n for n in names.values() if n.lower() == path.name.lower()]
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(str(folder / c)) for c in close) + "?)"

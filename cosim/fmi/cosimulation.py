@@ -93,7 +93,7 @@ class FMUComponent(FastPaths, Component):
         identifier = self._interface.modelIdentifier
         archive.check_binary(self.path, md.fmiVersion, identifier, self.name)
         self._reset_arrays()
-        self._unzipdir = archive.extract(self.path, self.name)
+        self._unzipdir = archive.extract(self.path, self.name, (md.fmiVersion, identifier))
         try:
             guid = md.instantiationToken if self.is_fmi3 else md.guid
             try:
@@ -331,10 +331,8 @@ class FMUComponent(FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-
     def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        """The error for a bad status; for fmi2DoStep returning Discard with fmi2Terminated true, the
-        (normal) end of the simulation the FMU asked for instead."""
+        """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
             ended = self._fmi2_terminated()
@@ -353,7 +351,6 @@ class FMUComponent(FastPaths, Component):
         """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
         (fmi2Terminated)) with the time it reached (fmi2LastSuccessfulTime), or None if it did not ask."""
         from fmpy.fmi2 import fmi2LastSuccessfulTime, fmi2Terminated
-
         try:
             if not self._fmu.getBooleanStatus(fmi2Terminated):
                 return None
@@ -367,6 +364,9 @@ class FMUComponent(FastPaths, Component):
 
     def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         return self._status_error(function, status)
+
+    def inner_names(self) -> Mapping[str, str]:
+        return {n: n for n in self._variables}
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)
