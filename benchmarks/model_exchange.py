@@ -27,12 +27,13 @@ import scipy.linalg
 from scipy.integrate import solve_ivp
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path[:0] = [str(ROOT)]
+sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 import fmpy  # noqa: E402
 from cosim.core.system import System  # noqa: E402
 from cosim.fmi.model_exchange import MEComponent  # noqa: E402
 from cosim.master.simulation import simulate  # noqa: E402
+from fmi.test_me_integrator import bounce_times  # noqa: E402
 from fmus.build import build_dir, build_fmu  # noqa: E402
 
 RTOL = 1e-6
@@ -43,16 +44,6 @@ X0 = np.array([1.0, 0.0, 1.0])
 SS_PARAMETERS = {f"a{i + 1}{j + 1}": A[i, j] for i in range(3) for j in range(3)} | \
     {f"x{i + 1}_0": X0[i] for i in range(3)}
 PARAMETERS = {"dahlquist": {}, "van_der_pol": {}, "bouncing_ball": {}, "state_space": SS_PARAMETERS}
-
-
-def bounce_times(h0: float = 1.0, g: float = 9.81, e: float = 0.7, v_min: float = 0.1) -> list[float]:
-    v, t, times = math.sqrt(2 * g * h0), math.sqrt(2 * h0 / g), []
-    while True:
-        times.append(t)
-        v *= e
-        if v < v_min:
-            return times
-        t += 2 * v / g
 
 
 class Reference:

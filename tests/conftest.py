@@ -26,7 +26,8 @@ def fmu_build_dir() -> Path:
 def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     """`build_test_fmu(name, fmi_version="2.0") -> Path` of the FMU for tests/fmus/<name>, built once per session.
 
-    Test models: first_order_lag, dahlquist, gain, twin, integrator, counter, crasher, stopper, deadline, sampler
+    Test models: first_order_lag, dahlquist, gain, twin, integrator, counter, crasher, stopper, deadline, sampler;
+    model exchange: van_der_pol, bouncing_ball, timed_decay, state_space
     (see tests/fmus/*/model.toml).
     """
     from fmus.build import build_fmu
@@ -40,3 +41,16 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
         return built[key]
 
     return build
+
+
+@pytest.fixture(scope="session")
+def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
+    """`me_only(name, version)`: the test FMU for tests/fmus/<name> with its CoSimulation element removed
+    (model exchange only; the models with events have none to remove)."""
+    from cosim.fmi.opening import strip_co_simulation
+
+    out = tmp_path_factory.mktemp("me_only")
+
+    def make(name: str, version: str) -> Path:
+        return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
+    return make

@@ -11,22 +11,12 @@ from scipy.linalg import expm
 from cosim.core.errors import ConfigError, FMUError
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.model_exchange import MEComponent
-from cosim.fmi.opening import open_fmu, strip_co_simulation
+from cosim.fmi.opening import open_fmu
 from cosim.formats.load import load_scenario
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 
 VERSIONS = ["2.0", "3.0"]
-
-
-@pytest.fixture(scope="module")
-def me_only(build_test_fmu, tmp_path_factory):
-    """`me_only(name, version)`: the test FMU with its CoSimulation element removed."""
-    out = tmp_path_factory.mktemp("me_only")
-
-    def make(name: str, version: str):
-        return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
-    return make
 
 
 @pytest.mark.parametrize("version", VERSIONS)

@@ -17,23 +17,12 @@ from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.system import System
 from cosim.fmi.model_exchange import MEComponent, solver_name
-from cosim.fmi.opening import strip_co_simulation
 from cosim.master.execution import Execution
 from cosim.master.manipulators import Event
 from cosim.master.simulation import simulate
 
 VERSIONS = ["2.0", "3.0"]
 STEPS = (1e-3, 1e-2, 1e-1)
-
-
-@pytest.fixture(scope="module")
-def me_fmu(build_test_fmu, tmp_path_factory):
-    """`me_fmu(name, version)`: the test FMU as model exchange only."""
-    out = tmp_path_factory.mktemp("me_fmus")
-
-    def make(name: str, version: str):
-        return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
-    return make
 
 
 def run_alone(comp: MEComponent, stop: float, step: float):
@@ -44,10 +33,10 @@ def run_alone(comp: MEComponent, stop: float, step: float):
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("solver", ["CVODE:BDF", "CVODE:Adams", "LSODA"])
-def test_dahlquist_error_follows_the_tolerance_not_the_step(me_fmu, version, solver):
+def test_dahlquist_error_follows_the_tolerance_not_the_step(me_only, version, solver):
     """x' = -x to 5 s: the relative error at the end is the same at 1 ms, 10 ms and 100 ms communication steps
     (one integrator for the run: its steps do not depend on the communication step) and falls with rtol."""
-    path = me_fmu("dahlquist", version)
+    path = me_only("dahlquist", version)
     for rtol in (1e-6, 1e-9):
         errors, steps = [], []
         for h in STEPS:
@@ -61,13 +50,13 @@ def test_dahlquist_error_follows_the_tolerance_not_the_step(me_fmu, version, sol
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_van_der_pol_matches_a_tight_reference(me_fmu, version):
+def test_van_der_pol_matches_a_tight_reference(me_only, version):
     """Van der Pol (mu = 1) to 10 s against solve_ivp at rtol 1e-12: within 1e-4 at rtol 1e-6, 1e-6 at 1e-9."""
     ref = solve_ivp(lambda t, x: [x[1], (1 - x[0] ** 2) * x[1] - x[0]], (0, 10), [2.0, 0.0], method="DOP853",
                     rtol=1e-12, atol=1e-14, dense_output=True)
     for rtol, bound in ((1e-6, 1e-4), (1e-9, 1e-6)):
         for h in (1e-3, 1e-1):
-            df = run_alone(MEComponent("v", me_fmu("van_der_pol", version), rtol=rtol), 10.0, h)
+            df = run_alone(MEComponent("v", me_only("van_der_pol", version), rtol=rtol), 10.0, h)
             exact = ref.sol(df["time"].to_numpy()).T
             error = np.abs(df[["v.x0", "v.x1"]].to_numpy() - exact).max()
             assert error < bound, (rtol, h, error)
@@ -87,10 +76,10 @@ def bounce_times(h0: float = 1.0, g: float = 9.81, e: float = 0.7, v_min: float 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("solver", ["CVODE:BDF", "LSODA"])
 @pytest.mark.parametrize("step", [1e-3, 1e-1])
-def test_bouncing_ball_bounces_at_the_exact_times(me_fmu, version, solver, step):
+def test_bouncing_ball_bounces_at_the_exact_times(me_only, version, solver, step):
     """State events found by root finding (CVODE) or bisection (scipy) at the exact bounce times to 1e-6 s, the
     height between bounces on the exact parabola, the ball at rest after the last one."""
-    comp = MEComponent("b", me_fmu("bouncing_ball", version), solver=solver)
+    comp = MEComponent("b", me_only("bouncing_ball", version), solver=solver)
     df = run_alone(comp, 3.0, step)
     exact = bounce_times()
     found = [t for t, kind in comp.event_log if kind == "state"]
@@ -109,11 +98,11 @@ def test_bouncing_ball_bounces_at_the_exact_times(me_fmu, version, solver, step)
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("step", [0.1, 0.025, 0.04])
-def test_time_event_on_and_between_communication_points(me_fmu, version, step):
+def test_time_event_on_and_between_communication_points(me_only, version, step):
     """x' = -k x, k 1 -> 3 at the time event t = 0.5 s: exact either way; where the event is a communication
     point (steps 0.1 and 0.025) the row there has the value after the event (k = 3); at 0.04 it falls inside a
     step."""
-    comp = MEComponent("d", me_fmu("timed_decay", version), rtol=1e-10)
+    comp = MEComponent("d", me_only("timed_decay", version), rtol=1e-10)
     df = run_alone(comp, 2.0, step)
     t = df["time"].to_numpy()
     exact = np.where(t < 0.5, np.exp(-t), math.exp(-0.5) * np.exp(-3.0 * (t - 0.5)))
@@ -123,10 +112,10 @@ def test_time_event_on_and_between_communication_points(me_fmu, version, step):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_value_set_between_steps_restarts_the_integrator(me_fmu, version):
+def test_a_value_set_between_steps_restarts_the_integrator(me_only, version):
     """state_space with nothing connected runs past communication points; an input set at t = 1 s (as an
     [[events]] action does) restarts it there: x1 = 1 - exp(-(t - 1)) after, not a history computed with u = 0."""
-    comp = MEComponent("s", me_fmu("state_space", version), rtol=1e-10)
+    comp = MEComponent("s", me_only("state_space", version), rtol=1e-10)
     system = System()
     system.add(comp)
     df = Execution(system, Experiment(stop=2.0, step=0.1), events=[Event(1.0, {"s.u1": 1.0})]).run()
@@ -152,10 +141,10 @@ def feedback_exact(t: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_step_control_on_a_model_exchange_feedback_pair(me_fmu, version):
+def test_step_control_on_a_model_exchange_feedback_pair(me_only, version):
     """Step control at tolerance 1e-5 with linear inputs (the wrapper interpolates them): fewer than 2,000
     steps for 5 s, within 1e-4 of expm; the integrators run 100 times tighter than the step tolerance."""
-    system = feedback_pair(me_fmu("state_space", version), "linear")
+    system = feedback_pair(me_only("state_space", version), "linear")
     ex = Execution(system, Experiment(stop=5.0, step=1e-3, step_control=StepControl(tolerance=1e-5, min_step=1e-6,
                                                                                    max_step=0.5)))
     df = ex.run()
@@ -168,9 +157,9 @@ def test_step_control_on_a_model_exchange_feedback_pair(me_fmu, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_linear_inputs_converge_at_second_order(me_fmu, version):
+def test_linear_inputs_converge_at_second_order(me_only, version):
     """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h."""
-    path = me_fmu("state_space", version)
+    path = me_only("state_space", version)
     errors = {}
     for approx in ("linear", "zoh"):
         for h in (1e-2, 5e-3):
