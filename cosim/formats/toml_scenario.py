@@ -237,8 +237,9 @@ def load_toml(path: str | Path, overrides: dict[str, Any] | None = None,
     components = _components(data.get("components"), path.parent, where)
     isolation_notes = _isolation(components, exp_table, isolate, where)
     for name in order:
-        if name not in components:
-            raise ConfigError(f"{where}: [experiment] order: unknown component {name!r}{did_you_mean(name, components)}")
+        if not isinstance(name, str) or name not in components:
+            raise ConfigError(f"{where}: [experiment] order: unknown component {name!r}"
+                              f"{did_you_mean(str(name), components)}")
     notes: list[str] = []
     missing = [k for k in ("start", "stop", "step") if k not in exp_values]
     if missing:
@@ -370,9 +371,8 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     if csv is not None:
         _expect(csv, str, f"{where}: [output] csv", "a path")
         csv = Path(csv) if Path(csv).is_absolute() else base_dir / csv
-    variables = out_table.get("variables")
-    if variables is not None:
-        _expect(variables, list, f"{where}: [output] variables", "a list of 'component.variable' patterns")
+    variables = _expect(out_table.get("variables", []), list, f"{where}: [output] variables",
+                        "a list of 'component.variable' patterns") or None
     every = _expect(out_table.get("every", 1), int, f"{where}: [output] every", "a whole number >= 1")
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")

@@ -111,14 +111,19 @@ def document(tables: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-components = st.dictionaries(st.sampled_from(["src", "lag", "x"]), st.fixed_dictionaries(
+components = st.dictionaries(st.sampled_from(["src", "lag", "x", 'a"b', "a,b", "a\nb", "a..b", "y[0,1]"]),
+                             st.fixed_dictionaries(
     {"class": st.sampled_from([f"{PYCOMPS}:Constant", f"{PYCOMPS}:ExactLag", f"{PYCOMPS}:Nope", "x.py:Y"])},
     optional={"parameters": st.dictionaries(st.sampled_from(["value", "T", "K", "y", "u", "zz"]), scalars,
-                                            max_size=3),
-              "step_multiplier": scalars, "fmu": scalars, "isolate": scalars, "config": scalars}), max_size=3)
+                                            max_size=3) | scalars,
+              "step_multiplier": scalars, "fmu": scalars | st.sampled_from(["/dev/zero", ".", "s.toml"]),
+              "isolate": scalars, "config": scalars, "validate": scalars,
+              "source": scalars | st.just("s.toml")}), max_size=3)
 experiment = st.fixed_dictionaries({}, optional={
-    "start": floats | scalars, "stop": st.floats(0.0, 0.2) | scalars, "step": st.floats(1e-3, 0.1) | scalars,
-    "algorithm": st.sampled_from(["gauss-seidel", "jacobi", "x"]) | scalars, "order": values})
+    "start": floats | scalars, "stop": st.floats(0.0, 0.2) | scalars | st.just(1e-280),
+    "step": st.floats(1e-3, 0.1) | scalars | st.just(1e-300),
+    "algorithm": st.sampled_from(["gauss-seidel", "jacobi", "x"]) | scalars, "order": values,
+    "native": scalars, "strict_fixed_step": scalars})
 
 
 @st.composite
@@ -135,8 +140,8 @@ def scenarios(draw) -> str:
         text += document({f"components.{name}": table}).replace('["components.', "[components.").replace('"]\n',
                                                                                                       "]\n", 1)
     if draw(st.booleans()):
-        text += document({"output": draw(st.dictionaries(st.sampled_from(["csv", "variables", "every", "x"]), values,
-                                                         max_size=2))})
+        text += document({"output": draw(st.dictionaries(st.sampled_from(["csv", "variables", "every", "precision",
+                                                                          "x"]), values, max_size=2))})
     return text
 
 
@@ -146,6 +151,20 @@ def test_any_scenario_file_validates_or_exits_2(text):
     with sandbox() as box:
         (box / "s.toml").write_text(text)
         cli("validate", "s.toml")
+
+
+@settings(max_examples=max(3, EXAMPLES // 2), deadline=None, database=None, derandomize=FUZZ.derandomize,
+          suppress_health_check=list(HealthCheck))
+@given(scenarios(), st.sampled_from(["out.csv", "s.toml", "sub/o.csv", ".", "out.csv/x.csv"]),
+       st.lists(st.sampled_from(["--timeout=inf", "--timeout=nan", "--timeout=5", "--stop-time=0.1", "--no-native",
+                                 "--real-time=inf"]), max_size=2, unique=True))
+def test_any_scenario_file_runs_or_is_a_message_and_never_overwrites_it(text, output, options):
+    with sandbox() as box:
+        (box / "s.toml").write_text(text)
+        code, err = cli("run", "s.toml", "-o", output, "--quiet", *options, codes=(0, 1, 2))
+        assert (box / "s.toml").read_bytes() == text.encode()
+        if code == 1:          # a run that failed names what failed, it is not an internal error
+            assert err.startswith("error: ")
 
 
 @FUZZ
@@ -265,12 +284,29 @@ xml_texts = st.sampled_from([
     '<?xml version="1.0"?><fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}"/>',
     '<fmiModelDescription fmiVersion="3.0" modelName="m" instantiationToken="x"><CoSimulation '
     'modelIdentifier="m"/></fmiModelDescription>',
+    '<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}"><CoSimulation '
+    'modelIdentifier="/tmp/evil"/></fmiModelDescription>',
+    '<fmiModelDescription fmiVersion="2.0" modelName="m" guid="{1}"><CoSimulation '
+    'modelIdentifier="../../evil"/></fmiModelDescription>',
     '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
     'version="1.0" name="s"><ssd:System name="s"><ssd:Elements><ssd:Component name="c" source="resources/a.fmu"/>'
     '</ssd:Elements></ssd:System></ssd:SystemStructureDescription>',
     '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
     'version="1.0" name="s"><ssd:System name="s"/></ssd:SystemStructureDescription>',
     '<root/>', '<unclosed', '<!DOCTYPE x [<!ENTITY a "aaaaaaaaaa">]><x>&a;&a;</x>', ""]) | st.text(max_size=80)
+
+
+def _mark(data: bytes, flag: int, method: int | None) -> bytes:
+    """The archive with every central-directory entry flagged (bit 0: encrypted) or given compression `method`
+    (9: deflate64), as a tool we do not support would write it."""
+    out = bytearray(data)
+    i = out.find(b"PK\x01\x02")
+    while i >= 0:
+        out[i + 8] |= flag
+        if method is not None:
+            out[i + 10:i + 12] = method.to_bytes(2, "little")
+        i = out.find(b"PK\x01\x02", i + 4)
+    return bytes(out)
 
 
 @st.composite
@@ -288,6 +324,9 @@ def archives(draw) -> bytes:
                 body = inner.getvalue()
             zf.writestr(name, body)
     data = buf.getvalue()
+    mark = draw(st.sampled_from([None, None, None, (1, None), (0, 9), (0, 99)]))
+    if mark is not None:
+        data = _mark(data, *mark)
     cut = draw(st.integers(0, 3))
     return data[: len(data) - cut * 7] if cut else data
 
