@@ -29,6 +29,7 @@ class DrivenInputs:
     def add(self, names: Sequence[str], slopes: bool = False) -> ctypes.Array | None:
         """Record written inputs; with `slopes`, return the buffer the master writes their slopes into."""
         comp = self.component
+        self._ready = False     # prepared again (with the instance of the run) at the next step
         for n in names:
             var = comp.variable(n)
             if var.type != "Float64":
@@ -59,8 +60,12 @@ class DrivenInputs:
         self.slot = [index[name] for name in self.slope_names]
         self.held = [i for i in range(n) if i not in self.slot]
         self.t0 = 0.0
-        self.first = True
         self._ready = True
+        self.first = True
+
+    def restart(self) -> None:
+        """A new run (after initialisation): no previous values to compare with."""
+        self.first = True
 
     def begin(self, t0: float) -> bool:
         """At the start of a step: read the inputs; whether a held one changed since the last step."""

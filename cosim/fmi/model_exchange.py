@@ -105,11 +105,11 @@ class MEComponent(FMUComponent):
         return FMU3Model if self.is_fmi3 else FMU2Model
 
     @property
-    def path_note(self) -> str:
-        """How this component is integrated, for cosim run's notes."""
+    def integration_note(self) -> str:
+        """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
-        return (f"model exchange {self.name!r}: {kind}, rtol {self.rtol:g}, atol {self.atol:g}, right-hand side "
-                "called back from C into Python (the FMU's functions through ctypes)")
+        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}) for the whole run, "
+                "its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -124,6 +124,7 @@ class MEComponent(FMUComponent):
     def instantiate(self) -> None:
         super().instantiate()
         self.nx = self._state_count()
+        self._inputs = DrivenInputs(self)   # the writers of this instance add theirs
         self._initialised = False
         self._no_restore = True   # completedIntegratorStep's noSetFMUStatePriorToCurrentPoint
         void = ctypes.c_void_p
@@ -157,6 +158,7 @@ class MEComponent(FMUComponent):
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
         self._make_integrator()
+        self._inputs.restart()
         self._initialised = True
         self._dirty = False
 

@@ -151,6 +151,7 @@ class Execution:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:
                 self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
+            alg.notes.extend(c.integration_note for c in self.system.components if hasattr(c, "integration_note"))
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""

@@ -174,3 +174,15 @@ def test_linear_inputs_converge_at_second_order(me_only, version):
 def test_solver_names():
     assert [solver_name(n, "c") for n in ("cvode", "CVODE:adams", "scipy:lsoda", "rk45", "bdf")] == \
         ["CVODE:BDF", "CVODE:Adams", "LSODA", "RK45", "BDF"]
+
+
+def test_cosim_run_says_how_each_model_exchange_component_is_integrated(build_test_fmu, tmp_path, capsys):
+    from cosim.cli import main
+
+    scenario = tmp_path / "ball.toml"
+    fmu = build_test_fmu("bouncing_ball", "3.0")
+    scenario.write_text(f'[experiment]\nstop = 0.5\nstep = 0.01\n[components.ball]\nfmu = "{fmu}"\n'
+                        'solver = { method = "cvode:adams", rtol = 1e-7 }\n')
+    assert main(["run", str(scenario), "-o", str(tmp_path / "out.csv")]) == 0
+    assert ("note: model exchange ball: CVODE Adams (rtol 1e-07, atol 1e-10) for the whole run, its right-hand side "
+            "a Python callback into the FMU's C functions (not in the native kernel)") in capsys.readouterr().out
