@@ -186,3 +186,50 @@ def test_cosim_run_says_how_each_model_exchange_component_is_integrated(build_te
     assert main(["run", str(scenario), "-o", str(tmp_path / "out.csv")]) == 0
     assert ("note: model exchange ball: CVODE Adams (rtol 1e-07, atol 1e-10) for the whole run, its right-hand side "
             "a Python callback into the FMU's C functions (not in the native kernel)") in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_iterative_coupling_restores_the_integrators(me_only, version):
+    """The feedback pair iterated to consistency each step ([experiment.coupling]; every iteration restores both
+    FMUs and restarts their integrators): the held inputs take the values at the step's end, so the run is the
+    implicit map x1' = x1 e + (1 - e)(1 - 2 x2'), x2' = x2 e + (1 - e) x1' (e = exp(-h)), exact to 1e-8."""
+    from cosim.core.coupling_settings import Coupling
+
+    h = 0.05
+    system = feedback_pair(me_only("state_space", version), "zoh")
+    for comp in system.components:
+        comp.rtol, comp.atol = 1e-11, 1e-14
+    df = Execution(system, Experiment(stop=1.0, step=h, coupling=Coupling(tolerance=1e-12, max_iterations=100))).run()
+    e, x = math.exp(-h), np.array([1.0, 0.0])
+    step = np.linalg.inv(np.array([[1.0, 2 * (1 - e)], [-(1 - e), 1.0]]))
+    expected = [x]
+    for _ in range(20):
+        x = step @ np.array([x[0] * e + (1 - e), x[1] * e])
+        expected.append(x)
+    np.testing.assert_allclose(df[["a.y1", "b.y1"]].to_numpy(), np.array(expected), rtol=0, atol=1e-8)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_restoring_an_older_state_restarts_the_integrator_there(me_only, version):
+    """Save at 0.2 s, go on to 1 s, restore: the integrator starts again at 0.2 s from the restored states and
+    repeats the steps it took the first time (bit for bit: the first time started from the save, too)."""
+    comp = MEComponent("v", me_only("van_der_pol", version))
+    comp.instantiate()
+    comp.setup(0.0, 2.0)
+    comp.enter_initialization()
+    comp.exit_initialization()
+    comp.do_step(0.0, 0.2)
+    state = comp.get_state()
+    first = []
+    for k in range(8):
+        comp.do_step(0.2 + 0.1 * k, 0.1)
+        first.append(comp.get(["x0", "x1"]))
+    comp.set_state(state)
+    again = []
+    for k in range(3):
+        comp.do_step(0.2 + 0.1 * k, 0.1)
+        again.append(comp.get(["x0", "x1"]))
+    assert again == first[:3]
+    comp.free_state(state)
+    comp.terminate()
+    comp.free()
