@@ -46,6 +46,14 @@ def temp_folder(prefix: str) -> str:
     return folder
 
 
+def extraction_folder(path: str | Path) -> Path | None:
+    """The temporary folder (made by temp_folder: an extracted FMU or SSP package) that `path` lies in, if any."""
+    for folder in _FOLDERS:
+        if Path(path).resolve().is_relative_to(Path(folder).resolve()):
+            return Path(folder)
+    return None
+
+
 def _remove_leftovers() -> None:
     pid = os.getpid()
     for folder, owner in list(_FOLDERS.items()):

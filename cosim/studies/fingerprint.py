@@ -23,15 +23,20 @@ from typing import Any
 
 def _resolved(scenario: Any, base: Path | None = None) -> str:
     """The scenario after merging component configs and overrides, as canonical text; paths relative to `base`
-    (default: the scenario's folder), and no 'where' (the file names messages quote)."""
+    (default: the scenario's folder) or, inside an extracted SSP package, to the package, and no 'where' (the
+    file names messages quote)."""
+    from cosim.fmi.archive import extraction_folder
+
     folder = Path(base if base is not None else scenario.path.parent).resolve()
 
     def plain(obj: Any) -> Any:
         if dataclasses.is_dataclass(obj):
             return {f.name: getattr(obj, f.name) for f in dataclasses.fields(obj) if f.name != "where"}
         if isinstance(obj, Path):
+            path = obj.resolve()
+            extracted = extraction_folder(path)
             try:
-                return Path(os.path.relpath(obj.resolve(), folder)).as_posix()
+                return Path(os.path.relpath(path, extracted.resolve() if extracted else folder)).as_posix()
             except ValueError:       # another drive (Windows)
                 return obj.as_posix()
         return str(obj)

@@ -52,6 +52,22 @@ def test_an_output_file_naming_an_input_is_refused_and_the_input_is_untouched(ta
     assert victim.read_bytes() == before
 
 
+def test_an_output_file_naming_the_ssp_package_or_an_fmu_in_its_folder_is_refused(tmp_path, build_test_fmu, capsys):
+    scenario = tmp_path / "g.toml"
+    scenario.write_text(f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\nfmu = "{build_test_fmu("gain").as_posix()}"\n')
+    ssp = tmp_path / "g.ssp"
+    assert main(["export-ssp", str(scenario), "-o", str(ssp)]) == 0
+    before = ssp.read_bytes()
+    assert "is an input of the run" in exit_2(capsys, "run", str(ssp), "-o", str(ssp), "--quiet")
+    assert ssp.read_bytes() == before
+    folder = tmp_path / "unpacked"
+    shutil.unpack_archive(ssp, folder, "zip")
+    fmu = next((folder / "resources").glob("*.fmu"))
+    before = fmu.read_bytes()
+    assert "is an input of the run" in exit_2(capsys, "run", str(folder), "-o", str(fmu), "--quiet")
+    assert fmu.read_bytes() == before
+
+
 def test_output_csv_naming_the_scenario_is_refused(tmp_path, capsys):
     path = scenario(tmp_path, tail='[output]\ncsv = "s.toml"\n')
     before = path.read_bytes()

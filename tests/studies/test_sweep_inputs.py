@@ -103,3 +103,15 @@ def test_a_sweep_folder_moved_as_a_whole_resumes_without_rerunning(tmp_path):
     again = run_sweep(load_sweep(moved / "sw.toml"))
     assert again.attrs["stale"] == 0 and len(journal(moved / "out")) == 2
     assert list(again["fingerprint"]) == list(first["fingerprint"])
+
+
+def test_a_sweep_of_an_ssp_package_resumes_without_rerunning(tmp_path, build_test_fmu):
+    from cosim.cli import main
+
+    scenario = tmp_path / "g.toml"
+    scenario.write_text(f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\nfmu = "{build_test_fmu("gain").as_posix()}"\n')
+    assert main(["export-ssp", str(scenario), "-o", str(tmp_path / "g.ssp")]) == 0
+    sw = Sweep(tmp_path / "g.ssp", grid={"g.k": [1.0, 2.0]}, metrics={"y": "last(g.y)"})
+    run_sweep(sw, out_dir=tmp_path / "out")
+    again = run_sweep(sw, out_dir=tmp_path / "out")    # each load extracts the package to a new temporary folder
+    assert again.attrs["stale"] == 0 and len(journal(tmp_path / "out")) == 2
