@@ -23,15 +23,29 @@ Weight update, Eqs 28-32 corrected. Loss E = e^2/2 (Eq 28). Chain rule (Eq 31):
 so dE/dW = -e sw(s) h: o5 cancels. With the learning rate eta and the momentum factor `momentum` (called
 alpha in Eq 32, a name the paper already uses for the bias), Eq 32 with the new weight on the left:
 
-    W(k+1) = W(k) + eta e sw(s) h + momentum (W(k) - W(k-1))
+    W(k+1) = W(k) + eta e sw(s) h + momentum (W(k) - W(k-1))  [- leakage h_step W(k)]
 
 Units: K is in N/s^2 and e in N, so eta is in 1/s^2 per step. The paper gives eta in [0, 1]; in SI units that
 moves K (of order 1e5-1e7 here) by less than one unit per step, i.e. not at all, so eta is a free parameter
 here (tuned by the report's study). sw(s) is sgn(s), or sat(s/boundary_layer).
 
-The network is evaluated with one vectorised numpy pass over the nodes per step.
+Two options that are not in the paper (both off by default, which keeps the paper's numbers):
+
+* input scaling to the case's error range, `scale_tau` > 0 [s]: the scales follow twice the exponentially
+  weighted RMS of e and e_dot over about scale_tau (m <- m + (h/scale_tau) (x^2 - m), scale = max(floor,
+  2 sqrt(m))), never below scale_e and scale_edot. With fixed scales of +/-5 N the centres only see errors of a
+  few newtons: under a 20 % flow-gain error (errors of 100 N) every node is far from the input and the gain never
+  moves; the running scale puts the centres where the errors are, whatever the case.
+* leakage (sigma-modification), `leakage` = sigma [1/s]: W(k+1) = ... - sigma h W(k), the standard remedy for
+  the unbounded drift of a gradient law whose error never reaches zero (noise, quantisation, model error):
+  W stays bounded by about eta |e| / (sigma h) instead of growing like the integral of |e|.
+
+The features and the gain are computed node by node (math.exp, a sum in node order), the weight update with
+in-place numpy operations.
 """
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -53,6 +67,9 @@ class RBFSlidingModeController(SlidingModeController):
         d("eta", "parameter", 1.0e3, unit="1/s2", description="learning rate")
         d("momentum", "parameter", 0.05, unit="1", description="momentum factor of Eq 32")
         d("K_min", "parameter", 0.0, unit="N/s2", description="lower bound of the switching gain")
+        d("scale_tau", "parameter", 0.0, unit="s",
+          description="0: fixed input scales; > 0: scales follow 2 x the running RMS of e, e_dot over this time")
+        d("leakage", "parameter", 0.0, unit="1/s", description="sigma-modification of the weight update (0: off)")
 
     def _declare_gain(self) -> None:
         # K is the network output here, not a parameter
@@ -69,42 +86,58 @@ class RBFSlidingModeController(SlidingModeController):
         self._inv2b2 = 1.0 / (2.0 * self.width * self.width)
         self._inv_se = 1.0 / self.scale_e
         self._inv_sd = 1.0 / self.scale_edot
+        self._ms_e = self._ms_d = 0.0
+        self._centres = list(zip(self._ce.tolist(), self._cd.tolist()))
         self._h = np.empty(n)
         self._tmp = np.empty(n)
-        self._tmp2 = np.empty(n)
         self.K = max(self.K_min, self.bias)
 
     def features(self, e: float, e_dot: float) -> np.ndarray:
-        """h(x) of Eq 26 (written into an internal buffer and returned)."""
-        h, t2 = self._h, self._tmp2
-        np.subtract(self._ce, e * self._inv_se, out=h)
-        np.multiply(h, h, out=h)
-        np.subtract(self._cd, e_dot * self._inv_sd, out=t2)
-        np.multiply(t2, t2, out=t2)
-        np.add(h, t2, out=h)
-        np.multiply(h, -self._inv2b2, out=h)
-        np.exp(h, out=h)
+        """h(x) of Eq 26 (written into an internal buffer and returned). Node by node with math.exp: numpy's
+        vectorised exp can differ from the C library's in the last bit, and the compiled controller uses the latter."""
+        h = self._h
+        ze, zd, m = e * self._inv_se, e_dot * self._inv_sd, -self._inv2b2
+        for j, (ce, cd) in enumerate(self._centres):
+            a = ce - ze
+            b = cd - zd
+            h[j] = math.exp((a * a + b * b) * m)
         return h
 
     def gain(self, h: np.ndarray) -> float:
-        """K-hat of Eq 27, clipped at K_min."""
-        k = float(self.W @ h) + self.bias
+        """K-hat of Eq 27, clipped at K_min. The sum runs in node order (numpy's dot product and its sums group
+        the terms differently from one size to another), so that the compiled controller can give the same bits."""
+        k = 0.0
+        for w, hj in zip(self.W.tolist(), h.tolist()):
+            k += w * hj
+        k += self.bias
         return k if k > self.K_min else self.K_min
 
     def loss_gradient(self, e: float, sw: float, h: np.ndarray) -> np.ndarray:
         """dE/dW of Eq 31 (corrected): e * o5 * (-sw/o5) * h."""
         return e * self._o5 * (-sw * self._inv_o5) * h
 
+    def rescale(self, e: float, e_dot: float, h_step: float) -> None:
+        """Input scales from the running mean squares of e and e_dot (scale_tau > 0)."""
+        a = h_step / self.scale_tau
+        self._ms_e += a * (e * e - self._ms_e)
+        self._ms_d += a * (e_dot * e_dot - self._ms_d)
+        se = 2.0 * math.sqrt(self._ms_e)
+        sd = 2.0 * math.sqrt(self._ms_d)
+        self._inv_se = 1.0 / (se if se > self.scale_e else self.scale_e)
+        self._inv_sd = 1.0 / (sd if sd > self.scale_edot else self.scale_edot)
+
     def do_step(self, t: float, h_step: float) -> None:
         e, e_dot, s = self.surface()
         self.e = e
         self.e_dot = e_dot
         self.s = s
+        if self.scale_tau > 0.0:
+            self.rescale(e, e_dot, h_step)
         h = self.features(e, e_dot)
         K = self.gain(h)
         sw = self.switch(s)
         self.K = K
-        self.u = self._control(K, sw)
+        self._apply(self._control(K, sw))
         # Eq 32: W(k+1) = W(k) - eta dE/dW + momentum (W(k) - W(k-1)); dE/dW = -e sw h
         W, Wp, tmp = self.W, self._W_prev, self._tmp
         np.subtract(W, Wp, out=tmp)
@@ -114,3 +147,6 @@ class RBFSlidingModeController(SlidingModeController):
         if sw != 0.0 and e != 0.0:
             np.multiply(h, self.eta * e * sw, out=tmp)
             W += tmp
+        if self.leakage > 0.0:                          # sigma-modification on W(k), now in Wp
+            np.multiply(Wp, self.leakage * h_step, out=tmp)
+            W -= tmp

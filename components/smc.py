@@ -24,11 +24,17 @@ optional lumped-disturbance estimate of dF_L/dt (an addition to the paper, 0 whe
 disturbance d in Eq 15, s_dot gains (c - n3) d, which the term cancels). With the nominal model and
 exact estimates this gives s_dot = -K sw(s) (tested in tests/test_components_smc.py).
 
+Computation delay (not in the paper; `delay` = 1): the command computed from the samples at t_k is applied from
+t_(k+1) on, as on a real controller that outputs each period's result at the next clock tick. The output u is
+then the previous period's result (0 in the first period); `delay` = 0 (the default) applies it at once as the
+paper's simulations do.
+
 The control law is the method `_control`, shared with the RBF controller (components.rbf_smc), which only
 replaces the switching gain K by the network output.
 """
 from __future__ import annotations
 
+from cosim.core.errors import ConfigError
 from cosim.core.python_component import PythonComponent
 
 from .hydraulics import component_coefficients, declare_hydraulic_parameters
@@ -55,6 +61,8 @@ class SlidingModeController(PythonComponent):
         d("use_acceleration", "parameter", 0.0, unit="1",
           description="weight of the n2*xc_ddot term the paper drops from Eq 23 (0 or 1)")
         d("u_max", "parameter", 10.0e-3, unit="A", description="command saturation (valve rated current)")
+        d("delay", "parameter", 0.0, unit="1",
+          description="computation delay in samples (0 or 1): 1 applies each period's command one period later")
         declare_hydraulic_parameters(self)
         d("u", "output", 0.0, unit="A", description="valve command current")
         d("s", "output", 0.0, unit="N/s", description="sliding variable")
@@ -68,6 +76,7 @@ class SlidingModeController(PythonComponent):
     def exit_initialization(self) -> None:
         self._update_coefficients()
         self.u = self.s = self.e = self.e_dot = 0.0
+        self._u_next = 0.0
 
     def _update_coefficients(self) -> None:
         n1, n2, n3, n4 = component_coefficients(self)
@@ -81,6 +90,9 @@ class SlidingModeController(PythonComponent):
         self._cn3 = c - n3
         self._inv_o5 = 1.0 / self._o5
         self._phi = self.boundary_layer
+        if self.delay not in (0.0, 1.0):
+            raise ConfigError(f"component {self.name!r}: parameter delay = {self.delay!r}: the computation delay "
+                              "is 0 or 1 samples")
 
     def surface(self) -> tuple[float, float, float]:
         """(e, e_dot, s) from the current inputs (Eqs 19, 20 with e_dot from Eq 15)."""
@@ -109,9 +121,16 @@ class SlidingModeController(PythonComponent):
         um = self.u_max
         return um if u > um else (-um if u < -um else u)
 
+    def _apply(self, u: float) -> None:
+        """Output the command now, or (delay = 1) the one computed a period ago."""
+        if self.delay:
+            self.u, self._u_next = self._u_next, u
+        else:
+            self.u = u
+
     def do_step(self, t: float, h: float) -> None:
         e, e_dot, s = self.surface()
         self.e = e
         self.e_dot = e_dot
         self.s = s
-        self.u = self._control(self.K, self.switch(s))
+        self._apply(self._control(self.K, self.switch(s)))

@@ -6,8 +6,9 @@ expressions in the same order, so the compiled controller gives the Python one's
     e = F_hat - F_d,   e_dot = n1 xv_hat - n2 xc_dot - n3 F_hat + n4 + d_hat - F_d_dot,   s = c e + e_dot
     u = -(o1 xv_hat - o2 xc_dot - o3 F_hat + o4 + (c - n3) d_hat - c F_d_dot - F_d_ddot - a n2 xc_ddot
           + K sw(s)) / o5,   |u| <= u_max
+    delay = 1: the output u is the previous period's command (one-sample computation delay)
 
-`surface`, `switch` and `control` are shared with the compiled RBF-SMC (components.compiled.rbf_smc).
+`surface`, `switch`, `control` and `applied` are shared with the compiled RBF-SMC (components.compiled.rbf_smc).
 """
 from __future__ import annotations
 
@@ -19,7 +20,7 @@ from components.smc import SlidingModeController
 from .base import STEP_SIGNATURE, CompiledComponent
 
 # state slots
-(SIZE, C, K, PHI, USE_ACC, U_MAX, N1, N2, N3, N4, O1, O2, O3, O4, CN3, INV_O5, N_STATE) = range(17)
+(SIZE, C, K, PHI, USE_ACC, U_MAX, N1, N2, N3, N4, O1, O2, O3, O4, CN3, INV_O5, DELAY, U_NEXT, N_STATE) = range(19)
 F_HAT, XV_HAT, XC_DOT, XC_DDOT, D_HAT, F_D, F_D_DOT, F_D_DDOT = range(8)      # inputs
 U, S, E, E_DOT = range(4)                                                     # outputs
 
@@ -54,12 +55,22 @@ def control(s, i, gain, sw):
 
 
 @njit(cache=True)
+def applied(s, u):
+    """The command output now: u, or (delay = 1) the one computed a period ago (SlidingModeController._apply)."""
+    if s[DELAY] != 0.0:
+        previous = s[U_NEXT]
+        s[U_NEXT] = u
+        return previous
+    return u
+
+
+@njit(cache=True)
 def step(t, h, s, i, o):
     e, e_dot, sv = surface(s, i)
     o[E] = e
     o[E_DOT] = e_dot
     o[S] = sv
-    o[U] = control(s, i, s[K], switch(s, sv))
+    o[U] = applied(s, control(s, i, s[K], switch(s, sv)))
     return 0
 
 
@@ -72,7 +83,7 @@ def controller_state(c: SlidingModeController, size: int) -> np.ndarray:
     """The state slots of the SMC law, from the coefficients the Python controller derives in exit_initialization."""
     SlidingModeController._update_coefficients(c)
     s = np.zeros(size)
-    s[C], s[PHI], s[USE_ACC], s[U_MAX] = c.c, c._phi, c.use_acceleration, c.u_max
+    s[C], s[PHI], s[USE_ACC], s[U_MAX], s[DELAY] = c.c, c._phi, c.use_acceleration, c.u_max, c.delay
     s[N1:N4 + 1] = c._n
     s[O1], s[O2], s[O3], s[O4], s[CN3], s[INV_O5] = c._o1, c._o2, c._o3, c._o4, c._cn3, c._inv_o5
     return s

@@ -111,3 +111,53 @@ def test_zero_learning_rate_is_the_smc_with_K_equal_to_the_bias():
         r.do_step(0.0, 1e-3)
         s.do_step(0.0, 1e-3)
         assert (r.u, r.s, r.e) == (s.u, s.s, s.e)
+
+
+def test_leakage_is_the_sigma_modification_of_the_old_weight():
+    rng = np.random.default_rng(8)
+    c = _controller(n_nodes=3, eta=50.0, momentum=0.2, leakage=30.0)
+    W_prev = c.W.copy()
+    for _ in range(5):
+        _inputs(c, rng)
+        e, e_dot, s = c.surface()
+        h = c.features(e, e_dot).copy()
+        W = c.W.copy()
+        c.do_step(0.0, 1e-3)
+        expect = W + 50.0 * e * np.sign(s) * h + 0.2 * (W - W_prev) - 30.0 * 1e-3 * W
+        assert np.allclose(c.W, expect, rtol=1e-12, atol=1e-9)
+        W_prev = W
+
+
+def test_with_leakage_a_persistent_error_leaves_the_gain_bounded():
+    """A constant error e and sign of s: without leakage the gain drifts like eta e sw t; with sigma the weight
+    settles at W = eta e sw h / (sigma h_step) (the fixed point of the update). K_min off, to see the drift."""
+    def run(leakage):
+        c = _controller(n_nodes=1, eta=10.0, momentum=0.0, bias=0.0, leakage=leakage, K_min=-1e30, scale_e=1e3,
+                        scale_edot=1e9)
+        c.F_hat, c.F_d = 10.0, 0.0
+        Ks = []
+        for _ in range(20000):
+            c.do_step(0.0, 1e-3)
+            Ks.append(c.K)
+        return np.array(Ks), c
+    free, _ = run(0.0)
+    leaky, c = run(5.0)
+    assert abs(free[-1]) > 1.9 * abs(free[len(free) // 2]) > 0.0      # grows without bound (linearly)
+    h = float(c.features(c.e, c.e_dot)[0])
+    sw = float(np.sign(c.s))
+    assert leaky[-1] == pytest.approx(10.0 * 10.0 * sw * h / (5.0 * 1e-3) * h, rel=1e-3)
+    assert abs(leaky[-1] - leaky[-1000]) < 1e-3 * leaky[-1]
+
+
+def test_running_scales_follow_the_error_range_and_never_fall_below_the_floor():
+    c = _controller(n_nodes=5, scale_e=5.0, scale_edot=500.0, scale_tau=0.1)
+    c.F_hat, c.F_d = 100.0, 0.0                                 # a 100 N error, far outside +/-5 N
+    for _ in range(2000):
+        c.do_step(0.0, 1e-3)
+    e_dot = c.e_dot
+    assert 1.0 / c._inv_se == pytest.approx(2.0 * 100.0, rel=1e-6)          # 2 x RMS of a constant error
+    assert 1.0 / c._inv_sd == pytest.approx(max(500.0, 2.0 * abs(e_dot)), rel=1e-6)
+    c.F_hat = 0.0                                                # the error gone: back to the floor
+    for _ in range(5000):
+        c.do_step(0.0, 1e-3)
+    assert 1.0 / c._inv_se == 5.0

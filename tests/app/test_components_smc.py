@@ -105,3 +105,23 @@ def test_disturbance_estimate_is_cancelled_like_the_model():
         assert c.e_dot == pytest.approx(e_dot)
         scale = abs(c.c * e_dot) + abs(n1 * xv_dot) + abs(n3 * F_dot) + abs(c.F_d_ddot)
         assert abs(c.c * e_dot + e_ddot) <= 1e-12 * scale
+
+
+def test_one_sample_delay_applies_each_command_a_period_later():
+    rng = np.random.default_rng(9)
+    now, late = _controller(c=1500.0, K=3e6, u_max=1.0), _controller(c=1500.0, K=3e6, u_max=1.0, delay=1.0)
+    previous = 0.0
+    for _ in range(6):
+        _set_inputs(now, rng)
+        for name in ("F_hat", "xv_hat", "xc_dot", "xc_ddot", "F_d", "F_d_dot", "F_d_ddot"):
+            setattr(late, name, getattr(now, name))
+        now.do_step(0.0, 1e-3)
+        late.do_step(0.0, 1e-3)
+        assert late.u == previous and late.s == now.s
+        previous = now.u
+
+
+def test_a_delay_other_than_0_or_1_is_named():
+    from cosim.core.errors import ConfigError
+    with pytest.raises(ConfigError, match="delay = 2.0: the computation delay is 0 or 1 samples"):
+        _controller(delay=2.0)
