@@ -34,7 +34,7 @@ from cosim.studies.metrics import Metric, compile_metric
 if TYPE_CHECKING:
     import pandas as pd
 
-__all__ = ["Variable", "Study", "StudyResult", "optimize", "variables_from_table", "FAILED"]
+__all__ = ["Variable", "Variant", "Study", "StudyResult", "optimize", "variables_from_table", "FAILED"]
 
 FAILED = 1e30          # what the optimiser sees for a failed run or a non-finite objective
 VARIABLE_KEYS = ("low", "high", "scale", "integer")
@@ -105,6 +105,20 @@ def variables_from_table(table: Mapping[str, Any], where: str) -> list[Variable]
     return out
 
 
+@dataclass(frozen=True)
+class Variant:
+    """One case of a robust study (``Study.variants``): its own scenario, fixed parameters, replicates, metric
+    expressions (the same names as the study's; None: the study's) and factors on the point's values
+    (``point_scale``, e.g. {"controller.c": 1.1}: the point must also work with a 10 % larger c)."""
+
+    label: str
+    scenario: str | Path
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+    replicates: Mapping[str, Sequence[Any]] = field(default_factory=dict)
+    metrics: Mapping[str, Any] | None = None
+    point_scale: Mapping[str, float] = field(default_factory=dict)
+
+
 @dataclass
 class Study:
     """A scenario, the variables with bounds, the run metrics, the objective over them and the budget.
@@ -113,6 +127,10 @@ class Study:
     With ``replicates`` (one parameter and its values, e.g. noise seeds), every point runs once per value and
     its metrics are the means over them (common random numbers: every point sees the same seeds); an evaluation
     then costs that many runs.
+
+    With ``variants`` (a robust study), every point runs on each variant instead of the study's own scenario, and
+    its objective is the worst (``combine = "max"``) or the mean (``"mean"``) of the variants' objectives; the
+    history keeps each variant's objective (``objective[label]``) and the metrics of the worst variant.
     """
 
     scenario: str | Path
@@ -128,6 +146,8 @@ class Study:
     start: Mapping[str, Any] | None = None     # a point put first in the initial population
     replicates: Mapping[str, Sequence[Any]] = field(default_factory=dict)   # e.g. {"sensor.seed": [1, 2, 3]}
     where: str = "study"
+    variants: Sequence[Variant] = ()
+    combine: str = "max"
 
     def __post_init__(self) -> None:
         w = self.where
@@ -138,8 +158,21 @@ class Study:
         for key, value, least in (("population", self.population, 5), ("evaluations", self.evaluations, 1)):
             if not isinstance(value, int) or isinstance(value, bool) or value < least:
                 raise ConfigError(f"{w}: {key} must be a whole number >= {least}, not {value!r}")
-        if len(self.replicates) > 1 or any(not list(v) for v in self.replicates.values()):
-            raise ConfigError(f"{w}: replicates takes one parameter with a non-empty list of values")
+        for r in [self.replicates] + [v.replicates for v in self.variants]:
+            if len(r) > 1 or any(not list(v) for v in r.values()):
+                raise ConfigError(f"{w}: replicates takes one parameter with a non-empty list of values")
+        if self.combine not in ("max", "mean"):
+            raise ConfigError(f"{w}: combine must be 'max' or 'mean', not {self.combine!r}")
+        labels = [v.label for v in self.variants]
+        if len(set(labels)) != len(labels):
+            raise ConfigError(f"{w}: variant labels must differ: {labels}")
+        for v in self.variants:
+            if v.metrics is not None and set(v.metrics) != set(self.metrics):
+                raise ConfigError(f"{w}: variant {v.label!r} must define the metrics {sorted(self.metrics)}")
+            unknown = [k for k in v.point_scale if k not in names]
+            if unknown:
+                raise ConfigError(f"{w}: variant {v.label!r} point_scale: {unknown[0]!r} is not a variable"
+                                  f"{did_you_mean(unknown[0], names)}")
         if self.evaluations < self.population:
             raise ConfigError(f"{w}: evaluations ({self.evaluations}) must be at least one population "
                               f"({self.population})")
@@ -179,6 +212,10 @@ class Study:
 
     def point(self, x: Sequence[float]) -> dict[str, Any]:
         return {v.name: v.value(xi) for v, xi in zip(self.variables, x)}
+
+    def cases(self) -> list[Variant]:
+        """The variants every point runs on (the study's own scenario when it has none)."""
+        return list(self.variants) or [Variant("", self.scenario, self.fixed, self.replicates)]
 
 
 @dataclass
@@ -231,7 +268,8 @@ def optimize(study: Study, out_dir: str | Path | None = None, workers: int = 1, 
                                integrality=integrality if any(integrality) else None)
     else:
         evaluate(init.T)
-    history = pd.DataFrame(rows, columns=["evaluation", "batch", *names, *study.metrics, "objective", "best",
+    per = [f"objective[{v.label}]" for v in study.variants]
+    history = pd.DataFrame(rows, columns=["evaluation", "batch", *names, *study.metrics, *per, "objective", "best",
                                           "status", "error"])
     if folder is not None:
         history.to_csv(folder / "history.csv", index=False)
@@ -251,23 +289,41 @@ def _generation(study: Study, points: list[dict[str, Any]], rows: list[dict[str,
     from cosim.studies.sweep import Sweep, run_sweep
 
     batch = rows[-1]["batch"] + 1 if rows else 0
-    sweep = Sweep(study.scenario, grid=study.replicates, cases=points, fixed=study.fixed, metrics=study.metrics,
-                  window=study.window, stop_time=study.stop_time, where=f"{study.where} (batch {batch})")
-    summary = run_sweep(sweep, out_dir=folder, workers=workers, scheduler=scheduler)
+    cases = study.cases()
+    per_case = []                       # per variant: per point, (metrics or None, objective, error)
+    for v in cases:
+        scaled = [{k: x * v.point_scale.get(k, 1.0) for k, x in p.items()} for p in points]
+        sweep = Sweep(v.scenario, grid=v.replicates, cases=scaled, fixed=v.fixed,
+                      metrics=study.metrics if v.metrics is None else v.metrics, window=study.window,
+                      stop_time=study.stop_time,
+                      where=f"{study.where}{' ' + v.label if v.label else ''} (batch {batch})")
+        sub = folder / v.label if folder is not None and v.label else folder
+        summary = run_sweep(sweep, out_dir=sub, workers=workers, scheduler=scheduler)
+        out = []
+        for i in range(len(points)):
+            runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
+            failed = runs[runs["status"] != "ok"]
+            metrics = {m: float(runs[m].mean()) for m in study.metrics} if failed.empty else None
+            value = study.objective_value(metrics) if metrics is not None else math.nan
+            out.append((metrics, value, "" if failed.empty else failed["error"].iloc[0]))
+        per_case.append(out)
     values = np.full(len(points), FAILED)
     for i, point in enumerate(points):
-        runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
-        failed = runs[runs["status"] != "ok"]
-        ok = failed.empty
-        metrics = {m: float(runs[m].mean()) for m in study.metrics} if ok else {}
-        value = study.objective_value(metrics) if ok else math.nan
-        if math.isfinite(value):
+        results = [pc[i] for pc in per_case]
+        objectives = [r[1] for r in results]
+        ok = all(r[0] is not None for r in results)
+        finite = ok and all(math.isfinite(o) for o in objectives)
+        worst = max(range(len(results)), key=lambda k: objectives[k]) if finite else 0
+        value = (max(objectives) if study.combine == "max" else float(np.mean(objectives))) if finite else math.nan
+        metrics = results[worst][0] or {}
+        if finite:
             values[i] = value
             best[0] = min(best[0], value)
         rows.append({"evaluation": len(rows) + 1, "batch": batch, **point,
-                     **{m: metrics.get(m, math.nan) for m in study.metrics}, "objective": value,
-                     "best": best[0], "status": "ok" if ok else "failed",
-                     "error": "" if ok else failed["error"].iloc[0]})
+                     **{m: metrics.get(m, math.nan) for m in study.metrics},
+                     **{f"objective[{v.label}]": o for v, o in zip(study.variants, objectives)},
+                     "objective": value, "best": best[0], "status": "ok" if ok else "failed",
+                     "error": next((r[2] for r in results if r[2]), "")})
     return values
 
 

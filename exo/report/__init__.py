@@ -18,8 +18,10 @@ knows the vocabulary of the spec:
   variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds; a noisy
   tuning case is also tuned on the mean over them), and
   ``[tuning.variables.<controller>]`` with ``"comp.var" = { low, high, scale = "log", integer = true }``;
-* ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}}]``, each
-  scale multiplying the value the scenario gives a parameter; a variation's own ``cases`` replace the table's;
+* ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}, set =
+  {...}}]``, each scale multiplying the value the scenario gives a parameter, each set giving one (e.g. the
+  controllers' one-sample computation delay); a variation's own ``cases`` replace the table's;
+* ``[structure]``: the loop against the surface slope c with and without a sensor bias (exo/report/structure.py);
 * a case's ``actual`` replaces ``[signals] actual`` in its figures.
 
 Tuning is a differential-evolution study per controller (cosim.studies.optimization: batches of sweep cases; with
@@ -34,13 +36,17 @@ from __future__ import annotations
 
 import math
 import shutil
+
+import numpy as np
 from pathlib import Path
 from typing import Any
 
-from cosim.core.errors import ConfigError
+from cosim.core.errors import ConfigError, did_you_mean
+from exo.report.coupling import coupling_jobs, coupling_section
 from exo.report.figures import _figures, _system_figure  # noqa: F401 (_system_figure: tests use it from here)
 from exo.report.runs import Job, _prebuild, _robustness_cases, _run_all, _scaled
 from exo.report.spec import _Spec
+from exo.report.structure import structure_jobs, structure_section
 from exo.report.tables import _fmt, _md_table, _reduction, _write_csv
 from exo.report.tuning import _judge, _tune, _tuned_section
 
@@ -70,7 +76,11 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     judged = _judge(S, tuned, out_dir, scheduler) if studies else {}
     rob_settings = _robustness_settings(S)
     jobs = _comparison_jobs(S, tuned, ctrls) + _robustness_jobs(S, tuned, ctrls, rob_settings)
-    results = _run_all(jobs, S.errors, S.window, S.workers)    # 2. comparisons and robustness
+    if S.structure:
+        comp = _comparison_named(S, S.structure.get("settings"))
+        jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
+    jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
+    results = _run_all(jobs, S.errors, S.window, S.workers, S.validity)    # 2. comparisons and robustness
     for key, o in results.items():                             # 3. write
         if o.frame is not None:
             o.frame.to_csv(out_dir / "runs" / ("_".join(str(k) for k in key[1:]) + ".csv"), index=False)
@@ -81,6 +91,8 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
            + (" **Quick mode** (short runs, tiny tuning budget): not for conclusions." if quick else ""), ""]
     md += _system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)
     md += _comparison_sections(S, results, ctrls, studies, judged, out_dir)
+    md += structure_section(S, results, out_dir)
+    md += coupling_section(S, results, out_dir)
     if rob_settings:
         md += _robustness_section(S, results, ctrls, rob_settings, out_dir)
     md += ["Files: comparison.csv, tuned.csv, tuning/<controller>/history.csv (every tuning evaluation), "
@@ -97,10 +109,24 @@ def _overrides_for(comp: dict, tuned: dict[str, dict[str, Any]], ctrl: str) -> d
     return dict(comp.get("overrides", {}).get(ctrl, {}))
 
 
+def _comparison_named(S: _Spec, name: str | None) -> dict | None:
+    """The comparison called `name` (None: no name given), or a clear error."""
+    if name is None:
+        return None
+    for c in S.comparisons:
+        if c["name"] == name:
+            return c
+    raise ConfigError(f"{S.path}: unknown comparison {name!r}{did_you_mean(name, [c['name'] for c in S.comparisons])}")
+
+
 def _comparison_jobs(S: _Spec, tuned: dict, ctrls: list[str]) -> list[Job]:
-    return [Job(("cmp", comp["name"], case["name"], ctrl), S.scenario(case, ctrl), _overrides_for(comp, tuned, ctrl),
-                S.stop)
-            for comp in S.comparisons for case in S.cases for ctrl in ctrls if ctrl in case["scenarios"]]
+    jobs = []
+    for comp in S.comparisons:
+        stop, window = S.comparison_span(comp)
+        jobs += [Job(("cmp", comp["name"], case["name"], ctrl), S.scenario(case, ctrl),
+                     _overrides_for(comp, tuned, ctrl), stop, window=window)
+                 for case in S.comparison_cases(comp) for ctrl in ctrls if ctrl in case["scenarios"]]
+    return jobs
 
 
 def _robustness_settings(S: _Spec) -> list[str]:
@@ -135,6 +161,7 @@ def _robustness_jobs(S: _Spec, tuned: dict, ctrls: list[str], settings: list[str
                         continue
                     ov = _overrides_for(comp_by_name[sname], tuned, ctrl)
                     ov.update(_scaled(S.scenario(case, ctrl), var.get("scale", {}), S.path))
+                    ov.update(var.get("set", {}))
                     jobs.append(Job(("rob", sname, cname, vi, ctrl), S.scenario(case, ctrl), ov, S.stop))
     return jobs
 
@@ -149,19 +176,46 @@ def _comparison_header(S: _Spec, ctrls: list[str]) -> list[str]:
     header = ["comparison", "case", "error"]
     header += [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
     header += [f"{label[c]} reduction of {m} %" for c in ctrls[1:] for m in ("max", "RMS")]
-    return header + [f"paper {label[c]}" for c in ctrls] + ["paper reduction %"]
+    return header + [f"paper {label[c]}" for c in ctrls] + ["paper reduction %"] + [f"{label[c]} validity"
+                                                                                   for c in ctrls]
+
+
+def _mark(cells: list[str], results: dict, keys: dict[str, tuple], ctrls: list[str], notes: list[str],
+          where: str, label: dict[str, str]) -> list[str]:
+    """Mark (†) the max cell of each controller whose run left the model's validity; a note says what left it."""
+    out = []
+    for ci, c in enumerate(ctrls):
+        o = results.get(keys[c])
+        if o is not None and o.invalid:
+            cells[2 * ci] += " †"
+            notes.append(f"† {where}, {label[c]}: {o.invalid}")
+        out.append(o.invalid if o is not None else "")
+    return out
+
+
+def _validity_note(S: _Spec, notes: list[str]) -> list[str]:
+    if not S.validity:
+        return []
+    head = ("Validity (" + ", ".join(f"{s} in [{lo:g}, {hi:g}]" for s, (lo, hi) in S.validity.items())
+            + ", over the steady-state window): ")
+    return [head + ("every run inside." if not notes else "runs marked † left it:"), ""] + \
+        [f"* {n}" for n in dict.fromkeys(notes)] + ([""] if notes else [])
 
 
 def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dict, judged: dict,
                          out_dir: Path) -> list[str]:
     """One section per comparison: its table (also comparison.csv), failed runs, tuned section and figures."""
     header = _comparison_header(S, ctrls)
+    label = {c: S.controllers[c].get("label", c) for c in ctrls}
     md: list[str] = []
     csv_rows: list[list[Any]] = []
     for comp in S.comparisons:
         md += [f"## {comp.get('label', comp['name'])}", ""]
-        rows = []
-        for case in S.cases:
+        stop, window = S.comparison_span(comp)
+        if (stop, window) != (S.stop, S.window):
+            md += [f"Runs of {stop:g} s; steady-state window {window[0]:g} .. {window[1]:g} s.", ""]
+        rows, notes = [], []
+        for case in S.comparison_cases(comp):
             for ekey in case.get("errors", list(S.errors)):
                 per = {c: _metrics_of(results, ("cmp", comp["name"], case["name"], c), ekey) for c in ctrls}
                 vals: list[Any] = [x for c in ctrls for x in per[c]]
@@ -170,11 +224,16 @@ def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dic
                 paper = case.get("paper", {}).get(ekey, {})
                 vals += [paper.get(c) for c in ctrls] + [paper.get("reduction")]
                 labels = [case.get("label", case["name"]), S.errors[ekey].get("label", ekey)]
-                csv_rows.append([comp["name"], *labels, *vals])
-                rows.append(labels + [_fmt(v) if not isinstance(v, str) else v for v in vals])
-        md += [_md_table(header[1:], rows), ""]
+                cells = [_fmt(v) if not isinstance(v, str) else v for v in vals]
+                keys = {c: ("cmp", comp["name"], case["name"], c) for c in ctrls}
+                why = _mark(cells, results, keys, ctrls, notes, labels[0], label)
+                csv_rows.append([comp["name"], *labels, *vals, *why])
+                rows.append(labels + cells)
+        md += [_md_table(header[1:-len(ctrls)], rows), ""] + _validity_note(S, notes)
         md += [f"* run {k[2]} / {k[3]} failed: {o.error}" for k, o in results.items()
                if k[0] == "cmp" and k[1] == comp["name"] and o.error]
+        if stop > S.stop:
+            md += _gain_drift(S, comp, results, ctrls, window)
         if comp.get("tune") and studies:
             md += _tuned_section(S, studies, judged, ctrls, out_dir)
         md += _figures(S, comp, results, ctrls, out_dir)
@@ -182,12 +241,35 @@ def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dic
     return md
 
 
+def _gain_drift(S: _Spec, comp: dict, results: dict, ctrls: list[str], window: tuple[float, float]) -> list[str]:
+    """Long runs: does an adaptive gain stay bounded? Its largest value over the report's window and over this
+    comparison's late window, per case."""
+    rows = []
+    for case in S.comparison_cases(comp):
+        for c in ctrls:
+            gain, o = S.controllers[c].get("gain"), results.get(("cmp", comp["name"], case["name"], c))
+            if not gain or o is None or o.frame is None or gain not in o.frame:
+                continue
+            t, k = o.frame["time"].to_numpy(), o.frame[gain].to_numpy()
+            early = k[(t >= S.window[0]) & (t <= S.window[1])]
+            late = k[(t >= window[0]) & (t <= window[1])]
+            if early.size and late.size:
+                rows.append([case.get("label", case["name"]), S.controllers[c].get("label", c),
+                             _fmt(float(np.max(np.abs(early)))), _fmt(float(np.max(np.abs(late)))),
+                             _fmt(float(np.max(np.abs(late))) / float(np.max(np.abs(early))))])
+    if not rows:
+        return []
+    return ["", "Adaptive gain over the run (bounded: the ratio stays near 1 or falls):", "",
+            _md_table(["case", "controller", f"max |gain|, {S.window[0]:g} .. {S.window[1]:g} s",
+                       f"max |gain|, {window[0]:g} .. {window[1]:g} s", "ratio"], rows), ""]
+
+
 def _robustness_section(S: _Spec, results: dict, ctrls: list[str], settings: list[str], out_dir: Path) -> list[str]:
     """The robustness table (also robustness.csv): each setting, case and variation, the first error."""
     label = {c: S.controllers[c].get("label", c) for c in ctrls}
     header = ["settings", "case", "variation", "error"] + [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
     header += [f"{label[c]} reduction of RMS %" for c in ctrls[1:]]
-    rows = []
+    rows, cells, notes = [], [], []
     for sname in settings:
         for cname in _robustness_cases(S.robustness):
             case = S.case_by_name[cname]
@@ -195,8 +277,12 @@ def _robustness_section(S: _Spec, results: dict, ctrls: list[str], settings: lis
             for vi, var in _robustness_variations(S, cname):
                 per = {c: _metrics_of(results, ("rob", sname, cname, vi, c), ekey) for c in ctrls}
                 vals = [x for c in ctrls for x in per[c]] + [_reduction(per[ctrls[0]][1], per[c][1]) for c in ctrls[1:]]
-                rows.append([sname, case.get("label", cname), var.get("label", str(vi)),
-                             S.errors[ekey].get("label", ekey)] + vals)
-    _write_csv(out_dir / "robustness.csv", header, rows)
+                labels = [sname, case.get("label", cname), var.get("label", str(vi)), S.errors[ekey].get("label", ekey)]
+                shown = [_fmt(v) for v in vals]
+                keys = {c: ("rob", sname, cname, vi, c) for c in ctrls}
+                why = _mark(shown, results, keys, ctrls, notes, f"{sname}, {labels[1]}, {labels[2]}", label)
+                rows.append(labels + vals + why)
+                cells.append(labels + shown)
+    _write_csv(out_dir / "robustness.csv", header + [f"{label[c]} validity" for c in ctrls], rows)
     return ["## Robustness: plant off from the model the observer and controller assume", "",
-            _md_table(header, [r[:4] + [_fmt(v) for v in r[4:]] for r in rows]), ""]
+            _md_table(header, cells), ""] + _validity_note(S, notes)

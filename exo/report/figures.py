@@ -25,7 +25,8 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
     scale = float(sig.get("control_scale", 1.0))
     fu, cu = sig.get("force_unit", ""), sig.get("control_unit", "")
     md: list[str] = []
-    for case in S.cases:
+    window = S.comparison_span(comp)[1]
+    for case in S.comparison_cases(comp):
         if not case.get("figures", False):
             continue
         act = case.get("actual", sig.get("actual"))          # a case may plot another force (the delivered one)
@@ -36,26 +37,19 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
             df = o.frame
             t = df["time"].to_numpy()
             lab = S.controllers[ctrl].get("label", ctrl)
-            fig, ax = plt.subplots(4, 1, figsize=(8, 10))
+            errs = [k for k in case.get("errors", []) if S.errors[k]["signal"] in df and S.errors[k]["minus"] in df]
+            own = errs[:1] if len(errs) > 1 else []          # the first error (the delivered force) alone
+            fig, ax = plt.subplots(4 + len(own), 1, figsize=(8, 10 + 2 * len(own)))
             if ref in df and act in df:
                 _force_axes(S, case, ax, t, df, ref, act, fu)
-            for ekey in case.get("errors", []):
-                e = S.errors[ekey]
-                if e["signal"] in df and e["minus"] in df:
-                    ax[2].plot(t, df[e["signal"]] - df[e["minus"]], lw=0.7, label=e.get("label", ekey))
-            ax[2].axvspan(*S.window, color="0.93")
-            tw = (t >= S.window[0]) & (t <= S.window[1])
-            peak = max((float(np.max(np.abs(df[S.errors[k]["signal"]][tw] - df[S.errors[k]["minus"]][tw])))
-                        for k in case.get("errors", []) if S.errors[k]["signal"] in df and tw.any()), default=0.0)
-            if peak > 0.0 and math.isfinite(peak):
-                ax[2].set_ylim(-1.5 * peak, 1.5 * peak)          # the steady state; the transient is clipped
-            ax[2].set_ylabel(f"error [{fu}]")
-            ax[2].legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False)
+            for a, keys in ([(ax[2], own)] if own else []) + [(ax[2 + len(own)], errs[len(own):])]:
+                if keys:
+                    _error_axes(S, case, ctrl, a, t, df, keys, fu, window)
             if ctl in df:
-                ax[3].plot(t, df[ctl] * scale, "r", lw=0.7)
-                ax[3].set_ylabel(f"control [{cu}]")
-            ax[3].set_xlabel("time [s]")
-            for a, letter in zip(ax, "abcd"):
+                ax[-1].plot(t, df[ctl] * scale, "r", lw=0.7)
+                ax[-1].set_ylabel(f"control [{cu}]")
+            ax[-1].set_xlabel("time [s]")
+            for a, letter in zip(ax, "abcde"):
                 a.grid(alpha=0.3)
                 a.set_title(f"{letter})", loc="left", fontsize=9)
             fig.suptitle(f"{lab}, {case.get('label', case['name'])}\n{comp.get('label', comp['name'])}", fontsize=10)
@@ -83,6 +77,27 @@ def _force_axes(S: _Spec, case: dict, ax, t, df, ref: str, act: str, fu: str) ->
     ax[1].plot(t[m], df[act][m], "b", lw=0.8)
     ax[1].set_ylabel(f"zoom [{fu}]")
     ax[0].axvspan(z0, z1, color="0.85")
+
+
+def _error_axes(S: _Spec, case: dict, ctrl: str, a, t, df, keys: list[str], fu: str,
+                window: tuple[float, float]) -> None:
+    """An error panel: the errors `keys` (the first drawn on top), the y range set by their steady state, and the
+    paper's band (+/- its steady-state amplitude for this controller) when the panel shows one error."""
+    for z, k in enumerate(keys):
+        e = S.errors[k]
+        a.plot(t, df[e["signal"]] - df[e["minus"]], lw=0.7, label=e.get("label", k), zorder=3 + len(keys) - z)
+    a.axvspan(*window, color="0.93")
+    tw = (t >= window[0]) & (t <= window[1])
+    peak = max((float(np.max(np.abs(df[S.errors[k]["signal"]][tw] - df[S.errors[k]["minus"]][tw])))
+                for k in keys if tw.any()), default=0.0)
+    paper = case.get("paper", {}).get(keys[0], {}).get(ctrl) if len(keys) == 1 else None
+    if paper:
+        a.axhspan(-paper, paper, color="tab:green", alpha=0.12, zorder=1, label=f"paper: ±{paper:g} {fu}")
+        peak = max(peak, paper)
+    if peak > 0.0 and math.isfinite(peak):
+        a.set_ylim(-1.5 * peak, 1.5 * peak)          # the steady state; the transient is clipped
+    a.set_ylabel(f"error [{fu}]")
+    a.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False)
 
 
 def _gain_figure(S: _Spec, comp: dict, case: dict, ctrl: str, df, t, lab: str, out_dir: Path) -> list[str]:

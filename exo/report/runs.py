@@ -1,6 +1,7 @@
 """The report's runs: comparison and robustness jobs, run in parallel processes, each reduced to its error metrics."""
 from __future__ import annotations
 
+import dataclasses
 import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
@@ -21,6 +22,8 @@ class Job:
     overrides: dict[str, Any]
     stop: float
     keep: bool = True                  # return the DataFrame
+    window: tuple[float, float] | None = None   # this run's steady-state window (None: the report's)
+    exchange: tuple[int, tuple[str, ...]] | None = None   # (n, fast components): those exchange n times per step
 
 
 @dataclass
@@ -29,6 +32,7 @@ class Outcome:
     metrics: dict[str, tuple[float, float]] = field(default_factory=dict)   # error -> (max, rms)
     frame: Any = None
     error: str | None = None
+    invalid: str = ""                  # why the run left the model's validity ([validity]), "" when it did not
 
 
 def _metrics(df, errors: dict[str, dict], window: tuple[float, float]) -> dict[str, tuple[float, float]]:
@@ -43,19 +47,60 @@ def _metrics(df, errors: dict[str, dict], window: tuple[float, float]) -> dict[s
     return out
 
 
-def _execute(args: tuple[Job, dict, tuple[float, float]]) -> Outcome:
-    job, errors, window = args
+def invalidity(extremes: dict[str, tuple[float, float]], ranges: dict[str, tuple[float, float]]) -> str:
+    """What left its valid range: {signal: (min, max)} of a run against [validity] ranges {signal: (low, high)}."""
+    out = []
+    for sig, (lo, hi) in ranges.items():
+        if sig not in extremes:
+            continue
+        mn, mx = extremes[sig]
+        if not (mn >= lo):
+            out.append(f"{sig} reached {mn:.4g} (below {lo:g})")
+        if not (mx <= hi):
+            out.append(f"{sig} reached {mx:.4g} (above {hi:g})")
+    return "; ".join(out)
+
+
+def _extremes(df, ranges: dict, window: tuple[float, float]) -> dict[str, tuple[float, float]]:
+    t = df["time"].to_numpy()
+    mask = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+    return {s: (float(df[s].to_numpy()[mask].min()), float(df[s].to_numpy()[mask].max()))
+            for s in ranges if s in df and mask.any()}
+
+
+def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
+    job, errors, window, ranges = args
+    window = job.window or window
     try:
         sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop)
+        if job.exchange:
+            sc = finer_exchange(sc, *job.exchange)
         df = run_scenario(sc, csv=False, progress=False)
     except CosimError as exc:
         return Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, str(exc))
     m = _metrics(df, errors, window)
-    return Outcome(job.key, m, df if job.keep else None)
+    return Outcome(job.key, m, df if job.keep else None, invalid=invalidity(_extremes(df, ranges, window), ranges))
 
 
-def _run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int) -> dict[tuple, Outcome]:
-    args = [(j, errors, window) for j in jobs]
+def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:
+    """The scenario with the components `fast` (the plant pair) exchanging n times per step of the others: the
+    master step divided by n, every other component's step_multiplier (and the output's `every`) times n, so the
+    discrete-time controller, sensor and reference keep their sample period."""
+    if n == 1:
+        return sc
+    unknown = [f for f in fast if f not in sc.components]
+    if unknown:
+        raise ConfigError(f"[coupling] plant: {unknown[0]!r} is not a component of the scenario")
+    comps = {name: spec if name in fast else dataclasses.replace(spec, step_multiplier=spec.step_multiplier * n)
+             for name, spec in sc.components.items()}
+    return dataclasses.replace(sc, components=comps,
+                               experiment=dataclasses.replace(sc.experiment, step=sc.experiment.step / n),
+                               output=dataclasses.replace(sc.output, every=sc.output.every * n))
+
+
+def _run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int,
+             ranges: dict | None = None) -> dict[tuple, Outcome]:
+    args = [(j, errors, window, ranges or {}) for j in jobs]
     if workers <= 1 or len(jobs) <= 1:
         return {o.key: o for o in map(_execute, args)}
     with ProcessPoolExecutor(max_workers=workers) as pool:

@@ -6,30 +6,69 @@ import os
 from pathlib import Path
 from typing import Any
 
+from cosim.core.errors import ConfigError, did_you_mean
 from cosim.formats.load import load_scenario
-from cosim.studies.optimization import Study, optimize, variables_from_table
+from cosim.studies.optimization import Study, Variant, optimize, variables_from_table
 from cosim.studies.sweep import Sweep, run_sweep
+from exo.report.runs import _scaled, invalidity
 from exo.report.spec import _Spec
 from exo.report.tables import _effort_metrics, _error_expr, _fmt, _md_table, _pm, _reduction, _spread, _write_csv
 
 
+def _run_metrics(S: _Spec, case: dict) -> dict[str, str]:
+    """The tuning metrics of a case's run: e_rms, e_max of its first error, and the control effort."""
+    ekey = case.get("errors", list(S.errors))[0]
+    return {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
+            **_effort_metrics(S)}
+
+
+def _variants(S: _Spec, ctrl: str, given: dict[str, Any]) -> list[Variant]:
+    """[[tuning.cases]]: the cases a robust study judges every point on (none: the tuning case alone).
+
+    Each: ``label``, ``case`` (a report case), ``set`` (parameters given), ``scale`` (factors on the scenario's
+    values), ``point_scale`` (factors on the point's values, a margin: e.g. c 10 % higher), ``seeds`` (true: over
+    the [tuning] seeds, or a list)."""
+    t = S.tuning
+    out = []
+    for k, v in enumerate(t.get("cases", [])):
+        where = f"{S.path}: [[tuning.cases]] #{k + 1}"
+        case = S.case_by_name.get(v.get("case"))
+        if case is None and v.get("case") in S._all_names:     # a case --quick leaves out
+            continue
+        if case is None:
+            raise ConfigError(f"{where}: unknown case {v.get('case')!r}{did_you_mean(str(v.get('case')), S.case_by_name)}")
+        if ctrl not in case["scenarios"]:
+            continue
+        scen = S.scenario(case, ctrl)
+        fixed = {**_scaled(scen, v.get("scale", {}), S.path), **v.get("set", {})}
+        seeds = v.get("seeds", False)
+        seeds = list(t.get("seeds", [])) if seeds is True else list(seeds or [])
+        if seeds and "seed_parameter" not in t:
+            raise ConfigError(f"{where}: seeds need [tuning] seed_parameter")
+        point_scale = {n: f for n, f in v.get("point_scale", {}).items() if n in given}
+        out.append(Variant(str(v.get("label", v["case"])), scen, fixed=fixed,
+                           replicates={t["seed_parameter"]: seeds} if seeds else {},
+                           metrics=_run_metrics(S, case), point_scale=point_scale))
+    return out
+
+
 def _tune(S: _Spec, ctrl: str, out_dir: Path, scheduler: Any = None):
-    """One controller's study on the tuning case (cosim.studies.optimization), resumable from out_dir/tuning/<ctrl>."""
+    """One controller's study on the tuning case or, with [[tuning.cases]], on several at once (their worst case
+    or mean, `combine`), resumable from out_dir/tuning/<ctrl>."""
     t = S.tuning
     case = S.case_by_name[t["case"]]
     scenario = S.scenario(case, ctrl)
-    ekey = case.get("errors", list(S.errors))[0]
-    metrics = {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
-               **_effort_metrics(S)}
     variables = variables_from_table(t["variables"].get(ctrl, {}), f"{S.path}: [tuning.variables.{ctrl}]")
     given = {f"{name}.{k}": v for name, comp in load_scenario(scenario).components.items()
              for k, v in comp.parameters.items()}
     start = {v.name: given[v.name] for v in variables if v.name in given}
-    study = Study(scenario, variables, metrics, t["objective"], window=S.window, stop_time=S.stop,
-                  evaluations=int(t.get("evaluations", 100)), population=int(t.get("population", 10)),
-                  seed=int(t.get("seed", 0)), start=start if len(start) == len(variables) else None,
+    study = Study(scenario, variables, _run_metrics(S, case), t["objective"], window=S.tuning_window,
+                  stop_time=S.tuning_stop, evaluations=int(t.get("evaluations", 100)),
+                  population=int(t.get("population", 10)), seed=int(t.get("seed", 0)),
+                  start=start if len(start) == len(variables) else None,
                   replicates={t["seed_parameter"]: list(t["seeds"])} if t["case"] in t.get("noisy", []) else {},
-                  where=f"{S.path}: [tuning] {ctrl}")
+                  where=f"{S.path}: [tuning] {ctrl}", variants=_variants(S, ctrl, {v.name for v in variables}),
+                  combine=str(t.get("combine", "max")))
     return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
 
 
@@ -48,11 +87,24 @@ def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
         for ctrl, best in tuned.items():
             if ctrl not in case["scenarios"]:
                 continue
-            sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics=metrics, window=S.window,
+            recorded = set(load_scenario(S.scenario(case, ctrl)).output.variables or [])
+            extremes = {f"{m}_{k}": f"{m}(col({sig!r}))" for k, sig in enumerate(S.validity) if sig in recorded
+                        for m in ("min", "max")}
+            sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics={**metrics, **extremes},
+                          window=S.window,
                           stop_time=S.stop, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
             out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
                                                   workers=S.workers if grid else 1, scheduler=scheduler)
     return out
+
+
+def _judged_invalidity(S: _Spec, ok) -> str:
+    """What left its [validity] range in any of a judged sweep's runs (their min/max metrics), "" when nothing."""
+    extremes = {}
+    for k, sig in enumerate(S.validity):
+        if f"min_{k}" in ok:
+            extremes[sig] = (float(ok[f"min_{k}"].min()), float(ok[f"max_{k}"].max()))
+    return invalidity(extremes, S.validity)
 
 
 def _command(S: _Spec, scenario: Path, params: dict[str, Any]) -> str:
@@ -75,12 +127,17 @@ def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_
     md = [f"### Tuned comparison: error, effort and chattering (tuned on {t['case']}, judged on every case)", "",
           f"Each controller: differential evolution, seed {t.get('seed', 0)}, population {t.get('population')}, "
           + ", ".join(f"{lab[c]} {n} evaluations" for c, n in budget.items())
-          + f"; objective `{t['objective']}` on the {t['case']} case (e = its first error, u in {cu}, "
-          f"u_tv = total variation of u per second). Noisy cases: mean ± standard deviation over "
-          f"{len(t.get('seeds', []))} values of {t.get('seed_parameter')}.", ""]
+          + f"; objective `{t['objective']}` (e = the case's first error, u in {cu}, "
+          f"u_tv = total variation of u per second)"
+          + (f" on the {t['case']} case" if not t.get("cases") else
+             f", its {'worst case' if t.get('combine', 'max') == 'max' else 'mean'} over the tuning cases "
+             + ", ".join(f"{v.get('label', v['case'])}" for v in t["cases"])
+             + f"; tuning runs of {S.tuning_stop:g} s, window {S.tuning_window[0]:g} .. {S.tuning_window[1]:g} s")
+          + f". Noisy cases: mean ± standard deviation over {len(t.get('seeds', []))} values of "
+          f"{t.get('seed_parameter')}.", ""]
     header = ["case", "error", "controller", "RMS", "max", f"u RMS [{cu}]", f"u peak [{cu}]",
               f"u TV [{cu}/s]", "RMS vs " + lab[ctrls[0]] + " %"]
-    rows, csv_rows = [], []
+    rows, csv_rows, notes = [], [], []
     for case in S.cases:
         for ekey in case.get("errors", list(S.errors)):
             base_rms = None
@@ -95,13 +152,17 @@ def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_
                     base_rms = rms[0]
                 red = _reduction(base_rms, rms[0]) if base_rms is not None and ctrl != ctrls[0] else math.nan
                 failed = len(summary) - len(ok)
+                why = _judged_invalidity(S, ok)
+                if why:
+                    notes.append(f"† {case.get('label', case['name'])}, {lab[ctrl]}: {why}")
                 rows.append([case.get("label", case["name"]) + (" (tuning case)" if case["name"] == t["case"] else ""),
                              S.errors[ekey].get("label", ekey), lab[ctrl]]
-                            + [_pm(st[0], st[1], st[4]) for st in stats.values()] + [_fmt(red, 2)]
+                            + [_pm(st[0], st[1], st[4]) + (" †" if why and k == 0 else "")
+                               for k, st in enumerate(stats.values())] + [_fmt(red, 2)]
                             + ([f"{failed} runs failed"] if failed else []))
                 csv_rows.append([case["name"], ekey, ctrl, rms[4], *[x for st in stats.values() for x in st[:4]],
                                  red])
-    md += [_md_table(header, rows), ""]
+    md += [_md_table(header, rows), ""] + [f"* {n}" for n in dict.fromkeys(notes)] + ([""] if notes else [])
     _write_csv(out_dir / "tuned.csv", ["case", "error", "controller", "runs"]
                + [f"{m}_{s}" for m in ("rms", "max", "u_rms", "u_peak", "u_tv") for s in ("mean", "std", "min", "max")]
                + ["rms_reduction_pct"], csv_rows)
@@ -137,10 +198,12 @@ def _convergence_figure(S: _Spec, studies: dict, lab: dict[str, str], out_dir: P
         ax.plot(x, y, lw=1.2, label=lab[c])
     ax.set_yscale("log")
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("best objective so far [N]")
-    ax.set_title(f"tuning on {t['case']}: differential evolution, same budget", fontsize=10, loc="left")
+    unit = t.get("objective_unit")               # a mixed objective (error + weighted effort) has none
+    ax.set_ylabel("best objective so far" + (f" [{unit}]" if unit else ""))
+    on = f"{len(t['cases'])} cases ({t.get('combine', 'max')})" if t.get("cases") else t["case"]
+    fig.suptitle(f"tuning on {on}: differential evolution, same budget", fontsize=10, x=0.02, ha="left")
     ax.grid(alpha=0.3, which="both")
-    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=2, fontsize=8, frameon=False)
+    ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=len(studies), fontsize=8, frameon=False)
     fig.tight_layout()
     fig.savefig(out_dir / "fig_tuning_convergence.png", dpi=90)
     plt.close(fig)

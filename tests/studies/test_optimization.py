@@ -110,3 +110,24 @@ def test_dask_cluster_gives_the_same_study_as_this_process(tmp_path):
         dask = optimize(_study(tmp_path, evaluations=10, population=5), scheduler=cl.scheduler_address)
     cols = ["bowl.g", "bowl.x", "bowl.flag", "y_mean", "objective", "best"]
     assert dask.history[cols].equals(serial.history[cols]) and dask.best == serial.best
+
+
+def test_a_robust_study_minimises_the_worst_or_the_mean_of_its_variants(tmp_path):
+    """Variant 'plain' sees y = (x - 0.25)^2 + 1, variant 'scaled' runs the point with x doubled: (2x - 0.25)^2 + 1.
+    The worst of the two is smallest where they cross, x = 1/6; their mean is smallest at x = 0.15."""
+    from cosim.studies.optimization import Variant
+    scen = _scenario(tmp_path)
+    fixed = {"bowl.g": 1e3, "bowl.flag": 1.0}
+    variants = [Variant("scaled", scen, fixed=fixed, point_scale={"bowl.x": 2.0}), Variant("plain", scen, fixed=fixed)]
+    one_d = dict(variables=[Variable("bowl.x", -1.0, 1.0)], evaluations=200, population=10)
+    res = optimize(_study(tmp_path, **one_d, variants=variants), workers=1)
+    assert res.best["bowl.x"] == pytest.approx(1.0 / 6.0, abs=2e-3)
+    row = res.history.iloc[0]
+    x = row["bowl.x"]
+    assert row["objective[scaled]"] == pytest.approx((2 * x - 0.25) ** 2 + 1.0, rel=1e-12)
+    assert row["objective[plain]"] == pytest.approx((x - 0.25) ** 2 + 1.0, rel=1e-12)
+    assert row["objective"] == max(row["objective[scaled]"], row["objective[plain]"])
+    mean = optimize(_study(tmp_path, **one_d, variants=variants, combine="mean"), workers=1)
+    assert mean.best["bowl.x"] == pytest.approx(0.15, abs=2e-3)
+    with pytest.raises(ConfigError, match="point_scale: 'bowl.y' is not a variable"):
+        _study(tmp_path, **one_d, variants=[Variant("v", scen, point_scale={"bowl.y": 2.0})])

@@ -1,0 +1,104 @@
+"""The loop against the surface slope c: steady-state error and sensitivity to a sensor bias (spec ``[structure]``).
+
+Why: in the SMC law (Eq 25 with Eq 20) the force estimate enters u and s only through (c - n3) F_hat, so at
+c = n3 = beta (2 K_c + 2 C_t) / V0 the controller has no force feedback: it steers the force by its model alone.
+The table shows what that does: a constant bias b on the measured force moves the true force by
+-(feedback fraction) b; the column "bias pass-through" is mean(e with bias) - mean(e without), over -b: 1 for a
+loop that follows its sensor (full force feedback), 0 for a loop that ignores it.
+
+Spec: ``case``, ``controller``, ``settings`` (a comparison whose overrides the runs start from), ``parameter``
+(default "controller.c"), ``values``, ``bias = {"sensor.bias" = 50.0}`` (the biased runs' overrides).
+"""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from components.hydraulics import HYDRAULIC_PARAMETERS, coefficients
+from cosim.core.errors import ConfigError
+from cosim.formats.load import load_scenario
+from exo.report.runs import Job
+from exo.report.spec import _Spec
+from exo.report.tables import _fmt, _md_table, _write_csv
+
+
+def _check(S: _Spec) -> dict[str, Any]:
+    st = S.structure
+    where = f"{S.path}: [structure]"
+    for key in ("case", "controller", "values", "bias"):
+        if key not in st:
+            raise ConfigError(f"{where} needs {key!r}")
+    if st["case"] not in S.case_by_name:
+        raise ConfigError(f"{where} case: unknown case {st['case']!r}")
+    if st["controller"] not in S.case_by_name[st["case"]]["scenarios"]:
+        raise ConfigError(f"{where} controller: case {st['case']!r} has no {st['controller']!r} scenario")
+    return st
+
+
+def structure_jobs(S: _Spec, base: dict[str, Any]) -> list[Job]:
+    """Runs at every value of the parameter, without and with the bias; `base`: the settings' overrides."""
+    if not S.structure:
+        return []
+    st = _check(S)
+    scen = S.scenario(S.case_by_name[st["case"]], st["controller"])
+    par = st.get("parameter", "controller.c")
+    return [Job(("str", st["case"], i, biased), scen, {**base, par: float(v), **(st["bias"] if biased else {})},
+                S.stop)
+            for i, v in enumerate(st["values"]) for biased in (False, True)]
+
+
+def n3_of(scenario: Path, component: str = "controller") -> float:
+    """n3 of Eq 15 from the hydraulic parameters the scenario gives the controller (defaults: Table 1)."""
+    given = load_scenario(scenario).components[component].parameters
+    p = {name: float(given.get(name, default)) for name, default, _, _ in HYDRAULIC_PARAMETERS}
+    return coefficients(p["beta"], p["A1"], p["A2"], p["V0"], p["K_q"], p["K_c"], p["C_t"], p["p_s"])[2]
+
+
+def _mean_error(frame, err: dict, window: tuple[float, float]) -> float:
+    if frame is None:
+        return math.nan
+    t = frame["time"].to_numpy()
+    m = (t >= window[0] - 1e-9) & (t <= window[1] + 1e-9)
+    return float(np.mean((frame[err["signal"]] - frame[err["minus"]]).to_numpy()[m]))
+
+
+def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
+    """The table (also structure.csv) and the words that say what c = n3 does."""
+    if not S.structure:
+        return []
+    st = S.structure
+    case = S.case_by_name[st["case"]]
+    ekey = case.get("errors", list(S.errors))[0]
+    err = S.errors[ekey]
+    par = st.get("parameter", "controller.c")
+    (bias_name, bias), = st["bias"].items()
+    n3 = n3_of(S.scenario(case, st["controller"]))
+    header = [par, f"{par} / n3", "max", "RMS", f"max, bias {bias:g}", f"RMS, bias {bias:g}", "bias pass-through"]
+    rows, marks, notes = [], [], []
+    for i, v in enumerate(st["values"]):
+        o0, o1 = results.get(("str", st["case"], i, False)), results.get(("str", st["case"], i, True))
+        m0 = o0.metrics.get(ekey, (math.nan,) * 2) if o0 else (math.nan,) * 2
+        m1 = o1.metrics.get(ekey, (math.nan,) * 2) if o1 else (math.nan,) * 2
+        shift = _mean_error(o1.frame if o1 else None, err, S.window) - _mean_error(o0.frame if o0 else None, err,
+                                                                                   S.window)
+        rows.append([float(v), float(v) / n3, *m0, *m1, -shift / bias if math.isfinite(shift) else math.nan])
+        marks.append([bool(o and o.invalid) for o in (o0, o1)])
+        notes += [f"† {par} = {v:g}{', bias' if b else ''}: {o.invalid}" for b, o in enumerate((o0, o1))
+                  if o and o.invalid]
+    _write_csv(out_dir / "structure.csv", header, rows)
+    ctrl = S.controllers[st["controller"]].get("label", st["controller"])
+    return [f"## Structure: the loop against c (n3 = {n3:.5g} 1/s)", "",
+            f"In the SMC law (Eq 25 with Eq 20) the force estimate enters u and s only through (c - n3) F_hat, "
+            f"with n3 = beta (2 K_c + 2 C_t) / V0 = {n3:.5g} 1/s for the controller's parameters. At c = n3 the "
+            "controller has no force feedback: it drives the force by its model alone, so its error is small "
+            "only while the plant is its model. Below: the "
+            f"{ctrl} on {case.get('label', case['name'])} ({err.get('label', ekey)}, steady state) at several c, "
+            f"without and with a constant bias of {bias:g} on `{bias_name}`. Bias pass-through = the shift of "
+            f"the mean true error over -{bias:g}: 1 = the loop follows its sensor (full force feedback), "
+            "0 = the sensor is ignored. A run that diverged shows 'diverged'.", "",
+            _md_table(header, [[_fmt(r[0], 5), _fmt(r[1], 3), _fmt(r[2]) + (" †" if mk[0] else ""), _fmt(r[3]),
+                               _fmt(r[4]) + (" †" if mk[1] else "")] + [_fmt(x) for x in r[5:]]
+                              for r, mk in zip(rows, marks)]), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])
