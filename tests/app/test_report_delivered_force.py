@@ -68,7 +68,7 @@ def test_paper_report_judges_the_rig_by_the_delivered_force_first():
     assert spec["errors"]["delivered"]["signal"] == "sensor.F_rod_sample"
     for name in ("rig_2hz", "rig_10hz", "gait"):
         assert cases[name]["errors"][:2] == ["delivered", "load"]
-    friction_rows = [v for v in spec["robustness"]["variations"] if "plant.b" in v["scale"]]
+    friction_rows = [v for v in spec["robustness"]["variations"] if "plant.b" in v.get("scale", {})]
     assert sorted(v["scale"]["plant.b"] for v in friction_rows) == [0.5, 1.5]
     assert all(set(v["scale"]) == {"plant.b", "plant.F_c", "plant.F_s"} for v in friction_rows)
     assert all(v["cases"] == ["rig_2hz", "rig_10hz"] for v in friction_rows)
