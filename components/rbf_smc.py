@@ -40,12 +40,14 @@ Two options that are not in the paper (both off by default, which keeps the pape
   the unbounded drift of a gradient law whose error never reaches zero (noise, quantisation, model error):
   W stays bounded by about eta |e| / (sigma h) instead of growing like the integral of |e|.
 
-The features and the gain are computed node by node (math.exp, a sum in node order), the weight update with
-in-place numpy operations.
+The distances to the nodes and the weight update are vectorised numpy passes; the exp of Eq 26 and the sum of
+Eq 27 run over the node list with the C library's exp, summed in node order. numpy's AVX-512 exp and OpenBLAS's dot
+differ from these in the last bit: with them a run's bytes would depend on the CPU, and the compiled controller
+(components.compiled.rbf_smc) would not reproduce this one.
 """
 from __future__ import annotations
 
-import math
+from math import exp, sqrt
 
 import numpy as np
 
@@ -87,29 +89,30 @@ class RBFSlidingModeController(SlidingModeController):
         self._inv_se = 1.0 / self.scale_e
         self._inv_sd = 1.0 / self.scale_edot
         self._ms_e = self._ms_d = 0.0
-        self._centres = list(zip(self._ce.tolist(), self._cd.tolist()))
         self._h = np.empty(n)
         self._tmp = np.empty(n)
+        self._tmp2 = np.empty(n)
         self.K = max(self.K_min, self.bias)
 
     def features(self, e: float, e_dot: float) -> np.ndarray:
-        """h(x) of Eq 26 (written into an internal buffer and returned). Node by node with math.exp: numpy's
-        vectorised exp can differ from the C library's in the last bit, and the compiled controller uses the latter."""
-        h = self._h
-        ze, zd, m = e * self._inv_se, e_dot * self._inv_sd, -self._inv2b2
-        for j, (ce, cd) in enumerate(self._centres):
-            a = ce - ze
-            b = cd - zd
-            h[j] = math.exp((a * a + b * b) * m)
+        """h(x) of Eq 26 (written into an internal buffer and returned)."""
+        h, t2 = self._h, self._tmp2
+        np.subtract(self._ce, e * self._inv_se, out=h)
+        np.multiply(h, h, out=h)
+        np.subtract(self._cd, e_dot * self._inv_sd, out=t2)
+        np.multiply(t2, t2, out=t2)
+        np.add(h, t2, out=h)
+        np.multiply(h, -self._inv2b2, out=h)
+        for j, x in enumerate(h.tolist()):
+            h[j] = exp(x)
         return h
 
     def gain(self, h: np.ndarray) -> float:
-        """K-hat of Eq 27, clipped at K_min. The sum runs in node order (numpy's dot product and its sums group
-        the terms differently from one size to another), so that the compiled controller can give the same bits."""
-        k = 0.0
+        """K-hat of Eq 27, clipped at K_min."""
+        acc = 0.0
         for w, hj in zip(self.W.tolist(), h.tolist()):
-            k += w * hj
-        k += self.bias
+            acc += w * hj
+        k = acc + self.bias
         return k if k > self.K_min else self.K_min
 
     def loss_gradient(self, e: float, sw: float, h: np.ndarray) -> np.ndarray:
@@ -121,8 +124,8 @@ class RBFSlidingModeController(SlidingModeController):
         a = h_step / self.scale_tau
         self._ms_e += a * (e * e - self._ms_e)
         self._ms_d += a * (e_dot * e_dot - self._ms_d)
-        se = 2.0 * math.sqrt(self._ms_e)
-        sd = 2.0 * math.sqrt(self._ms_d)
+        se = 2.0 * sqrt(self._ms_e)
+        sd = 2.0 * sqrt(self._ms_d)
         self._inv_se = 1.0 / (se if se > self.scale_e else self.scale_e)
         self._inv_sd = 1.0 / (sd if sd > self.scale_edot else self.scale_edot)
 

@@ -10,8 +10,8 @@ in one pass over the nodes per step, node j:
 
 with the running input scales of the `scale_tau` option,
 and the control law of Eq 29 (the SMC's, components.compiled.smc). The expressions and their order are the
-Python controller's, so the numbers are equal byte for byte (both sum the nodes in node order; numpy's exp gives
-the same bits as the C library's; the tests check it).
+Python controller's (which also sums in node order with the C library's exp), so the numbers are equal byte for
+byte on every CPU; the tests check it.
 """
 from __future__ import annotations
 

@@ -15,14 +15,15 @@ from typing import Any, Callable
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated
 from cosim.core.experiment import Experiment
-from cosim.core.system import System
+from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
-from cosim.master.failures import StepFailures
+from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
+SAMPLE_PERIODS = ("sample_period", "sample_time")   # parameters (s) by which a component declares its sample period
 
 
 class FixedStepAlgorithm:
@@ -66,6 +67,7 @@ class FixedStepAlgorithm:
             member = self.system.members[n]
             h = float(exp.step * member.step_multiplier)
             self._check_fixed_step(n, member.component, exp.step * member.step_multiplier, exp.strict_fixed_step)
+            self._check_sample_period(n, member.component, h)
             components.append(ComponentPlan(index=i, name=n, component=member.component,
                                             multiplier=member.step_multiplier, h=h, writes=[],
                                             step=member.component.stepper(), reads=self._reads(n)))
@@ -117,8 +119,10 @@ class FixedStepAlgorithm:
                 previous = [0.0] * len(conns)
             for j, conn in enumerate(conns):
                 src, src_index = self.slots[(conn.src, conn.src_var)]
+                allowed = checked_items(self.system.component(conn.src).variable(conn.src_var),
+                                        c.component.variable(conn.dst_var))
                 common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
-                              converts=conn.has_conversion,
+                              converts=conn.has_conversion, allowed=allowed,
                               to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list), connection=conn)
                 if linear:
                     write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
@@ -145,9 +149,27 @@ class FixedStepAlgorithm:
         if self.iterated is not None:
             self.notes += self.iterated.finish()
 
+    def _check_sample_period(self, name: str, comp: Component, h: float) -> None:
+        """A communication step longer than the sample period a component declares (a parameter sample_period or
+        sample_time in s, as the rig's sensor) is probably a mistake: it samples once a step, slower than meant."""
+        for key in SAMPLE_PERIODS:
+            var = comp.variables.get(key)
+            if var is None or var.causality != "parameter" or var.unit != "s":
+                continue
+            try:
+                period = float(comp.get([key])[0])
+            except Exception:
+                return                       # a component that cannot say its value yet: no note
+            if period > 0 and h > period * (1 + 1e-9):
+                self.notes.append(f"the communication step of {name} ({h:g} s) is longer than its {key} ({period:g} s):"
+                                  f" it samples once a step, {h / period:.3g} times less often than it is meant to; "
+                                  f"a step of at most {period:g} s is probably meant")
+            return
+
     def _check_fixed_step(self, name: str, comp: Component, h: float, strict: bool) -> None:
         """FMI 3.0 fixedInternalStepSize is information for the importer, not a constraint: the FMU takes any
-        communication step and its outputs change only when a whole internal step fits. A note says so;
+        communication step. What it does with a partial internal step (wait for a whole one, as tests/fmus/sampler,
+        or interpolate, or take a shorter one) it does not declare, so the note says only what is known;
         `strict_fixed_step` makes it an error."""
         fixed = comp.fixed_internal_step
         if not fixed:
@@ -160,8 +182,9 @@ class FixedStepAlgorithm:
                               f"(fixedInternalStepSize); its communication step {h!r} s must be a whole "
                               f"multiple of it (strict_fixed_step = true): choose the base step or its "
                               "step_multiplier accordingly")
-        self.notes.append(f"outputs of {name} change only every {fixed * 1e3:g} ms (its fixedInternalStepSize), "
-                          f"its communication step is {h * 1e3:g} ms")
+        self.notes.append(f"{name} declares a fixedInternalStepSize of {fixed * 1e3:g} ms; its communication step of "
+                          f"{h * 1e3:g} ms is no whole multiple of it, so how its outputs follow depends on how the "
+                          "FMU handles the partial internal step (strict_fixed_step = true makes this an error)")
 
     def _nonfinite(self, i: int) -> None:
         self.failures.nonfinite(i)
@@ -206,8 +229,12 @@ class FixedStepAlgorithm:
                                  component=c.src) from exc
         if c.has_conversion:
             v = v * c.gain + c.offset
+        dst = self.system.component(c.dst)
+        allowed = checked_items(self.system.component(c.src).variable(c.src_var), dst.variable(c.dst_var))
+        if allowed is not None and v not in allowed:
+            raise not_an_item(c, allowed, v)
         try:
-            self.system.component(c.dst).set({c.dst_var: v})
+            dst.set({c.dst_var: v})
         except CosimError:
             raise
         except Exception as exc:
