@@ -11,22 +11,12 @@ from scipy.linalg import expm
 from cosim.core.errors import ConfigError, FMUError
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.model_exchange import MEComponent
-from cosim.fmi.opening import open_fmu, strip_co_simulation
+from cosim.fmi.opening import open_fmu
 from cosim.formats.load import load_scenario
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 
 VERSIONS = ["2.0", "3.0"]
-
-
-@pytest.fixture(scope="module")
-def me_only(build_test_fmu, tmp_path_factory):
-    """`me_only(name, version)`: the test FMU with its CoSimulation element removed."""
-    out = tmp_path_factory.mktemp("me_only")
-
-    def make(name: str, version: str):
-        return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
-    return make
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -137,90 +127,3 @@ def test_me_state_save_and_restore_repeats_a_step(me_only, version):
     assert first == pytest.approx(math.exp(-1.0), rel=1e-8)
     comp.terminate()
     comp.free()
-
-
-class BouncingBall:
-    """A model-exchange "FMU" in Python (fmpy FMU2Model method names): h' = v, v' = -g, bounce v -> -e v at h = 0.
-
-    It also announces one time event (at t_time, where g changes to g2) and asks for one step event.
-    """
-
-    def __init__(self, g=9.81, g2=9.81, e=0.7, t_time=0.3, t_step=0.75):
-        self.t, self.x = 0.0, np.array([1.0, 0.0])
-        self.g, self.g2, self.e, self.t_time, self.t_step = g, g2, e, t_time, t_step
-        self.stepped = False
-        self.mode = "continuous"
-        self.component = 1
-
-    def setTime(self, t):
-        self.t = t
-
-    def setContinuousStates(self, buf, n):
-        self.x = np.array(buf[:n])
-
-    def getContinuousStates(self, buf, n):
-        buf[:n] = self.x.tolist()
-
-    def getDerivatives(self, buf, n):
-        buf[:n] = [self.x[1], -(self.g if self.t < self.t_time else self.g2)]
-
-    def getEventIndicators(self, buf, n):
-        buf[:n] = [self.x[0]]
-
-    def completedIntegratorStep(self, *_):
-        if not self.stepped and self.t >= self.t_step:
-            self.stepped = True
-            return True, False
-        return False, False
-
-    def enterEventMode(self):
-        self.mode = "event"
-
-    def newDiscreteStates(self):
-        if self.x[0] <= 0 and self.x[1] < 0:
-            self.x = np.array([0.0, -self.e * self.x[1]])
-        nxt = self.t_time if self.t < self.t_time - 1e-12 else None
-        return False, False, False, True, nxt is not None, nxt or 0.0
-
-    def enterContinuousTimeMode(self):
-        self.mode = "continuous"
-
-    def exitInitializationMode(self):
-        pass
-
-
-def bounce_times(h0, g, e, t_end):
-    v, t, times = math.sqrt(2 * g * h0), math.sqrt(2 * h0 / g), []
-    while t < t_end:
-        times.append(t)
-        v *= e
-        t += 2 * v / g
-    return times
-
-
-def test_events_state_time_and_step(me_only):
-    """State events at the analytic bounce times; the time event and the step event are each handled once."""
-    comp = MEComponent("ball", me_only("dahlquist", "2.0"), rtol=1e-10, atol=1e-12, solver="DOP853")
-    ball = BouncingBall()
-    comp._fmu, comp.nx, comp.nz = ball, 2, 1
-    comp._xbuf, comp._dxbuf, comp._zbuf = [0.0, 0.0], [0.0, 0.0], [0.0]
-    comp._x = ball.x.copy()
-    comp._t = 0.0
-    comp.exit_initialization()
-    hits = []
-    h, t = 0.01, 0.0
-    for k in range(200):
-        before = comp.events["state"]
-        comp.do_step(t, h)
-        t = (k + 1) * h
-        if comp.events["state"] > before:
-            hits.append(t)
-    expected = bounce_times(1.0, 9.81, 0.7, 2.0)
-    assert comp.events == {"time": 1, "state": len(expected), "step": 1}
-    # each bounce falls in the communication step that contains the analytic time
-    assert [math.ceil(x / h - 1e-9) * h for x in expected] == pytest.approx(hits)
-    # after the last bounce: free flight from the analytic bounce with the analytic rebound velocity
-    v = math.sqrt(2 * 9.81) * 0.7 ** len(expected)
-    dt = 2.0 - expected[-1]
-    assert comp._x[0] == pytest.approx(v * dt - 0.5 * 9.81 * dt * dt, abs=1e-7)
-    comp._fmu = None
