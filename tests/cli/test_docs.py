@@ -6,9 +6,13 @@ document run there in order (a block may use what an earlier block of the same d
   block only the lines after a `$ ` prompt; the others are output);
 - ```python: this venv's python, from the clone's root;
 - ```toml: must parse; a block with both `[experiment]` and `[components...]` is a whole scenario and is written to
-  `scenarios/` (its paths are relative to a scenario file) and must pass `cosim validate`;
+  `scenarios/` (its paths are relative to a scenario file) and must pass `cosim validate`; a block naming a base
+  `scenario` is a sweep file, written there too, whose runs must plan against that scenario (every check `cosim
+  sweep` makes before running); the component tables of a block without `[experiment]` must read as a scenario's
+  (known keys and types, existing configs);
 - ```text and ``` without a language are listings and are not run.
-After the README's blocks, nothing untracked and not git-ignored may be left in the clone.
+After the README's blocks, nothing untracked and not git-ignored may be left in the clone. Every test file the
+documents name (`tests/.../test_x.py`, or `test_x.py` alone) exists.
 """
 from __future__ import annotations
 
@@ -38,6 +42,14 @@ KNOWN_BROKEN = {
 }
 
 FENCE = re.compile(r"^(\s*)```\s*([\w+-]*)\s*$")
+TEST_FILE = re.compile(r"\b(tests/[\w/]+\.py|test_\w+\.py)\b")
+
+# a sweep block: every check `cosim sweep` makes before its first run; a fragment's component tables as a scenario's
+SWEEP_CHECK = ("import sys; from cosim.studies.design import load_sweep; from cosim.studies.planning import plan; "
+               "print(len(plan(load_sweep(sys.argv[1])).tasks), 'runs')")
+COMPONENTS_CHECK = ("import sys; from pathlib import Path; from cosim.core.tomlfile import read_toml; "
+                    "from cosim.formats.toml_scenario import _components; p = Path(sys.argv[1]); "
+                    "_components(read_toml(p)['components'], p.parent, str(p))")
 
 
 @dataclass
@@ -142,11 +154,16 @@ def run_block(block: Block, clone: Path) -> None:
             data = tomllib.loads(block.text)
         except tomllib.TOMLDecodeError as exc:
             raise AssertionError(f"{where}: not valid TOML: {exc}") from None
-        if not ("experiment" in data and "components" in data):
-            return
         scenario = clone / "scenarios" / f"_doc_block_{block.line}.toml"
+        if "experiment" in data and "components" in data:
+            cmd = [sys.executable, "-m", "cosim.cli", "validate", str(scenario.relative_to(clone))]
+        elif isinstance(data.get("scenario"), str) and "components" not in data:
+            cmd = [sys.executable, "-c", SWEEP_CHECK, str(scenario.relative_to(clone))]
+        elif "components" in data:
+            cmd = [sys.executable, "-c", COMPONENTS_CHECK, str(scenario.relative_to(clone))]
+        else:
+            return
         scenario.write_text(block.text)
-        cmd = [sys.executable, "-m", "cosim.cli", "validate", str(scenario.relative_to(clone))]
     else:
         raise AssertionError(f"{where}: unknown language {block.lang!r}: use text for a listing")
     try:
@@ -218,3 +235,12 @@ def test_runner_fails_a_broken_block(tmp_path) -> None:
                   Block(doc, 5, "python", "raise SystemExit(3)\n")):
         with pytest.raises(AssertionError):
             run_block(block, tmp_path)
+
+
+@pytest.mark.parametrize("doc", DOCS, ids=lambda d: d.relative_to(ROOT).as_posix())
+def test_the_test_files_named_exist(doc: Path) -> None:
+    """The documents name test files as evidence; a moved test must not leave a stale path behind."""
+    names = {p.name for p in (ROOT / "tests").rglob("test_*.py")}
+    stale = sorted({m for m in TEST_FILE.findall(doc.read_text())
+                    if not ((ROOT / m).is_file() if m.startswith("tests/") else m in names)})
+    assert not stale, f"{doc.name} names test files that do not exist: {stale}"

@@ -146,7 +146,7 @@ def test_fmi2_log_messages_reach_their_own_component_after_others_are_gone(build
 
 
 def test_strict_fixed_step_refuses_a_step_that_is_no_multiple(build_test_fmu, tmp_path):
-    """fixedInternalStepSize is information (a note; tests/test_capabilities.py); strict_fixed_step = true
+    """fixedInternalStepSize is information (a note; tests/fmi/test_capabilities.py); strict_fixed_step = true
     makes a communication step that is no whole multiple of it an error."""
     from cosim.core.errors import ConfigError
 
