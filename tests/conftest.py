@@ -40,3 +40,24 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
         return built[key]
 
     return build
+
+
+@pytest.fixture
+def spawn() -> Callable[..., "subprocess.Popen"]:
+    """`spawn(args, **popen_options)`: a subprocess.Popen that the test's teardown kills if it is still running
+    (a failed assertion must not leave a cosim process behind on the machine)."""
+    import subprocess
+
+    started: list[subprocess.Popen] = []
+
+    def start(args, **options) -> subprocess.Popen:
+        started.append(subprocess.Popen(args, **options))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=60)

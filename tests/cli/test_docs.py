@@ -32,7 +32,17 @@ from paths import ROOT
 DOCS = [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))]
 SHELL = {"bash", "sh", "console", "shell"}
 LISTING = {"", "text"}
-TIMEOUT = 300.0    # s per block; the slowest (README "Using it", about 20 s of CPU) takes 45-90 s on a loaded 2-core machine
+TIMEOUT = 300.0    # s per block on an idle machine; the slowest (README "Using it", about 20 s of CPU) takes 45-90 s
+                   # on a loaded 2-core one, the README's benchmark block longer: block_timeout() scales it with the load
+
+
+def block_timeout() -> float:
+    """TIMEOUT times the machine's load per core (at least 1): a block is not failed for sharing its CPUs."""
+    try:
+        load = os.getloadavg()[0] / (os.cpu_count() or 1)
+    except OSError:
+        load = 1.0
+    return TIMEOUT * max(1.0, load)
 
 # Blocks known to fail on this branch, by the sha1 of their text, so that an edited block runs again for real.
 # docs/sweeps.md belongs to the sweeps work of issue 11 item 1 (its Python example hangs without a
@@ -166,11 +176,12 @@ def run_block(block: Block, clone: Path) -> None:
         scenario.write_text(block.text)
     else:
         raise AssertionError(f"{where}: unknown language {block.lang!r}: use text for a listing")
+    timeout = block_timeout()
     try:
-        p = subprocess.run(cmd, cwd=clone, env=_env(), capture_output=True, text=True, timeout=TIMEOUT,
+        p = subprocess.run(cmd, cwd=clone, env=_env(), capture_output=True, text=True, timeout=timeout,
                            stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired:
-        raise AssertionError(f"{where}: still running after {TIMEOUT:g} s") from None
+        raise AssertionError(f"{where}: still running after {timeout:.0f} s (load {os.getloadavg()[0]:.1f})") from None
     if block.lang == "toml":
         scenario.unlink()
     if p.returncode != 0:

@@ -342,3 +342,25 @@ def test_a_huge_csv_gets_a_note(lag, tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cosim.cli.run, "LARGE_CSV", 100)       # the run says it before it starts, on stderr
     assert main(["run", str(lag), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
     assert "note: the CSV will hold about 11 rows x 3 columns" in capsys.readouterr().err
+
+
+# the test suite on a loaded machine ------------------------------------------------------------------------
+def test_every_process_a_test_starts_is_ended_by_its_teardown():
+    """A test starts long-lived processes with the `spawn` fixture (conftest.py), which kills them when the test
+    ends, also after a failed assertion; subprocess.run ends its own at its timeout."""
+    popen = "subprocess." + "Popen("
+    offenders = [str(p.relative_to(TESTS)) for p in TESTS.rglob("*.py")
+                 if p.name != "conftest.py" and popen in p.read_text()]
+    assert offenders == []
+
+
+def test_the_docs_block_budget_scales_with_the_load(monkeypatch):
+    import os
+
+    from cli import test_docs
+
+    monkeypatch.setattr(os, "getloadavg", lambda: (8.0, 8.0, 8.0))
+    monkeypatch.setattr(os, "cpu_count", lambda: 2)
+    assert test_docs.block_timeout() == 4 * test_docs.TIMEOUT
+    monkeypatch.setattr(os, "getloadavg", lambda: (0.5, 0.5, 0.5))
+    assert test_docs.block_timeout() == test_docs.TIMEOUT

@@ -171,7 +171,7 @@ def test_a_component_module_edited_in_the_same_session_reruns_with_the_new_code(
 
 
 # a master killed mid-sweep -------------------------------------------------------------------------------
-def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sweep(tmp_path):
+def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sweep(tmp_path, spawn):
     sweep = tmp_path / "slow.toml"
     sweep.write_text(textwrap.dedent(f"""\
         scenario = "{(DATA / 'lag.toml').as_posix()}"
@@ -183,8 +183,8 @@ def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sw
         y_rms = "rms(lag.y)"
         """))
     out = tmp_path / "out"
-    master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
-                               "1", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    master = spawn([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
+                    "1", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     journal = out / "runs.jsonl"
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and master.poll() is None:
@@ -209,13 +209,13 @@ def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sw
     assert not list(out.glob("*.tmp"))
 
 
-def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path):
+def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path, spawn):
     sweep = tmp_path / "stuck.toml"
     sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [1]\n"h.gain" = [1.0, 2.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
-    master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(tmp_path / "out"),
-                               "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                              stderr=subprocess.DEVNULL)
+    master = spawn([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(tmp_path / "out"),
+                    "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
     workers: list[int] = []
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and len(workers) < 2:
@@ -295,10 +295,10 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2_at_once(tmp_path):
 
 
 # what must keep working: Ctrl-C --------------------------------------------------------------------------
-def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path):
+def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path, spawn):
     csv = tmp_path / "hang.csv"
-    run = subprocess.Popen([sys.executable, "-m", "cosim.cli", "run", str(HANG), "--set", "h.hang=1", "-o", str(csv),
-                            "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    run = spawn([sys.executable, "-m", "cosim.cli", "run", str(HANG), "--set", "h.hang=1", "-o", str(csv),
+                 "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(3.0)                       # imports, then spinning at t = 0.05 s for good
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
@@ -307,13 +307,13 @@ def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path):
     assert list(pd.read_csv(csv)["time"]) == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
 
 
-def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path):
+def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path, spawn):
     sweep = tmp_path / "stuck.toml"
     sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [0, 1]\n"h.gain" = [1.0, 2.0, 3.0, 4.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
     out = tmp_path / "out"
-    master = subprocess.Popen([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
-                               "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    master = spawn([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
+                    "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not ((out / "runs.jsonl").exists()
                                                and (out / "runs.jsonl").read_text().count("\n") >= 4):
