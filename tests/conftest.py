@@ -43,6 +43,27 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     return build
 
 
+@pytest.fixture
+def spawn() -> Callable[..., "subprocess.Popen"]:
+    """`spawn(args, **popen_options)`: a subprocess.Popen that the test's teardown kills if it is still running
+    (a failed assertion must not leave a cosim process behind on the machine)."""
+    import subprocess
+
+    started: list[subprocess.Popen] = []
+
+    def start(args, **options) -> subprocess.Popen:
+        started.append(subprocess.Popen(args, **options))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=60)
+
+
 @pytest.fixture(scope="session")
 def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """`me_only(name, version)`: the test FMU for tests/fmus/<name> with its CoSimulation element removed
