@@ -6,6 +6,7 @@ them, and nothing is ever downloaded.
 """
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -75,3 +76,13 @@ def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPa
     def make(name: str, version: str) -> Path:
         return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
     return make
+
+
+@pytest.fixture
+def private_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A temp dir of this test's own (TMPDIR and tempfile point at it): what a run leaves behind there is visible."""
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    monkeypatch.setenv("TMPDIR", str(folder))
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder

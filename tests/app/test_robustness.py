@@ -6,7 +6,6 @@ traceback and that no temporary folder is left behind (the test runs with a priv
 """
 from __future__ import annotations
 
-import tempfile
 import zipfile
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -152,16 +151,6 @@ CASES = [
          ["step_multiplier must be a whole number"]),
     Case("toml-syntax-line-column", EXP + "[components.p\nclass = 1\n", 2, ["TOML syntax error", "line 4", "column"]),
 ]
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    """A temp dir of our own, so leftover cosim-* folders of this test (and only of it) are visible."""
-    folder = tmp_path / "tmp"
-    folder.mkdir()
-    monkeypatch.setenv("TMPDIR", str(folder))
-    monkeypatch.setattr(tempfile, "tempdir", str(folder))
-    return folder
 
 
 def scenario_text(case: Case, build_test_fmu: Callable[..., Path], tmp_path: Path) -> str:

@@ -7,7 +7,6 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
-import tempfile
 import threading
 import zipfile
 from pathlib import Path
@@ -18,16 +17,6 @@ from cosim.cli import main
 from cosim.fmi import archive
 
 EXP = "[experiment]\nstop = 0.1\nstep = 0.01\n"
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    """A temp dir of our own: what an extraction leaves, or writes, is visible there."""
-    folder = tmp_path / "tmp"
-    folder.mkdir()
-    monkeypatch.setenv("TMPDIR", str(folder))
-    monkeypatch.setattr(tempfile, "tempdir", str(folder))
-    return folder
 
 
 def cosim(capsys, *argv: str) -> tuple[int, str]:

@@ -1,7 +1,6 @@
 """FMUs in worker processes: the same numbers as in process, and crashes or hangs turned into errors."""
 from __future__ import annotations
 
-import tempfile
 
 import numpy as np
 import pytest
@@ -28,15 +27,6 @@ def lag_loop(fmu, isolated: tuple[bool, bool], channel: str = "shm", algorithm: 
     system.connect("b.y", "a.u")
     system.connect("a.y", "b.u")
     return Execution(system, Experiment(0.0, 1.0, 1e-2, algorithm, approximation), events=events).run()
-
-
-@pytest.fixture
-def private_tmp(tmp_path, monkeypatch):
-    folder = tmp_path / "tmp"
-    folder.mkdir()
-    monkeypatch.setenv("TMPDIR", str(folder))
-    monkeypatch.setattr(tempfile, "tempdir", str(folder))
-    return folder
 
 
 @pytest.mark.parametrize("channel", CHANNELS)
