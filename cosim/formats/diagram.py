@@ -121,6 +121,7 @@ def draw(pic: Picture, target: Path) -> None:
         boxes[name] = ax.text(*pos[name], pic.box_label(name), ha="center", va="center", fontsize=9, zorder=3,
                               bbox=dict(boxstyle="round,pad=0.5", facecolor=fill, edgecolor=edge, linewidth=1.5))
     pairs: dict[tuple[str, str], list[Connection]] = {}
+    labels: list = []
     for c in pic.connections:
         pairs.setdefault((c.src, c.dst), []).append(c)
     for (a, b), conns in pairs.items():
@@ -138,18 +139,50 @@ def draw(pic: Picture, target: Path) -> None:
         ax.annotate("", xy=(x2, y2), xytext=(x1, y1), zorder=2,
                     arrowprops=dict(arrowstyle="-|>", color=colour, lw=1.2, connectionstyle=f"arc3,rad={rad}",
                                     patchA=boxes[a].get_bbox_patch(), patchB=boxes[b].get_bbox_patch()))
-        mx, my = (x1 + x2) / 2 + 0.5 * rad * (y2 - y1), (y1 + y2) / 2 - 0.5 * rad * (x2 - x1)
-        ax.text(mx, my, label, ha="center", va="center", fontsize=7.5, color=colour, zorder=4,
-                bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8))
+        text = ax.text(0.0, 0.0, label, ha="center", va="center", fontsize=7.5, color=colour, zorder=4,
+                       bbox=dict(boxstyle="round,pad=0.15", facecolor="white", edgecolor="none", alpha=0.8))
+        labels.append((text, (x1, y1), (x2, y2), rad))
     legend = [f"loop {k + 1}: " + " -> ".join(loop + [loop[0]]) for k, loop in enumerate(pic.loops)]
     ax.text(min(xs) - 1.9, min(ys) - 2.1, "\n".join(["boxes numbered in stepping order", *legend]),
             fontsize=7, va="bottom", ha="left")
     if pic.title:
         ax.set_title(pic.title)
     fig.tight_layout()
+    _place_labels(fig, labels, list(boxes.values()))     # in the final layout: overlaps are measured on the page
     with plt.rc_context({"svg.fonttype": "none", "svg.hashsalt": "cosim"}):   # SVG text stays text; stable ids
         fig.savefig(target, metadata={"Date": None} if target.suffix.lower() in (".svg", ".pdf") else None)
     plt.close(fig)
+
+
+ALONG = (0.5, 0.38, 0.62, 0.28, 0.72, 0.2, 0.8)   # where on its arrow a label may sit, the middle first
+
+
+def _place_labels(fig, labels: list, boxes: list) -> None:
+    """Put each connection label on its arrow (a quadratic arc, as matplotlib's arc3 draws it) where it covers no box
+    and no label placed before it; where every place does, the one covering least."""
+    fig.canvas.draw()                       # applies the equal aspect: the transform of the final picture
+    renderer = fig.canvas.get_renderer()
+    taken = [b.get_bbox_patch().get_window_extent(renderer) for b in boxes]
+    for text, (x1, y1), (x2, y2), rad in labels:
+        cx, cy = (x1 + x2) / 2 + rad * (y2 - y1), (y1 + y2) / 2 - rad * (x2 - x1)
+        best = None
+        for s in ALONG:
+            text.set_position(((1 - s) ** 2 * x1 + 2 * s * (1 - s) * cx + s ** 2 * x2,
+                               (1 - s) ** 2 * y1 + 2 * s * (1 - s) * cy + s ** 2 * y2))
+            text.draw(renderer)             # the bbox patch follows the text only once drawn
+            extent = text.get_bbox_patch().get_window_extent(renderer)
+            covered = sum(_overlap(extent, other) for other in taken)
+            if best is None or covered < best[0]:
+                best = (covered, text.get_position(), extent)
+            if covered == 0:
+                break
+        text.set_position(best[1])
+        taken.append(best[2])
+
+
+def _overlap(a, b) -> float:
+    """The area two display boxes share."""
+    return max(0.0, min(a.x1, b.x1) - max(a.x0, b.x0)) * max(0.0, min(a.y1, b.y1) - max(a.y0, b.y0))
 
 
 def write_picture(system: System, target: str | Path, title: str = "") -> Path:

@@ -132,3 +132,26 @@ def test_the_exoskeleton_loop_and_the_report_picture(tmp_path: Path) -> None:
     assert dot.count('" -> "') == len(system.connections) == 17
     md = _system_figure(path, tmp_path)
     assert (tmp_path / "system.png").stat().st_size > 5000 and "![" in md[2] and "(system.png)" in md[2]
+
+
+@pytest.mark.parametrize("name", ["paper_smc_2hz", "rig_smc_2hz"])
+def test_no_connection_label_hides_another_or_a_box(tmp_path: Path, monkeypatch, name: str) -> None:
+    """The paper loop's `u -> u` label sat under the three F_d labels; each label now takes the first place along
+    its arrow where it covers nothing (measured in the saved picture's layout)."""
+    import matplotlib.pyplot as plt
+
+    from cosim.cli import main
+    from cosim.formats.diagram import _overlap
+
+    figures = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    assert main(["graph", str(ROOT / "scenarios" / f"{name}.toml"), "-o", str(tmp_path / "g.png")]) == 0
+    fig = figures[-1]
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    framed = [t for t in fig.axes[0].texts if t.get_bbox_patch() is not None]
+    labels = [t.get_bbox_patch().get_window_extent(renderer) for t in framed if " -> " in t.get_text()]
+    boxes = [t.get_bbox_patch().get_window_extent(renderer) for t in framed if " -> " not in t.get_text()]
+    assert len(labels) >= 11 and len(boxes) >= 6
+    assert [(i, j) for i in range(len(labels)) for j in range(i) if _overlap(labels[i], labels[j]) > 0] == []
+    assert [i for i, a in enumerate(labels) for b in boxes if _overlap(a, b) > 0] == []
