@@ -100,7 +100,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
-    units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
+    from cosim.studies.plots import signal_kinds
+
+    units, steps = signal_kinds(execution.system.components)
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
@@ -126,7 +128,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot:
         from cosim.studies.plots import plot_csv
 
-        print(f"  plot -> {shown(plot_csv(csv, units=units))}")
+        print(f"  plot -> {shown(plot_csv(csv, units=units, steps=steps))}")
     return 0
 
 

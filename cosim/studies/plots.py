@@ -6,7 +6,7 @@ the axes with them.
 """
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from fnmatch import fnmatchcase
 from pathlib import Path
 from typing import Any
@@ -44,15 +44,34 @@ def check_image_path(output: Path) -> None:
 
 def scenario_units(scenario: Path) -> dict[str, str]:
     """'component.variable' -> unit of every variable with a unit in the scenario's components (built, not run)."""
+    return scenario_signals(scenario)[0]
+
+
+def scenario_signals(scenario: Path) -> tuple[dict[str, str], set[str]]:
+    """The units and the piecewise-constant signals (signal_kinds) of the scenario's components (built, not run)."""
     from cosim.formats.load import load_scenario
 
     system = load_scenario(scenario).build()
     try:
-        return {f"{comp.name}.{name}": var.unit for comp in system.components
-                for name, var in comp.variables.items() if var.unit}
+        return signal_kinds(system.components)
     finally:
         for comp in system.components:
             comp.free()
+
+
+def signal_kinds(components: Sequence[Any]) -> tuple[dict[str, str], set[str]]:
+    """'component.variable' -> unit, and the signals that hold between changes (Integer, Boolean, enumerations and
+    discrete Reals): drawn as steps, not as lines between samples."""
+    units: dict[str, str] = {}
+    steps: set[str] = set()
+    for comp in components:
+        for name, var in comp.variables.items():
+            key = f"{comp.name}.{name}"
+            if var.unit:
+                units[key] = var.unit
+            if var.kind != "float" or var.variability == "discrete":
+                steps.add(key)
+    return units, steps
 
 
 def _axis_label(names: Sequence[str], units: Mapping[str, str]) -> str:
@@ -61,10 +80,13 @@ def _axis_label(names: Sequence[str], units: Mapping[str, str]) -> str:
 
 
 def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
-             units: Mapping[str, str] | None = None, overlay: bool = False) -> Path:
+             units: Mapping[str, str] | None = None, overlay: bool = False,
+             steps: Collection[str] | None = None) -> Path:
     """Draw `signals` (default: every column) of a cosim CSV against time into an image (format by suffix).
 
-    `units` maps column names to units for the axis labels; `overlay` draws every signal on one axis.
+    `units` maps column names to units for the axis labels; `overlay` draws every signal on one axis. `steps` are
+    the columns drawn as steps (a value holds from its row to the next, as a zero-order hold); None: the columns
+    of whole numbers only (Integer and Boolean outputs; a CSV holds no variability).
     """
     import matplotlib
 
@@ -87,11 +109,19 @@ def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
     output = output or csv.with_suffix(".png")
     check_image_path(output)
     units = units or {}
+    if steps is None:
+        steps = {c for c in chosen if pd.api.types.is_integer_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c])}
+
+    def line(ax: Any, name: str, **style: Any) -> None:
+        if name in steps:
+            ax.step(df["time"], df[name], where="post", lw=1.0, **style)
+        else:
+            ax.plot(df["time"], df[name], lw=1.0, **style)
     if overlay:
         fig, ax = plt.subplots(figsize=(9, 4.5))
         for name in chosen:
             unit = f" [{units[name]}]" if name in units else ""
-            ax.plot(df["time"], df[name], lw=1.0, label=name + unit)
+            line(ax, name, label=name + unit)
         ax.set_ylabel(_axis_label(chosen, units))
         ax.legend(fontsize=8, loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=min(len(chosen), 3),
                   frameon=False)                     # above the axis: never over a curve
@@ -100,7 +130,7 @@ def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
     else:
         fig, axes = plt.subplots(len(chosen), 1, sharex=True, figsize=(9, 1.2 + 1.8 * len(chosen)), squeeze=False)
         for ax, name in zip(axes[:, 0], chosen):
-            ax.plot(df["time"], df[name], lw=1.0)
+            line(ax, name)
             label = name + (f"\n[{units[name]}]" if name in units else "")
             ax.set_ylabel(label, rotation=0, ha="right", va="center", fontsize=8)
             ax.grid(True, alpha=0.3)
@@ -119,9 +149,12 @@ def _column(frame: Any, name: str, what: str) -> None:
 
 
 def plot_summary(summary: Any, metric: str, x: str, y: str | None = None, output: str | Path | None = None,
-                 ax: Any = None):
+                 ax: Any = None, units: Mapping[str, str] | str | Path | None = None):
     """Draw `metric` against `x` (mean of the runs sharing x, with their min-max band), or as a heat map
-    over `x` and `y` (mean per cell). Failed runs are left out. Writes `output` (PNG) if given."""
+    over `x` and `y` (mean per cell). Failed runs are left out. Writes `output` (PNG) if given.
+
+    `units` labels the axes: a mapping of parameter and metric names to units ({"e_rms": "N"}), or the sweep's
+    scenario file, whose components give the parameters' units."""
     import matplotlib
 
     if output is not None and ax is None:
@@ -134,16 +167,20 @@ def plot_summary(summary: Any, metric: str, x: str, y: str | None = None, output
     for name, what in ((metric, "metric"), (x, "parameter")) + (((y, "parameter"),) if y else ()):
         _column(summary, name, what)
     ok = summary[summary["status"] == "ok"] if "status" in summary.columns else summary
+    units = scenario_units(Path(units)) if isinstance(units, (str, Path)) else dict(units or {})
+
+    def label(name: str) -> str:
+        return f"{name} [{units[name]}]" if units.get(name) else name
     if ax is None:
         _, ax = plt.subplots(figsize=(6.4, 4.4))
     if y is None:
         stats = ok.groupby(x)[metric].agg(["mean", "min", "max", "count"]).sort_index()
-        ax.plot(stats.index, stats["mean"], "o-", label=metric)
+        ax.plot(stats.index, stats["mean"], "o-", label=label(metric))
         if (stats["count"] > 1).any():
             ax.fill_between(stats.index, stats["min"], stats["max"], alpha=0.25, label="min-max")
             ax.legend()
-        ax.set_xlabel(x)
-        ax.set_ylabel(metric)
+        ax.set_xlabel(label(x))
+        ax.set_ylabel(label(metric))
         values = stats.index.to_numpy(dtype=float)
         if len(values) > 2 and values.min() > 0 and values.max() / values.min() > 50:
             ax.set_xscale("log")
@@ -153,9 +190,9 @@ def plot_summary(summary: Any, metric: str, x: str, y: str | None = None, output
         image = ax.imshow(table.to_numpy(dtype=float), origin="lower", aspect="auto", cmap="viridis")
         ax.set_xticks(range(table.shape[1]), [f"{v:.3g}" for v in table.columns], rotation=45)
         ax.set_yticks(range(table.shape[0]), [f"{v:.3g}" for v in table.index])
-        ax.set_xlabel(x)
-        ax.set_ylabel(y)
-        ax.figure.colorbar(image, ax=ax, label=metric)
+        ax.set_xlabel(label(x))
+        ax.set_ylabel(label(y))
+        ax.figure.colorbar(image, ax=ax, label=label(metric))
         for i in range(table.shape[0]):
             for j in range(table.shape[1]):
                 v = table.iat[i, j]

@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -165,11 +166,12 @@ def _run(sweep: Sweep, folder: Path | None, workers: int, client: Any, progress:
 
 
 def plot_sweep(summary: Any, metric: str, x: str, y: str | None = None, output: str | Path | None = None,
-               ax: Axes | None = None) -> Axes:
+               ax: Axes | None = None, units: Mapping[str, str] | str | Path | None = None) -> Axes:
     """Metric against one parameter (a line per value of `y`, or a heat map for two with `y`); returns the axes.
 
-    Runs that share the plotted parameters (Monte Carlo samples) are averaged; failed runs are left out.
+    Runs that share the plotted parameters (Monte Carlo samples) are averaged; failed runs are left out. `units`:
+    names to units ({"e_rms": "N"}), or the sweep's scenario file for the parameters' units.
     """
     from cosim.studies.plots import plot_summary
 
-    return plot_summary(summary, metric, x, y, output=output, ax=ax)
+    return plot_summary(summary, metric, x, y, output=output, ax=ax, units=units)

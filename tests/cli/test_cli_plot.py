@@ -93,3 +93,43 @@ def test_overlay_draws_one_axis_with_units_in_the_legend(csv, tmp_path, monkeypa
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["src.y [V]", "lag.y [V]"]
     assert ax.get_ylabel() == "[V]" and len(ax.get_lines()) == 2
     assert [a.get_ylabel() for a in panels.get_axes()] == ["src.y\n[V]", "m.y[0]"]
+
+
+def test_integer_boolean_and_discrete_signals_are_drawn_as_steps(build_test_fmu, tmp_path, monkeypatch):
+    """A counter's Integer and Boolean outputs hold between steps: `cosim plot` and `cosim run --plot` draw them as
+    steps (a value holds from its row to the next); a Real drawn as a line."""
+    import matplotlib.pyplot as plt
+
+    from cosim.cli import main
+
+    figures = []
+    monkeypatch.setattr(plt, "close", figures.append)
+    fmu = build_test_fmu("counter", "2.0")
+    csv = tmp_path / "c.csv"
+    assert main(["run", str(fmu), "-o", str(csv), "--quiet", "--plot"]) == 0
+    assert main(["plot", str(csv), "-o", str(tmp_path / "again.png")]) == 0
+    lag = tmp_path / "lag.csv"
+    lag.write_text("time,m.y\n0,0.0\n0.5,0.25\n1,0.5\n")
+    assert main(["plot", str(lag), "-o", str(tmp_path / "lag.png")]) == 0
+    styles = [[(ax.get_ylabel().split("\n")[0], line.get_drawstyle()) for ax in fig.axes for line in ax.get_lines()]
+              for fig in figures]
+    assert styles[:2] == [[("counter.count", "steps-post"), ("counter.even", "steps-post")]] * 2
+    assert styles[2] == [("m.y", "default")]
+
+
+def test_sweep_plots_label_their_axes_with_units(tmp_path):
+    """plot_sweep takes the parameters' units from the sweep's scenario, and any name's from a mapping."""
+    import pandas as pd
+    from paths import ROOT
+
+    from cosim.studies.sweep import plot_sweep
+
+    summary = pd.DataFrame({"case": range(4), "status": ["ok"] * 4, "controller.c": [1e3, 1e3, 4e3, 4e3],
+                            "controller.K": [2e6, 5e6, 2e6, 5e6], "e_rms": [3.0, 2.0, 1.5, 1.0]})
+    scenario = ROOT / "scenarios" / "paper_smc_2hz.toml"
+    ax = plot_sweep(summary, "e_rms", "controller.c", output=tmp_path / "line.png", units=scenario)
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.c [1/s]", "e_rms")
+    ax = plot_sweep(summary, "e_rms", "controller.c", "controller.K", output=tmp_path / "heat.png",
+                    units={"controller.c": "1/s", "controller.K": "N/s2", "e_rms": "N"})
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("controller.c [1/s]", "controller.K [N/s2]")
+    assert ax.figure.axes[-1].get_ylabel() == "e_rms [N]"        # the colour bar
