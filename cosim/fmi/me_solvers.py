@@ -158,6 +158,11 @@ class CVodeIntegrator:
         if math.isfinite(max_step):
             self._check(cv.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
         self._check(cv.CVodeSetMaxNumSteps(self.mem, 100_000), "CVodeSetMaxNumSteps")
+        # the hot calls as plain prototypes taking addresses (integers convert fastest)
+        self._cvode = ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double, _void, _void, ctypes.c_int)(
+            ctypes.cast(lib.CVode, _void).value)
+        self._y = ctypes.cast(self.y, _void).value
+        self._set_point = calls.set_point
         self._tret = ctypes.c_double(t0)
         self._tret_p = ctypes.addressof(self._tret)
         self._count = ctypes.c_long()
@@ -188,14 +193,14 @@ class CVodeIntegrator:
             else:
                 self._lib.CVodeClearStopTime(self.mem)
             self._stop = t_stop
-        flag = self._lib.CVode(self.mem, t_out, self.y, self._tret_p, 1)   # CV_NORMAL: to t_out, interpolated
+        flag = self._cvode(self.mem, t_out, self._y, self._tret_p, 1)   # CV_NORMAL: to t_out, interpolated
         if flag < 0:
             self.calls.raise_failure()
             self._check(flag, "CVode")
         if flag == 1:   # CV_TSTOP_RETURN: CVODE has forgotten the stop time
             self._stop = math.nan
         self.t = t = self._tret.value
-        if self.calls.set_point(t, self._py):
+        if self._set_point(t, self._py):
             self.calls.raise_failure()
         return t, flag == 2   # CV_ROOT_RETURN
 

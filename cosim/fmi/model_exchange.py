@@ -134,8 +134,8 @@ class MEComponent(FMUComponent):
         fn = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_int, void, void)(ctypes.cast(getattr(self.dll, fname),
                                                                                        void).value)
         inst = ctypes.cast(self.instance, void).value
-        a, b = ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag)
-        self._completed_call = lambda no_restore: fn(inst, no_restore, a, b)
+        self._completed_call = fn
+        self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
         self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error)
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
@@ -228,7 +228,8 @@ class MEComponent(FMUComponent):
     def _completed_step(self) -> bool:
         """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
         allows skipping it): it is where an FMU asks to terminate between events."""
-        st = self._completed_call(self._no_restore)
+        inst, enter, stop = self._completed_args
+        st = self._completed_call(inst, self._no_restore, enter, stop)
         if st > 1:
             raise self._status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
