@@ -11,8 +11,9 @@ The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, eac
 - bouncing_ball, 3 s: max error of the bounce times against the exact ones (fmpy: the times of its event rows);
 - state_space (3 states, A with a rotation, no input), 5 s: max |x - expm(A t) x0| over the output points.
 
-Wall time covers what a user waits for: opening (validation, extraction), initialisation, the run, the result;
-the ratio is fmpy's time over cosim's (> 1: cosim is faster), each the best of --repeat runs.
+Wall time covers what a user waits for: opening (extraction; cosim's MEComponent with validate=False, as fmpy's
+simulate_fmu checks the schema only), initialisation, the run, the result; the ratio is fmpy's time over cosim's
+(> 1: cosim is faster), each the best of --repeat runs.
 """
 from __future__ import annotations
 

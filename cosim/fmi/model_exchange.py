@@ -215,6 +215,10 @@ class MEComponent(FMUComponent):
         else:
             raise ComponentError(f"component {self.name!r}: the event iteration at t = {self._t:g} s did not "
                                  "settle in 1000 passes", component=self.name)
+        if defined and not next_time > self._t:
+            raise ComponentError(f"component {self.name!r} announced its next time event at t = {next_time:.12g} s, "
+                                 f"not after the current time {self._t:.12g} s (the standard asks for a later "
+                                 "time)", component=self.name)
         self._next_event = float(next_time) if defined else math.inf
 
     def _handle_event(self, kind: str) -> None:
