@@ -14,14 +14,27 @@ pressures, instead of Eq 15:
                                                        r_1 = r(p_1),       r_2 = r(p_s - p_2) for x_v < 0
     e = F - F_d,   e_dot = f - F_d_dot,   s = c e + e_dot                                       Eqs 19-20
     s_dot = c e_dot + D + b x_v_dot - F_d_ddot,   D = df/dt at fixed x_v                        Eq 22 (corrected)
-    x_v_dot = (k_s u - x_v) / tau                                                               Eq 13
-    u = (x_v + tau (F_d_ddot - c e_dot - D - K sw(s)) / b) / k_s,   |u| <= u_max                Eq 25 (this model)
 
 a contains the laminar null leakage of the four edges, the leakage C_in, C_ex and the piston flows A_i v; r is
-the orifice root with its laminar region p_tr, K_v = K_q / sqrt(p_s/2), exactly as docs/model.md states them for
-the plant. D, the drift of f along the motion at a fixed spool, is the forward difference of f over 1 us along
+the orifice root with its laminar region p_tr, K_v = theta K_q / sqrt(p_s/2), exactly as docs/model.md states them
+for the plant. D, the drift of f along the motion at a fixed spool, is the forward difference of f over 1 us along
 (p_dot, xc_ddot, xc_dot), with p_dot from Eqs 3-6 (the volumes' own change in D is dropped: A_i v / V_i < 4 % of
-D at the gait's speeds). sw is sgn(s), or sat(s / boundary_layer). With the model exact, s_dot = -K sw(s).
+D at the gait's speeds). sw is sgn(s), or sat(s / boundary_layer).
+
+Sampled-data reaching law (a deviation from Eq 25, which is continuous-time and lags when evaluated once per
+sample against a spool with tau = 3.5 ms). The command u is held over the sample T; the spool then travels
+dx = k_s u - x_v times (1 - E) by the sample's end, E = exp(-T/tau), and its integral is dx (T - tau (1 - E)).
+With f growing by D over the sample, the surface at t + T is
+
+    s(t + T) = c (e + T e_dot + T^2 w / 2) + e_dot + T w + b dx (c (T - tau (1 - E)) + 1 - E),  w = D - F_d_ddot
+
+and u is the command that makes it s - T K sw(s) (Eq 25's reaching law, one sample ahead), |u| <= u_max.
+
+Flow-gain estimate (an addition): the difference of two large terms, valve flow and piston flow, makes e_dot
+sensitive to the valve's flow gain (5 % of it at 0.2 m/s is 8e4 N/s, 270 N of error through s = c e + e_dot).
+theta, the valve's flow gain over the assumed K_q, follows the controller's own one-step force prediction error
+r = F(t) - F_predicted(t) by a normalised gradient step, theta += flow_gain_rate r g / (g^2 + (0.5 N)^2), g the
+prediction's sensitivity to theta (the valve's share of the last step's force change); theta stays in [0.5, 2].
 
 The spool position is the controller's own model of Eq 13 driven by the commands it sent (exact for a
 piecewise-constant command: x_v <- x_v e^(-h/tau) + k_s u (1 - e^(-h/tau))), so no observer is needed; F comes
@@ -32,21 +45,17 @@ from __future__ import annotations
 
 import math
 
+from cosim.core.errors import ConfigError
 from cosim.core.python_component import PythonComponent
 
-_PARAMETERS: tuple[tuple[str, float, str, str], ...] = (
-    ("beta", 1.517e9, "Pa", "effective bulk modulus"),
-    ("A1", 3.25e-4, "m2", "piston area, cap side"),
-    ("A2", 2.10e-4, "m2", "annulus area, rod side"),
-    ("V0", 3.0e-5, "m3", "chamber volume at x_c = 0"),
-    ("K_q", 18.2e-3, "m3/(s.A)", "valve flow gain at p_1 = p_2 = p_s/2"),
-    ("K_c", 2.0e-11, "m3/(s.Pa)", "laminar null-leakage conductance of each metering edge"),
+from .hydraulics import HYDRAULIC_PARAMETERS
+
+# the assumed hydraulics: those of the reduced model's controllers with C_t split into C_in and C_ex (the chambers
+# see them apart, Eqs 3-6), plus the orifice law's laminar transition
+_PARAMETERS = tuple(p for p in HYDRAULIC_PARAMETERS if p[0] != "C_t") + (
     ("C_in", 1.0e-14, "m3/(s.Pa)", "internal leakage"),
     ("C_ex", 1.0e-14, "m3/(s.Pa)", "external leakage of each chamber"),
-    ("p_s", 6.0e6, "Pa", "supply pressure"),
     ("p_tr", 2.0e5, "Pa", "laminar transition pressure drop of the orifice law"),
-    ("k_s", 1.54, "1", "valve spool gain"),
-    ("tau", 3.5e-3, "s", "valve spool time constant"),
 )
 _DRIFT_STEP = 1e-6      # s, the forward difference of f along the motion
 _FLOW_STEP_FLOOR = 0.5    # N: below this force change per step by the valve the flow-gain estimate does not move
@@ -93,7 +102,8 @@ class PressureFeedbackSMC(PythonComponent):
 
     def exit_initialization(self) -> None:
         if not self.tau > 0.0 or not self.sample_period > 0.0 or not self.p_tr > 0.0:
-            raise ValueError(f"{self.name}: tau, sample_period and p_tr must be positive")
+            raise ConfigError(f"{self.name}: tau = {self.tau!r}, sample_period = {self.sample_period!r} and p_tr = "
+                              f"{self.p_tr!r} must be positive")
         self._K_v = self.K_q / math.sqrt(0.5 * self.p_s)
         self._decay = math.exp(-self.sample_period / self.tau)
         self._hold_integral = self.sample_period - self.tau * (1.0 - self._decay)
