@@ -9,6 +9,7 @@ from cosim.core.component import Component
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.experiment import ALGORITHMS, INPUT_APPROXIMATIONS  # noqa: F401  (their home is core.experiment)
 from cosim.core.graph import stepping_order
+from cosim.core.variables import Variable
 
 
 @dataclass(frozen=True, slots=True)
@@ -64,6 +65,16 @@ class Member:
     input_approximation: str | None = None   # None: the experiment's setting
 
 
+def check_component_name(name: str, where: str = "") -> None:
+    """Refuse a component name that cannot head a column `name.variable` safely: empty, with an empty
+    '.'-separated part (dots are allowed: a flattened SSP system's 'sub.gain'), a double quote or a control
+    character (a line break splits the CSV header in most tools, a quote needs escaping in every file it is
+    written to). A comma is fine: CSV fields are quoted where needed."""
+    if not name or "" in name.split(".") or '"' in name or any(ord(ch) < 32 or ord(ch) == 127 for ch in name):
+        raise ConfigError(f"{where}component name {name!r} must be non-empty, without an empty '.'-separated part, "
+                          "'\"', line breaks or other control characters (letters, digits and '_' are safe everywhere)")
+
+
 @dataclass
 class System:
     """Components and connections, with the checks a user needs before a run.
@@ -77,9 +88,9 @@ class System:
 
     def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None) -> Component:
         name = component.name
-        if not name or "" in name.split(".") or name in self.members:
-            raise ConfigError(f"component name {name!r} must be non-empty and unique, and its '.'-separated parts "
-                              "non-empty")
+        check_component_name(name)
+        if name in self.members:
+            raise ConfigError(f"component name {name!r} is given twice; each component needs its own name")
         if not isinstance(step_multiplier, int) or isinstance(step_multiplier, bool) or step_multiplier < 1:
             raise ConfigError(f"component {name!r}: step_multiplier must be a whole number >= 1, "
                               f"not {step_multiplier!r}")
@@ -112,9 +123,15 @@ class System:
         if dvar.causality != "input":
             raise ConfigError(f"{where}{dst} is {dvar.causality!r}, not an input; a connection must end at an "
                               f"input (inputs of {dc!r}: {', '.join(self.component(dc).inputs()) or 'none'})")
-        if svar.type != dvar.type:
+        if svar.type != dvar.type and {svar.kind, dvar.kind} != {"integer", "enumeration"}:
             raise ConfigError(f"{where}type mismatch: {src} is {svar.type}, {dst} is {dvar.type}; a connection "
-                              "joins variables of the same type (no value is converted silently)")
+                              "joins variables of the same type, or an integer and an Enumeration (no value is "
+                              "converted silently)")
+        if svar.kind == "enumeration" and dvar.kind == "integer":
+            wide = [f"{n} ({v})" for n, v in svar.items if not dvar.info.lo <= v <= dvar.info.hi]
+            if wide:
+                raise ConfigError(f"{where}{src} has items {', '.join(wide)} outside {dst}'s {dvar.type} range "
+                                  f"[{dvar.info.lo}, {dvar.info.hi}]")
         if svar.kind == "clock":
             raise ConfigError(f"{where}{src} is a Clock; clocked connections are not supported")
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (gain, offset)):
@@ -193,6 +210,18 @@ class System:
     def all_outputs(self) -> list[tuple[str, str]]:
         return [(n, v) for n, m in self.members.items() for v in m.component.outputs()
                 if m.component.variables[v].kind != "clock"]
+
+
+def checked_items(src: Variable, dst: Variable) -> dict[int, str] | None:
+    """{value: item name} of the Enumeration `dst`, the values a connection from `src` may carry into it; None
+    when `dst` is no Enumeration or every value of `src` is one of them already (an Enumeration with no other
+    items). FMI 2.0 passes an Enumeration as an Integer and other masters connect the two: each value is checked."""
+    if dst.kind != "enumeration" or not dst.items:
+        return None
+    allowed = {v: n for n, v in dst.items}
+    if src.kind == "enumeration" and src.items and all(v in allowed for _, v in src.items):
+        return None
+    return allowed
 
 
 def _variable(comp: Component, name: str, where: str):

@@ -134,8 +134,12 @@ def load_ssp(path: str | Path, overrides: dict[str, Any] | None = None, stop_tim
         components[name].input_approximation = approx
     notes += [note for spec in components.values() for note in isolate_if_possible(spec)] if isolate else []
     apply_overrides(components, overrides)
+    unknown = [n for n in order if n not in components]
+    if unknown:
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} annotation's order names {unknown[0]!r}, which is not a "
+                          f"component{did_you_mean(unknown[0], components)}")
     return Scenario(path=path, experiment=experiment, components=components, connections=connections,
-                    output=output, events=[], order=[n for n in order if n in components], notes=notes)
+                    output=output, events=[], order=order, notes=notes)
 
 
 @dataclass
@@ -175,9 +179,9 @@ class _Flattener:
             for child in elements:
                 doc.check(child)
                 name = doc.attr(child, "name", required=True)
-                if name in self.children[path] or name in self.connectors[path]:
+                if name in self.children[path]:
                     raise ConfigError(f"{doc.where(child)}: a second element named {name!r} in the same system; "
-                                      "element and connector names must be unique")
+                                      "element names must be unique")
                 flat = f"{path}.{name}" if path else name
                 if flat in self.components or flat in self.connectors:
                     raise ConfigError(f"{doc.where(child)}: its flattened name {flat!r} is taken by another "
@@ -189,7 +193,7 @@ class _Flattener:
                 else:
                     self.component(child, flat, depth + 1)
         for name, value in self._bindings(el):
-            self._bind(path, name, value, depth, doc.where(el))
+            self._bind(path, name, value, depth)
         for conns in el.findall("ssd:Connections", NS):
             doc.check(conns)
             for c in conns:
@@ -229,11 +233,18 @@ class _Flattener:
         if type_ != FMU_TYPE:
             raise ConfigError(f"{cwhere}: type {type_!r} is not an FMU ({FMU_TYPE}); only FMU components can run")
         fmu = self.package.file(doc.attr(el, "source", required=True), cwhere, "source")
-        self._connectors(el)
         try:
             md = fmpy.read_model_description(str(fmu), validate=False)
         except Exception as exc:      # fmpy's errors for a damaged FMU are of many kinds
             raise ConfigError(f"{cwhere}: {fmu.name} is not a readable FMU: {exc}") from None
+        causality = {v.name: v.causality for v in md.modelVariables}
+        for name, kind in self._connectors(el).items():   # the package's description must be the FMU's
+            if name not in causality:
+                raise ConfigError(f"{cwhere}: connector {name!r} is not a variable of {fmu.name}"
+                                  f"{did_you_mean(name, causality)}")
+            if kind != causality[name]:
+                raise ConfigError(f"{cwhere}: connector {name!r} is declared kind={kind!r}, but {fmu.name} has it "
+                                  f"as causality {causality[name]!r}")
         if md.defaultExperiment is not None and md.defaultExperiment.stepSize:
             self.default_steps.append(float(md.defaultExperiment.stepSize))
         spec = ComponentSpec(name=flat, fmu=fmu, base_dir=fmu.parent, fmi_version=md.fmiVersion, where=cwhere)
@@ -250,7 +261,7 @@ class _Flattener:
             self.renamed[flat] = {fmu_name: scen for scen, (fmu_name, _) in spec.map.items()}
         self.components[flat] = spec
 
-    def _bind(self, system: str, name: str, value: Value, depth: int, where: str) -> None:
+    def _bind(self, system: str, name: str, value: Value, depth: int) -> None:
         """A value a system's binding gives `name` (its connector, or element.name inside it)."""
         if name in self.connectors[system]:
             node = (system, name)
@@ -266,7 +277,7 @@ class _Flattener:
         kind, flat = self.children[system][child]
         rest = name[len(child) + 1:]
         if kind == "system":
-            self._bind(flat, rest, value, depth, where)
+            self._bind(flat, rest, value, depth)
         else:
             self.bound[flat].append((depth, rest, value))
 
@@ -308,6 +319,7 @@ class _Flattener:
         """The components with their parameters, the connections between FMU variables, and notes."""
         connections: list[dict[str, Any]] = []
         used: set[Node] = set()
+        undriven: list[str] = []
         for end, edge in self.edges.items():
             if end[0] not in self.components:
                 continue           # ends at a system connector: part of a chain traced from its far end
@@ -333,7 +345,10 @@ class _Flattener:
                                           f"{value.where} binds {value.kind}")
                     value = value._replace(value=gain * value.value + offset)
                 self.bound[end[0]].append((depth, end[1], value))
-        notes = [f"{'.'.join(filter(None, node))} = {v.value!r} is bound to a system connector that feeds no "
+            else:
+                undriven.append(f"{dst} is connected to the system connector {'.'.join(filter(None, start))}, "
+                                "which nothing drives and no binding sets: it keeps its start value")
+        notes = undriven + [f"{'.'.join(filter(None, node))} = {v.value!r} is bound to a system connector that feeds no "
                  "component" for node, (_, v) in self.system_values.items() if node not in used]
         for name, spec in self.components.items():
             ordered = sorted(self.bound[name], key=lambda b: -b[0])      # stable: document order within a level
@@ -399,6 +414,8 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
             output = OutputSpec(variables=_json(doc, out, "variables", list),
                                 every=doc.attr(out, "every", kind=int, default=1),
                                 precision=doc.attr(out, "precision", kind=int, default=12))
+            if output.every < 1:
+                raise ConfigError(f"{doc.where(out)}: every={output.every!r} must be >= 1")
     if step is None and default_steps:
         step = min(default_steps)
     if step is None:
@@ -450,9 +467,21 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
         options = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not JSON: {exc}") from None
+    if not isinstance(options, dict):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} options are not a JSON object: {text!r}")
     unknown = set(options) - set(COMPONENT_OPTIONS)
     if unknown:
         raise ConfigError(f"{where}: unknown {COSIM_ANNOTATION} options {sorted(unknown)}; known: {COMPONENT_OPTIONS}")
+    kinds = {"solver": (dict,), "validate": (bool,), "isolate": (bool, type(None)), "map": (dict,),
+             "timeout": (int, float, type(None))}
+    for key, allowed in kinds.items():
+        if key in options and (not isinstance(options[key], allowed) or key == "timeout" and
+                               isinstance(options[key], bool)):
+            raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option {key} = {options[key]!r} is not "
+                              f"{' or '.join('null' if t is type(None) else t.__name__ for t in allowed)}")
+    if not all(isinstance(v, str) or isinstance(v, list) and len(v) == 2 for v in options.get("map", {}).values()):
+        raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option map = {options['map']!r} is not a map of names "
+                          "to 'name' or ['name', 'unit']")
     spec.interface = _interface(options.get("interface", spec.interface), where)
     spec.solver = dict(options.get("solver", {}))
     spec.validate = bool(options.get("validate", True))

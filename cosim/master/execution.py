@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
+from cosim.core.errors import ComponentError, CosimError, SimulationTerminated, locate
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
@@ -151,6 +151,7 @@ class Execution:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:
                 self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
+            alg.notes.extend(c.integration_note for c in self.system.components if hasattr(c, "integration_note"))
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
@@ -216,8 +217,7 @@ class Execution:
         except RunTimeout as exc:
             k = getattr(self, "_k", 0)
             if exc.time is None:
-                exc.time = exp.start + k * exp.step
-                exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {exp.n_steps})",)
+                locate(exc, exp.start + k * exp.step, f"step {k} of {exp.n_steps}")
             raise
 
     # the loop ----------------------------------------------------------------------------------------
@@ -319,8 +319,7 @@ class Execution:
     def _annotate(self, exc: CosimError) -> None:
         if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):
             k = self._k
-            exc.time = self.experiment.start + k * self.experiment.step
-            exc.args = (f"{exc.args[0]} at t = {exc.time:.6g} s (step {k} of {self.experiment.n_steps})",)
+            locate(exc, self.experiment.start + k * self.experiment.step, f"step {k} of {self.experiment.n_steps}")
 
 
 def _stop_time(request: SimulationTerminated, t0: float, t1: float) -> float:

@@ -87,7 +87,7 @@ SYSTEM_BOUND = HEAD + """  <ssd:System name="Root">
 """ + TAIL
 
 
-@pytest.mark.parametrize("shape", ["inline", "ssv", "ssv+ssm", "inline+inline-ssm"])
+@pytest.mark.parametrize("shape", ["inline", "ssv", "ssv+ssm", "inline+inline-ssm", "prefix"])
 def test_system_level_bindings_are_applied(package, shape):
     """OMSimulator writes the gain system's values on <ssd:System>: Gain1.k = 13, Gain1.u = 14, so y = 182."""
     files = {}
@@ -108,6 +108,9 @@ def test_system_level_bindings_are_applied(package, shape):
         bindings = ('<ssd:ParameterBindings><ssd:ParameterBinding source="resources/Root.ssv">'
                     '<ssd:ParameterMapping source="resources/Root.ssm"/></ssd:ParameterBinding>'
                     "</ssd:ParameterBindings>")
+    elif shape == "prefix":        # one gain's parameter set, bound to Gain1 on the system by its prefix
+        bindings = inline(("k", "Real", "13"), ("u", "Real", "14")).replace(
+            "<ssd:ParameterBinding>", '<ssd:ParameterBinding prefix="Gain1.">')
     else:                          # an inline ssm: 'in' is mapped (2 * 5 + 4 = 14), Gain1.k keeps its name
         mapping = ('<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
                    '<ssm:MappingEntry source="in" target="Gain1.u"><ssc:LinearTransformation factor="2.0" '
@@ -195,9 +198,20 @@ def test_nested_systems_are_flattened(package):
 
 
 def test_round_trip_of_a_nested_package(package, tmp_path):
-    """Import -> export -> import gives the same flat system, and the same CSV byte for byte."""
+    """Import -> export -> import gives the same system, and the same CSV byte for byte; the export keeps the
+    hierarchy (g inside system sub, reached through sub's connectors)."""
+    import xml.etree.ElementTree as ET
+
+    from cosim.formats.ssp_xml import NS
+
     first = load_ssp(package(NESTED, files={"resources/sink.ssv": SINK_SSV}))
-    again = load_ssp(export_ssp(first, tmp_path / "again.ssp"))
+    exported = export_ssp(first, tmp_path / "again.ssp")
+    root = ET.fromstring(zipfile.ZipFile(exported).read("SystemStructure.ssd"))
+    sub = root.find("ssd:System/ssd:Elements/ssd:System[@name='sub']", NS)
+    assert [c.get("name") for c in sub.findall("ssd:Elements/ssd:Component", NS)] == ["g"]
+    assert {(c.get("name"), c.get("kind")) for c in sub.findall("ssd:Connectors/ssd:Connector", NS)} == \
+        {("g.u", "input"), ("g.y", "output")}
+    again = load_ssp(exported)
     assert {n: s.parameters for n, s in again.components.items()} == \
         {n: s.parameters for n, s in first.components.items()}
     strip = lambda conns: sorted((c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0)) for c in conns)
@@ -245,6 +259,16 @@ CONNECTED = HEAD + """<ssd:System name="Root"><ssd:Elements>""" + gain("a") + ga
   <ssd:Connections><ssd:Connection startElement="a" startConnector="y" endElement="b" endConnector="u">
     <ssc:LinearTransformation factor="2.0"/></ssd:Connection></ssd:Connections></ssd:System>""" + TAIL
 
+
+
+def _ours(element: str) -> str:
+    """CONNECTED with our own experiment annotation holding `element`."""
+    return CONNECTED.replace('<ssc:Annotation type="org.openmodelica">',
+                             '<ssc:Annotation type="org.exo-cosim">' + element + "</ssc:Annotation>"
+                             '<ssc:Annotation type="org.openmodelica">').replace(
+        "xmlns:oms=", 'xmlns:cosim="https://github.com/exo-cosim/ssp-annotations" xmlns:oms=')
+
+
 MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('factor="2.0"', 'factor="two"'), r"line \d+: <ssc:LinearTransformation>: factor='two' is not a number"),
     (CONNECTED.replace(' startConnector="y"', ""), "attribute 'startConnector' is missing"),
@@ -275,6 +299,10 @@ MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('<ssd:Component name="a"', '<ssd:Component name="a" color="red"', 1),
      "attribute 'color' of ssd:Component is not supported"),
     (CONNECTED.replace('endElement="b"', 'endElement="c"'), "no element 'c' in the system"),
+    (CONNECTED.replace('name="k" kind="parameter"', 'name="kk" kind="parameter"', 1),
+     "connector 'kk' is not a variable of gain.fmu \\(did you mean 'k'"),
+    (CONNECTED.replace('name="y" kind="output"', 'name="y" kind="input"', 1),
+     "connector 'y' is declared kind='input', but gain.fmu has it as causality 'output'"),
     (CONNECTED.replace('name="b"', 'name="a"'), "a second element named 'a'"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="/etc/passwd"', 1), "absolute path"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="file:///tmp/gain.fmu"', 1), "a URI"),
@@ -283,6 +311,13 @@ MALFORMED = [   # (the ssd text, what the message must name)
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="resources/../../gain.fmu"', 1),
      "leads outside the package"),
     (CONNECTED.replace('source="resources/gain.fmu"', 'source="http://example.org/gain.fmu"', 1), "a URI"),
+    (_ours('<cosim:Output every="0"/>'), "every=0 must be >= 1"),
+    (_ours('<cosim:Output every="often"/>'), "every='often' is not an integer"),
+    (_ours('<cosim:Experiment order="a c"/>'), "order names 'c', which is not a component"),
+    (_ours("").replace("</ssd:Connectors>\n  <ssd:ElementGeometry",
+                       "</ssd:Connectors><ssd:Annotations><ssc:Annotation type=\"org.exo-cosim\"><cosim:Component "
+                       "options='{\"validate\": \"no\"}'/></ssc:Annotation></ssd:Annotations>\n  <ssd:ElementGeometry", 1),
+     "option validate = 'no' is not bool"),
     (CONNECTED.replace('<?xml version="1.0" encoding="UTF-8"?>',
                        '<?xml version="1.0"?><!DOCTYPE x [<!ENTITY e "e">]>'), "DOCTYPE"),
 ]
@@ -306,3 +341,80 @@ def test_a_symlink_out_of_an_unpacked_package_is_refused(tmp_path, build_test_fm
     (folder / "SystemStructure.ssd").write_text(CONNECTED)
     with pytest.raises(ConfigError, match="leads outside the package"):
         load_ssp(folder)
+
+
+DEEP = HEAD + """<ssd:System name="Root"><ssd:Elements>
+  <ssd:System name="A"><ssd:Connectors><ssd:Connector name="o" kind="output"><ssc:Real/></ssd:Connector></ssd:Connectors>
+    <ssd:Elements>
+      <ssd:System name="B"><ssd:Connectors><ssd:Connector name="o" kind="output"><ssc:Real/></ssd:Connector>
+        </ssd:Connectors><ssd:Elements>""" + gain("g1", inline(("offset", "Real", "2"))) + gain("g3") + """</ssd:Elements>
+        <ssd:Connections><ssd:Connection startElement="g1" startConnector="y" endConnector="o"/>
+          <ssd:Connection startElement="g1" startConnector="y" endElement="g3" endConnector="u"/></ssd:Connections>
+      </ssd:System></ssd:Elements>
+    <ssd:Connections><ssd:Connection startElement="B" startConnector="o" endConnector="o"/></ssd:Connections>
+  </ssd:System>
+  <ssd:System name="C"><ssd:Connectors><ssd:Connector name="i" kind="input"><ssc:Real/></ssd:Connector></ssd:Connectors>
+    <ssd:Elements>""" + gain("g2", inline(("k", "Real", "3"))) + """</ssd:Elements>
+    <ssd:Connections><ssd:Connection startConnector="i" endElement="g2" endConnector="u"/></ssd:Connections>
+  </ssd:System>
+  """ + gain("g4") + """
+</ssd:Elements><ssd:Connections>
+  <ssd:Connection startElement="A" startConnector="o" endElement="C" endConnector="i">
+    <ssc:LinearTransformation factor="0.5" offset="0.25"/></ssd:Connection>
+  <ssd:Connection startElement="A" startConnector="o" endElement="g4" endConnector="u"/>
+</ssd:Connections></ssd:System>""" + TAIL
+
+
+def test_two_levels_deep_and_back(package, tmp_path):
+    """A.B.g1 feeds C.g2 through three system connectors (x 0.5 + 0.25), A.B.g3 inside B and g4 at the root:
+    g2.y = 3 (0.5 * 2 + 0.25) = 3.75; exported and imported again, the same connections and CSV bytes."""
+    first = load_ssp(package(DEEP))
+    strip = lambda conns: sorted((c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0)) for c in conns)
+    assert strip(first.connections) == [("A.B.g1.y", "A.B.g3.u", 1.0, 0.0), ("A.B.g1.y", "C.g2.u", 0.5, 0.25),
+                                        ("A.B.g1.y", "g4.u", 1.0, 0.0)]
+    again = load_ssp(export_ssp(first, tmp_path / "deep.ssp"))
+    assert strip(again.connections) == strip(first.connections)
+    a = first.execution(csv=tmp_path / "a.csv").execute()
+    again.execution(csv=tmp_path / "b.csv").execute()
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    assert pd.read_csv(tmp_path / "a.csv")["C.g2.y"].iloc[-1] == 3.75 and a.rows == 11
+
+
+def test_map_transformations_in_a_parameter_mapping(package):
+    """ssc:IntegerMappingTransformation and BooleanMappingTransformation tables of ssc:MapEntry: 2 -> 4 and
+    false -> true; one source feeding two targets; a value the table lacks is an error naming it."""
+    mapping = ('<ssd:ParameterMapping><ssm:ParameterMapping version="1.0">'
+               '<ssm:MappingEntry source="n" target="Gain1.n_substeps"><ssc:IntegerMappingTransformation>'
+               '<ssc:MapEntry source="1" target="3"/><ssc:MapEntry source="2" target="4"/>'
+               "</ssc:IntegerMappingTransformation></ssm:MappingEntry>"
+               '<ssm:MappingEntry source="on" target="Gain1.flag"><ssc:BooleanMappingTransformation>'
+               '<ssc:MapEntry source="false" target="true"/></ssc:BooleanMappingTransformation></ssm:MappingEntry>'
+               '<ssm:MappingEntry source="gain" target="Gain1.k"/><ssm:MappingEntry source="gain" target="Gain1.u"/>'
+               "</ssm:ParameterMapping></ssd:ParameterMapping>")
+    bindings = inline(("n", "Integer", "2"), ("on", "Boolean", "false"), ("gain", "Real", "3"), mapping=mapping)
+    params = load_ssp(package(SYSTEM_BOUND.format(bindings=bindings))).components["Gain1"].parameters
+    assert params == {"n_substeps": 4, "flag": True, "k": 3.0, "u": 3.0}
+    without_flag = bindings.replace('<ssv:Parameter name="on"><ssv:Boolean value="false"/></ssv:Parameter>', "")
+    without_flag = without_flag[:without_flag.index('<ssm:MappingEntry source="on"')] + \
+        without_flag[without_flag.index('<ssm:MappingEntry source="gain" target="Gain1.k"/>'):]
+    np.testing.assert_array_equal(cli_run(package(SYSTEM_BOUND.format(bindings=without_flag), "ok.ssp"))["Gain1.y"],
+                                  9.0)
+    unmapped = bindings.replace('<ssv:Integer value="2"/>', '<ssv:Integer value="7"/>')
+    with pytest.raises(ConfigError, match="no ssc:MapEntry for the value 7"):
+        load_ssp(package(SYSTEM_BOUND.format(bindings=unmapped), "bad.ssp"))
+
+
+def test_root_connectors_without_a_value_are_noted(package, capsys):
+    """OMSimulator's packages give the root system connectors: an input nothing drives leaves Gain1.u at its
+    start (y = 13 * 0), a bound parameter connector that feeds nothing has no effect; both are said."""
+    ssd = HEAD + """<ssd:System name="Root"><ssd:Connectors>
+        <ssd:Connector name="Input_1" kind="input"><ssc:Real/></ssd:Connector>
+        <ssd:Connector name="spare" kind="parameter"><ssc:Real/></ssd:Connector></ssd:Connectors>
+      """ + inline(("Gain1.k", "Real", "13"), ("spare", "Real", "-40")) + "<ssd:Elements>" + gain("Gain1") + \
+        """</ssd:Elements><ssd:Connections><ssd:Connection startConnector="Input_1" endElement="Gain1" endConnector="u"/>
+      </ssd:Connections></ssd:System>""" + TAIL
+    df = cli_run(package(ssd))
+    out = capsys.readouterr().out
+    assert "Gain1.u is connected to the system connector Input_1, which nothing drives" in out
+    assert "spare = -40.0 is bound to a system connector that feeds no component" in out
+    np.testing.assert_array_equal(df["Gain1.y"], 0.0)
