@@ -21,6 +21,7 @@ from typing import Any, Callable
 from cosim.core.codegen import compile_function
 from cosim.core.python_component import PythonComponent
 from cosim.core.errors import ConfigError, did_you_mean, nearby_files
+from cosim.core.files import special_file
 
 INTERPOLATIONS = ("hold", "linear")
 
@@ -29,6 +30,8 @@ def read_table(path: Path, where: str):
     """The file `path` as a pandas DataFrame (CSV, or Parquet when pyarrow is installed)."""
     import pandas as pd
 
+    if special_file(path):
+        raise ConfigError(f"{where}: data file {str(path)!r} is {special_file(path)}, not a regular file")
     if not path.is_file():
         raise ConfigError(f"{where}: data file {str(path)!r} not found"
                           f"{nearby_files(path, ('.csv', '.parquet', '.pq', '.txt'))}")

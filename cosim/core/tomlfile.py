@@ -6,10 +6,14 @@ from pathlib import Path
 from typing import Any
 
 from cosim.core.errors import ConfigError, nearby_files
+from cosim.core.files import special_file
 
 
 def read_toml(path: Path, what: str = "file") -> dict:
     """Parse a TOML file; syntax errors name the file, line and column."""
+    kind = special_file(path)
+    if kind:
+        raise ConfigError(f"{str(path)!r} is {kind}, not a regular file; give a TOML {what}")
     try:
         with open(path, "rb") as f:
             return tomllib.load(f)

@@ -137,6 +137,8 @@ def check_entries(zf: zipfile.ZipFile, path: Path, where: str = "") -> None:
 def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> None:
     """Refuse a path that is missing or is not a regular file (a folder, a device such as /dev/zero, a FIFO,
     a socket): reading one could block forever or never end."""
+    from cosim.core.files import special_file      # here: fmus.build imports this module and nothing more
+
     try:
         mode = path.stat().st_mode
     except FileNotFoundError:
@@ -145,9 +147,8 @@ def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> N
         raise FMUError(f"{where}{what} {str(path)!r} cannot be read ({exc.strerror or exc})") from None
     if stat.S_ISDIR(mode):
         raise FMUError(f"{where}{str(path)!r} is a folder; give the {what.split()[0]} file")
-    if not stat.S_ISREG(mode):
-        kind = ("a FIFO (named pipe)" if stat.S_ISFIFO(mode) else "a device" if stat.S_ISCHR(mode) or
-                stat.S_ISBLK(mode) else "a socket" if stat.S_ISSOCK(mode) else "not a regular file")
+    kind = special_file(path)
+    if kind:
         raise FMUError(f"{where}{str(path)!r} is {kind}, not a regular file; give the {what.split()[0]} file")
 
 

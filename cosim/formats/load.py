@@ -7,6 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from cosim.core.errors import ConfigError
+from cosim.core.files import special_file
 from cosim.formats.fmu_scenario import is_fmu, load_fmu
 from cosim.formats.scenario import Scenario
 from cosim.formats.ssp_import import is_ssp, load_ssp
@@ -18,6 +20,9 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None, stop_time: f
     """The scenario at `path`: an .ssp package, an .ssd file or a folder holding SystemStructure.ssd (SSP 1.0), an
     .fmu alone on its DefaultExperiment (cosim.formats.fmu_scenario), else a TOML scenario file. `overrides` maps 'component.variable' to a value (--set); `stop_time` replaces
     the file's stop time; `isolate` = True runs every FMU in its own process."""
+    kind = special_file(path)
+    if kind:       # reading it could block or never end
+        raise ConfigError(f"{str(path)!r} is {kind}, not a regular file; give a scenario file (.toml, .ssp, .fmu)")
     if is_fmu(path):
         return load_fmu(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     if is_ssp(path):

@@ -172,6 +172,28 @@ def test_a_device_a_fifo_or_a_folder_as_fmu_is_refused_and_never_hangs(target, c
     assert {"/dev/zero": "is a device", "fifo": "is a FIFO", "folder": "is a folder"}[target] in err, err
 
 
+@pytest.mark.skipif(not hasattr(os, "mkfifo"), reason="needs FIFOs")
+@pytest.mark.parametrize("where", ["scenario", "ssp", "config", "data"])
+def test_a_device_or_a_fifo_as_any_other_input_is_refused_and_never_hangs(where, tmp_path, capsys):
+    fifo = tmp_path / ("pipe.ssp" if where == "ssp" else "pipe.toml")
+    os.mkfifo(fifo)
+    path = tmp_path / "s.toml"
+    path.write_text(EXP + ('[components.c]\nconfig = "pipe.toml"\n' if where == "config" else
+                           '[components.d]\nsource = "/dev/zero"\n'))
+    argv = ["validate", str(fifo if where in ("scenario", "ssp") else path)]
+    result: list = []
+    worker = threading.Thread(target=lambda: result.append(cosim(capsys, *argv)), daemon=True)
+    worker.start()
+    worker.join(20)
+    if worker.is_alive():
+        with open(fifo, "wb"):
+            pass
+        pytest.fail(f"cosim validate with a {where} that never ends hangs")
+    code, err = result[0]
+    assert code == 2, err
+    assert ("is a device" if where == "data" else "is a FIFO") in err, err
+
+
 # entries Python cannot read ----------------------------------------------------------------------------
 def _flagged(src: Path, dst: Path, entry: str, flag: int = 0, method: int | None = None) -> Path:
     """A copy of `src` whose central directory says `entry` is encrypted (flag bit 0) or uses `method`."""
