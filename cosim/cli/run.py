@@ -83,7 +83,6 @@ def _number(text: str) -> bool:
 
 def cmd_run(args: argparse.Namespace) -> int:
     from cosim.core.interrupts import exit_code
-    from cosim.formats.load import load
     from cosim.master.timeout import RunTimeout, WallClockLimit
 
     _expect_kind(args.scenario, "run")
@@ -93,25 +92,15 @@ def cmd_run(args: argparse.Namespace) -> int:
     limit = WallClockLimit(args.timeout, time.perf_counter())      # loading many FMUs counts too
     limit.arm()
     try:
-        sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
-                  isolate=True if args.isolate_all else None)
-        _command_line_options(sc, args)
-        csv = Path(args.output) if args.output else sc.csv_path()
-        csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
-                            "-o" if args.output else "[output] csv")
-        factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
-        if factor is not None:
-            if not (math.isfinite(factor) and factor > 0):
-                raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as "
-                                  "fast)")
-            sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
-        execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+        sc, csv, execution = _prepare(args)
     except RunTimeout as exc:
         print(f"error: {exc} while loading {args.scenario} (--timeout)", file=sys.stderr)
         return EXIT_TIMEOUT
     finally:
         limit.disarm()
-    units = {f"{c.name}.{n}": v.unit for c in execution.system.components for n, v in c.variables.items() if v.unit}
+    from cosim.studies.plots import signal_kinds
+
+    units, steps = signal_kinds(execution.system.components)
     execution.timeout, execution.timeout_since = args.timeout, limit.since
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = interrupted = False
@@ -129,7 +118,7 @@ def cmd_run(args: argparse.Namespace) -> int:
         return exit_code(exc)
     finally:
         rows = execution.recorder.rows_written
-        if not ok and execution.result.terminated is None:
+        if (rows or interrupted) and not ok and execution.result.terminated is None:
             why = "the interruption" if interrupted else "the failure"
             print(f"{plural(rows, 'row')} computed before {why} {'is' if rows == 1 else 'are'} in {csv}",
                   file=sys.stderr)
@@ -140,8 +129,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot:
         from cosim.studies.plots import plot_csv
 
-        print(f"  plot -> {shown(plot_csv(csv, units=units))}")
+        print(f"  plot -> {shown(plot_csv(csv, units=units, steps=steps))}")
     return 0
+
+
+def _prepare(args: argparse.Namespace):
+    """The scenario, its CSV path and its execution, with the command line's options applied."""
+    from cosim.formats.load import load
+
+    sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
+              isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
+    csv = Path(args.output) if args.output else sc.csv_path()
+    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+                        "-o" if args.output else "[output] csv")
+    factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
+    if factor is not None:
+        if not (math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
+        sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
+    return sc, csv, sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
 
 
 def add_no_validate(parser: argparse.ArgumentParser) -> None:
