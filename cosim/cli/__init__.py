@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    with interrupts.handled():      # SIGTERM and SIGHUP end a command as Ctrl-C does: files whole, temp removed
+    with interrupts.handled(end_stuck=True):   # SIGTERM and SIGHUP end a command as Ctrl-C does
         try:
             argv = run.real_time_spelling(sys.argv[1:] if argv is None else list(argv))
             args = build_parser().parse_args(argv)

@@ -8,9 +8,11 @@ raise_pending() (between two steps) or when it ends. A signal raised inside a ct
 dropped by ctypes, and one raised half-way through a chunk of CSV text would have it written twice.
 
 A signal the main thread does not take within GRACE seconds means it is inside a call into C that does not return
-(an FMU's doStep that hangs): the watchdog thread, woken through signal.set_wakeup_fd, runs the emergency hooks
+(an FMU's doStep that hangs): the watchdog thread, woken through signal.set_wakeup_fd, then runs the emergency hooks
 (the recorder writes its complete rows and names the call; temporary folders are removed), prints what happened
-and ends the process with the signal's exit code (124 for the time limit).
+and ends the process with the signal's exit code (124 for the time limit), under the CLI (handled(end_stuck=True)).
+A signal taken but held for HELD_GRACE seconds (Python code looping inside a held block) is raised in the main
+thread by the watchdog.
 """
 from __future__ import annotations
 
@@ -53,7 +55,7 @@ class _Overdue(KeyboardInterrupt):
 
 
 # held blocks ----------------------------------------------------------------------------------------------------
-_state: dict[str, Any] = {"depth": 0, "pending": None, "taken": 0}
+_state: dict[str, Any] = {"depth": 0, "pending": None, "taken": 0, "end_stuck": False}
 _emergency: list[Callable[[], str | None]] = []
 
 
@@ -111,12 +113,15 @@ _installed: list[Any] = []
 
 
 @contextmanager
-def handled() -> Iterator[None]:
+def handled(end_stuck: bool = False) -> Iterator[None]:
     """Our handlers for SIGINT, SIGTERM and SIGHUP (where Python's defaults are in place) and the watchdog, for the
-    duration of the block; nothing outside the main thread or inside another handled() block."""
+    duration of the block; nothing outside the main thread or inside another handled() block. `end_stuck`: the
+    watchdog ends the process when the main thread is stuck in C (the CLI; a sweep's worker leaves that to its
+    master, which replaces it)."""
     if _installed or threading.current_thread() is not threading.main_thread():
         yield
         return
+    _state["end_stuck"] = end_stuck
     previous = {}
     for signum in ENDING:
         current = signal.getsignal(signum)
@@ -187,7 +192,7 @@ class _Watchdog:
             deadline = time.monotonic() + GRACE
             while _state["taken"] == seen and time.monotonic() < deadline:
                 time.sleep(0.02)
-            if _state["taken"] == seen:
+            if _state["taken"] == seen and _state["end_stuck"]:
                 _end_process(ending[0])
             seen = _state["taken"]
             deadline = time.monotonic() + HELD_GRACE

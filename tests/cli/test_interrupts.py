@@ -84,31 +84,26 @@ def _lines(csv: Path) -> int:
         return 0
 
 
-def _trial(scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path,
+def _trial(spawn, scenario: Path, options: list[str], kind: str, moment: float, csv: Path, tmp: Path,
            ready: int = 2, grace: float = 2.0) -> tuple[int, str]:
     """One interrupted run: the signal `moment` s after the CSV has `ready` lines (2: the first chunk of rows is out),
     or --timeout `moment`."""
     env = {**os.environ, "TMPDIR": str(tmp), "COSIM_INTERRUPT_GRACE": str(grace)}
     extra = ["--timeout", f"{moment:.3f}"] if kind == "timeout" else []
-    run = subprocess.Popen([*COSIM, "run", str(scenario), *options, *extra, "-o", str(csv), "--quiet"], cwd=ROOT,
-                           stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True,
-                           env=env, start_new_session=True)
-    try:
-        if kind != "timeout":
-            deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and run.poll() is None and _lines(csv) < ready:
-                time.sleep(0.01)
-            time.sleep(moment)
-            os.killpg(run.pid, getattr(signal, kind))     # the whole group, as a terminal does (isolated workers too)
-        _, err = run.communicate(timeout=60)
-    finally:
-        if run.poll() is None:
-            run.kill()
-            run.wait()
+    run = spawn([*COSIM, "run", str(scenario), *options, *extra, "-o", str(csv), "--quiet"], cwd=ROOT,
+                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, stdin=subprocess.DEVNULL, text=True, env=env,
+                start_new_session=True)
+    if kind != "timeout":
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and run.poll() is None and _lines(csv) < ready:
+            time.sleep(0.01)
+        time.sleep(moment)
+        os.killpg(run.pid, getattr(signal, kind))     # the whole group, as a terminal does (isolated workers too)
+    _, err = run.communicate(timeout=60)
     return run.returncode, err
 
 
-def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scenarios, tmp_path):
+def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scenarios, tmp_path, spawn):
     rng = random.Random(23)
     trials = []
     for path, (scenario, options) in scenarios.items():
@@ -118,7 +113,7 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
     temp = tmp_path / "tmp"
     temp.mkdir()
     with ThreadPoolExecutor(4) as pool:
-        outcomes = list(pool.map(lambda t: _trial(t[1], t[2], t[3], t[4], t[5], temp), trials))
+        outcomes = list(pool.map(lambda t: _trial(spawn, *t[1:], temp), trials))
     reached: dict[str, float] = {}
     for (path, _, _, kind, moment, csv), (code, err) in zip(trials, outcomes):
         what = f"{path}, {kind} at {moment:.2f} s: {err}"
@@ -179,19 +174,35 @@ def test_the_kernel_takes_the_time_limit_between_two_steps_of_one_long_call(buil
 
 
 @pytest.mark.parametrize("kind", ["timeout", "SIGINT"])
-def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, kind):
+def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, spawn, kind):
     """The crasher FMU spins forever in doStep from t = 0.5 s, in process: the signal cannot be taken, so the
     watchdog (its grace cut to 0.5 s here) writes the rows, names the call, removes the extracted FMU and ends the
     run (124 / 130)."""
     scenario = tmp_path / "hang.toml"
+    crasher = build_test_fmu("crasher").as_posix()
     scenario.write_text(f'[experiment]\nstop = 10.0\nstep = 0.01\n[components.c]\n'
-                        f'fmu = "{build_test_fmu("crasher").as_posix()}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
+                        f'fmu = "{crasher}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
     csv, temp = tmp_path / "out.csv", tmp_path / "tmp"
     temp.mkdir()
-    code, err = _trial(scenario, [], kind, 1.0, csv, temp, ready=1, grace=0.5)
+    code, err = _trial(spawn, scenario, [], kind, 1.0, csv, temp, ready=1, grace=0.5)
     assert code == EXPECTED[kind][0], err
     assert "component 'c' did not return from fmi2DoStep at t = 0.49 s" in err and "isolate = true" in err, err
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
     assert times == pytest.approx([0.01 * k for k in range(50)])
     assert "the 50 rows computed before it are in" in err
+    assert not list(temp.iterdir())
+
+
+def test_the_time_limit_covers_loading_many_fmus(build_test_fmu, tmp_path):
+    """300 FMUs to check, extract and load take far longer than --timeout 0.3: the command stops while loading."""
+    lag = build_test_fmu("first_order_lag").as_posix()
+    scenario = tmp_path / "many.toml"
+    scenario.write_text("[experiment]\nstop = 1.0\nstep = 0.01\n"
+                        + "".join(f'[components.lag{i}]\nfmu = "{lag}"\n' for i in range(300)))
+    temp = tmp_path / "tmp"
+    temp.mkdir()
+    done = subprocess.run([*COSIM, "run", str(scenario), "--timeout", "0.3", "-o", str(tmp_path / "out.csv")],
+                          cwd=ROOT, capture_output=True, text=True, timeout=300, env={**os.environ, "TMPDIR": str(temp)})
+    assert done.returncode == 124, done.stderr
+    assert "time limit of 0.3 s (wall clock) while loading" in done.stderr and "Traceback" not in done.stderr
     assert not list(temp.iterdir())
