@@ -2,8 +2,9 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
-from cosim.cli.options import _output_file, add_set, overrides, overrides_from, plural, shown
+from cosim.cli.options import _not_an_input, _output_file, add_set, overrides, overrides_from, plural, shown
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -29,7 +30,7 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     from cosim.formats.ssp_export import export_ssp
 
     sc = load(args.scenario, overrides=overrides_from(args))
-    out = export_ssp(sc, _output_file(args.output, suffix=".ssp"), parameter_values="ssv" if args.ssv else "inline",
+    out = export_ssp(sc, _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp"), parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
     print(f"wrote {shown(out)} ({plural(len(sc.components), 'component')}, "
           f"{plural(len(sc.connections), 'connection')})")
@@ -39,7 +40,10 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
 def cmd_export_fmu(args: argparse.Namespace) -> int:
     from cosim.formats.fmu_export import export_component
 
-    out = export_component(args.component, _output_file(args.output, suffix=".fmu"),
+    module = args.component.partition(":")[0]
+    target = _not_an_input(_output_file(args.output, suffix=".fmu"), [Path(module)] if module.endswith(".py") else [],
+                           suffix=".fmu")
+    out = export_component(args.component, target,
                            parameters=overrides(args.set, "param=value"))
     print(f"wrote {out}")
     return 0

@@ -69,14 +69,14 @@ def _writable(path: Path, option: str) -> None:
         path.unlink(missing_ok=True)
 
 
-def _not_an_input(path: Path, inputs: list[Path], option: str = "-o") -> Path:
-    """Refuse an output file that is one of the run's inputs (the scenario, a config, an FMU, a data file):
-    writing there would destroy it."""
+def _not_an_input(path: Path, inputs: list[Path], option: str = "-o", suffix: str = ".csv") -> Path:
+    """Refuse an output file that is one of the command's inputs (the scenario, a config, an FMU, a data file, a
+    module): writing there would destroy it."""
     target = path.resolve()
     for f in inputs:
-        if Path(f).resolve() == target:
-            raise ConfigError(f"{option} {shown(path)}: is an input of the run (it would be overwritten); give "
-                              "another file name, e.g. " + shown(path.with_name(path.stem + "-results.csv")))
+        if Path(f).resolve() == target or target.exists() and Path(f).exists() and target.samefile(f):  # hard links
+            raise ConfigError(f"{option} {shown(path)}: is an input file (it would be overwritten); give another "
+                              "file name, e.g. " + shown(path.with_name(f"{path.stem}-out{suffix}")))
     return path
 
 

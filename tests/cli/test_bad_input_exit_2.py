@@ -4,6 +4,7 @@ goes (every boolean key), a step count beyond what a run can count, `parameters 
 `seed = -1`, an output file that cannot be written."""
 from __future__ import annotations
 
+import os
 import shutil
 from pathlib import Path
 
@@ -48,7 +49,7 @@ def test_an_output_file_naming_an_input_is_refused_and_the_input_is_untouched(ta
               "module": tmp_path / "comps.py"}[target]
     before = victim.read_bytes()
     err = exit_2(capsys, "run", str(path), "-o", str(victim), "--quiet")
-    assert f"-o {victim}: is an input of the run" in err
+    assert f"-o {victim}: is an input file" in err
     assert victim.read_bytes() == before
 
 
@@ -58,14 +59,37 @@ def test_an_output_file_naming_the_ssp_package_or_an_fmu_in_its_folder_is_refuse
     ssp = tmp_path / "g.ssp"
     assert main(["export-ssp", str(scenario), "-o", str(ssp)]) == 0
     before = ssp.read_bytes()
-    assert "is an input of the run" in exit_2(capsys, "run", str(ssp), "-o", str(ssp), "--quiet")
+    assert "is an input file" in exit_2(capsys, "run", str(ssp), "-o", str(ssp), "--quiet")
     assert ssp.read_bytes() == before
     folder = tmp_path / "unpacked"
     shutil.unpack_archive(ssp, folder, "zip")
     fmu = next((folder / "resources").glob("*.fmu"))
     before = fmu.read_bytes()
-    assert "is an input of the run" in exit_2(capsys, "run", str(folder), "-o", str(fmu), "--quiet")
+    assert "is an input file" in exit_2(capsys, "run", str(folder), "-o", str(fmu), "--quiet")
     assert fmu.read_bytes() == before
+
+
+def test_an_export_never_overwrites_its_input(tmp_path, build_test_fmu, capsys):
+    fmu = shutil.copy(build_test_fmu("gain"), tmp_path / "gain.fmu")
+    scenario = tmp_path / "g.toml"
+    scenario.write_text('[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\nfmu = "gain.fmu"\n')
+    shutil.copy(TESTS / "pycomps.py", tmp_path / "comps.py")
+    before = {p: p.read_bytes() for p in (Path(fmu), scenario, tmp_path / "comps.py")}
+    assert "is an input file" in exit_2(capsys, "export-ssp", str(scenario), "-o", str(fmu))
+    assert "is an input file" in exit_2(capsys, "export-ssp", str(scenario), "-o", str(scenario))
+    assert "is an input file" in exit_2(capsys, "export-fmu", f"{tmp_path / 'comps.py'}:Constant", "-o",
+                                        str(tmp_path / "comps.py"))
+    assert all(p.read_bytes() == data for p, data in before.items())
+
+
+@pytest.mark.parametrize("link", ["symlink", "hardlink"])
+def test_an_output_file_that_is_a_link_to_an_input_is_refused(link, tmp_path, capsys):
+    path = scenario(tmp_path)
+    alias = tmp_path / "out.csv"
+    (os.symlink if link == "symlink" else os.link)(path, alias)
+    before = path.read_bytes()
+    assert "is an input file" in exit_2(capsys, "run", str(path), "-o", str(alias), "--quiet")
+    assert path.read_bytes() == before
 
 
 def test_output_csv_naming_the_scenario_is_refused(tmp_path, capsys):
