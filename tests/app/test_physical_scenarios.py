@@ -1,4 +1,4 @@
-"""scenarios/*_physical.toml: the paper's cases with the physical plant (fmus/servo_cylinder) in place of the
+"""scenarios/*_physical.toml: the paper's simulation and rig cases with the physical plant (fmus/servo_cylinder) in place of the
 reduced one, everything else equal; and the loop on it records what the reduced plant cannot show."""
 from __future__ import annotations
 
@@ -12,7 +12,8 @@ from cosim.master.simulation import run_scenario
 from paths import ROOT
 
 SCEN = ROOT / "scenarios"
-CASES = ["paper_smc_2hz", "paper_smc_10hz", "paper_rbf_2hz", "paper_rbf_10hz"]
+CASES = ["paper_smc_2hz", "paper_smc_10hz", "paper_rbf_2hz", "paper_rbf_10hz",
+         "rig_smc_2hz", "rig_smc_10hz", "rig_rbf_2hz", "rig_rbf_10hz"]
 EXTRA_OUTPUTS = ["plant.p_1", "plant.p_2", "plant.valid"]
 
 
