@@ -30,7 +30,8 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     from cosim.formats.ssp_export import export_ssp
 
     sc = load(args.scenario, overrides=overrides_from(args))
-    out = export_ssp(sc, _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp"), parameter_values="ssv" if args.ssv else "inline",
+    target = _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
+    out = export_ssp(sc, target, parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
     print(f"wrote {shown(out)} ({plural(len(sc.components), 'component')}, "
           f"{plural(len(sc.connections), 'connection')})")

@@ -21,7 +21,7 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree
 
-from cosim.core.errors import FMUError, nearby_files
+from cosim.core.errors import ConfigError, FMUError, nearby_files
 
 ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
 
@@ -91,9 +91,7 @@ def limit(variable: str) -> int:
         return LIMITS[variable]
     match = re.fullmatch(r"\s*(\d+(?:\.\d+)?)\s*([a-zA-Z]*)\s*", text)
     unit = match.group(2).lower() if match else None
-    if match is None or unit not in _UNITS or (unit and variable.endswith("RATIO")):
-        from cosim.core.errors import ConfigError
-
+    if match is None or unit not in _UNITS or (unit and variable.endswith("RATIO")) or not float(match.group(1)) > 0:
         raise ConfigError(f"{variable}={text!r}: give a positive number" + (
             "" if variable.endswith("RATIO") else " of bytes, optionally with KiB, MiB, GiB or TiB (e.g. 4GiB)"))
     return int(float(match.group(1)) * _UNITS[unit])
@@ -134,7 +132,7 @@ def check_entries(zf: zipfile.ZipFile, path: Path, where: str = "") -> None:
         raise FMUError(f"{where}{str(path)!r}: " + _too_big(total, "COSIM_ARCHIVE_MAX_TOTAL", "the archive unpacks to"))
 
 
-def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> None:
+def check_regular_file(path: Path, where: str = "") -> None:
     """Refuse a path that is missing or is not a regular file (a folder, a device such as /dev/zero, a FIFO,
     a socket): reading one could block forever or never end."""
     from cosim.core.files import special_file      # here: fmus.build imports this module and nothing more
@@ -142,14 +140,14 @@ def check_regular_file(path: Path, where: str = "", what: str = "FMU file") -> N
     try:
         mode = path.stat().st_mode
     except FileNotFoundError:
-        raise FMUError(f"{where}{what} {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}") from None
+        raise FMUError(f"{where}FMU file {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}") from None
     except OSError as exc:
-        raise FMUError(f"{where}{what} {str(path)!r} cannot be read ({exc.strerror or exc})") from None
+        raise FMUError(f"{where}FMU file {str(path)!r} cannot be read ({exc.strerror or exc})") from None
     if stat.S_ISDIR(mode):
-        raise FMUError(f"{where}{str(path)!r} is a folder; give the {what.split()[0]} file")
+        raise FMUError(f"{where}{str(path)!r} is a folder; give the .fmu file")
     kind = special_file(path)
     if kind:
-        raise FMUError(f"{where}{str(path)!r} is {kind}, not a regular file; give the {what.split()[0]} file")
+        raise FMUError(f"{where}{str(path)!r} is {kind}, not a regular file; give the .fmu file")
 
 
 def check_container(path: str | Path, name: str | None = None) -> None:

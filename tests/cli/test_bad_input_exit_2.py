@@ -55,7 +55,8 @@ def test_an_output_file_naming_an_input_is_refused_and_the_input_is_untouched(ta
 
 def test_an_output_file_naming_the_ssp_package_or_an_fmu_in_its_folder_is_refused(tmp_path, build_test_fmu, capsys):
     scenario = tmp_path / "g.toml"
-    scenario.write_text(f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\nfmu = "{build_test_fmu("gain").as_posix()}"\n')
+    scenario.write_text('[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\n'
+                        f'fmu = "{build_test_fmu("gain").as_posix()}"\n')
     ssp = tmp_path / "g.ssp"
     assert main(["export-ssp", str(scenario), "-o", str(ssp)]) == 0
     before = ssp.read_bytes()
@@ -144,7 +145,8 @@ def test_a_step_count_beyond_what_a_run_can_count_is_refused_not_wrapped(tmp_pat
 
 # values of the wrong kind ------------------------------------------------------------------------------
 @pytest.mark.parametrize("text, words", [
-    (BASE.format(experiment="", src="parameters = 3\n", lag="", tail=""), "[components.src]: parameters must be a table"),
+    (BASE.format(experiment="", src="parameters = 3\n", lag="", tail=""),
+     "[components.src]: parameters must be a table"),
     (BASE.format(experiment="", src="", lag="", tail="[[events]]\ntime = 0.01\nset = 3\n"),
      "events[0] must be a table"),
     ("components = 3\n", "[components] must be a table"),

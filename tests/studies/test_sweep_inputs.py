@@ -109,7 +109,8 @@ def test_a_sweep_of_an_ssp_package_resumes_without_rerunning(tmp_path, build_tes
     from cosim.cli import main
 
     scenario = tmp_path / "g.toml"
-    scenario.write_text(f'[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\nfmu = "{build_test_fmu("gain").as_posix()}"\n')
+    scenario.write_text('[experiment]\nstop = 0.1\nstep = 0.01\n[components.g]\n'
+                        f'fmu = "{build_test_fmu("gain").as_posix()}"\n')
     assert main(["export-ssp", str(scenario), "-o", str(tmp_path / "g.ssp")]) == 0
     sw = Sweep(tmp_path / "g.ssp", grid={"g.k": [1.0, 2.0]}, metrics={"y": "last(g.y)"})
     run_sweep(sw, out_dir=tmp_path / "out")
