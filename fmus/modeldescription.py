@@ -23,7 +23,7 @@ TYPE_ALIASES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32"
 FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
 C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "bool"}
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
-RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate", "next_event_time")
+RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate", "next_event_time", "step_event")
 C_KEYWORDS = frozenset(
     "auto break case char const continue default do double else enum extern float for goto if inline int long "
     "register restrict return short signed sizeof static struct switch typedef union unsigned void volatile "
@@ -348,6 +348,7 @@ typedef struct Model {{
     char message[MODEL_MESSAGE_SIZE];
     bool terminate;
     double next_event_time;
+    bool step_event;
 }} Model;
 
 #ifdef MODEL_GLUE
@@ -453,7 +454,8 @@ def fmi2_model_description(spec: ModelSpec, source_files: list[str]) -> str:
            f'<fmiModelDescription fmiVersion="2.0"{_attrs(modelName=spec.name, guid=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
            f' variableNamingConvention="structured" numberOfEventIndicators="{len(spec.event_indicators)}">']
     if spec.model_exchange:
-        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} completedIntegratorStepNotNeeded="true"'
+        not_needed = "false" if spec.has_events else "true"   # a model with events may ask for a step event
+        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} completedIntegratorStepNotNeeded="{not_needed}"'
                    f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true">{sources}</ModelExchange>')
     if spec.co_simulation:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canHandleVariableCommunicationStepSize="true"'

@@ -433,7 +433,7 @@ fmi2Status fmi2CompletedIntegratorStep(fmi2Component c, fmi2Boolean noSetFMUStat
         return fmi2Error;
     fmi2Status status = finish(inst, core_evaluate(&inst->core));   /* the model may ask to terminate */
     if (enterEventMode)
-        *enterEventMode = fmi2False;
+        *enterEventMode = inst->core.m.step_event ? fmi2True : fmi2False;
     if (terminateSimulation)
         *terminateSimulation = inst->core.m.terminate ? fmi2True : fmi2False;
     return status;

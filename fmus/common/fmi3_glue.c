@@ -588,7 +588,7 @@ fmi3Status fmi3CompletedIntegratorStep(fmi3Instance instance, fmi3Boolean noSetF
     if (!allowed(inst, "fmi3CompletedIntegratorStep", PHASE_CONTINUOUS))
         return fmi3Error;
     fmi3Status status = finish(inst, core_evaluate(&inst->core));   /* the model may ask to terminate */
-    if (enterEventMode) *enterEventMode = fmi3False;
+    if (enterEventMode) *enterEventMode = inst->core.m.step_event ? fmi3True : fmi3False;
     if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     return status;
 }

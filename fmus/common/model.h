@@ -55,6 +55,8 @@
  *                                    completedIntegratorStep and the discrete-state update
  *       double next_event_time;      model exchange with events: the next time event, set by
  *                                    model_event (a value <= time: none)
+ *       bool   step_event;           model exchange with events: set in model_outputs to ask for event
+ *                                    mode at the next completed integrator step (cleared after model_event)
  *   } Model;
  *
  * Field names are the variable names with every run of characters that are not letters, digits

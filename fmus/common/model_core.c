@@ -250,6 +250,7 @@ int core_event(ModelCore *c, bool *states_changed, double *next_time)
 #if MODEL_HAS_EVENTS
     if (status < MODEL_ERROR) {
         status = worst(status, model_event(&c->m));
+        c->m.step_event = false;
         *states_changed = true;   /* model_event may re-initialise states (a bounce): say so, always */
         c->dirty = true;
         if (status < MODEL_ERROR)

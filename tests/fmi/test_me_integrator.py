@@ -112,6 +112,22 @@ def test_time_event_on_and_between_communication_points(me_only, version, step):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
+@pytest.mark.parametrize("step, when", [(0.1, 0.4), (0.04, 0.36)])
+def test_step_event_at_the_first_communication_point_it_is_asked_at(me_only, version, step, when):
+    """timed_decay asks for event mode from completedIntegratorStep from t_step = 0.33 s on: the wrapper calls it
+    at every communication point, so the step event is handled at the first point from 0.33 s, once; the time
+    event at 0.5 s and the solution are unchanged."""
+    comp = MEComponent("d", me_only("timed_decay", version), parameters={"t_step": 0.33}, rtol=1e-10)
+    df = run_alone(comp, 2.0, step)
+    assert [kind for _, kind in comp.event_log] == ["step", "time"]
+    assert comp.event_log[0][0] == pytest.approx(when, abs=1e-12)
+    t = df["time"].to_numpy()
+    np.testing.assert_array_equal(df["d.stepped"], t >= when - 1e-9)
+    exact = np.where(t < 0.5, np.exp(-t), math.exp(-0.5) * np.exp(-3.0 * (t - 0.5)))
+    np.testing.assert_allclose(df["d.x"], exact, rtol=1e-8, atol=1e-12)
+
+
+@pytest.mark.parametrize("version", VERSIONS)
 def test_a_value_set_between_steps_restarts_the_integrator(me_only, version):
     """state_space with nothing connected runs past communication points; an input set at t = 1 s (as an
     [[events]] action does) restarts it there: x1 = 1 - exp(-(t - 1)) after, not a history computed with u = 0."""

@@ -1,4 +1,5 @@
-/* x' = -k x with k = k1 before t_switch and k2 from it on, switched by a time event. */
+/* x' = -k x with k = k1 before t_switch and k2 from it on, switched by a time event; from t_step on one step
+ * event (completedIntegratorStep asks for event mode), which sets `stepped`. */
 #include "model.h"
 
 int model_initialize(Model *m)
@@ -9,7 +10,7 @@ int model_initialize(Model *m)
 
 int model_outputs(Model *m)
 {
-    (void)m;
+    m->step_event = m->t_step >= 0.0 && m->time >= m->t_step && !m->stepped;
     return MODEL_OK;
 }
 
@@ -23,6 +24,8 @@ int model_event(Model *m)
 {
     if (m->time >= m->t_switch)
         m->k = m->k2;
+    if (m->step_event)
+        m->stepped = true;
     m->next_event_time = m->time < m->t_switch ? m->t_switch : 0.0;
     return MODEL_OK;
 }
