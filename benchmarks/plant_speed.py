@@ -162,10 +162,13 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per case, best is reported (default 3)")
     args = parser.parse_args()
     builtin_fmu("hydraulic_servo")
+    builtin_fmu("servo_cylinder")
     builtin_fmu("shank")
     opened: list[Raw] = []
     cases = [("hydraulic_servo doStep in a C loop (20 RK4 sub-steps/step)",
               c_loop("hydraulic_servo", {"u": 2e-3, "xc_dot": 0.01}, opened)),
+             ("servo_cylinder doStep in a C loop (40 RK4 sub-steps/step)",
+              c_loop("servo_cylinder", {"u": 2e-3, "xc_dot": 0.01}, opened)),
              ("shank doStep in a C loop (2 RK4 sub-steps/step)", c_loop("shank", {"F_cyl": 500.0}, opened)),
              ("hydraulic_servo alone (raw fmpy, 20 RK4 sub-steps/step)", hydraulic_alone),
              ("shank alone (raw fmpy, 2 RK4 sub-steps/step)", shank_alone),
