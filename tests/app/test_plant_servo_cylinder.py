@@ -183,6 +183,14 @@ def test_fmi2_and_fmi3_identical() -> None:
         np.testing.assert_array_equal(r2[name], r3[name])
 
 
-def test_bad_parameters_are_named(fmu) -> None:
-    with pytest.raises(Exception):
-        Slave(fmu, {"p_relief": 1e5})
+def test_bad_parameters_are_named() -> None:
+    """An impossible pressure range fails at initialisation with the FMU's message naming the parameters."""
+    from cosim.core.errors import CosimError
+    from cosim.formats.load import load_scenario
+    from cosim.master.simulation import run_scenario
+    from paths import ROOT
+
+    scenario = load_scenario(ROOT / "scenarios" / "paper_smc_2hz_physical.toml", overrides={"plant.p_relief": 1e5},
+                             stop_time=0.01)
+    with pytest.raises(CosimError, match=r"p_relief = 100000 Pa must exceed p_v = 0 Pa by more than 2 p_band"):
+        run_scenario(scenario, csv=False)
