@@ -65,9 +65,7 @@ def gain_fixed_step(build_test_fmu, tmp_path_factory) -> Path:
                                                        1))
 
 
-def test_step_control_neither_pins_nor_holds_an_fmu_with_a_fixed_internal_step(gain_fixed_step, tmp_path, capsys):
-    """fixedInternalStepSize is no sample time: the FMU takes every controlled step and follows its input (the
-    gain's output is its input, the clock's t + h, in every row), and the steps grow past 10 ms."""
+def _clock_into(fmu: Path, tmp_path: Path) -> Path:
     path = tmp_path / "s.toml"
     path.write_text(f"""connections = ["clock.y -> g.u"]
 [experiment]
@@ -80,9 +78,26 @@ max_step = 0.1
 [components.clock]
 class = "{TESTS / 'pycomps.py'}:Clock"
 [components.g]
-fmu = "{gain_fixed_step}"
+fmu = "{fmu}"
 """)
-    assert main(["run", str(path), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    return path
+
+
+def test_step_control_holds_only_an_fmu_that_cannot_take_variable_steps_and_says_so(gain_fixed_step, tmp_path,
+                                                                                   capsys):
+    from patched_fmus import patch_model_description
+
+    fixed = patch_model_description(gain_fixed_step, tmp_path / "gain_fixed_only.fmu", lambda d: d.replace(
+        b'canHandleVariableCommunicationStepSize="true"', b'canHandleVariableCommunicationStepSize="false"', 1))
+    assert main(["run", str(_clock_into(fixed, tmp_path)), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    assert ("stepped by their fixedInternalStepSize with inputs held in between, as they cannot handle variable "
+            "steps: g (every 10 ms)") in capsys.readouterr().out
+
+
+def test_step_control_neither_pins_nor_holds_an_fmu_with_a_fixed_internal_step(gain_fixed_step, tmp_path, capsys):
+    """fixedInternalStepSize is no sample time: the FMU takes every controlled step and follows its input (the
+    gain's output is its input, the clock's t + h, in every row), and the steps grow past 10 ms."""
+    assert main(["run", str(_clock_into(gain_fixed_step, tmp_path)), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
     df = pd.read_csv(tmp_path / "o.csv")
     assert (df["g.y"] - df["time"]).abs().max() < 1e-12
     assert df["time"].diff().max() > 0.05
