@@ -53,13 +53,19 @@ def prefixes() -> list[str]:
     return sorted(_RESOLVERS)
 
 
+def is_reference(target: str | Path) -> bool:
+    """Whether `target` reads `prefix:name` (builtin:shank), not a path (C:\\x is a Windows drive)."""
+    match = _PREFIX.match(str(target))
+    return match is not None and len(match.group(1)) > 1
+
+
 def resolve_fmu(target: str | Path, fmi_version: str, base_dir: Path) -> Path:
     """The path of the FMU `target` names: `prefix:name` through its resolver, else a path relative to base_dir."""
     text = str(target)
-    match = _PREFIX.match(text)
-    if match is None or len(match.group(1)) == 1:   # a path (a one-letter prefix is a Windows drive)
+    if not is_reference(text):
         path = Path(text)
         return path if path.is_absolute() else Path(base_dir) / path
+    match = _PREFIX.match(text)
     prefix, name = match.group(1), text[match.end():]
     if prefix not in _RESOLVERS:
         _load_entry_points()

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from cosim.fmi.resolvers import is_reference, resolve_fmu
 from cosim.formats.fmu_scenario import is_fmu, load_fmu
 from cosim.formats.scenario import Scenario
 from cosim.formats.ssp_import import is_ssp, load_ssp
@@ -16,8 +17,11 @@ from cosim.formats.toml_scenario import load_toml
 def load(path: str | Path, overrides: dict[str, Any] | None = None, stop_time: float | None = None,
          isolate: bool | None = None) -> Scenario:
     """The scenario at `path`: an .ssp package, an .ssd file or a folder holding SystemStructure.ssd (SSP 1.0), an
-    .fmu alone on its DefaultExperiment (cosim.formats.fmu_scenario), else a TOML scenario file. `overrides` maps 'component.variable' to a value (--set); `stop_time` replaces
+    .fmu alone on its DefaultExperiment (cosim.formats.fmu_scenario; also PREFIX:NAME such as builtin:shank, the
+    FMI 2.0 build), else a TOML scenario file. `overrides` maps 'component.variable' to a value (--set); `stop_time` replaces
     the file's stop time; `isolate` = True runs every FMU in its own process."""
+    if is_reference(path) and not Path(path).exists():      # builtin:shank, as cosim inspect takes it
+        path = resolve_fmu(path, "2.0", Path("."))
     if is_fmu(path):
         return load_fmu(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     if is_ssp(path):

@@ -157,11 +157,13 @@ def test_run_an_fmu_alone_as_fmpy_simulate_does(build_test_fmu, tmp_path, capsys
     _fmpy_agrees(fmu, csv, values)
 
 
-def test_run_a_plant_fmu_alone_as_fmpy_simulate_does(tmp_path):
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_run_a_plant_fmu_alone_as_fmpy_simulate_does(tmp_path, version):
     from cosim.fmi.resolvers import resolve_fmu
 
-    fmu = resolve_fmu("builtin:hydraulic_servo", "3.0", tmp_path)
-    assert main(["run", str(fmu), "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
+    fmu = resolve_fmu("builtin:hydraulic_servo", version, tmp_path)
+    target = str(fmu) if version == "3.0" else "builtin:hydraulic_servo"     # the FMI 2.0 build, as cosim inspect
+    assert main(["run", target, "-o", str(tmp_path / "o.csv"), "--quiet"]) == 0
     _fmpy_agrees(fmu, tmp_path / "o.csv")
 
 
