@@ -37,6 +37,11 @@ def _csv_text(value: str) -> str:
     return value
 
 
+def csv_header(columns: Sequence[str]) -> str:
+    """The CSV header line of `columns`, each field quoted as a value would be."""
+    return ",".join(map(_csv_text, columns)) + "\n"
+
+
 class Recorder(Observer):
     """Stores chosen signals into preallocated chunks and streams each full chunk to CSV.
 
@@ -92,7 +97,7 @@ class Recorder(Observer):
             except OSError as exc:
                 raise ConfigError(f"cannot write the CSV {str(self.csv)!r}: {exc.strerror or exc}; give another "
                                   "output file (-o, [output] csv)") from None
-            self._file.write(",".join(map(_csv_text, self.columns)) + "\n")
+            self._file.write(csv_header(self.columns))
         env: dict[str, Any] = {"a": self._buffer, "l": self._objects, "pos": self._pos, "t0": float(exp.start),
                                "h": float(exp.step), "N": self.chunk_rows, "flush": self._flush_chunk,
                                "wrong": self._wrong}

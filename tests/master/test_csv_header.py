@@ -92,3 +92,25 @@ def test_a_component_name_with_a_quote_a_line_break_or_an_empty_part_is_refused_
     assert main(["validate", str(path)]) == 2
     err = capsys.readouterr().err
     assert f"[components]: component name {name!r} must be" in err, err
+
+
+
+def test_any_column_names_read_back_exactly_with_the_csv_module_and_pandas():
+    """Property: the header of any names (commas, quotes, CR, LF, blanks, brackets) parses back to those names."""
+    pytest.importorskip("hypothesis")
+    from hypothesis import given, settings, strategies as st
+
+    from cosim.master.recorder import csv_header
+
+    names = st.lists(st.text(st.sampled_from('ab,"\r\n []x.'), min_size=1, max_size=6), min_size=1, max_size=4,
+                     unique=True)
+
+    @settings(max_examples=60, deadline=None, database=None, derandomize=True)
+    @given(names)
+    def check(outputs):
+        columns = ["time", *(f"c.{n}" for n in outputs)]
+        text = csv_header(columns) + ",".join(["0"] * len(columns)) + "\n"
+        assert next(csv.reader(io.StringIO(text, newline=""))) == columns
+        assert list(pd.read_csv(io.StringIO(text)).columns) == columns
+
+    check()
