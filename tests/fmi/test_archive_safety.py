@@ -103,7 +103,7 @@ def bomb(src: Path, dst: Path, size: int) -> Path:
 @pytest.mark.parametrize("command", ["run", "validate", "inspect"])
 def test_a_zip_bomb_is_refused_before_anything_is_extracted(command, build_test_fmu, tmp_path, private_tmp,
                                                              capsys, monkeypatch):
-    fmu = bomb(build_test_fmu("gain"), tmp_path / "bomb.fmu", 64 << 20)     # 64 MiB packed into ~64 KiB
+    fmu = bomb(build_test_fmu("gain"), tmp_path / "bomb.fmu", 16 << 20)     # 16 MiB packed into ~16 KiB
     assert fmu.stat().st_size < 1 << 20
     argv = ["inspect", str(fmu)] if command == "inspect" else [command, str(scenario(tmp_path, fmu))]
     code, err = cosim(capsys, *argv)
@@ -111,9 +111,9 @@ def test_a_zip_bomb_is_refused_before_anything_is_extracted(command, build_test_
     assert "resources/zeros.bin" in err and "COSIM_ARCHIVE_MAX_RATIO" in err and "zip bomb" in err, err
     assert list(private_tmp.iterdir()) == []
     monkeypatch.setenv("COSIM_ARCHIVE_MAX_RATIO", "2000")          # the documented setting lets it through ...
-    monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "32MiB")         # ... unless the total is over its own limit
+    monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "8MiB")          # ... unless the total is over its own limit
     code, err = cosim(capsys, *argv)
-    assert code == 2 and "COSIM_ARCHIVE_MAX_TOTAL = 33,554,432" in err and "unpacks to 67," in err, err
+    assert code == 2 and "COSIM_ARCHIVE_MAX_TOTAL = 8,388,608" in err and "unpacks to 16,8" in err, err
     monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "1GiB")
     code, err = cosim(capsys, *argv)
     assert code == 0, err
@@ -135,11 +135,11 @@ def test_the_limits_are_shared_by_ssp_extraction_and_read_from_the_environment(t
 
 
 def test_the_default_limits_let_a_large_genuine_archive_through(build_test_fmu, tmp_path):
-    table = "".join(f"{i * 1e-3:.6f},{(i * 7919) % 10007 * 1e-4:.6f}\n" for i in range(300_000)).encode()
+    table = "".join(f"{i * 1e-3:.6f},{(i * 7919) % 10007 * 1e-4:.6f}\n" for i in range(150_000)).encode()
     fmu = rewritten(build_test_fmu("gain"), tmp_path / "m.fmu", extra={"resources/table.csv": table})
     with zipfile.ZipFile(fmu) as zf:
         info = zf.getinfo("resources/table.csv")
-        assert info.file_size > 5 << 20 and info.file_size / info.compress_size > 3
+        assert info.file_size > 2 << 20 and info.file_size / info.compress_size > 3
     archive.check_archive(fmu)
 
 

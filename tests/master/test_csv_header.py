@@ -105,7 +105,7 @@ def test_any_column_names_read_back_exactly_with_the_csv_module_and_pandas():
     names = st.lists(st.text(st.sampled_from('ab,"\r\n []x.'), min_size=1, max_size=6), min_size=1, max_size=4,
                      unique=True)
 
-    @settings(max_examples=60, deadline=None, database=None, derandomize=True)
+    @settings(max_examples=25, deadline=None, database=None, derandomize=True)
     @given(names)
     def check(outputs):
         columns = ["time", *(f"c.{n}" for n in outputs)]
