@@ -255,3 +255,20 @@ def test_the_test_files_named_exist(doc: Path) -> None:
     stale = sorted({m for m in TEST_FILE.findall(doc.read_text())
                     if not ((ROOT / m).is_file() if m.startswith("tests/") else m in names)})
     assert not stale, f"{doc.name} names test files that do not exist: {stale}"
+
+
+EXPORT = re.compile(r"cosim export-ssp (\S+\.toml)([^\n#]*)")
+
+
+def test_an_export_of_python_components_is_shown_with_python_fmus() -> None:
+    """`cosim export-ssp` refuses a scenario with Python components unless --python-fmus is given: a document must
+    not show the option as optional ([--python-fmus]) for such a scenario."""
+    from cosim.formats.load import load_scenario
+
+    wrong = []
+    for doc in DOCS:
+        for scenario, options in EXPORT.findall(doc.read_text()):
+            python = [s.name for s in load_scenario(ROOT / scenario).components.values() if s.cls is not None]
+            if python and "--python-fmus" not in re.sub(r"\[[^\]]*\]", "", options).split():
+                wrong.append(f"{doc.name}: cosim export-ssp {scenario}{options} (Python components: {python})")
+    assert not wrong, wrong
