@@ -100,9 +100,10 @@ def cmd_run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
     execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
-    from cosim.studies.plots import signal_kinds
+    if args.plot:                     # the units and the step-drawn signals, read before the components are freed
+        from cosim.studies.plots import signal_kinds
 
-    units, steps = signal_kinds(execution.system.components)
+        kinds = signal_kinds(execution.system.components)
     execution.timeout = args.timeout
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = False
@@ -128,7 +129,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot:
         from cosim.studies.plots import plot_csv
 
-        print(f"  plot -> {shown(plot_csv(csv, units=units, steps=steps))}")
+        print(f"  plot -> {shown(plot_csv(csv, units=kinds[0], steps=kinds[1]))}")
     return 0
 
 

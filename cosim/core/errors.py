@@ -73,7 +73,6 @@ def nearby_files(path: str | Path, suffixes: Iterable[str] = ()) -> str:
     wanted = {s.lower() for s in suffixes}
     names = {f.stem: f.name for f in folder.iterdir() if f.is_file() and (not wanted or f.suffix.lower() in wanted)}
     close = [names[n] for n in difflib.get_close_matches(path.stem, names, n=3, cutoff=0.6)]
-    close = close or [n for n in names.values() if n.lower() == path.name.lower()]
     if not close:
         return ""
     return " (did you mean " + " or ".join(repr(str(folder / c)) for c in close) + "?)"
