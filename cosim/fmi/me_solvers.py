@@ -16,6 +16,7 @@ from __future__ import annotations
 import ctypes
 import math
 from collections.abc import Callable
+from types import SimpleNamespace
 from typing import Any
 
 import numpy as np
@@ -61,7 +62,11 @@ class ModelCalls:
         if st > 1:
             return self.fail(self.set_time_name, st)
         if self.inputs is not None:
-            self.inputs(t)
+            try:
+                self.inputs(t)
+            except Exception as exc:   # inside CVODE's callback: an exception would be lost
+                self.failure = exc
+                return -1
         if self.nx:
             st = self._set_x(self.inst, x, self.nx)
             if st > 1:
@@ -101,14 +106,16 @@ class CVodeIntegrator:
                  max_step: float = math.inf, component: str = "") -> None:
         from fmpy.sundials import cvode as cv
         from fmpy.sundials import sundials_context as sc
-        from fmpy.sundials.libraries import sundials_cvode
+        from fmpy.sundials.libraries import sundials_core, sundials_cvode
         from fmpy.sundials.nvector_serial import NV_DATA_S, N_VDestroy_Serial, N_VNew_Serial
         from fmpy.sundials.sundials_types import SUN_COMM_NULL, SUNContext
         from fmpy.sundials.sunlinsol_dense import SUNLinSol_Dense
         from fmpy.sundials.sunmatrix_dense import SUNDenseMatrix
 
         self.calls, self.component, self.method = calls, component, method
+        self.t = t0
         self._cv, self._lib = cv, sundials_cvode
+        self._core = sundials_core
         self._destroy = N_VDestroy_Serial
         self.nx = n = max(calls.nx, 1)   # CVODE needs one state: a model without states integrates a dummy
         self.ctx = SUNContext()
@@ -136,20 +143,19 @@ class CVodeIntegrator:
             return roots(t, address(y), gout)
         self._f = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
         self._g = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(g)
-        self._proto("CVodeInit", [_void, _void, ctypes.c_double, _void])
-        self._proto("CVodeReInit", [_void, ctypes.c_double, _void])
-        self._proto("CVodeRootInit", [_void, ctypes.c_int, _void])
-        self._proto("CVodeSStolerances", [_void, ctypes.c_double, ctypes.c_double])
-        self._proto("CVodeSetStopTime", [_void, ctypes.c_double])
-        self._proto("CVodeClearStopTime", [_void])
-        self._proto("CVodeGetNumSteps", [_void, _void])
-        self._proto("CVodeGetNumRhsEvals", [_void, _void])
-        self._proto("CVode", [_void, ctypes.c_double, _void, _void, ctypes.c_int])
-        lib = self._lib
-        self._check(lib.CVodeInit(self.mem, self._f, t0, self.y), "CVodeInit")
+        # CVODE's functions as prototypes of their own (fmpy's are left as fmpy declared them), taking addresses
+        d, i, v = ctypes.c_double, ctypes.c_int, _void
+        lib = SimpleNamespace(**{name: ctypes.CFUNCTYPE(ctypes.c_int, *args)(ctypes.cast(getattr(
+            sundials_cvode, name), v).value) for name, args in (
+                ("CVodeInit", (v, v, d, v)), ("CVodeReInit", (v, d, v)), ("CVodeRootInit", (v, i, v)),
+                ("CVodeSStolerances", (v, d, d)), ("CVodeSetStopTime", (v, d)), ("CVodeClearStopTime", (v,)),
+                ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)))})
+        self._lib = lib
+        self._y = ctypes.cast(self.y, _void).value
+        self._check(lib.CVodeInit(self.mem, ctypes.cast(self._f, v).value, t0, self._y), "CVodeInit")
         self._check(lib.CVodeSStolerances(self.mem, rtol, atol), "CVodeSStolerances")
         if calls.nz:
-            self._check(lib.CVodeRootInit(self.mem, calls.nz, self._g), "CVodeRootInit")
+            self._check(lib.CVodeRootInit(self.mem, calls.nz, ctypes.cast(self._g, v).value), "CVodeRootInit")
             self._check(cv.CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
         self.A = SUNDenseMatrix(n, n, self.ctx)
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
@@ -158,31 +164,27 @@ class CVodeIntegrator:
         if math.isfinite(max_step):
             self._check(cv.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
         self._check(cv.CVodeSetMaxNumSteps(self.mem, 100_000), "CVodeSetMaxNumSteps")
-        # the hot calls as plain prototypes taking addresses (integers convert fastest)
-        self._cvode = ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double, _void, _void, ctypes.c_int)(
-            ctypes.cast(lib.CVode, _void).value)
-        self._y = ctypes.cast(self.y, _void).value
+        self._cvode = lib.CVode
         self._set_point = calls.set_point
         self._tret = ctypes.c_double(t0)
         self._tret_p = ctypes.addressof(self._tret)
         self._count = ctypes.c_long()
         self._stop = math.nan   # the stop time CVODE holds (it forgets it once reached)
-        self.t = t0
-
-    def _proto(self, name: str, argtypes: list) -> None:
-        fn = getattr(self._lib, name)
-        fn.argtypes, fn.restype = argtypes, ctypes.c_int
 
     def _check(self, flag: int, function: str) -> None:
         if flag < 0:
             self.calls.raise_failure()
+            names = {-1: "CV_TOO_MUCH_WORK", -2: "CV_TOO_MUCH_ACC", -3: "CV_ERR_FAILURE: the error test failed "
+                     "repeatedly", -4: "CV_CONV_FAILURE: the corrector did not converge", -8: "CV_RHSFUNC_FAIL",
+                     -12: "CV_RTFUNC_FAIL"}
             raise ComponentError(f"component {self.component!r}: {function} failed at t = {self.t:.12g} s "
-                                 f"(CVODE flag {flag})", component=self.component)
+                                 f"(CVODE flag {flag}{': ' + names[flag] if flag in names else ''}); loosen rtol/atol "
+                                 "or try method = \"CVODE:BDF\" for a stiff model", component=self.component)
 
     def reset(self, t: float) -> None:
         """Start again at t from the FMU's states (after an event or a restore): order 1, a new first step."""
         self.calls.states(self._py)
-        self._check(self._lib.CVodeReInit(self.mem, t, self.y), "CVodeReInit")
+        self._check(self._lib.CVodeReInit(self.mem, t, self._y), "CVodeReInit")
         self._stop = math.nan
         self.t = t
 
@@ -216,6 +218,10 @@ class CVodeIntegrator:
         if mem:
             self._cv.CVodeFree(ctypes.byref(ctypes.c_void_p(mem)))
             self._destroy(self.y)
+            core = self._core   # SUNDIALS 7: the linear solver, the matrix and the context are the caller's
+            core.SUNLinSolFree(ctypes.cast(self.LS, _void))
+            core.SUNMatDestroy(ctypes.cast(self.A, _void))
+            core.SUNContext_Free(ctypes.byref(self.ctx))
 
 
 class ScipyIntegrator:
