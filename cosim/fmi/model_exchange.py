@@ -76,9 +76,14 @@ class MEComponent(FMUComponent):
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
                  rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
-                 event_tolerance: float = 1e-12) -> None:
+                 event_tolerance: float | None = None) -> None:
         self.solver = solver_name(solver, name)
-        self.max_step, self.event_tolerance = float(max_step), float(event_tolerance)
+        if event_tolerance is not None and self.solver.startswith("CVODE"):
+            raise ConfigError(f"component {name!r}: solver: event_tolerance applies to the scipy solvers (bisection "
+                              f"on their dense output); {self.solver} locates zero crossings itself, to about 100 "
+                              "units of rounding of the time: leave event_tolerance out")
+        self.max_step = float(max_step)
+        self.event_tolerance = 1e-12 if event_tolerance is None else float(event_tolerance)
         self.integrator: CVodeIntegrator | ScipyIntegrator | None = None
         super().__init__(name, path, parameters, validate, logging)
         md = self.model_description

@@ -187,6 +187,15 @@ def test_linear_inputs_converge_at_second_order(me_only, version):
     assert errors["linear", 5e-3] < 0.1 * errors["zoh", 5e-3]
 
 
+def test_event_tolerance_is_for_the_scipy_solvers_only(me_only):
+    from cosim.core.errors import ConfigError
+
+    path = me_only("bouncing_ball", "2.0")
+    with pytest.raises(ConfigError, match="event_tolerance applies to the scipy solvers"):
+        MEComponent("b", path, event_tolerance=1e-9)
+    assert MEComponent("b", path, solver="LSODA", event_tolerance=1e-9).event_tolerance == 1e-9
+
+
 def test_solver_names():
     assert [solver_name(n, "c") for n in ("cvode", "CVODE:adams", "scipy:lsoda", "rk45", "bdf")] == \
         ["CVODE:BDF", "CVODE:Adams", "LSODA", "RK45", "BDF"]
