@@ -6,8 +6,9 @@ The table shows what that does: a constant bias b on the measured force moves th
 -(feedback fraction) b; the column "bias pass-through" is mean(e with bias) - mean(e without), over -b: 1 for a
 loop that follows its sensor (full force feedback), 0 for a loop that ignores it.
 
-Spec: ``case``, ``controller``, ``settings`` (a comparison whose overrides the runs start from), ``parameter``
-(default "controller.c"), ``values``, ``bias = {"sensor.bias" = 50.0}`` (the biased runs' overrides).
+Spec: ``cases`` (names; or ``case``, one), ``controller``, ``settings`` (a comparison whose overrides the runs
+start from), ``parameter`` (default "controller.c"), ``values``, ``bias = {"sensor.bias" = 50.0}`` (the biased
+runs' overrides). One table per case (a case --quick leaves out is skipped).
 """
 from __future__ import annotations
 
@@ -18,36 +19,45 @@ from typing import Any
 import numpy as np
 
 from components.hydraulics import HYDRAULIC_PARAMETERS, coefficients
-from cosim.core.errors import ConfigError
+from cosim.core.errors import ConfigError, did_you_mean
 from cosim.formats.load import load_scenario
 from exo.report.runs import Job
 from exo.report.spec import _Spec
 from exo.report.tables import _fmt, _md_table, _write_csv
 
 
-def _check(S: _Spec) -> dict[str, Any]:
+def _cases(S: _Spec) -> list[dict]:
+    """The structure's cases, checked (one table each)."""
     st = S.structure
     where = f"{S.path}: [structure]"
-    for key in ("case", "controller", "values", "bias"):
+    for key in ("controller", "values", "bias"):
         if key not in st:
             raise ConfigError(f"{where} needs {key!r}")
-    if st["case"] not in S.case_by_name:
-        raise ConfigError(f"{where} case: unknown case {st['case']!r}")
-    if st["controller"] not in S.case_by_name[st["case"]]["scenarios"]:
-        raise ConfigError(f"{where} controller: case {st['case']!r} has no {st['controller']!r} scenario")
-    return st
+    names = st.get("cases", [st["case"]] if "case" in st else None)
+    if not names:
+        raise ConfigError(f"{where} needs 'cases' (or 'case')")
+    out = []
+    for name in names:
+        if name not in S._all_names:
+            raise ConfigError(f"{where} cases: unknown case {name!r}{did_you_mean(name, S._all_names)}")
+        case = S.case_by_name.get(name)
+        if case is None:
+            continue
+        if st["controller"] not in case["scenarios"]:
+            raise ConfigError(f"{where} controller: case {name!r} has no {st['controller']!r} scenario")
+        out.append(case)
+    return out
 
 
 def structure_jobs(S: _Spec, base: dict[str, Any]) -> list[Job]:
     """Runs at every value of the parameter, without and with the bias; `base`: the settings' overrides."""
     if not S.structure:
         return []
-    st = _check(S)
-    scen = S.scenario(S.case_by_name[st["case"]], st["controller"])
+    st = S.structure
     par = st.get("parameter", "controller.c")
-    return [Job(("str", st["case"], i, biased), scen, {**base, par: float(v), **(st["bias"] if biased else {})},
-                S.stop)
-            for i, v in enumerate(st["values"]) for biased in (False, True)]
+    return [Job(("str", case["name"], i, biased), S.scenario(case, st["controller"]),
+                {**base, par: float(v), **(st["bias"] if biased else {})}, S.stop)
+            for case in _cases(S) for i, v in enumerate(st["values"]) for biased in (False, True)]
 
 
 def n3_of(scenario: Path, component: str = "controller") -> float:
@@ -66,11 +76,24 @@ def _mean_error(frame, err: dict, window: tuple[float, float]) -> float:
 
 
 def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
-    """The table (also structure.csv) and the words that say what c = n3 does."""
+    """The tables (also structure.csv) and the words that say what c = n3 does."""
     if not S.structure:
         return []
+    md: list[str] = []
+    csv_rows: list[list[Any]] = []
+    for case in _cases(S):
+        rows, text = _case_table(S, case, results)
+        md += text
+        csv_rows += [[case["name"], *r] for r in rows]
+    par = S.structure.get("parameter", "controller.c")
+    (bias_name, bias), = S.structure["bias"].items()
+    _write_csv(out_dir / "structure.csv", ["case", par, f"{par} / n3", "max", "RMS", f"max, bias {bias:g}",
+                                           f"RMS, bias {bias:g}", "bias pass-through"], csv_rows)
+    return md
+
+
+def _case_table(S: _Spec, case: dict, results: dict) -> tuple[list[list[float]], list[str]]:
     st = S.structure
-    case = S.case_by_name[st["case"]]
     ekey = case.get("errors", list(S.errors))[0]
     err = S.errors[ekey]
     par = st.get("parameter", "controller.c")
@@ -79,7 +102,7 @@ def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
     header = [par, f"{par} / n3", "max", "RMS", f"max, bias {bias:g}", f"RMS, bias {bias:g}", "bias pass-through"]
     rows, marks, notes = [], [], []
     for i, v in enumerate(st["values"]):
-        o0, o1 = results.get(("str", st["case"], i, False)), results.get(("str", st["case"], i, True))
+        o0, o1 = results.get(("str", case["name"], i, False)), results.get(("str", case["name"], i, True))
         m0 = o0.metrics.get(ekey, (math.nan,) * 2) if o0 else (math.nan,) * 2
         m1 = o1.metrics.get(ekey, (math.nan,) * 2) if o1 else (math.nan,) * 2
         shift = _mean_error(o1.frame if o1 else None, err, S.window) - _mean_error(o0.frame if o0 else None, err,
@@ -88,9 +111,8 @@ def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
         marks.append([bool(o and o.invalid) for o in (o0, o1)])
         notes += [f"† {par} = {v:g}{', bias' if b else ''}: {o.invalid}" for b, o in enumerate((o0, o1))
                   if o and o.invalid]
-    _write_csv(out_dir / "structure.csv", header, rows)
     ctrl = S.controllers[st["controller"]].get("label", st["controller"])
-    return [f"## Structure: the loop against c (n3 = {n3:.5g} 1/s)", "",
+    return rows, [f"## Structure: the loop against c, {case.get('label', case['name'])} (n3 = {n3:.5g} 1/s)", "",
             f"In the SMC law (Eq 25 with Eq 20) the force estimate enters u and s only through (c - n3) F_hat, "
             f"with n3 = beta (2 K_c + 2 C_t) / V0 = {n3:.5g} 1/s for the controller's parameters. At c = n3 the "
             "controller has no force feedback: it drives the force by its model alone, so its error is small "
@@ -98,7 +120,7 @@ def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
             f"{ctrl} on {case.get('label', case['name'])} ({err.get('label', ekey)}, steady state) at several c, "
             f"without and with a constant bias of {bias:g} on `{bias_name}`. Bias pass-through = the shift of "
             f"the mean true error over -{bias:g}: 1 = the loop follows its sensor (full force feedback), "
-            "0 = the sensor is ignored. A run that diverged shows 'diverged'.", "",
+            "0 = the sensor is ignored; far outside 0 .. 1, the loop ran away (a failed run shows 'diverged').", "",
             _md_table(header, [[_fmt(r[0], 5), _fmt(r[1], 3), _fmt(r[2]) + (" †" if mk[0] else ""), _fmt(r[3]),
                                _fmt(r[4]) + (" †" if mk[1] else "")] + [_fmt(x) for x in r[5:]]
                               for r, mk in zip(rows, marks)]), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])

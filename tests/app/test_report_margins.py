@@ -144,13 +144,14 @@ def test_n3_is_the_leakage_pole_of_eq_15():
 def test_at_c_equal_n3_a_sensor_bias_passes_nowhere_and_away_from_it_it_does(report):
     md, _ = report
     rows = _csv(md.parent / "structure.csv")[1:]
-    low, at_n3 = ([float(x) for x in r] for r in rows)
+    assert [r[0] for r in rows] == ["p2", "p2"]
+    low, at_n3 = ([float(x) for x in r[1:]] for r in rows)
     assert at_n3[1] == pytest.approx(1.0, rel=1e-12)
     # c = n3: no force feedback, the 50 N bias changes the true error by a few hundredths of a newton
     assert abs(at_n3[6]) < 0.01 and abs(at_n3[5] - at_n3[3]) < 0.1
     # c = 1000: the bias moves the true force by more than the bias itself (the loop runs away)
     assert low[6] > 1.0 and low[5] > 20 * low[3]
-    assert "## Structure: the loop against c (n3 = 2024.2 1/s)" in md.read_text()
+    assert "## Structure: the loop against c, p2 (n3 = 2024.2 1/s)" in md.read_text()
 
 
 def test_a_run_outside_the_cylinder_s_force_limits_is_marked(report):
