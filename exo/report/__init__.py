@@ -11,17 +11,23 @@ knows the vocabulary of the spec:
 * ``[[cases]]``: ``name``, ``label``, ``scenarios = {controller: path}``, ``errors`` (keys), ``paper`` (the published
   values per error: one number per controller and/or ``reduction`` in percent), ``zoom``, ``figures``;
 * ``[[comparisons]]``: ``name``, ``label``, ``overrides.<controller> = {...}``, or ``tune = true``: every case run
-  with each controller's parameters from the ``[tuning]`` study;
+  with each controller's parameters from the ``[tuning]`` study; optionally ``cases`` (names), ``stop`` and
+  ``window`` (long runs: the table then also shows whether an adaptive gain stays bounded);
 * ``[tuning]``: ``case`` (tuned there, on its first error), ``evaluations`` (the same budget for every controller),
   ``population``, ``seed``, ``objective`` (an expression over the run metrics ``e_rms``, ``e_max`` of the error and
   ``u_rms``, ``u_peak``, ``u_tv`` of the ``[signals] control`` signal times ``control_scale``; ``u_tv`` is its total
   variation per second), ``seed_parameter``, ``seeds`` and ``noisy`` (cases judged over those seeds; a noisy
-  tuning case is also tuned on the mean over them), and
+  tuning case is also tuned on the mean over them), ``[[tuning.cases]]`` (a robust study: every point judged on
+  each, ``label``, ``case``, ``set``, ``scale``, ``point_scale``, ``seeds``; ``combine = "max"`` or ``"mean"``;
+  ``stop`` and ``window`` of the tuning runs), ``objective_unit``, and
   ``[tuning.variables.<controller>]`` with ``"comp.var" = { low, high, scale = "log", integer = true }``;
 * ``[robustness]``: ``settings`` (comparison name(s)), ``cases``, ``variations = [{label, scale = {...}, set =
   {...}}]``, each scale multiplying the value the scenario gives a parameter, each set giving one (e.g. the
   controllers' one-sample computation delay); a variation's own ``cases`` replace the table's;
 * ``[structure]``: the loop against the surface slope c with and without a sensor bias (exo/report/structure.py);
+* ``[coupling]``: the plant pair exchanging faster than the controller, the coupling error (exo/report/coupling.py);
+* ``[validity] ranges = {"comp.var" = [low, high]}``: a run whose signal leaves its range over the window is
+  marked † in every table that shows it;
 * a case's ``actual`` replaces ``[signals] actual`` in its figures.
 
 Tuning is a differential-evolution study per controller (cosim.studies.optimization: batches of sweep cases; with
