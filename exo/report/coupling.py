@@ -46,7 +46,7 @@ def coupling_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
     c, div = S.coupling, _divisions(S)
     header = ["settings", "case", "controller"] + [f"RMS, plant at 1/{n} step" for n in div] \
         + [f"coupling error of 1/{n} %" for n in div[:-1]]
-    rows = []
+    rows, shown, notes = [], [], []
     for sname in c.get("settings", []):
         for cname in c.get("cases", []):
             case = S.case_by_name.get(cname)
@@ -54,11 +54,16 @@ def coupling_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
                 continue
             ekey = case.get("errors", list(S.errors))[0]
             for ctrl in case["scenarios"]:
-                rms = [results[("cpl", sname, cname, ctrl, n)].metrics.get(ekey, (math.nan, math.nan))[1]
-                       if ("cpl", sname, cname, ctrl, n) in results else math.nan for n in div]
+                runs = [results.get(("cpl", sname, cname, ctrl, n)) for n in div]
+                rms = [o.metrics.get(ekey, (math.nan, math.nan))[1] if o else math.nan for o in runs]
                 ref = rms[-1]
-                rows.append([sname, case.get("label", cname), S.controllers[ctrl].get("label", ctrl), *rms]
-                            + [100.0 * abs(r - ref) / ref if ref else math.nan for r in rms[:-1]])
+                row = [sname, case.get("label", cname), S.controllers[ctrl].get("label", ctrl), *rms]
+                row += [100.0 * abs(r - ref) / ref if ref else math.nan for r in rms[:-1]]
+                rows.append(row)
+                shown.append(row[:3] + [_fmt(x) + (" †" if k < len(runs) and runs[k] and runs[k].invalid else "")
+                                        for k, x in enumerate(row[3:])])
+                notes += [f"† {sname}, {row[1]}, {row[2]}, plant at 1/{n} step: {o.invalid}"
+                          for n, o in zip(div, runs) if o and o.invalid]
     _write_csv(out_dir / "coupling.csv", header, rows)
     return ["## Coupling error of the plant pair", "",
             f"The plant FMUs (`{'`, `'.join(c.get('plant', ['plant', 'shank']))}`) exchange once per controller "
@@ -66,4 +71,4 @@ def coupling_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
             f"{', '.join(str(n) for n in div[1:])} times per step (the controller, sensor and reference still at "
             f"1 kHz); the last is the reference. Coupling error = |RMS - reference RMS| / reference RMS of the "
             "case's first error.", "",
-            _md_table(header, [r[:3] + [_fmt(x) for x in r[3:]] for r in rows]), ""]
+            _md_table(header, shown), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])
