@@ -6,6 +6,7 @@ them, and nothing is ever downloaded.
 """
 from __future__ import annotations
 
+import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
@@ -43,6 +44,27 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     return build
 
 
+@pytest.fixture
+def spawn() -> Callable[..., "subprocess.Popen"]:
+    """`spawn(args, **popen_options)`: a subprocess.Popen that the test's teardown kills if it is still running
+    (a failed assertion must not leave a cosim process behind on the machine)."""
+    import subprocess
+
+    started: list[subprocess.Popen] = []
+
+    def start(args, **options) -> subprocess.Popen:
+        started.append(subprocess.Popen(args, **options))
+        return started[-1]
+
+    try:
+        yield start
+    finally:
+        for proc in started:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=60)
+
+
 @pytest.fixture(scope="session")
 def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """`me_only(name, version)`: the test FMU for tests/fmus/<name> with its CoSimulation element removed
@@ -54,3 +76,13 @@ def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPa
     def make(name: str, version: str) -> Path:
         return strip_co_simulation(build_test_fmu(name, version), out / f"{name}_{version}.fmu")
     return make
+
+
+@pytest.fixture
+def private_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    """A temp dir of this test's own (TMPDIR and tempfile point at it): what a run leaves behind there is visible."""
+    folder = tmp_path / "tmp"
+    folder.mkdir()
+    monkeypatch.setenv("TMPDIR", str(folder))
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder
