@@ -98,9 +98,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         return EXIT_TIMEOUT
     finally:
         limit.disarm()
-    from cosim.studies.plots import signal_kinds
+    if args.plot:                     # the units and the step-drawn signals, read before the components are freed
+        from cosim.studies.plots import signal_kinds
 
-    units, steps = signal_kinds(execution.system.components)
+        kinds = signal_kinds(execution.system.components)
     execution.timeout, execution.timeout_since = args.timeout, limit.since
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = interrupted = False
@@ -129,7 +130,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot:
         from cosim.studies.plots import plot_csv
 
-        print(f"  plot -> {shown(plot_csv(csv, units=units, steps=steps))}")
+        print(f"  plot -> {shown(plot_csv(csv, units=kinds[0], steps=kinds[1]))}")
     return 0
 
 
