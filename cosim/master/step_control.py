@@ -72,10 +72,13 @@ class VariableStepLoop:
                               "(iterating inside a controlled step is not supported): use one of them")
         self.period = [sample_period(c, self.base) for c in plan.components]
         self._refuse(plan)
+        self.held_me: list[str] = []   # model exchange with held inputs: steps of about tolerance / |dy/dt|
         for c in plan.components:   # model exchange: the integrator's own error far below the estimate's
             limit = getattr(c.component, "limit_tolerance", None)
             if limit is not None:
                 limit(control.tolerance)
+                if any(not isinstance(m, LinearMove) for w in c.writes for m in w.moves):
+                    self.held_me.append(c.name)
         self.checkpoint = Checkpoint(plan)
         followers = {c.name for c, p in zip(plan.components, self.period) if p is None}
         self.error = (EnergyResidual(execution.system, plan, control.bonds, control.tolerance)
@@ -276,6 +279,9 @@ class VariableStepLoop:
         if self.jumps:
             text += (f"; {self.jumps} steps accepted above the tolerance because their error did not fall with the "
                      "step (a jump in a coupling signal)")
+        if self.held_me:
+            text += (f"; model-exchange {', '.join(self.held_me)} with held inputs: input_approximation = \"linear\" "
+                     "lets the steps grow (the wrapper interpolates them; docs/interop.md)")
         held = [f"{c.name} (every {p * 1e3:g} ms)" for c, p in zip(self.plan.components, self.period)
                 if p is not None and c.multiplier == 1]
         if held:

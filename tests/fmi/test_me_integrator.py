@@ -170,6 +170,18 @@ def test_step_control_on_a_model_exchange_feedback_pair(me_only, version):
     assert accepted < 2000, note
     last = df.iloc[-1]
     assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(5.0)).max() < 1e-4
+    assert "with held inputs" not in note
+
+
+def test_step_control_notes_held_inputs_into_model_exchange(me_only):
+    """Held, the inputs make the estimate the change of the coupling signal (steps of about tolerance / |dy/dt|):
+    the summary says which model-exchange components could interpolate instead."""
+    system = feedback_pair(me_only("state_space", "2.0"), "zoh")
+    ex = Execution(system, Experiment(stop=0.01, step=1e-3, step_control=StepControl(tolerance=1e-5, min_step=1e-6,
+                                                                                    max_step=0.5)))
+    ex.run()
+    note = next(n for n in ex.result.notes if n.startswith("step control"))
+    assert ('model-exchange a, b with held inputs: input_approximation = "linear" lets the steps grow') in note
 
 
 @pytest.mark.parametrize("version", VERSIONS)
