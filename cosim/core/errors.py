@@ -45,10 +45,12 @@ class SimulationTerminated(CosimError):
 
 def locate(exc: Exception, time: float, detail: str) -> None:
     """Add where a run failed to `exc` (a ComponentError or RunTimeout without a time): 'at t = ... s (detail)',
-    or only '(detail)' when its message already says at which t (no doubled 'at t =')."""
+    or only '(detail)' when its own words already say at which t (no doubled 'at t ='). What an FMU logged
+    (after 'FMU log:') is the FMU's text, not a location: the master's time is added to it."""
     exc.time = time
     text = str(exc.args[0]) if exc.args else ""
-    exc.args = (f"{text} ({detail})" if " at t = " in text else f"{text} at t = {time:.6g} s ({detail})",)
+    said = " at t = " in text.split("FMU log:", 1)[0]
+    exc.args = (f"{text} ({detail})" if said else f"{text} at t = {time:.6g} s ({detail})",)
 
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
