@@ -98,6 +98,39 @@ class ModelCalls:
             raise failure
 
 
+def _callbacks(calls: ModelCalls) -> tuple[Any, Any]:
+    """CVODE's right-hand side and root function over `calls`, as C function pointers (kept alive by the
+    integrator)."""
+    from_address = ctypes.c_void_p.from_address
+
+    def address(v: int) -> int:
+        """The data of serial N_Vector v: v->content->data (after sunindextype length, int own_data)."""
+        return from_address(from_address(v).value + 16).value
+    nx, rhs, roots = calls.nx, calls.derivatives, calls.indicators
+
+    def f(t: float, y: int, ydot: int, _: Any) -> int:
+        if nx:
+            return rhs(t, address(y), address(ydot))
+        ctypes.c_double.from_address(address(ydot)).value = 0.0
+        return 0
+
+    def g(t: float, y: int, gout: int, _: Any) -> int:
+        return roots(t, address(y), gout)
+    f_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
+    g_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(g)
+    return f_c, g_c
+
+
+def _prototypes(sundials_cvode: Any) -> SimpleNamespace:
+    """CVODE's functions as prototypes of their own, taking addresses (fmpy's are left as fmpy declared them)."""
+    d, i, v = ctypes.c_double, ctypes.c_int, _void
+    return SimpleNamespace(**{name: ctypes.CFUNCTYPE(ctypes.c_int, *args)(ctypes.cast(getattr(
+        sundials_cvode, name), v).value) for name, args in (
+            ("CVodeInit", (v, v, d, v)), ("CVodeReInit", (v, d, v)), ("CVodeRootInit", (v, i, v)),
+            ("CVodeSStolerances", (v, d, d)), ("CVodeSetStopTime", (v, d)), ("CVodeClearStopTime", (v,)),
+            ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)))})
+
+
 class CVodeIntegrator:
     """CVODE (SUNDIALS 7, as shipped with fmpy): BDF or Adams-Moulton, Newton iteration with the dense linear
     solver (difference-quotient Jacobian), root finding on the event indicators."""
@@ -126,36 +159,14 @@ class CVodeIntegrator:
         self.x[:] = 0.0
         calls.states(self._py)
         self.mem = cv.CVodeCreate(cv.CV_BDF if method == "BDF" else cv.CV_ADAMS, self.ctx)
-        from_address = ctypes.c_void_p.from_address
-
-        def address(v: int) -> int:
-            """The data of serial N_Vector v: v->content->data (after sunindextype length, int own_data)."""
-            return from_address(from_address(v).value + 16).value
-        nx, rhs, roots = calls.nx, calls.derivatives, calls.indicators
-
-        def f(t: float, y: int, ydot: int, _: Any) -> int:
-            if nx:
-                return rhs(t, address(y), address(ydot))
-            ctypes.c_double.from_address(address(ydot)).value = 0.0
-            return 0
-
-        def g(t: float, y: int, gout: int, _: Any) -> int:
-            return roots(t, address(y), gout)
-        self._f = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
-        self._g = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(g)
-        # CVODE's functions as prototypes of their own (fmpy's are left as fmpy declared them), taking addresses
-        d, i, v = ctypes.c_double, ctypes.c_int, _void
-        lib = SimpleNamespace(**{name: ctypes.CFUNCTYPE(ctypes.c_int, *args)(ctypes.cast(getattr(
-            sundials_cvode, name), v).value) for name, args in (
-                ("CVodeInit", (v, v, d, v)), ("CVodeReInit", (v, d, v)), ("CVodeRootInit", (v, i, v)),
-                ("CVodeSStolerances", (v, d, d)), ("CVodeSetStopTime", (v, d)), ("CVodeClearStopTime", (v,)),
-                ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)))})
+        self._f, self._g = _callbacks(calls)
+        lib = _prototypes(sundials_cvode)
         self._lib = lib
         self._y = ctypes.cast(self.y, _void).value
-        self._check(lib.CVodeInit(self.mem, ctypes.cast(self._f, v).value, t0, self._y), "CVodeInit")
+        self._check(lib.CVodeInit(self.mem, ctypes.cast(self._f, _void).value, t0, self._y), "CVodeInit")
         self._check(lib.CVodeSStolerances(self.mem, rtol, atol), "CVodeSStolerances")
         if calls.nz:
-            self._check(lib.CVodeRootInit(self.mem, calls.nz, ctypes.cast(self._g, v).value), "CVodeRootInit")
+            self._check(lib.CVodeRootInit(self.mem, calls.nz, ctypes.cast(self._g, _void).value), "CVodeRootInit")
             self._check(cv.CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
         self.A = SUNDenseMatrix(n, n, self.ctx)
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)

@@ -79,6 +79,21 @@ def _axis_label(names: Sequence[str], units: Mapping[str, str]) -> str:
     return f"[{', '.join(found)}]" if found else ""
 
 
+def _read_result(csv: Path) -> Any:
+    """A cosim CSV as a DataFrame, or a ConfigError saying why it is not one."""
+    import pandas as pd
+
+    if not csv.exists():
+        raise ConfigError(f"file not found: {str(csv)!r}")
+    try:
+        df = pd.read_csv(csv)
+    except Exception as exc:
+        raise ConfigError(f"{csv}: cannot read as CSV ({exc})") from None
+    if "time" not in df.columns:
+        raise ConfigError(f"{csv}: no 'time' column; is this a cosim result?")
+    return df
+
+
 def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
              units: Mapping[str, str] | None = None, overlay: bool = False,
              steps: Collection[str] | None = None) -> Path:
@@ -94,14 +109,7 @@ def plot_csv(csv: Path, signals: Sequence[str] = (), output: Path | None = None,
     import matplotlib.pyplot as plt
     import pandas as pd
 
-    if not csv.exists():
-        raise ConfigError(f"file not found: {str(csv)!r}")
-    try:
-        df = pd.read_csv(csv)
-    except Exception as exc:
-        raise ConfigError(f"{csv}: cannot read as CSV ({exc})") from None
-    if "time" not in df.columns:
-        raise ConfigError(f"{csv}: no 'time' column; is this a cosim result?")
+    df = _read_result(csv)
     names = [c for c in df.columns if c != "time"]
     chosen = select_columns(names, signals, f"{csv}: ") if signals else names
     if not chosen:
