@@ -185,11 +185,11 @@ def _default_experiment(components: dict[str, ComponentSpec], missing: list[str]
     When FMUs disagree: the latest stopTime, the smallest stepSize (start times must agree). start is 0
     when no FMU gives one; a missing stop or step that no FMU gives is an error.
     """
-    import fmpy
-
     attrs = {"start": "startTime", "stop": "stopTime", "step": "stepSize"}
     given: dict[str, dict[str, float]] = {k: {} for k in missing}
     for name, spec in ((n, s) for n, s in components.items() if s.fmu is not None):
+        import fmpy     # here, not above: a scenario of Python components only does not load FMPy
+
         if not spec.resolve_fmu().exists():
             check_archive(spec.resolve_fmu(), name)     # a missing FMU is reported as such, not as a missing stop
         try:
