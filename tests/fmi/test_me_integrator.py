@@ -34,19 +34,25 @@ def run_alone(comp: MEComponent, stop: float, step: float):
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("solver", ["CVODE:BDF", "CVODE:Adams", "LSODA"])
 def test_dahlquist_error_follows_the_tolerance_not_the_step(me_only, version, solver):
-    """x' = -x to 5 s: the relative error at the end is the same at 1 ms, 10 ms and 100 ms communication steps
-    (one integrator for the run: its steps do not depend on the communication step) and falls with rtol."""
+    """x' = -x to 10 s: the relative error at the end is the same at 1 ms, 10 ms and 100 ms communication steps
+    (one integrator for the run: its steps do not depend on the communication step), within a few rtol (the
+    integrator's local tolerance is a tenth of rtol: at rtol itself CVODE BDF ended 130 rtol off at 1e-9) and
+    falls in proportion to rtol."""
     path = me_only("dahlquist", version)
+    worst = {}
     for rtol in (1e-6, 1e-9):
         errors, steps = [], []
         for h in STEPS:
             comp = MEComponent("d", path, solver=solver, rtol=rtol)
-            df = run_alone(comp, 5.0, h)
-            errors.append(abs(df["d.x"].iloc[-1] / math.exp(-5.0) - 1.0))
+            df = run_alone(comp, 10.0, h)
+            errors.append(abs(df["d.x"].iloc[-1] / math.exp(-10.0) - 1.0))
             steps.append(comp.statistics["steps"])
-        assert max(errors) < 50 * rtol, (rtol, errors)
+        assert max(errors) < 30 * rtol, (rtol, errors)
         assert errors[0] < 3 * errors[-1] + rtol, errors    # restarted each step, 1 ms was 20x worse than 0.1 s
         assert max(steps) < 1.5 * min(steps), steps
+        worst[rtol] = max(errors)
+    assert worst[1e-6] < 1e-5    # the issue's target at 1 ms, rtol 1e-6
+    assert worst[1e-9] < worst[1e-6] / 100, worst   # 1000 times tighter: at least 100 times closer
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -139,11 +145,11 @@ def test_a_value_set_between_steps_restarts_the_integrator(me_only, version):
     np.testing.assert_allclose(df["s.y1"], np.where(t <= 1.0 + 1e-9, 0.0, 1.0 - np.exp(-(t - 1.0))), atol=1e-8)
 
 
-def feedback_pair(path, approx: str) -> System:
+def feedback_pair(path, approx: str, rtol: float | None = None) -> System:
     """Two state_space FMUs (A = -I): x1' = -x1 + u1, u1 = -2 x2 + 1 and x2' = -x2 + u2, u2 = x1."""
     system = System()
-    system.add(MEComponent("a", path, parameters={"x1_0": 1.0}), input_approximation=approx)
-    system.add(MEComponent("b", path), input_approximation=approx)
+    system.add(MEComponent("a", path, parameters={"x1_0": 1.0}, rtol=rtol), input_approximation=approx)
+    system.add(MEComponent("b", path, rtol=rtol), input_approximation=approx)
     system.connect("b.y1", "a.u1", gain=-2.0, offset=1.0)
     system.connect("a.y1", "b.u1")
     return system
@@ -186,12 +192,13 @@ def test_step_control_notes_held_inputs_into_model_exchange(me_only):
 
 @pytest.mark.parametrize("version", VERSIONS)
 def test_linear_inputs_converge_at_second_order(me_only, version):
-    """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h."""
+    """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h (the
+    integrators at rtol 1e-10, so that their error, a few rtol, is far below the coupling error)."""
     path = me_only("state_space", version)
     errors = {}
     for approx in ("linear", "zoh"):
         for h in (1e-2, 5e-3):
-            system = feedback_pair(path, approx)
+            system = feedback_pair(path, approx, rtol=1e-10)
             last = simulate(system, 0.0, 2.0, h, input_approximation=approx).iloc[-1]
             errors[approx, h] = np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(2.0)).max()
     assert errors["linear", 1e-2] / errors["linear", 5e-3] > 3.0, errors
