@@ -266,7 +266,7 @@ class Execution:
             from tqdm import tqdm
             bar = tqdm(total=n, initial=self.k, unit="step", unit_scale=True, leave=False, mininterval=0.5)
         chunk = max(1, n // 200)
-        if native is not None and bar is None:   # Python runs between chunks only (Ctrl-C, the time limit)
+        if native is not None and bar is None:   # the kernel itself returns every 2 ms for signals and the limit
             chunk = max(chunk, 10_000)
         k = kk = self.k
         limit = self._limit

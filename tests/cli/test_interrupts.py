@@ -59,7 +59,7 @@ def scenarios(build_test_fmu, tmp_path_factory) -> dict[str, tuple[Path, list[st
 stop = 100000.0
 step = 1e-3
 [experiment.step_control]
-tolerance = 1e-6
+tolerance = 1e-3
 min_step = 1e-6
 max_step = 1e-3
 {c_ramp}
@@ -138,7 +138,7 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
         clean = tmp_path / f"{scenario.stem}-clean.csv"
         stop = [] if "step_control" in paths else ["--stop-time", f"{last + 0.01:.3f}"]
         if "step_control" in paths:    # the same steps up to where the trials got, without the stop clipping them
-            scenario.write_text(scenario.read_text().replace("stop = 100000.0", f"stop = {last + 1:.3f}"))
+            scenario.write_text(scenario.read_text().replace("stop = 100000.0", f"stop = {last + 0.05:.6f}"))
         done = subprocess.run([*COSIM, "run", str(scenario), *stop, "-o", str(clean), "--quiet"],
                               cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
