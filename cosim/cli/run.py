@@ -29,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
-                   help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
+                   help=f"wall-clock limit of the command, loading included; past it the run stops, rows kept, "
+                   f"exit {EXIT_TIMEOUT}")
     r.add_argument("--real-time", action="store_true",
                    help="pace the run by the wall clock, as fast as real time; late steps are counted in the summary "
                    "(also [experiment] real_time)")

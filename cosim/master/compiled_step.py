@@ -7,6 +7,8 @@ fast calls straight into the FMU library (`s = fl0(inst, vr, n, buf); if s > 1: 
 """
 from __future__ import annotations
 
+import linecache
+import re
 from typing import Any
 
 from cosim.core.codegen import compile_function
@@ -135,3 +137,25 @@ def compile_step(plan: StepPlan, failures: StepFailures) -> Step:
         for block in (*moves, *steps, *fetches):
             body += block
     return compile_function("step", ["k"], body, code.env, "<cosim-step>")
+
+
+_CALLS = {"st": "its step", "fl": "setting its inputs", "fe": "getting its outputs"}
+
+
+def call_in_progress(plan: StepPlan, frame: Any) -> str | None:
+    """The component call the step is in, for a call that does not return: read from the line a generated step is
+    at (`st3(...)`: component 3's step), or from the interpreted step's frame (its ComponentPlan `c`); None when
+    `frame` and its callers are neither."""
+    while frame is not None:
+        c, t = frame.f_locals.get("c"), frame.f_locals.get("t")
+        if isinstance(c, ComponentPlan) and isinstance(t, float):
+            return f"component {c.name!r} did not return from {frame.f_code.co_name} at t = {t:.6g} s"
+        if frame.f_code.co_filename.startswith("<cosim-step"):
+            found = re.search(r"\b(st|fl|fe)(\d+)\(", linecache.getline(frame.f_code.co_filename, frame.f_lineno))
+            if not found:
+                return None
+            k = frame.f_locals.get("k", 0)
+            return (f"component {plan.components[int(found.group(2))].name!r} did not return from "
+                    f"{_CALLS[found.group(1)]} at t = {plan.t0 + k * plan.h:.6g} s (step {k})")
+        frame = frame.f_back
+    return None

@@ -9,6 +9,8 @@ failure names the component, the time and the cause.
 """
 from __future__ import annotations
 
+import sys
+import threading
 import time as _time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -21,6 +23,7 @@ from cosim.core.errors import ComponentError, CosimError, SimulationTerminated, 
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.compiled_step import call_in_progress
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.native import native_run
 from cosim.master.observers import Observer, overrides
@@ -121,9 +124,9 @@ class Execution:
     # phases ----------------------------------------------------------------------------------------
     def initialize(self) -> None:
         """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
+        self._unhook = interrupts.on_emergency(self._rescue)
         with interrupts.handled():
             self._initialize()
-        self._unhook = interrupts.on_emergency(self._rescue)
 
     def _initialize(self) -> None:
         exp, alg = self.experiment, self.algorithm
@@ -214,7 +217,9 @@ class Execution:
         """For the watchdog, when the main thread is stuck in a call that does not return: the call, and the rows
         recorded so far written."""
         native = self._native
-        where = native.call_in_progress() if native is not None else interrupts.call_in_progress()
+        frame = sys._current_frames().get(threading.main_thread().ident)
+        where = native.call_in_progress() if native is not None else \
+            call_in_progress(self.algorithm.step_plan, frame) or interrupts.call_in_progress()
         if native is not None:
             native.rescue_rows()
         self.recorder.finish()

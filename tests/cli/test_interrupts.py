@@ -173,8 +173,11 @@ def test_the_kernel_takes_the_time_limit_between_two_steps_of_one_long_call(buil
     assert len(lines) - 1 == round(reached / 0.01) + 1
 
 
-@pytest.mark.parametrize("kind", ["timeout", "SIGINT"])
-def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, spawn, kind):
+@pytest.mark.parametrize("kind, options", [("timeout", []), ("SIGINT", []), ("timeout", ["--no-native"]),
+                                           ("SIGINT", ["--debug"])], ids=["kernel", "kernel-sigint", "compiled",
+                                                                          "interpreted-sigint"])
+def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, spawn, kind,
+                                                                              options):
     """The crasher FMU spins forever in doStep from t = 0.5 s, in process: the signal cannot be taken, so the
     watchdog (its grace cut to 0.5 s here) writes the rows, names the call, removes the extracted FMU and ends the
     run (124 / 130)."""
@@ -184,9 +187,10 @@ def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(b
                         f'fmu = "{crasher}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
     csv, temp = tmp_path / "out.csv", tmp_path / "tmp"
     temp.mkdir()
-    code, err = _trial(spawn, scenario, [], kind, 1.0, csv, temp, ready=1, grace=0.5)
+    code, err = _trial(spawn, scenario, options, kind, 1.0, csv, temp, ready=1, grace=0.5)
     assert code == EXPECTED[kind][0], err
-    assert "component 'c' did not return from fmi2DoStep at t = 0.49 s" in err and "isolate = true" in err, err
+    call = {"--no-native": "its step", "--debug": "do_step"}.get(options[0] if options else "", "fmi2DoStep")
+    assert f"component 'c' did not return from {call} at t = 0.49 s" in err and "isolate = true" in err, err
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
     assert times == pytest.approx([0.01 * k for k in range(50)])
     assert "the 50 rows computed before it are in" in err
