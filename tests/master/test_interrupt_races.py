@@ -77,3 +77,28 @@ def test_ctrl_c_at_random_moments_never_skips_a_step_nor_writes_a_row_twice(scen
     expected = clean.read_text().splitlines()
     for lines in texts:
         assert lines == expected[:len(lines)]
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")    # ctypes prints the escape
+def test_a_callback_that_does_not_finish_stops_the_kernel(scenario, tmp_path, monkeypatch):
+    """An exception that escapes the kernel's Python callback (ctypes prints it and returns an undefined value) is
+    never taken for success: the callback did not set its `finished` flag, the kernel stops at that step and the
+    run raises, the rows before it a clean run's."""
+    from cosim.master.native import callbacks
+
+    calls, finish = [0], callbacks.PythonBlocks._call
+
+    def escapes(self, k, which):
+        calls[0] += 1
+        if calls[0] == 2001:
+            raise KeyboardInterrupt         # outside _call's try: what a signal there used to do
+        return finish(self, k, which)
+
+    monkeypatch.setattr(callbacks.PythonBlocks, "_call", escapes)
+    csv = tmp_path / "stopped.csv"
+    assert _run(scenario, csv, native=True, stop=10.0), "the run went on"
+    monkeypatch.undo()
+    lines = csv.read_text().splitlines()
+    clean = tmp_path / "clean.csv"
+    assert not _run(scenario, clean, native=True, stop=10.0)
+    assert 1 < len(lines) < 10002 and lines == clean.read_text().splitlines()[:len(lines)]

@@ -21,7 +21,8 @@ from cosim.master.native.tables import T_F64, T_I64
 from cosim.master.plan import ComponentPlan, StepPlan
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64, ctypes.c_int32)
-# what a callback returns; ctypes returns 0 (UNFINISHED) for an exception that escaped it, and the kernel stops
+# what a callback returns; the kernel takes a call that did not set `finished` (an exception escaped it, and ctypes
+# returned an undefined value) as UNFINISHED, and stops
 UNFINISHED, DONE, FAILED, ENDED = 0, 1, 2, 3
 
 
@@ -38,6 +39,7 @@ class PythonBlocks:
         self._copies: dict[int, list[str]] = {}
         self._native_fetch: dict[int, str] = {}     # id of a native component's reader buffer -> its fetch's name
         self._refresh: list[str] = []
+        self.finished = (ctypes.c_int32 * 1)()    # set by each call as its last act; the kernel checks it
         self._function = CALLBACK(self._call)
         self.address = ctypes.cast(self._function, ctypes.c_void_p).value
 
@@ -94,9 +96,12 @@ class PythonBlocks:
             copy[:] = values
 
     def _call(self, k: int, which: int) -> int:
+        finished = self.finished
         try:
             self.blocks[which](k)
         except BaseException as exc:      # raised again in Python by the run (nothing may cross into C)
             self.error = exc
+            finished[0] = 1
             return FAILED
+        finished[0] = 1
         return ENDED if self.failures.terminations else DONE

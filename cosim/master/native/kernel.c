@@ -23,8 +23,8 @@
 enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
 enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
 enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD };
-enum { CB_UNFINISHED, CB_DONE };   /* a callback returns CB_DONE when its block ran to the end; ctypes gives 0 for
-                                      an exception that escaped it, so an unfinished block always stops the kernel */
+enum { CB_UNFINISHED, CB_DONE };   /* a callback returns CB_DONE when its block ran to the end and nothing asks to
+                                      stop; an unfinished block (an exception escaped it) always stops the kernel */
 
 typedef struct {
     void *p;
@@ -155,8 +155,12 @@ static int run_op(kernel_t *K, const op_t *o, double t, int64_t k) {
     case OP_NATIVE:
         K->status = ((native_t)o->fn)(t, o->H, (double *)a[0], (const double *)a[1], (double *)a[2]);
         return K->status ? R_NATIVE : R_DONE;
-    case OP_CALLBACK:
+    case OP_CALLBACK:   /* a[1]: a flag the callback sets as its last act (its return value is undefined when an
+                           exception escaped it, so the flag, not the value, says it finished) */
+        *(volatile int32_t *)a[1] = 0;
         K->status = ((callback_t)o->fn)(k, (int32_t)a[0]);
+        if (!*(volatile int32_t *)a[1])
+            K->status = CB_UNFINISHED;
         return K->status == CB_DONE ? R_DONE : R_CALLBACK;
     default: return R_DONE;
     }

@@ -23,7 +23,7 @@ from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
-from cosim.master.native.callbacks import UNFINISHED, PythonBlocks
+from cosim.master.native.callbacks import ENDED, PythonBlocks
 from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
 
@@ -164,7 +164,7 @@ class NativeRun:
                 interrupts.raise_pending()            # the signal the callback was stopped for
             if error is not None:
                 raise error
-            if self.kernel.status == UNFINISHED:   # an exception escaped the callback (ctypes printed it)
+            if self.kernel.status != ENDED:     # UNFINISHED: an exception escaped the callback (ctypes printed it)
                 interrupts.raise_pending()
                 raise KeyboardInterrupt("a Python component called back from the kernel was interrupted")
             return                              # ENDED: a Python component asked to end the run

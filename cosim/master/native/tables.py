@@ -146,7 +146,7 @@ class Operations:
         block = self.python.close() if self.python is not None else None
         if block is not None:
             op = Op(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
-            op.a[0] = block
+            op.a[0], op.a[1] = block, ctypes.addressof(self.python.finished)
             self.ops.append(op)
             self.entries.append(Entry(-1))
 
