@@ -214,3 +214,13 @@ def test_the_delivered_force_error_has_its_own_panel_with_the_paper_band(report)
     conv = figs["fig_tuning_convergence.png"]
     assert conv["axes"][0].get_ylabel() == "best objective so far"
     assert not any(conv["suptitle"].overlaps(b) for b in conv["legends"])
+
+
+def test_invalidity_names_each_signal_outside_its_range_and_skips_unrecorded_ones():
+    from exo.report.runs import invalidity
+    ranges = {"plant.F_L": (-1260.0, 1950.0), "plant.valid": (0.5, 1.5), "plant.p_1": (0.0, 6e6)}
+    assert invalidity({"plant.F_L": (-100.0, 100.0), "plant.valid": (1.0, 1.0)}, ranges) == ""
+    why = invalidity({"plant.F_L": (-2662.0, 2412.0), "plant.valid": (0.0, 1.0)}, ranges)
+    assert why == ("plant.F_L reached -2662 (below -1260); plant.F_L reached 2412 (above 1950); "
+                   "plant.valid reached 0 (below 0.5)")
+    assert invalidity({"plant.F_L": (float("nan"), 0.0)}, ranges).startswith("plant.F_L reached nan")
