@@ -5,6 +5,7 @@ import argparse
 import dataclasses
 import math
 import sys
+import time
 from pathlib import Path
 
 from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
@@ -28,7 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="run every co-simulation FMU in its own worker process (a crash or hang becomes an error "
                    "message); model-exchange FMUs stay in the master process, with a note")
     r.add_argument("--timeout", type=float, metavar="SECONDS",
-                   help=f"wall-clock limit of the run; past it the run stops, rows kept, exit {EXIT_TIMEOUT}")
+                   help=f"wall-clock limit of the command, loading included; past it the run stops, rows kept, "
+                   f"exit {EXIT_TIMEOUT}")
     r.add_argument("--real-time", action="store_true",
                    help="pace the run by the wall clock, as fast as real time; late steps are counted in the summary "
                    "(also [experiment] real_time)")
@@ -81,31 +83,29 @@ def _number(text: str) -> bool:
 
 
 def cmd_run(args: argparse.Namespace) -> int:
-    from cosim.formats.load import load
-    from cosim.master.timeout import RunTimeout
+    from cosim.core.interrupts import exit_code
+    from cosim.master.timeout import RunTimeout, WallClockLimit
 
     _expect_kind(args.scenario, "run")
-    sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
-              isolate=True if args.isolate_all else None)
-    _command_line_options(sc, args)
-    csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
-                        "-o" if args.output else "[output] csv")
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise ConfigError(f"--timeout {args.timeout!r}: give a positive, finite number of seconds (no --timeout: "
                           "no limit)")
-    factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
-    if factor is not None:
-        if not (math.isfinite(factor) and factor > 0):
-            raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
-        sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
-    execution = sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
-    from cosim.studies.plots import signal_kinds
+    limit = WallClockLimit(args.timeout, time.perf_counter())      # loading many FMUs counts too
+    limit.arm()
+    try:
+        sc, csv, execution = _prepare(args)
+    except RunTimeout as exc:
+        print(f"error: {exc} while loading {args.scenario} (--timeout)", file=sys.stderr)
+        return EXIT_TIMEOUT
+    finally:
+        limit.disarm()
+    if args.plot:                     # the units and the step-drawn signals, read before the components are freed
+        from cosim.studies.plots import signal_kinds
 
-    units, steps = signal_kinds(execution.system.components)
-    execution.timeout = args.timeout
+        kinds = signal_kinds(execution.system.components)
+    execution.timeout, execution.timeout_since = args.timeout, limit.since
     execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
-    ok = False
+    ok = interrupted = False
     size = _projected_size(sc, execution)
     if size:
         print(f"note: {size}", file=sys.stderr)
@@ -113,13 +113,16 @@ def cmd_run(args: argparse.Namespace) -> int:
     try:
         result = execution.execute()
         ok = True
-    except RunTimeout as exc:
-        print(f"error: {exc} (--timeout)", file=sys.stderr)
-        return EXIT_TIMEOUT
+    except KeyboardInterrupt as exc:      # Ctrl-C, SIGTERM, SIGHUP, --timeout: the rows so far are kept
+        interrupted = True
+        print(f"error: {exc} (--timeout)" if isinstance(exc, RunTimeout) else
+              str(exc) or "interrupted", file=sys.stderr)
+        return exit_code(exc)
     finally:
         rows = execution.recorder.rows_written
-        if rows and not ok and execution.result.terminated is None:
-            print(f"{plural(rows, 'row')} computed before the failure {'is' if rows == 1 else 'are'} in {csv}",
+        if (rows or interrupted) and not ok and execution.result.terminated is None:
+            why = "the interruption" if interrupted else "the failure"
+            print(f"{plural(rows, 'row')} computed before {why} {'is' if rows == 1 else 'are'} in {csv}",
                   file=sys.stderr)
         if not ok:      # what the summary would have said (the stepping path, the FMUs' warnings) helps here too
             for note in _notes(sc, execution, execution.result):
@@ -128,8 +131,26 @@ def cmd_run(args: argparse.Namespace) -> int:
     if args.plot:
         from cosim.studies.plots import plot_csv
 
-        print(f"  plot -> {shown(plot_csv(csv, units=units, steps=steps))}")
+        print(f"  plot -> {shown(plot_csv(csv, units=kinds[0], steps=kinds[1]))}")
     return 0
+
+
+def _prepare(args: argparse.Namespace):
+    """The scenario, its CSV path and its execution, with the command line's options applied."""
+    from cosim.formats.load import load
+
+    sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
+              isolate=True if args.isolate_all else None)
+    _command_line_options(sc, args)
+    csv = Path(args.output) if args.output else sc.csv_path()
+    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+                        "-o" if args.output else "[output] csv")
+    factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
+    if factor is not None:
+        if not (math.isfinite(factor) and factor > 0):
+            raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
+        sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
+    return sc, csv, sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
 
 
 def add_no_validate(parser: argparse.ArgumentParser) -> None:

@@ -31,6 +31,14 @@ class ComponentError(CosimError):
         self.time = time
 
 
+class OutputError(CosimError):
+    """Results could not be written (disk full, file size limit): the run failed, what was written is whole."""
+
+    def __init__(self, message: str, path: object = None) -> None:
+        super().__init__(message)
+        self.path = path
+
+
 class SimulationTerminated(CosimError):
     """A component asked to end the simulation (FMI terminateSimulation): a normal end of the run, not a failure.
 
@@ -45,10 +53,12 @@ class SimulationTerminated(CosimError):
 
 def locate(exc: Exception, time: float, detail: str) -> None:
     """Add where a run failed to `exc` (a ComponentError or RunTimeout without a time): 'at t = ... s (detail)',
-    or only '(detail)' when its message already says at which t (no doubled 'at t =')."""
+    or only '(detail)' when its own words already say at which t (no doubled 'at t ='). What an FMU logged
+    (after 'FMU log:') is the FMU's text, not a location: the master's time is added to it."""
     exc.time = time
     text = str(exc.args[0]) if exc.args else ""
-    exc.args = (f"{text} ({detail})" if " at t = " in text else f"{text} at t = {time:.6g} s ({detail})",)
+    said = " at t = " in text.split("FMU log:", 1)[0]
+    exc.args = (f"{text} ({detail})" if said else f"{text} at t = {time:.6g} s ({detail})",)
 
 
 def did_you_mean(name: str, candidates: Iterable[str]) -> str:
@@ -73,7 +83,6 @@ def nearby_files(path: str | Path, suffixes: Iterable[str] = ()) -> str:
     wanted = {s.lower() for s in suffixes}
     names = {f.stem: f.name for f in folder.iterdir() if f.is_file() and (not wanted or f.suffix.lower() in wanted)}
     close = [names[n] for n in difflib.get_close_matches(path.stem, names, n=3, cutoff=0.6)]
-    close = close or [n for n in names.values() if n.lower() == path.name.lower()]
     if not close:
         return ""
     return " (did you mean " + " or ".join(repr(str(folder / c)) for c in close) + "?)"

@@ -170,6 +170,18 @@ def test_step_control_on_a_model_exchange_feedback_pair(me_only, version):
     assert accepted < 2000, note
     last = df.iloc[-1]
     assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(5.0)).max() < 1e-4
+    assert "with held inputs" not in note
+
+
+def test_step_control_notes_held_inputs_into_model_exchange(me_only):
+    """Held, the inputs make the estimate the change of the coupling signal (steps of about tolerance / |dy/dt|):
+    the summary says which model-exchange components could interpolate instead."""
+    system = feedback_pair(me_only("state_space", "2.0"), "zoh")
+    ex = Execution(system, Experiment(stop=0.01, step=1e-3, step_control=StepControl(tolerance=1e-5, min_step=1e-6,
+                                                                                    max_step=0.5)))
+    ex.run()
+    note = next(n for n in ex.result.notes if n.startswith("step control"))
+    assert ('model-exchange a, b with held inputs: input_approximation = "linear" lets the steps grow') in note
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -185,6 +197,15 @@ def test_linear_inputs_converge_at_second_order(me_only, version):
     assert errors["linear", 1e-2] / errors["linear", 5e-3] > 3.0, errors
     assert 1.6 < errors["zoh", 1e-2] / errors["zoh", 5e-3] < 2.5, errors
     assert errors["linear", 5e-3] < 0.1 * errors["zoh", 5e-3]
+
+
+def test_event_tolerance_is_for_the_scipy_solvers_only(me_only):
+    from cosim.core.errors import ConfigError
+
+    path = me_only("bouncing_ball", "2.0")
+    with pytest.raises(ConfigError, match="event_tolerance applies to the scipy solvers"):
+        MEComponent("b", path, event_tolerance=1e-9)
+    assert MEComponent("b", path, solver="LSODA", event_tolerance=1e-9).event_tolerance == 1e-9
 
 
 def test_solver_names():

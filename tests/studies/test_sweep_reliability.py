@@ -209,27 +209,41 @@ def test_a_master_killed_mid_sweep_resumes_to_the_summary_of_an_uninterrupted_sw
     assert not list(out.glob("*.tmp"))
 
 
-def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path, spawn):
+@pytest.mark.parametrize("hang", [1, 2], ids=["python-loop", "c-call-holding-the-gil"])
+def test_workers_of_a_killed_master_stop_even_in_a_run_that_never_returns(tmp_path, spawn, hang):
+    """hang = 2: the run is stuck in C holding the GIL, where the worker's watching thread cannot run; on Linux the
+    kernel kills it when its master dies (PR_SET_PDEATHSIG)."""
     sweep = tmp_path / "stuck.toml"
-    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [1]\n"h.gain" = [1.0, 2.0]\n'
+    sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [{hang}]\n"h.gain" = [1.0, 2.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     master = spawn([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(tmp_path / "out"),
                     "--workers", "2", "--quiet"], cwd=ROOT, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
+                   stderr=subprocess.DEVNULL, env={**os.environ, "TMPDIR": str(temp)})
     workers: list[int] = []
     deadline = time.monotonic() + 60
-    while time.monotonic() < deadline and len(workers) < 2:
+    while time.monotonic() < deadline and len(workers) < 2:     # each worker announces its run in the marker folder
         time.sleep(0.2)
-        workers = [int(p.name) for p in Path("/proc").iterdir() if p.name.isdigit()
-                   and _parent(p) == master.pid and b"spawn_main" in _cmdline(p)]
-    assert len(workers) == 2
-    time.sleep(1.0)                            # both spin in their first run now
-    master.send_signal(signal.SIGKILL)
-    master.wait()
-    deadline = time.monotonic() + 20
-    while time.monotonic() < deadline and any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers):
-        time.sleep(0.2)
-    assert not any(Path(f"/proc/{pid}").exists() and _state(pid) != "Z" for pid in workers), [(p, _state(p), _parent(Path(f"/proc/{p}"))) for p in workers]
+        workers = [int(p.name) for p in temp.glob("cosim-sweep-*/*") if p.name.isdigit()]
+    try:
+        assert len(workers) == 2
+        time.sleep(1.0)                            # both are stuck in their first run now (t = 0.05 s)
+        master.send_signal(signal.SIGKILL)
+        master.wait()
+        deadline = time.monotonic() + 20
+        while time.monotonic() < deadline and any(_alive(pid) for pid in workers):
+            time.sleep(0.2)
+        assert not any(_alive(pid) for pid in workers), [(p, _state(p), _parent(Path(f"/proc/{p}"))) for p in workers]
+    finally:
+        master.kill()
+        master.wait()
+        for pid in filter(_alive, workers):     # what this test started ends with it, whatever it found
+            os.kill(pid, signal.SIGKILL)
+
+
+def _alive(pid: int) -> bool:
+    return Path(f"/proc/{pid}").exists() and _state(pid) != "Z"
 
 
 def _parent(proc: Path) -> int:
@@ -303,25 +317,31 @@ def test_ctrl_c_on_a_run_exits_130_and_keeps_every_row(tmp_path, spawn):
     run.send_signal(signal.SIGINT)
     _, err = run.communicate(timeout=60)
     assert run.returncode == 130, err
-    assert "interrupted" in err and "6 rows computed before the failure" in err
+    assert "interrupted" in err and "6 rows computed before the interruption" in err
     assert list(pd.read_csv(csv)["time"]) == pytest.approx([0.0, 0.01, 0.02, 0.03, 0.04, 0.05])
 
 
-def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path, spawn):
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_on_a_sweep_writes_the_summary_so_far_and_it_resumes(tmp_path, spawn, sig):
+    """Ctrl-C, or SIGTERM (kill, a CI time-out): exit 130 / 143, the summary so far, no cosim-sweep-* folder left."""
     sweep = tmp_path / "stuck.toml"
     sweep.write_text(f'scenario = "{HANG.as_posix()}"\n[grid]\n"h.hang" = [0, 1]\n"h.gain" = [1.0, 2.0, 3.0, 4.0]\n'
                      '[metrics]\ny = "last(h.y)"\n')
     out = tmp_path / "out"
+    temp = tmp_path / "tmp"
+    temp.mkdir()
     master = spawn([sys.executable, "-m", "cosim.cli", "sweep", str(sweep), "-o", str(out), "--workers",
-                    "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                    "1", "--quiet"], cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                   env={**os.environ, "TMPDIR": str(temp)})
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline and not ((out / "runs.jsonl").exists()
                                                and (out / "runs.jsonl").read_text().count("\n") >= 4):
         time.sleep(0.05)
     time.sleep(0.5)                       # the fifth run (h.hang = 1) spins
-    master.send_signal(signal.SIGINT)
+    master.send_signal(sig)
     master.communicate(timeout=60)
-    assert master.returncode == 130
+    assert master.returncode == 128 + sig
+    assert not list(temp.glob("cosim-sweep-*"))
     assert list(pd.read_csv(out / "summary.csv")["case"]) == [0, 1, 2, 3]
     done = cosim("sweep", str(sweep), "-o", str(out), "--workers", "1", "--timeout", "1", "--quiet")
     assert done.returncode == 0, done.stderr
