@@ -56,6 +56,9 @@ class _Overdue(KeyboardInterrupt):
 
 # held blocks ----------------------------------------------------------------------------------------------------
 _state: dict[str, Any] = {"depth": 0, "pending": None, "taken": 0, "end_stuck": False}
+# the code of functions that hold signals around a call into C which takes them itself soon (the native kernel's
+# loop): a main thread in there is in C, and the exception is not forced into it
+C_CALLERS: set[Any] = set()
 _emergency: list[Callable[[], str | None]] = []
 
 
@@ -198,9 +201,10 @@ class _Watchdog:
             deadline = time.monotonic() + HELD_GRACE
             while _state["pending"] is not None and time.monotonic() < deadline:
                 time.sleep(0.02)
-            if _state["pending"] is not None:
-                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(threading.main_thread().ident),
-                                                           ctypes.py_object(_Overdue))
+            main = threading.main_thread().ident
+            frame = sys._current_frames().get(main)
+            if _state["pending"] is not None and frame is not None and frame.f_code not in C_CALLERS:
+                ctypes.pythonapi.PyThreadState_SetAsyncExc(ctypes.c_ulong(main), ctypes.py_object(_Overdue))
 
 
 def _end_process(signum: int) -> None:

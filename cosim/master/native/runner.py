@@ -184,5 +184,8 @@ class NativeRun:
             failures.fail(entry.comp, exc)
 
 
+interrupts.C_CALLERS.add(NativeRun._run.__code__)
+
+
 def _nothing() -> None:
     pass
