@@ -59,7 +59,7 @@ def scenarios(build_test_fmu, tmp_path_factory) -> dict[str, tuple[Path, list[st
 stop = 100000.0
 step = 1e-3
 [experiment.step_control]
-tolerance = 1e-6
+tolerance = 1e-3
 min_step = 1e-6
 max_step = 1e-3
 {c_ramp}
@@ -138,7 +138,7 @@ def test_every_step_path_interrupted_at_random_moments_keeps_a_clean_prefix(scen
         clean = tmp_path / f"{scenario.stem}-clean.csv"
         stop = [] if "step_control" in paths else ["--stop-time", f"{last + 0.01:.3f}"]
         if "step_control" in paths:    # the same steps up to where the trials got, without the stop clipping them
-            scenario.write_text(scenario.read_text().replace("stop = 100000.0", f"stop = {last + 1:.3f}"))
+            scenario.write_text(scenario.read_text().replace("stop = 100000.0", f"stop = {last + 0.05:.6f}"))
         done = subprocess.run([*COSIM, "run", str(scenario), *stop, "-o", str(clean), "--quiet"],
                               cwd=ROOT, capture_output=True, text=True, timeout=300)
         assert done.returncode == 0, done.stderr
@@ -173,8 +173,11 @@ def test_the_kernel_takes_the_time_limit_between_two_steps_of_one_long_call(buil
     assert len(lines) - 1 == round(reached / 0.01) + 1
 
 
-@pytest.mark.parametrize("kind", ["timeout", "SIGINT"])
-def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, spawn, kind):
+@pytest.mark.parametrize("kind, options", [("timeout", []), ("SIGINT", []), ("timeout", ["--no-native"]),
+                                           ("SIGINT", ["--debug"])], ids=["kernel", "kernel-sigint", "compiled",
+                                                                          "interpreted-sigint"])
+def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(build_test_fmu, tmp_path, spawn, kind,
+                                                                              options):
     """The crasher FMU spins forever in doStep from t = 0.5 s, in process: the signal cannot be taken, so the
     watchdog (its grace cut to 0.5 s here) writes the rows, names the call, removes the extracted FMU and ends the
     run (124 / 130)."""
@@ -184,9 +187,10 @@ def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(b
                         f'fmu = "{crasher}"\nparameters = {{ mode = 4, fail_time = 0.5 }}\n')
     csv, temp = tmp_path / "out.csv", tmp_path / "tmp"
     temp.mkdir()
-    code, err = _trial(spawn, scenario, [], kind, 1.0, csv, temp, ready=1, grace=0.5)
+    code, err = _trial(spawn, scenario, options, kind, 1.0, csv, temp, ready=1, grace=0.5)
     assert code == EXPECTED[kind][0], err
-    assert "component 'c' did not return from fmi2DoStep at t = 0.49 s" in err and "isolate = true" in err, err
+    call = {"--no-native": "its step", "--debug": "do_step"}.get(options[0] if options else "", "fmi2DoStep")
+    assert f"component 'c' did not return from {call} at t = 0.49 s" in err and "isolate = true" in err, err
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
     assert times == pytest.approx([0.01 * k for k in range(50)])
     assert "the 50 rows computed before it are in" in err
