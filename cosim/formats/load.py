@@ -12,7 +12,6 @@ from cosim.core.files import special_file
 from cosim.fmi.resolvers import is_reference, resolve_fmu
 from cosim.formats.fmu_scenario import is_fmu, load_fmu
 from cosim.formats.scenario import Scenario
-from cosim.formats.ssp_import import is_ssp, load_ssp
 from cosim.formats.toml_scenario import load_toml
 
 
@@ -30,8 +29,16 @@ def load(path: str | Path, overrides: dict[str, Any] | None = None, stop_time: f
     if is_fmu(path):
         return load_fmu(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     if is_ssp(path):
+        from cosim.formats.ssp_import import load_ssp   # here: a TOML scenario loads no SSP reader and writer
+
         return load_ssp(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
     return load_toml(path, overrides=overrides, stop_time=stop_time, isolate=isolate)
+
+
+def is_ssp(path: str | Path) -> bool:
+    """Whether `path` names an SSP package, an .ssd file or a folder holding SystemStructure.ssd."""
+    p = Path(path)
+    return p.suffix.lower() in (".ssp", ".ssd") or (p.is_dir() and (p / "SystemStructure.ssd").is_file())
 
 
 load_scenario = load

@@ -33,7 +33,7 @@ from cosim.formats.ssp_export import (COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_T
 from cosim.formats.ssp_system import Flattener, Package, check_annotations
 from cosim.formats.ssp_xml import NS, Document, tag
 
-__all__ = ["COMPONENT_OPTIONS", "NS", "export_ssp", "is_ssp", "load_ssp"]   # export_ssp: both directions from here
+__all__ = ["COMPONENT_OPTIONS", "NS", "export_ssp", "load_ssp"]   # export_ssp: both directions from here
 
 
 
@@ -209,9 +209,3 @@ def _step_control(doc: Document, element: ET.Element | None, real_time: ET.Eleme
     if real_time is not None:
         out["real_time"] = doc.attr(real_time, "factor", kind=float, required=True)
     return out
-
-
-def is_ssp(path: str | Path) -> bool:
-    """Whether `path` names an SSP package, an .ssd file or a folder holding SystemStructure.ssd."""
-    p = Path(path)
-    return p.suffix.lower() in (".ssp", ".ssd") or (p.is_dir() and (p / "SystemStructure.ssd").is_file())

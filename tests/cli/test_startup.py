@@ -65,7 +65,7 @@ def test_help_is_complete_without_loading_what_the_commands_run(command, options
     assert heavy(modules, extra=("numpy", "fmpy")) == []
 
 
-def test_a_one_step_run_of_python_components_loads_no_fmpy_and_no_plugin(tmp_path):
+def test_a_one_step_run_of_python_components_loads_no_fmpy_no_ssp_and_no_plugin(tmp_path):
     (tmp_path / "one.py").write_text("from cosim import PythonComponent\n\n\nclass One(PythonComponent):\n"
                                      "    def __init__(self, name):\n        super().__init__(name)\n"
                                      "        self.declare('y', 'output', 1.0)\n\n"
@@ -74,4 +74,4 @@ def test_a_one_step_run_of_python_components_loads_no_fmpy_and_no_plugin(tmp_pat
                                        'class = "one.py:One"\n[output]\ncsv = "one.csv"\n')
     _, modules = loaded_by("run", "one.toml", "--quiet", cwd=tmp_path)
     assert (tmp_path / "one.csv").read_text().splitlines() == ["time,one.y", "0,1", "0.01,1"]
-    assert heavy(modules, extra=("fmpy",)) == []
+    assert heavy(modules, extra=("fmpy", "cosim.formats.ssp_import", "cosim.formats.ssp_export")) == []
