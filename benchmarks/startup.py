@@ -1,6 +1,6 @@
 """Start-up time of the `cosim` command: what a user waits for before anything is simulated.
 
-    python benchmarks/startup.py [--repeat 7]
+    python benchmarks/startup.py [--repeat 7] [--no-bytecode-cache]
 
 Each command runs in a fresh subprocess (`python -m cosim.cli ...`, the interpreter running this script), timed
 by the wall clock (and the CPU time it used, steadier on a loaded machine), best of --repeat, after one untimed run
@@ -8,7 +8,9 @@ by the wall clock (and the CPU time it used, steadier on a loaded machine), best
 ratios. The one-step run is a scenario of one Python
 component written to a temporary folder; the validation is of scenarios/paper_smc_2hz.toml. The commands run with
 bytecode caches, as an installed package has them: written to a temporary PYTHONPYCACHEPREFIX (so the source tree
-stays clean) even where PYTHONDONTWRITEBYTECODE is set.
+stays clean) even where PYTHONDONTWRITEBYTECODE is set. --no-bytecode-cache runs them with PYTHONDONTWRITEBYTECODE
+and the caches that exist, as on this repository's test machines: the installed libraries have theirs, an editable
+install's own modules, never cached, are compiled from source on every run.
 """
 from __future__ import annotations
 
@@ -69,6 +71,8 @@ def best_times(argv: list[str], repeat: int, cwd: Path, env: dict[str, str]) -> 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=7, help="runs per command; the best is shown (default: 7)")
+    ap.add_argument("--no-bytecode-cache", action="store_true",
+                    help="write no bytecode cache (PYTHONDONTWRITEBYTECODE): uncached modules compile on every run")
     args = ap.parse_args()
     cosim = [sys.executable, "-m", "cosim.cli"]
     with tempfile.TemporaryDirectory() as tmp:
@@ -82,13 +86,17 @@ def main() -> None:
             ("cosim run (one step)", cosim + ["run", str(tmp / "one_step.toml"), "--quiet"]),
             ("cosim validate paper_smc_2hz.toml", cosim + ["validate", str(ROOT / "scenarios" / "paper_smc_2hz.toml")]),
         ]
-        env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
-        env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
+        if args.no_bytecode_cache:
+            env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}
+        else:
+            env = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+            env["PYTHONPYCACHEPREFIX"] = str(tmp / "pycache")
         for _, argv in cases:
             best_times(argv, 1, tmp, env)
         times = [(label, *best_times(argv, args.repeat, tmp, env)) for label, argv in cases]
     base = times[0][1]
-    print(f"start-up, best of {args.repeat} ({sys.executable}); CPU = user + system of the process")
+    cache = "no bytecode cache" if args.no_bytecode_cache else "bytecode cached"
+    print(f"start-up, best of {args.repeat}, {cache} ({sys.executable}); CPU = user + system of the process")
     print(f"{'command':<36} {'wall [s]':>9} {'x baseline':>11} {'CPU [s]':>8}")
     for label, wall, cpu in times:
         print(f"{label:<36} {wall:>9.3f} {wall / base:>11.1f} {cpu:>8.3f}")
