@@ -135,13 +135,14 @@ def check_entries(zf: zipfile.ZipFile, path: Path, where: str = "") -> None:
         raise FMUError(f"{where}{str(path)!r}: " + _too_big(total, "COSIM_ARCHIVE_MAX_TOTAL", "the archive unpacks to"))
 
 
-def check_regular_file(path: Path, where: str = "") -> None:
+def check_regular_file(path: Path, where: str = "") -> os.stat_result:
     """Refuse a path that is missing or is not a regular file (a folder, a device such as /dev/zero, a FIFO,
-    a socket): reading one could block forever or never end."""
+    a socket): reading one could block forever or never end. Returns the file's status."""
     from cosim.core.files import special_file      # here: fmus.build imports this module and nothing more
 
     try:
-        mode = path.stat().st_mode
+        status = path.stat()
+        mode = status.st_mode
     except FileNotFoundError:
         raise FMUError(f"{where}FMU file {str(path)!r} does not exist{nearby_files(path, ('.fmu',))}") from None
     except OSError as exc:
@@ -151,6 +152,7 @@ def check_regular_file(path: Path, where: str = "") -> None:
     kind = special_file(path)
     if kind:
         raise FMUError(f"{where}{str(path)!r} is {kind}, not a regular file; give the .fmu file")
+    return status
 
 
 def check_container(path: str | Path, name: str | None = None) -> None:
@@ -172,10 +174,27 @@ def check_container(path: str | Path, name: str | None = None) -> None:
         raise FMUError(f"{where}{str(path)!r} is a truncated or damaged zip archive ({exc})") from None
 
 
+# Archives that passed check_archive, by _identity: a run opens an FMU's archive three times (the scenario's
+# check, the component, the extraction), and the CRC pass of check_archive, which decompresses every entry, is
+# the costly part (3 to 6 ms for a small FMU, more for a large one). unpack checks the entries again on the archive it extracts, and
+# extraction verifies every CRC, so a file changed in a way its identity misses is still refused.
+_CHECKED: set[tuple] = set()
+
+
+def _identity(path: Path, status: os.stat_result) -> tuple:
+    """The file as checked: its place, inode, size and times (a write changes ctime), and the zip-bomb limits."""
+    return (str(path.resolve()), status.st_dev, status.st_ino, status.st_size, status.st_mtime_ns,
+            status.st_ctime_ns, tuple(limit(v) for v in LIMITS))
+
+
 def check_archive(path: str | Path, name: str | None = None) -> None:
-    """Refuse a missing, non-zip, truncated or unsafe FMU, or one without a well-formed modelDescription.xml."""
+    """Refuse a missing, non-zip, truncated or unsafe FMU, or one without a well-formed modelDescription.xml.
+    A file already checked in this process and unchanged since is not read again."""
     path = Path(path)
     where = _where(path, name)
+    identity = _identity(path, check_regular_file(path, where))
+    if identity in _CHECKED:
+        return
     check_container(path, name)
     try:
         with zipfile.ZipFile(path) as zf:
@@ -204,6 +223,7 @@ def check_archive(path: str | Path, name: str | None = None) -> None:
     for interface in root:
         if interface.tag in ("CoSimulation", "ModelExchange", "ScheduledExecution"):
             check_identifier(path, root.get("fmiVersion", ""), interface.get("modelIdentifier", ""), name)
+    _CHECKED.add(identity)
 
 
 def platform_folder(fmi_version: str) -> str:
@@ -264,11 +284,17 @@ def check_binary(path: str | Path, fmi_version: str, model_identifier: str, name
                    + ("; it ships C sources, so it could be recompiled for this platform" if has_sources else ""))
 
 
+# What an FMU's code never reads while it runs (the standard gives it binaries/ and resources/): its C sources
+# and its documentation are not written to disk only to be removed again (each file and folder costs time at
+# extraction and at removal: 3 ms per folder removed on a loaded ext4).
+UNUSED_AT_RUN_TIME = ("sources/", "documentation/")
+
+
 def extract(path: str | Path, name: str, library: tuple[str, str] | None = None) -> str:
     """Extract the FMU into a new temporary folder cosim-<name>-*; the caller removes it (remove()).
     `library` = (fmiVersion, modelIdentifier): the library that will be loaded must resolve inside the folder."""
     check_archive(path, name)
-    folder = unpack(path, f"cosim-{name}-")
+    folder = unpack(path, f"cosim-{name}-", skip=UNUSED_AT_RUN_TIME)
     if library is not None:
         try:
             library_inside(folder, *library, name)
@@ -278,15 +304,15 @@ def extract(path: str | Path, name: str, library: tuple[str, str] | None = None)
     return folder
 
 
-def unpack(path: str | Path, prefix: str) -> str:
-    """Extract the zip archive `path` into a new temporary folder (temp_folder: removed by remove(), or at
-    the latest when this process exits). An entry that would land outside it, or a damaged archive, is an
-    FMUError and leaves nothing behind."""
+def unpack(path: str | Path, prefix: str, skip: tuple[str, ...] = ()) -> str:
+    """Extract the zip archive `path`, but for the entries under the folders `skip`, into a new temporary folder
+    (temp_folder: removed by remove(), or at the latest when this process exits). An entry that would land
+    outside it, or a damaged archive, is an FMUError and leaves nothing behind."""
     folder = temp_folder(prefix)
     try:
         with zipfile.ZipFile(path) as zf:
             check_entries(zf, Path(path))
-            zf.extractall(folder)
+            zf.extractall(folder, [i for i in zf.infolist() if not i.filename.startswith(skip)])
     except (zipfile.BadZipFile, EOFError, OSError) as exc:   # is_zipfile only looks at the end record
         remove(folder)
         raise FMUError(f"{str(path)!r} is a damaged or truncated zip archive ({exc})") from None

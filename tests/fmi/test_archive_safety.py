@@ -228,3 +228,49 @@ def test_an_encrypted_or_deflate64_entry_is_exit_2_naming_the_entry(kind, comman
     assert code == 2, err
     assert "sources/model.c" in err and ("encrypted" if kind == "encrypted" else "deflate64") in err, err
     assert "internal error" not in err
+
+
+# checked once --------------------------------------------------------------------------------------------
+def _flip_last_byte_of(src: Path, dst: Path, entry: str) -> Path:
+    """A copy of `src`, stored uncompressed, with the last byte of `entry` changed: the CRC check fails."""
+    rewritten(src, dst, compression=zipfile.ZIP_STORED)
+    with zipfile.ZipFile(dst) as zf:
+        info = zf.getinfo(entry)
+    data = bytearray(dst.read_bytes())
+    header = info.header_offset
+    start = header + 30 + int.from_bytes(data[header + 26:header + 28], "little") \
+        + int.from_bytes(data[header + 28:header + 30], "little")
+    data[start + info.compress_size - 1] ^= 0xFF
+    dst.write_bytes(bytes(data))
+    return dst
+
+
+def test_an_archive_is_crc_checked_once_and_again_after_it_changed(build_test_fmu, tmp_path, monkeypatch):
+    """The scenario's check, the component and the extraction each check the archive; the CRC pass (which
+    decompresses every entry) runs once for a file unchanged since, again for one written since, and a damaged
+    entry is refused before extraction. The extraction leaves out the C sources."""
+    from cosim.fmi.cosimulation import FMUComponent
+
+    fmu = Path(shutil.copy(build_test_fmu("gain"), tmp_path / "g.fmu"))
+    passes = []
+    crc_check = zipfile.ZipFile.testzip
+    monkeypatch.setattr(zipfile.ZipFile, "testzip", lambda zf: passes.append(zf.filename) or crc_check(zf))
+    archive.check_archive(fmu)
+    comp = FMUComponent("g", fmu)
+    comp.instantiate()
+    folder = Path(comp._unzipdir)
+    extracted = sorted(p.relative_to(folder).as_posix() for p in folder.rglob("*") if p.is_file())
+    comp.free()
+    assert passes == [str(fmu)]
+    with zipfile.ZipFile(fmu) as zf:   # what the FMU's code never reads is not written: its C sources
+        assert extracted == sorted(n for n in zf.namelist() if not n.startswith("sources/")) != zf.namelist()
+    monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "1KiB")   # other limits: checked again, and refused
+    with pytest.raises(Exception, match="more than COSIM_ARCHIVE_MAX_TOTAL"):
+        archive.check_archive(fmu)
+    monkeypatch.delenv("COSIM_ARCHIVE_MAX_TOTAL")
+    before = fmu.stat().st_mtime_ns
+    _flip_last_byte_of(build_test_fmu("gain"), fmu, "modelDescription.xml")
+    os.utime(fmu, ns=(before + 10**9, before + 10**9))   # a later time, whatever the file system's clock step
+    with pytest.raises(Exception, match="entry 'modelDescription.xml' fails its CRC check"):
+        archive.check_archive(fmu)
+    assert passes == [str(fmu)] * 2
