@@ -1,6 +1,6 @@
 """Model-exchange FMUs: cosim's integrator (cosim.fmi.model_exchange) against fmpy.simulate_fmu with CVode, same run.
 
-    python benchmarks/model_exchange.py [--quick] [--repeat 2] [--solver CVODE:BDF]
+    python benchmarks/model_exchange.py [--quick] [--repeat 3] [--solver CVODE:BDF]
 
 The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, each alone, rtol 1e-6 in both tools
 (fmpy's default atol is rtol times the state's nominal, cosim's 1e-3 rtol), at communication (output) steps of
@@ -13,7 +13,7 @@ The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, eac
 
 Wall time covers what a user waits for: opening (extraction; cosim's MEComponent with validate=False, as fmpy's
 simulate_fmu checks the schema only), initialisation, the run, the result; the ratio is fmpy's time over cosim's
-(> 1: cosim is faster), each the best of --repeat runs.
+(> 1: cosim is faster), each the best of --repeat runs, the two tools' runs alternated.
 """
 from __future__ import annotations
 
@@ -105,7 +105,7 @@ def run_fmpy(path: Path, model: str, h: float) -> tuple[float, np.ndarray, np.nd
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the 1e-2 s step only, FMI 2.0 only")
-    parser.add_argument("--repeat", type=int, default=2, help="runs per case; the best wall time counts")
+    parser.add_argument("--repeat", type=int, default=3, help="runs per case; the best wall time counts")
     parser.add_argument("--solver", default="CVODE:BDF", help="cosim's solver (CVODE:BDF, CVODE:Adams, LSODA, ...)")
     args = parser.parse_args()
     steps = (1e-2,) if args.quick else STEPS
@@ -120,8 +120,9 @@ def main() -> None:
         for version in versions:
             path = build_fmu(ROOT / "tests" / "fmus" / model, version, out_dir=out)
             for h in steps:
-                cosim_runs = [run_cosim(path, model, h, args.solver) for _ in range(args.repeat)]
-                fmpy_runs = [run_fmpy(path, model, h) for _ in range(args.repeat)]
+                pairs = [(run_cosim(path, model, h, args.solver), run_fmpy(path, model, h))
+                         for _ in range(args.repeat)]   # alternated: a burst of load hits both tools
+                cosim_runs, fmpy_runs = [p[0] for p in pairs], [p[1] for p in pairs]
                 ours, theirs = min(r[0] for r in cosim_runs), min(r[0] for r in fmpy_runs)
                 e_ours = reference.error(model, *cosim_runs[0][1:])
                 e_theirs = reference.error(model, *fmpy_runs[0][1:])
