@@ -53,6 +53,7 @@ class Package:
     def relative(self, file: Path) -> str:
         return file.relative_to(self.root).as_posix()
 
+
 @dataclass
 class _Edge:
     start: Node
@@ -270,11 +271,13 @@ class Flattener:
     def _name(self, node: Node) -> str:
         return self.renamed.get(node[0], {}).get(node[1], node[1])
 
+
 def check_annotations(doc: Document, el: ET.Element) -> None:
     for anns in el.findall("ssd:Annotations", NS):
         doc.check(anns)
         for a in anns:
             doc.check(a)
+
 
 def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
     """Set the options our export stored (COMPONENT_OPTIONS), checked as a scenario's would be."""
