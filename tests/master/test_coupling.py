@@ -6,7 +6,6 @@ tolerance; plain, the loop lags one step (y1(t+h) = a y2(t) + sin(3 (t+h)) with 
 """
 from __future__ import annotations
 
-import math
 import subprocess
 import sys
 from pathlib import Path

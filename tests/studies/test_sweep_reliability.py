@@ -138,7 +138,7 @@ def test_keep_stale_accepts_old_runs_and_editing_a_component_source_makes_them_s
     comp.write_text(Path(PYCOMPS).read_text())
     scenario = tmp_path / "lag.toml"
     scenario.write_text('[experiment]\nstart = 0.0\nstop = 0.1\nstep = 0.01\n[components.src]\n'
-                        f'class = "mycomp.py:Constant"\nparameters = {{ value = 2.0 }}\n')
+                        'class = "mycomp.py:Constant"\nparameters = { value = 2.0 }\n')
     sw = Sweep(scenario, grid={"src.value": [1.0, 2.0]}, metrics={"y": "last(src.y)"})
     first = run_sweep(sw, out_dir=tmp_path / "out")
     comp.write_text(comp.read_text() + "\n# an edit\n")
