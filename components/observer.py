@@ -55,7 +55,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.linalg import expm
 
 from cosim.core.python_component import PythonComponent
 
@@ -67,6 +66,8 @@ def discretise(n1: float, n3: float, tau: float, h: float) -> tuple[tuple, tuple
 
     Returns (Phi, Gamma) as nested tuples of floats: z(k) = Phi z(k-1) + Gamma w.
     """
+    from scipy.linalg import expm    # here: validating or inspecting a scenario with an observer loads no SciPy
+
     A = np.array([[-n3, n1], [0.0, -1.0 / tau]])
     B = np.array([[0.0, 1.0], [1.0 / tau, 0.0]])
     M = np.zeros((4, 4))

@@ -14,7 +14,7 @@ import pytest
 from cosim.cli.plugins import ENTRY_POINT_GROUP
 
 ROOT = Path(__file__).resolve().parents[2]
-HEAVY = ("scipy", "matplotlib", "pandas", "numba", "dask", "distributed", "exo.report", "fmus.build")
+HEAVY = ("scipy", "matplotlib", "pandas", "numba", "dask", "distributed", "exo.report")
 
 PROBE = """
 import json, sys
@@ -53,7 +53,7 @@ def installed_entry_points_are_current():
 def test_version_loads_no_plugin_module_and_no_numpy():
     out, modules = loaded_by("--version")
     assert out.startswith("cosim ")
-    assert heavy(modules, extra=("numpy", "fmpy")) == []
+    assert heavy(modules, extra=("numpy", "fmpy", "fmus.build")) == []
 
 
 @pytest.mark.parametrize("command, options", [(None, ["run", "report", "build-fmus"]),
@@ -62,7 +62,7 @@ def test_version_loads_no_plugin_module_and_no_numpy():
 def test_help_is_complete_without_loading_what_the_commands_run(command, options):
     out, modules = loaded_by(*([command] if command else []), "--help")
     assert all(o in out for o in options), out
-    assert heavy(modules, extra=("numpy", "fmpy")) == []
+    assert heavy(modules, extra=("numpy", "fmpy", "fmus.build")) == []
 
 
 def test_a_one_step_run_of_python_components_loads_no_fmpy_no_ssp_and_no_plugin(tmp_path):
@@ -74,4 +74,10 @@ def test_a_one_step_run_of_python_components_loads_no_fmpy_no_ssp_and_no_plugin(
                                        'class = "one.py:One"\n[output]\ncsv = "one.csv"\n')
     _, modules = loaded_by("run", "one.toml", "--quiet", cwd=tmp_path)
     assert (tmp_path / "one.csv").read_text().splitlines() == ["time,one.y", "0,1", "0.01,1"]
-    assert heavy(modules, extra=("fmpy", "cosim.formats.ssp_import", "cosim.formats.ssp_export")) == []
+    assert heavy(modules, extra=("fmpy", "fmus.build", "cosim.formats.ssp_import", "cosim.formats.ssp_export")) == []
+
+
+def test_validating_a_paper_scenario_loads_no_scipy_and_no_plugin():
+    out, modules = loaded_by("validate", str(ROOT / "scenarios" / "paper_smc_2hz.toml"))
+    assert "paper_smc_2hz.toml: OK" in out
+    assert heavy(modules) == []      # fmus.build and FMPy do load: the plant FMUs are builtin: references
