@@ -18,6 +18,7 @@ import socket
 import threading
 import time
 import traceback
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -286,6 +287,18 @@ def _message(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+_SHOWN: dict = {}   # the warnings registry of re-emitted warnings: each shown once per process, as Python does
+
+
+def _first_warning(caught: list[warnings.WarningMessage]) -> str:
+    """'; before it: <the first warning>' (a diverging run's numpy overflow, say), or ''."""
+    if not caught:
+        return ""
+    w = caught[0]
+    more = f" (and {len(caught) - 1} more)" if len(caught) > 1 else ""
+    return f"; before it: {w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno}){more}"
+
+
 def run_case(task: RunTask) -> dict[str, Any]:
     """Run one case and return its result row; never raises for a failing run (the row says why)."""
     from cosim.master.execution import Execution, RunTimeout
@@ -296,10 +309,12 @@ def run_case(task: RunTask) -> dict[str, Any]:
         marker.write_text(task.run_id)
     row: dict[str, Any] = {"case": task.case, "run_id": task.run_id, "status": "ok", "error": "",
                            "metrics": {}, "worker": f"{socket.gethostname()}:{os.getpid()}", "csv": None}
+    caught: list[warnings.WarningMessage] = []
     try:
         scenario, system, reuse = _prepared(task)
         out = scenario.output
-        with _one_thread():
+        with _one_thread(), warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
             try:
                 execution = Execution(system, scenario.experiment,
                                       record=list(task.record) if task.record else None, csv=task.csv,
@@ -322,8 +337,11 @@ def run_case(task: RunTask) -> dict[str, Any]:
         raise
     except Exception as exc:
         row["status"] = "failed"
-        row["error"] = _message(exc)
+        row["error"] = _message(exc) + _first_warning(caught)
         row["traceback"] = traceback.format_exc()    # from the worker's process: the master shows it under --debug
+        caught = []                                  # a failed run's warnings belong to its failure, not the terminal
+    for w in caught:
+        warnings.warn_explicit(w.message, w.category, w.filename, w.lineno, registry=_SHOWN)
     if task.csv is not None and Path(task.csv).exists():
         if row["status"] == "ok" and not task.keep_csv:
             Path(task.csv).unlink()
