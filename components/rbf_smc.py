@@ -47,11 +47,14 @@ differ from these in the last bit: with them a run's bytes would depend on the C
 """
 from __future__ import annotations
 
-from math import exp, sqrt
+from math import copysign, exp, sqrt
 
 import numpy as np
 
 from .smc import SlidingModeController
+
+
+Z_FAR = 1e150   # a scaled input beyond it is held there (its square stays finite)
 
 
 class RBFSlidingModeController(SlidingModeController):
@@ -97,9 +100,14 @@ class RBFSlidingModeController(SlidingModeController):
     def features(self, e: float, e_dot: float) -> np.ndarray:
         """h(x) of Eq 26 (written into an internal buffer and returned)."""
         h, t2 = self._h, self._tmp2
-        np.subtract(self._ce, e * self._inv_se, out=h)
+        ze, zd = e * self._inv_se, e_dot * self._inv_sd
+        # Far outside the centres every h_j is 0: held at +/-Z_FAR the squares stay finite, the result is the same
+        # (the compiled controller's inf squares give exp(-inf) = 0 too) and numpy warns of no overflow.
+        ze = ze if -Z_FAR < ze < Z_FAR else copysign(Z_FAR, ze)
+        zd = zd if -Z_FAR < zd < Z_FAR else copysign(Z_FAR, zd)
+        np.subtract(self._ce, ze, out=h)
         np.multiply(h, h, out=h)
-        np.subtract(self._cd, e_dot * self._inv_sd, out=t2)
+        np.subtract(self._cd, zd, out=t2)
         np.multiply(t2, t2, out=t2)
         np.add(h, t2, out=h)
         np.multiply(h, -self._inv2b2, out=h)

@@ -27,6 +27,16 @@ def test_features_are_gaussians_with_the_stated_width_convention():
     assert np.all((h > 0) & (h <= 1))
 
 
+@pytest.mark.filterwarnings("error")
+def test_features_far_outside_the_centres_are_zero_without_an_overflow():
+    """A diverging loop's e and e_dot (1e200, -1e300): every h_j is 0, as exp(-inf) gives, and numpy warns of no
+    overflow (the full report printed such warnings for its diverging tuning candidates)."""
+    c = _controller()
+    for e, e_dot in [(1e200, 0.0), (0.0, -1e300), (1e200, -1e300), (math.inf, 0.0)]:
+        assert c.features(e, e_dot).tolist() == [0.0] * 5
+    assert c.features(0.0, 0.0)[2] == 1.0
+
+
 def test_gain_is_weights_times_features_plus_bias_clipped():
     c = _controller(n_nodes=3, bias=1e6, K_min=0.0)
     c.W[:] = [1e5, -2e5, 3e5]
