@@ -8,8 +8,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from cosim.core.errors import ConfigError, CosimError
 from cosim.formats.load import load_scenario
 from cosim.master.simulation import run_scenario
@@ -77,9 +75,7 @@ def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
         sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop)
         if job.exchange:
             sc = finer_exchange(sc, *job.exchange)
-        # a diverging run fails the engine's finite check and is reported as such; numpy's warnings are noise
-        with np.errstate(over="ignore", invalid="ignore"):
-            df = run_scenario(sc, csv=False, progress=False)
+        df = run_scenario(sc, csv=False, progress=False)
     except CosimError as exc:
         return Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, str(exc))
     m = _metrics(df, errors, window)
