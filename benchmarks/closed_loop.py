@@ -3,10 +3,11 @@
     python benchmarks/closed_loop.py [--stop 3.0] [--repeat 3]
 
 Each scenario runs with the plain Python components and with their compiled variants (components/compiled/,
-chosen by components.compiled.compiled), each on the compiled Python step ([experiment] native = false) and in
+chosen by load_scenario(..., compiled=)), each on the compiled Python step ([experiment] native = false) and in
 the native kernel (cosim/master/native: FMUs and compiled components called from C, plain Python components called
 back), and, as the floor, as one numba function (benchmarks/loop_monolith.py: the FMUs' plant equations and the
-compiled components' steps, no master). The share per component is the time
+compiled components' steps, no master). "as shipped" is the scenario file as a user runs it (its own
+compiled_components, the native kernel). The share per component is the time
 inside its do_step, measured in a second, instrumented run (each stepper wrapped with a clock; a compiled
 component's step is then its Python do_step, not the direct C call of the uninstrumented run). The master's share
 is the rest of the loop: moving values between the components (batched get/set), checking them, recording.
@@ -22,7 +23,6 @@ from pathlib import Path
 
 from loop_monolith import best_time
 
-from components.compiled import compiled
 from cosim.formats.load import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -39,9 +39,10 @@ def timed(stepper, totals: dict, name: str):
     return step
 
 
-def run(name: str, stop: float, instrument: bool, variant=lambda sc: sc, native: bool = False
+def run(name: str, stop: float, instrument: bool, variant: bool | None = None, native: bool = False
         ) -> tuple[float, dict[str, float]]:
-    sc = variant(load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=stop))
+    """`variant`: True the compiled components, False the plain ones, None the scenario's own choice."""
+    sc = load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=stop, compiled=variant)
     sc.experiment = dataclasses.replace(sc.experiment, native=native)
     ex = sc.execution(csv=False, keep=False)
     totals: dict[str, float] = {}
@@ -69,9 +70,9 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=3, help="uninstrumented runs per variant; the fastest counts")
     args = ap.parse_args()
     print(f"{args.stop:g} s simulated at 1 ms; real-time factor = simulated s / wall s of the stepping loop")
-    run("paper_rbf_2hz", 0.01, instrument=False, variant=compiled)      # compiled code loaded before timing
+    run("paper_rbf_2hz", 0.01, instrument=False, variant=True)      # compiled code loaded before timing
     rows = []
-    variants = (("Python components", lambda sc: sc), ("compiled components", compiled))
+    variants = (("Python components", False), ("compiled components", True))
     for name in SCENARIOS:
         factors = []
         for title, variant in variants:
@@ -80,10 +81,11 @@ def main() -> None:
                 factors.append(args.stop / loop)
                 if not native:
                     shares(f"{title}, Python step", name, args.stop, loop, variant)
+        shipped = min(run(name, args.stop, False, None, True)[0] for _ in range(args.repeat))
         floor = best_time(name, args.stop, args.repeat) if name.startswith("paper_") else math.nan
-        rows.append((name, *factors, args.stop / floor))
+        rows.append((name, *factors, args.stop / shipped, args.stop / floor))
     print("\nreal-time factor (simulated s per wall s), best of", args.repeat)
-    heads = ("Python, Python step", "Python, native", "compiled, Python step", "compiled, native",
+    heads = ("Python, Python step", "Python, native", "compiled, Python step", "compiled, native", "as shipped",
              "monolith (numba)", "monolith / compiled native")
     print("| scenario | " + " | ".join(heads) + " |")
     print("|---|" + "---:|" * len(heads))

@@ -85,6 +85,8 @@ def main() -> None:
             ("cosim --help", cosim + ["--help"]),
             ("cosim run (one step)", cosim + ["run", str(tmp / "one_step.toml"), "--quiet"]),
             ("cosim validate paper_smc_2hz.toml", cosim + ["validate", str(ROOT / "scenarios" / "paper_smc_2hz.toml")]),
+            ("  ... --no-compiled-components", cosim + ["validate", str(ROOT / "scenarios" / "paper_smc_2hz.toml"),
+                                                     "--no-compiled-components"]),
         ]
         if args.no_bytecode_cache:
             env = {**os.environ, "PYTHONDONTWRITEBYTECODE": "1"}

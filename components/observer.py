@@ -82,6 +82,8 @@ def discretise(n1: float, n3: float, tau: float, h: float) -> tuple[tuple, tuple
 class SlidingModeObserver(PythonComponent):
     """Estimates F_L and x_v from the measured force, the command and the measured piston velocity."""
 
+    compiled_variant = "components.compiled.observer:SlidingModeObserverCompiled"
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         d = self.declare

@@ -60,6 +60,8 @@ Z_FAR = 1e150   # a scaled input beyond it is held there (its square stays finit
 class RBFSlidingModeController(SlidingModeController):
     """SMC whose switching gain is the output of an online-trained Gaussian RBF network."""
 
+    compiled_variant = "components.compiled.rbf_smc:RBFSlidingModeControllerCompiled"
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         d = self.declare

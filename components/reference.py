@@ -52,6 +52,8 @@ def _declare_outputs(c: PythonComponent) -> None:
 class SineReference(PythonComponent):
     """F_d = offset + amplitude sin(2 pi frequency t + phase)."""
 
+    compiled_variant = "components.compiled.reference:SineReferenceCompiled"
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self.declare("amplitude", "parameter", 200.0, unit="N", description="amplitude")
@@ -145,6 +147,8 @@ class GaitCycle:
 
 class GaitReference(GaitCycle, PythonComponent):
     """Eq A5 along a normal-gait ankle angle profile (see the module docstring for the numbers)."""
+
+    compiled_variant = "components.compiled.reference:GaitReferenceCompiled"
 
     def __init__(self, name: str) -> None:
         super().__init__(name)

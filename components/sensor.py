@@ -33,6 +33,8 @@ _BLOCK = 4096
 class ForceSensor(PythonComponent):
     """Rod load cell plus piston velocity measurement, with noise, bias, A/D quantisation and sample-and-hold."""
 
+    compiled_variant = "components.compiled.sensor:ForceSensorCompiled"
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         d = self.declare

@@ -43,6 +43,8 @@ from .hydraulics import component_coefficients, declare_hydraulic_parameters
 class SlidingModeController(PythonComponent):
     """SMC of Eq 25 (corrected). Inputs: estimates, measured velocity, reference and its derivatives."""
 
+    compiled_variant = "components.compiled.smc:SlidingModeControllerCompiled"
+
     def __init__(self, name: str) -> None:
         super().__init__(name)
         d = self.declare

@@ -49,12 +49,18 @@ def _view(array: np.ndarray, start: int = 0, n: int | None = None) -> ctypes.Arr
 
 
 class CompiledComponent(PythonComponent):
-    """Put it before the Python reference class: `class XCompiled(CompiledComponent, X)`."""
+    """Put it before the Python reference class: `class XCompiled(CompiledComponent, X)`, which names X its
+    plain variant (and X names XCompiled in its compiled_variant: cosim.formats.variants)."""
 
     kernel: ClassVar[Any]                    # the numba cfunc of the step
     LIVE: ClassVar[Mapping[str, int]] = {}   # parameter -> state slot, for parameters the step reads
     ERRORS: ClassVar[Mapping[int, str]] = {}
     _functions: ClassVar[dict[int, Any]] = {}   # cfunc address -> its ctypes function (one per kernel)
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        plain = cls.__mro__[cls.__mro__.index(CompiledComponent) + 1]
+        cls.plain_variant = f"{plain.__module__}:{plain.__qualname__}"
 
     def __init__(self, name: str) -> None:
         super().__init__(name)

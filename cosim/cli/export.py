@@ -4,7 +4,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli.options import _not_an_input, _output_file, add_set, overrides, overrides_from, plural, shown
+from cosim.cli.options import (_not_an_input, _output_file, add_compiled, add_set, overrides, overrides_from, plural,
+                               shown)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -15,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     es.add_argument("--ssv", action="store_true", help="parameter values in .ssv files instead of inline")
     es.add_argument("--python-fmus", action="store_true",
                     help="export the Python components as FMI 2.0 FMUs (PythonFMU) into the package")
+    add_compiled(es, "with --python-fmus: export the compiled variants (they need numba where the package runs); "
+                 "by default the plain classes")
     es.set_defaults(func=cmd_export_ssp)
 
     ef = sub.add_parser("export-fmu", help="export a Python component as an FMI 2.0 co-simulation FMU (PythonFMU)")
@@ -29,12 +32,18 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     from cosim.formats.load import load
     from cosim.formats.ssp_export import export_ssp
 
-    sc = load(args.scenario, overrides=overrides_from(args))
+    compiled = args.compiled_components
+    if args.python_fmus and compiled is None:
+        compiled = False         # a PythonFMU runs its class in the importing tool: the plain one needs no numba there
+    sc = load(args.scenario, overrides=overrides_from(args), compiled=compiled)
     target = _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
     out = export_ssp(sc, target, parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
     print(f"wrote {shown(out)} ({plural(len(sc.components), 'component')}, "
           f"{plural(len(sc.connections), 'connection')})")
+    if args.python_fmus and args.compiled_components is None and any(s.cls for s in sc.components.values()):
+        print("note: the Python components went in as their plain classes (--compiled-components: the compiled "
+              "variants, which need numba where the package runs)")
     return 0
 
 

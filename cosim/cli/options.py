@@ -132,6 +132,13 @@ def add_set(parser: argparse.ArgumentParser, help: str = "override a parameter (
     parser.add_argument("--set", action="append", metavar="COMP.VAR=VALUE", help=help)
 
 
+def add_compiled(parser: argparse.ArgumentParser, help: str = "") -> None:
+    parser.add_argument("--compiled-components", action=argparse.BooleanOptionalAction, default=None,
+                        help=help or "the compiled variant of every Python component that has one "
+                        "(--no-compiled-components: the plain ones), whatever [experiment] compiled_components and "
+                        "the components' compiled say")
+
+
 class Elapsed:
     """On a terminal, a line showing the seconds elapsed of a long call that reports no progress of its own."""
 

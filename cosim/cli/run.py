@@ -8,8 +8,8 @@ import sys
 import time
 from pathlib import Path
 
-from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
-                               plural, progress, shown)
+from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_compiled, add_set,
+                               overrides_from, plural, progress, shown)
 from cosim.core.errors import ConfigError
 
 
@@ -42,6 +42,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--record", action="append", metavar="PATTERN",
                    help="record these signals instead of [output] variables: shell patterns over component.variable "
                    "(repeatable or comma-separated; 'plant.*', 'sub.*.y')")
+    add_compiled(r)
     add_no_validate(r)
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
@@ -51,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     v.add_argument("scenario", help="scenario file (.toml), an SSP package, or an FMU (.fmu)")
     add_set(v, "override a parameter, as cosim run --set (repeatable)")
     v.add_argument("--isolate-all", action="store_true", help="check the scenario with every FMU isolated")
+    add_compiled(v)
     add_no_validate(v)
     v.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help="show tracebacks")
     v.set_defaults(func=cmd_validate)
@@ -140,7 +142,7 @@ def _prepare(args: argparse.Namespace):
     from cosim.formats.load import load
 
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
-              isolate=True if args.isolate_all else None)
+              isolate=True if args.isolate_all else None, compiled=args.compiled_components)
     _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
     csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
@@ -187,12 +189,22 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
     print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
           f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, {step}, "
           f"{exp.start:g} .. {exp.stop:g} s")
+    print("  components: " + ", ".join(_variants(sc, execution)))
     speed = (f"{_factor(sim / result.wall_time)} real time" if result.wall_time >= 0.01
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
     for note in _notes(sc, execution, result):
         print(f"  note: {note}")
+
+
+def _variants(sc, execution) -> list[str]:
+    """'name kind' per component: FMU, data, compiled, or Python (noting an unchosen compiled variant)."""
+    from cosim.formats.variants import describe
+
+    system = execution.system
+    return [f"{name} {describe(spec, system.component(name))}" for name, spec in sc.components.items()
+            if name in system.members]
 
 
 LARGE_CSV = 1e9      # bytes: a CSV this large is probably not meant (a step of 1e-9 s, every = 1)
@@ -221,7 +233,8 @@ def cmd_validate(args: argparse.Namespace) -> int:
     from cosim.formats.load import load
 
     _expect_kind(args.scenario, "validate")
-    sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
+    sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None,
+              compiled=args.compiled_components)
     _command_line_options(sc, args)
     execution = sc.execution(csv=False, keep=False)
     result = execution.validate()

@@ -11,7 +11,7 @@ from __future__ import annotations
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 from cosim.core.errors import ComponentError, ConfigError, CosimError, did_you_mean
 from cosim.core.variables import Variable
@@ -99,6 +99,11 @@ class Component(ABC):
     name: str
     capabilities: Capabilities = Capabilities()
     model_description: Any = None      # the FMU wrappers hold fmpy's ModelDescription here
+    # Variants of a Python component ("package.module:Class"), read from a class's own namespace only, so that a
+    # subclass never inherits its parent's twin: a plain class names its compiled twin (compiled_variant), the
+    # twin its plain class (plain_variant). Scenarios choose one by `compiled` (cosim.formats.variants).
+    compiled_variant: ClassVar[str | None] = None
+    plain_variant: ClassVar[str | None] = None
 
     @property
     def can_get_set_state(self) -> bool:
@@ -174,6 +179,17 @@ class Component(ABC):
         """Fast-path counterpart of set_input_derivatives."""
         buf = [0.0] * len(names)
         return buf, lambda: self.set_input_derivatives(names, buf)
+
+    # reuse --------------------------------------------------------------------------------------
+    @property
+    def can_reset(self) -> bool:
+        """Whether reset() can bring the instance back to its state right after instantiate (fmi2Reset,
+        fmi3Reset), so that a sweep reuses it for the next run instead of instantiating it again."""
+        return False
+
+    def reset(self) -> None:
+        """Return to the state right after instantiate; afterwards the lifecycle goes on from setup."""
+        raise ComponentError(f"component {self.name!r} cannot reset")
 
     # state --------------------------------------------------------------------------------------
     def get_state(self) -> Any:

@@ -70,8 +70,24 @@ class PythonComponent(Component):
         buf = [0.0] * len(names)
         return buf, compile_function("flush", [], [f"c.{n} = b[{i}]" for i, n in enumerate(names)], {"b": buf, "c": self})
 
+    def instantiate(self) -> None:
+        """Keep the state after construction and parameters as the point reset() returns to."""
+        try:
+            self._reset_point = self.get_state()
+        except Exception:       # state that does not copy: a sweep builds the component afresh for every run
+            self._reset_point = None
+
+    @property
+    def can_reset(self) -> bool:
+        return getattr(self, "_reset_point", None) is not None
+
+    def reset(self) -> None:
+        if not self.can_reset:
+            super().reset()
+        self.set_state(self._reset_point)
+
     def get_state(self) -> Any:
-        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k != "_variables"})
+        return copy.deepcopy({k: v for k, v in self.__dict__.items() if k not in ("_variables", "_reset_point")})
 
     def set_state(self, state: Any) -> None:
         self.__dict__.update(copy.deepcopy(state))

@@ -388,6 +388,10 @@ class FMUComponent(FastPaths, Component):
         if self.can_get_set_state and state is not None:
             self._call("freeFMUState" if self.is_fmi3 else "freeFMUstate", state)
 
+    @property
+    def can_reset(self) -> bool:
+        return True            # fmi2Reset and fmi3Reset are in every FMU's API; one that fails is built again
+
     def reset(self) -> None:
         """Return to the state after instantiation (fmi2Reset / fmi3Reset): start values from the model
         description; values set before instantiation and not yet applied are dropped too."""

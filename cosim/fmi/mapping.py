@@ -160,6 +160,15 @@ class RenamedComponent(Component):
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         return self.inner.derivative_writer(self._names(names))
 
+    @property
+    def can_reset(self) -> bool:
+        return self.inner.can_reset
+
+    def reset(self) -> None:
+        self.inner.reset()
+        if self.inner.variables is not self._source:     # structural parameters back at their start values
+            self._rename()
+
     def get_state(self) -> Any:
         return self.inner.get_state()
 

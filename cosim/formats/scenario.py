@@ -44,6 +44,7 @@ class ComponentSpec:
     where: str = ""
     set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption)   # variable -> its --set, for messages
     configs: tuple[Path, ...] = ()          # the config files merged into this spec, outermost first
+    compiled: bool | None = None            # the component's own `compiled` key (cosim.formats.variants)
 
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""

@@ -20,17 +20,18 @@ from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
                                     isolate_if_possible)
+from cosim.formats.variants import choose_variants
 from cosim.master.manipulators import Event
 from cosim.master.recorder import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step", "coupling", "step_control", "real_time", "native")
+                   "strict_fixed_step", "coupling", "step_control", "real_time", "native", "compiled_components")
 COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_nonconvergence")
 STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
-                  "source", "columns", "time_column", "interpolation", "repeat", "units")
+                  "source", "columns", "time_column", "interpolation", "repeat", "units", "compiled")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
 OUTPUT_KEYS = ("csv", "variables", "every", "precision")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
@@ -65,7 +66,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         merged.pop("map", None)   # a config's map names the config's FMU
         fmu_dir = cls_dir = base_dir
     for key in ("fmu", "class", "step_multiplier", "input_approximation", "fmi_version", "validate", "interface",
-                "solver", "isolate", "timeout", "source", *SOURCE_KEYS):
+                "solver", "isolate", "timeout", "source", "compiled", *SOURCE_KEYS):
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
@@ -107,7 +108,8 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
                          source=source, source_options=_source_options(merged, where),
-                         base_dir=fmu_dir if fmu is not None else cls_dir, where=where, configs=configs)
+                         base_dir=fmu_dir if fmu is not None else cls_dir, where=where, configs=configs,
+                         compiled=_compiled(merged, cls, where))
 
 
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,
@@ -129,7 +131,7 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
     merged.update({"step_multiplier": base.step_multiplier, "input_approximation": base.input_approximation,
                    "fmi_version": base.fmi_version, "validate": base.validate,
                    "interface": base.interface, "map": base.map, "solver": base.solver})
-    merged.update({k: getattr(base, k) for k in ("isolate", "timeout") if getattr(base, k) is not None})
+    merged.update({k: getattr(base, k) for k in ("isolate", "timeout", "compiled") if getattr(base, k) is not None})
     if base.fmu is not None:
         merged["fmu"] = base.fmu
     if base.cls is not None:
@@ -156,6 +158,18 @@ def _isolate(merged: dict, fmu: Any, where: str) -> bool | None:
     if value and fmu is None:
         raise ConfigError(f"{where}: isolate = true runs an FMU in its own process; Python components "
                           "('class') always run in the master process")
+    return value
+
+
+def _compiled(merged: dict, cls: Any, where: str) -> bool | None:
+    """A component's `compiled = true | false`: the variant of its Python class (cosim.formats.variants)."""
+    value = merged.get("compiled")
+    if value is None:
+        return None
+    _expect(value, bool, f"{where}: compiled", "true or false")
+    if cls is None:
+        raise ConfigError(f"{where}: compiled chooses the variant of a Python component ('class'); an FMU or a data "
+                          "source has none")
     return value
 
 
@@ -221,11 +235,13 @@ def _default_experiment(components: dict[str, ComponentSpec], missing: list[str]
 
 
 def load_toml(path: str | Path, overrides: dict[str, Any] | None = None,
-              stop_time: float | None = None, isolate: bool | None = None) -> Scenario:
+              stop_time: float | None = None, isolate: bool | None = None, compiled: bool | None = None) -> Scenario:
     """Parse and check a TOML scenario file; `overrides` maps 'component.variable' to a value.
 
     `isolate` = True runs every FMU in its own worker process (the CLI's --isolate-all), whatever the
-    file says; None leaves it to ``isolate`` in [experiment] and in each component's table.
+    file says; None leaves it to ``isolate`` in [experiment] and in each component's table. `compiled` = True or
+    False picks that variant of every Python component that has one, whatever the file says; None leaves it to
+    ``compiled_components`` in [experiment] and ``compiled`` in each component's table (cosim.formats.variants).
     """
     path = Path(path)
     data = read_toml(path)
@@ -235,6 +251,8 @@ def load_toml(path: str | Path, overrides: dict[str, Any] | None = None,
     exp_values = _experiment_values(exp_table, where, stop_time)
     order = _expect(exp_table.get("order", []), list, f"{where}: [experiment] order", "a list of component names")
     components = _components(data.get("components"), path.parent, where)
+    choose_variants(components, _expect(exp_table.get("compiled_components"), (bool, type(None)),
+                                        f"{where}: [experiment] compiled_components", "true or false"), compiled)
     isolation_notes = _isolation(components, exp_table, isolate, where)
     for name in order:
         if not isinstance(name, str) or name not in components:

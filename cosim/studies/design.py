@@ -208,6 +208,7 @@ class Sweep:
     where: str = "sweep"
     timeout: float | None = None     # wall-clock limit of each run, s
     folder: Path | None = None       # the sweep file's folder: paths in run fingerprints are relative to it
+    compiled: bool | None = None     # True / False: that variant of every Python component (cosim.formats.variants)
 
     def __post_init__(self) -> None:
         w = self.where
@@ -237,6 +238,8 @@ class Sweep:
         if self.per_run_csv not in PER_RUN_CSV:
             raise ConfigError(f"{w}: per_run_csv must be one of {', '.join(map(repr, PER_RUN_CSV))}, not "
                               f"{self.per_run_csv!r}{did_you_mean(str(self.per_run_csv), PER_RUN_CSV)}")
+        if self.compiled not in (None, True, False):
+            raise ConfigError(f"{w}: compiled must be true, false or left out, not {self.compiled!r}")
         if self.stop_time is not None and not _is_number(self.stop_time):
             raise ConfigError(f"{w}: stop_time must be a number of seconds, not {self.stop_time!r}")
         self.timeout = _timeout(self.timeout, f"{w}: timeout")

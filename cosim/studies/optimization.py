@@ -148,6 +148,7 @@ class Study:
     where: str = "study"
     variants: Sequence[Variant] = ()
     combine: str = "max"
+    compiled: bool | None = None     # True / False: that variant of every Python component (cosim.formats.variants)
 
     def __post_init__(self) -> None:
         w = self.where
@@ -295,7 +296,7 @@ def _generation(study: Study, points: list[dict[str, Any]], rows: list[dict[str,
         scaled = [{k: x * v.point_scale.get(k, 1.0) for k, x in p.items()} for p in points]
         sweep = Sweep(v.scenario, grid=v.replicates, cases=scaled, fixed=v.fixed,
                       metrics=study.metrics if v.metrics is None else v.metrics, window=study.window,
-                      stop_time=study.stop_time,
+                      stop_time=study.stop_time, compiled=study.compiled,
                       where=f"{study.where}{' ' + v.label if v.label else ''} (batch {batch})")
         sub = folder / v.label if folder is not None and v.label else folder
         summary = run_sweep(sweep, out_dir=sub, workers=workers, scheduler=scheduler)

@@ -97,9 +97,12 @@ def _check_against_scenario(sweep: Sweep, scenario: Any, system: Any, csv: bool)
 
 
 def _run_id(scenario_bytes: bytes, stop_time: float | None, params: Mapping[str, Any],
-            metrics: Sequence[Metric]) -> str:
-    text = json.dumps({"stop_time": stop_time, "parameters": sorted(params.items()),
-                       "metrics": [(m.name, m.expr, list(m.window)) for m in metrics]}, sort_keys=True)
+            metrics: Sequence[Metric], compiled: bool | None = None) -> str:
+    given = {"stop_time": stop_time, "parameters": sorted(params.items()),
+             "metrics": [(m.name, m.expr, list(m.window)) for m in metrics]}
+    if compiled is not None:            # the variants forced: another run than the file's own
+        given["compiled"] = compiled
+    text = json.dumps(given, sort_keys=True)
     return hashlib.sha256(scenario_bytes + b"\0" + text.encode()).hexdigest()[:16]
 
 
@@ -110,7 +113,7 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     path = sweep.scenario_path()
     if not path.exists():
         raise ConfigError(f"{sweep.where}: scenario {str(sweep.scenario)!r} not found")
-    scenario = load_scenario(path, stop_time=sweep.stop_time)
+    scenario = load_scenario(path, stop_time=sweep.stop_time, compiled=sweep.compiled)
     resolved = _resolved(scenario, sweep.folder)
     system = _checking_system(path, scenario, sweep.stop_time, resolved)
     record = _check_against_scenario(sweep, scenario, system, csv=sweep.per_run_csv != "none")
@@ -119,7 +122,7 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     tasks = []
     for i, case in enumerate(sweep.design()):
         params = {**sweep.fixed, **case}
-        run_id = _run_id(data, sweep.stop_time, params, sweep.metrics)
+        run_id = _run_id(data, sweep.stop_time, params, sweep.metrics, sweep.compiled)
         fingerprint = hashlib.sha256(f"{base}\0{run_id}".encode()).hexdigest()[:16]
         csv = None
         if sweep.per_run_csv != "none" and out_dir is not None:
@@ -127,5 +130,5 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
         tasks.append(RunTask(case=i, run_id=run_id, scenario=str(path), stop_time=sweep.stop_time,
                              parameters=params, record=record, metrics=tuple(sweep.metrics), csv=csv,
                              keep_csv=sweep.per_run_csv == "all", reuse=sweep.reuse, timeout=sweep.timeout,
-                             fingerprint=fingerprint, system_key=base[:16]))
+                             fingerprint=fingerprint, system_key=base[:16], compiled=sweep.compiled))
     return Plan(tasks, sweep.parameter_names, [m.name for m in sweep.metrics])

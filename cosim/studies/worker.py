@@ -1,11 +1,11 @@
 """One run of a sweep, as a worker process (or the calling process, or a Dask worker) executes it.
 
-Each worker keeps the systems it has built, keyed by scenario file, and reuses them from run to run:
-FMUs (in process, model exchange or isolated) are instantiated once per worker and reset (fmi2Reset /
-fmi3Reset) before every run, Python components are restored to the state they had right after
-construction (PythonComponent.get_state/set_state). Re-instantiating a native FMU
-thousands of times leaks memory in some exporting tools; resetting does not. A system whose reset fails
-is freed and built again. Components that can do neither are built afresh for every run.
+Each worker keeps the systems it has built, keyed by scenario file, and reuses them from run to run: every
+component is instantiated once per worker and reset (Component.reset) before every run. FMUs (in process, model
+exchange or isolated) reset through fmi2Reset / fmi3Reset; Python components, the compiled ones too, return to
+the state they had right after instantiation (PythonComponent.reset). Re-instantiating a native FMU thousands of
+times leaks memory in some exporting tools; resetting does not. A system whose reset fails is freed and built
+again. A system with a component that cannot reset (Component.can_reset false) is built afresh for every run.
 
 The cache is per thread, so a Dask worker running several tasks at once never shares an instance.
 """
@@ -19,7 +19,7 @@ import threading
 import time
 import traceback
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -47,6 +47,7 @@ class RunTask:
     timeout: float | None = None   # wall-clock limit of the run, s (status "timeout" past it)
     fingerprint: str = ""      # hash of everything the run depends on (cosim.studies.sweep.plan)
     system_key: str = ""       # hash of the resolved scenario and its files: a built system is reused only for it
+    compiled: bool | None = None   # the variant of every Python component, forced (cosim.formats.variants)
 
 
 @dataclass
@@ -55,7 +56,6 @@ class _Entry:
 
     scenario: Any
     system: Any
-    snapshots: dict[str, Any] = field(default_factory=dict)
     reusable: bool = True
 
     def free(self) -> None:
@@ -108,41 +108,25 @@ def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any
 
 
 def _build(task: RunTask) -> _Entry:
-    from cosim.core.python_component import PythonComponent
     from cosim.formats.load import load_scenario
 
     global _blas
-    scenario = load_scenario(task.scenario, stop_time=task.stop_time)
+    scenario = load_scenario(task.scenario, stop_time=task.stop_time, compiled=task.compiled)
     system = scenario.build()
     _blas = None    # the components may have loaded further numeric libraries
     _count("builds")
     entry = _Entry(scenario, system, reusable=task.reuse)
+    if not task.reuse:
+        return entry
     try:
-        for name, member in system.members.items():
-            comp = member.component
-            if isinstance(comp, PythonComponent):
-                try:
-                    entry.snapshots[name] = comp.get_state()
-                except Exception:          # state that does not deep-copy: build afresh for every run
-                    entry.reusable = False
-            elif not _can_reset(comp):
-                entry.reusable = False
-        if entry.reusable:
-            for comp in system.components:
-                comp.instantiate()
-                _count("instantiations")
+        for comp in system.components:
+            comp.instantiate()
+            _count("instantiations")
+        entry.reusable = all(comp.can_reset for comp in system.components)
     except BaseException:
         entry.free()
         raise
     return entry
-
-
-def _can_reset(comp: Any) -> bool:
-    """Whether the component's class implements reset (the contract's Component.reset, where declared, only
-    raises: such a component is built afresh for every run)."""
-    from cosim.core.component import Component
-
-    return any("reset" in vars(cls) for cls in type(comp).__mro__ if cls is not Component)
 
 
 _blas: Any = None
@@ -168,12 +152,8 @@ def _one_thread() -> Any:
 def _reset(entry: _Entry, task: RunTask) -> None:
     """Bring every component back to its post-construction state and apply this run's parameters."""
     overrides = _split(task.parameters, entry.scenario)
-    for name in entry.scenario.components:
-        comp = entry.system.component(name)
-        if name in entry.snapshots:
-            comp.set_state(entry.snapshots[name])
-        else:
-            comp.reset()
+    for comp in entry.system.components:
+        comp.reset()
     _count("resets")
     for name, values in overrides.items():
         spec = entry.scenario.components[name]

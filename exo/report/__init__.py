@@ -3,6 +3,8 @@
 Everything specific to an application is in the spec file (TOML, see scenarios/paper_report.toml); this module only
 knows the vocabulary of the spec:
 
+* ``compiled_components`` (default true: every run uses the compiled variant of each component that has one,
+  cosim.formats.variants; false: the plain Python components, the reference they are checked against);
 * ``stop``, ``window = [t0, t1]`` (the steady-state window), ``workers``, ``[quick]`` (stop, window, cases: the
   names kept, variations: how many robustness variations, evaluations/population/seeds: the tuning budget);
 * ``[controllers.KEY]`` with ``label`` and optionally ``gain`` (a signal plotted over time); the first controller
@@ -86,7 +88,7 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
         comp = _comparison_named(S, S.structure.get("settings"))
         jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
     jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
-    results = _run_all(jobs, S.errors, S.window, S.workers, S.validity)    # 2. comparisons and robustness
+    results = _run_all(jobs, S.errors, S.window, S.workers, S.validity, S.compiled)  # 2. comparisons, robustness
     for key, o in results.items():                             # 3. write
         if o.frame is not None:
             o.frame.to_csv(out_dir / "runs" / ("_".join(str(k) for k in key[1:]) + ".csv"), index=False)

@@ -24,6 +24,7 @@ class Job:
     keep: bool = True                  # return the DataFrame
     window: tuple[float, float] | None = None   # this run's steady-state window (None: the report's)
     exchange: tuple[int, tuple[str, ...]] | None = None   # (n, fast components): those exchange n times per step
+    compiled: bool | None = None       # the spec's compiled_components: that variant of every component
 
 
 @dataclass
@@ -72,7 +73,7 @@ def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
     job, errors, window, ranges = args
     window = job.window or window
     try:
-        sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop)
+        sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop, compiled=job.compiled)
         if job.exchange:
             sc = finer_exchange(sc, *job.exchange)
         df = run_scenario(sc, csv=False, progress=False)
@@ -99,8 +100,10 @@ def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:
 
 
 def _run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int,
-             ranges: dict | None = None) -> dict[tuple, Outcome]:
-    args = [(j, errors, window, ranges or {}) for j in jobs]
+             ranges: dict | None = None, compiled: bool | None = None) -> dict[tuple, Outcome]:
+    """Every job's outcome; `compiled` (the spec's compiled_components) for the jobs that do not choose."""
+    args = [(j if j.compiled is not None or compiled is None else dataclasses.replace(j, compiled=compiled),
+             errors, window, ranges or {}) for j in jobs]
     if workers <= 1 or len(jobs) <= 1:
         return {o.key: o for o in map(_execute, args)}
     with ProcessPoolExecutor(max_workers=workers) as pool:
@@ -115,10 +118,11 @@ def _robustness_cases(rob: dict) -> list[str]:
 
 
 def _prebuild(S: _Spec) -> None:
-    """Load (and so build) every scenario once in this process, so that workers find the built FMUs cached."""
+    """Load (and so build) every scenario once in this process, so that workers find the built FMUs and the
+    compiled components' machine code cached."""
     for case in S.cases:
         for ctrl in case["scenarios"]:
-            sc = load_scenario(S.scenario(case, ctrl))
+            sc = load_scenario(S.scenario(case, ctrl), compiled=S.compiled)
             for comp in sc.components.values():
                 if comp.fmu is not None:
                     comp.resolve_fmu()

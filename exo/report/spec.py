@@ -23,6 +23,10 @@ class _Spec:
         self.stop = float(d.get("stop", 1.0))
         self.window = tuple(float(x) for x in d.get("window", [0.0, self.stop]))
         self.workers = int(d.get("workers", 2))
+        self.compiled = d.get("compiled_components", True)
+        if not isinstance(self.compiled, bool):
+            raise ConfigError(f"{path}: compiled_components must be true (the compiled components where they exist, "
+                              f"the default) or false (the plain Python ones), not {self.compiled!r}")
         self.tuning: dict[str, Any] = dict(d.get("tuning", {}))
         self._all_names = [c.get("name") for c in d.get("cases", [])]
         if quick:

@@ -68,7 +68,7 @@ def _tune(S: _Spec, ctrl: str, out_dir: Path, scheduler: Any = None):
                   start=start if len(start) == len(variables) else None,
                   replicates={t["seed_parameter"]: list(t["seeds"])} if t["case"] in t.get("noisy", []) else {},
                   where=f"{S.path}: [tuning] {ctrl}", variants=_variants(S, ctrl, {v.name for v in variables}),
-                  combine=str(t.get("combine", "max")))
+                  combine=str(t.get("combine", "max")), compiled=S.compiled)
     return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
 
 
@@ -92,7 +92,7 @@ def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
                         for m in ("min", "max")}
             sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics={**metrics, **extremes},
                           window=S.window,
-                          stop_time=S.stop, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
+                          stop_time=S.stop, compiled=S.compiled, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
             out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
                                                   workers=S.workers if grid else 1, scheduler=scheduler)
     return out
@@ -114,7 +114,8 @@ def _command(S: _Spec, scenario: Path, params: dict[str, Any]) -> str:
     except ValueError:
         shown = str(scenario)
     sets = " ".join(f"--set {k}={v!r}" for k, v in params.items())
-    return f"cosim run {shown} --stop-time {S.stop!r} {sets} -o results/tuned.csv"
+    variant = "--compiled-components" if S.compiled else "--no-compiled-components"
+    return f"cosim run {shown} --stop-time {S.stop!r} {variant} {sets} -o results/tuned.csv"
 
 
 def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_dir: Path) -> list[str]:

@@ -26,7 +26,8 @@ PAPER = ["paper_smc_2hz", "paper_smc_10hz", "paper_rbf_2hz", "paper_rbf_10hz"]
 
 
 def _scenario(name: str, stop: float = STOP):
-    return load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=stop)
+    """The scenario with the plain Python components (the shipped ones choose the compiled variants)."""
+    return load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=stop, compiled=False)
 
 
 def _compiled_except(scenario, keep_plain: set[str]):
@@ -77,8 +78,9 @@ def test_the_compiled_and_the_interpreted_master_step_drive_compiled_components_
 
 def _scenario_text(name: str, compiled_configs: set[str], events: str = "") -> str:
     """The scenario's text with absolute config paths (it may live anywhere), chosen configs swapped for their
-    compiled twins (components/*_compiled.toml), and `events` appended."""
-    text = (ROOT / "scenarios" / f"{name}.toml").read_text()
+    compiled twins (components/*_compiled.toml), `events` appended and no [experiment] compiled_components (the
+    configs choose)."""
+    text = re.sub(r"^compiled_components = .*\n", "", (ROOT / "scenarios" / f"{name}.toml").read_text(), flags=re.M)
     text = re.sub(r'"\.\./components/(\w+)\.toml"',
                   lambda m: f'"{ROOT}/components/{m[1]}{"_compiled" if m[1] in compiled_configs else ""}.toml"', text)
     return text.replace('csv = "../results/', 'csv = "results/') + events

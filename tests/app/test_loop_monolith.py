@@ -23,7 +23,8 @@ def test_the_monolith_is_the_compiled_co_simulation(name):
 
 def test_the_monolith_agrees_with_the_python_components_loop():
     mono = Monolith.from_scenario("paper_rbf_2hz", 0.3).run()
-    df = run_scenario(load_scenario(ROOT / "scenarios" / "paper_rbf_2hz.toml", stop_time=0.3), csv=False)
+    df = run_scenario(load_scenario(ROOT / "scenarios" / "paper_rbf_2hz.toml", stop_time=0.3, compiled=False),
+                      csv=False)
     for j, col in enumerate(RECORDED):
         a = df[col].to_numpy()
         assert np.abs(mono[:, j] - a).max() <= 1e-9 * np.abs(a).max(), col

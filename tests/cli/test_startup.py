@@ -77,7 +77,13 @@ def test_a_one_step_run_of_python_components_loads_no_fmpy_no_ssp_and_no_plugin(
     assert heavy(modules, extra=("fmpy", "fmus.build", "cosim.formats.ssp_import", "cosim.formats.ssp_export")) == []
 
 
-def test_validating_a_paper_scenario_loads_no_scipy_and_no_plugin():
-    out, modules = loaded_by("validate", str(ROOT / "scenarios" / "paper_smc_2hz.toml"))
+def test_validating_a_paper_scenario_loads_no_plugin_and_scipy_only_with_numba_for_the_compiled_components():
+    """The shipped scenario runs the compiled components: numba (which imports SciPy) is their machine code; with
+    the plain components nothing heavy loads. fmus.build and FMPy do load: the plant FMUs are builtin: references."""
+    scenario = str(ROOT / "scenarios" / "paper_smc_2hz.toml")
+    out, modules = loaded_by("validate", scenario, "--no-compiled-components")
     assert "paper_smc_2hz.toml: OK" in out
-    assert heavy(modules) == []      # fmus.build and FMPy do load: the plant FMUs are builtin: references
+    assert heavy(modules) == []
+    out, modules = loaded_by("validate", scenario)
+    assert "paper_smc_2hz.toml: OK" in out
+    assert {m.partition(".")[0] for m in heavy(modules)} == {"numba", "scipy"}

@@ -251,7 +251,7 @@ def test_whole_loop_with_python_fmus_in_libcosim(tmp_path):
     this engine bit for bit like the TOML scenario, and in libcosim to 1e-9 of each signal's range."""
     pytest.importorskip("pythonfmu")
     pytest.importorskip("libcosimpy")
-    sc = load_scenario(ROOT / "scenarios" / "paper_smc_10hz.toml", stop_time=0.1)
+    sc = load_scenario(ROOT / "scenarios" / "paper_smc_10hz.toml", stop_time=0.1, compiled=False)
     sc.experiment = dataclasses.replace(sc.experiment, algorithm="jacobi")
     out = export_ssp(sc, tmp_path / "loop.ssp", python_fmus=True)
     ref = sc.execution(csv=False).run()

@@ -104,9 +104,10 @@ def test_the_paper_loop_runs_natively_with_its_python_components_called_back(tmp
 
     scenario = ROOT / "scenarios" / "paper_smc_2hz.toml"
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
-    assert main(["run", str(scenario), "-o", str(a), "--quiet", "--stop-time", "0.2"]) == 0
+    plain = ["--no-compiled-components"]      # the shipped scenario chooses the compiled variants
+    assert main(["run", str(scenario), "-o", str(a), "--quiet", "--stop-time", "0.2", *plain]) == 0
     out = capsys.readouterr().out
     assert "note: native stepping: shank, plant in C; reference, sensor, observer, controller called back" in out
-    assert main(["run", str(scenario), "-o", str(b), "--quiet", "--stop-time", "0.2", "--no-native"]) == 0
+    assert main(["run", str(scenario), "-o", str(b), "--quiet", "--stop-time", "0.2", "--no-native", *plain]) == 0
     assert "native stepping" not in capsys.readouterr().out
     assert a.read_bytes() == b.read_bytes()

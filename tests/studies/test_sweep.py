@@ -203,6 +203,62 @@ def test_fmus_are_instantiated_once_per_worker_reset_between_runs_and_memory_sta
     assert rss1 - rss0 < 4 * 2 ** 20, f"memory grew by {(rss1 - rss0) / 2 ** 20:.1f} MiB over 1000 runs"
 
 
+def test_an_fmu_under_a_map_is_reset_between_runs_not_instantiated_again(tmp_path, build_test_fmu):
+    """Reuse asks Component.can_reset, which the renaming wrapper passes through (a probe of the class's own methods
+    saw no reset on it and built the system afresh for every run)."""
+    scenario = tmp_path / "mapped_lag.toml"
+    scenario.write_text(FMU_SCENARIO.format(fmu=build_test_fmu("first_order_lag").as_posix()).replace(
+        "K = 1.0", "gain = 1.0") + 'map = { gain = "K", out = "y" }\n')
+    stats0 = worker_stats()
+    summary = run_sweep(Sweep(scenario, grid={"lag.gain": [0.5, 1.0, 1.5, 2.0]}, metrics={"y_end": "last(lag.out)"}))
+    stats1 = worker_stats()
+    assert (summary["status"] == "ok").all()
+    np.testing.assert_allclose(summary["y_end"], [lag_end(k, 0.25, t=0.005) for k in summary["lag.gain"]], rtol=1e-10)
+    assert stats1["instantiations"] - stats0["instantiations"] == 1
+    assert stats1["builds"] - stats0["builds"] == 1 and stats1["resets"] - stats0["resets"] == 4
+
+
+def test_a_python_component_whose_state_does_not_copy_is_built_afresh_for_every_run(tmp_path):
+    (tmp_path / "held.py").write_text(textwrap.dedent("""
+        import threading
+        from cosim import PythonComponent
+
+        class Held(PythonComponent):
+            def __init__(self, name):
+                super().__init__(name)
+                self.declare("k", "parameter", 1.0)
+                self.declare("y", "output", 0.0)
+                self.lock = threading.Lock()          # deepcopy refuses it: no reset point
+
+            def do_step(self, t, h):
+                self.y += self.k * h
+    """))
+    (tmp_path / "held.toml").write_text('[experiment]\nstop = 0.01\nstep = 0.001\n'
+                                        '[components.held]\nclass = "held.py:Held"\n')
+    stats0 = worker_stats()
+    summary = run_sweep(Sweep(tmp_path / "held.toml", grid={"held.k": [1.0, 2.0, 3.0]},
+                              metrics={"y_end": "last(held.y)"}))
+    stats1 = worker_stats()
+    np.testing.assert_allclose(summary["y_end"], 0.01 * summary["held.k"], rtol=1e-12)   # each from y = 0
+    assert stats1["builds"] - stats0["builds"] == 1 + 3 and stats1["resets"] == stats0["resets"]
+
+
+def test_a_sweep_can_force_the_plain_or_the_compiled_components_and_they_agree(tmp_path):
+    """Sweep(compiled=...) picks the variant of every Python component: another run id each, metrics within the
+    compiled components' tolerance (docs/model.md: 1e-9 of each signal's range)."""
+    kw = dict(grid={"controller.c": [1500.0, 2500.0]}, stop_time=0.2,
+              metrics={"e_rms": "rms(sensor.F_L_sample - reference.F_d)", "u_peak": "max(abs(controller.u))"})
+    scenario = ROOT / "scenarios" / "paper_rbf_2hz.toml"
+    plain, fast = (Sweep(scenario, compiled=c, **kw) for c in (False, True))
+    assert not {t.run_id for t in plan(plain).tasks} & {t.run_id for t in plan(fast).tasks}
+    a, b = run_sweep(plain), run_sweep(fast)
+    assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
+    np.testing.assert_allclose(b["e_rms"], a["e_rms"], rtol=1e-9)
+    np.testing.assert_allclose(b["u_peak"], a["u_peak"], rtol=1e-9)
+    with pytest.raises(ConfigError, match="compiled must be true, false"):
+        Sweep(scenario, compiled="yes", **kw)
+
+
 def test_reused_instances_give_the_same_results_as_fresh_ones(tmp_path, build_test_fmu):
     scenario = tmp_path / "fmu_lag.toml"
     scenario.write_text(FMU_SCENARIO.format(fmu=build_test_fmu("first_order_lag").as_posix()))

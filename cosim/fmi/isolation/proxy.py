@@ -384,6 +384,10 @@ class IsolatedFMUComponent(Component):
         if self._proc is not None and self._dead is None:
             self._call("terminate")
 
+    @property
+    def can_reset(self) -> bool:
+        return True
+
     def reset(self) -> None:
         """Return to the state after instantiation (fmi2Reset / fmi3Reset), in the worker.
 
