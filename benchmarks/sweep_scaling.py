@@ -1,11 +1,14 @@
 """Sweep throughput: runs per second on 1 and 2 workers, the speed-up, and the per-run overhead of the sweep
 machinery against running the scenario in-process with run_scenario (load, build, instantiate, run, free), each
-in the native kernel and on the Python step ([experiment] native = false).
+in the native kernel and on the Python step ([experiment] native = false). The scenario runs as shipped: its
+compiled components (in the kernel, the whole loop in C).
 
     python benchmarks/sweep_scaling.py [--runs 8] [--stop-time 50] [--short-runs 40]
 
 Long runs (about a second each) measure the parallel speed-up; short runs (50 steps) measure the fixed cost
-per run, where reusing the instantiated system pays. "cold" includes starting the worker processes (spawn,
+per run, where reusing the instantiated system pays: "reset" keeps every component (FMUs and compiled components
+instantiated once per worker, Component.reset before each run), "built afresh" (Sweep(reuse=False)) loads,
+builds and instantiates the system for every run. "cold" includes starting the worker processes (spawn,
 imports, first build); "warm" reuses the processes and their built systems from the cold pass (best of two).
 The machine's parallel capacity is measured before and after: on a shared machine other jobs cap the speed-up.
 """
@@ -26,9 +29,9 @@ SCENARIO = ROOT / "scenarios" / "paper_smc_2hz.toml"
 METRICS = {"e_rms": "rms(sensor.F_L_sample - reference.F_d)", "e_max": "max(abs(sensor.F_L_sample - reference.F_d))"}
 
 
-def sweep(runs: int, stop_time: float, scenario: Path = SCENARIO) -> Sweep:
+def sweep(runs: int, stop_time: float, scenario: Path = SCENARIO, reuse: bool = True) -> Sweep:
     gains = [2000.0 + 2000.0 * i / max(1, runs - 1) for i in range(runs)]
-    return Sweep(scenario, grid={"controller.c": gains}, metrics=METRICS, stop_time=stop_time)
+    return Sweep(scenario, grid={"controller.c": gains}, metrics=METRICS, stop_time=stop_time, reuse=reuse)
 
 
 def python_step_scenario(folder: Path) -> Path:
@@ -93,7 +96,9 @@ def measure(runs: int, stop_time: float, python_step: Path) -> list[tuple[str, s
         direct(sweep(2, stop_time, scenario))   # warm the imports and the FMU build cache of this process
         rows.append((label, step, "in-process run_scenario (reference)", direct(sw), n))
         clear_cache()
-        rows.append((label, step, "sweep, 1 worker (this process)", timed(sw, workers=1), n))
+        rows.append((label, step, "sweep, 1 worker (this process), reset", timed(sw, workers=1), n))
+        rows.append((label, step, "sweep, 1 worker, built afresh per run",
+                     timed(sweep(runs, stop_time, scenario, reuse=False), workers=1), n))
         shutdown_workers()
         rows.append((label, step, "sweep, 2 worker processes, cold", timed(sw, workers=2), n))
         rows.append((label, step, "sweep, 2 worker processes, warm", min(timed(sw, workers=2) for _ in range(2)),
@@ -128,7 +133,7 @@ def main() -> None:
     for label, step, mode, wall, n in rows:
         if mode.startswith("in-process"):
             ref[label, step] = wall / n
-        if mode.startswith("sweep, 1 worker"):
+        if mode.startswith("sweep, 1 worker (this process)"):
             base[label, step] = wall
         if step == "native":
             native[label, mode] = wall

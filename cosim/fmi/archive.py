@@ -187,6 +187,12 @@ def _identity(path: Path, status: os.stat_result) -> tuple:
             status.st_ctime_ns, tuple(limit(v) for v in LIMITS))
 
 
+def identity(path: str | Path) -> tuple:
+    """What makes a file the same file for this process's caches: place, inode, size and times."""
+    path = Path(path)
+    return _identity(path, path.stat())
+
+
 def check_archive(path: str | Path, name: str | None = None) -> None:
     """Refuse a missing, non-zip, truncated or unsafe FMU, or one without a well-formed modelDescription.xml.
     A file already checked in this process and unchanged since is not read again."""

@@ -22,6 +22,21 @@ from cosim.fmi.model_description import capabilities, declared_range, read_varia
 _variables = read_variables   # the name tests import
 
 
+_VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
+
+
+def validation_problems(path: Path) -> list[str]:
+    """fmpy's validation of the FMU at `path`, made once per process for a file unchanged since: it parses every
+    variable name with a grammar (0.1 s for a plant FMU, most of the cost of building the paper's loop, which a
+    report or a sweep's checks build hundreds of times)."""
+    from fmpy.validation import validate_fmu
+
+    key = archive.identity(path)
+    if key not in _VALIDATED:
+        _VALIDATED[key] = [str(p) for p in validate_fmu(str(path))]
+    return _VALIDATED[key]
+
+
 class FMUComponent(FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
@@ -34,7 +49,6 @@ class FMUComponent(FastPaths, Component):
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False) -> None:
         import fmpy
-        from fmpy.validation import validate_fmu
 
         self.name = name
         self.path = Path(path)
@@ -51,10 +65,10 @@ class FMUComponent(FastPaths, Component):
         if md.coSimulation is None and md.modelExchange is None:
             raise FMUError(self._missing_interface(md))
         if validate:
-            problems = validate_fmu(str(self.path))
+            problems = validation_problems(self.path)
             if problems:
                 raise FMUError(f"component {name!r}: FMU {str(self.path)!r} fails validation:\n  - "
-                               + "\n  - ".join(str(p) for p in problems))
+                               + "\n  - ".join(problems))
         iface = md.coSimulation if self.interface == "co-simulation" else md.modelExchange
         if iface is None:
             raise FMUError(self._missing_interface(md))

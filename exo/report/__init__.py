@@ -42,6 +42,7 @@ and error, mean and spread over seeds), ``tuning/<controller>/history.csv`` (eve
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import shutil
 
@@ -51,7 +52,7 @@ from typing import Any
 
 from cosim.core.errors import ConfigError, did_you_mean
 from exo.report.coupling import coupling_jobs, coupling_section
-from exo.report.figures import _figures, _system_figure  # noqa: F401 (_system_figure: tests use it from here)
+from exo.report.figures import _figures, _system_figure, has_figures  # noqa: F401 (_system_figure: tests use it)
 from exo.report.runs import Job, _prebuild, _robustness_cases, _run_all, _scaled
 from exo.report.spec import _Spec
 from exo.report.structure import structure_jobs, structure_section
@@ -88,10 +89,8 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
         comp = _comparison_named(S, S.structure.get("settings"))
         jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
     jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
+    jobs = [_with_outputs(S, job, out_dir) for job in jobs]
     results = _run_all(jobs, S.errors, S.window, S.workers, S.validity, S.compiled)  # 2. comparisons, robustness
-    for key, o in results.items():                             # 3. write
-        if o.frame is not None:
-            o.frame.to_csv(out_dir / "runs" / ("_".join(str(k) for k in key[1:]) + ".csv"), index=False)
     md: list[str] = [f"# {S.title}", ""]
     if S.notes:
         md += [S.notes, ""]
@@ -108,6 +107,21 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def _with_outputs(S: _Spec, job: Job, out_dir: Path) -> Job:
+    """The job writing its CSV (runs/*.csv: every run whose recording the report keeps) and drawing its figures
+    where it runs; a robustness run returns its metrics only."""
+    if not job.keep:
+        return job
+    kind, name = job.key[0], job.key[1]
+    figures = None
+    if kind == "cmp":
+        comp, case = _comparison_named(S, name), S.case_by_name[job.key[2]]
+        if has_figures(comp, case):
+            figures = (S, comp, case, job.key[3], out_dir)
+    return dataclasses.replace(job, csv=out_dir / "runs" / ("_".join(str(k) for k in job.key[1:]) + ".csv"),
+                               figures=figures, keep=kind != "rob")
 
 
 def _overrides_for(comp: dict, tuned: dict[str, dict[str, Any]], ctrl: str) -> dict[str, Any]:
@@ -244,7 +258,7 @@ def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dic
             md += _gain_drift(S, comp, results, ctrls, window)
         if comp.get("tune") and studies:
             md += _tuned_section(S, studies, judged, ctrls, out_dir)
-        md += _figures(S, comp, results, ctrls, out_dir)
+        md += _figures(S, comp, results, ctrls)
     _write_csv(out_dir / "comparison.csv", header, csv_rows)
     return md
 

@@ -11,10 +11,21 @@ from cosim.studies.plots import scenario_units
 from exo.report.spec import _Spec
 
 
-def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Path) -> list[str]:
-    """Figs 5/6 layout per case and controller: overall, zoom, error, control; plus adaptive gains."""
-    if comp.get("figures", True) is False:
-        return []
+def has_figures(comp: dict, case: dict) -> bool:
+    """Whether the comparison draws the case's figures (a comparison's and a case's `figures`)."""
+    return comp.get("figures", True) is not False and bool(case.get("figures", False))
+
+
+def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str]) -> list[str]:
+    """The comparison's figure lines, per case and controller, from the runs that drew them (case_figures)."""
+    md = [line for case in S.comparison_cases(comp) if has_figures(comp, case) for ctrl in ctrls
+          for line in getattr(results.get(("cmp", comp["name"], case["name"], ctrl)), "figures", [])]
+    return md + [""] if md else []
+
+
+def case_figures(S: _Spec, comp: dict, case: dict, ctrl: str, out_dir: Path, df) -> list[str]:
+    """Figs 5/6 layout of one run: overall, zoom, error, control; plus the adaptive gain. Drawn where the run ran
+    (a worker process), so that the figures are drawn in parallel; returns the report's lines for them."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -24,42 +35,31 @@ def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str], out_dir: Pat
     ref, ctl = sig.get("reference"), sig.get("control")
     scale = float(sig.get("control_scale", 1.0))
     fu, cu = sig.get("force_unit", ""), sig.get("control_unit", "")
-    md: list[str] = []
     window = S.comparison_span(comp)[1]
-    for case in S.comparison_cases(comp):
-        if not case.get("figures", False):
-            continue
-        act = case.get("actual", sig.get("actual"))          # a case may plot another force (the delivered one)
-        for ctrl in ctrls:
-            o = results.get(("cmp", comp["name"], case["name"], ctrl))
-            if o is None or o.frame is None:
-                continue
-            df = o.frame
-            t = df["time"].to_numpy()
-            lab = S.controllers[ctrl].get("label", ctrl)
-            errs = [k for k in case.get("errors", []) if S.errors[k]["signal"] in df and S.errors[k]["minus"] in df]
-            own = errs[:1] if len(errs) > 1 else []          # the first error (the delivered force) alone
-            fig, ax = plt.subplots(4 + len(own), 1, figsize=(8, 10 + 2 * len(own)))
-            if ref in df and act in df:
-                _force_axes(S, case, ax, t, df, ref, act, fu)
-            for a, keys in ([(ax[2], own)] if own else []) + [(ax[2 + len(own)], errs[len(own):])]:
-                if keys:
-                    _error_axes(S, case, ctrl, a, t, df, keys, fu, window)
-            if ctl in df:
-                ax[-1].plot(t, df[ctl] * scale, "r", lw=0.7)
-                ax[-1].set_ylabel(f"control [{cu}]")
-            ax[-1].set_xlabel("time [s]")
-            for a, letter in zip(ax, "abcde"):
-                a.grid(alpha=0.3)
-                a.set_title(f"{letter})", loc="left", fontsize=9)
-            fig.suptitle(f"{lab}, {case.get('label', case['name'])}\n{comp.get('label', comp['name'])}", fontsize=10)
-            fig.tight_layout()
-            name = f"fig_{comp['name']}_{case['name']}_{ctrl}.png"
-            fig.savefig(out_dir / name, dpi=90)
-            plt.close(fig)
-            md.append(f"![{lab}, {case['name']}]({name})")
-            md += _gain_figure(S, comp, case, ctrl, df, t, lab, out_dir)
-    return md + [""] if md else []
+    act = case.get("actual", sig.get("actual"))          # a case may plot another force (the delivered one)
+    t = df["time"].to_numpy()
+    lab = S.controllers[ctrl].get("label", ctrl)
+    errs = [k for k in case.get("errors", []) if S.errors[k]["signal"] in df and S.errors[k]["minus"] in df]
+    own = errs[:1] if len(errs) > 1 else []          # the first error (the delivered force) alone
+    fig, ax = plt.subplots(4 + len(own), 1, figsize=(8, 10 + 2 * len(own)))
+    if ref in df and act in df:
+        _force_axes(S, case, ax, t, df, ref, act, fu)
+    for a, keys in ([(ax[2], own)] if own else []) + [(ax[2 + len(own)], errs[len(own):])]:
+        if keys:
+            _error_axes(S, case, ctrl, a, t, df, keys, fu, window)
+    if ctl in df:
+        ax[-1].plot(t, df[ctl] * scale, "r", lw=0.7)
+        ax[-1].set_ylabel(f"control [{cu}]")
+    ax[-1].set_xlabel("time [s]")
+    for a, letter in zip(ax, "abcde"):
+        a.grid(alpha=0.3)
+        a.set_title(f"{letter})", loc="left", fontsize=9)
+    fig.suptitle(f"{lab}, {case.get('label', case['name'])}\n{comp.get('label', comp['name'])}", fontsize=10)
+    fig.tight_layout()
+    name = f"fig_{comp['name']}_{case['name']}_{ctrl}.png"
+    fig.savefig(out_dir / name, dpi=90)
+    plt.close(fig)
+    return [f"![{lab}, {case['name']}]({name})", *_gain_figure(S, comp, case, ctrl, df, t, lab, out_dir)]
 
 
 def _force_axes(S: _Spec, case: dict, ax, t, df, ref: str, act: str, fu: str) -> None:

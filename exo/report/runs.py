@@ -12,6 +12,7 @@ from cosim.core.errors import ConfigError, CosimError
 from cosim.formats.load import load_scenario
 from cosim.master.simulation import run_scenario
 from cosim.studies.metrics import peak_abs, rms
+from exo.report.figures import case_figures
 from exo.report.spec import _Spec
 
 
@@ -25,6 +26,8 @@ class Job:
     window: tuple[float, float] | None = None   # this run's steady-state window (None: the report's)
     exchange: tuple[int, tuple[str, ...]] | None = None   # (n, fast components): those exchange n times per step
     compiled: bool | None = None       # the spec's compiled_components: that variant of every component
+    csv: Path | None = None            # the run's CSV, written by the engine where the run runs
+    figures: tuple | None = None       # (spec, comparison, case, controller, folder): its figures, drawn there too
 
 
 @dataclass
@@ -34,6 +37,7 @@ class Outcome:
     frame: Any = None
     error: str | None = None
     invalid: str = ""                  # why the run left the model's validity ([validity]), "" when it did not
+    figures: list[str] = field(default_factory=list)   # the report's lines for the figures the run drew
 
 
 def _metrics(df, errors: dict[str, dict], window: tuple[float, float]) -> dict[str, tuple[float, float]]:
@@ -76,11 +80,13 @@ def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
         sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop, compiled=job.compiled)
         if job.exchange:
             sc = finer_exchange(sc, *job.exchange)
-        df = run_scenario(sc, csv=False, progress=False)
+        df = run_scenario(sc, csv=job.csv or False, progress=False)
     except CosimError as exc:
         return Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, str(exc))
     m = _metrics(df, errors, window)
-    return Outcome(job.key, m, df if job.keep else None, invalid=invalidity(_extremes(df, ranges, window), ranges))
+    drawn = case_figures(*job.figures, df) if job.figures else []
+    return Outcome(job.key, m, df if job.keep else None, invalid=invalidity(_extremes(df, ranges, window), ranges),
+                   figures=drawn)
 
 
 def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:

@@ -14,7 +14,8 @@ from app.test_report import _spec  # noqa: E402
 
 def test_figure_titles_unique_units_and_legends_outside(tmp_path, monkeypatch):
     spec = _spec(tmp_path)
-    spec.write_text(spec.read_text().replace("figures = false", "figures = true"))   # both comparisons draw
+    spec.write_text(spec.read_text().replace("figures = false", "figures = true")    # both comparisons draw
+                    .replace("workers = 2", "workers = 1"))        # in this process, where savefig is captured
     seen: list[dict] = []
     save = Figure.savefig
 

@@ -28,7 +28,7 @@ def _spec(tmp_path: Path) -> Path:
     p.write_text(f'''
 stop = 0.3
 window = [0.15, 0.3]
-workers = 2
+workers = 1                 # the figures are drawn where the runs run: here, where savefig is captured
 [controllers.smc]
 label = "SMC"
 [controllers.rbf]
