@@ -26,7 +26,6 @@ _NAMES = {
     "Simulation": "cosim.master.simulation",
     "Observer": "cosim.master.observers",
     "Manipulator": "cosim.master.manipulators",
-    "load": "cosim.formats.load",
     "FMUComponent": "cosim.fmi.cosimulation",
     "load": "cosim.formats.load",
     "load_scenario": "cosim.formats.load",

@@ -213,6 +213,11 @@ class Component(ABC):
         """Each variable's name inside the component (an FMU renamed by a map differs from its scenario name)."""
         return {n: n for n in self.variables}
 
+    def input_files(self) -> list:
+        """The files the component reads besides its class's module (paths, relative ones to the scenario file):
+        part of a sweep's cache fingerprint, so a changed table reruns the cases. An FMU: its .fmu file."""
+        return []
+
     # helpers ------------------------------------------------------------------------------------
     def variable(self, name: str) -> Variable:
         """The variable `name`, or a ConfigError with a did-you-mean."""

@@ -19,15 +19,12 @@ from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
 
-_variables = read_variables   # the name tests import
-
 
 class FMUComponent(FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
-    Parameters and start values given at construction are applied before initialisation.
-    Every resource (extracted folder, library, instance) is released by ``free``.
-    """
+    Parameters and start values given at construction are applied before initialisation; every resource
+    (extracted folder, library, instance) is released by ``free``."""
 
     interface = "co-simulation"
 
@@ -367,6 +364,9 @@ class FMUComponent(FastPaths, Component):
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}
+
+    def input_files(self) -> list:
+        return [self.path]
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)

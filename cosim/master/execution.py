@@ -32,7 +32,7 @@ from cosim.master.recorder import Recorder
 from cosim.master.step_control import VariableStepLoop
 from cosim.master.timeout import RunTimeout, WallClockLimit
 
-__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
+__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout"]
 
 
 @dataclass

@@ -70,9 +70,9 @@ def _source_files(spec: Any, comp: Any) -> list[Path]:
     import inspect
 
     files: list[Path] = list(spec.configs)
-    if spec.fmu is not None:
-        path = getattr(comp, "path", None)     # the file the built component loaded (resolving builtins costs more)
-        return files + [Path(path) if path is not None else Path(spec.resolve_fmu())]
+    declared = [Path(f) if Path(f).is_absolute() else spec.base_dir / f for f in comp.input_files()]
+    if spec.fmu is not None:   # the file the built component loaded (resolving builtins costs more)
+        return files + (declared or [Path(spec.resolve_fmu())])
     if spec.source is not None:
         files.append(spec.resolve_source())
     modules = [p for p, _ in _class_module(spec)]
@@ -81,10 +81,7 @@ def _source_files(spec: Any, comp: Any) -> list[Path]:
             modules.append(Path(inspect.getfile(cls)))
         except (TypeError, OSError):
             pass           # built-in classes (object) have no source file
-    declared = getattr(comp, "input_files", None)
-    if callable(declared):
-        files += [Path(f) if Path(f).is_absolute() else spec.base_dir / f for f in declared()]
-    return files + modules + [p for _, p in project_modules(_class_module(spec))]
+    return files + declared + modules + [p for _, p in project_modules(_class_module(spec))]
 
 
 def _class_module(spec: Any) -> list[tuple[Path, str | None]]:

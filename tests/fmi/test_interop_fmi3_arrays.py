@@ -164,13 +164,13 @@ def test_isolated_run_matches_in_process(array_gain):
 def test_two_dimensional_names_are_row_major(tmp_path):
     import fmpy
 
-    from cosim.fmi.cosimulation import _variables
+    from cosim.fmi.model_description import read_variables
 
     xml = (RAW / "modelDescription.xml").read_text()
     xml = xml.replace('start="1 2 3">\n      <Dimension start="3"/>',
                       'start="1 2 3 4 5 6">\n      <Dimension start="2"/>\n      <Dimension start="3"/>')
     (tmp_path / "modelDescription.xml").write_text(xml)
-    variables = _variables(fmpy.read_model_description(str(tmp_path / "modelDescription.xml")), True)
+    variables = read_variables(fmpy.read_model_description(str(tmp_path / "modelDescription.xml")), True)
     k = {n: (v.start, v.extra["element"], v.extra["size"]) for n, v in variables.items() if n.startswith("k")}
     assert k == {"k[0,0]": (1.0, 0, 6), "k[0,1]": (2.0, 1, 6), "k[0,2]": (3.0, 2, 6),
                  "k[1,0]": (4.0, 3, 6), "k[1,1]": (5.0, 4, 6), "k[1,2]": (6.0, 5, 6)}

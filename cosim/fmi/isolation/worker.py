@@ -148,6 +148,7 @@ class _Worker:
         conn, hdr = self.conn, self.hdr
         last = hdr.seq
         yield_, now, policy = _yield, time.monotonic, _SpinPolicy(SPIN_SECONDS)
+        idle_until = 0.0
         while True:
             spinning, n = False, 0
             while True:
