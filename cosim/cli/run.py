@@ -2,15 +2,17 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import math
 import sys
 import time
 from pathlib import Path
 
-from cosim.cli.options import (EXIT_TIMEOUT, _expect_kind, _not_an_input, _output_file, add_set, overrides_from,
+from cosim.cli.options import (EXIT_TIMEOUT, expect_kind, not_an_input, output_file, add_set, overrides_from,
                                plural, progress, shown)
 from cosim.core.errors import ConfigError
+from cosim.fmi import call_log
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -42,6 +44,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--record", action="append", metavar="PATTERN",
                    help="record these signals instead of [output] variables: shell patterns over component.variable "
                    "(repeatable or comma-separated; 'plant.*', 'sub.*.y')")
+    r.add_argument("--log-fmi-calls", action="store_true",
+                   help="write every FMI call with its arguments and status to the CSV's name with .fmi.log "
+                   "([output] fmi_log = true); every executor logs the same calls")
     add_no_validate(r)
     r.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                    help="show tracebacks, and run the readable (interpreted) step; the CSV is the same")
@@ -86,7 +91,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from cosim.core.interrupts import exit_code
     from cosim.master.timeout import RunTimeout, WallClockLimit
 
-    _expect_kind(args.scenario, "run")
+    expect_kind(args.scenario, "run")
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         raise ConfigError(f"--timeout {args.timeout!r}: give a positive, finite number of seconds (no --timeout: "
                           "no limit)")
@@ -110,8 +115,10 @@ def cmd_run(args: argparse.Namespace) -> int:
     if size:
         print(f"note: {size}", file=sys.stderr)
     execution.native = execution.native and not args.no_native
+    calls = csv.with_suffix(".fmi.log") if args.log_fmi_calls or sc.output.fmi_log else None
     try:
-        result = execution.execute()
+        with call_log.recording(calls) if calls is not None else contextlib.nullcontext():
+            result = execution.execute()
         ok = True
     except KeyboardInterrupt as exc:      # Ctrl-C, SIGTERM, SIGHUP, --timeout: the rows so far are kept
         interrupted = True
@@ -128,6 +135,8 @@ def cmd_run(args: argparse.Namespace) -> int:
             for note in _notes(sc, execution, execution.result):
                 print(f"note: {note}", file=sys.stderr)
     _summary(args.scenario, sc, execution, result, csv)
+    if calls is not None:
+        print(f"  FMI calls -> {shown(calls)}")
     if args.plot:
         from cosim.studies.plots import plot_csv
 
@@ -143,7 +152,7 @@ def _prepare(args: argparse.Namespace):
               isolate=True if args.isolate_all else None)
     _command_line_options(sc, args)
     csv = Path(args.output) if args.output else sc.csv_path()
-    csv = _not_an_input(_output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
+    csv = not_an_input(output_file(csv, "-o" if args.output else "[output] csv", ".csv"), sc.input_files(),
                         "-o" if args.output else "[output] csv")
     factor = args.real_time_factor if args.real_time_factor is not None else 1.0 if args.real_time else None
     if factor is not None:
@@ -220,7 +229,7 @@ def cmd_validate(args: argparse.Namespace) -> int:
     """Every check `run` makes before its first step (the run is prepared and initialised, not stepped)."""
     from cosim.formats.load import load
 
-    _expect_kind(args.scenario, "validate")
+    expect_kind(args.scenario, "validate")
     sc = load(args.scenario, overrides=overrides_from(args), isolate=True if args.isolate_all else None)
     _command_line_options(sc, args)
     execution = sc.execution(csv=False, keep=False)

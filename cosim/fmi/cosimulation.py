@@ -14,7 +14,7 @@ from typing import Any
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
-from cosim.fmi import archive, pythonfmu_teardown
+from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
@@ -101,6 +101,9 @@ class FMUComponent(FastPaths, Component):
                     if Path(self._unzipdir, "binaries").is_dir() else []
                 raise FMUError(f"component {self.name!r}: cannot load the binary of {str(self.path)!r} for this "
                                f"platform ({exc}); the FMU has binaries for: {', '.join(binaries) or 'none'}") from None
+            self.call_log = call_log.active()
+            if self.call_log is not None:
+                self.call_log.watch(self._fmu, self.name)
             self._instantiate_instance()
         except BaseException:
             self.free()
@@ -328,7 +331,7 @@ class FMUComponent(FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
@@ -358,9 +361,6 @@ class FMUComponent(FastPaths, Component):
         except Exception:
             time = None
         return self._terminated(time)
-
-    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        return self._status_error(function, status)
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}

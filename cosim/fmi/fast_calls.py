@@ -21,7 +21,14 @@ ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string"
 
 class FastPaths:
     """The fast-path half of FMUComponent (cosim.fmi.cosimulation), which provides instance, dll, is_fmi3,
-    variable(), _function(), _call(), _normalised(), _offsets(), _arrays and _status_error()."""
+    variable(), _function(), _call(), _normalised(), _offsets(), _arrays and status_error()."""
+
+    call_log: Any = None   # the FMI call log (cosim.fmi.call_log) of this instance, set by instantiate
+
+    def logged(self, fname: str, func: Callable[..., int]) -> Callable[..., int]:
+        """The C function `fname` as given, or with the FMI call log on, through the log."""
+        log = self.call_log
+        return func if log is None else log.wrap(self._fmu, self.name, fname, func)
 
     def native_step(self) -> None:
         """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
@@ -82,12 +89,12 @@ class FastPaths:
         nvr = len(vr)
         buf = (ctypes.c_double * len(names))()
         scratch = (ctypes.c_double * total)()
-        inst, f = self.instance, self.dll.fmi3GetFloat64
+        inst, f = self.instance, self.logged("fmi3GetFloat64", self.dll.fmi3GetFloat64)
 
         def fetch() -> None:
             st = f(inst, vr, nvr, scratch, total)
             if st > 1:
-                raise self._status_error("fmi3GetFloat64", st)
+                raise self.status_error("fmi3GetFloat64", st)
             for i, p in places:
                 buf[i] = scratch[p]
         return buf, fetch
@@ -99,7 +106,7 @@ class FastPaths:
         scratch = (ctypes.c_double * total)()
         arrays = [(offsets[a], offsets[a] + len(values), values) for a, values in self._arrays.items()
                   if a in offsets]
-        inst, f = self.instance, self.dll.fmi3SetFloat64
+        inst, f = self.instance, self.logged("fmi3SetFloat64", self.dll.fmi3SetFloat64)
 
         def flush() -> None:
             for start, end, values in arrays:
@@ -108,7 +115,7 @@ class FastPaths:
                 scratch[p] = buf[i]
             st = f(inst, vr, nvr, scratch, total)
             if st > 1:
-                raise self._status_error("fmi3SetFloat64", st)
+                raise self.status_error("fmi3SetFloat64", st)
             for start, end, values in arrays:
                 values[:] = scratch[start:end]
         return buf, flush
@@ -169,9 +176,11 @@ class FastPaths:
     def _fast_call(self, func: Any, args: tuple, name: str, flags: tuple = (),
                    on_flag: Callable[[float, float], None] | None = None, keep: tuple = ()) -> FastFunction:
         """The FastCall and, for the interpreted path, a Python function doing the same: call, check the status,
-        test the flags. T and H in `args` stand for the call's (t, h)."""
+        test the flags. T and H in `args` stand for the call's (t, h). With the FMI call log on: the Python
+        function alone, calling through the log (the compiled step calls it, the native kernel calls it back)."""
         fast = FastCall(func, args, name, flags, on_flag, keep)
-        status_error = self._status_error
+        func = self.logged(name, func)
+        status_error = self.status_error
         if T in args:   # (..., T, H, ...): the step's time and step size in that place
             i = args.index(T)
             before, after = args[:i], args[i + 2:]
@@ -187,7 +196,10 @@ class FastPaths:
                 st = func(*args)
                 if st > 1:
                     raise status_error(name, st)
-        return FastFunction(call, fast)
+        if self.call_log is None:
+            return FastFunction(call, fast)
+        call.keep = keep   # what the integer arguments point to, alive with the call
+        return call
 
     def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
         """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with

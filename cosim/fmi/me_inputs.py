@@ -52,8 +52,8 @@ class DrivenInputs:
         self.u0, self.previous, self.u = ((ctypes.c_double * max(n, 1))() for _ in range(3))
         args = (void, void, size, void) + ((size,) if fmi3 else ())
         self.get_name, self.set_name = ("fmi3GetFloat64", "fmi3SetFloat64") if fmi3 else ("fmi2GetReal", "fmi2SetReal")
-        self._get, self._set = (ctypes.CFUNCTYPE(ctypes.c_int, *args)(ctypes.cast(getattr(comp.dll, f), void).value)
-                                for f in (self.get_name, self.set_name))
+        self._get, self._set = (comp.logged(f, ctypes.CFUNCTYPE(ctypes.c_int, *args)(
+            ctypes.cast(getattr(comp.dll, f), void).value)) for f in (self.get_name, self.set_name))
         self.inst = ctypes.cast(comp.instance, void).value
         self.extra = (n,) if fmi3 else ()
         index = {name: i for i, name in enumerate(names)}

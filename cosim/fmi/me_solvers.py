@@ -34,7 +34,7 @@ class ModelCalls:
 
     `inputs` (set by the component for linearly interpolated inputs) runs before each evaluation at t."""
 
-    def __init__(self, dll: Any, instance: Any, fmi3: bool, nx: int, nz: int,
+    def __init__(self, dll: Any, logged: Callable[[str, Any], Any], instance: Any, fmi3: bool, nx: int, nz: int,
                  error: Callable[[str, int], Exception]) -> None:
         p = "fmi3" if fmi3 else "fmi2"
         names = {"set_x": p + "SetContinuousStates", "get_x": p + "GetContinuousStates",
@@ -43,9 +43,9 @@ class ModelCalls:
         self.names = names
         self.inst = ctypes.cast(instance, _void).value if not isinstance(instance, int) else instance
         for key, fname in names.items():
-            setattr(self, "_" + key, _VECTOR_CALL(ctypes.cast(getattr(dll, fname), _void).value))
-        self._set_time = ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double)(
-            ctypes.cast(getattr(dll, p + "SetTime"), _void).value)
+            setattr(self, "_" + key, logged(fname, _VECTOR_CALL(ctypes.cast(getattr(dll, fname), _void).value)))
+        self._set_time = logged(p + "SetTime", ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double)(
+            ctypes.cast(getattr(dll, p + "SetTime"), _void).value))
         self.set_time_name = p + "SetTime"
         self.nx, self.nz = nx, nz
         self.error = error

@@ -144,9 +144,9 @@ class MEComponent(FMUComponent):
         fn = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_int, void, void)(ctypes.cast(getattr(self.dll, fname),
                                                                                        void).value)
         inst = ctypes.cast(self.instance, void).value
-        self._completed_call = fn
+        self._completed_call = self.logged(fname, fn)
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
-        self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error)
+        self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz, self.status_error)
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._start_time, self._stop_time = start_time, stop_time
@@ -246,7 +246,7 @@ class MEComponent(FMUComponent):
         inst, enter, stop = self._completed_args
         st = self._completed_call(inst, self._no_restore, enter, stop)
         if st > 1:
-            raise self._status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
+            raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
             raise self._terminated(self._t)
         return bool(self._enter.value)

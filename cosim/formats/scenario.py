@@ -141,6 +141,7 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    fmi_log: bool = False            # write every FMI call to <csv>.fmi.log (cosim.fmi.call_log)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
@@ -224,7 +225,7 @@ class Scenario:
             raise
 
 
-def _interface(value: Any, where: str) -> str:
+def check_interface(value: Any, where: str) -> str:
     from cosim.fmi.opening import INTERFACES
 
     if value not in INTERFACES:
@@ -236,7 +237,7 @@ def _article(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _check_stop_time(stop_time: float, start: float, step: float | None) -> None:
+def check_stop_time(stop_time: float, start: float, step: float | None) -> None:
     """The --stop-time value against the file's start and step (when given); errors name the option.
 
     A bad start or step is the file's mistake, reported by the experiment's own check."""

@@ -1,8 +1,7 @@
 """Scenario files (TOML): components, connections, experiment, output and events, read into a Scenario.
 
 Paths are relative to the file that names them. A component config is a TOML file with the keys of a
-``[components.X]`` table; the scenario's values override the config's (``parameters`` merge key by key).
-"""
+``[components.X]`` table; the scenario's values override the config's (``parameters`` merge key by key)."""
 from __future__ import annotations
 
 import math
@@ -18,8 +17,8 @@ from cosim.core.tomlfile import flatten_dotted, read_toml
 from cosim.fmi.archive import check_archive, check_container
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
-from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
-                                    isolate_if_possible)
+from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_interface, check_stop_time
+from cosim.formats.scenario import isolate_if_possible
 from cosim.master.manipulators import Event
 from cosim.master.recorder import check_precision
 
@@ -32,7 +31,7 @@ COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "in
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
-OUTPUT_KEYS = ("csv", "variables", "every", "precision")
+OUTPUT_KEYS = ("csv", "variables", "every", "precision", "fmi_log")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
 
@@ -101,7 +100,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
     return ComponentSpec(name=name, fmu=fmu, cls=cls, parameters=params, step_multiplier=mult,
                          input_approximation=merged.get("input_approximation"), fmi_version=fmi_version,
                          validate=_expect(merged.get("validate", True), bool, f"{where}: validate", "true or false"),
-                         interface=_interface(merged.get("interface", "auto"), where),
+                         interface=check_interface(merged.get("interface", "auto"), where),
                          map={**merged.get("map", {}), **(parse_map(table["map"], where) if "map" in table else {})},
                          solver=dict(_expect(merged.get("solver", {}), dict, f"{where}: solver",
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
@@ -277,7 +276,7 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
                                                 "a positive factor (1.0 = real time, 2.0 = twice as fast)"))
     exp_values.update(_native(exp_table, where))
     if stop_time is not None:
-        _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
+        check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
     if all(k in exp_values for k in ("start", "stop", "step")):
         Experiment(**exp_values).check(f"{where}: [experiment] ")
@@ -376,8 +375,9 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     every = _expect(out_table.get("every", 1), int, f"{where}: [output] every", "a whole number >= 1")
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")
-    return OutputSpec(csv=csv, variables=variables, every=every,
-                      precision=check_precision(out_table.get("precision", 12), f"{where}: [output] precision"))
+    fmi_log = _expect(out_table.get("fmi_log", False), bool, f"{where}: [output] fmi_log", "true or false")
+    precision = check_precision(out_table.get("precision", 12), f"{where}: [output] precision")
+    return OutputSpec(csv=csv, variables=variables, every=every, precision=precision, fmi_log=fmi_log)
 
 
 def _events(raw_events: Any, where: str) -> list[Event]:

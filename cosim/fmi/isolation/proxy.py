@@ -30,12 +30,12 @@ from cosim.core import errors
 from cosim.core.component import Buffer, Component, Fetch, Flush
 from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.core.variables import TYPES, Variable
-from cosim.fmi import archive
+from cosim.fmi import archive, call_log
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.isolation.channel import (CHANNELS, CREDIT_MAX, DEFAULT_CHANNEL, DEFAULT_TIMEOUT,  # noqa: F401
                                          HEADER_BYTES, MASTER_SPIN_SECONDS, MISS_COST, OP_FETCH, OP_STEP,
-                                         PROBE_EVERY, STARTUP_TIMEOUT, _describe_exit, _Duplex, _Header,
-                                         _MSG_DONE, _MSG_FETCH, _MSG_STEP, _MSG_WAKE, _SpinPolicy, _yield)
+                                         PROBE_EVERY, STARTUP_TIMEOUT, describe_exit, Duplex, Header,
+                                         MSG_DONE, MSG_FETCH, MSG_STEP, MSG_WAKE, SpinPolicy, yield_cpu)
 
 
 class IsolatedFMUComponent(Component):
@@ -66,12 +66,12 @@ class IsolatedFMUComponent(Component):
         self._conn: Any = None
         self._folder: str | None = None
         self._mm: mmap.mmap | None = None
-        self._hdr: _Header | None = None
+        self._hdr: Header | None = None
         self._next = HEADER_BYTES
         self._capacity = 0
         self._regions = 0
         self._seq = 0
-        self._policy = _SpinPolicy(MASTER_SPIN_SECONDS)
+        self._policy = SpinPolicy(MASTER_SPIN_SECONDS)
         self._dirty = 0          # bit i: region i was flushed since the last command
         self._stale = True       # reader regions do not reflect the worker's current values
         self._dead: str | None = None
@@ -86,6 +86,10 @@ class IsolatedFMUComponent(Component):
     # worker process ----------------------------------------------------------------------------
     def instantiate(self) -> None:
         """Start the worker, load the FMU there and instantiate it (again after a free, with a new worker)."""
+        if call_log.active() is not None:
+            raise ConfigError(f"component {self.name!r}: the FMI call log records the calls of FMUs in this process; "
+                              "this one is isolated in its own (isolate = true, --isolate-all): run it without "
+                              "isolation to log its calls")
         self._dead, self._warnings = None, None
         self._next, self._regions, self._seq, self._dirty, self._stale = HEADER_BYTES, 0, 0, 0, True
         self._folder = archive.temp_folder(f"cosim-iso-{self.name}-")
@@ -105,7 +109,7 @@ class IsolatedFMUComponent(Component):
         channel_file.write_bytes(b"\0" * self._capacity)
         with open(channel_file, "r+b") as f:
             self._mm = mmap.mmap(f.fileno(), self._capacity)
-        self._hdr = _Header.from_buffer(self._mm)
+        self._hdr = Header.from_buffer(self._mm)
         to_worker_r, to_worker_w = os.pipe()
         to_master_r, to_master_w = os.pipe()
         env = dict(os.environ, TMPDIR=self._folder, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
@@ -125,7 +129,7 @@ class IsolatedFMUComponent(Component):
             os.close(to_master_w)
         from multiprocessing.connection import Connection
 
-        self._conn = _Duplex(Connection(to_master_r, writable=False), Connection(to_worker_w, readable=False))
+        self._conn = Duplex(Connection(to_master_r, writable=False), Connection(to_worker_w, readable=False))
 
     def _died(self, what: str) -> ComponentError:
         """The error for a worker that stopped answering: its exit status, or the timeout."""
@@ -139,7 +143,7 @@ class IsolatedFMUComponent(Component):
         if code is None:
             self._dead = f"stopped answering during {what}"
         else:
-            self._dead = f"{_describe_exit(code)} during {what}"
+            self._dead = f"{describe_exit(code)} during {what}"
         return ComponentError(f"component {self.name!r} (FMU {str(self.path)!r}, isolated): its worker process "
                               f"{self._dead}", component=self.name)
 
@@ -180,7 +184,7 @@ class IsolatedFMUComponent(Component):
                 if not conn.poll(max(0.0, deadline - time.monotonic())):
                     raise self._timed_out(what, timeout)
                 message = conn.recv_bytes()
-                if message != _MSG_DONE:     # a late wake-up of the shm channel
+                if message != MSG_DONE:     # a late wake-up of the shm channel
                     return message
         except (EOFError, OSError):
             raise self._died(what) from None
@@ -235,7 +239,7 @@ class IsolatedFMUComponent(Component):
         try:
             if not period:   # the pipe channel, or shm while spinning does not pay: a message and a blocking reply
                 try:
-                    self._conn.send_bytes(_MSG_STEP if op == OP_STEP else _MSG_FETCH)
+                    self._conn.send_bytes(MSG_STEP if op == OP_STEP else MSG_FETCH)
                 except OSError:
                     raise self._died(what) from None
                 self._receive(what, self.timeout)
@@ -244,7 +248,7 @@ class IsolatedFMUComponent(Component):
                 hdr.seq = seq = self._seq
                 if hdr.sleeping:
                     try:
-                        self._conn.send_bytes(_MSG_WAKE)
+                        self._conn.send_bytes(MSG_WAKE)
                     except OSError:
                         raise self._died(what) from None
                 if hdr.reply != seq:
@@ -266,7 +270,7 @@ class IsolatedFMUComponent(Component):
             if n & 0xF == 0:
                 if now() > spin_until:
                     break
-                _yield()
+                yield_cpu()
         else:   # a reply found after the period (the CPU went elsewhere while yielding) did not pay
             self._policy.hit() if now() <= spin_until else self._policy.missed()
             return
@@ -281,7 +285,7 @@ class IsolatedFMUComponent(Component):
                     raise self._timed_out(what, self.timeout)
                 try:
                     if hdr.sleeping and hdr.reply != seq:   # the worker went to sleep without seeing the command
-                        conn.send_bytes(_MSG_WAKE)
+                        conn.send_bytes(MSG_WAKE)
                     if conn.poll(min(remaining, 0.001)):    # short slices bound a lost wake-up
                         conn.recv_bytes()
                 except (EOFError, OSError):

@@ -1,0 +1,121 @@
+"""The FMI call log (`cosim run --log-fmi-calls`, `[output] fmi_log = true`): every FMI call, FMI 2.0 and 3.0,
+co-simulation and model exchange, in FMPy's line format, the same on every executor.
+
+References: FMPy's own `fmi_call_logger` on the same FMU (the same lines for the same calls), and the calling
+sequence the FMI 2.0 co-simulation state machine allows (fmi2 standard, section 4.2.4)."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+
+from cosim.cli import main
+
+STATE_MACHINE = re.compile(   # FMI 2.0 co-simulation: instantiate, setup, initialisation, steps, terminate, free
+    r"Instantiate SetupExperiment (Set\w+ )*EnterInitializationMode (Set\w+ |Get\w+ )*ExitInitializationMode "
+    r"((Set\w+ |Get\w+ )*DoStep )+(Get\w+ )*Terminate FreeInstance $")
+
+
+def _scenario(tmp_path: Path, lag: Path, gain: Path, extra: str = "") -> Path:
+    """A loop of two FMUs: lag.y -> gain.u, gain.y -> lag.u."""
+    path = tmp_path / "loop.toml"
+    path.write_text(f'connections = ["lag.y -> gain.u", "gain.y -> lag.u"]\n'
+                    f'[experiment]\nstop = 0.004\nstep = 0.001\n'
+                    f'[components.lag]\nfmu = "{lag}"\nparameters = {{ K = 2.0 }}\n'
+                    f'[components.gain]\nfmu = "{gain}"\nparameters = {{ k = -0.5, offset = 1.0 }}\n{extra}')
+    return path
+
+
+def _log(path: Path) -> list[str]:
+    """The log's lines without the FMUs' extraction folders (a new temporary folder per run)."""
+    return [re.sub(r'(resourceLocation|resourcePath)="[^"]*"', r'\1="..."', line)
+            for line in path.read_text().splitlines()]
+
+
+def _run(scenario: Path, csv: Path, *options: str) -> list[str]:
+    assert main(["run", str(scenario), "-o", str(csv), "--quiet", *options]) == 0
+    return _log(csv.with_suffix(".fmi.log"))
+
+
+@pytest.mark.parametrize("version", ["2.0", "3.0"])
+def test_the_call_log_is_the_same_on_every_executor(build_test_fmu, tmp_path, capsys, version):
+    scenario = _scenario(tmp_path, build_test_fmu("first_order_lag", version), build_test_fmu("gain", version))
+    native = _run(scenario, tmp_path / "native.csv", "--log-fmi-calls")
+    assert "lag, gain called back from C" in capsys.readouterr().out
+    compiled = _run(scenario, tmp_path / "compiled.csv", "--log-fmi-calls", "--no-native")
+    interpreted = _run(scenario, tmp_path / "interpreted.csv", "--log-fmi-calls", "--debug")
+    assert native == compiled == interpreted
+    p = "fmi3" if version == "3.0" else "fmi2"
+    steps = [line for line in native if line.startswith(f"{p}DoStep(")]
+    assert len(steps) == 8 and steps[0].startswith(f"{p}DoStep(instance=lag, currentCommunicationPoint=0.0, "
+                                                   "communicationStepSize=0.001" if version == "3.0" else
+                                                   f"{p}DoStep(c=lag, currentCommunicationPoint=0.0, "
+                                                   "communicationStepSize=0.001")
+    c = "instance" if version == "3.0" else "c"
+    assert sorted(native[-2:]) == [f"{p}FreeInstance({c}=gain)", f"{p}FreeInstance({c}=lag)"]
+    # the CSV is the one a run without the log writes
+    assert main(["run", str(scenario), "-o", str(tmp_path / "plain.csv"), "--quiet"]) == 0
+    assert (tmp_path / "plain.csv").read_bytes() == (tmp_path / "native.csv").read_bytes()
+
+
+def test_the_calls_follow_the_fmi2_state_machine_and_move_the_values(build_test_fmu, tmp_path, capsys):
+    scenario = _scenario(tmp_path, build_test_fmu("first_order_lag"), build_test_fmu("gain"))
+    log = _run(scenario, tmp_path / "out.csv", "--log-fmi-calls")
+    for name in ("lag", "gain"):
+        mine = [line for line in log if re.search(rf"\((c|instanceName)=\"?{name}\b", line)]
+        sequence = "".join(re.match(r"fmi2(\w+)\(", line).group(1) + " " for line in mine)
+        assert STATE_MACHINE.fullmatch(sequence), sequence
+    # the value gain.y read from gain is the value written into lag.u next: the log shows the exchange
+    got = [line for line in log if line.startswith("fmi2GetReal(c=gain")]
+    put = [line for line in log if line.startswith("fmi2SetReal(c=lag, vr=[1]")]
+    assert got and put
+    value = re.search(r"value=\[([^\]]*)\]", got[0]).group(1).split(", ")
+    assert re.search(r"value=\[([^\]]*)\]", put[0]).group(1) in value
+
+
+def test_the_lines_are_fmpys_for_the_same_calls(build_test_fmu, tmp_path, capsys):
+    """FMPy's own fmi_call_logger on the FMU alone writes the same lines for the same calls (its instance is an
+    address, ours the instance's name)."""
+    import fmpy
+
+    fmu = build_test_fmu("first_order_lag")
+    theirs: list[str] = []
+    fmpy.simulate_fmu(str(fmu), stop_time=0.04, output_interval=0.01, fmi_call_logger=theirs.append)
+    ours = _run(fmu, tmp_path / "alone.csv", "--log-fmi-calls", "--stop-time", "0.04")
+
+    def same(lines: list[str], fname: str) -> list[str]:
+        """The lines of `fname`, numbers to 12 digits: FMPy steps by differences of its time grid
+        (0.03 - 0.02 = 0.009999999999999998), the master by its step."""
+        return [re.sub(r"\d+\.\d+(e-?\d+)?", lambda m: f"{float(m.group()):.12g}",
+                       re.sub(r"\bc=0x[0-9a-f]+", "c=first_order_lag", x)) for x in lines if x.startswith(fname + "(")]
+    for fname in ("fmi2DoStep", "fmi2EnterInitializationMode", "fmi2ExitInitializationMode", "fmi2Terminate"):
+        assert same(ours, fname) == same(theirs, fname)
+    assert len([x for x in ours if x.startswith("fmi2DoStep(")]) == 4
+
+
+def test_model_exchange_calls_are_logged_on_every_executor(me_only, tmp_path, capsys):
+    fmu = me_only("first_order_lag", "2.0")
+    native = _run(fmu, tmp_path / "me.csv", "--log-fmi-calls", "--stop-time", "0.01")
+    assert native == _run(fmu, tmp_path / "me_debug.csv", "--log-fmi-calls", "--stop-time", "0.01", "--debug")
+    names = {re.match(r"(\w+)\(", line).group(1) for line in native}
+    assert {"fmi2EnterContinuousTimeMode", "fmi2GetDerivatives", "fmi2SetContinuousStates",
+            "fmi2CompletedIntegratorStep", "fmi2NewDiscreteStates"} <= names
+    assert any(re.fullmatch(r"fmi2CompletedIntegratorStep\(c=\w+, noSetFMUStatePriorToCurrentPoint=True, "
+                            r"enterEventMode=0, terminateSimulation=0\) -> OK", line) for line in native), native
+
+
+def test_fmi_log_in_the_scenario_is_validated_and_turns_the_log_on(build_test_fmu, tmp_path, capsys):
+    lag, gain = build_test_fmu("first_order_lag"), build_test_fmu("gain")
+    bad = _scenario(tmp_path, lag, gain, "[output]\nfmi_log = \"yes\"\n")
+    assert main(["run", str(bad), "-o", str(tmp_path / "bad.csv")]) == 2
+    assert "[output] fmi_log" in capsys.readouterr().err
+    on = _scenario(tmp_path, lag, gain, "[output]\nfmi_log = true\n")
+    assert main(["run", str(on), "-o", str(tmp_path / "on.csv"), "--quiet"]) == 0
+    assert any(line.startswith("fmi2DoStep(c=lag") for line in _log(tmp_path / "on.fmi.log"))
+
+
+def test_an_isolated_fmu_is_refused_rather_than_left_out_of_the_log(build_test_fmu, tmp_path, capsys):
+    scenario = _scenario(tmp_path, build_test_fmu("first_order_lag"), build_test_fmu("gain"))
+    assert main(["run", str(scenario), "-o", str(tmp_path / "iso.csv"), "--log-fmi-calls", "--isolate-all"]) != 0
+    assert "run it without isolation to log its calls" in capsys.readouterr().err
