@@ -27,7 +27,7 @@ import numpy as np
 
 from cosim.core.python_component import PythonComponent
 
-_BLOCK = 4096
+NOISE_BLOCK = 4096
 
 
 class ForceSensor(PythonComponent):
@@ -86,7 +86,7 @@ class ForceSensor(PythonComponent):
 
     def _sample(self) -> None:
         if self._i >= len(self._noise):
-            self._noise = self._rng.standard_normal((_BLOCK, 2)).tolist()
+            self._noise = self._rng.standard_normal((NOISE_BLOCK, 2)).tolist()
             self._i = 0
         n1, n2 = self._noise[self._i]
         self._i += 1

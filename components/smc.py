@@ -74,11 +74,11 @@ class SlidingModeController(PythonComponent):
 
     # ------------------------------------------------------------------------------------------
     def exit_initialization(self) -> None:
-        self._update_coefficients()
+        self.update_coefficients()
         self.u = self.s = self.e = self.e_dot = 0.0
         self._u_next = 0.0
 
-    def _update_coefficients(self) -> None:
+    def update_coefficients(self) -> None:
         n1, n2, n3, n4 = component_coefficients(self)
         c = self.c
         self._n = (n1, n2, n3, n4)

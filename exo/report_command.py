@@ -27,7 +27,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run_report(args: argparse.Namespace) -> int:
-    from cosim.cli.options import Elapsed, _output_dir, progress, shown
+    from cosim.cli.options import Elapsed, output_dir, progress, shown
     from cosim.core.errors import ConfigError
     from exo.report import make_report
 
@@ -35,7 +35,7 @@ def run_report(args: argparse.Namespace) -> int:
     if not spec.is_file():
         raise ConfigError(f"report spec not found: {shown(spec)!r}" + (
             "" if args.spec else " (the default spec ships with the repository's scenarios/; give a spec path)"))
-    out = _output_dir(args.output)
+    out = output_dir(args.output)
     if not args.quiet:
         print(f"report: running the scenarios of {shown(spec)}{' (quick)' if args.quick else ''} into "
               f"{shown(out)}; this takes {'seconds' if args.quick else 'a few minutes'} ...",

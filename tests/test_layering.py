@@ -265,6 +265,44 @@ def test_every_name_a_module_exports_exists():
     assert not bad, "exported names the module does not define:\n" + "\n".join(bad)
 
 
+def _private_imports(name: str, path: Path, modules: dict[str, Path] = MODULES) -> list[str]:
+    """`from m import _x` and `m._x` of another project module: a private name used across a module boundary."""
+    tree = ast.parse(path.read_text())
+    aliases = {}
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] in PACKAGES:
+            found += [f"{node.lineno}: from {node.module} import {a.name}" for a in node.names
+                      if a.name.startswith("_") and not a.name.startswith("__")]
+            aliases.update({a.asname or a.name: node.module for a in node.names})
+        elif isinstance(node, ast.Import):
+            aliases.update({(a.asname or a.name).split(".")[0]: a.name for a in node.names
+                            if a.name.split(".")[0] in PACKAGES})
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Attribute) and node.attr.startswith("_") and not node.attr.startswith("__") \
+                and isinstance(node.value, ast.Name) and node.value.id in aliases:
+            found.append(f"{node.lineno}: {ast.unparse(node)}")
+    return [f"{path.relative_to(path.parents[len(name.split('.')) - (path.name != '__init__.py')])}:{f}"
+            for f in found]
+
+
+# Private names still imported across modules, by module, until their owners make them public.
+PRIVATE_IMPORTS_LEFT = ("cosim.master.", "exo.report")
+
+
+def test_the_private_import_check_catches_both_forms(tmp_path):
+    modules, _ = _tree(tmp_path, {"cosim/__init__.py": "", "cosim/core/__init__.py": "", "cosim/core/a.py": "",
+                                  "cosim/core/b.py": "from cosim.core.a import _x, y\nimport cosim.core.a as a\n"
+                                                     "def f():\n    return a._z\n"})
+    assert _private_imports("cosim.core.b", modules["cosim.core.b"], modules) == [
+        "cosim/core/b.py:1: from cosim.core.a import _x", "cosim/core/b.py:4: a._z"]
+
+
+def test_no_private_name_is_imported_across_modules():
+    bad = [line for m in MODULES if not m.startswith(PRIVATE_IMPORTS_LEFT) for line in _private_imports(m, MODULES[m])]
+    assert not bad, "private names imported from another module (make them public there):\n" + "\n".join(bad)
+
+
 def test_importing_the_fmu_builder_loads_no_engine_and_no_numpy():
     """`fmus.build` needs one error class: lazy `cosim/__init__.py` keeps it from loading the engine and numpy."""
     code = "import fmus.build, sys; print(sorted(m for m in sys.modules if m.startswith(('cosim', 'numpy'))))"

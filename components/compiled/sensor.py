@@ -17,7 +17,7 @@ import math
 import numpy as np
 from numba import carray, cfunc, njit
 
-from components.sensor import _BLOCK, ForceSensor
+from components.sensor import NOISE_BLOCK, ForceSensor
 
 from .base import STEP_SIGNATURE, CompiledComponent
 
@@ -95,7 +95,7 @@ class ForceSensorCompiled(CompiledComponent, ForceSensor):
         rng = np.random.default_rng(int(self.seed))
         span = 0.0 if self._stop is None else self._stop - self._t0
         samples = int(span / self.sample_period * (1.0 + 1e-6)) + 3
-        return np.concatenate([rng.standard_normal((_BLOCK, 2)) for _ in range(math.ceil(samples / _BLOCK))])
+        return np.concatenate([rng.standard_normal((NOISE_BLOCK, 2)) for _ in range(math.ceil(samples / NOISE_BLOCK))])
 
     def exit_initialization(self) -> None:
         noise = self.noise()

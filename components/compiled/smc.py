@@ -81,7 +81,7 @@ def kernel(t, h, state, inputs, outputs):
 
 def controller_state(c: SlidingModeController, size: int) -> np.ndarray:
     """The state slots of the SMC law, from the coefficients the Python controller derives in exit_initialization."""
-    SlidingModeController._update_coefficients(c)
+    c.update_coefficients()
     s = np.zeros(size)
     s[C], s[PHI], s[USE_ACC], s[U_MAX], s[DELAY] = c.c, c._phi, c.use_acceleration, c.u_max, c.delay
     s[N1:N4 + 1] = c._n

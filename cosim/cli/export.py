@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli.options import _not_an_input, _output_file, add_set, overrides, overrides_from, plural, shown
+from cosim.cli.options import not_an_input, output_file, add_set, overrides, overrides_from, plural, shown
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -30,7 +30,7 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     from cosim.formats.ssp_export import export_ssp
 
     sc = load(args.scenario, overrides=overrides_from(args))
-    target = _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
+    target = not_an_input(output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
     out = export_ssp(sc, target, parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
     print(f"wrote {shown(out)} ({plural(len(sc.components), 'component')}, "
@@ -42,7 +42,7 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     from cosim.formats.fmu_export import export_component
 
     module = args.component.partition(":")[0]
-    target = _not_an_input(_output_file(args.output, suffix=".fmu"), [Path(module)] if module.endswith(".py") else [],
+    target = not_an_input(output_file(args.output, suffix=".fmu"), [Path(module)] if module.endswith(".py") else [],
                            suffix=".fmu")
     out = export_component(args.component, target,
                            parameters=overrides(args.set, "param=value"))

@@ -14,8 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def cmd_graph(args: argparse.Namespace) -> int:
-    from cosim.cli.options import _output_file
+    from cosim.cli.options import output_file
     from cosim.formats.diagram import scenario_picture
 
-    print(f"wrote {scenario_picture(args.scenario, _output_file(Path(args.output), suffix='.png'))}")
+    print(f"wrote {scenario_picture(args.scenario, output_file(Path(args.output), suffix='.png'))}")
     return 0

@@ -42,7 +42,7 @@ def bars_only_on_a_terminal():
         del os.environ["TQDM_DISABLE"]
 
 
-def _output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path:
+def output_file(path: str | Path, option: str = "-o", suffix: str = "") -> Path:
     """Refuse an output file that names a folder or lies under a file, before anything runs."""
     path = Path(path)
     if path.is_dir():
@@ -69,7 +69,7 @@ def _writable(path: Path, option: str) -> None:
         path.unlink(missing_ok=True)
 
 
-def _not_an_input(path: Path, inputs: list[Path], option: str = "-o", suffix: str = ".csv") -> Path:
+def not_an_input(path: Path, inputs: list[Path], option: str = "-o", suffix: str = ".csv") -> Path:
     """Refuse an output file that is one of the command's inputs (the scenario, a config, an FMU, a data file, a
     module): writing there would destroy it."""
     target = path.resolve()
@@ -80,7 +80,7 @@ def _not_an_input(path: Path, inputs: list[Path], option: str = "-o", suffix: st
     return path
 
 
-def _output_dir(path: str | Path, option: str = "-o") -> Path:
+def output_dir(path: str | Path, option: str = "-o") -> Path:
     """Refuse an output folder that is an existing file or lies under one."""
     path = Path(path)
     if path.exists() and not path.is_dir():
@@ -97,7 +97,7 @@ def _parent_not_a_file(path: Path, option: str) -> None:
             return
 
 
-def _expect_kind(path: str, command: str) -> None:
+def expect_kind(path: str, command: str) -> None:
     """`cosim run` on a sweep file or `cosim sweep` on a scenario: say what the file is and which command runs it."""
     from cosim.core.tomlfile import read_toml
 

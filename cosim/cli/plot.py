@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli.options import _output_file, shown
+from cosim.cli.options import output_file, shown
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -24,7 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_plot(args: argparse.Namespace) -> int:
     from cosim.studies.plots import check_image_path, plot_csv, scenario_signals
 
-    output = _output_file(args.output, suffix=".png") if args.output else None
+    output = output_file(args.output, suffix=".png") if args.output else None
     if output is not None:
         check_image_path(output)       # before the scenario is built for its units
     units, steps = scenario_signals(Path(args.scenario)) if args.scenario else (None, None)

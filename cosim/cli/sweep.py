@@ -6,7 +6,7 @@ import os
 import sys
 from pathlib import Path
 
-from cosim.cli.options import EXIT_FAILURE, _expect_kind, _output_dir, bars_only_on_a_terminal
+from cosim.cli.options import EXIT_FAILURE, expect_kind, output_dir, bars_only_on_a_terminal
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -28,12 +28,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def cmd_sweep(args: argparse.Namespace) -> int:
     from cosim.studies.sweep import load_sweep, run_sweep
 
-    _expect_kind(args.sweep, "sweep")
+    expect_kind(args.sweep, "sweep")
     sweep = load_sweep(args.sweep)
     out = Path(args.output) if args.output else sweep.out_dir()
     if out is None:
         out = Path("results") / "sweeps" / Path(args.sweep).stem
-    out = _output_dir(out, "-o" if args.output else "output")
+    out = output_dir(out, "-o" if args.output else "output")
     workers = args.workers if args.workers is not None else max(1, min(len(sweep.design()), os.cpu_count() or 1))
     with bars_only_on_a_terminal():   # the bar's redraws would fill a log; "N runs already finished" stays
         summary = run_sweep(sweep, out_dir=out, workers=workers, scheduler=args.scheduler,

@@ -94,6 +94,13 @@ class Component(ABC):
 
     Fast paths: reader, writer and stepper may return a FastFunction (a Python callable with the C call
     that does the same, see FastCall), which the compiled step calls directly.
+
+    Parameters
+    ----------
+    A subclass sets, before the master uses it:
+    name: the component's name in the system (`name.variable` in connections and CSV columns).
+    capabilities: what it can do (Capabilities: state save/restore, input interpolation, ...); default none.
+    model_description: fmpy's ModelDescription for an FMU, else None.
     """
 
     name: str

@@ -17,7 +17,7 @@ from cosim.core.errors import ConfigError
 from cosim.core.experiment import Experiment
 from cosim.fmi.archive import check_archive
 from cosim.formats.overrides import apply_overrides
-from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, _check_stop_time, isolate_if_possible
+from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_stop_time, isolate_if_possible
 
 
 def is_fmu(path: str | Path) -> bool:
@@ -61,7 +61,7 @@ def _experiment(path: Path, md: Any, stop_time: float | None, notes: list[str]) 
                                        ("step", getattr(de, "stepSize", None))) if v not in (None, "")}
     start = given.get("start", 0.0)
     if stop_time is not None:
-        _check_stop_time(stop_time, start, None)
+        check_stop_time(stop_time, start, None)
         stop = float(stop_time)
     else:
         stop = given.get("stop", start + 1.0)
@@ -79,7 +79,7 @@ def _experiment(path: Path, md: Any, stop_time: float | None, notes: list[str]) 
                      "chosen as FMPy does (a round step giving 500 to 1000 steps); a scenario file chooses another")
     experiment = Experiment(start=start, stop=stop, step=step)
     if stop_time is not None:
-        _check_stop_time(stop_time, start, step)
+        check_stop_time(stop_time, start, step)
     try:
         experiment.check(f"{path}: DefaultExperiment: ")
     except ConfigError as exc:

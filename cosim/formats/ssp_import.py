@@ -27,7 +27,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.fmi import archive
 from cosim.formats.overrides import apply_overrides
-from cosim.formats.scenario import OutputSpec, Scenario, _check_stop_time, isolate_if_possible
+from cosim.formats.scenario import OutputSpec, Scenario, check_stop_time, isolate_if_possible
 from cosim.formats.ssp_export import (COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_TYPE, OSP_ANNOTATION,  # noqa: F401
                                       export_ssp)
 from cosim.formats.ssp_system import Flattener, Package, check_annotations
@@ -150,7 +150,7 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
         raise ConfigError(f"{where}: the package gives no step size (no osp:FixedStepAlgorithm baseStepSize and no "
                           "FMU default experiment step); give one")
     if stop_time is not None:
-        _check_stop_time(stop_time, start, step)
+        check_stop_time(stop_time, start, step)
         stop = float(stop_time)
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")

@@ -17,7 +17,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.variables import TYPES, type_name
 from cosim.fmi.mapping import parse_map
-from cosim.formats.scenario import ComponentSpec, _interface
+from cosim.formats.scenario import ComponentSpec, check_interface
 from cosim.formats.ssp_export import COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_TYPE, OSP_ANNOTATION
 from cosim.formats.ssp_parameters import Value, binding_values
 from cosim.formats.ssp_xml import NS, Document, tag
@@ -300,7 +300,7 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
     if not all(isinstance(v, str) or isinstance(v, list) and len(v) == 2 for v in options.get("map", {}).values()):
         raise ConfigError(f"{where}: the {COSIM_ANNOTATION} option map = {options['map']!r} is not a map of names "
                           "to 'name' or ['name', 'unit']")
-    spec.interface = _interface(options.get("interface", spec.interface), where)
+    spec.interface = check_interface(options.get("interface", spec.interface), where)
     spec.solver = dict(options.get("solver", {}))
     spec.validate = bool(options.get("validate", True))
     spec.isolate = options.get("isolate")

@@ -106,7 +106,7 @@ def _grace(limit: float) -> float:
     return max(2.0, 0.25 * limit)
 
 
-def _local_runs(tasks: list[RunTask], workers: int, retry: bool = True) -> Iterator[dict[str, Any]]:
+def local_runs(tasks: list[RunTask], workers: int, retry: bool = True) -> Iterator[dict[str, Any]]:
     """Runs on a pool of local processes. A worker crash breaks the whole pool: the runs that were in a
     worker at that moment (announced in the pool's marker folder) are retried alone (retry=False: failed),
     and failed if they crash alone; the runs only queued go to a fresh pool. A run past its time limit (plus a
@@ -193,7 +193,7 @@ def _retry_alone(suspects: list[RunTask], limits: dict[str, float], retry: bool)
         if not retry:
             yield _crashed(task, BrokenProcessPool("the run crashed its worker again, alone"))
         elif task.run_id in limits:
-            yield from _local_runs([task], 1, retry=False)
+            yield from local_runs([task], 1, retry=False)
         else:
             yield from _alone(task)
 
@@ -212,7 +212,7 @@ def _scheduler_address(scheduler: str) -> str:
     return scheduler if "://" in scheduler else f"tcp://{scheduler}"
 
 
-def _dask_client(scheduler: Any) -> tuple[Any, bool]:
+def dask_client(scheduler: Any) -> tuple[Any, bool]:
     """(client, owned): a connected client, or a one-line ConfigError when the scheduler cannot be reached."""
     import socket
     from urllib.parse import urlsplit
@@ -247,7 +247,7 @@ def _dask_client(scheduler: Any) -> tuple[Any, bool]:
                           f"({type(exc).__name__}: {exc})") from None
 
 
-def _dask_runs(tasks: list[RunTask], client: Any) -> Iterator[dict[str, Any]]:
+def dask_runs(tasks: list[RunTask], client: Any) -> Iterator[dict[str, Any]]:
     from distributed import as_completed
 
     futures = {}
@@ -264,6 +264,6 @@ def _dask_runs(tasks: list[RunTask], client: Any) -> Iterator[dict[str, Any]]:
             fut.cancel()
 
 
-def _serial_runs(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
+def serial_runs(tasks: list[RunTask]) -> Iterator[dict[str, Any]]:
     for t in tasks:
         yield run_case(t)

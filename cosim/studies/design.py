@@ -158,7 +158,7 @@ def _parameter_keys(table: Mapping[str, Any], leaf: Any) -> dict[str, Any]:
     return out
 
 
-def _timeout(value: Any, where: str) -> float | None:
+def check_timeout(value: Any, where: str) -> float | None:
     if value is not None and not (_is_number(value) and math.isfinite(value) and value > 0):
         raise ConfigError(f"{where} must be a positive number of seconds (wall clock per run), not {value!r}")
     return None if value is None else float(value)
@@ -239,7 +239,7 @@ class Sweep:
                               f"{self.per_run_csv!r}{did_you_mean(str(self.per_run_csv), PER_RUN_CSV)}")
         if self.stop_time is not None and not _is_number(self.stop_time):
             raise ConfigError(f"{w}: stop_time must be a number of seconds, not {self.stop_time!r}")
-        self.timeout = _timeout(self.timeout, f"{w}: timeout")
+        self.timeout = check_timeout(self.timeout, f"{w}: timeout")
         default = _window(self.window, f"{w}: [metrics] window")
         self.metrics = self._metrics(self.metrics, default)
         self._check_keys()

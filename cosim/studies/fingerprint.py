@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 
-def _resolved(scenario: Any, base: Path | None = None) -> str:
+def resolved_text(scenario: Any, base: Path | None = None) -> str:
     """The scenario after merging component configs and overrides, as canonical text; paths relative to `base`
     (default: the scenario's folder) or, inside an extracted SSP package, to the package, and no 'where' (the
     file names messages quote)."""
@@ -186,7 +186,7 @@ def _version() -> str:
         return "unknown"
 
 
-def _fingerprint(scenario: Any, resolved: str, system: Any) -> str:
+def run_fingerprint(scenario: Any, resolved: str, system: Any) -> str:
     """A hash of everything the runs of a scenario depend on besides their parameters: the resolved scenario
     (component configs merged), every file a component is read from or declares (FMUs, data, configs), the
     source of every Python component class and of the project modules it imports, the package version."""

@@ -12,7 +12,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.studies import worker as sweep_worker
 from cosim.studies.design import Sweep
-from cosim.studies.fingerprint import _fingerprint, _resolved
+from cosim.studies.fingerprint import run_fingerprint, resolved_text
 from cosim.studies.metrics import Metric, compile_metric
 from cosim.studies.worker import RunTask
 
@@ -111,10 +111,10 @@ def plan(sweep: Sweep, out_dir: Path | None = None) -> Plan:
     if not path.exists():
         raise ConfigError(f"{sweep.where}: scenario {str(sweep.scenario)!r} not found")
     scenario = load_scenario(path, stop_time=sweep.stop_time)
-    resolved = _resolved(scenario, sweep.folder)
+    resolved = resolved_text(scenario, sweep.folder)
     system = _checking_system(path, scenario, sweep.stop_time, resolved)
     record = _check_against_scenario(sweep, scenario, system, csv=sweep.per_run_csv != "none")
-    base = _fingerprint(scenario, resolved, system)
+    base = run_fingerprint(scenario, resolved, system)
     data = path.read_bytes()
     tasks = []
     for i, case in enumerate(sweep.design()):

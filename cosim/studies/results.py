@@ -18,7 +18,7 @@ if TYPE_CHECKING:
     from cosim.studies.planning import Plan
 
 
-def _read_journal(path: Path) -> dict[str, dict[str, Any]]:
+def read_journal(path: Path) -> dict[str, dict[str, Any]]:
     """The runs recorded in a journal, the last record of each run id winning."""
     done: dict[str, dict[str, Any]] = {}
     if not path.exists():
@@ -38,7 +38,7 @@ def _read_journal(path: Path) -> dict[str, dict[str, Any]]:
     return done
 
 
-def _open_journal(path: Path) -> Any:
+def open_journal(path: Path) -> Any:
     """The journal opened for appending, after cutting a last line left unfinished by a crash (so the next
     record starts on a line of its own)."""
     if path.exists():
@@ -49,13 +49,13 @@ def _open_journal(path: Path) -> Any:
     return open(path, "a", encoding="utf-8")
 
 
-def _append(journal: Any, row: dict[str, Any]) -> None:
+def append_row(journal: Any, row: dict[str, Any]) -> None:
     journal.write(json.dumps(row) + "\n")
     journal.flush()
     os.fsync(journal.fileno())     # on disk before the next run is reported: a power cut loses no finished run
 
 
-def _summary(plan_: Plan, results: Mapping[str, dict[str, Any]], out_dir: Path | None):
+def summary_frame(plan_: Plan, results: Mapping[str, dict[str, Any]], out_dir: Path | None):
     import pandas as pd
 
     rows = []
@@ -100,7 +100,7 @@ def _replace(target: Path, write: Any) -> None:
             os.close(fd)
 
 
-def _write_summary(frame: Any, out_dir: Path, parquet: bool) -> None:
+def write_summary(frame: Any, out_dir: Path, parquet: bool) -> None:
     _replace(out_dir / "summary.csv", lambda p: frame.to_csv(p, index=False))
     if parquet:
         try:

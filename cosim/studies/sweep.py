@@ -49,12 +49,12 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from cosim.core.errors import ConfigError
-from cosim.studies.backends import WorkerStartError, _dask_client, _dask_runs, _local_runs, _serial_runs, shutdown_workers
-from cosim.studies.design import (Distribution, Sweep, _timeout, choice, integers, load_sweep, log_uniform, normal,
+from cosim.studies.backends import WorkerStartError, dask_client, dask_runs, local_runs, serial_runs, shutdown_workers
+from cosim.studies.design import (Distribution, Sweep, check_timeout, choice, integers, load_sweep, log_uniform, normal,
                                   uniform)
 from cosim.studies.metrics import Metric
 from cosim.studies.planning import Plan, clear_cache, plan
-from cosim.studies.results import (_append, _open_journal, _read_journal, _summary, _write_summary,
+from cosim.studies.results import (append_row, open_journal, read_journal, summary_frame, write_summary,
                                    summary_columns_for_comparison)
 from cosim.studies.worker import worker_stats
 
@@ -72,12 +72,21 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, work
               timeout: float | None = None, keep_stale: bool = False) -> pd.DataFrame:
     """Run every case of a sweep (or sweep file) not already finished in `out_dir`; return the summary.
 
+    Parameters
+    ----------
+    sweep: a loaded Sweep, or the path of a sweep file (TOML).
+    out_dir: the folder of the journal, the per-run CSVs and the summary (default: the sweep file's `out_dir`).
     workers: 1 runs in this process; N > 1 on N local worker processes (kept for later sweeps).
     scheduler: a Dask scheduler address ('tcp://host:8786') or a distributed.Client; overrides workers.
+    progress: show a progress bar.
+    retry_failed: run the cases the journal records as failed again (by default they are kept as they are).
     timeout: wall-clock limit of each run in s (overrides the sweep's `timeout`); runs with a limit go to
-    worker processes (even with workers=1), so that one that never returns can be stopped.
+        worker processes (even with workers=1), so that one that never returns can be stopped.
     keep_stale: accept finished runs whose fingerprint no longer matches (by default they run again).
-    The summary (pandas DataFrame, one row per case, sorted by case) has the case index, run id, the varied
+
+    Returns
+    -------
+    The summary (pandas DataFrame, one row per case, sorted by case): the case index, run id, the varied
     parameters, the metrics, status ('ok', 'failed' or 'timeout'), error, wall_time (s), worker, the per-run
     CSV and the run's fingerprint; ``summary.attrs["stale"]`` counts the stale runs that ran again, and
     ``summary.attrs["tracebacks"]`` maps the case of each failed run to the traceback its worker sent.
@@ -87,8 +96,8 @@ def run_sweep(sweep: Sweep | str | Path, out_dir: str | Path | None = None, work
     if not isinstance(workers, int) or isinstance(workers, bool) or workers < 1:
         raise ConfigError(f"workers must be a whole number >= 1, not {workers!r}")
     if timeout is not None:
-        sweep = dataclasses.replace(sweep, timeout=_timeout(timeout, "--timeout"))
-    client, own_client = _dask_client(scheduler) if scheduler is not None else (None, False)
+        sweep = dataclasses.replace(sweep, timeout=check_timeout(timeout, "--timeout"))
+    client, own_client = dask_client(scheduler) if scheduler is not None else (None, False)
     try:
         return _run(sweep, sweep.out_dir(out_dir), workers, client, progress, retry_failed, keep_stale)
     finally:
@@ -102,7 +111,7 @@ def _finished(folder: Path | None, fingerprints: dict[str, str], retry_failed: b
     if folder is None:
         return {}, []
     folder.mkdir(parents=True, exist_ok=True)
-    results = {k: v for k, v in _read_journal(folder / "runs.jsonl").items() if k in fingerprints}
+    results = {k: v for k, v in read_journal(folder / "runs.jsonl").items() if k in fingerprints}
     if retry_failed:
         results = {k: v for k, v in results.items() if v["status"] == "ok"}
     stale = [k for k, v in results.items() if v.get("fingerprint") != fingerprints[k]]
@@ -128,11 +137,11 @@ def _run(sweep: Sweep, folder: Path | None, workers: int, client: Any, progress:
         print(f"{sweep.where}: {len(the_plan.tasks) - len(todo)} of {len(the_plan.tasks)} runs already finished "
               f"in {folder}; running {len(todo)}", file=sys.stderr)
     if client is not None:
-        stream = _dask_runs(todo, client)
+        stream = dask_runs(todo, client)
     elif todo and (workers > 1 and len(todo) > 1 or sweep.timeout is not None):
-        stream = _local_runs(todo, workers)
+        stream = local_runs(todo, workers)
     else:
-        stream = _serial_runs(todo)
+        stream = serial_runs(todo)
     bar = None
     if progress and todo:
         from tqdm import tqdm
@@ -140,12 +149,12 @@ def _run(sweep: Sweep, folder: Path | None, workers: int, client: Any, progress:
     failed = 0
     try:
         if folder is not None:
-            journal = _open_journal(folder / "runs.jsonl")
+            journal = open_journal(folder / "runs.jsonl")
         for row in stream:
             row["fingerprint"] = fingerprints[row["run_id"]]
             results[row["run_id"]] = row
             if journal is not None:
-                _append(journal, row)
+                append_row(journal, row)
             failed += row["status"] != "ok"
             if bar is not None:
                 bar.set_postfix_str(f"failed {failed}", refresh=False)
@@ -157,9 +166,9 @@ def _run(sweep: Sweep, folder: Path | None, workers: int, client: Any, progress:
             bar.close()
         if journal is not None:
             journal.close()
-        frame = _summary(the_plan, results, folder)
+        frame = summary_frame(the_plan, results, folder)
         if folder is not None:
-            _write_summary(frame, folder, sweep.parquet)
+            write_summary(frame, folder, sweep.parquet)
     frame.attrs["stale"] = 0 if keep_stale else len(stale)
     frame.attrs["tracebacks"] = {row["case"]: row["traceback"] for row in results.values() if row.get("traceback")}
     return frame

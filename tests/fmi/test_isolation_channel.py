@@ -9,12 +9,12 @@ import pytest
 from cosim.fmi.isolation import proxy as isolation
 from cosim.master.execution import Execution, Experiment
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.fmi.isolation.proxy import CREDIT_MAX, MISS_COST, PROBE_EVERY, IsolatedFMUComponent, _SpinPolicy
+from cosim.fmi.isolation.proxy import CREDIT_MAX, MISS_COST, PROBE_EVERY, IsolatedFMUComponent, SpinPolicy
 from cosim.core.system import System
 
 
 def test_policy_spins_while_spins_hit_and_blocks_after_misses() -> None:
-    policy = _SpinPolicy(1e-4)
+    policy = SpinPolicy(1e-4)
     for _ in range(100):
         assert policy.spin_for() == 1e-4
         policy.hit()
@@ -32,7 +32,7 @@ def test_policy_spins_while_spins_hit_and_blocks_after_misses() -> None:
 
 
 def test_failed_probes_back_off_and_settled_spinning_resets() -> None:
-    policy = _SpinPolicy(1e-4)
+    policy = SpinPolicy(1e-4)
     for _ in range(2):
         policy.missed()
     gaps = []
@@ -52,7 +52,7 @@ def test_failed_probes_back_off_and_settled_spinning_resets() -> None:
 
 def test_fixed_spin_never_blocks(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setenv("COSIM_ISOLATION_SPIN", "fixed")
-    policy = _SpinPolicy(1e-4)
+    policy = SpinPolicy(1e-4)
     for _ in range(10):
         policy.missed()
     assert policy.spin_for() == 1e-4
@@ -78,5 +78,5 @@ def test_steps_over_shm_and_over_the_pipe_mix_exactly(build_test_fmu, monkeypatc
 
     reference = _run(system(False))
     pattern = itertools.cycle([1e-4, 0.0, 0.0, 1e-4, 1e-4, 0.0, 1e-4])   # shm, pipe, pipe, shm, ...
-    monkeypatch.setattr(isolation._SpinPolicy, "spin_for", lambda self: next(pattern))
+    monkeypatch.setattr(isolation.SpinPolicy, "spin_for", lambda self: next(pattern))
     np.testing.assert_array_equal(_run(system(True)), reference)

@@ -9,7 +9,7 @@ acknowledgement. Two ways to signal it are implemented (``channel = "pipe" | "sh
 
 * ``pipe``: a one-byte message over a pipe and a one-byte reply; both processes block in the kernel.
 * ``shm``: sequence counters in the mapped header; each side spins on them only while spinning pays
-  (_SpinPolicy: a spin that does not see the other side within its bounded period, MASTER_SPIN_SECONDS
+  (SpinPolicy: a spin that does not see the other side within its bounded period, MASTER_SPIN_SECONDS
   or SPIN_SECONDS, costs credit). Without credit the master sends the command over the pipe and
   blocks for the reply, the worker blocks on the pipe too (it answers whichever way the command came),
   and an occasional probe spin finds out whether spinning pays again. A worker asleep on the pipe is
@@ -36,10 +36,10 @@ CHANNELS = ("shm", "pipe")
 DEFAULT_CHANNEL = os.environ.get("COSIM_ISOLATION_CHANNEL", "shm")
 
 OP_STEP, OP_FETCH = 1, 2
-_MSG_STEP, _MSG_FETCH, _MSG_WAKE, _MSG_DONE = b"S", b"F", b"W", b"D"
+MSG_STEP, MSG_FETCH, MSG_WAKE, MSG_DONE = b"S", b"F", b"W", b"D"
 
 
-class _Header(ctypes.Structure):
+class Header(ctypes.Structure):
     """The first bytes of the mapped file: the shm command protocol and the arguments of a step."""
 
     _fields_ = [("seq", ctypes.c_int64), ("reply", ctypes.c_int64), ("op", ctypes.c_int64),
@@ -48,16 +48,16 @@ class _Header(ctypes.Structure):
 
 
 HEADER_BYTES = 128
-assert ctypes.sizeof(_Header) <= HEADER_BYTES
+assert ctypes.sizeof(Header) <= HEADER_BYTES
 
 
-_yield = getattr(os, "sched_yield", lambda: None)   # gives the CPU away while spinning
+yield_cpu = getattr(os, "sched_yield", lambda: None)   # gives the CPU away while spinning
 CREDIT_MAX = 32             # hits that make spinning the settled choice
 MISS_COST = 16              # credit a miss takes away: spin only while at least 16 in 17 spins hit (a miss can cost a time slice)
 PROBE_EVERY = 32            # while blocking, try one spin after this many waits (doubling up to x1024)
 
 
-class _SpinPolicy:
+class SpinPolicy:
     """Whether the next wait spins: only while spinning pays (adaptive spinning).
 
     A spin "hits" when the awaited event comes within its bounded period, and "misses" when it
@@ -100,7 +100,7 @@ class _SpinPolicy:
             self.interval = min(self.interval * 2, PROBE_EVERY * 1024)
 
 
-def _describe_exit(code: int) -> str:
+def describe_exit(code: int) -> str:
     if code < 0:
         try:
             sig = signal.Signals(-code)
@@ -110,7 +110,7 @@ def _describe_exit(code: int) -> str:
     return f"exited with code {code} (the FMU called exit() or the worker failed)"
 
 
-class _Duplex:
+class Duplex:
     """A reading and a writing multiprocessing Connection used as one."""
 
     def __init__(self, rx: Any, tx: Any) -> None:

@@ -20,16 +20,16 @@ from cosim.core import errors
 from cosim.core.interrupts import die_with_parent
 from cosim.core.component import Buffer, Fetch, Flush
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.fmi.isolation.channel import (OP_FETCH, OP_STEP, SPIN_SECONDS, _Duplex, _Header, _MSG_DONE, _MSG_FETCH,
-                                         _MSG_STEP, _MSG_WAKE, _SpinPolicy, _yield)
+from cosim.fmi.isolation.channel import (OP_FETCH, OP_STEP, SPIN_SECONDS, Duplex, Header, MSG_DONE, MSG_FETCH,
+                                         MSG_STEP, MSG_WAKE, SpinPolicy, yield_cpu)
 
 
 class _Worker:
     """Runs inside the worker process: hosts the FMUComponent and answers the master's commands."""
 
-    def __init__(self, conn: _Duplex, mm: mmap.mmap, name: str) -> None:
+    def __init__(self, conn: Duplex, mm: mmap.mmap, name: str) -> None:
         self.conn, self.mm, self.name = conn, mm, name
-        self.hdr = _Header.from_buffer(mm)
+        self.hdr = Header.from_buffer(mm)
         self.comp: Any = None
         self.readers: list[tuple[ctypes.Array, Buffer, Fetch, int]] = []
         self.writers: list[tuple[int, ctypes.Array, Buffer, Flush, int]] = []
@@ -135,10 +135,10 @@ class _Worker:
         conn, hdr = self.conn, self.hdr
         while True:
             message = conn.recv_bytes()
-            if message == _MSG_STEP:
+            if message == MSG_STEP:
                 hdr.status = self.fast(OP_STEP)
                 conn.send_bytes(b".")
-            elif message == _MSG_FETCH:
+            elif message == MSG_FETCH:
                 hdr.status = self.fast(OP_FETCH)
                 conn.send_bytes(b".")
             else:
@@ -147,7 +147,7 @@ class _Worker:
     def serve_shm(self) -> None:
         conn, hdr = self.conn, self.hdr
         last = hdr.seq
-        yield_, now, policy = _yield, time.monotonic, _SpinPolicy(SPIN_SECONDS)
+        yield_, now, policy = yield_cpu, time.monotonic, SpinPolicy(SPIN_SECONDS)
         idle_until = 0.0
         while True:
             spinning, n = False, 0
@@ -160,7 +160,7 @@ class _Worker:
                     hdr.status = self.fast(hdr.op)
                     hdr.reply = seq
                     if hdr.waiting:
-                        conn.send_bytes(_MSG_DONE)
+                        conn.send_bytes(MSG_DONE)
                     spinning = False
                     continue
                 if not spinning:
@@ -184,10 +184,10 @@ class _Worker:
             if conn.poll(0.002):
                 message = conn.recv_bytes()
                 hdr.sleeping = 0
-                if message == _MSG_STEP or message == _MSG_FETCH:   # the master blocks: answer over the pipe
-                    hdr.status = self.fast(OP_STEP if message == _MSG_STEP else OP_FETCH)
+                if message == MSG_STEP or message == MSG_FETCH:   # the master blocks: answer over the pipe
+                    hdr.status = self.fast(OP_STEP if message == MSG_STEP else OP_FETCH)
                     conn.send_bytes(b".")
-                elif message != _MSG_WAKE:
+                elif message != MSG_WAKE:
                     self.slow(message)
             else:
                 hdr.sleeping = 0
@@ -205,7 +205,7 @@ def main() -> None:
     if os.environ.get("COSIM_MAIN_THREAD_PARENT") == "1":
         die_with_parent()
     read_fd, write_fd, channel_file, channel, name = sys.argv[1:6]
-    conn = _Duplex(Connection(int(read_fd), writable=False), Connection(int(write_fd), readable=False))
+    conn = Duplex(Connection(int(read_fd), writable=False), Connection(int(write_fd), readable=False))
     with open(channel_file, "r+b") as f:
         mm = mmap.mmap(f.fileno(), 0)
     worker = _Worker(conn, mm, name)
