@@ -31,7 +31,7 @@ C_KEYWORDS = frozenset(
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
 MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs",
-              "events"}
+              "events", "co_simulation_events"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
                  "event_indicator"}
@@ -75,7 +75,8 @@ class ModelSpec:
     max_substep: float = 0.0
     step_hook: bool = False
     derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
-    events: bool = False        # model.c defines model_event (model exchange only)
+    events: bool = False        # model.c defines model_event (model exchange, and FMI 3.0 co-simulation if:)
+    co_simulation_events: bool = False   # FMI 3.0 co-simulation with event mode, early return, intermediate update
     token: str = ""
 
     @property
@@ -94,8 +95,13 @@ class ModelSpec:
 
     @property
     def co_simulation(self) -> bool:
-        """A model with events is model exchange only: the glue's fixed-step RK4 does not handle events."""
+        """FMI 2.0: a model with events is model exchange only (the FMI 2.0 glue's RK4 does not handle events)."""
         return not self.has_events
+
+    @property
+    def co_simulation_3(self) -> bool:
+        """FMI 3.0: also a model with events that asks for co-simulation (the glue localises its events)."""
+        return self.co_simulation or self.co_simulation_events
 
     @property
     def event_indicators(self) -> list[VariableSpec]:
@@ -148,7 +154,8 @@ def load_model(source_dir: Path) -> ModelSpec:
         step_size=float(experiment.get("step", 0.01)), n_substeps=int(model.get("n_substeps", 1)),
         max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
         derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)),
-        events=bool(model.get("events", False)))
+        events=bool(model.get("events", False)),
+        co_simulation_events=bool(model.get("co_simulation_events", False)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -277,6 +284,9 @@ def _check(spec: ModelSpec, where: str) -> None:
             raise ConfigError(f"{where}: event indicator {v.name!r} must be a continuous Real output or local")
     if spec.has_events and spec.step_hook:
         raise ConfigError(f"{where}: a model with events (model exchange) cannot have a step_hook (co-simulation)")
+    if spec.co_simulation_events and not spec.events:
+        raise ConfigError(f"{where}: co_simulation_events = true needs events = true in [model] (and model_event "
+                          "in model.c)")
     if spec.event_indicators and not spec.events:
         raise ConfigError(f"{where}: the model has event indicators; set events = true in [model] and define "
                           "model_event in model.c (what happens at a zero crossing)")
@@ -509,10 +519,13 @@ def fmi3_model_description(spec: ModelSpec) -> str:
            ' variableNamingConvention="structured">']
     if spec.model_exchange:
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
-    if spec.co_simulation:
+    if spec.co_simulation_3:
+        events = "true" if spec.co_simulation_events else "false"
+        early = (' mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="true"'
+                 if spec.co_simulation_events else "")
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
                    ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
-                   ' hasEventMode="false" providesIntermediateUpdate="false"/>')
+                   f' hasEventMode="{events}" providesIntermediateUpdate="{events}"{early}/>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')

@@ -28,7 +28,8 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     """`build_test_fmu(name, fmi_version="2.0") -> Path` of the FMU for tests/fmus/<name>, built once per session.
 
     Test models: first_order_lag, dahlquist, gain, twin, integrator, counter, crasher, stopper, deadline, sampler;
-    model exchange: van_der_pol, bouncing_ball, timed_decay, state_space
+    model exchange: van_der_pol, bouncing_ball, timed_decay, state_space;
+    FMI 3.0 co-simulation with event mode and early return: ball_cs, switch_source, switch_consumer
     (see tests/fmus/*/model.toml).
     """
     from fmus.build import build_fmu

@@ -3,8 +3,9 @@
  *
  * Maps the FMI 3.0 calls onto model_core, like fmi2_glue.c does for FMI 2.0. Supported variable
  * types are Float64, Int32 and Boolean (scalars); the other getters and setters exist because the
- * standard requires every symbol, and fail for any value reference. Co-simulation has no event
- * mode, no early return and no intermediate update. Scheduled execution is not provided.
+ * standard requires every symbol, and fail for any value reference. A model with events (model.toml
+ * co_simulation_events) has event mode, early return and intermediate update in co-simulation
+ * (core_do_step_events); the others have none. Scheduled execution is not provided.
  */
 #include <stdlib.h>
 #include <string.h>
@@ -23,6 +24,9 @@ typedef struct {
     fmi3InstanceEnvironment environment;
     fmi3LogMessageCallback log;
     bool logging_on;
+    bool event_mode_used;       /* co-simulation: the importer handles events in event mode */
+    bool early_return_allowed;  /* co-simulation: fmi3DoStep may stop at an event before its end */
+    fmi3IntermediateUpdateCallback intermediate_update;
 } Instance;
 
 static fmi3Status to_status(int status)
@@ -150,10 +154,16 @@ fmi3Instance fmi3InstantiateCoSimulation(fmi3String instanceName, fmi3String ins
                                          fmi3LogMessageCallback logMessage,
                                          fmi3IntermediateUpdateCallback intermediateUpdate)
 {
-    (void)resourcePath; (void)visible; (void)eventModeUsed; (void)earlyReturnAllowed;
-    (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables; (void)intermediateUpdate;
-    return instantiate(KIND_CO_SIMULATION, instanceName, instantiationToken, loggingOn, instanceEnvironment,
+    Instance *inst;
+    (void)resourcePath; (void)visible; (void)requiredIntermediateVariables; (void)nRequiredIntermediateVariables;
+    inst = instantiate(KIND_CO_SIMULATION, instanceName, instantiationToken, loggingOn, instanceEnvironment,
                        logMessage);
+    if (inst && MODEL_HAS_EVENTS) {
+        inst->event_mode_used = eventModeUsed;
+        inst->early_return_allowed = earlyReturnAllowed;
+        inst->intermediate_update = intermediateUpdate;
+    }
+    return inst;
 }
 
 fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3String instantiationToken,
@@ -192,16 +202,26 @@ fmi3Status fmi3EnterInitializationMode(fmi3Instance instance, fmi3Boolean tolera
 fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
 {
     Instance *inst = instance;
+    fmi3Status status;
+    bool changed;
+    double next;
     if (!allowed(inst, "fmi3ExitInitializationMode", PHASE_INITIALIZATION))
         return fmi3Error;
-    return finish(inst, core_exit_initialization(&inst->core,
-                                                 inst->kind == KIND_CO_SIMULATION ? PHASE_STEP : PHASE_EVENT));
+    /* co-simulation goes to step mode, or to event mode where the importer handles the events */
+    status = finish(inst, core_exit_initialization(&inst->core, inst->kind == KIND_CO_SIMULATION &&
+                                                   !inst->event_mode_used ? PHASE_STEP : PHASE_EVENT));
+    if (MODEL_HAS_EVENTS && inst->kind == KIND_CO_SIMULATION && !inst->event_mode_used && status <= fmi3Warning) {
+        fmi3Status initial = finish(inst, core_event(&inst->core, &changed, &next));   /* the initial event */
+        status = initial > status ? initial : status;
+    }
+    return status;
 }
 
 fmi3Status fmi3EnterEventMode(fmi3Instance instance)
 {
     Instance *inst = instance;
-    if (!allowed(inst, "fmi3EnterEventMode", PHASE_EVENT | PHASE_CONTINUOUS))
+    if (!allowed(inst, "fmi3EnterEventMode", inst && inst->kind == KIND_CO_SIMULATION ?
+                 (inst->event_mode_used ? PHASE_STEP | PHASE_EVENT : 0) : PHASE_EVENT | PHASE_CONTINUOUS))
         return fmi3Error;
     inst->core.phase = PHASE_EVENT;
     return fmi3OK;
@@ -558,6 +578,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     Instance *inst = instance;
     if (!allowed(inst, "fmi3UpdateDiscreteStates", PHASE_EVENT))
         return fmi3Error;
+    core_touch(&inst->core);   /* inputs set in event mode are seen by model_event */
     bool changed;
     double next;
     fmi3Status status = finish(inst, core_event(&inst->core, &changed, &next));
@@ -574,7 +595,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
 fmi3Status fmi3EnterContinuousTimeMode(fmi3Instance instance)
 {
     Instance *inst = instance;
-    if (!allowed(inst, "fmi3EnterContinuousTimeMode", PHASE_EVENT))
+    if (!allowed(inst, "fmi3EnterContinuousTimeMode", inst && inst->kind == KIND_MODEL_EXCHANGE ? PHASE_EVENT : 0))
         return fmi3Error;
     inst->core.phase = PHASE_CONTINUOUS;
     return fmi3OK;
@@ -692,8 +713,28 @@ fmi3Status fmi3GetNumberOfContinuousStates(fmi3Instance instance, size_t *nConti
 /* co-simulation ------------------------------------------------------------------------------ */
 fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 {
-    return unsupported(instance, "fmi3EnterStepMode (the FMU has no event mode in co-simulation)");
+    Instance *inst = instance;
+    if (!inst || !inst->event_mode_used)
+        return unsupported(instance, "fmi3EnterStepMode (the instance has no event mode: eventModeUsed = false)");
+    if (!allowed(inst, "fmi3EnterStepMode", PHASE_EVENT))
+        return fmi3Error;
+    inst->core.phase = PHASE_STEP;
+    return fmi3OK;
 }
+
+#if MODEL_HAS_EVENTS
+/* core_do_step_events' hook: the importer's intermediateUpdate at each sub-step's end and event; true when it
+ * asks to return early now (an earlyReturnTime later than now is not honoured before the step's end). */
+static bool intermediate(void *context, double time, bool at_event)
+{
+    Instance *inst = context;
+    fmi3Boolean requested = fmi3False;
+    fmi3Float64 when = time;
+    inst->intermediate_update(inst->environment, time, fmi3False, fmi3False, !at_event, inst->early_return_allowed,
+                              &requested, &when);
+    return inst->early_return_allowed && requested && when <= time;
+}
+#endif
 
 fmi3Status fmi3GetOutputDerivatives(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                     const fmi3Int32 orders[], fmi3Float64 values[], size_t nValues)
@@ -719,10 +760,25 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
                  communicationStepSize);
         return reject(inst);
     }
+#if MODEL_HAS_EVENTS
+    {
+        /* events: the importer's in event mode (at any event with early return, else at the step's end) */
+        bool event = false, early = false;
+        double reached = currentCommunicationPoint;
+        int stop = !inst->event_mode_used ? CORE_EVENTS_INSIDE : inst->early_return_allowed ? CORE_EVENTS_STOP
+                                                                                             : CORE_EVENTS_AT_END;
+        status = finish(inst, core_do_step_events(&inst->core, currentCommunicationPoint, communicationStepSize, stop,
+                                                  inst->intermediate_update ? intermediate : NULL, inst, &event,
+                                                  &early, &reached));
+        if (eventHandlingNeeded) *eventHandlingNeeded = event ? fmi3True : fmi3False;
+        if (earlyReturn) *earlyReturn = early && inst->early_return_allowed ? fmi3True : fmi3False;
+    }
+#else
     status = finish(inst, core_do_step(&inst->core, currentCommunicationPoint, communicationStepSize));
     if (eventHandlingNeeded) *eventHandlingNeeded = fmi3False;
-    if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (earlyReturn) *earlyReturn = fmi3False;
+#endif
+    if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (lastSuccessfulTime) *lastSuccessfulTime = inst->core.m.time;
     return status;
 }

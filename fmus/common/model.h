@@ -17,7 +17,10 @@
  *                 max_substep  default of the Real parameter max_substep in s (0 = no limit)
  *                 step_hook    true: model.c also defines model_step_end (co-simulation only)
  *                 events       true: model.c also defines model_event (model exchange only: the FMU
- *                              gets no co-simulation interface)
+ *                              gets no co-simulation interface, unless:)
+ *                 co_simulation_events  true (with events): FMI 3.0 co-simulation too, with event mode,
+ *                              early return and intermediate update (hasEventMode and
+ *                              providesIntermediateUpdate); FMI 2.0 stays model exchange only
  *   [experiment]  start, stop, step     DefaultExperiment
  *   [[variables]] one table per scalar variable, in the order they appear in the XML:
  *                 name           FMI name; "der(x)" and "a.b" are fine (structured naming)
@@ -96,6 +99,13 @@
  *       initialisation), at a zero crossing of an event indicator or at next_event_time: update discrete
  *       variables, re-initialise states (a bounce), set next_event_time.  The glue reports the continuous
  *       states as changed after every call.
+ *
+ * In FMI 3.0 co-simulation (co_simulation_events) each RK4 sub-step ends at next_event_time, and where an
+ * event indicator crosses zero the glue bisects the crossing to the last bit of time (RK4 from the sub-step's
+ * start, so a polynomial motion of degree <= 4 gives its exact root). There model_event runs inside the step
+ * (eventModeUsed = false), or fmi3DoStep stops: at any event with earlyReturnAllowed (early return,
+ * eventHandlingNeeded), else at an event at the step's end only; the importer then calls
+ * fmi3EnterEventMode / fmi3UpdateDiscreteStates (model_event) / fmi3EnterStepMode.
  *
  * What the glue does for you: FMI 2.0 and 3.0 entry points, value references, the state machine,
  * state save/restore (a struct copy, so keep everything in the struct), logging, and in

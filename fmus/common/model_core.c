@@ -202,6 +202,148 @@ int core_do_step(ModelCore *c, double t, double h)
     return status;
 }
 
+#if MODEL_HAS_EVENTS
+/* One RK4 step of size hs from the states x at step offset a (the step began at t) into xn. */
+static int rk4(ModelCore *c, double t, double a, double hs, const double x[], double xn[])
+{
+    double xs[MODEL_N_STATES + 1], k[4][MODEL_N_STATES + 1] = {{0.0}};
+    int status = stage(c, t, a, x, k[0]);
+    for (int i = 0; i < MODEL_N_STATES; i++) xs[i] = x[i] + 0.5 * hs * k[0][i];
+    if (status < MODEL_ERROR) status = worst(status, stage(c, t, a + 0.5 * hs, xs, k[1]));
+    for (int i = 0; i < MODEL_N_STATES; i++) xs[i] = x[i] + 0.5 * hs * k[1][i];
+    if (status < MODEL_ERROR) status = worst(status, stage(c, t, a + 0.5 * hs, xs, k[2]));
+    for (int i = 0; i < MODEL_N_STATES; i++) xs[i] = x[i] + hs * k[2][i];
+    if (status < MODEL_ERROR) status = worst(status, stage(c, t, a + hs, xs, k[3]));
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        xn[i] = x[i] + hs / 6.0 * (k[0][i] + 2.0 * k[1][i] + 2.0 * k[2][i] + k[3][i]);
+    return status;
+}
+
+/* The model at step offset a with states x, outputs evaluated; its event indicators into z. */
+static int indicators_at(ModelCore *c, double t, double a, const double x[], double z[])
+{
+    int status;
+    c->m.time = t + a;
+    set_inputs_at(c, a);
+    core_set_states(c, x);
+    status = model_outputs(&c->m);
+    for (int i = 0; i < MODEL_N_EVENT_INDICATORS; i++)
+        z[i] = *field(&c->m, MODEL_EVENT_INDICATOR_OFFSETS[i]);
+    return status;
+}
+
+/* An event indicator left its sign (zero counts as crossed, a start at zero as no sign yet). */
+static bool crossed(const double z0[], const double z1[])
+{
+    for (int i = 0; i < MODEL_N_EVENT_INDICATORS; i++)
+        if ((z0[i] > 0.0 && z1[i] <= 0.0) || (z0[i] < 0.0 && z1[i] >= 0.0))
+            return true;
+    return false;
+}
+
+/* The offset of sub-step grid point s (1..n) in a step of size h: h exactly for the last. */
+static double grid(double h, int s, int n)
+{
+    return s < n ? h * s / n : h;
+}
+
+/* Where the first indicator crossing in (a, b] is, to the last bit of time: xn and z1 are the model there. */
+static int bisect(ModelCore *c, double t, double a, double *b, const double x[], const double z0[], double xn[],
+                  double z1[])
+{
+    int status = MODEL_OK;
+    double lo = a, hi = *b;
+    for (int k = 0; k < 200 && status < MODEL_ERROR; k++) {
+        double mid = 0.5 * (lo + hi);
+        if (mid <= lo || mid >= hi)
+            break;
+        status = worst(status, rk4(c, t, a, mid - a, x, xn));
+        if (status < MODEL_ERROR)
+            status = worst(status, indicators_at(c, t, mid, xn, z1));
+        if (crossed(z0, z1))
+            hi = mid;
+        else
+            lo = mid;
+    }
+    *b = hi;
+    if (status < MODEL_ERROR)
+        status = worst(status, rk4(c, t, a, hi - a, x, xn));
+    if (status < MODEL_ERROR)
+        status = worst(status, indicators_at(c, t, hi, xn, z1));
+    return status;
+}
+
+int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreIntermediate intermediate,
+                        void *context, bool *event, bool *early, double *reached)
+{
+    int n = substep_count(c, h), s = 1, status;
+    double x[MODEL_N_STATES + 1], xn[MODEL_N_STATES + 1];
+    double z0[MODEL_N_EVENT_INDICATORS + 1], z1[MODEL_N_EVENT_INDICATORS + 1];
+    double a = 0.0, tol = 1e-13 * (fabs(t) + fabs(h) + 1.0), event_time = 0.0;
+
+    *event = false;
+    for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
+        c->input_start[i] = *field(&c->m, MODEL_REAL_INPUT_OFFSETS[i]);
+    core_get_states(c, x);
+    status = indicators_at(c, t, 0.0, x, z0);
+    while (a < h && status < MODEL_ERROR) {
+        double b = grid(h, s, n), next = c->m.next_event_time;
+        bool timed = next > t + a + tol && next <= t + b + tol, hit;
+        if (timed && next < t + b - tol)
+            b = next - t;
+        status = worst(status, rk4(c, t, a, b - a, x, xn));
+        if (status < MODEL_ERROR)
+            status = worst(status, indicators_at(c, t, b, xn, z1));
+        hit = status < MODEL_ERROR && crossed(z0, z1);
+        if (hit) {
+            status = worst(status, bisect(c, t, a, &b, x, z0, xn, z1));
+            timed = false;
+        }
+        if (status >= MODEL_ERROR)
+            return status;
+        event_time = timed ? next : t + b;
+        if (b >= grid(h, s, n))
+            s++;
+        a = b;
+        memcpy(x, xn, sizeof x);
+        if (hit || timed) {
+            if (stop_at == CORE_EVENTS_STOP || (stop_at == CORE_EVENTS_AT_END && a >= h)
+                || (intermediate && intermediate(context, event_time, true))) {
+                *event = true;
+                break;
+            }
+            c->m.time = event_time;
+            status = worst(status, evaluate_now(c));
+            if (status < MODEL_ERROR) {
+                bool changed;
+                double next_time;
+                status = worst(status, core_event(c, &changed, &next_time));
+            }
+            core_get_states(c, x);
+            if (status < MODEL_ERROR)
+                status = worst(status, indicators_at(c, t, a, x, z0));
+        } else {
+            memcpy(z0, z1, sizeof z0);
+            if (a < h && intermediate && intermediate(context, t + a, false)) {
+                event_time = t + a;
+                break;
+            }
+        }
+    }
+    if (status >= MODEL_ERROR)
+        return status;
+    set_inputs_at(c, a);
+    core_set_states(c, x);
+    c->m.time = a < h ? event_time : (*event && event_time < t + h ? event_time : t + h);
+    status = worst(status, evaluate_now(c));
+    for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
+        c->input_slope[i] = 0.0;
+    *reached = c->m.time;
+    *early = a < h;
+    return status;
+}
+#endif
+
 int core_set_input_slope(ModelCore *c, unsigned int vr, double slope)
 {
     for (int i = 0; i < MODEL_N_REAL_INPUTS; i++) {

@@ -55,6 +55,24 @@ int core_exit_initialization(ModelCore *c, int next_phase);
 /* Co-simulation: advance from t to t + h with RK4 sub-steps, honouring input slopes. */
 int core_do_step(ModelCore *c, double t, double h);
 
+#if MODEL_HAS_EVENTS
+/* Called by core_do_step_events at each sub-step's end and at each event (at_event) at `time`; true: return
+ * early there (the importer asked for it). */
+typedef bool (*CoreIntermediate)(void *context, double time, bool at_event);
+
+/* Where core_do_step_events stops at an event: never (model_event handles it inside the step), only at the step's
+ * end, or at every event (early return). */
+enum { CORE_EVENTS_INSIDE, CORE_EVENTS_AT_END, CORE_EVENTS_STOP };
+
+/* Co-simulation of a model with events: RK4 sub-steps as core_do_step, each ended at a time event
+ * (next_event_time) and, where an event indicator crosses zero, at the crossing bisected to the last bit of time.
+ * An event stops the step there as `stop_at` says (or where `intermediate` asks for it): *event is true and the
+ * model is at the event, before model_event; else model_event handles it and the step goes on. *reached is the
+ * time the step ended at, *early whether that is before t + h. */
+int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreIntermediate intermediate,
+                        void *context, bool *event, bool *early, double *reached);
+#endif
+
 /* Set the slope of the real input `vr` for the next step; MODEL_ERROR if `vr` is not a real input. */
 int core_set_input_slope(ModelCore *c, unsigned int vr, double slope);
 
