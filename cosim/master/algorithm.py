@@ -2,9 +2,10 @@
 
 Before the run the algorithm prepares one reader (batched get) and one writer (batched set) per
 component and variable type, and puts them with the steppers and the connection moves into a StepPlan
-(plan.py). The step runs that plan: interpreted (step.py, for --debug) or compiled into one Python
-function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step.
-The algorithm also initialises the system: propagate, feed and refresh.
+(plan.py): an ordered list of ops, in the order of the algorithm (`ordered`, the one place where Gauss-Seidel
+and Jacobi differ). The step runs that list: interpreted (step.py, for --debug), compiled into one Python
+function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step, or in the
+native kernel (native/). The algorithm also initialises the system: propagate, feed and refresh.
 """
 from __future__ import annotations
 
@@ -20,10 +21,29 @@ from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
 from cosim.master.failures import StepFailures, not_an_item
-from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
+from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
 SAMPLE_PERIODS = ("sample_period", "sample_time")   # parameters (s) by which a component declares its sample period
+
+
+def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]:
+    """One base step's ops. Gauss-Seidel: component after component, each its inputs, its step, its outputs (a
+    component reads what the ones before it computed in this step); Jacobi: every component's inputs, then every
+    step, then every output (all read the values at t). A linear input whose source's fetch runs before it
+    interpolates from the source's value at t (source_ahead)."""
+    phases = [c.ops() for c in components]
+    if gauss_seidel:
+        ops = [op for p in phases for phase in p for op in phase]
+    else:
+        ops = [op for phase in range(3) for p in phases for op in p[phase]]
+    fetched: set[int] = set()
+    for op in ops:
+        if isinstance(op, Fetch):
+            fetched.add(id(op.read.buffer))
+        elif isinstance(op, LinearMove):
+            op.source_ahead = id(op.src) in fetched
+    return ops
 
 
 class FixedStepAlgorithm:
@@ -71,10 +91,10 @@ class FixedStepAlgorithm:
             components.append(ComponentPlan(index=i, name=n, component=member.component,
                                             multiplier=member.step_multiplier, h=h, writes=[],
                                             step=member.component.stepper(), reads=self._reads(n)))
-        plan = StepPlan(t0=float(exp.start), h=float(exp.step), gauss_seidel=exp.algorithm == "gauss-seidel",
-                        components=components, slots=self.slots)
         for c in components:
-            c.writes = self._writes(c, plan)
+            c.writes = self._writes(c)
+        plan = StepPlan(t0=float(exp.start), h=float(exp.step), components=components,
+                        ops=ordered(components, exp.algorithm == "gauss-seidel"), slots=self.slots)
         self.step_plan = plan
         return plan
 
@@ -102,12 +122,11 @@ class FixedStepAlgorithm:
         self._readers[name] = reads
         return reads
 
-    def _writes(self, c: ComponentPlan, plan: StepPlan) -> list[Write]:
+    def _writes(self, c: ComponentPlan) -> list[Write]:
         """One writer per type of the connected inputs of component c, with the moves that fill it."""
         by_type: dict[str, list[Any]] = {}
         for conn in self.system.inputs_of(c.name):
             by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
-        index = {p.name: p.index for p in plan.components}
         writes = []
         for type_, conns in by_type.items():
             buf, flush = c.component.writer([conn.dst_var for conn in conns])
@@ -121,12 +140,12 @@ class FixedStepAlgorithm:
                 src, src_index = self.slots[(conn.src, conn.src_var)]
                 allowed = checked_items(self.system.component(conn.src).variable(conn.src_var),
                                         c.component.variable(conn.dst_var))
-                common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
+                common = dict(comp=c.index, multiplier=c.multiplier, src=src, src_index=src_index, dst=buf,
+                              dst_index=j, gain=conn.gain, offset=conn.offset,
                               converts=conn.has_conversion, allowed=allowed,
                               to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list), connection=conn)
                 if linear:
-                    write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
-                                                  source_ahead=plan.gauss_seidel and index[conn.src] < c.index))
+                    write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h))
                 else:
                     write.moves.append(Move(**common))
             writes.append(write)

@@ -18,15 +18,18 @@ taken in the run so far (or its current value, if larger). Integer and Boolean c
 moved as in the plain step. Components outside loops step once, in the plain algorithm's order, with the loop's
 converged outputs (Gauss-Seidel) or the values at the start of the step (Jacobi).
 
-The master sets the torn inputs itself, through copies of the loop's ComponentPlans whose torn moves read
-the iterate x (and whose moves from outside the loop read the values taken before the step). The copies are a
-sub-plan of the step plan, run by compile_step (interpreted_step with --debug): neither step changes. A torn
-linear input (input_approximation = "linear") interpolates from its value at the start of the step to x over the
-step, so the converged step interpolates between consistent values.
+The master sets the torn inputs itself, through the loop's slice of the plan's ops (in the algorithm's order)
+with copies of the moves: a torn move reads the iterate x, a move from outside the loop the values taken before
+the step. A torn input is one whose source's fetch does not run before it in the slice (Jacobi: every one;
+Gauss-Seidel: those from the component itself or from one later in the loop). The slices run through compile_step
+(interpreted_step with --debug): neither step changes. A torn linear input (input_approximation = "linear")
+interpolates from its value at the start of the step to x over the step, so the converged step interpolates
+between consistent values.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -39,33 +42,15 @@ from cosim.master.acceleration import acceleration
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.compiled_step import compile_step
 from cosim.master.failures import StepFailures
-from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
-from cosim.master.step import Step, interpreted_step
+from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, StepPlan
+from cosim.master.step import StepFunction, interpreted_step
 
 WHY = "iterative coupling ([experiment.coupling] iterate = true)"
 
 
-def _nothing() -> None:
-    """The fetch of a buffer the master fills itself (the iterate, a loop's outer values)."""
-
-
-def sub_step(plan: StepPlan, components: list[ComponentPlan], failures: StepFailures, debug: bool) -> Step:
-    """step(k) of some of the plan's components (or copies of them), compiled or (debug) interpreted.
-
-    Moves may read buffers no component in `components` owns (other components' readers, the master's own
-    lists): the first component carries them as reads without a fetch, so the compiled step names them."""
-    owned = {id(r.buffer) for c in components for r in c.reads}
-    foreign: dict[int, Any] = {}
-    for c in components:
-        for w in c.writes:
-            for m in w.moves:
-                if id(m.src) not in owned:
-                    foreign.setdefault(id(m.src), m.src)
-    if foreign:
-        first = components[0]
-        reads = first.reads + [Read(buffer=b, fetch=_nothing, names=[], checked=False) for b in foreign.values()]
-        components = [replace(first, reads=reads), *components[1:]]
-    sub = StepPlan(t0=plan.t0, h=plan.h, gauss_seidel=plan.gauss_seidel, components=components, slots={})
+def sub_step(plan: StepPlan, ops: list[Op], failures: StepFailures, debug: bool) -> StepFunction:
+    """step(k) of a slice of the plan's ops (or of copies of them), compiled or (debug) interpreted."""
+    sub = StepPlan(t0=plan.t0, h=plan.h, components=plan.components, ops=ops, slots={})
     return interpreted_step(sub, failures) if debug else compile_step(sub, failures)
 
 
@@ -85,7 +70,6 @@ class Loop:
         self.members = members
         self.names = [c.name for c in members]
         self.label = " -> ".join(self.names + [self.names[0]])
-        self.gauss_seidel = plan.gauss_seidel
         self.coupling = coupling
         self.terminations = failures.terminations
         pos = {n: i for i, n in enumerate(self.names)}
@@ -94,8 +78,10 @@ class Loop:
         self.outer: list[Any] = []        # the values of the sources outside the loop, taken before the step
         self.outer_moves: list[Move] = []
         self._outer_index: dict[int, int] = {}
-        self.try_step = sub_step(plan, [self._copy(c, pos, True) for c in members], failures, debug)
-        self.plain_step = sub_step(plan, [self._copy(c, pos, False) for c in members], failures, debug)
+        self.components = plan.components
+        ops = [op for op in plan.ops if plan.components[op.comp].name in pos]
+        self.try_step = sub_step(plan, self._copy(ops, pos, True), failures, debug)
+        self.plain_step = sub_step(plan, self._copy(ops, pos, False), failures, debug)
         self.checkpoint = Checkpoint(plan, self.names)
         self.peak = [0.0] * len(self.torn)
         self.method = acceleration(coupling.acceleration)
@@ -106,35 +92,37 @@ class Loop:
         self.failed = 0
         self.worst: tuple[float, float] = (0.0, 0.0)    # (relative residual, time) of the worst failed step
 
-    def _copy(self, c: ComponentPlan, pos: dict[str, int], tear: bool) -> ComponentPlan:
-        """c with its moves from outside the loop reading `outer` and, if `tear`, its torn moves reading x."""
-        writes = []
-        for w in c.writes:
-            moves: list[Move] = []
-            for m in w.moves:
-                conn = m.connection
-                real = TYPES[c.component.variable(conn.dst_var).type].kind == "float"
-                if conn.src not in pos:
-                    if id(m) not in self._outer_index:
-                        self._outer_index[id(m)] = len(self.outer)
-                        self.outer.append(m.src[m.src_index])
-                        self.outer_moves.append(m)
-                    moves.append(replace(m, src=self.outer, src_index=self._outer_index[id(m)]))
-                elif tear and real and (not self.gauss_seidel or pos[conn.src] >= pos[c.name]):
-                    j = len(self.torn)
-                    self.torn.append(_Torn(m, pos[c.name], pos[conn.src], str(conn)))
-                    self.x.append(0.0)
-                    if isinstance(m, LinearMove):   # interpolate from the value at t to x
-                        moves.append(LinearMove(src=self.x, src_index=j, dst_index=m.dst_index, previous=m.previous,
-                                                derivative=m.derivative, inv_h=m.inv_h, source_ahead=True))
-                    else:
-                        moves.append(Move(src=self.x, src_index=j, dst_index=m.dst_index))
-                else:
-                    moves.append(m)
-            writes.append(Write(buffer=w.buffer, flush=w.flush, moves=moves, derivative_flush=w.derivative_flush))
-        return replace(c, writes=writes)
+    def _copy(self, ops: list[Op], pos: dict[str, int], tear: bool) -> list[Op]:
+        """The loop's ops with its moves from outside the loop reading `outer` and, if `tear`, its torn moves
+        (whose source's fetch has not run before them) reading x."""
+        out: list[Op] = []
+        fetched: set[int] = set()
+        for op in ops:
+            if isinstance(op, Fetch):
+                fetched.add(id(op.read.buffer))
+            if isinstance(op, Move):
+                op = self._retarget(op, pos, tear and id(op.src) not in fetched)
+            out.append(op)
+        return out
 
-    def take_outer(self) -> None:
+    def _retarget(self, m: Move, pos: dict[str, int], tear: bool) -> Move:
+        conn, c = m.connection, self.components[m.comp]
+        if conn.src not in pos:
+            if id(m) not in self._outer_index:
+                self._outer_index[id(m)] = len(self.outer)
+                self.outer.append(m.src[m.src_index])
+                self.outer_moves.append(m)
+            return replace(m, src=self.outer, src_index=self._outer_index[id(m)])
+        if not tear or TYPES[c.component.variable(conn.dst_var).type].kind != "float":
+            return m
+        j = len(self.torn)
+        self.torn.append(_Torn(m, pos[c.name], pos[conn.src], str(conn)))
+        self.x.append(0.0)
+        if isinstance(m, LinearMove):   # interpolate from the value at t to x
+            return replace(m, src=self.x, src_index=j, converts=False, source_ahead=True)
+        return replace(m, src=self.x, src_index=j, converts=False)
+
+    def take_outer(self, k: int = 0, t: float = 0.0) -> None:
         """The values of the loop's sources outside it, as the plain step would read them now."""
         outer = self.outer
         for j, m in enumerate(self.outer_moves):
@@ -221,46 +209,39 @@ class Loop:
 
 
 class IteratedStep:
-    """step(k) with the loops iterated; the other components step once as in the plain algorithm."""
+    """step(k) with the loops iterated; the other components' ops run once as in the plain algorithm.
+
+    The plan's ops are cut into blocks, in order: each loop takes the values of its outer sources where its first
+    op is and runs its iterated step where its last op is; the other ops between run as plain sub-steps."""
 
     def __init__(self, plan: StepPlan, failures: StepFailures, loops: list[Loop], debug: bool) -> None:
         self.plan = plan
         self.loops = loops
-        loop_of = {c.name: lp for lp in loops for c in lp.members}
-        self.blocks: list[Step | Loop] = []   # in stepping order: loops and runs of the other components
-        run: list[ComponentPlan] = []
-        for c in plan.components:
-            lp = loop_of.get(c.name)
+        loop_of = {c.index: lp for lp in loops for c in lp.members}
+        first = {id(lp): min(i for i, op in enumerate(plan.ops) if loop_of.get(op.comp) is lp) for lp in loops}
+        last = {id(lp): max(i for i, op in enumerate(plan.ops) if loop_of.get(op.comp) is lp) for lp in loops}
+        self.blocks: list[Callable[[int, float], None]] = []
+        run: list[Op] = []
+        for i, op in enumerate(plan.ops):
+            lp = loop_of.get(op.comp)
             if lp is None:
-                run.append(c)
+                run.append(op)
                 continue
-            if run and plan.gauss_seidel:
-                self.blocks.append(sub_step(plan, run, failures, debug))
+            if i in (first[id(lp)], last[id(lp)]) and run:
+                self.blocks.append(_plain(sub_step(plan, run, failures, debug)))
                 run = []
-            if lp not in self.blocks:
-                self.blocks.append(lp)
-        self.rest = sub_step(plan, run, failures, debug) if run else None
-        if plan.gauss_seidel and self.rest is not None:
-            self.blocks.append(self.rest)
+            if i == first[id(lp)]:
+                self.blocks.append(lp.take_outer)
+            if i == last[id(lp)]:
+                self.blocks.append(lp.step)
+        if run:
+            self.blocks.append(_plain(sub_step(plan, run, failures, debug)))
         self.finished = False
 
     def __call__(self, k: int) -> None:
-        plan = self.plan
-        t = plan.t0 + k * plan.h
-        if plan.gauss_seidel:
-            for b in self.blocks:
-                if isinstance(b, Loop):
-                    b.take_outer()
-                    b.step(k, t)
-                else:
-                    b(k)
-            return
-        for lp in self.loops:       # Jacobi: every loop reads its outer sources at t, as the others do
-            lp.take_outer()
-        if self.rest is not None:
-            self.rest(k)
-        for lp in self.loops:
-            lp.step(k, t)
+        t = self.plan.t0 + k * self.plan.h
+        for block in self.blocks:
+            block(k, t)
 
     def finish(self) -> list[str]:
         """Free the loops' saved states; the notes on iterations and non-convergence (once)."""
@@ -275,6 +256,10 @@ class IteratedStep:
                 pass
             notes += lp.notes()
         return notes
+
+
+def _plain(step: StepFunction) -> Callable[[int, float], None]:
+    return lambda k, t: step(k)
 
 
 def iterated_step(plan: StepPlan, failures: StepFailures, cycles: list[list[str]],

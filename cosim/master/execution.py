@@ -164,7 +164,7 @@ class Execution:
             if self.native and not self.debug and python_only:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:
-                self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
+                self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
                 if self._native is not None:
                     self._native.check = self._limit.check
             alg.notes.extend(c.integration_note for c in self.system.components if hasattr(c, "integration_note"))

@@ -39,10 +39,6 @@ class StepFailures:
             raise exc
         raise ComponentError(f"component {name!r} raised {type(exc).__name__}: {exc}", component=name) from exc
 
-    def bad_status(self, i: int, function: str, status: int) -> None:
-        """A fast call returned Discard, Error or Fatal (status > 1)."""
-        self.fail(i, self.plan.components[i].component.status_error(function, status))
-
     def nonfinite(self, i: int) -> None:
         """The sum of component i's float outputs is not finite (the steps' one test per component): fail naming
         the variables that are not finite numbers, or return when none is (finite values whose sum overflows)."""

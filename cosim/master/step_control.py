@@ -1,8 +1,8 @@
 """Step-size control: the master chooses each communication step from an error estimate, rolls rejected
 steps back and grows the step after accepted ones ([experiment.step_control]).
 
-One macro step from t to t + h runs the algorithm's plan with a step h given per call (Gauss-Seidel or
-Jacobi; inputs held over the step, or with input_approximation = "linear" interpolated from a source that is
+One macro step from t to t + h runs the algorithm's ops (in its order, Gauss-Seidel or Jacobi) with a step h
+given per call (inputs held over the step, or with input_approximation = "linear" interpolated from a source that is
 already at t + h and extrapolated with the slope of the last accepted step from one that is not), then judges it
 with the estimate of `method` (cosim/master/step_error.py: "error", the coupling signals' change or
 extrapolation error; "energy", the energy residual of power bonds as in ECCO).
@@ -33,7 +33,7 @@ from cosim.core.errors import ComponentError, ConfigError, CosimError, locate
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.observers import overrides
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
-from cosim.master.step import take_steps
+from cosim.master.step import run_ops
 from cosim.master.step_error import CouplingError, EnergyResidual
 from cosim.master.timeout import RunTimeout
 
@@ -71,6 +71,7 @@ class VariableStepLoop:
             raise ConfigError("[experiment.step_control] and [experiment.coupling] iterate = true cannot be combined "
                               "(iterating inside a controlled step is not supported): use one of them")
         self.period = [sample_period(c, self.base) for c in plan.components]
+        self._steps: list[float | None] = [None] * len(plan.components)   # per component: its step now, or None
         self._refuse(plan)
         self.held_me: list[str] = []   # model exchange with held inputs: steps of about tolerance / |dy/dt|
         for c in plan.components:   # model exchange: the integrator's own error far below the estimate's
@@ -122,15 +123,14 @@ class VariableStepLoop:
     def step(self, t: float, h: float) -> None:
         """One macro step from t of size h: every component that follows the step steps h; a component with a
         sample time steps its period when t is one of its sample instants, else it holds."""
-        due = []
+        steps = self._steps
         for c, p in zip(self.plan.components, self.period):
             if p is None:
-                due.append((c, h))
+                steps[c.index] = h
             else:
                 n = (t - self.t0) / p
-                if abs(n - round(n)) <= _EPS * max(1.0, n):
-                    due.append((c, p))
-        take_steps(due, t, self.plan.gauss_seidel, self.failures)
+                steps[c.index] = p if abs(n - round(n)) <= _EPS * max(1.0, n) else None
+        run_ops(self.plan.ops, t, steps, self.failures)
 
     # break points ----------------------------------------------------------------------------------
     def _next_sample(self, t: float) -> float:

@@ -189,7 +189,7 @@ def test_an_fmu_call_that_never_returns_is_named_with_the_advice_to_isolate_it(b
     temp.mkdir()
     code, err = _trial(spawn, scenario, options, kind, 1.0, csv, temp, ready=1, grace=0.5)
     assert code == EXPECTED[kind][0], err
-    call = {"--no-native": "its step", "--debug": "do_step"}.get(options[0] if options else "", "fmi2DoStep")
+    call = "its step" if options else "fmi2DoStep"      # the interpreted step names the op as the compiled one
     assert f"component 'c' did not return from {call} at t = 0.49 s" in err and "isolate = true" in err, err
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
     assert times == pytest.approx([0.01 * k for k in range(50)])

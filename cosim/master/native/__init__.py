@@ -14,14 +14,11 @@ from cosim.master.plan import StepPlan
 __all__ = ["NativeRun", "NativeUnavailable", "native_run"]
 
 
-def native_run(plan: StepPlan, failures: StepFailures, system: Any, recorder: Any,
-               notes: list[str]) -> NativeRun | None:
-    """The kernel for `plan` of `system` writing `recorder`'s rows, or None (the compiled Python step runs); a note
+def native_run(plan: StepPlan, failures: StepFailures, recorder: Any, notes: list[str]) -> NativeRun | None:
+    """The kernel for `plan` writing `recorder`'s rows, or None (the compiled Python step runs); a note
     either way."""
-    def input_names(name: str) -> list[str]:
-        return [conn.dst_var for conn in system.inputs_of(name)]
     try:
-        run = NativeRun(plan, failures, input_names)
+        run = NativeRun(plan, failures)
         run.attach(recorder)
     except NativeUnavailable as exc:
         notes.append(f"native stepping unavailable ({exc}): the compiled Python step runs")

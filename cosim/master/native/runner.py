@@ -44,14 +44,13 @@ def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
 class NativeRun:
     """The kernel with the tables of one plan; attach(recorder) before the first run."""
 
-    def __init__(self, plan: StepPlan, failures: StepFailures, input_names: Callable[[str], list[str]],
-                 callbacks: bool = True) -> None:
+    def __init__(self, plan: StepPlan, failures: StepFailures, callbacks: bool = True) -> None:
         self.lib = load_kernel()
         self.plan = plan
         self.failures = failures
         self.python = PythonBlocks(plan, failures) if callbacks else None
-        self.operations = Operations(plan, input_names, self.python)
-        self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h,
+        self.operations = Operations(plan, self.python)
+        self.kernel = Kernel(nops=len(self.operations.rows), ops=self.operations.table(), t0=plan.t0, h=plan.h,
                              slice=SLICE)
         self.recorder: Any = None
         self.k = 0        # the step the last run stopped at (an error names it)
@@ -136,12 +135,12 @@ class NativeRun:
     def call_in_progress(self) -> str:
         """The call the kernel is in now (for one that does not return): the component, the function, the time."""
         kern, plan = self.kernel, self.plan
-        entry = self.operations.entries[kern.op]
+        op = self.operations.entries[kern.op]
         at = f"at t = {plan.t0 + kern.k * plan.h:.6g} s (step {kern.k})"
-        if entry.comp < 0:
+        if op is None:
             return f"a Python component called back from the kernel did not return {at}"
-        what = entry.name or ("its native step" if entry.native is not None else "a call")
-        return f"component {plan.components[entry.comp].name!r} did not return from {what} {at}"
+        what = op.fn.fast.name if op.comp not in self.operations.natives else "its native step"
+        return f"component {plan.components[op.comp].name!r} did not return from {what} {at}"
 
     def rescue_rows(self) -> None:
         """The rows the kernel wrote in the current call, the recorder's (the call will not return)."""
@@ -157,7 +156,7 @@ class NativeRun:
 
     def _stopped(self, reason: int, j: int, k: int) -> None:
         """The kernel stopped at operation j of step k: what the Python step does there (raise, or note an end)."""
-        entry, failures = self.operations.entries[j], self.failures
+        op, failures = self.operations.entries[j], self.failures
         if reason == R_CALLBACK:
             error, self.python.error = self.python.error, None
             if isinstance(error, KeyboardInterrupt):
@@ -168,20 +167,23 @@ class NativeRun:
                 interrupts.raise_pending()
                 raise KeyboardInterrupt("a Python component called back from the kernel was interrupted")
             return                              # ENDED: a Python component asked to end the run
-        c = self.plan.components[entry.comp]
+        c = self.plan.components[op.comp]
         t = self.plan.t0 + k * self.plan.h
         status = self.kernel.status
         try:
             if reason == R_NONFINITE:
-                failures.nonfinite(entry.comp)
-            elif reason == R_STATUS:
-                failures.bad_status(entry.comp, entry.name, status)
-            if reason in (R_STATUS, R_FLAG) and entry.fast.flags and any(f.value for f in entry.fast.flags):
-                entry.fast.on_flag(t, c.h)
-            if reason == R_NATIVE:
-                raise ComponentError(f"component {c.name!r}: {entry.native.error(status)}", component=c.name)
+                failures.nonfinite(op.comp)
+            elif reason == R_NATIVE:
+                raise ComponentError(f"component {c.name!r}: {self.operations.natives[op.comp].error(status)}",
+                                     component=c.name)
+            else:                                   # R_STATUS or R_FLAG: a fast call
+                fast = op.fn.fast
+                if reason == R_STATUS:
+                    failures.fail(op.comp, op.status_error(fast.name, status))
+                if fast.flags and any(f.value for f in fast.flags):
+                    fast.on_flag(t, c.h)
         except BaseException as exc:
-            failures.fail(entry.comp, exc)
+            failures.fail(op.comp, exc)
 
 
 interrupts.C_CALLERS.add(NativeRun._run.__code__)

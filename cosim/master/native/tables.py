@@ -1,23 +1,22 @@
-"""The step plan as the kernel's table of operations (kernel.c's op_t), in the order the Python step runs them.
+"""The plan's ops as the kernel's table of operations (kernel.c's op_t): one row per op, in the plan's order.
 
-Gauss-Seidel: per component its moves and flushes, its step, its fetches and the finite check; Jacobi: every
-component's moves and flushes, then every step, then every fetch (compiled_step.py, the same order). An FMU is
-driven through its fast calls, a component with a NativeStep through its C function; any other component's parts
-go to Python callbacks (callbacks.py). What the kernel cannot run at all (mismatched buffers, a callback that
-cannot be mirrored) makes Operations raise NativeUnavailable with the component and the reason.
+A Move is an OP_MOVE, a LinearMove an OP_LINEAR, a Flush, Step or Fetch of an FMU its fast call (OP_CALL,
+OP_STEP2, OP_STEP3), a Check an OP_CHECK. A component with a NativeStep is stepped through its C function
+(OP_NATIVE): its moves go into the step's inputs, its flushes and fetches have no row. The ops of any other
+component go to Python callbacks (callbacks.py), consecutive ones as one OP_CALLBACK row. What the kernel cannot
+run at all (mismatched buffers, a callback that cannot be mirrored) makes Operations raise NativeUnavailable with
+the component and the reason.
 """
 from __future__ import annotations
 
 import ctypes
-from collections.abc import Callable
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from cosim.core.component import FastFunction, H, T
 from cosim.master.native.build import NativeUnavailable
-from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
+from cosim.master.plan import Call, Check, ComponentPlan, LinearMove, Move, Step, StepPlan
 
 (T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL) = range(11)
 (OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK) = range(8)
@@ -30,7 +29,7 @@ class Val(ctypes.Structure):
     _fields_ = [("p", ctypes.c_void_p), ("type", ctypes.c_int64)]
 
 
-class Op(ctypes.Structure):
+class Row(ctypes.Structure):
     _fields_ = [(n, ctypes.c_int32) for n in ("kind", "comp", "mult", "src_type", "dst_type", "converts", "ahead",
                                               "nargs")] + \
                [(n, ctypes.c_void_p) for n in ("fn", "src", "dst", "prev", "deriv")] + \
@@ -38,7 +37,7 @@ class Op(ctypes.Structure):
 
 
 class Kernel(ctypes.Structure):
-    _fields_ = [("nops", ctypes.c_int64), ("ops", ctypes.POINTER(Op)), ("t0", ctypes.c_double),
+    _fields_ = [("nops", ctypes.c_int64), ("ops", ctypes.POINTER(Row)), ("t0", ctypes.c_double),
                 ("h", ctypes.c_double)] + [(n, ctypes.c_int64) for n in ("every", "nf", "no", "rows", "pos")] + \
                [("fbuf", ctypes.c_void_p), ("obuf", ctypes.c_void_p), ("frec", ctypes.POINTER(Val)),
                 ("orec", ctypes.POINTER(Val))] + [(n, ctypes.c_int64) for n in ("k", "op", "status")] + \
@@ -84,33 +83,23 @@ def _spec(fn: Any) -> tuple[int, int, list[int]] | None:
     return None
 
 
-@dataclass
-class Entry:
-    """What Python needs to know about one operation when the kernel stops at it."""
-
-    comp: int
-    name: str = ""                 # the FMI function, for a status error
-    fast: Any = None               # the FastCall (fmi3DoStep: its flags and on_flag)
-    native: Any = None             # the NativeStep of an OP_NATIVE
-
-
 class Operations:
-    """The ops table, the Python side of each op, the linear-input histories the kernel keeps in C arrays.
+    """The kernel's rows, the plan op of each row (`entries`; None for a callback), the linear-input histories the
+    kernel keeps in C arrays.
 
     A component with a NativeStep is stepped through its C function: the kernel writes its `inputs`, reads its
     `outputs` (wherever the plan reads it from), and `native_reads` are the plan's readers to refresh after a run."""
 
-    def __init__(self, plan: StepPlan, input_names: Callable[[str], list[str]], python: Any = None) -> None:
+    def __init__(self, plan: StepPlan, python: Any = None) -> None:
         self.plan = plan
-        self.ops: list[Op] = []
-        self.entries: list[Entry] = []
+        self.rows: list[Row] = []
+        self.entries: list[Any] = []
         self.keep: list[Any] = []
         self.histories: list[tuple[list[float], Any]] = []   # (the plan's list, the kernel's copy)
         self._history: dict[int, Any] = {}
         self.natives: dict[int, Any] = {}
         self.native_reads: list[Any] = []
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
-        self._input_names = input_names
         self.python = python
         self.called_back: list[str] = []
         for c in plan.components:
@@ -125,30 +114,36 @@ class Operations:
         if self.called_back:    # a called-back component reading a native one refreshes that reader first
             python.native_readers({id(r.buffer): r.fetch for c in plan.components if c.index in self.natives
                                    for r in c.reads})
-        parts = (self._moves, self._step, self._fetches)
-        for c, part in ([(c, p) for c in plan.components for p in parts] if plan.gauss_seidel else
-                        [(c, p) for p in parts for c in plan.components]):
-            if c.name in self.called_back:
-                python.add(c, part.__name__)
-            else:
-                part(c)
+        back = {c.index for c in plan.components if c.name in self.called_back}
+        for op in plan.ops:
+            if op.comp in back:
+                python.add(op)
+            elif isinstance(op, Move):
+                self._move(op)
+            elif isinstance(op, Check):
+                self._check(op)
+            elif op.comp not in self.natives:
+                self._call(op)
+            elif isinstance(op, Step):
+                self._native_step(op)
         self._close()
 
-    def _add(self, c: ComponentPlan, kind: int, entry: Entry | None = None, **fields: Any) -> Op:
+    def _add(self, op: Any, kind: int, **fields: Any) -> Row:
         self._close()
-        op = Op(kind=kind, comp=c.index, mult=c.multiplier, H=c.h, **fields)
-        self.ops.append(op)
-        self.entries.append(entry or Entry(c.index))
-        return op
+        c = self.plan.components[op.comp]
+        row = Row(kind=kind, comp=c.index, mult=c.multiplier, H=c.h, **fields)
+        self.rows.append(row)
+        self.entries.append(op)
+        return row
 
     def _close(self) -> None:
-        """The Python parts added since the last op, as one callback op."""
+        """The Python ops added since the last row, as one callback row."""
         block = self.python.close() if self.python is not None else None
         if block is not None:
-            op = Op(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
-            op.a[0], op.a[1] = block, ctypes.addressof(self.python.finished)
-            self.ops.append(op)
-            self.entries.append(Entry(-1))
+            row = Row(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
+            row.a[0], row.a[1] = block, ctypes.addressof(self.python.finished)
+            self.rows.append(row)
+            self.entries.append(None)
 
     def _not_drivable(self, c: ComponentPlan) -> str | None:
         """Why the kernel cannot drive c itself (None: it can)."""
@@ -167,17 +162,18 @@ class Operations:
                 return "its outputs are not read into C buffers"
         return None
 
-    def _refuse(self, c: ComponentPlan, why: str) -> None:
-        raise NativeUnavailable(f"{c.name}: {why}")
+    def _refuse(self, c: ComponentPlan | int, why: str) -> None:
+        name = self.plan.components[c].name if isinstance(c, int) else c.name
+        raise NativeUnavailable(f"{name}: {why}")
 
-    def _call(self, c: ComponentPlan, fn: Any, what: str) -> None:
-        spec = _spec(fn)
+    def _call(self, op: Call) -> None:
+        spec = _spec(op.fn)
         if spec is None:
-            self._refuse(c, f"its {what} is not a C call the kernel knows")
+            self._refuse(op.comp, f"its {type(op).__name__.lower()} is not a C call the kernel knows")
         kind, pointer, a = spec
-        self.keep.append(fn.fast)
-        op = self._add(c, kind, Entry(c.index, fn.fast.name, fn.fast), fn=pointer, nargs=len(a))
-        op.a[:len(a)] = a
+        self.keep.append(op.fn.fast)
+        row = self._add(op, kind, fn=pointer, nargs=len(a))
+        row.a[:len(a)] = a
 
     def _native(self, c: ComponentPlan) -> None:
         """c's NativeStep, if it has one: where the plan's readers of c find its values in `outputs`."""
@@ -203,47 +199,30 @@ class Operations:
         code = c_type(buffer)
         return None if code is None else (address(buffer, j), code)
 
-    def _native_moves(self, c: ComponentPlan, ns: Any) -> None:
-        names = self._input_names(c.name)
-        moves = [m for w in c.writes for m in w.moves]
-        if len(c.writes) > 1 or len(moves) != len(names) or any(n not in ns.input_names for n in names):
-            self._refuse(c, "its connected inputs are not the Float64 inputs of its native step")
-        for m, name in zip(moves, names):
-            src = self.where(m.src, m.src_index)
-            if src is None or src[1] not in FLOATS or isinstance(m, LinearMove):
-                self._refuse(c, "an input connected from a value that is not in C memory")
-            dst = ns.inputs.ctypes.data + 8 * ns.input_names.index(name)
-            self._add(c, OP_MOVE, src=src[0], src_type=src[1], dst=dst, dst_type=T_F64, converts=int(m.converts),
-                      gain=m.gain, offset=m.offset)
-
-    def _moves(self, c: ComponentPlan) -> None:
-        if c.index in self.natives:
-            self._native_moves(c, self.natives[c.index])
-            return
-        for w in c.writes:
-            dst_type = c_type(w.buffer)
+    def _move(self, m: Move) -> None:
+        """An OP_MOVE or OP_LINEAR; into a native step's inputs for a component with one."""
+        ns, src = self.natives.get(m.comp), self.where(m.src, m.src_index)
+        if ns is not None:
+            name = m.connection.dst_var if m.connection is not None else None
+            if name not in ns.input_names or isinstance(m, LinearMove):
+                self._refuse(m.comp, "its connected inputs are not the Float64 inputs of its native step")
+            dst, dst_type = ns.inputs.ctypes.data + 8 * ns.input_names.index(name), T_F64
+        else:
+            dst, dst_type = address(m.dst, m.dst_index), c_type(m.dst)
             if dst_type is None:
-                self._refuse(c, "its inputs are not in C buffers")
-            for m in w.moves:
-                src = self.where(m.src, m.src_index)
-                if src is None or (src[1] in FLOATS) != (dst_type in FLOATS):
-                    self._refuse(c, "an input connected from a value that is not in a C buffer")
-                src_type = src[1]
-                fields = dict(src=src[0], dst=address(w.buffer, m.dst_index),
-                              src_type=src_type, dst_type=dst_type, converts=int(m.converts), gain=m.gain,
-                              offset=m.offset)
-                if isinstance(m, LinearMove):
-                    if src_type != T_F64 or dst_type != T_F64 or c_type(m.derivative) != T_F64:
-                        self._refuse(c, "a linear input that is not Float64 in C buffers")
-                    previous = self._copy_of(m.previous)
-                    self._add(c, OP_LINEAR, prev=address(previous, m.dst_index),
-                              deriv=address(m.derivative, m.dst_index), ahead=int(m.source_ahead),
-                              inv_h=m.inv_h, **fields)
-                else:
-                    self._add(c, OP_MOVE, **fields)
-            self._call(c, w.flush, "input flush")
-            if w.derivative_flush is not None:
-                self._call(c, w.derivative_flush, "input-derivative flush")
+                self._refuse(m.comp, "its inputs are not in C buffers")
+        if src is None or (src[1] in FLOATS) != (dst_type in FLOATS):
+            self._refuse(m.comp, "an input connected from a value that is not in a C buffer")
+        fields = dict(src=src[0], dst=dst, src_type=src[1], dst_type=dst_type, converts=int(m.converts),
+                      gain=m.gain, offset=m.offset)
+        if not isinstance(m, LinearMove):
+            self._add(m, OP_MOVE, **fields)
+            return
+        if src[1] != T_F64 or dst_type != T_F64 or c_type(m.derivative) != T_F64:
+            self._refuse(m.comp, "a linear input that is not Float64 in C buffers")
+        previous = self._copy_of(m.previous)
+        self._add(m, OP_LINEAR, prev=address(previous, m.dst_index), deriv=address(m.derivative, m.dst_index),
+                  ahead=int(m.source_ahead), inv_h=m.inv_h, **fields)
 
     def _copy_of(self, previous: list[float]) -> Any:
         if id(previous) not in self._history:
@@ -252,29 +231,18 @@ class Operations:
             self.histories.append((previous, copy))
         return self._history[id(previous)]
 
-    def _step(self, c: ComponentPlan) -> None:
-        ns = self.natives.get(c.index)
-        if ns is None:
-            self._call(c, c.step, "step")
-            return
-        op = self._add(c, OP_NATIVE, Entry(c.index, native=ns), fn=ns.address)
-        op.a[:3] = [ns.state.ctypes.data, ns.inputs.ctypes.data, ns.outputs.ctypes.data]
+    def _native_step(self, op: Step) -> None:
+        ns = self.natives[op.comp]
+        row = self._add(op, OP_NATIVE, fn=ns.address)
+        row.a[:3] = [ns.state.ctypes.data, ns.inputs.ctypes.data, ns.outputs.ctypes.data]
 
-    def _fetches(self, c: ComponentPlan) -> None:
-        values = []
-        for r in c.reads:
-            if c.index not in self.natives:
-                if c_type(r.buffer) is None:
-                    self._refuse(c, "its outputs are not read into C buffers")
-                self._call(c, r.fetch, "output fetch")
-            if r.checked:
-                values += [self.where(r.buffer, j) for j in range(len(r.names))]
-        if values:
-            table = (Val * len(values))(*values)
-            self.keep.append(table)
-            self._add(c, OP_CHECK, src=ctypes.addressof(table), nargs=len(values))
+    def _check(self, op: Check) -> None:
+        values = [self.where(r.buffer, j) for r in op.reads for j in range(len(r.names))]
+        table = (Val * len(values))(*values)
+        self.keep.append(table)
+        self._add(op, OP_CHECK, src=ctypes.addressof(table), nargs=len(values))
 
     def table(self) -> Any:
-        ops = (Op * len(self.ops))(*self.ops)
-        self.keep.append(ops)
-        return ops
+        rows = (Row * len(self.rows))(*self.rows)
+        self.keep.append(rows)
+        return rows
