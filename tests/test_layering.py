@@ -287,7 +287,7 @@ def _private_imports(name: str, path: Path, modules: dict[str, Path] = MODULES) 
 
 
 # Private names still imported across modules, by module, until their owners make them public.
-PRIVATE_IMPORTS_LEFT = ("cosim.master.", "exo.report")
+PRIVATE_IMPORTS_LEFT = ("exo.report",)
 
 
 def test_the_private_import_check_catches_both_forms(tmp_path):
