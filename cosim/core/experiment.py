@@ -27,6 +27,7 @@ class Experiment:
     step_control: StepControl | None = None   # variable communication steps (cosim/master/step_control.py)
     real_time: float | None = None            # pace the run: simulated time runs FACTOR times as fast as the wall clock
     native: bool = True   # run the step plan in the native kernel where it can (cosim.master.native)
+    event_mode: bool = False  # FMI 3.0 co-simulation FMUs with hasEventMode run in event mode (cosim.master.events)
 
     @property
     def n_steps(self) -> int:

@@ -63,6 +63,7 @@ class Member:
     component: Component
     step_multiplier: int = 1
     input_approximation: str | None = None   # None: the experiment's setting
+    event_mode: bool | None = None           # FMI 3.0 event mode; None: the experiment's setting
 
 
 def check_component_name(name: str, where: str = "") -> None:
@@ -86,7 +87,8 @@ class System:
     connections: list[Connection] = field(default_factory=list)
     order: list[str] = field(default_factory=list)   # pinned order inside loops (Gauss-Seidel)
 
-    def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None) -> Component:
+    def add(self, component: Component, step_multiplier: int = 1, input_approximation: str | None = None,
+            event_mode: bool | None = None) -> Component:
         name = component.name
         check_component_name(name)
         if name in self.members:
@@ -97,7 +99,7 @@ class System:
         if input_approximation is not None and input_approximation not in INPUT_APPROXIMATIONS:
             raise ConfigError(f"component {name!r}: input_approximation {input_approximation!r} is not one of "
                               f"{INPUT_APPROXIMATIONS}{did_you_mean(input_approximation, INPUT_APPROXIMATIONS)}")
-        self.members[name] = Member(component, step_multiplier, input_approximation)
+        self.members[name] = Member(component, step_multiplier, input_approximation, event_mode)
         return component
 
     def component(self, name: str, where: str = "") -> Component:

@@ -15,6 +15,7 @@ from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
 from cosim.fmi import archive, pythonfmu_teardown
+from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
@@ -22,7 +23,7 @@ from cosim.fmi.model_description import capabilities, declared_range, read_varia
 _variables = read_variables   # the name tests import
 
 
-class FMUComponent(FastPaths, Component):
+class FMUComponent(EventMode, FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
     Parameters and start values given at construction are applied before initialisation.
@@ -115,7 +116,7 @@ class FMUComponent(FastPaths, Component):
         if self.is_fmi3:
             log = fmi3_logger(self._logged)
             try:
-                self._fmu.instantiate(loggingOn=self._logging, logMessage=log)
+                self._fmu.instantiate(loggingOn=self._logging, logMessage=log, **self._instantiate_arguments())
             except Exception as exc:
                 raise FMUError(f"component {self.name!r}: fmi3InstantiateCoSimulation failed ({exc}); "
                                f"FMU log: {self.log_tail()}") from None
@@ -155,6 +156,10 @@ class FMUComponent(FastPaths, Component):
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode")
+        self._leave_initialization_event_mode()
+
+    def stepper(self) -> Any:
+        return self.event_stepper() if self.event_mode else super().stepper()
 
     def do_step(self, t: float, h: float) -> None:
         if self._fmu is None:

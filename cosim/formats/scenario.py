@@ -31,6 +31,7 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     step_multiplier: int = 1
     input_approximation: str | None = None
+    event_mode: bool | None = None          # FMI 3.0 event mode (cosim.master.events); None: [experiment] event_mode
     fmi_version: str = "2.0"
     validate: bool = True
     interface: str = "auto"                 # "auto" | "co-simulation" | "model-exchange" (cosim.fmi.model_exchange)
@@ -173,7 +174,7 @@ class Scenario:
             for spec in self.components.values():
                 comp = spec.create()
                 created.append(comp)
-                system.add(comp, spec.step_multiplier, spec.input_approximation)
+                system.add(comp, spec.step_multiplier, spec.input_approximation, spec.event_mode)
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
             self.refuse_set_on_driven_inputs(system)

@@ -25,12 +25,12 @@ from cosim.master.recorder import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step", "coupling", "step_control", "real_time", "native")
+                   "strict_fixed_step", "coupling", "step_control", "real_time", "native", "event_mode")
 COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_nonconvergence")
 STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
-                  "source", "columns", "time_column", "interpolation", "repeat", "units")
+                  "source", "columns", "time_column", "interpolation", "repeat", "units", "event_mode")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
 OUTPUT_KEYS = ("csv", "variables", "every", "precision")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
@@ -65,7 +65,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         merged.pop("map", None)   # a config's map names the config's FMU
         fmu_dir = cls_dir = base_dir
     for key in ("fmu", "class", "step_multiplier", "input_approximation", "fmi_version", "validate", "interface",
-                "solver", "isolate", "timeout", "source", *SOURCE_KEYS):
+                "solver", "isolate", "timeout", "source", "event_mode", *SOURCE_KEYS):
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
@@ -100,6 +100,8 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         raise ConfigError(f"{where}: fmi_version must be \"2.0\" or \"3.0\", not {fmi_version!r}")
     return ComponentSpec(name=name, fmu=fmu, cls=cls, parameters=params, step_multiplier=mult,
                          input_approximation=merged.get("input_approximation"), fmi_version=fmi_version,
+                         event_mode=_expect(merged["event_mode"], bool, f"{where}: event_mode", "true or false")
+                         if "event_mode" in merged else None,
                          validate=_expect(merged.get("validate", True), bool, f"{where}: validate", "true or false"),
                          interface=_interface(merged.get("interface", "auto"), where),
                          map={**merged.get("map", {}), **(parse_map(table["map"], where) if "map" in table else {})},
@@ -129,7 +131,7 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
     merged.update({"step_multiplier": base.step_multiplier, "input_approximation": base.input_approximation,
                    "fmi_version": base.fmi_version, "validate": base.validate,
                    "interface": base.interface, "map": base.map, "solver": base.solver})
-    merged.update({k: getattr(base, k) for k in ("isolate", "timeout") if getattr(base, k) is not None})
+    merged.update({k: getattr(base, k) for k in ("isolate", "timeout", "event_mode") if getattr(base, k) is not None})
     if base.fmu is not None:
         merged["fmu"] = base.fmu
     if base.cls is not None:
@@ -265,6 +267,9 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
         if k in exp_values:
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
+    if "event_mode" in exp_table:
+        exp_values["event_mode"] = _expect(exp_table["event_mode"], bool, f"{where}: [experiment] event_mode",
+                                           "true or false")
     if "strict_fixed_step" in exp_table:
         exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
                                                   f"{where}: [experiment] strict_fixed_step", "true or false")

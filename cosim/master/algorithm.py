@@ -20,6 +20,7 @@ from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
+from cosim.master.events import EventStep
 from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
@@ -62,8 +63,39 @@ class FixedStepAlgorithm:
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
         self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
+        self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
+        self._configure_event_mode()
 
     # preparation -------------------------------------------------------------------------------------
+    def _configure_event_mode(self) -> None:
+        """Before instantiation: which FMUs run in FMI 3.0 event mode (a component's event_mode, else [experiment]
+        event_mode for every FMU that has one), and whether they may return early: only where every other
+        component can be rolled back to the start of the step (canGetAndSetFMUState)."""
+        wanted = []
+        for name, member in self.system.members.items():
+            comp = member.component
+            if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
+                                     getattr(comp, "has_event_mode", False)):
+                if not hasattr(comp, "use_event_mode"):
+                    raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
+                                      "with hasEventMode, loaded in process (not through map or isolate = true)")
+                wanted.append(comp)
+        if not wanted:
+            if self.experiment.event_mode:
+                raise ConfigError("[experiment] event_mode = true, but no component is an FMI 3.0 co-simulation FMU "
+                                  "with hasEventMode = true")
+            return
+        if self.experiment.step_control is not None or (self.experiment.coupling is not None and
+                                                        self.experiment.coupling.iterate):
+            raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
+                              "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
+        rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
+        for comp in wanted:
+            comp.use_event_mode(early_return=not rollback)
+        if rollback:
+            self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
+                              "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
+
     def _linear_inputs(self, name: str) -> bool:
         member = self.system.members[name]
         wanted = member.input_approximation or self.experiment.input_approximation
@@ -156,6 +188,9 @@ class FixedStepAlgorithm:
         plan = self.plan()
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
+        if any(getattr(c.component, "event_mode", False) for c in plan.components):
+            self.events = self.step = EventStep(plan, self.failures, self)
+            return
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
         coupling = self.experiment.coupling
         if coupling is not None and coupling.iterate:
@@ -167,6 +202,8 @@ class FixedStepAlgorithm:
         """After the run (also a failed one), before the components are freed: release saved states, add notes."""
         if self.iterated is not None:
             self.notes += self.iterated.finish()
+        if self.events is not None:
+            self.notes.append(self.events.note())
 
     def _check_sample_period(self, name: str, comp: Component, h: float) -> None:
         """A communication step longer than the sample period a component declares (a parameter sample_period or

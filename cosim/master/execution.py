@@ -160,7 +160,8 @@ class Execution:
                 obs.start(self)
                 self._started.append(obs)
             python_only = ("[experiment.step_control]" if self.variable_steps is not None else
-                           "[experiment.coupling] iterate" if alg.iterated is not None else None)
+                           "[experiment.coupling] iterate" if alg.iterated is not None else
+                           "event mode" if alg.events is not None else None)
             if self.native and not self.debug and python_only:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:

@@ -1,0 +1,81 @@
+"""FMI 3.0 co-simulation in event mode (hasEventMode): the FMU is instantiated with eventModeUsed = true and
+returns from fmi3DoStep with eventHandlingNeeded where it has an event (early, at the event, with
+earlyReturnAllowed = true); the master then runs the event iteration with every FMU in event mode
+(cosim.master.events). This mixin of FMUComponent holds the flags and the calls; what the FMU reported in its
+last step is `event_pending` and `reached`.
+"""
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+from cosim.core.errors import ComponentError, ConfigError
+
+MAX_EVENT_ITERATIONS = 100
+
+
+class EventMode:
+    """Event mode of an FMI 3.0 co-simulation FMU (see the module docstring)."""
+
+    event_mode = False        # instantiated with eventModeUsed = true
+    early_return = False      # ... and earlyReturnAllowed = true
+    event_pending = False     # the last step reported eventHandlingNeeded
+    reached = 0.0             # where the last step ended (lastSuccessfulTime after an early return)
+    next_event_time = math.inf   # the time event announced by the last fmi3UpdateDiscreteStates
+
+    @property
+    def has_event_mode(self) -> bool:
+        """The FMU declares hasEventMode (FMI 3.0 co-simulation)."""
+        cs = getattr(self.model_description, "coSimulation", None)
+        return self.interface == "co-simulation" and self.is_fmi3 and bool(getattr(cs, "hasEventMode", False))
+
+    def use_event_mode(self, early_return: bool) -> None:
+        """Instantiate with eventModeUsed = true (and earlyReturnAllowed = early_return); before instantiate."""
+        if not self.has_event_mode:
+            why = ("it is FMI 2.0" if not self.is_fmi3 else "it is not co-simulation" if self.interface != "co-simulation"
+                   else "its CoSimulation element declares hasEventMode = false")
+            raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                              f"hasEventMode = true; {str(self.path)!r} has no event mode ({why})")
+        self.event_mode, self.early_return = True, early_return
+
+    def _instantiate_arguments(self) -> dict:
+        return {"eventModeUsed": self.event_mode, "earlyReturnAllowed": self.early_return} if self.event_mode else {}
+
+    def _leave_initialization_event_mode(self) -> None:
+        """After fmi3ExitInitializationMode an FMU with eventModeUsed is in event mode: its event iteration at the
+        start time (on its own: the connected values are handed on after it), then step mode."""
+        if self.event_mode:
+            self.update_discrete_states()
+            self.enter_step_mode()
+
+    def event_stepper(self) -> Callable[[float, float], None]:
+        """do_step(t, h) through fmpy, keeping eventHandlingNeeded and where the step ended; a request to end the
+        run raises SimulationTerminated at that time."""
+        call = self._call
+
+        def step(t: float, h: float) -> None:
+            event, terminate, early, last = call("doStep", t, h, noSetFMUStatePriorToCurrentPoint=False)
+            self.event_pending = bool(event)
+            self.reached = float(last) if early else t + h
+            if terminate:
+                raise self._terminated(self.reached)
+        return step
+
+    def enter_event_mode(self) -> None:
+        self._call("enterEventMode")
+        self.event_pending = False
+
+    def update_discrete_states(self) -> bool:
+        """fmi3UpdateDiscreteStates until the FMU needs no further pass; True when it asks to end the run. Keeps
+        the next time event (next_event_time, inf when none)."""
+        for _ in range(MAX_EVENT_ITERATIONS):
+            again, terminate, _, _, defined, next_time = self._call("updateDiscreteStates")
+            if terminate or not again:
+                self.next_event_time = float(next_time) if defined else math.inf
+                return bool(terminate)
+        raise ComponentError(f"component {self.name!r}: fmi3UpdateDiscreteStates still asks for another pass "
+                             f"(discreteStatesNeedUpdate) after {MAX_EVENT_ITERATIONS}; FMU log: {self.log_tail()}",
+                             component=self.name)
+
+    def enter_step_mode(self) -> None:
+        self._call("enterStepMode")
