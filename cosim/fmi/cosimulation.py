@@ -154,13 +154,6 @@ class FMUComponent(EventMode, FastPaths, Component):
         else:
             self._call("enterInitializationMode")
 
-    def exit_initialization(self) -> None:
-        self._call("exitInitializationMode")
-        self._leave_initialization_event_mode()
-
-    def stepper(self) -> Any:
-        return self.event_stepper() if self.event_mode else super().stepper()
-
     def do_step(self, t: float, h: float) -> None:
         if self._fmu is None:
             raise ComponentError(f"component {self.name!r} is not instantiated", component=self.name)

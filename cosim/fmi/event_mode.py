@@ -41,16 +41,19 @@ class EventMode:
     def _instantiate_arguments(self) -> dict:
         return {"eventModeUsed": self.event_mode, "earlyReturnAllowed": self.early_return} if self.event_mode else {}
 
-    def _leave_initialization_event_mode(self) -> None:
-        """After fmi3ExitInitializationMode an FMU with eventModeUsed is in event mode: its event iteration at the
-        start time (on its own: the connected values are handed on after it), then step mode."""
+    def exit_initialization(self) -> None:
+        """fmi3ExitInitializationMode (fmi2...). An FMU with eventModeUsed is then in event mode: its event iteration
+        at the start time (on its own: the connected values are handed on after it), then step mode."""
+        self._call("exitInitializationMode")
         if self.event_mode:
             self.update_discrete_states()
             self.enter_step_mode()
 
-    def event_stepper(self) -> Callable[[float, float], None]:
-        """do_step(t, h) through fmpy, keeping eventHandlingNeeded and where the step ended; a request to end the
-        run raises SimulationTerminated at that time."""
+    def stepper(self) -> Callable[[float, float], None]:
+        """In event mode: do_step(t, h) through fmpy, keeping eventHandlingNeeded and where the step ended (a
+        request to end the run raises SimulationTerminated at that time); else the fast stepper."""
+        if not self.event_mode:
+            return super().stepper()
         call = self._call
 
         def step(t: float, h: float) -> None:

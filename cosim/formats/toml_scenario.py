@@ -267,12 +267,8 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
         if k in exp_values:
             _expect(exp_values[k], (int, float), f"{where}: [experiment] {k}", "a number of seconds")
             exp_values[k] = float(exp_values[k])
-    if "event_mode" in exp_table:
-        exp_values["event_mode"] = _expect(exp_table["event_mode"], bool, f"{where}: [experiment] event_mode",
-                                           "true or false")
-    if "strict_fixed_step" in exp_table:
-        exp_values["strict_fixed_step"] = _expect(exp_table["strict_fixed_step"], bool,
-                                                  f"{where}: [experiment] strict_fixed_step", "true or false")
+    exp_values.update({k: _expect(exp_table[k], bool, f"{where}: [experiment] {k}", "true or false")
+                       for k in ("strict_fixed_step", "event_mode", "native") if k in exp_table})
     if "coupling" in exp_table:
         exp_values["coupling"] = _coupling(exp_table["coupling"], f"{where}: [experiment.coupling]")
     if "step_control" in exp_table:
@@ -280,7 +276,6 @@ def _experiment_values(exp_table: dict, where: str, stop_time: float | None) -> 
     if "real_time" in exp_table:
         exp_values["real_time"] = float(_expect(exp_table["real_time"], (int, float), f"{where}: [experiment] real_time",
                                                 "a positive factor (1.0 = real time, 2.0 = twice as fast)"))
-    exp_values.update(_native(exp_table, where))
     if stop_time is not None:
         _check_stop_time(stop_time, exp_values.get("start", 0.0), exp_values.get("step"))
         exp_values["stop"] = float(stop_time)
@@ -317,12 +312,6 @@ def _step_control(table: Any, where: str) -> StepControl:
     control = StepControl(**values)
     control.check(f"{where} ")
     return control
-
-
-def _native(exp_table: dict, where: str) -> dict[str, bool]:
-    """[experiment] native = true | false: the native kernel where it can run (the default), or the Python step."""
-    return {"native": _expect(exp_table["native"], bool, f"{where}: [experiment] native", "true or false")} \
-        if "native" in exp_table else {}
 
 
 def _components(comps_table: Any, base_dir: Path, where: str) -> dict[str, ComponentSpec]:
