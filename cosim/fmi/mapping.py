@@ -113,6 +113,9 @@ class RenamedComponent(Component):
         """Scenario name -> the inner component's own name, for every variable."""
         return self.to_inner
 
+    def input_files(self) -> list:
+        return self.inner.input_files()
+
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]
 

@@ -430,6 +430,9 @@ class IsolatedFMUComponent(Component):
     def inner_names(self) -> Mapping[str, str]:
         return self._meta.inner_names()
 
+    def input_files(self) -> list:
+        return self._meta.input_files()
+
     def status_error(self, function: str, status: int) -> CosimError:
         """The hosted FMU's own error for `status` (a request to end the run, its log), made in the worker."""
         if self._proc is None or self._dead is not None:
