@@ -142,6 +142,7 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    events: bool = False             # rows just before and after each event (FMI 3.0 event mode)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
@@ -218,6 +219,7 @@ class Scenario:
                                   every=self.output.every, events=self.events, progress=progress, keep=keep,
                                   precision=self.output.precision)
             execution.algorithm.notes[:0] = self.notes
+            execution.algorithm.event_rows = execution.recorder if self.output.events else None
             return execution
         except BaseException:
             for comp in system.components:

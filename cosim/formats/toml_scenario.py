@@ -32,7 +32,7 @@ COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "in
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units", "event_mode")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
-OUTPUT_KEYS = ("csv", "variables", "every", "precision")
+OUTPUT_KEYS = ("csv", "variables", "every", "precision", "events")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
 
@@ -371,7 +371,8 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")
     return OutputSpec(csv=csv, variables=variables, every=every,
-                      precision=check_precision(out_table.get("precision", 12), f"{where}: [output] precision"))
+                      precision=check_precision(out_table.get("precision", 12), f"{where}: [output] precision"),
+                      events=_expect(out_table.get("events", False), bool, f"{where}: [output] events", "true or false"))
 
 
 def _events(raw_events: Any, where: str) -> list[Event]:

@@ -64,6 +64,7 @@ class FixedStepAlgorithm:
         self.failures: StepFailures | None = None
         self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
         self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
+        self.event_rows: Any = None                 # [output] events: the recorder that adds the rows at events
         self._configure_event_mode()
 
     # preparation -------------------------------------------------------------------------------------
@@ -191,6 +192,9 @@ class FixedStepAlgorithm:
         if any(getattr(c.component, "event_mode", False) for c in plan.components):
             self.events = self.step = EventStep(plan, self.failures, self)
             return
+        if self.event_rows is not None:
+            raise ConfigError("[output] events = true records the rows at FMI 3.0 events: it needs event mode "
+                              "([experiment] event_mode = true) and an FMU with hasEventMode")
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
         coupling = self.experiment.coupling
         if coupling is not None and coupling.iterate:

@@ -9,8 +9,9 @@ neighbours at the time it happens:
     rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e only;
   * at an event every event-mode FMU enters event mode; the master hands the connected values on and repeats
     fmi3UpdateDiscreteStates until the values no longer change (an event iteration), then fmi3EnterStepMode.
-The communication grid (the CSV's rows) stays as it is; `events` counts the events handled and `times` keeps
-their times for the run summary.
+The communication grid (the CSV's rows) stays as it is; with [output] events = true (algorithm.event_rows, the
+recorder) each event adds a row just before it and one just after (the grid's own row where it falls on the grid).
+`times` keeps the events' times for the run summary.
 """
 from __future__ import annotations
 
@@ -43,10 +44,12 @@ class EventStep:
         self.early = any(c.component.early_return for c in self.members)
         self.steps: list[float | None] = [None] * len(plan.components)
         self.times: list[float] = []
+        self.end = plan.t0
 
     def __call__(self, k: int) -> None:
         plan = self.plan
         t, end = plan.t0 + k * plan.h, plan.t0 + (k + 1) * plan.h
+        self.end = end
         for _ in range(MAX_PIECES):
             if t >= end - tolerance(end):
                 return
@@ -104,6 +107,9 @@ class EventStep:
     def _event(self, t: float) -> None:
         """The event iteration at t with every event-mode FMU in event mode; the buffers then hold its result."""
         members = [c.component for c in self.members]
+        rows = self.algorithm.event_rows
+        if rows is not None:
+            rows.record_at(t)
         for comp in members:
             comp.enter_event_mode()
         transfer = self.algorithm._transfer
@@ -125,6 +131,8 @@ class EventStep:
         for c in self.plan.components:
             for r in c.reads:
                 r.fetch()
+        if rows is not None and t < self.end - tolerance(self.end):
+            rows.record_at(t)
         self.times.append(t)
 
     def note(self) -> str:

@@ -136,3 +136,42 @@ def test_bad_event_mode_settings_are_refused(build_test_fmu, tmp_path, capsys, t
                     f"{extra['components.c']}")
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
     assert message in capsys.readouterr().err
+
+
+def test_output_events_adds_the_rows_just_before_and_after_each_event(fmus, tmp_path):
+    text = switch_scenario(fmus, 0.1, "gauss-seidel", True) + "[output]\nevents = true\n"
+    frame, _ = run(tmp_path, textwrap.dedent(text))
+    times = list(frame["time"])
+    assert times == pytest.approx([0.0, 0.1, 0.2, 0.3, T_SWITCH, T_SWITCH, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0])
+    before, after = frame.iloc[4], frame.iloc[5]
+    assert (before["src.y"], before["use.changes"], after["src.y"], after["use.changes"]) == (1, 0, 3, 1)
+    assert before["use.x"] == after["use.x"] == pytest.approx(T_SWITCH, abs=1e-12)
+
+
+def test_ball_event_rows_are_at_the_exact_bounce_times(fmus, tmp_path):
+    """At a 0.5 s step the CSV still has every bounce: a row before (falling, h = 0) and one after (rising)."""
+    frame, _ = run(tmp_path, f"""
+        [experiment]
+        stop = 3.0
+        step = 0.5
+        event_mode = true
+        [components.ball]
+        fmu = "{fmus['ball_cs']}"
+        [output]
+        events = true
+        """)
+    grid = [0.5 * k for k in range(7)]
+    rows = frame[[not any(abs(t - g) < 1e-12 for g in grid) for t in frame["time"]]]
+    assert list(rows["time"]) == pytest.approx([t for tb in exact_bounces() for t in (tb, tb)], abs=1e-9)
+    assert all(rows["ball.h"].abs() < 1e-9)
+    falling, rising = rows.iloc[0::2], rows.iloc[1::2]
+    assert all(falling["ball.v"] < 0) and all(rising["ball.v"] >= 0)
+    assert list(rising["ball.bounces"]) == list(range(1, 12))
+
+
+def test_output_events_without_event_mode_is_refused(build_test_fmu, tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.1\n[components.c]\nfmu = "{build_test_fmu("counter", "3.0")}"\n'
+                    "[output]\nevents = true\n")
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
+    assert "[output] events = true records the rows at FMI 3.0 events: it needs event mode" in capsys.readouterr().err
