@@ -14,21 +14,18 @@ from typing import Any
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
-from cosim.fmi import archive, pythonfmu_teardown
+from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
 
-_variables = read_variables   # the name tests import
-
 
 class FMUComponent(EventMode, FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
-    Parameters and start values given at construction are applied before initialisation.
-    Every resource (extracted folder, library, instance) is released by ``free``.
-    """
+    Parameters and start values given at construction are applied before initialisation; every resource
+    (extracted folder, library, instance) is released by ``free``."""
 
     interface = "co-simulation"
 
@@ -105,6 +102,9 @@ class FMUComponent(EventMode, FastPaths, Component):
                     if Path(self._unzipdir, "binaries").is_dir() else []
                 raise FMUError(f"component {self.name!r}: cannot load the binary of {str(self.path)!r} for this "
                                f"platform ({exc}); the FMU has binaries for: {', '.join(binaries) or 'none'}") from None
+            self.call_log = call_log.active()
+            if self.call_log is not None:
+                self.call_log.watch(self._fmu, self.name)
             self._instantiate_instance()
         except BaseException:
             self.free()
@@ -329,7 +329,7 @@ class FMUComponent(EventMode, FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
@@ -360,11 +360,11 @@ class FMUComponent(EventMode, FastPaths, Component):
             time = None
         return self._terminated(time)
 
-    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        return self._status_error(function, status)
-
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}
+
+    def input_files(self) -> list:
+        return [self.path]
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)
