@@ -143,6 +143,7 @@ class OutputSpec:
     every: int = 1
     precision: int = 12
     fmi_log: bool = False            # write every FMI call to <csv>.fmi.log (cosim.fmi.call_log)
+    events: bool = False             # rows just before and after each event (FMI 3.0 event mode)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
@@ -219,6 +220,7 @@ class Scenario:
                                   every=self.output.every, events=self.events, progress=progress, keep=keep,
                                   precision=self.output.precision)
             execution.algorithm.notes[:0] = self.notes
+            execution.algorithm.event_rows = execution.recorder if self.output.events else None
             return execution
         except BaseException:
             for comp in system.components:

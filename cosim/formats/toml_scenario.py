@@ -31,7 +31,7 @@ COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "in
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
                   "source", "columns", "time_column", "interpolation", "repeat", "units", "event_mode")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
-OUTPUT_KEYS = ("csv", "variables", "every", "precision", "fmi_log")
+OUTPUT_KEYS = ("csv", "variables", "every", "precision", "fmi_log", "events")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
 CONNECTION_KEYS = ("from", "to", "gain", "offset")
 
@@ -369,9 +369,10 @@ def _output(table: Any, base_dir: Path, where: str) -> OutputSpec:
     every = _expect(out_table.get("every", 1), int, f"{where}: [output] every", "a whole number >= 1")
     if every < 1:
         raise ConfigError(f"{where}: [output] every must be >= 1, not {every!r}")
-    fmi_log = _expect(out_table.get("fmi_log", False), bool, f"{where}: [output] fmi_log", "true or false")
+    fmi_log, events = (_expect(out_table.get(k, False), bool, f"{where}: [output] {k}", "true or false")
+                       for k in ("fmi_log", "events"))
     precision = check_precision(out_table.get("precision", 12), f"{where}: [output] precision")
-    return OutputSpec(csv=csv, variables=variables, every=every, precision=precision, fmi_log=fmi_log)
+    return OutputSpec(csv=csv, variables=variables, every=every, precision=precision, fmi_log=fmi_log, events=events)
 
 
 def _events(raw_events: Any, where: str) -> list[Event]:
