@@ -385,9 +385,6 @@ PROBES_ALLOWED = {
     "cosim/core/interrupts.py: getattr(obj, 'name', None)": "a frame walk: any object with a name and a do_step "
                                                             "(a PythonFMU slave too), not only components",
     "cosim/core/interrupts.py: hasattr(obj, 'do_step')": "the same frame walk",
-    # cosim/master is being rewritten (issue 26, parts A and B): these become declared members after that lands
-    "cosim/master/execution.py: hasattr(c, 'integration_note')": "to be declared on Component",
-    "cosim/master/step_control.py: getattr(c.component, 'limit_tolerance', None)": "to be declared on Component",
 }
 
 

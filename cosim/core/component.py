@@ -212,6 +212,16 @@ class Component(ABC):
         """A note for the user after the run (such as how many warnings the component logged), or None."""
         return None
 
+    @property
+    def integration_note(self) -> str | None:
+        """How the component integrates its own equations, for the run's notes (model exchange), or None."""
+        return None
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        """Step control at `tolerance`: tighten the component's own integrator below it, so the controller's
+        estimate sees the coupling error; whether the component has one (model exchange). Default: none."""
+        return False
+
     def log_tail(self) -> str:
         """The last lines the component logged, for an error message ("" if none)."""
         return ""

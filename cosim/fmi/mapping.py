@@ -116,6 +116,13 @@ class RenamedComponent(Component):
     def input_files(self) -> list:
         return self.inner.input_files()
 
+    @property
+    def integration_note(self) -> str | None:
+        return self.inner.integration_note
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        return self.inner.limit_tolerance(tolerance)
+
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]
 

@@ -183,7 +183,7 @@ class MEComponent(FMUComponent):
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
                                               event_tolerance=self.event_tolerance, **common)
 
-    def limit_tolerance(self, tolerance: float) -> None:
+    def limit_tolerance(self, tolerance: float) -> bool:
         """Step control at `tolerance`: integrate at least STEP_CONTROL_RATIO times tighter, so the controller's
         estimate sees the coupling error, not the integrator's own."""
         rtol = min(self.rtol, STEP_CONTROL_RATIO * tolerance)
@@ -192,6 +192,7 @@ class MEComponent(FMUComponent):
             self.rtol = rtol
             if self.integrator is not None:
                 self._make_integrator()
+        return True
 
     def stepper(self) -> Any:
         return self.do_step

@@ -168,7 +168,7 @@ class Execution:
                 self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
                 if self._native is not None:
                     self._native.check = self._limit.check
-            alg.notes.extend(c.integration_note for c in self.system.components if hasattr(c, "integration_note"))
+            alg.notes.extend(filter(None, (c.integration_note for c in self.system.components)))
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""

@@ -75,9 +75,7 @@ class VariableStepLoop:
         self._refuse(plan)
         self.held_me: list[str] = []   # model exchange with held inputs: steps of about tolerance / |dy/dt|
         for c in plan.components:   # model exchange: the integrator's own error far below the estimate's
-            limit = getattr(c.component, "limit_tolerance", None)
-            if limit is not None:
-                limit(control.tolerance)
+            if c.component.limit_tolerance(control.tolerance):
                 if any(not isinstance(m, LinearMove) for w in c.writes for m in w.moves):
                     self.held_me.append(c.name)
         self.checkpoint = Checkpoint(plan)

@@ -433,6 +433,11 @@ class IsolatedFMUComponent(Component):
     def input_files(self) -> list:
         return self._meta.input_files()
 
+    integration_note = None   # a co-simulation FMU: no integrator of the master's
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        return False
+
     def status_error(self, function: str, status: int) -> CosimError:
         """The hosted FMU's own error for `status` (a request to end the run, its log), made in the worker."""
         if self._proc is None or self._dead is not None:
