@@ -10,7 +10,7 @@ call op (Flush, Step, Fetch) carries the status handling of the component that m
 error for an FMI status > 1 of a fast call), so a wrapped component fails alike on every executor.
 
 To add an op: a dataclass here, the ops of a component that use it (ComponentPlan.ops), its run in step.py
-(RUN), its lines in compiled_step.py (_Code.lines) and its kernel row in native/tables.py (Operations).
+(RUN), its lines in compiled_step.py (StepCode.lines) and its kernel row in native/tables.py (Operations).
 """
 from __future__ import annotations
 
