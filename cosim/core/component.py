@@ -94,6 +94,13 @@ class Component(ABC):
 
     Fast paths: reader, writer and stepper may return a FastFunction (a Python callable with the C call
     that does the same, see FastCall), which the compiled step calls directly.
+
+    Parameters
+    ----------
+    A subclass sets, before the master uses it:
+    name: the component's name in the system (`name.variable` in connections and CSV columns).
+    capabilities: what it can do (Capabilities: state save/restore, input interpolation, ...); default none.
+    model_description: fmpy's ModelDescription for an FMU, else None.
     """
 
     name: str
@@ -212,6 +219,11 @@ class Component(ABC):
     def inner_names(self) -> Mapping[str, str]:
         """Each variable's name inside the component (an FMU renamed by a map differs from its scenario name)."""
         return {n: n for n in self.variables}
+
+    def input_files(self) -> list:
+        """The files the component reads besides its class's module (paths, relative ones to the scenario file):
+        part of a sweep's cache fingerprint, so a changed table reruns the cases. An FMU: its .fmu file."""
+        return []
 
     # helpers ------------------------------------------------------------------------------------
     def variable(self, name: str) -> Variable:
