@@ -448,3 +448,21 @@ def test_the_dotted_module_names_in_the_docs_exist():
                 if rest and not re.search(rf"\b{re.escape(rest[0])}\b", MODULES[".".join(parts[:k])].read_text()):
                     missing.append(f"{doc.relative_to(ROOT)}:{i}: {name}")
     assert not missing, "names in the docs that their module does not hold:\n" + "\n".join(missing)
+
+
+@pytest.mark.parametrize("name", ["cosim.master.simulation:simulate", "cosim.studies.sweep:run_sweep",
+                                  "cosim.core.component:Component"])
+def test_the_public_entry_points_document_every_parameter(name):
+    """A "Parameters" section that names each parameter of the signature (for Component: what a subclass sets)."""
+    import importlib
+    import inspect
+
+    module, _, attr = name.partition(":")
+    obj = getattr(importlib.import_module(module), attr)
+    doc = inspect.getdoc(obj) or ""
+    assert "Parameters\n----------" in doc, f"{name}: no Parameters section"
+    section = doc.split("Parameters\n----------", 1)[1]
+    names = (["name", "capabilities", "model_description"] if inspect.isclass(obj) else
+             [p for p in inspect.signature(obj).parameters])
+    missing = [n for n in names if not re.search(rf"(^|[\s,]){n}[,:]", section, re.M)]
+    assert not missing, f"{name}: parameters not documented: {missing}"

@@ -167,7 +167,19 @@ def _csv_target(csv: str | Path | bool | None) -> str | Path | None | bool:
 
 def simulate(system: System, start: float = 0.0, stop: float = 1.0, step: float = 1e-3,
              algorithm: str = "gauss-seidel", record: Sequence[str] | None = None, **options):
-    """Run the system and return the recorded signals as a pandas DataFrame (see Execution for the options)."""
+    """Run the system and return the recorded signals as a pandas DataFrame (one column per recorded signal
+    after `time`, one row per recorded step), as fmpy.simulate_fmu does for one FMU.
+
+    Parameters
+    ----------
+    system: the components and connections (cosim.core.system.System).
+    start, stop, step: the experiment's start and stop time and its base communication step, s.
+    algorithm: "gauss-seidel" or "jacobi".
+    record: the signals to record ("component.variable" names or shell patterns); None: every output.
+    options: the experiment's other settings (input_approximation, strict_fixed_step, coupling, step_control,
+        real_time; see cosim.core.experiment.Experiment), the rest go to Execution (csv, every, events,
+        observers, manipulators, progress, precision, debug, ...).
+    """
     exp = Experiment(start=start, stop=stop, step=step, algorithm=algorithm,
                      input_approximation=options.pop("input_approximation", "zoh"),
                      strict_fixed_step=options.pop("strict_fixed_step", False),
