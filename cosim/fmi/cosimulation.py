@@ -18,7 +18,8 @@ from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
+                                         unsupported_interface)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
@@ -62,6 +63,7 @@ class FMUComponent(EventMode, FastPaths, Component):
         self._interface = iface
         self.capabilities = capabilities(md, self.interface)
         self._variables = read_variables(md, self.is_fmi3)
+        read_clocks(self.path, self._variables)
         self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()

@@ -70,9 +70,13 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
                       description=sv.description or "", min=_start_value(sv.min, type_) if bounds else None,
                       max=_start_value(sv.max, type_) if bounds else None,
                       items=_items(sv) if kind == "enumeration" else ())
+        extra = {"fmi_type": sv.type, "initial": sv.initial}
+        if kind == "clock":
+            extra["interval_variability"] = sv.intervalVariability
+        if getattr(sv, "clocks", None):
+            extra["clocks"] = [c.name for c in sv.clocks]
         if not (is_fmi3 and sv.dimensions):
-            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
-                                    extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
+            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_), extra=extra, **common)
             continue
         shape = _shape(sv, by_vr, sizes)
         indices = list(itertools.product(*(range(n) for n in shape)))
@@ -85,6 +89,23 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
                                  extra={"fmi_type": sv.type, "initial": sv.initial, "element": k,
                                         "size": len(indices)}, **common)
     return out
+
+
+def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
+    """Each Clock's intervalDecimal, shiftDecimal and priority into its extra (read from the XML: fmpy reads only
+    intervalVariability)."""
+    clocks = {v.vr: v for v in variables.values() if v.kind == "clock"}
+    if not clocks:
+        return
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    for element in root.iter("Clock"):
+        var = clocks.get(int(element.get("valueReference", -1)))
+        if var is not None:
+            for key, name, kind in (("interval", "intervalDecimal", float), ("shift", "shiftDecimal", float),
+                                    ("priority", "priority", int)):
+                if element.get(name) is not None:
+                    var.extra[key] = kind(element.get(name))
 
 
 def interfaces(md: Any) -> list[str]:

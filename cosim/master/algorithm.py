@@ -20,7 +20,7 @@ from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
-from cosim.master.events import EventStep
+from cosim.master.events import EventStep, clocks_note
 from cosim.master.failures import StepFailures, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
@@ -69,12 +69,18 @@ class FixedStepAlgorithm:
 
     # preparation -------------------------------------------------------------------------------------
     def _configure_event_mode(self) -> None:
-        """Before instantiation: which FMUs run in FMI 3.0 event mode (a component's event_mode, else [experiment]
-        event_mode for every FMU that has one), and whether they may return early: only where every other
-        component can be rolled back to the start of the step (canGetAndSetFMUState)."""
+        """Before instantiation: input clocks refused (none is ticked), and which FMUs run in FMI 3.0 event mode (a
+        component's event_mode, else [experiment] event_mode for every FMU that has one), and whether they may
+        return early: only where every other component can be rolled back to the start of the step
+        (canGetAndSetFMUState)."""
         wanted = []
         for name, member in self.system.members.items():
             comp = member.component
+            if comp.model_description is not None:   # an FMU: Python components declare no clock semantics
+                refusal, note = clocks_note(name, comp.variables)
+                if refusal:
+                    raise ConfigError(refusal)
+                self.notes += [note] if note else []
             if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
                                      getattr(comp, "has_event_mode", False)):
                 if not hasattr(comp, "use_event_mode"):

@@ -16,16 +16,34 @@ recorder) each event adds a row just before it and one just after (the grid's ow
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.variables import Variable
 from cosim.master.failures import StepFailures
 from cosim.master.plan import StepPlan
 from cosim.master.step import run_ops
 
 MAX_PASSES = 100       # event iterations at one instant
 MAX_PIECES = 10000     # pieces of one base step (events that never stop: a Zeno model)
+
+
+def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | None, str | None]:
+    """(refusal, note) for an FMU's clocks: the master ticks no clock, so an FMU with an input clock is refused
+    (what that clock activates, clocked variables and model partitions, would never run); output clocks are only
+    not read (what they mark still happens inside the FMU)."""
+    def described(clocks: list[Variable]) -> str:
+        return "; ".join(f"{v.name} (intervalVariability {v.extra.get('interval_variability')}"
+                         + (f", interval {v.extra['interval']:g} s" if "interval" in v.extra else "") + ")"
+                         for v in clocks)
+    inputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "input"]
+    outputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "output"]
+    refusal = (f"component {name!r} has input clocks: {described(inputs)}. Clocks are not supported by this master: "
+               "it would never tick them, so what they activate (clocked variables, model partitions) would never "
+               "run" if inputs else None)
+    note = (f"{name}: output clocks not read (clocks are not supported): {described(outputs)}" if outputs else None)
+    return refusal, note
 
 
 def tolerance(t: float) -> float:
