@@ -57,6 +57,10 @@ class EventStep:
     def __init__(self, plan: StepPlan, failures: StepFailures, algorithm: Any) -> None:
         if any(c.multiplier != 1 for c in plan.components):
             raise ConfigError("event_mode = true runs every component at the base step: step_multiplier must be 1")
+        if plan.linear_moves:   # their input derivatives are made for whole steps, not for pieces between events
+            names = sorted({plan.components[m.comp].name for m in plan.linear_moves})
+            raise ConfigError(f"event_mode = true steps in pieces between events, so input_approximation = 'linear' "
+                              f"({', '.join(names)}) would extrapolate over the wrong span: use 'zoh'")
         self.plan, self.failures, self.algorithm = plan, failures, algorithm
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)

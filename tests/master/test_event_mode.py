@@ -175,3 +175,24 @@ def test_output_events_without_event_mode_is_refused(build_test_fmu, tmp_path, c
                     "[output]\nevents = true\n")
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
     assert "[output] events = true records the rows at FMI 3.0 events: it needs event mode" in capsys.readouterr().err
+
+
+def test_linear_inputs_are_refused_with_event_mode(fmus, build_test_fmu, tmp_path, capsys):
+    path = tmp_path / "s.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 1.0
+        step = 0.1
+        event_mode = true
+        [components.src]
+        fmu = "{fmus['switch_source']}"
+        [components.i]
+        fmu = "{build_test_fmu('integrator', '2.0')}"
+        input_approximation = "linear"
+        [[connections]]
+        from = "src.y"
+        to = "i.u"
+        """))
+    assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
+    assert "input_approximation = 'linear' (i) would extrapolate over the wrong span: use 'zoh'" in \
+        capsys.readouterr().err
