@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from cosim.cli.options import (_not_an_input, _output_file, add_compiled, add_set, overrides, overrides_from, plural,
+from cosim.cli.options import (add_compiled, add_set, not_an_input, output_file, overrides, overrides_from, plural,
                                shown)
 
 
@@ -36,7 +36,7 @@ def cmd_export_ssp(args: argparse.Namespace) -> int:
     if args.python_fmus and compiled is None:
         compiled = False         # a PythonFMU runs its class in the importing tool: the plain one needs no numba there
     sc = load(args.scenario, overrides=overrides_from(args), compiled=compiled)
-    target = _not_an_input(_output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
+    target = not_an_input(output_file(args.output, suffix=".ssp"), sc.input_files(), suffix=".ssp")
     out = export_ssp(sc, target, parameter_values="ssv" if args.ssv else "inline",
                      python_fmus=args.python_fmus)
     print(f"wrote {shown(out)} ({plural(len(sc.components), 'component')}, "
@@ -51,7 +51,7 @@ def cmd_export_fmu(args: argparse.Namespace) -> int:
     from cosim.formats.fmu_export import export_component
 
     module = args.component.partition(":")[0]
-    target = _not_an_input(_output_file(args.output, suffix=".fmu"), [Path(module)] if module.endswith(".py") else [],
+    target = not_an_input(output_file(args.output, suffix=".fmu"), [Path(module)] if module.endswith(".py") else [],
                            suffix=".fmu")
     out = export_component(args.component, target,
                            parameters=overrides(args.set, "param=value"))

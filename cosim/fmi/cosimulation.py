@@ -14,12 +14,12 @@ from typing import Any
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
-from cosim.fmi import archive, pythonfmu_teardown
+from cosim.fmi import archive, call_log, pythonfmu_teardown
+from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
-
-_variables = read_variables   # the name tests import
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
+                                         unsupported_interface)
 
 
 _VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
@@ -37,12 +37,11 @@ def validation_problems(path: Path) -> list[str]:
     return _VALIDATED[key]
 
 
-class FMUComponent(FastPaths, Component):
+class FMUComponent(EventMode, FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
-    Parameters and start values given at construction are applied before initialisation.
-    Every resource (extracted folder, library, instance) is released by ``free``.
-    """
+    Parameters and start values given at construction are applied before initialisation; every resource
+    (extracted folder, library, instance) is released by ``free``."""
 
     interface = "co-simulation"
 
@@ -78,6 +77,7 @@ class FMUComponent(FastPaths, Component):
         self._interface = iface
         self.capabilities = capabilities(md, self.interface)
         self._variables = read_variables(md, self.is_fmi3)
+        read_clocks(self.path, self._variables)
         self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
@@ -118,6 +118,9 @@ class FMUComponent(FastPaths, Component):
                     if Path(self._unzipdir, "binaries").is_dir() else []
                 raise FMUError(f"component {self.name!r}: cannot load the binary of {str(self.path)!r} for this "
                                f"platform ({exc}); the FMU has binaries for: {', '.join(binaries) or 'none'}") from None
+            self.call_log = call_log.active()
+            if self.call_log is not None:
+                self.call_log.watch(self._fmu, self.name)
             self._instantiate_instance()
         except BaseException:
             self.free()
@@ -129,7 +132,7 @@ class FMUComponent(FastPaths, Component):
         if self.is_fmi3:
             log = fmi3_logger(self._logged)
             try:
-                self._fmu.instantiate(loggingOn=self._logging, logMessage=log)
+                self._fmu.instantiate(loggingOn=self._logging, logMessage=log, **self._instantiate_arguments())
             except Exception as exc:
                 raise FMUError(f"component {self.name!r}: fmi3InstantiateCoSimulation failed ({exc}); "
                                f"FMU log: {self.log_tail()}") from None
@@ -166,9 +169,6 @@ class FMUComponent(FastPaths, Component):
             self._call("enterInitializationMode", startTime=self._start_time, stopTime=self._stop_time)
         else:
             self._call("enterInitializationMode")
-
-    def exit_initialization(self) -> None:
-        self._call("exitInitializationMode")
 
     def do_step(self, t: float, h: float) -> None:
         if self._fmu is None:
@@ -345,7 +345,7 @@ class FMUComponent(FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
@@ -376,11 +376,11 @@ class FMUComponent(FastPaths, Component):
             time = None
         return self._terminated(time)
 
-    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        return self._status_error(function, status)
-
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}
+
+    def input_files(self) -> list:
+        return [self.path]
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)

@@ -113,6 +113,16 @@ class RenamedComponent(Component):
         """Scenario name -> the inner component's own name, for every variable."""
         return self.to_inner
 
+    def input_files(self) -> list:
+        return self.inner.input_files()
+
+    @property
+    def integration_note(self) -> str | None:
+        return self.inner.integration_note
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        return self.inner.limit_tolerance(tolerance)
+
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]
 

@@ -32,7 +32,7 @@ from cosim.master.recorder import Recorder
 from cosim.master.step_control import VariableStepLoop
 from cosim.master.timeout import RunTimeout, WallClockLimit
 
-__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
+__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout"]
 
 
 @dataclass
@@ -160,14 +160,15 @@ class Execution:
                 obs.start(self)
                 self._started.append(obs)
             python_only = ("[experiment.step_control]" if self.variable_steps is not None else
-                           "[experiment.coupling] iterate" if alg.iterated is not None else None)
+                           "[experiment.coupling] iterate" if alg.iterated is not None else
+                           "event mode" if alg.events is not None else None)
             if self.native and not self.debug and python_only:
                 alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
             elif self.native and not self.debug:
-                self._native = native_run(alg.step_plan, alg.failures, self.system, self.recorder, alg.notes)
+                self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
                 if self._native is not None:
                     self._native.check = self._limit.check
-            alg.notes.extend(c.integration_note for c in self.system.components if hasattr(c, "integration_note"))
+            alg.notes.extend(filter(None, (c.integration_note for c in self.system.components)))
 
     def run_steps(self, k_end: int) -> None:
         """Take the base steps self.k ... k_end - 1 (fewer if a component ends the run)."""
