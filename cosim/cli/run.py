@@ -198,11 +198,11 @@ def _summary(path: str, sc, execution, result, csv: Path) -> None:
     print(f"{Path(path).name}: {plural(len(execution.system.members), 'component')}, "
           f"{plural(len(execution.system.connections), 'connection')}, {exp.algorithm}, {step}, "
           f"{exp.start:g} .. {exp.stop:g} s")
-    print("  components: " + ", ".join(_variants(sc, execution)))
     speed = (f"{_factor(sim / result.wall_time)} real time" if result.wall_time >= 0.01
              else "too short to time")   # below 10 ms the factor is timer noise
     print(f"  {plural(result.steps, 'step')} in {result.wall_time:.2f} s wall ({speed})"
           f"; {plural(result.rows, 'row')} x {plural(len(execution.recorder.columns), 'column')} -> {shown(csv)}")
+    print("  components: " + ", ".join(_variants(sc, execution)))
     for note in _notes(sc, execution, result):
         print(f"  note: {note}")
 
