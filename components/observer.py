@@ -54,29 +54,34 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from cosim.core.python_component import PythonComponent
 
 from .hydraulics import component_coefficients, declare_hydraulic_parameters
 
 
+def zoh(n1: float, n3: float, tau: float, h: float) -> tuple[float, float, float, float, float, float]:
+    """The entries (p11, p12, p22, g11, g12, g21) of the exact zero-order-hold discretisation of Eq 16 over h, in
+    closed form (p21 = g22 = 0). With a = -n3, b = -1/tau:
+
+        Phi   = [[e^(a h), n1 D], [0, e^(b h)]],  D = (e^(a h) - e^(b h))/(a - b) = e^(b h) int_0^h e^((a - b) s) ds
+        Gamma = S B,  S = int_0^h e^(A s) ds = [[S11, n1 (D - S11)/b], [0, S22]],  B = [[0, 1], [1/tau, 0]]
+
+    No division by a - b or a: valid where the eigenvalues meet and without leakage, exact to 1e-16 (scipy's
+    expm loses up to 1e-12 where they nearly meet). The compiled observer runs this same function through numba,
+    so both give the same bits."""
+    a, b = -n3, -1.0 / tau
+    ea, eb = math.exp(a * h), math.exp(b * h)
+    d = eb * (h if a == b else math.expm1((a - b) * h) / (a - b))
+    s11 = h if a == 0.0 else math.expm1(a * h) / a
+    s22 = h if b == 0.0 else math.expm1(b * h) / b
+    return ea, n1 * d, eb, n1 * (d - s11) / b / tau, s11, s22 / tau
+
+
 def discretise(n1: float, n3: float, tau: float, h: float) -> tuple[tuple, tuple]:
-    """Exact zero-order-hold discretisation of z' = A z + B w, z = [F, x_v], w = [k_s u, xc_dot*(-n2) + n4].
-
-    Returns (Phi, Gamma) as nested tuples of floats: z(k) = Phi z(k-1) + Gamma w.
-    """
-    from scipy.linalg import expm    # here: validating or inspecting a scenario with an observer loads no SciPy
-
-    A = np.array([[-n3, n1], [0.0, -1.0 / tau]])
-    B = np.array([[0.0, 1.0], [1.0 / tau, 0.0]])
-    M = np.zeros((4, 4))
-    M[:2, :2] = A * h
-    M[:2, 2:] = B * h
-    E = expm(M)
-    Phi = E[:2, :2]
-    Gam = E[:2, 2:]
-    return tuple(map(tuple, Phi.tolist())), tuple(map(tuple, Gam.tolist()))
+    """(Phi, Gamma) of zoh() as nested tuples: z(k) = Phi z(k-1) + Gamma w, z = [F, x_v], w = [k_s u, n4 - n2
+    xc_dot]."""
+    p11, p12, p22, g11, g12, g21 = zoh(n1, n3, tau, h)
+    return ((p11, p12), (0.0, p22)), ((g11, g12), (g21, 0.0))
 
 
 class SlidingModeObserver(PythonComponent):

@@ -380,7 +380,6 @@ def _probes(path: Path, members: set[str]) -> list[tuple[int, str]]:
 MEMBERS = _component_members()
 # Probes allowed for now, each with the reason and the change that removes it.
 PROBES_ALLOWED = {
-    "cosim/studies/worker.py: vars(cls)": "the MRO probe for reset; Component.can_reset (helper fastpath) replaces it",
     "cosim/fmi/isolation/worker.py: getattr(exc, 'time', None)": "an exception's time, not a component's member",
     "cosim/core/interrupts.py: getattr(obj, 'name', None)": "a frame walk: any object with a name and a do_step "
                                                             "(a PythonFMU slave too), not only components",

@@ -4,16 +4,9 @@ The same predictor-corrector as components.observer.SlidingModeObserver (its doc
 prediction with the exact zero-order-hold discretisation of Eq 16 over the step h, correction with the newest
 measurement y(t) (optionally friction-compensated, Eq 12), and the optional lumped-disturbance state d_hat.
 
-One difference in how the numbers are made: the discretisation (Phi, Gamma) is computed inside the compiled step
-when h changes, in closed form, where the Python observer calls scipy's expm. With a = -n3, b = -1/tau:
-
-    Phi   = [[e^(a h), n1 D], [0, e^(b h)]],  D = (e^(a h) - e^(b h))/(a - b) = e^(b h) int_0^h e^((a - b) s) ds
-    Gamma = S B,  S = int_0^h e^(A s) ds = (Phi - I) A^-1 = [[S11, n1 (D - S11)/b], [0, S22]],
-            S11 = int_0^h e^(a s) ds,  S22 = int_0^h e^(b s) ds,  B = [[0, 1], [1/tau, 0]]
-
-(no division by a - b or a: valid when the eigenvalues meet and without leakage). It agrees with expm to a few
-units in the last place (tests/app/test_compiled_components.py), so the compiled observer equals the Python one
-to about 1e-15 relative, not byte for byte.
+The discretisation (Phi, Gamma) is computed inside the compiled step when h changes, by the Python observer's own
+closed form (components.observer.zoh, compiled by numba here), so the compiled observer gives the Python one's
+numbers byte for byte.
 """
 from __future__ import annotations
 
@@ -23,7 +16,7 @@ import numpy as np
 from numba import carray, cfunc, njit
 
 from components.hydraulics import component_coefficients
-from components.observer import SlidingModeObserver
+from components.observer import SlidingModeObserver, zoh
 
 from .base import STEP_SIGNATURE, CompiledComponent
 
@@ -34,22 +27,13 @@ F_MEAS, U, XC_DOT = range(3)                      # inputs
 F_HAT, XV_HAT, D_HAT, F_TILDE = range(4)          # outputs
 
 
-@njit(cache=True)
-def _integral(x, h):
-    """int_0^h e^(x s) ds."""
-    return h if x == 0.0 else math.expm1(x * h) / x
+_zoh = njit(cache=True)(zoh)
 
 
 @njit(cache=True)
 def discretise(s, h):
     """Phi, Gamma of the nominal model (Eq 16) and the correction gains for the step h, into the state."""
-    n1, a, b = s[N1], -s[N3], -1.0 / s[TAU]
-    ea, eb = math.exp(a * h), math.exp(b * h)
-    d = eb * _integral(a - b, h)                 # (e^(a h) - e^(b h)) / (a - b), also for a = b
-    s11, s22 = _integral(a, h), _integral(b, h)
-    s12 = n1 * (d - s11) / b
-    s[P11], s[P12], s[P22] = ea, n1 * d, eb
-    s[G11], s[G12], s[G21] = s12 / s[TAU], s11, s22 / s[TAU]
+    s[P11], s[P12], s[P22], s[G11], s[G12], s[G21] = _zoh(s[N1], s[N3], s[TAU], h)
     s[HE1], s[HE2], s[HK1], s[HK2], s[HE3] = h * s[EPS1], h * s[EPS2], h * s[K1], h * s[K2], h * s[EPS3]
     s[H_CONF] = h
 

@@ -23,6 +23,7 @@ class PythonComponent(Component):
     """
 
     capabilities = Capabilities(can_get_set_state=True)
+    _reset_point: Any = None       # get_state() right after instantiate: what reset() restores
 
     def __init__(self, name: str) -> None:
         self.name = name
@@ -79,7 +80,7 @@ class PythonComponent(Component):
 
     @property
     def can_reset(self) -> bool:
-        return getattr(self, "_reset_point", None) is not None
+        return self._reset_point is not None
 
     def reset(self) -> None:
         if not self.can_reset:

@@ -19,22 +19,7 @@ from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
-                                         unsupported_interface)
-
-
-_VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
-
-
-def validation_problems(path: Path) -> list[str]:
-    """fmpy's validation of the FMU at `path`, made once per process for a file unchanged since: it parses every
-    variable name with a grammar (0.1 s for a plant FMU, most of the cost of building the paper's loop, which a
-    report or a sweep's checks build hundreds of times)."""
-    from fmpy.validation import validate_fmu
-
-    key = archive.identity(path)
-    if key not in _VALIDATED:
-        _VALIDATED[key] = [str(p) for p in validate_fmu(str(path))]
-    return _VALIDATED[key]
+                                         unsupported_interface, validation_problems)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
@@ -44,6 +29,7 @@ class FMUComponent(EventMode, FastPaths, Component):
     (extracted folder, library, instance) is released by ``free``."""
 
     interface = "co-simulation"
+    can_reset = True           # fmi2Reset and fmi3Reset are in every FMU's API; one that fails is built again
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False) -> None:
@@ -401,10 +387,6 @@ class FMUComponent(EventMode, FastPaths, Component):
     def free_state(self, state: Any) -> None:
         if self.can_get_set_state and state is not None:
             self._call("freeFMUState" if self.is_fmi3 else "freeFMUstate", state)
-
-    @property
-    def can_reset(self) -> bool:
-        return True            # fmi2Reset and fmi3Reset are in every FMU's API; one that fails is built again
 
     def reset(self) -> None:
         """Return to the state after instantiation (fmi2Reset / fmi3Reset): start values from the model

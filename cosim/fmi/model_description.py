@@ -16,6 +16,7 @@ from typing import Any
 
 from cosim.core.component import Capabilities
 from cosim.core.variables import TYPES, Variable, type_name
+from cosim.fmi import archive
 
 
 def _start_value(raw: Any, type_: str) -> Any:
@@ -154,3 +155,18 @@ def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
                 low = float(element.get("min")) if low is None and element.get("min") else low
                 high = float(element.get("max")) if high is None and element.get("max") else high
     return max(0.0, low if low is not None else 0.0), high if high is not None else math.inf
+
+
+_VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
+
+
+def validation_problems(path: Path) -> list[str]:
+    """fmpy's validation of the FMU at `path`, made once per process for a file unchanged since: it parses every
+    variable name with a grammar (0.1 s for a plant FMU, most of the cost of building the paper's loop, which a
+    report or a sweep's checks build hundreds of times)."""
+    from fmpy.validation import validate_fmu
+
+    key = archive.identity(path)
+    if key not in _VALIDATED:
+        _VALIDATED[key] = [str(p) for p in validate_fmu(str(path))]
+    return _VALIDATED[key]

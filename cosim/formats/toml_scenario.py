@@ -19,14 +19,13 @@ from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_interface, check_stop_time
 from cosim.formats.scenario import isolate_if_possible
-from cosim.formats.variants import choose_variants
+from cosim.formats.variants import choose_variants, compiled_key
 from cosim.master.manipulators import Event
 from cosim.master.recorder import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
-EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",
-                   "strict_fixed_step", "coupling", "step_control", "real_time", "native", "event_mode",
-                   "compiled_components")
+EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate", "strict_fixed_step",
+                   "coupling", "step_control", "real_time", "native", "event_mode", "compiled_components")
 COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_nonconvergence")
 STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
@@ -108,10 +107,10 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          map={**merged.get("map", {}), **(parse_map(table["map"], where) if "map" in table else {})},
                          solver=dict(_expect(merged.get("solver", {}), dict, f"{where}: solver",
                                              "a table { method = \"LSODA\", rtol = 1e-6 }")),
-                         isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where),
-                         source=source, source_options=_source_options(merged, where),
-                         base_dir=fmu_dir if fmu is not None else cls_dir, where=where, configs=configs,
-                         compiled=_compiled(merged, cls, where))
+                         isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where), source=source,
+                         source_options=_source_options(merged, where), configs=configs, where=where,
+                         base_dir=fmu_dir if fmu is not None else cls_dir,
+                         compiled=compiled_key(merged.get("compiled"), cls is not None, f"{where}: compiled"))
 
 
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,
@@ -161,18 +160,6 @@ def _isolate(merged: dict, fmu: Any, where: str) -> bool | None:
     if value and fmu is None:
         raise ConfigError(f"{where}: isolate = true runs an FMU in its own process; Python components "
                           "('class') always run in the master process")
-    return value
-
-
-def _compiled(merged: dict, cls: Any, where: str) -> bool | None:
-    """A component's `compiled = true | false`: the variant of its Python class (cosim.formats.variants)."""
-    value = merged.get("compiled")
-    if value is None:
-        return None
-    _expect(value, bool, f"{where}: compiled", "true or false")
-    if cls is None:
-        raise ConfigError(f"{where}: compiled chooses the variant of a Python component ('class'); an FMU or a data "
-                          "source has none")
     return value
 
 
@@ -241,11 +228,9 @@ def load_toml(path: str | Path, overrides: dict[str, Any] | None = None,
               stop_time: float | None = None, isolate: bool | None = None, compiled: bool | None = None) -> Scenario:
     """Parse and check a TOML scenario file; `overrides` maps 'component.variable' to a value.
 
-    `isolate` = True runs every FMU in its own worker process (the CLI's --isolate-all), whatever the
-    file says; None leaves it to ``isolate`` in [experiment] and in each component's table. `compiled` = True or
-    False picks that variant of every Python component that has one, whatever the file says; None leaves it to
-    ``compiled_components`` in [experiment] and ``compiled`` in each component's table (cosim.formats.variants).
-    """
+    `isolate` = True runs every FMU in its own worker process (the CLI's --isolate-all), whatever the file says;
+    None leaves it to ``isolate`` in [experiment] and in each component's table; `compiled` likewise (the variant of
+    every Python component, cosim.formats.variants)."""
     path = Path(path)
     data = read_toml(path)
     where = str(path)
@@ -254,8 +239,8 @@ def load_toml(path: str | Path, overrides: dict[str, Any] | None = None,
     exp_values = _experiment_values(exp_table, where, stop_time)
     order = _expect(exp_table.get("order", []), list, f"{where}: [experiment] order", "a list of component names")
     components = _components(data.get("components"), path.parent, where)
-    choose_variants(components, _expect(exp_table.get("compiled_components"), (bool, type(None)),
-                                        f"{where}: [experiment] compiled_components", "true or false"), compiled)
+    choose_variants(components, compiled_key(exp_table.get("compiled_components"), True,
+                                             f"{where}: [experiment] compiled_components"), compiled)
     isolation_notes = _isolation(components, exp_table, isolate, where)
     for name in order:
         if not isinstance(name, str) or name not in components:

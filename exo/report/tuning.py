@@ -91,8 +91,8 @@ def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
             extremes = {f"{m}_{k}": f"{m}(col({sig!r}))" for k, sig in enumerate(S.validity) if sig in recorded
                         for m in ("min", "max")}
             sweep = Sweep(S.scenario(case, ctrl), grid=grid, fixed=best, metrics={**metrics, **extremes},
-                          window=S.window,
-                          stop_time=S.stop, compiled=S.compiled, where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
+                          window=S.window, stop_time=S.stop, compiled=S.compiled,
+                          where=f"{S.path}: tuned comparison {case['name']}/{ctrl}")
             out[(case["name"], ctrl)] = run_sweep(sweep, out_dir / "tuning" / "judged",
                                                   workers=S.workers if grid else 1, scheduler=scheduler)
     return out

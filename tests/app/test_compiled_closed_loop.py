@@ -1,10 +1,10 @@
 """The paper's closed loops run with the plain Python components and with the compiled ones (components/compiled/).
 
-- Everything compiled that has a compiled variant: every recorded signal agrees to 1e-9 of its largest magnitude.
-  They are not byte-identical because the compiled observer discretises its model in closed form (exact to 1e-16)
-  where the Python observer calls scipy's expm; the difference of a few units in the last place propagates.
-- Everything compiled but the observer: the arithmetic is the same, and so is every recorded value, byte for
-  byte (with the rig's noise, quantisation and friction compensation too).
+- Everything compiled that has a compiled variant: the arithmetic is the same (the observers share their closed-form
+  discretisation, components.observer.zoh), and so is every recorded value, byte for byte, over whole runs of the
+  pure-sgn loops, where a difference in the last place of one sum grows to tens of percent of the error's maximum.
+- Everything compiled but the observer: byte for byte too (with the rig's noise, quantisation and friction
+  compensation).
 - A loop of compiled components gives the same bytes through the master's compiled step (which calls their C
   step directly) and its interpreted step (which calls their Python do_step).
 """
@@ -40,20 +40,17 @@ def _compiled_classes(scenario) -> set[str]:
     return {n for n, s in scenario.components.items() if s.cls and ".compiled." in s.cls}
 
 
-@pytest.mark.parametrize("name", PAPER)
-def test_the_compiled_loop_agrees_with_the_python_loop_to_1e_9(name):
-    plain = run_scenario(_scenario(name), csv=False)
-    sc = compiled(_scenario(name))
-    assert _compiled_classes(sc) == {"sensor", "observer", "controller", "reference"}
+@pytest.mark.parametrize("name, stop", [(n, STOP) for n in PAPER] + [("rig_rbf_10hz", 3.0)])
+def test_the_compiled_loop_is_the_python_loop_byte_for_byte(name, stop):
+    plain = run_scenario(_scenario(name, stop), csv=False)
+    sc = compiled(_scenario(name, stop))
+    assert {"sensor", "observer", "controller", "reference"} <= _compiled_classes(sc)
     fast = run_scenario(sc, csv=False)
-    assert list(fast.columns) == list(plain.columns) and len(fast) == len(plain) == round(STOP / 1e-3) + 1
+    assert list(fast.columns) == list(plain.columns) and len(fast) == len(plain) == round(stop / 1e-3) + 1
     for col in plain.columns:
-        a, b = plain[col].to_numpy(), fast[col].to_numpy()
-        scale = np.abs(a).max()
-        assert np.abs(a - b).max() <= 1e-9 * scale, col
-    assert plain["reference.F_d"].to_numpy().tobytes() == fast["reference.F_d"].to_numpy().tobytes()
+        assert plain[col].to_numpy().tobytes() == fast[col].to_numpy().tobytes(), col
     e = (fast["sensor.F_L_sample"] - fast["reference.F_d"])[fast["time"] >= 0.3]
-    assert np.abs(e).max() < 10.0           # it is the paper's loop: it tracks (tests/app/test_closed_loop.py)
+    assert name not in PAPER or np.abs(e).max() < 10.0     # the paper's loop tracks (tests/app/test_closed_loop.py)
 
 
 @pytest.mark.parametrize("name", [*PAPER, "rig_rbf_2hz", "gait_smc"])

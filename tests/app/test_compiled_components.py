@@ -2,8 +2,8 @@
 round trip, and its NativeStep's C function called through ctypes as a native kernel would call it.
 
 The reference is the plain Python class: the same equations written readably (components/*.py). Byte-identical
-outputs are required wherever the arithmetic is the same (sensor, SMC, RBF-SMC, references); the observer
-discretises its model in closed form where the Python one calls scipy's expm, so it agrees to 1e-13 relative.
+outputs are required of every one: the observers discretise their model by the same closed form
+(components.observer.zoh), which numba compiles for the compiled one.
 """
 from __future__ import annotations
 
@@ -39,9 +39,9 @@ CASES = {
     "sensor_rig": (ForceSensor, ForceSensorCompiled, RIG_SENSOR, 0.0),
     "sensor_coarse_adc": (ForceSensor, ForceSensorCompiled, {**RIG_SENSOR, "adc_bits": 6, "adc_range": 100.0}, 0.0),
     "observer": (SlidingModeObserver, SlidingModeObserverCompiled, {"eps1": 600.0, "eps2": 1e-7, "k1": 50.0,
-                                                                     "k2": 1e-4}, 1e-13),
+                                                                     "k2": 1e-4}, 0.0),
     "observer_friction": (SlidingModeObserver, SlidingModeObserverCompiled,
-                          {"eps3": 5e4, "F_c_hat": 80.0, "F_s_hat": 120.0, "b_hat": 1e4, "F0": 5.0}, 1e-13),
+                          {"eps3": 5e4, "F_c_hat": 80.0, "F_s_hat": 120.0, "b_hat": 1e4, "F0": 5.0}, 0.0),
     "smc": (SlidingModeController, SlidingModeControllerCompiled, {"c": 2000.0, "K": 5e6}, 0.0),
     "smc_layer": (SlidingModeController, SlidingModeControllerCompiled,
                   {"boundary_layer": 1e5, "use_acceleration": 1.0, "u_max": 1.0}, 0.0),
@@ -145,9 +145,9 @@ def _expm_exact(M):
 @pytest.mark.parametrize("params", [{}, {"K_c": 0.0, "C_t": 0.0}, {"tau": 1.0 / 2024.1493333333333}],
                          ids=["paper", "no leakage", "eigenvalues 3e-5 apart"])
 def test_the_closed_form_discretisation_is_the_matrix_exponential(params):
-    """Phi and Gamma of Eq 16 (components/compiled/observer.py) against the exponential of the augmented system
-    [[A h, B h], [0, 0]] (exact, and scipy's expm that the Python observer uses), also where the two eigenvalues
-    nearly meet (n3 = 1/tau) and without leakage (n3 = 0)."""
+    """Phi and Gamma of Eq 16 (components.observer.zoh, in the compiled observer's state) against the exponential
+    of the augmented system [[A h, B h], [0, 0]] (exact, and scipy's expm, which the Python observer called before
+    the closed form), also where the two eigenvalues nearly meet (n3 = 1/tau) and without leakage (n3 = 0)."""
     from components.compiled import observer as o
     cc = _start(SlidingModeObserverCompiled, params, {})
     cc.do_step(0.0, H)

@@ -132,8 +132,9 @@ def test_tuned_parameters_reproduce_with_cosim_run(report, tmp_path):
 
 def test_the_report_runs_the_compiled_components_which_agree_with_the_plain_ones_within_their_tolerance():
     """The spec's compiled_components (default true) picks the compiled variant of every component that has one;
-    one case run both ways gives every recorded signal within 1e-9 of its largest magnitude (the tolerance of
-    components/compiled, docs/model.md) and the same error metrics to that tolerance."""
+    one case (the rig: noise, quantisation, pure sgn switching, where the last bit of a sum grows to the error's
+    size) run both ways gives every recorded signal byte for byte (the compiled components' own tolerance,
+    docs/model.md, is 0) and so the same error metrics."""
     from cosim.formats.load import load_scenario
     from exo.report.runs import Job, _run_all
     from exo.report.spec import _Spec
@@ -142,17 +143,15 @@ def test_the_report_runs_the_compiled_components_which_agree_with_the_plain_ones
     assert S.compiled is True
     case = S.case_by_name["rig_10hz"]            # friction, noise, 16-bit A/D, the RBF-SMC
     job = Job(("cmp", "operating_point", "rig_10hz", "rbf"), S.scenario(case, "rbf"),
-              {"controller.c": 2000.0, "controller.bias": 5.0e6}, 0.5, window=(0.2, 0.5))
+              {"controller.c": 2000.0, "controller.bias": 5.0e6}, 1.0, window=(0.5, 1.0))
     runs = {c: _run_all([job], S.errors, S.window, 1, S.validity, compiled=c)[job.key] for c in (True, False)}
     for c in (True, False):
         classes = {n: s.cls for n, s in load_scenario(job.scenario, compiled=c).components.items() if s.cls}
         assert (".compiled." in classes["controller"]) is c and (".compiled." in classes["observer"]) is c
         assert runs[c].error is None and set(runs[c].metrics) == {"delivered", "load", "sensor"}
     fast, plain = runs[True].frame, runs[False].frame
-    assert list(fast.columns) == list(plain.columns) and len(fast) == len(plain) == 501
+    assert list(fast.columns) == list(plain.columns) and len(fast) == len(plain) == 1001
     for col in plain.columns:
-        a, b = plain[col].to_numpy(), fast[col].to_numpy()
-        assert np.abs(a - b).max() <= 1e-9 * np.abs(a).max(), col
-    for key, (e_max, e_rms) in runs[False].metrics.items():
-        assert runs[True].metrics[key] == pytest.approx((e_max, e_rms), rel=1e-9), key
-        assert 0.0 < e_rms < e_max
+        assert plain[col].to_numpy().tobytes() == fast[col].to_numpy().tobytes(), col
+    assert runs[True].metrics == runs[False].metrics
+    assert all(0.0 < e_rms < e_max for e_max, e_rms in runs[True].metrics.values())

@@ -244,17 +244,20 @@ def test_a_python_component_whose_state_does_not_copy_is_built_afresh_for_every_
 
 
 def test_a_sweep_can_force_the_plain_or_the_compiled_components_and_they_agree(tmp_path):
-    """Sweep(compiled=...) picks the variant of every Python component: another run id each, metrics within the
-    compiled components' tolerance (docs/model.md: 1e-9 of each signal's range)."""
+    """Sweep(compiled=...) picks the variant of every Python component: another run id each, the same metrics (the
+    compiled components give the plain ones' numbers byte for byte, docs/model.md)."""
     kw = dict(grid={"controller.c": [1500.0, 2500.0]}, stop_time=0.2,
               metrics={"e_rms": "rms(sensor.F_L_sample - reference.F_d)", "u_peak": "max(abs(controller.u))"})
     scenario = ROOT / "scenarios" / "paper_rbf_2hz.toml"
     plain, fast = (Sweep(scenario, compiled=c, **kw) for c in (False, True))
     assert not {t.run_id for t in plan(plain).tasks} & {t.run_id for t in plan(fast).tasks}
-    a, b = run_sweep(plain), run_sweep(fast)
+    a = run_sweep(plain)
+    stats0 = worker_stats()
+    b = run_sweep(fast)
+    stats1 = worker_stats()           # the compiled components are kept and reset, as the FMUs are
+    assert stats1["builds"] - stats0["builds"] == 1 and stats1["resets"] - stats0["resets"] == 2
     assert (a["status"] == "ok").all() and (b["status"] == "ok").all()
-    np.testing.assert_allclose(b["e_rms"], a["e_rms"], rtol=1e-9)
-    np.testing.assert_allclose(b["u_peak"], a["u_peak"], rtol=1e-9)
+    assert list(b["e_rms"]) == list(a["e_rms"]) and list(b["u_peak"]) == list(a["u_peak"])
     with pytest.raises(ConfigError, match="compiled must be true, false"):
         Sweep(scenario, compiled="yes", **kw)
 
