@@ -93,7 +93,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     limit = WallClockLimit(args.timeout, time.perf_counter())      # loading many FMUs counts too
     limit.arm()
     try:
-        sc, csv, execution = _prepare(args)
+        sc, csv, execution = _prepare(args, limit.since)
     except RunTimeout as exc:
         print(f"error: {exc} while loading {args.scenario} (--timeout)", file=sys.stderr)
         return EXIT_TIMEOUT
@@ -103,13 +103,10 @@ def cmd_run(args: argparse.Namespace) -> int:
         from cosim.studies.plots import signal_kinds
 
         kinds = signal_kinds(execution.system.components)
-    execution.timeout, execution.timeout_since = args.timeout, limit.since
-    execution.debug = args.debug      # the interpreted step: the same plan, readable tracebacks
     ok = interrupted = False
     size = _projected_size(sc, execution)
     if size:
         print(f"note: {size}", file=sys.stderr)
-    execution.native = execution.native and not args.no_native
     try:
         result = execution.execute()
         ok = True
@@ -135,9 +132,11 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _prepare(args: argparse.Namespace):
-    """The scenario, its CSV path and its execution, with the command line's options applied."""
+def _prepare(args: argparse.Namespace, since: float | None):
+    """The scenario, its CSV path and its execution, with the command line's options applied (the time limit
+    counting from `since`)."""
     from cosim.formats.load import load
+    from cosim.master.execution import ExecutionOptions
 
     sc = load(args.scenario, overrides=overrides_from(args), stop_time=args.stop_time,
               isolate=True if args.isolate_all else None)
@@ -150,7 +149,10 @@ def _prepare(args: argparse.Namespace):
         if not (math.isfinite(factor) and factor > 0):
             raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
-    return sc, csv, sc.execution(csv=csv, progress=progress(args.quiet), keep=False)
+    # --debug: the interpreted step, the same plan with readable tracebacks
+    options = ExecutionOptions(debug=args.debug, native=not args.no_native, timeout=args.timeout,
+                               timeout_since=since)
+    return sc, csv, sc.execution(csv=csv, progress=progress(args.quiet), keep=False, options=options)
 
 
 def add_no_validate(parser: argparse.ArgumentParser) -> None:

@@ -6,9 +6,9 @@ cosim.formats.toml_scenario (TOML) and cosim.formats.ssp_import (SSP); cosim.for
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.component import Component
 from cosim.core.errors import ConfigError, CosimError, did_you_mean
@@ -19,6 +19,8 @@ from cosim.core.variables import BadValue, convert
 from cosim.fmi.resolvers import resolve_fmu
 from cosim.master.manipulators import Event
 
+if TYPE_CHECKING:
+    from cosim.master.execution import Execution, ExecutionOptions
 
 
 @dataclass
@@ -207,15 +209,19 @@ class Scenario:
             except ConfigError as exc:   # a variable's own error does not say where the name was written
                 raise ConfigError(str(exc) if str(exc).startswith(where) else where + str(exc)) from None
 
-    def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True):
-        from cosim.master.execution import Execution
+    def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True,
+                  options: ExecutionOptions | None = None) -> Execution:
+        """The scenario built into an Execution: its [output] (what to record, every, precision) and events, with
+        `options` (an ExecutionOptions: debug, native, timeout, ...) for how it runs. `csv`: None writes to
+        [output] csv, False writes none, a path writes there."""
+        from cosim.master.execution import Execution, ExecutionOptions
 
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
+        options = replace(options or ExecutionOptions(), record=self.output.variables, csv=target,
+                          every=self.output.every, precision=self.output.precision, progress=progress, keep=keep)
         try:
-            execution = Execution(system, self.experiment, record=self.output.variables, csv=target,
-                                  every=self.output.every, events=self.events, progress=progress, keep=keep,
-                                  precision=self.output.precision)
+            execution = Execution(system, self.experiment, events=self.events, options=options)
             execution.algorithm.notes[:0] = self.notes
             return execution
         except BaseException:

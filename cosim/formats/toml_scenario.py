@@ -21,7 +21,7 @@ from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, _check_stop_time, _interface,
                                     isolate_if_possible)
 from cosim.master.manipulators import Event
-from cosim.master.recorder import check_precision
+from cosim.master.csv_format import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate",

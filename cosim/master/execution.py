@@ -7,6 +7,7 @@ finish() (terminate, the observers' finish, free; also after a failure). Whateve
 component is terminated or freed, the recorder writes every row computed before a failure, and the
 failure names the component, the time and the cause.
 """
+# long module: the lifecycle, the three phases and the stepping loop in its forms (observed, native, Python chunks)
 from __future__ import annotations
 
 import sys
@@ -14,25 +15,26 @@ import threading
 import time as _time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
 from cosim.core import interrupts
-from cosim.core.errors import ComponentError, CosimError, SimulationTerminated, locate
+from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated, locate
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.master.algorithm import FixedStepAlgorithm
 from cosim.master.compiled_step import call_in_progress
+from cosim.master.execution_options import RECORDING, ExecutionOptions, options_from
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.native import native_run
-from cosim.master.observers import Observer, overrides
+from cosim.master.observers import Observer, RunView, overrides
 from cosim.master.real_time import RealTimePacer
 from cosim.master.recorder import Recorder
 from cosim.master.step_control import VariableStepLoop
 from cosim.master.timeout import RunTimeout, WallClockLimit
 
-__all__ = ["Execution", "Experiment", "RunResult", "RunTimeout", "run_scenario"]
+__all__ = ["Execution", "ExecutionOptions", "Experiment", "RunResult", "RunTimeout"]
 
 
 @dataclass
@@ -48,24 +50,52 @@ class RunResult:
     terminated: tuple[str, float] | None = None   # (component, time) when a component ended the run early
 
 
+def _read_only(name: str) -> property:
+    def get(self: "Execution") -> Any:
+        return getattr(self.options, name)
+
+    def refuse(self: "Execution", value: Any) -> None:
+        raise AttributeError(f"Execution.{name} is one of its options: give it as Execution(..., {name}=...) or "
+                             f"options=ExecutionOptions({name}=...), or Execution.configure({name}=...) before the run")
+    return property(get, refuse, doc=f"options.{name} (read-only)")
+
+
 class Execution:
     """Runs a system over an experiment with a recorder, extra observers, manipulators and timed changes.
 
-    `debug`: run the interpreted step (step.py) instead of the compiled one; the results are the same."""
+    Parameters
+    ----------
+    system: the components and connections to run.
+    experiment: the time grid and the master's settings (algorithm, coupling, step control, native, ...).
+    record, csv, every, progress, keep, precision, chunk_rows, reuse, debug: as the ExecutionOptions of the same
+        names (the keywords of earlier versions; give either these or `options`).
+    events: timed set and ramp events (cosim.master.manipulators.Event), run as a manipulator.
+    observers: told of every step after the recorder (cosim.master.observers.Observer).
+    manipulators: change values between steps (cosim.master.manipulators.Manipulator).
+    options: how the execution runs and records, as one ExecutionOptions.
+    """
+
+    debug = _read_only("debug")
+    progress = _read_only("progress")
+    reuse = _read_only("reuse")
+    timeout = _read_only("timeout")
+    timeout_since = _read_only("timeout_since")
 
     def __init__(self, system: System, experiment: Experiment, record: Sequence[str] | None = None,
                  csv: str | Path | None = None, every: int = 1, events: Sequence[Event] = (),
                  observers: Sequence[Observer] = (), progress: bool = False, keep: bool = True,
                  precision: int = 12, chunk_rows: int = 1000, reuse: bool = False, *,
-                 manipulators: Sequence[Manipulator] = (), debug: bool = False) -> None:
-        """`reuse`: the caller has instantiated the components and keeps them for further runs (cosim.studies.sweep
-        resets and reruns them): this execution neither instantiates nor frees them."""
+                 manipulators: Sequence[Manipulator] = (), debug: bool = False,
+                 options: ExecutionOptions | None = None) -> None:
+        options = options_from(options, record=record, csv=csv, every=every, progress=progress, keep=keep,
+                               precision=precision, chunk_rows=chunk_rows, reuse=reuse, debug=debug)
         experiment.check()
+        self.options = options
         self.system = system
         self.experiment = experiment
-        signals = system.expand(record) if record else system.all_outputs()
-        self.recorder = Recorder(signals, csv=csv, every=every, keep=keep, precision=precision,
-                                 chunk_rows=chunk_rows)
+        signals = system.expand(options.record) if options.record else system.all_outputs()
+        self.recorder = Recorder(signals, csv=options.csv, every=options.every, keep=options.keep,
+                                 precision=options.precision, chunk_rows=options.chunk_rows)
         self.observers: list[Observer] = [self.recorder, *observers]
         if experiment.real_time is not None:
             self.observers.append(RealTimePacer(experiment.real_time))
@@ -73,14 +103,8 @@ class Execution:
         self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
         self.manipulators: list[Manipulator] = [self.changes, *manipulators]
         self.algorithm = FixedStepAlgorithm(system, experiment, observed=signals)
-        self.progress = progress
-        self.reuse = reuse
-        self.debug = debug
-        self.native = experiment.native     # the native kernel where it can run (never with debug)
         self._native: Any = None
-        self.timeout: float | None = None   # wall-clock limit of execute(), s (RunTimeout past it)
-        self.timeout_since: float | None = None   # the perf_counter() time it counts from (default: initialize())
-        self.result = RunResult(csv=Path(csv) if csv is not None else None)
+        self.result = RunResult(csv=Path(options.csv) if options.csv is not None else None)
         self.k = 0                           # the next base step to take
         self.variable_steps: VariableStepLoop | None = None   # [experiment.step_control]: the loop that runs instead
         self._members: list[Any] = []
@@ -88,7 +112,31 @@ class Execution:
         self._started: list[Any] = []
         self._limit = WallClockLimit(None)
         self._wall0 = 0.0
+        self._failed_step: int | None = None    # the base step a failure happened in
+        self._initialized = False
         self._unhook: Any = _nothing_at_all
+
+    @property
+    def native(self) -> bool:
+        """The native kernel is wanted: the experiment's native and the options' native."""
+        return self.experiment.native and self.options.native
+
+    @native.setter
+    def native(self, value: Any) -> None:
+        _read_only("native").fset(self, value)
+
+    def configure(self, **changes: Any) -> None:
+        """Change how the run runs before it starts (debug, native, progress, reuse, timeout, timeout_since): a
+        new `options`. What is recorded is fixed at construction (the recorder is made then); ConfigError once the
+        run has started."""
+        fixed = [k for k in changes if k in RECORDING]
+        if fixed:
+            raise ConfigError(f"Execution.configure({', '.join(fixed)}): what is recorded is given at construction "
+                              "(Execution(..., options=ExecutionOptions(...)))")
+        if self._initialized:
+            raise ConfigError(f"Execution.configure({', '.join(changes)}): the execution has started; options are "
+                              "given before initialize()")
+        self.options = replace(self.options, **changes)
 
     @property
     def ended(self) -> bool:
@@ -124,6 +172,7 @@ class Execution:
     # phases ----------------------------------------------------------------------------------------
     def initialize(self) -> None:
         """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
+        self._initialized = True
         self._unhook = interrupts.on_emergency(self._rescue)
         with interrupts.handled():
             self._initialize()
@@ -156,8 +205,9 @@ class Execution:
                 self._started.append(m)
                 m.before_step(0)     # always: what is due at the start is set before the start values are read
             alg.refresh()
+            view = RunView(exp, self.system, alg.slots, self._time_after, alg.notes)
             for obs in self.observers:
-                obs.start(self)
+                obs.start(view)
                 self._started.append(obs)
             python_only = ("[experiment.step_control]" if self.variable_steps is not None else
                            "[experiment.coupling] iterate" if alg.iterated is not None else None)
@@ -213,6 +263,12 @@ class Execution:
         if error is not None:
             raise error
 
+    def _time_after(self, k: int) -> float:
+        """The time of the values after observers' step k (the variable-step loop's time with step control)."""
+        if self.variable_steps is not None:
+            return self.variable_steps.t
+        return self.experiment.start + (k + 1) * self.experiment.step
+
     def _rescue(self) -> str:
         """For the watchdog, when the main thread is stuck in a call that does not return: the call, and the rows
         recorded so far written."""
@@ -249,7 +305,7 @@ class Execution:
             self._annotate(exc)
             raise
         except RunTimeout as exc:
-            k = getattr(self, "_k", 0)
+            k = self._failed_step or 0
             if exc.time is None:
                 locate(exc, exp.start + k * exp.step, f"step {k} of {exp.n_steps}")
             raise
@@ -314,7 +370,7 @@ class Execution:
                     bar.update(stop - k)
                 k = stop
         except BaseException:
-            self._k = kk
+            self._failed_step = kk
             raise
         finally:
             self.result.loop_time += _time.perf_counter() - loop0
@@ -351,8 +407,8 @@ class Execution:
         return time
 
     def _annotate(self, exc: CosimError) -> None:
-        if isinstance(exc, ComponentError) and exc.time is None and hasattr(self, "_k"):
-            k = self._k
+        k = self._failed_step
+        if isinstance(exc, ComponentError) and exc.time is None and k is not None:
             locate(exc, self.experiment.start + k * self.experiment.step, f"step {k} of {self.experiment.n_steps}")
 
 

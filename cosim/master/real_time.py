@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import time as _time
-from typing import Any
-
-from cosim.master.observers import Observer
+from cosim.master.observers import Observer, RunView
 
 
 class RealTimePacer(Observer):
@@ -20,18 +18,17 @@ class RealTimePacer(Observer):
         self.steps = 0
         self.late = 0
         self.worst = 0.0
-        self._execution: Any = None
+        self._view: RunView | None = None
         self._wall0 = 0.0
 
-    def start(self, execution: Any) -> None:
-        self._execution = execution
-        exp = execution.experiment
-        self._t0, self._h = float(exp.start), float(exp.step)
+    def start(self, view: RunView) -> None:
+        self._view = view
+        self._time_after = view.time_after
+        self._t0 = float(view.experiment.start)
         self._wall0 = _time.perf_counter()
 
     def after_step(self, k: int) -> None:
-        loop = self._execution.variable_steps
-        t = loop.t if loop is not None else self._t0 + (k + 1) * self._h
+        t = self._time_after(k)
         due = self._wall0 + (t - self._t0) / self.factor
         now = _time.perf_counter()
         self.steps += 1
@@ -49,6 +46,6 @@ class RealTimePacer(Observer):
                 f"{self.worst * 1e3:.3g} ms (the run does not skip steps to catch up)")
 
     def finish(self) -> None:
-        if self._execution is not None and self.steps:
-            self._execution.algorithm.notes.append(self.note())
-        self._execution = None
+        if self._view is not None and self.steps:
+            self._view.note(self.note())
+        self._view = None

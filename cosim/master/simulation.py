@@ -19,7 +19,7 @@ from typing import Any, Protocol
 from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.core.experiment import Experiment
 from cosim.core.system import System, parse_signal
-from cosim.master.execution import Execution, RunResult
+from cosim.master.execution import Execution, ExecutionOptions, RunResult
 from cosim.master.manipulators import Manipulator, run_time_value
 from cosim.master.observers import Observer
 
@@ -27,29 +27,41 @@ from cosim.master.observers import Observer
 class ExecutionSource(Protocol):
     """Anything that makes an Execution, such as a Scenario from cosim.formats."""
 
-    def execution(self, csv: Any = None, progress: bool = False, keep: bool = True) -> Execution: ...
+    def execution(self, csv: Any = None, progress: bool = False, keep: bool = True,
+                  options: ExecutionOptions | None = None) -> Execution: ...
 
 
 class Simulation:
     """Drive a run step by step: a context manager around an Execution's three phases.
 
-    `source` is an Execution or anything with .execution(csv=, progress=, keep=) (a Scenario). Entering
-    initialises every component and starts observers and manipulators; leaving terminates and frees them
+    Entering initialises every component and starts observers and manipulators; leaving terminates and frees them
     (also after an error). Between, step(n) and advance_to(t) take base steps, get/set read and change
     values, results() gives the rows recorded so far. Events, observers and manipulators run as in a run.
 
-    No file is written unless asked, as fmpy.simulate_fmu: `csv` = a path writes there, True writes to the
-    scenario's [output] csv (which `cosim run` uses); None or False writes none."""
+    Parameters
+    ----------
+    source: an Execution, or anything with .execution(csv=, progress=, keep=, options=) (a Scenario).
+    csv: no file is written unless asked, as fmpy.simulate_fmu: a path writes there, True writes to the
+        scenario's [output] csv (which `cosim run` uses); None or False writes none. Only for a scenario (an
+        Execution has its own).
+    progress, keep: as ExecutionOptions (for a scenario).
+    debug: run the interpreted step (cosim.master.step), the same results.
+    timeout: wall-clock limit, s, from entering (RunTimeout past it).
+    observers, manipulators: added after the execution's own.
+    """
 
     def __init__(self, source: Execution | ExecutionSource, *, csv: str | Path | None | bool = None,
                  progress: bool = False, debug: bool = False, timeout: float | None = None,
                  observers: Sequence[Observer] = (), manipulators: Sequence[Manipulator] = (),
                  keep: bool = True) -> None:
-        execution = source if isinstance(source, Execution) else \
-            source.execution(csv=_csv_target(csv), progress=progress, keep=keep)
-        execution.debug = execution.debug or debug
-        if timeout is not None:
-            execution.timeout = timeout
+        if isinstance(source, Execution):
+            execution = source
+            changes = {**({"debug": True} if debug else {}), **({"timeout": timeout} if timeout is not None else {})}
+            if changes:
+                execution.configure(**changes)
+        else:
+            options = ExecutionOptions(debug=debug, timeout=timeout)
+            execution = source.execution(csv=_csv_target(csv), progress=progress, keep=keep, options=options)
         execution.observers.extend(observers)
         execution.manipulators.extend(manipulators)
         self.execution = execution

@@ -301,7 +301,7 @@ def _first_warning(caught: list[warnings.WarningMessage]) -> str:
 
 def run_case(task: RunTask) -> dict[str, Any]:
     """Run one case and return its result row; never raises for a failing run (the row says why)."""
-    from cosim.master.execution import Execution, RunTimeout
+    from cosim.master.execution import Execution, ExecutionOptions, RunTimeout
 
     wall0 = time.perf_counter()
     marker = Path(_marker_dir, str(os.getpid())) if _marker_dir is not None else None
@@ -316,11 +316,10 @@ def run_case(task: RunTask) -> dict[str, Any]:
         with _one_thread(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("default")
             try:
-                execution = Execution(system, scenario.experiment,
-                                      record=list(task.record) if task.record else None, csv=task.csv,
-                                      every=out.every, events=scenario.events, keep=True,
-                                      precision=out.precision, reuse=reuse)
-                execution.timeout = task.timeout
+                options = ExecutionOptions(record=list(task.record) if task.record else None, csv=task.csv,
+                                           every=out.every, keep=True, precision=out.precision, reuse=reuse,
+                                           timeout=task.timeout)
+                execution = Execution(system, scenario.experiment, events=scenario.events, options=options)
                 execution.execute()
             finally:
                 if not reuse:

@@ -18,6 +18,7 @@ import pytest
 
 from components.compiled import VARIANTS, compiled
 from cosim.formats.load import load_scenario
+from cosim.master.execution import ExecutionOptions
 from cosim.master.simulation import run_scenario
 from paths import ROOT
 
@@ -69,9 +70,8 @@ def test_with_the_python_observer_the_compiled_loop_is_byte_identical(name):
 def test_the_compiled_and_the_interpreted_master_step_drive_compiled_components_alike(name):
     frames = []
     for debug in (False, True):
-        ex = compiled(_scenario(name, stop=0.2)).execution(csv=False)
-        ex.debug = debug
-        frames.append(ex.run())
+        sc = compiled(_scenario(name, stop=0.2))
+        frames.append(sc.execution(csv=False, options=ExecutionOptions(debug=debug)).run())
     assert frames[0].to_numpy().tobytes() == frames[1].to_numpy().tobytes()
 
 

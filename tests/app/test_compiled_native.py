@@ -8,15 +8,14 @@ import pytest
 
 from components.compiled import compiled
 from cosim.formats.load import load_scenario
+from cosim.master.execution import ExecutionOptions
 from paths import ROOT
 
 
 def _run(name: str, csv, native: bool, debug: bool = False):
     sc = compiled(load_scenario(ROOT / "scenarios" / f"{name}.toml", stop_time=0.3))
     sc.experiment = dataclasses.replace(sc.experiment, native=native)
-    ex = sc.execution(csv=csv)
-    ex.debug = debug
-    return ex.execute()
+    return sc.execution(csv=csv, options=ExecutionOptions(debug=debug)).execute()
 
 
 @pytest.mark.parametrize("name, called_back", [("paper_smc_2hz", ""), ("paper_rbf_10hz", ""),

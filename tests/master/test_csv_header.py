@@ -100,7 +100,7 @@ def test_any_column_names_read_back_exactly_with_the_csv_module_and_pandas():
     pytest.importorskip("hypothesis")
     from hypothesis import given, settings, strategies as st
 
-    from cosim.master.recorder import csv_header
+    from cosim.master.csv_format import csv_header
 
     names = st.lists(st.text(st.sampled_from('ab,"\r\n []x.'), min_size=1, max_size=6), min_size=1, max_size=4,
                      unique=True)

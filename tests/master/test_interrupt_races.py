@@ -15,6 +15,7 @@ from pathlib import Path
 import pytest
 
 from cosim.formats.load import load
+from cosim.master.execution import ExecutionOptions
 from paths import TESTS
 
 PYCOMPS = (TESTS / "pycomps.py").as_posix()
@@ -46,9 +47,8 @@ def scenario(build_test_fmu, tmp_path_factory) -> Path:
 def _run(scenario: Path, csv: Path, native: bool, stop: float | None = None, after: float | None = None) -> bool:
     """One run (SIGINT `after` s into it); True when it was interrupted."""
     sc = load(scenario, stop_time=stop)
-    execution = sc.execution(csv=csv, keep=False)
-    execution.native = native
-    execution.recorder.chunk_rows = 200       # many chunk writes for the signal to land in
+    # many chunk writes for the signal to land in
+    execution = sc.execution(csv=csv, keep=False, options=ExecutionOptions(native=native, chunk_rows=200))
     timer = threading.Timer(after, os.kill, (os.getpid(), signal.SIGINT)) if after is not None else None
     try:
         if timer is not None:

@@ -81,8 +81,8 @@ class Events(Observer):
         self.calls: list[tuple] = []
         self.y: list[float] = []
 
-    def start(self, execution) -> None:
-        self.execution = execution
+    def start(self, view) -> None:
+        self.view = view
         self.calls.append(("start",))
 
     def before_step(self, k: int) -> None:
@@ -91,7 +91,7 @@ class Events(Observer):
     def after_step(self, k: int) -> None:
         self.calls.append(("after", k))
         if self.watch:
-            self.y.append(self.execution.system.component(self.watch).get(["y"])[0])
+            self.y.append(self.view.get(f"{self.watch}.y"))
 
     def finish(self) -> None:
         self.calls.append(("finish",))

@@ -1,4 +1,5 @@
-"""Running chunks of base steps in the native kernel, with the recorder's rows written by the kernel.
+"""Running chunks of base steps in the native kernel, with the recorder's rows written by the kernel into its
+row sink (cosim.master.row_sink).
 
 `NativeRun.run(k, stop)` takes the base steps k .. stop - 1 in C and returns the last step it took. When the
 kernel stops at an operation (a bad status, an FMI 3.0 flag, a non-finite output, a failing native component),
@@ -11,7 +12,6 @@ steps, where a pending Ctrl-C, SIGTERM or time limit is raised once the rows of 
 from __future__ import annotations
 
 import ctypes
-from array import array
 from collections.abc import Callable
 from functools import partial
 from typing import Any
@@ -26,6 +26,8 @@ from cosim.master.native.build import NativeUnavailable, load_kernel
 from cosim.master.native.callbacks import ENDED, PythonBlocks
 from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
 from cosim.master.plan import StepPlan
+from cosim.master.recorder import Recorder
+from cosim.master.row_sink import RowSink
 
 R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD = range(8)
 SLICE = 0.002     # s of wall clock after which the kernel returns between two steps (signals, the time limit)
@@ -42,7 +44,7 @@ def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
 
 
 class NativeRun:
-    """The kernel with the tables of one plan; attach(recorder) before the first run."""
+    """The kernel with the tables of one plan; attach(recorder) before the first run (after the recorder's start)."""
 
     def __init__(self, plan: StepPlan, failures: StepFailures, input_names: Callable[[str], list[str]],
                  callbacks: bool = True) -> None:
@@ -53,38 +55,38 @@ class NativeRun:
         self.operations = Operations(plan, input_names, self.python)
         self.kernel = Kernel(nops=len(self.operations.ops), ops=self.operations.table(), t0=plan.t0, h=plan.h,
                              slice=SLICE)
-        self.recorder: Any = None
+        self.sink: RowSink | None = None
         self.k = 0        # the step the last run stopped at (an error names it)
         self.check: Callable[[], None] = _nothing    # the time limit's check outside the main thread (no SIGALRM)
         self._pos0 = 0    # the recorder's position when the current kernel call began
 
-    def attach(self, recorder: Any) -> None:
-        """Write the recorder's rows from the kernel: float columns into its chunk, the others through an int64
-        chunk copied into its list; NativeUnavailable when a column is not in a C buffer of the plan."""
+    def attach(self, recorder: Recorder) -> None:
+        """Write the recorder's rows from the kernel into its row sink: float columns into the sink's chunk, the
+        others through an int64 chunk copied into its list; NativeUnavailable when a column is not in a C buffer of
+        the plan."""
+        sink = recorder.sink
         floats, others = [], []
         for j, (c, v) in enumerate(recorder.signals, start=1):
             slot = self.plan.slots.get((c, v))
-            kind = TYPES[recorder._types[j]].kind
+            kind = TYPES[sink.types[j]].kind
             where = self.operations.where(*slot) if slot is not None else None
             if isinstance(slot[0] if slot else None, list) and kind != "float":   # the recorder checks what it gets
-                raise NativeUnavailable(f"{c}.{v} ({recorder._types[j]}) is recorded from Python")
+                raise NativeUnavailable(f"{c}.{v} ({sink.types[j]}) is recorded from Python")
             if where is None or (kind == "float") != (where[1] in FLOATS) or where[1] == T_U64:   # no int64 image
                 raise NativeUnavailable(f"{c}.{v} is not recorded from a C buffer")
             (floats if kind == "float" else others).append(where)
-        if not isinstance(recorder._buffer, array):
-            raise NativeUnavailable("the recorder's chunk is not an array of doubles")
-        self.recorder = recorder
+        self.sink = sink
         self._frec = (Val * max(1, len(floats)))(*floats)
         self._orec = (Val * max(1, len(others)))(*others)
-        self._obuf = np.zeros(max(1, recorder._no * recorder.chunk_rows), dtype=np.int64)
+        self._obuf = np.zeros(max(1, sink.no * sink.rows), dtype=np.int64)
         kern = self.kernel
-        kern.every, kern.nf, kern.no, kern.rows = recorder.every, recorder._nf, recorder._no, recorder.chunk_rows
-        kern.fbuf = recorder._buffer.buffer_info()[0]
+        kern.every, kern.nf, kern.no, kern.rows = recorder.every, sink.nf, sink.no, sink.rows
+        kern.fbuf = sink.floats.buffer_info()[0]
         kern.obuf = self._obuf.ctypes.data
         kern.frec, kern.orec = self._frec, self._orec
-        if not recorder._no:
-            out = ctypes.create_string_buffer(recorder.chunk_rows * recorder._nf * (recorder.precision + 40) + 1)
-            recorder.format_floats = partial(csv_text, precision=recorder.precision, out=out)
+        if not sink.no:
+            out = ctypes.create_string_buffer(sink.rows * sink.nf * (sink.precision + 40) + 1)
+            sink.use_float_formatter(partial(csv_text, precision=sink.precision, out=out))
 
     def step(self, k: int) -> None:
         """One base step k, its row recorded (the loop for observers that need every step)."""
@@ -107,10 +109,10 @@ class NativeRun:
                 fetch()
 
     def _run(self, k: int, stop: int) -> int:
-        kern, ended, rec = self.kernel, self.failures.terminations, self.recorder
+        kern, ended, sink = self.kernel, self.failures.terminations, self.sink
         first, recording, end = 0, 1, stop
         while True:
-            kern.pos = self._pos0 = pos = rec._pos[0]
+            kern.pos = self._pos0 = pos = sink.position[0]
             r = self.lib.cosim_run(ctypes.byref(kern), k, end, first, recording)
             self.k = kern.k
             self._rows(pos)
@@ -118,7 +120,7 @@ class NativeRun:
                 return end - 1
             if r == R_FULL or r == R_YIELD:
                 if r == R_FULL:
-                    rec._flush_chunk()
+                    sink.flush()
                 else:
                     self.k = kern.k + 1             # the step an interruption stops before
                     interrupts.raise_pending()
@@ -148,12 +150,12 @@ class NativeRun:
         self._rows(self._pos0)
 
     def _rows(self, pos: int) -> None:
-        """The rows the kernel wrote since `pos`: its position into the recorder, other columns into its list."""
-        rec, end = self.recorder, self.kernel.pos
-        if rec._no and end > pos:
-            no = rec._no
-            rec._objects[pos * no:end * no] = self._obuf[pos * no:end * no].tolist()
-        rec._pos[0] = end
+        """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list."""
+        sink, end = self.sink, self.kernel.pos
+        if sink.no and end > pos:
+            no = sink.no
+            sink.objects[pos * no:end * no] = self._obuf[pos * no:end * no].tolist()
+        sink.position[0] = end
 
     def _stopped(self, reason: int, j: int, k: int) -> None:
         """The kernel stopped at operation j of step k: what the Python step does there (raise, or note an end)."""
