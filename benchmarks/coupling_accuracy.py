@@ -29,6 +29,7 @@ from cosim.core.coupling_settings import Coupling                               
 from cosim.core.experiment import Experiment                                     # noqa: E402
 from cosim.core.system import System                                             # noqa: E402
 from cosim.fmi.cosimulation import FMUComponent                                  # noqa: E402
+from cosim.master.coupling import IteratedAlgorithm                              # noqa: E402
 from cosim.master.execution import Execution                                     # noqa: E402
 from fmus.build import builtin_fmu                                               # noqa: E402
 
@@ -72,7 +73,7 @@ def measure(setting: str, algorithm: str, step: float, approximation: str, coupl
         best = ex.result.loop_time if best is None else min(best, ex.result.loop_time)
     err = max_errors(df, reference)
     iterations = None
-    if ex.algorithm.iterated is not None:
+    if isinstance(ex.algorithm, IteratedAlgorithm) and ex.algorithm.iterated is not None:
         lp = ex.algorithm.iterated.loops[0]
         iterations = lp.iterations / lp.steps
     return Row(setting, step, err["hydraulic_servo.F_L"], err["shank.phi"], best, iterations)

@@ -44,7 +44,7 @@ def run(stop: float, step: float, control: StepControl | None, inputs: str) -> d
     wall = time.perf_counter() - wall
     t = df["time"].to_numpy()
     reference = ref.solve_monolithic(ref.sine_command(AMPLITUDE, FREQUENCY), t)
-    loop = ex.variable_steps
+    loop = ex.algorithm.loop
     return {"steps": ex.result.steps if loop is None else loop.accepted + loop.rejected,
             "rejected": 0 if loop is None else loop.rejected,
             "F_L": float(np.abs(df["hydraulic_servo.F_L"].to_numpy() - reference["hydraulic_servo.F_L"].to_numpy()).max()),

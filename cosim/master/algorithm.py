@@ -5,7 +5,11 @@ component and variable type, and puts them with the steppers and the connection 
 (plan.py): an ordered list of ops, in the order of the algorithm (`ordered`, the one place where Gauss-Seidel
 and Jacobi differ). The step runs that list: interpreted (step.py, for --debug), compiled into one Python
 function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step, or in the
-native kernel (native/). The algorithm also initialises the system: propagate, feed and refresh.
+native kernel (native/). The algorithm also initialises the system: propagate, feed, exit initialisation and
+refresh (Algorithm.initialize and start).
+
+`Algorithm` is what an Execution is handed: FixedStepAlgorithm here, IteratedAlgorithm (coupling.py) and
+VariableStepAlgorithm (step_control.py) on top of it.
 """
 from __future__ import annotations
 
@@ -19,8 +23,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
-from cosim.master.coupling import IteratedStep, iterated_step
-from cosim.master.failures import StepFailures, not_an_item
+from cosim.master.failures import StepFailures, lifecycle, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
@@ -46,7 +49,47 @@ def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]
     return ops
 
 
-class FixedStepAlgorithm:
+class Algorithm:
+    """A master algorithm: how the components are initialised and what one step does. The Execution keeps the time,
+    the observers, the manipulators and the loop around the steps; it calls, in this order:
+
+    1. initialize(observed, debug), once, after every component has entered initialisation mode (in `order`): hand
+       the connected values on, exit each component's initialisation, build the step (`debug`: the interpreted
+       one), with readers for the signals `observed` (their values then in `slots`).
+    2. start(), once, after the changes the manipulators make at the start time: read the values at the start.
+    3. with `variable_step` False, step(k) for each base step k from t0 + k h to t0 + (k + 1) h; with it True,
+       do_step(t, t_max), which takes one accepted step from t, not past t_max, and returns its end time.
+       A component's request to end the run lands in `terminations`; the Execution then ends the loop.
+    4. finish(), once, also after a failure, before the components are freed.
+
+    `python_only` says why the native kernel cannot run the step (None: it may run `step_plan`)."""
+
+    order: list[str]
+    notes: list[str]
+    slots: dict[tuple[str, str], tuple[Any, int]]
+    terminations: list[SimulationTerminated]
+    step_plan: StepPlan | None
+    failures: StepFailures | None
+    variable_step = False
+    python_only: str | None = None
+
+    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
+        raise NotImplementedError
+
+    def start(self) -> None:
+        raise NotImplementedError
+
+    def step(self, k: int) -> None:
+        raise NotImplementedError
+
+    def do_step(self, t: float, t_max: float) -> float:
+        raise NotImplementedError
+
+    def finish(self) -> None:
+        """Release what the algorithm holds (saved states), add its notes."""
+
+
+class FixedStepAlgorithm(Algorithm):
     """Builds the step plan of a system for a fixed base step: readers, writers, steppers, moves."""
 
     def __init__(self, system: System, experiment: Experiment, observed: Sequence[tuple[str, str]] = ()) -> None:
@@ -55,13 +98,12 @@ class FixedStepAlgorithm:
         self.order, self.cycles = system.stepping_order()
         self.observed = list(observed)
         self.notes: list[str] = []
-        self.step: Callable[[int], None] | None = None
+        self.step: Callable[[int], None] = _not_prepared
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
         self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
         self._readers: dict[str, list[Read]] = {}
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
-        self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
 
     # preparation -------------------------------------------------------------------------------------
     def _linear_inputs(self, name: str) -> bool:
@@ -157,16 +199,6 @@ class FixedStepAlgorithm:
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
-        coupling = self.experiment.coupling
-        if coupling is not None and coupling.iterate:
-            self.iterated = iterated_step(plan, self.failures, self.cycles, coupling, self.notes, debug)
-            if self.iterated is not None:
-                self.step = self.iterated
-
-    def finish(self) -> None:
-        """After the run (also a failed one), before the components are freed: release saved states, add notes."""
-        if self.iterated is not None:
-            self.notes += self.iterated.finish()
 
     def _check_sample_period(self, name: str, comp: Component, h: float) -> None:
         """A communication step longer than the sample period a component declares (a parameter sample_period or
@@ -209,6 +241,20 @@ class FixedStepAlgorithm:
         self.failures.nonfinite(i)
 
     # initialisation ----------------------------------------------------------------------------------
+    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
+        """Connected values handed on (to a fixed point on loops), each component's inputs set before it exits
+        initialisation, the initial outputs handed on once more, then the plan and its step."""
+        self.observed += [s for s in observed if s not in self.observed]
+        self.propagate()
+        for name in self.order:
+            self.feed(name)
+            lifecycle(self.system.component(name), "exit_initialization")
+        self.propagate(max_iterations=1)
+        self.prepare(debug=debug)
+
+    def start(self) -> None:
+        self.refresh()
+
     def propagate(self, max_iterations: int = 100, rtol: float = 1e-10) -> None:
         """Push connected values downstream in stepping order; iterate until a fixed point on cycles.
 
@@ -273,3 +319,7 @@ class FixedStepAlgorithm:
                     self._nonfinite(i)
         for m in self.step_plan.linear_moves:
             m.previous[m.dst_index] = m.src[m.src_index] * m.gain + m.offset
+
+
+def _not_prepared(k: int) -> None:
+    raise RuntimeError("the algorithm's step is built by initialize()")

@@ -39,6 +39,7 @@ from cosim.core.coupling_settings import Coupling
 from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.acceleration import acceleration
+from cosim.master.algorithm import FixedStepAlgorithm
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
 from cosim.master.compiled_step import compile_step
 from cosim.master.failures import StepFailures
@@ -283,3 +284,22 @@ def iterated_step(plan: StepPlan, failures: StepFailures, cycles: list[list[str]
     if not loops:
         return None
     return IteratedStep(plan, failures, loops, debug)
+
+
+class IteratedAlgorithm(FixedStepAlgorithm):
+    """The fixed-step algorithm with each loop's macro step iterated to the tolerance ([experiment.coupling]
+    iterate = true); without a loop to iterate it steps as the plain one, with a note."""
+
+    iterated: IteratedStep | None = None
+
+    def prepare(self, debug: bool = False) -> None:
+        super().prepare(debug)
+        self.iterated = iterated_step(self.step_plan, self.failures, self.cycles, self.experiment.coupling,
+                                      self.notes, debug)
+        if self.iterated is not None:
+            self.step = self.iterated
+            self.python_only = "[experiment.coupling] iterate"
+
+    def finish(self) -> None:
+        if self.iterated is not None:
+            self.notes += self.iterated.finish()

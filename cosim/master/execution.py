@@ -10,6 +10,7 @@ failure names the component, the time and the cause.
 # long module: the lifecycle, the three phases and the stepping loop in its forms (observed, native, Python chunks)
 from __future__ import annotations
 
+import math
 import sys
 import threading
 import time as _time
@@ -23,18 +24,30 @@ from cosim.core import interrupts
 from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated, locate
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
-from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.algorithm import Algorithm, FixedStepAlgorithm
 from cosim.master.compiled_step import call_in_progress
+from cosim.master.coupling import IteratedAlgorithm
 from cosim.master.execution_options import RECORDING, ExecutionOptions, options_from
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.native import native_run
 from cosim.master.observers import Observer, RunView, overrides
 from cosim.master.real_time import RealTimePacer
 from cosim.master.recorder import Recorder
-from cosim.master.step_control import VariableStepLoop
+from cosim.master.failures import lifecycle
+from cosim.master.step_control import VariableStepAlgorithm
 from cosim.master.timeout import RunTimeout, WallClockLimit
 
-__all__ = ["Execution", "ExecutionOptions", "Experiment", "RunResult", "RunTimeout"]
+__all__ = ["Execution", "ExecutionOptions", "Experiment", "RunResult", "RunTimeout", "algorithm_for"]
+_EPS = 1e-9     # relative to the base step: times closer than this are the same instant
+
+
+def algorithm_for(system: System, experiment: Experiment) -> Algorithm:
+    """The algorithm an experiment asks for: step control, iterated loops, or the plain fixed-step one."""
+    if experiment.step_control is not None:
+        return VariableStepAlgorithm(system, experiment)
+    if experiment.coupling is not None and experiment.coupling.iterate:
+        return IteratedAlgorithm(system, experiment)
+    return FixedStepAlgorithm(system, experiment)
 
 
 @dataclass
@@ -73,6 +86,8 @@ class Execution:
     observers: told of every step after the recorder (cosim.master.observers.Observer).
     manipulators: change values between steps (cosim.master.manipulators.Manipulator).
     options: how the execution runs and records, as one ExecutionOptions.
+    algorithm: the master algorithm (cosim.master.algorithm.Algorithm) of `system` and `experiment`; None: the one
+        the experiment asks for (algorithm_for).
     """
 
     debug = _read_only("debug")
@@ -86,7 +101,7 @@ class Execution:
                  observers: Sequence[Observer] = (), progress: bool = False, keep: bool = True,
                  precision: int = 12, chunk_rows: int = 1000, reuse: bool = False, *,
                  manipulators: Sequence[Manipulator] = (), debug: bool = False,
-                 options: ExecutionOptions | None = None) -> None:
+                 options: ExecutionOptions | None = None, algorithm: Algorithm | None = None) -> None:
         options = options_from(options, record=record, csv=csv, every=every, progress=progress, keep=keep,
                                precision=precision, chunk_rows=chunk_rows, reuse=reuse, debug=debug)
         experiment.check()
@@ -102,11 +117,13 @@ class Execution:
         self.changes = ScheduledChanges(list(events))
         self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
         self.manipulators: list[Manipulator] = [self.changes, *manipulators]
-        self.algorithm = FixedStepAlgorithm(system, experiment, observed=signals)
+        self.algorithm = algorithm if algorithm is not None else algorithm_for(system, experiment)
+        self._signals = signals
         self._native: Any = None
         self.result = RunResult(csv=Path(options.csv) if options.csv is not None else None)
         self.k = 0                           # the next base step to take
-        self.variable_steps: VariableStepLoop | None = None   # [experiment.step_control]: the loop that runs instead
+        self.t = float(experiment.start)     # the time reached by a variable-step algorithm
+        self._observed_steps = 0             # the steps observers were told of with a variable-step algorithm
         self._members: list[Any] = []
         self._instantiated: list[Any] = []
         self._started: list[Any] = []
@@ -187,32 +204,23 @@ class Execution:
             for comp in members:
                 if not self.reuse:
                     self._instantiated.append(comp)
-                    _lifecycle(comp, "instantiate")
+                    lifecycle(comp, "instantiate")
             for comp in members:
-                _lifecycle(comp, "setup", exp.start, exp.stop)
+                lifecycle(comp, "setup", exp.start, exp.stop)
             for comp in members:
-                _lifecycle(comp, "enter_initialization")
-            alg.propagate()
-            for name, comp in zip(alg.order, members):
-                alg.feed(name)
-                _lifecycle(comp, "exit_initialization")
-            alg.propagate(max_iterations=1)
-            alg.prepare(debug=self.debug)
-            if exp.step_control is not None:
-                self.variable_steps = VariableStepLoop(self)
+                lifecycle(comp, "enter_initialization")
+            alg.initialize(self._signals, debug=self.debug)
             for m in self.manipulators:
                 m.start(self)
                 self._started.append(m)
                 m.before_step(0)     # always: what is due at the start is set before the start values are read
-            alg.refresh()
+            alg.start()
             view = RunView(exp, self.system, alg.slots, self._time_after, alg.notes)
             for obs in self.observers:
                 obs.start(view)
                 self._started.append(obs)
-            python_only = ("[experiment.step_control]" if self.variable_steps is not None else
-                           "[experiment.coupling] iterate" if alg.iterated is not None else None)
-            if self.native and not self.debug and python_only:
-                alg.notes.append(f"native stepping: off, {python_only} runs in the Python step")
+            if self.native and not self.debug and alg.python_only:
+                alg.notes.append(f"native stepping: off, {alg.python_only} runs in the Python step")
             elif self.native and not self.debug:
                 self._native = native_run(alg.step_plan, alg.failures, self.recorder, alg.notes)
                 if self._native is not None:
@@ -225,9 +233,9 @@ class Execution:
         if self.ended or self.k >= k_end:
             return
         with interrupts.handled(), self._failures():
-            if self.variable_steps is not None:
+            if self.algorithm.variable_step:
                 exp = self.experiment
-                self.variable_steps.run_until(exp.stop if k_end == exp.n_steps else exp.start + k_end * exp.step)
+                self._variable_loop(exp.stop if k_end == exp.n_steps else exp.start + k_end * exp.step)
                 self.k = k_end
                 return
             self._loop(k_end)
@@ -238,7 +246,7 @@ class Execution:
             if ok:
                 with self._failures():
                     for comp in self._members:
-                        _lifecycle(comp, "terminate")
+                        lifecycle(comp, "terminate")
         finally:
             self._limit.disarm()
             self._unhook()
@@ -251,8 +259,6 @@ class Execution:
                     error = error or exc
             self._started = []
             self.algorithm.finish()
-            if self.variable_steps is not None:
-                self._end_variable_steps()
             self._native = None                  # its tables point into the components' buffers
             for comp in reversed(self._instantiated):
                 comp.free()
@@ -265,8 +271,8 @@ class Execution:
 
     def _time_after(self, k: int) -> float:
         """The time of the values after observers' step k (the variable-step loop's time with step control)."""
-        if self.variable_steps is not None:
-            return self.variable_steps.t
+        if self.algorithm.variable_step:
+            return self.t
         return self.experiment.start + (k + 1) * self.experiment.step
 
     def _rescue(self) -> str:
@@ -281,16 +287,6 @@ class Execution:
         self.recorder.finish()
         csv = self.recorder.csv
         return where + (f"; the {self.recorder.rows_written} rows computed before it are in {csv}" if csv else "")
-
-    def _end_variable_steps(self) -> None:
-        """The step-control summary note; its saved states released before the components are freed."""
-        loop = self.variable_steps
-        if loop.accepted:
-            self.algorithm.notes.append(loop.summary())
-        try:
-            loop.free()
-        except Exception:
-            pass    # a component that failed may not release a state; freeing it releases everything
 
     @contextmanager
     def _failures(self) -> Iterator[None]:
@@ -318,7 +314,7 @@ class Execution:
         native = self._native
         if native is not None:                # the kernel records the rows itself
             step, record = native.step, _nothing
-        after = [f for o in self.observers[1:] if (f := overrides(o, "after_step"))]
+        after = [f for o in self.observers if o is not self.recorder and (f := overrides(o, "after_step"))]
         before = [f for o in self.observers if (f := overrides(o, "before_step"))]
         manipulators = self.manipulators
         ended = self.algorithm.terminations
@@ -383,6 +379,70 @@ class Execution:
             self.k = k
             self.result.steps = k
 
+    def _variable_loop(self, t_end: float) -> None:
+        """The loop of a variable-step algorithm up to t_end: the manipulators due at base-step times (break points
+        a step does not cross), one accepted step at a time, recorded at every `every`-th step and at t_end."""
+        exp, alg, recorder = self.experiment, self.algorithm, self.recorder
+        t0, base = float(exp.start), float(exp.step)
+        ended = alg.terminations
+        after = [f for o in self.observers if o is not recorder and (f := overrides(o, "after_step"))]
+        before = [f for o in self.observers if (f := overrides(o, "before_step"))]
+        bar = None
+        if self.progress:
+            from tqdm import tqdm
+            bar = tqdm(total=exp.stop - t0, initial=self.t - t0, unit="s", leave=False, mininterval=0.5,
+                       bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated")
+        loop0 = _time.perf_counter()
+        try:
+            while t_end - self.t > _EPS * base and not ended:
+                self._limit.check()
+                for f in before:
+                    f(self._observed_steps)
+                t = self.t
+                t_new = alg.do_step(t, min(t_end, self._manipulate_at(t)))
+                if ended:
+                    self.t = self.end_early(t, t_new, self._observed_steps, after)
+                    self._observed_steps += 1
+                    break
+                self.t = t_new
+                self._observed_steps += 1
+                if self._observed_steps % recorder.every == 0 or t_end - t_new <= _EPS * base:
+                    recorder.record_at(t_new)
+                for f in after:
+                    f(self._observed_steps - 1)
+                if bar is not None:
+                    bar.update(t_new - t)
+        except CosimError as exc:
+            if isinstance(exc, ComponentError) and exc.time is None:
+                locate(exc, self.t, f"step control: in the step after {self._observed_steps} accepted steps")
+            raise
+        except RunTimeout as exc:
+            if exc.time is None:
+                locate(exc, self.t, f"step control, {self._observed_steps} accepted steps")
+            raise
+        finally:
+            self.result.loop_time += _time.perf_counter() - loop0
+            self.result.steps = self._observed_steps
+            if bar is not None:
+                bar.close()
+
+    def _manipulate_at(self, t: float) -> float:
+        """Apply the manipulators due at t (a variable-step time); the time the next one is due (inf: none)."""
+        exp = self.experiment
+        t0, base = float(exp.start), float(exp.step)
+        k = math.ceil((t - t0) / base - _EPS)       # the first base step at or after t
+        on_grid = abs(t0 + k * base - t) <= _EPS * base
+        nxt = math.inf
+        for m in self.manipulators:
+            d = m.next_step(k)
+            if d == k and on_grid:
+                if k:                      # step 0: initialize() did it
+                    m.before_step(k)
+                d = m.next_step(k + 1)
+            if d is not None:
+                nxt = min(nxt, t0 + d * base)
+        return nxt
+
     def _end_early(self, k: int, after: Sequence[Any]) -> None:
         """A component asked to end the run in base step k: that step's row is the last one."""
         exp = self.experiment
@@ -393,7 +453,7 @@ class Execution:
     def end_early(self, t0: float, t1: float, k: int, after: Sequence[Any], where: str = "") -> float:
         """A component asked to end the run in the step from t0 to t1 (observers' step number k): the last row is at
         the time it stopped (FMI lastSuccessfulTime; t1 when it did not say or went past it; the earliest such time
-        when several asked), with a note; that time. The variable-step loop (step_control.py) ends this way too."""
+        when several asked), with a note; that time. The loop of a variable-step algorithm ends this way too."""
         first = min(self.algorithm.terminations, key=lambda e: _stop_time(e, t0, t1))
         time = _stop_time(first, t0, t1)
         self.recorder.record_at(time)
@@ -423,16 +483,3 @@ def _nothing(k: int) -> None:
 
 def _nothing_at_all() -> None:
     pass
-
-
-def _lifecycle(comp: Any, method: str, *args: Any) -> None:
-    """A lifecycle call into a component: whatever it raises becomes a ComponentError naming it (faults of the
-    engine itself are not wrapped, so they reach the CLI as internal errors)."""
-    try:
-        getattr(comp, method)(*args)
-    except (CosimError, KeyboardInterrupt):
-        raise
-    except Exception as exc:
-        raise ComponentError(f"component {comp.name!r}: {method} raised {type(exc).__name__}: {exc}",
-                             component=comp.name) from exc
-

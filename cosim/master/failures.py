@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from typing import Any
 
 from cosim.core.errors import ComponentError, CosimError, SimulationTerminated
 from cosim.core.system import Connection
@@ -14,6 +15,18 @@ def not_an_item(conn: Connection, items: Mapping[int, str], value: object) -> Co
     listed = ", ".join(f"{name} ({v})" for v, name in items.items())
     return ComponentError(f"connection {conn}: {value!r} is not a value of the Enumeration {conn.dst}.{conn.dst_var} "
                           f"(one of {listed})", component=conn.dst)
+
+
+def lifecycle(comp: Any, method: str, *args: Any) -> None:
+    """A lifecycle call into a component: whatever it raises becomes a ComponentError naming it (faults of the
+    engine itself are not wrapped, so they reach the CLI as internal errors)."""
+    try:
+        getattr(comp, method)(*args)
+    except (CosimError, KeyboardInterrupt):
+        raise
+    except Exception as exc:
+        raise ComponentError(f"component {comp.name!r}: {method} raised {type(exc).__name__}: {exc}",
+                             component=comp.name) from exc
 
 
 class StepFailures:

@@ -26,16 +26,17 @@ gets the same step.
 from __future__ import annotations
 
 import math
-import time as _time
-from typing import Any
+from collections.abc import Sequence
 
-from cosim.core.errors import ComponentError, ConfigError, CosimError, locate
+from cosim.core.errors import ConfigError
+from cosim.core.experiment import Experiment
+from cosim.core.system import System
+from cosim.master.algorithm import FixedStepAlgorithm
 from cosim.master.checkpoint import Checkpoint, refuse_without_state
-from cosim.master.observers import overrides
+from cosim.master.failures import StepFailures
 from cosim.master.plan import ComponentPlan, LinearMove, StepPlan
 from cosim.master.step import run_ops
 from cosim.master.step_error import CouplingError, EnergyResidual
-from cosim.master.timeout import RunTimeout
 
 SAFETY, SHRINK, GROW = 0.9, 0.2, 2.0
 _EPS = 1e-9     # relative: times closer than this (of the step) are the same instant
@@ -54,18 +55,43 @@ def sample_period(c: ComponentPlan, base_step: float) -> float | None:
     return c.component.fixed_internal_step or None
 
 
-class VariableStepLoop:
-    """The variable-step loop of one Execution (made after its plan is prepared: the refusals come before a run,
-    so `cosim validate` reports them too)."""
+class VariableStepAlgorithm(FixedStepAlgorithm):
+    """The fixed-step algorithm's plan stepped by a controlled step ([experiment.step_control]): do_step(t, t_max)
+    takes one accepted step (VariableStepLoop). Its refusals come with initialize(), before a run, so `cosim
+    validate` reports them too."""
 
-    def __init__(self, execution: Any) -> None:
-        self.execution = execution
-        exp = execution.experiment
+    variable_step = True
+    python_only = "[experiment.step_control]"
+    loop: VariableStepLoop | None = None
+
+    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
+        super().initialize(observed, debug)
+        self.loop = VariableStepLoop(self.system, self.experiment, self.step_plan, self.failures)
+
+    def do_step(self, t: float, t_max: float) -> float:
+        return self.loop.do_step(t, t_max)
+
+    def finish(self) -> None:
+        """The step-control summary note; its saved states released before the components are freed."""
+        loop = self.loop
+        if loop is None:
+            return
+        if loop.accepted:
+            self.notes.append(loop.summary())
+        try:
+            loop.free()
+        except Exception:
+            pass    # a component that failed may not release a state; freeing it releases everything
+
+
+class VariableStepLoop:
+    """The step controller of one run: one accepted macro step at a time, rolled back and shortened while the
+    error estimate is above the tolerance."""
+
+    def __init__(self, system: System, exp: Experiment, plan: StepPlan, failures: StepFailures) -> None:
         self.control = control = exp.step_control
-        alg = execution.algorithm
-        plan: StepPlan = alg.step_plan
         self.plan = plan
-        self.failures = alg.failures
+        self.failures = failures
         self.t0, self.base = float(exp.start), float(exp.step)
         if exp.coupling is not None and exp.coupling.iterate:
             raise ConfigError("[experiment.step_control] and [experiment.coupling] iterate = true cannot be combined "
@@ -82,11 +108,10 @@ class VariableStepLoop:
                     self.held_me.append(c.name)
         self.checkpoint = Checkpoint(plan)
         followers = {c.name for c, p in zip(plan.components, self.period) if p is None}
-        self.error = (EnergyResidual(execution.system, plan, control.bonds, control.tolerance)
+        self.error = (EnergyResidual(system, plan, control.bonds, control.tolerance)
                       if control.method == "energy" else
-                      CouplingError(execution.system, plan, followers, control.tolerance))
+                      CouplingError(system, plan, followers, control.tolerance))
         self._linear = plan.linear_moves
-        self.t = self.t0
         self.h = min(max(self.base, control.min_step), control.max_step)
         self.h_prev = self.h           # the last accepted step: linear inputs extrapolate the slope over it
         self.accepted = self.rejected = self.forced = self.jumps = 0
@@ -141,67 +166,16 @@ class VariableStepLoop:
                 nxt = min(nxt, self.t0 + n * p)
         return nxt
 
-    def _grid_index(self, t: float) -> int:
-        """The first base step at or after t."""
-        return math.ceil((t - self.t0) / self.base - _EPS)
-
-    def _manipulate(self, t: float) -> float:
-        """Apply the manipulators due at t; return the time the next one is due (inf: none)."""
-        k = self._grid_index(t)
-        on_grid = abs(self.t0 + k * self.base - t) <= _EPS * self.base
-        nxt = math.inf
-        for m in self.execution.manipulators:
-            d = m.next_step(k)
-            if d == k and on_grid:
-                if k:                      # step 0: initialize() did it
-                    m.before_step(k)
-                d = m.next_step(k + 1)
-            if d is not None:
-                nxt = min(nxt, self.t0 + d * self.base)
-        return nxt
-
-    # the loop --------------------------------------------------------------------------------------
-    def run_until(self, t_end: float) -> None:
-        """Take accepted steps from self.t up to t_end (a break point), or until a component ends the run."""
-        ex = self.execution
+    # the step --------------------------------------------------------------------------------------
+    def do_step(self, t: float, t_max: float) -> float:
+        """One accepted macro step from t, not past t_max nor a sample instant; its end time (with a request to end
+        the run, the end of the try it came in)."""
         if not self._started:        # the peaks of the coupling signals start at their initial values
             self.error.start()
             self.error.accepted()
             self._started = True
-        ended = self.failures.terminations
-        after = [f for o in ex.observers[1:] if (f := overrides(o, "after_step"))]
-        before = [f for o in ex.observers if (f := overrides(o, "before_step"))]
-        bar = None
-        if ex.progress:
-            from tqdm import tqdm
-            bar = tqdm(total=ex.experiment.stop - self.t0, initial=self.t - self.t0, unit="s", leave=False,
-                       mininterval=0.5, bar_format="{l_bar}{bar}| {n:.3g}/{total:.3g} s simulated")
-        loop0 = _time.perf_counter()
-        try:
-            while t_end - self.t > _EPS * self.base and not ended:
-                ex._limit.check()
-                for f in before:
-                    f(self.accepted)
-                h = self._macro_step(t_end, after)
-                if bar is not None:
-                    bar.update(h)
-        except CosimError as exc:
-            self._annotate(exc, self.t)
-            raise
-        except RunTimeout as exc:
-            if exc.time is None:
-                locate(exc, self.t, f"step control, {self.accepted} accepted steps")
-            raise
-        finally:
-            ex.result.loop_time += _time.perf_counter() - loop0
-            ex.result.steps = self.accepted
-            if bar is not None:
-                bar.close()
-
-    def _macro_step(self, t_end: float, after: list[Any]) -> float:
-        """One accepted macro step from self.t, recorded and observed; the step taken."""
-        t, control = self.t, self.control
-        brk = min(t_end, self._manipulate(t), self._next_sample(t))
+        control = self.control
+        brk = min(t_max, self._next_sample(t))
         span, h = brk - t, self.h
         if span <= h * (1.0 + _EPS):
             h = span
@@ -210,24 +184,18 @@ class VariableStepLoop:
         self.error.start()
         self.checkpoint.save()
         h, err, retried, jump = self._take(t, h)
+        self.accepted += 1
         if self.failures.terminations:
-            self._end_early(t, h, after)
-            return h
+            return t + h
         self.error.accepted()
         self.h_prev = h
-        self.accepted += 1
         self.smallest, self.largest = min(self.smallest, h), max(self.largest, h)
         if not jump:      # after a jump: go on with the step proposed before it
             factor = max(SHRINK, min(1.0 if retried else GROW, SAFETY / err if err > 0 else GROW))
             # a step shortened to a break point says nothing against the step proposed before it
             self.h = min(control.max_step, max(control.min_step, h * factor,
                                                self.h if h < self.h and not retried else 0.0))
-        self.t = t = brk if h == span else t + h
-        if self.accepted % self.execution.recorder.every == 0 or t_end - t <= _EPS * self.base:
-            self.execution.recorder.record_at(t)
-        for f in after:
-            f(self.accepted - 1)
-        return h
+        return brk if h == span else t + h
 
     def _take(self, t: float, h: float) -> tuple[float, float, bool, bool]:
         """Step from t, shorter after each rejection, until accepted: (h, err, retried, jump). The try is accepted
@@ -257,15 +225,6 @@ class VariableStepLoop:
             before = (err, h)
             self.checkpoint.restore()
             h = max(control.min_step, h * min(1.0, max(SHRINK, SAFETY / err)))
-
-    def _annotate(self, exc: CosimError, t: float) -> None:
-        if isinstance(exc, ComponentError) and exc.time is None:
-            locate(exc, t, f"step control: in the step after {self.accepted} accepted steps")
-
-    def _end_early(self, t: float, h: float, after: list[Any]) -> None:
-        """A component asked to end the run in the step from t: as in the fixed-step loop, at the actual times."""
-        self.t = self.execution.end_early(t, t + h, self.accepted, after)
-        self.accepted += 1
 
     def summary(self) -> str:
         """The note for the run summary: accepted and rejected steps, the smallest and the largest step."""

@@ -20,9 +20,11 @@ from cosim.core.experiment import Experiment
 from cosim.core.step_control_settings import StepControl
 from cosim.core.system import System
 from cosim.master.csv_format import csv_field, float_rows, typed_rows
-from cosim.master.execution import Execution, ExecutionOptions
+from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.execution import Execution, ExecutionOptions, algorithm_for
 from cosim.master.observers import Observer, RunView
 from cosim.master.row_sink import RowSink
+from cosim.master.step_control import VariableStepAlgorithm
 
 H, N = 0.125, 8
 
@@ -177,3 +179,61 @@ def test_a_failure_in_a_step_is_located_at_that_step():
     with pytest.raises(ComponentError) as info:
         Execution(system, Experiment(stop=N * H, step=H, native=False)).run()
     assert info.value.time == 3 * H and "step 3 of 8" in str(info.value)
+
+
+# the algorithm handed to the execution -------------------------------------------------------------------------
+class Logged(FixedStepAlgorithm):
+    """The fixed-step algorithm, with the calls the Execution makes logged."""
+
+    def __init__(self, system, experiment, log) -> None:
+        super().__init__(system, experiment)
+        self.log = log
+
+    def initialize(self, observed=(), debug=False) -> None:
+        self.log.append(("initialize", list(observed)))
+        super().initialize(observed, debug)
+
+    def start(self) -> None:
+        self.log.append(("start",))
+        super().start()
+
+    def finish(self) -> None:
+        self.log.append(("finish",))
+
+
+class Calls(Observer):
+    def __init__(self, log) -> None:
+        self.log = log
+
+    def start(self, view) -> None:
+        self.log.append(("observer start",))
+
+    def after_step(self, k: int) -> None:
+        self.log.append(("after", k))
+
+
+def test_the_execution_runs_the_algorithm_it_is_handed_in_the_interface_s_order():
+    log: list = []
+    system = _system()
+    exp = Experiment(stop=2 * H, step=H, native=False)
+    ex = Execution(system, exp, record=["i.y"], observers=[Calls(log)], algorithm=Logged(system, exp, log))
+    df = ex.run()
+    assert log == [("initialize", [("i", "y")]), ("start",), ("observer start",), ("after", 0), ("after", 1),
+                   ("finish",)]
+    assert df["i.y"].tolist() == [0.0, 2 * H, 4 * H]
+    assert isinstance(algorithm_for(system, exp), FixedStepAlgorithm)
+    control = StepControl(tolerance=1e-3, min_step=1e-3, max_step=0.25)
+    assert isinstance(algorithm_for(system, dataclasses.replace(exp, step_control=control)), VariableStepAlgorithm)
+
+
+@pytest.mark.parametrize("control", [None, StepControl(tolerance=1e-3, min_step=1e-3, max_step=0.25)],
+                         ids=["fixed", "variable"])
+def test_an_observer_ahead_of_the_recorder_is_told_and_the_recorder_still_records(control):
+    """The loops find the recorder by itself, not as the first observer."""
+    log: list = []
+    ex = Execution(_system(), Experiment(stop=N * H, step=H, step_control=control, native=False))
+    ex.observers.insert(0, Calls(log))
+    df = ex.run()
+    steps = [e[1] for e in log if e[0] == "after"]
+    assert steps == list(range(len(df) - 1)) and len(df) > 1
+    assert df["i.y"].tolist() == [2.0 * t for t in df["time"]]      # y = u t: every row of the recorder's

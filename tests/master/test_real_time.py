@@ -64,4 +64,4 @@ def test_overruns_are_counted_and_summarised() -> None:
 def test_paced_with_step_control() -> None:
     ex, wall = _run(1.0, stop=0.2, step_control=StepControl(max_step=0.05))
     assert wall >= 0.2
-    assert _pacer(ex).steps == ex.variable_steps.accepted
+    assert _pacer(ex).steps == ex.algorithm.loop.accepted

@@ -80,7 +80,7 @@ def fmu(build_test_fmu):
 def test_meets_its_tolerance_with_fewer_steps_than_the_fixed_step(fmu, algorithm: str) -> None:
     tol = 1e-3
     ex, df = run(pair(fmu), algorithm=algorithm, step_control=StepControl(tolerance=tol, max_step=0.5))
-    loop = ex.variable_steps
+    loop = ex.algorithm.loop
     err = max_error(df)
     assert err < tol, err                                   # the global error stays below the tolerance
     taken = loop.accepted + loop.rejected
@@ -119,7 +119,7 @@ def test_rows_at_accepted_times_and_deterministic_csv(fmu, tmp_path) -> None:
     assert texts[0] == texts[1]
     lines = texts[0].decode().splitlines()
     times = [float(line.split(",")[0]) for line in lines[1:]]
-    assert len(times) == ex.variable_steps.accepted + 1 == ex.result.rows
+    assert len(times) == ex.algorithm.loop.accepted + 1 == ex.result.rows
     assert times[0] == 0.0 and lines[-1].split(",")[0] == "5"          # the last row at the stop time exactly
     steps = np.diff(times)
     assert (steps > 0).all() and steps.max() <= 0.25 * (1 + 1e-9)
@@ -132,7 +132,7 @@ def test_a_rejected_step_leaves_no_trace(fmu) -> None:
     Python meter counted only accepted steps and integrated only over them."""
     control = StepControl(tolerance=1e-3, min_step=1e-6, max_step=0.5)
     ex, df = run(pair(fmu, meter=True), step=0.05, step_control=control)   # 50 ms first: rejected at once
-    loop = ex.variable_steps
+    loop = ex.algorithm.loop
     assert loop.rejected > 0
     assert df["meter.calls"].iloc[-1] == loop.accepted
     t = df["time"].to_numpy()
@@ -143,7 +143,7 @@ def test_a_rejected_step_leaves_no_trace(fmu) -> None:
         slots = [replay.algorithm.slots[s] for s in (("p", "y"), ("q", "y"), ("meter", "area"))]
         rows = []
         for t0, t1 in zip(t[:-1], t[1:]):
-            replay.variable_steps.step(float(t0), float(t1 - t0))
+            replay.algorithm.loop.step(float(t0), float(t1 - t0))
             rows.append([b[j] for b, j in slots])
     finally:
         replay.finish()
@@ -224,11 +224,11 @@ def test_linear_inputs_with_fewer_steps_than_the_fixed_step(fmu, algorithm: str)
     (Jacobi) against 1000 for the fixed step of the same accuracy (5 ms)."""
     ex, df = run(pair(fmu), algorithm=algorithm, input_approximation="linear",
                  step_control=StepControl(tolerance=1e-3, max_step=0.5))
-    loop = ex.variable_steps
+    loop = ex.algorithm.loop
     err = max_error(df)
     assert err < 1e-3
     zoh = run(pair(fmu), algorithm=algorithm, step_control=StepControl(tolerance=1e-3, max_step=0.5))[0]
-    assert (loop.accepted + loop.rejected) * 5 < zoh.variable_steps.accepted
+    assert (loop.accepted + loop.rejected) * 5 < zoh.algorithm.loop.accepted
     fixed = [run(pair(fmu), step=h, algorithm=algorithm, input_approximation="linear") for h in (1e-2, 5e-3, 2e-3)]
     reached = next(f.result.steps for f, d in fixed if max_error(d) <= err)
     assert (loop.accepted + loop.rejected) * 5 < reached, (loop.accepted + loop.rejected, reached)
@@ -261,7 +261,7 @@ def test_energy_method_on_the_bond(fmu) -> None:
     for tol in (1e-3, 1e-5):
         control = StepControl(tolerance=tol, max_step=0.5, method="energy", bonds=(("p.y", "q.y"),))
         ex, df = run(pair(fmu, meter=True), step=0.05, step_control=control)
-        assert df["meter.calls"].iloc[-1] == ex.variable_steps.accepted
+        assert df["meter.calls"].iloc[-1] == ex.algorithm.loop.accepted
         errors.append(max_error(df))
     assert errors[1] < 0.2 * errors[0]
     assert math.isclose(df["time"].iloc[-1], STOP, rel_tol=0, abs_tol=0)

@@ -73,7 +73,7 @@ def test_a_failure_names_the_time_and_keeps_the_rows(tmp_path) -> None:
                                              r"\(step control"):
         ex.execute()
     times = [float(line.split(",")[0]) for line in csv.read_text().splitlines()[1:]]
-    assert len(times) == ex.variable_steps.accepted + 1
+    assert len(times) == ex.algorithm.loop.accepted + 1
     assert 0.4 < times[-1] <= 0.5
 
 
