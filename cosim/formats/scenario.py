@@ -33,6 +33,7 @@ class ComponentSpec:
     parameters: dict[str, Any] = field(default_factory=dict)
     step_multiplier: int = 1
     input_approximation: str | None = None
+    event_mode: bool | None = None          # FMI 3.0 event mode (cosim.master.events); None: [experiment] event_mode
     fmi_version: str = "2.0"
     validate: bool = True
     interface: str = "auto"                 # "auto" | "co-simulation" | "model-exchange" (cosim.fmi.model_exchange)
@@ -143,6 +144,8 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    fmi_log: bool = False            # write every FMI call to <csv>.fmi.log (cosim.fmi.call_log)
+    events: bool = False             # rows just before and after each event (FMI 3.0 event mode)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
@@ -175,7 +178,7 @@ class Scenario:
             for spec in self.components.values():
                 comp = spec.create()
                 created.append(comp)
-                system.add(comp, spec.step_multiplier, spec.input_approximation)
+                system.add(comp, spec.step_multiplier, spec.input_approximation, spec.event_mode)
             for c in self.connections:
                 system.connect(c["from"], c["to"], c.get("gain", 1.0), c.get("offset", 0.0), where=c["where"])
             self.refuse_set_on_driven_inputs(system)
@@ -223,6 +226,7 @@ class Scenario:
         try:
             execution = Execution(system, self.experiment, events=self.events, options=options)
             execution.algorithm.notes[:0] = self.notes
+            execution.algorithm.event_rows = execution.recorder if self.output.events else None
             return execution
         except BaseException:
             for comp in system.components:
@@ -230,7 +234,7 @@ class Scenario:
             raise
 
 
-def _interface(value: Any, where: str) -> str:
+def check_interface(value: Any, where: str) -> str:
     from cosim.fmi.opening import INTERFACES
 
     if value not in INTERFACES:
@@ -242,7 +246,7 @@ def _article(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _check_stop_time(stop_time: float, start: float, step: float | None) -> None:
+def check_stop_time(stop_time: float, start: float, step: float | None) -> None:
     """The --stop-time value against the file's start and step (when given); errors name the option.
 
     A bad start or step is the file's mistake, reported by the experiment's own check."""

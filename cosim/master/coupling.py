@@ -301,5 +301,6 @@ class IteratedAlgorithm(FixedStepAlgorithm):
             self.python_only = "[experiment.coupling] iterate"
 
     def finish(self) -> None:
+        super().finish()
         if self.iterated is not None:
             self.notes += self.iterated.finish()

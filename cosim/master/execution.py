@@ -28,12 +28,12 @@ from cosim.master.algorithm import Algorithm, FixedStepAlgorithm
 from cosim.master.compiled_step import call_in_progress
 from cosim.master.coupling import IteratedAlgorithm
 from cosim.master.execution_options import RECORDING, ExecutionOptions, options_from
+from cosim.master.failures import lifecycle
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
 from cosim.master.native import native_run
 from cosim.master.observers import Observer, RunView, overrides
 from cosim.master.real_time import RealTimePacer
 from cosim.master.recorder import Recorder
-from cosim.master.failures import lifecycle
 from cosim.master.step_control import VariableStepAlgorithm
 from cosim.master.timeout import RunTimeout, WallClockLimit
 

@@ -73,6 +73,7 @@ class VariableStepAlgorithm(FixedStepAlgorithm):
 
     def finish(self) -> None:
         """The step-control summary note; its saved states released before the components are freed."""
+        super().finish()
         loop = self.loop
         if loop is None:
             return
