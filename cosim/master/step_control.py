@@ -14,7 +14,7 @@ the step is tried again shorter. The controller is the elementary one, h_new = h
 rejection), clamped to [min_step, max_step]. A step at min_step is accepted even above the tolerance, and so is
 one whose error did not fall when it was shortened (a jump): both are counted.
 
-Break points, which a step never crosses: the stop time (and any time run_until is asked for), the base steps
+Break points, which a step never crosses: the stop time (and any time the execution runs to), the base steps
 at which a manipulator (timed events, ramps) acts, and the sample instants of components with a fixed sample
 time: step_multiplier N > 1 (period N * [experiment] step) or, for an FMU that cannot handle variable steps, its
 declared fixedInternalStepSize (an FMU that can follows the variable step, whatever its internal step). Such a
