@@ -19,9 +19,10 @@ from xml.sax.saxutils import quoteattr
 from cosim.core.errors import ConfigError, did_you_mean
 
 TYPE_ALIASES = {"Real": "Real", "Float64": "Real", "Integer": "Integer", "Int32": "Integer",
-                "Boolean": "Boolean"}
-FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean"}
-C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "bool"}
+                "Boolean": "Boolean", "Clock": "Clock"}
+FMI3_TYPES = {"Real": "Float64", "Integer": "Int32", "Boolean": "Boolean", "Clock": "Clock"}
+C_TYPES = {"Real": "double", "Integer": "int", "Boolean": "bool", "Clock": "bool"}
+INTERVAL_VARIABILITIES = ("constant", "fixed", "calculated", "tunable", "changing", "countdown", "triggered")
 CAUSALITIES = ("parameter", "calculatedParameter", "input", "output", "local")
 RESERVED = ("time", "n_substeps", "max_substep", "message", "terminate", "next_event_time", "step_event")
 C_KEYWORDS = frozenset(
@@ -34,7 +35,7 @@ MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "
               "events", "co_simulation_events"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
-                 "event_indicator"}
+                 "event_indicator", "interval_variability", "interval", "shift", "priority", "clocks"}
 GENERATION_TOOL = "cosim fmus builder"
 
 
@@ -57,6 +58,11 @@ class VariableSpec:
     derivative_of: str | None = None
     depends_on: list[str] | None = None
     event_indicator: bool = False   # model exchange: a state event where this Real crosses zero
+    interval_variability: str | None = None   # a Clock's intervalVariability
+    interval: float | None = None   # a Clock's intervalDecimal (the period of a periodic input clock)
+    shift: float | None = None      # a Clock's shiftDecimal
+    priority: int | None = None     # a Clock's priority
+    clocks: list[str] | None = None   # a clocked variable: the clocks it belongs to
     glue: bool = False          # declared by the glue (time, n_substeps, max_substep), not model.c
 
 
@@ -106,6 +112,10 @@ class ModelSpec:
     @property
     def event_indicators(self) -> list[VariableSpec]:
         return [v for v in self.variables if v.event_indicator]
+
+    @property
+    def clock_variables(self) -> list[VariableSpec]:
+        return [v for v in self.variables if v.type == "Clock"]
 
     @property
     def has_events(self) -> bool:
@@ -198,6 +208,8 @@ def _variable(raw: dict, vr: int, where: str) -> VariableSpec:
     if causality not in CAUSALITIES:
         raise ConfigError(f"{where}: variable {name!r}: causality {causality!r} is not one of {CAUSALITIES}"
                           f"{did_you_mean(causality, CAUSALITIES)}")
+    if type_ == "Clock":
+        return _clock(raw, vr, where)
     if causality in ("parameter", "calculatedParameter"):
         variability = raw.get("variability", "fixed")
     else:
@@ -218,7 +230,26 @@ def _variable(raw: dict, vr: int, where: str) -> VariableSpec:
                         description=raw.get("description", ""), min=raw.get("min"), max=raw.get("max"),
                         c_name=raw.get("c_name") or c_identifier(name), derivative_of=raw.get("derivative_of"),
                         depends_on=list(depends_on) if depends_on is not None else None,
-                        event_indicator=bool(raw.get("event_indicator", False)))
+                        event_indicator=bool(raw.get("event_indicator", False)),
+                        clocks=list(raw["clocks"]) if "clocks" in raw else None)
+
+
+def _clock(raw: dict, vr: int, where: str) -> VariableSpec:
+    """A Clock (FMI 3.0 co-simulation in event mode): an input or output, active at the instants it ticks."""
+    name = raw["name"]
+    causality, variability = raw.get("causality"), raw.get("interval_variability")
+    if causality not in ("input", "output"):
+        raise ConfigError(f"{where}: clock {name!r} must have causality input or output, not {causality!r}")
+    if variability not in INTERVAL_VARIABILITIES:
+        raise ConfigError(f"{where}: clock {name!r} needs interval_variability, one of {INTERVAL_VARIABILITIES}"
+                          f"{did_you_mean(str(variability), INTERVAL_VARIABILITIES)}")
+    for key in ("start", "initial", "unit", "min", "max", "derivative_of", "event_indicator", "clocks"):
+        if key in raw:
+            raise ConfigError(f"{where}: clock {name!r} cannot have {key!r}")
+    return VariableSpec(name=name, vr=vr, type="Clock", causality=causality, variability="discrete",
+                        description=raw.get("description", ""), c_name=raw.get("c_name") or c_identifier(name),
+                        interval_variability=variability, interval=raw.get("interval"), shift=raw.get("shift"),
+                        priority=raw.get("priority"), depends_on=[] if causality == "output" else None)
 
 
 def _typed_start(start: Any, type_: str, name: str, where: str) -> Any:
@@ -290,6 +321,15 @@ def _check(spec: ModelSpec, where: str) -> None:
     if spec.event_indicators and not spec.events:
         raise ConfigError(f"{where}: the model has event indicators; set events = true in [model] and define "
                           "model_event in model.c (what happens at a zero crossing)")
+    clocks = {v.name for v in spec.clock_variables}
+    if clocks and not spec.co_simulation_events:
+        raise ConfigError(f"{where}: clocks need co_simulation_events = true (FMI 3.0 co-simulation in event mode)")
+    for v in spec.variables:
+        for c in v.clocks or []:
+            if c not in clocks:
+                raise ConfigError(f"{where}: {v.name!r} is clocked by {c!r}, which is not a clock{did_you_mean(c, clocks)}")
+        if v.clocks and v.variability != "discrete":
+            raise ConfigError(f"{where}: clocked variable {v.name!r} must be discrete")
     for v in spec.variables:
         for dep in v.depends_on or []:
             if dep not in inputs_and_states:
@@ -333,6 +373,14 @@ def generate_header(spec: ModelSpec) -> str:
     input_offsets = ", ".join(f"offsetof(Model, {u.c_name})" for u in real_inputs) or "0"
     input_vrs = ", ".join(f"{u.vr}u" for u in real_inputs) or "0u"
     indicator_offsets = ", ".join(f"offsetof(Model, {z.c_name})" for z in spec.event_indicators) or "0"
+    clocks = spec.clock_variables
+    fields += [f"    double {c.c_name}_interval;  /* clock {c.name}: its interval in s (countdown: set to tick) */"
+               for c in clocks]
+    starts += [f"    m->{c.c_name}_interval = {float(c.interval)!r};" for c in clocks if c.interval is not None]
+    clock_rows = "\n".join(
+        f"    {{{c.vr}u, offsetof(Model, {c.c_name}), offsetof(Model, {c.c_name}_interval), "
+        f"CLOCK_{c.interval_variability.upper()}, {float(c.shift or 0.0)!r}, {int(c.causality == 'input')}}},"
+        for c in sorted(clocks, key=lambda c: c.vr)) or "    {0u, 0, 0, CLOCK_CONSTANT, 0.0, 0},"
     return f"""/* Generated by fmus/modeldescription.py from {spec.name}/model.toml -- do not edit. */
 #ifndef COSIM_MODEL_VARIABLES_H
 #define COSIM_MODEL_VARIABLES_H
@@ -349,6 +397,7 @@ def generate_header(spec: ModelSpec) -> str:
 #define MODEL_DERIVATIVES_USE_OUTPUTS {int(spec.derivatives_use_outputs)}
 #define MODEL_HAS_EVENTS {int(spec.events)}
 #define MODEL_N_EVENT_INDICATORS {len(spec.event_indicators)}
+#define MODEL_N_CLOCKS {len(clocks)}
 
 typedef struct Model {{
     double time;
@@ -362,7 +411,7 @@ typedef struct Model {{
 }} Model;
 
 #ifdef MODEL_GLUE
-typedef enum {{ MODEL_REAL, MODEL_INTEGER, MODEL_BOOLEAN }} ModelType;
+typedef enum {{ MODEL_REAL, MODEL_INTEGER, MODEL_BOOLEAN, MODEL_CLOCK }} ModelType;
 typedef enum {{ MODEL_INDEPENDENT, MODEL_PARAMETER, MODEL_CALCULATED_PARAMETER, MODEL_INPUT, MODEL_OUTPUT,
                MODEL_LOCAL }} ModelCausality;
 
@@ -385,6 +434,23 @@ static const size_t MODEL_DERIVATIVE_OFFSETS[MODEL_N_STATES + 1] = {{{der_offset
 static const size_t MODEL_REAL_INPUT_OFFSETS[MODEL_N_REAL_INPUTS + 1] = {{{input_offsets}}};
 static const unsigned int MODEL_REAL_INPUT_VRS[MODEL_N_REAL_INPUTS + 1] = {{{input_vrs}}};
 static const size_t MODEL_EVENT_INDICATOR_OFFSETS[MODEL_N_EVENT_INDICATORS + 1] = {{{indicator_offsets}}};
+
+typedef enum {{ CLOCK_CONSTANT, CLOCK_FIXED, CLOCK_CALCULATED, CLOCK_TUNABLE, CLOCK_CHANGING, CLOCK_COUNTDOWN,
+               CLOCK_TRIGGERED }} ClockKind;
+
+typedef struct {{
+    unsigned int vr;
+    size_t active;                /* offset of the bool: the clock ticks now */
+    size_t interval;              /* offset of its interval (s) */
+    ClockKind kind;
+    double shift;
+    int input;
+}} ModelClockInfo;
+
+/* sorted by value reference */
+static const ModelClockInfo MODEL_CLOCKS[MODEL_N_CLOCKS + 1] = {{
+{clock_rows}
+}};
 
 static inline void model_set_start_values(Model *m)
 {{
@@ -428,7 +494,7 @@ def _initial_unknowns(spec: ModelSpec) -> list[VariableSpec]:
     """What fmpy (and the standard) expect in InitialUnknowns: calculated/approx outputs, states, derivatives."""
     chosen = set()
     for v in spec.variables:
-        if v.causality == "output" and v.initial in ("approx", "calculated"):
+        if v.causality == "output" and (v.initial in ("approx", "calculated") or v.type == "Clock"):
             chosen.add(v.name)
         if v.causality == "calculatedParameter":
             chosen.add(v.name)
@@ -458,6 +524,8 @@ def _initial_attribute(v: VariableSpec) -> str | None:
 
 def fmi2_model_description(spec: ModelSpec, source_files: list[str]) -> str:
     """modelDescription.xml for FMI 2.0 (model exchange unless the model has a step hook, and co-simulation)."""
+    if spec.clock_variables:
+        raise ConfigError(f"{spec.source_dir}: a model with clocks is FMI 3.0 only (FMI 2.0 has no clocks)")
     files = "".join(f"\n      <File{_attrs(name=f)}/>" for f in source_files)
     sources = f"\n    <SourceFiles>{files}\n    </SourceFiles>\n  " if source_files else ""
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
@@ -544,6 +612,12 @@ def fmi3_model_description(spec: ModelSpec) -> str:
             attrs["start"] = _fmt(v.start, v.type)
         if v.derivative_of:
             attrs["derivative"] = by_name[v.derivative_of].vr
+        if v.clocks:
+            attrs["clocks"] = " ".join(str(by_name[c].vr) for c in v.clocks)
+        if v.type == "Clock":
+            attrs.update(initial=None, intervalVariability=v.interval_variability,
+                         intervalDecimal=None if v.interval is None else repr(float(v.interval)),
+                         shiftDecimal=None if v.shift is None else repr(float(v.shift)), priority=v.priority)
         out.append(f"    <{FMI3_TYPES[v.type]}{_attrs(**attrs)}/>")
     out.append("  </ModelVariables>")
     out.append("  <ModelStructure>")

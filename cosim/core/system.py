@@ -134,8 +134,7 @@ class System:
             if wide:
                 raise ConfigError(f"{where}{src} has items {', '.join(wide)} outside {dst}'s {dvar.type} range "
                                   f"[{dvar.info.lo}, {dvar.info.hi}]")
-        if svar.kind == "clock":
-            raise ConfigError(f"{where}{src} is a Clock; clocked connections are not supported")
+        # a Clock into a Clock: an output clock triggers an input clock (FMI 3.0 event mode, cosim.master.events)
         if not all(isinstance(x, (int, float)) and math.isfinite(x) for x in (gain, offset)):
             raise ConfigError(f"{where}gain and offset must be finite numbers")
         if (gain != 1.0 or offset != 0.0) and svar.kind != "float":

@@ -7,7 +7,7 @@ last step is `event_pending` and `reached`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from cosim.core.errors import ComponentError, ConfigError
 
@@ -82,3 +82,34 @@ class EventMode:
 
     def enter_step_mode(self) -> None:
         self._call("enterStepMode")
+
+    # clocks (in event mode) ---------------------------------------------------------------------------
+    def _clock_vrs(self, names: Sequence[str]) -> list[int]:
+        return [self.variable(n).vr for n in names]
+
+    def tick(self, names: Sequence[str]) -> None:
+        """fmi3SetClock: these input clocks tick now."""
+        self._call("setClock", self._clock_vrs(names), [True] * len(names))
+
+    def ticked(self, names: Sequence[str]) -> list[bool]:
+        """fmi3GetClock: which of these output clocks ticked."""
+        return [bool(x) for x in self._call("getClock", self._clock_vrs(names))]
+
+    def intervals(self, names: Sequence[str]) -> list[tuple[float, int]]:
+        """fmi3GetIntervalDecimal: each clock's interval (s) and qualifier (0 not yet known, 1 unchanged, 2 changed)."""
+        from fmpy.fmi3 import fmi3Float64, fmi3IntervalQualifier, fmi3ValueReference
+
+        n = len(names)
+        vrs, values, qualifiers = (fmi3ValueReference * n)(*self._clock_vrs(names)), (fmi3Float64 * n)(), \
+            (fmi3IntervalQualifier * n)()
+        self._call("getIntervalDecimal", vrs, values, qualifiers)
+        return [(float(v), int(q)) for v, q in zip(values, qualifiers)]
+
+    def shifts(self, names: Sequence[str]) -> list[float]:
+        """fmi3GetShiftDecimal: each clock's first tick after the start (s)."""
+        from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
+
+        n = len(names)
+        vrs, values = (fmi3ValueReference * n)(*self._clock_vrs(names)), (fmi3Float64 * n)()
+        self._call("getShiftDecimal", vrs, values)
+        return list(values)

@@ -76,17 +76,13 @@ class FixedStepAlgorithm:
         wanted = []
         for name, member in self.system.members.items():
             comp = member.component
-            if comp.model_description is not None:   # an FMU: Python components declare no clock semantics
-                refusal, note = clocks_note(name, comp.variables)
-                if refusal:
-                    raise ConfigError(refusal)
-                self.notes += [note] if note else []
             if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
                                      getattr(comp, "has_event_mode", False)):
                 if not hasattr(comp, "use_event_mode"):
                     raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
                                       "with hasEventMode, loaded in process (not through map or isolate = true)")
                 wanted.append(comp)
+        self._refuse_unticked_clocks(wanted)
         if not wanted:
             if self.experiment.event_mode:
                 raise ConfigError("[experiment] event_mode = true, but no component is an FMI 3.0 co-simulation FMU "
@@ -102,6 +98,27 @@ class FixedStepAlgorithm:
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
+
+    def events_only(self, conn: Any) -> bool:
+        """A clock connection, or one into a clocked variable: handed on at events only (cosim.master.events)."""
+        return bool(self.system.component(conn.src).variable(conn.src_var).kind == "clock" or
+                    self.system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
+
+    def _refuse_unticked_clocks(self, ticked: Sequence[Component]) -> None:
+        """Clocks are ticked in event mode only: an FMU outside it with an input clock is refused (an output clock
+        gets a note), and so is a clock connection unless both its FMUs run in event mode."""
+        for name, member in self.system.members.items():
+            comp = member.component
+            if comp.model_description is not None and comp not in ticked:   # Python components: no clock semantics
+                refusal, note = clocks_note(name, comp.variables)
+                if refusal:
+                    raise ConfigError(refusal)
+                self.notes += [note] if note else []
+        for c in self.system.connections:
+            if self.system.component(c.src).variable(c.src_var).kind == "clock" and not (
+                    self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+                raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
+                                  "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 
     def _linear_inputs(self, name: str) -> bool:
         member = self.system.members[name]
@@ -165,6 +182,8 @@ class FixedStepAlgorithm:
         """One writer per type of the connected inputs of component c, with the moves that fill it."""
         by_type: dict[str, list[Any]] = {}
         for conn in self.system.inputs_of(c.name):
+            if self.events_only(conn):
+                continue
             by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
         writes = []
         for type_, conns in by_type.items():
@@ -261,7 +280,8 @@ class FixedStepAlgorithm:
 
         With max_iterations = 1 it is a single pass (after initialisation, to hand on the initial outputs).
         """
-        conns = sorted(self.system.connections, key=lambda c: self.order.index(c.dst))
+        conns = sorted((c for c in self.system.connections if not self.events_only(c)),
+                       key=lambda c: self.order.index(c.dst))
         if not conns:
             return
         previous: list[Any] | None = None
@@ -282,7 +302,8 @@ class FixedStepAlgorithm:
     def feed(self, name: str) -> None:
         """Set the connected inputs of one component from the current values of their sources."""
         for c in self.system.inputs_of(name):
-            self._transfer(c)
+            if not self.events_only(c):
+                self._transfer(c)
 
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""

@@ -9,6 +9,12 @@ neighbours at the time it happens:
     rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e only;
   * at an event every event-mode FMU enters event mode; the master hands the connected values on and repeats
     fmi3UpdateDiscreteStates until the values no longer change (an event iteration), then fmi3EnterStepMode.
+Clocks (`Clocks`): a time-based input clock (constant, fixed, calculated, tunable) ticks at its shift after the
+start and every interval after (fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a
+countdown or changing one that interval after the event where the FMU set it; a triggered one when the output
+clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates). A tick is an event: fmi3SetClock
+on the clocks that tick, then the event iteration, which hands a clocked variable on only while a clock of its
+destination ticks.
 The communication grid (the CSV's rows) stays as it is; with [output] events = true (algorithm.event_rows, the
 recorder) each event adds a row just before it and one just after (the grid's own row where it falls on the grid).
 `times` keeps the events' times for the run summary.
@@ -17,6 +23,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 from cosim.core.errors import ComponentError, ConfigError
@@ -30,20 +37,82 @@ MAX_PIECES = 10000     # pieces of one base step (events that never stop: a Zeno
 
 
 def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | None, str | None]:
-    """(refusal, note) for an FMU's clocks: the master ticks no clock, so an FMU with an input clock is refused
-    (what that clock activates, clocked variables and model partitions, would never run); output clocks are only
-    not read (what they mark still happens inside the FMU)."""
+    """(refusal, note) for the clocks of an FMU that does not run in event mode: the master ticks no clock of it,
+    so an input clock is refused (what it activates, clocked variables and model partitions, would never run);
+    output clocks are only not read (what they mark still happens inside the FMU)."""
     def described(clocks: list[Variable]) -> str:
         return "; ".join(f"{v.name} (intervalVariability {v.extra.get('interval_variability')}"
                          + (f", interval {v.extra['interval']:g} s" if "interval" in v.extra else "") + ")"
                          for v in clocks)
     inputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "input"]
     outputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "output"]
-    refusal = (f"component {name!r} has input clocks: {described(inputs)}. Clocks are not supported by this master: "
-               "it would never tick them, so what they activate (clocked variables, model partitions) would never "
-               "run" if inputs else None)
-    note = (f"{name}: output clocks not read (clocks are not supported): {described(outputs)}" if outputs else None)
+    refusal = (f"component {name!r} has input clocks: {described(inputs)}. Clocks are ticked in FMI 3.0 event mode "
+               "only ([experiment] event_mode = true): else what they activate (clocked variables, model partitions) "
+               "would never run" if inputs else None)
+    note = (f"{name}: output clocks not read (clocks are ticked in event mode only): {described(outputs)}"
+            if outputs else None)
     return refusal, note
+
+
+PERIODIC = ("constant", "fixed", "calculated", "tunable")
+REPORTED = ("changing", "countdown")     # the FMU says each next interval
+CHANGED = 2                              # fmi3IntervalChanged
+
+
+@dataclass
+class InputClock:
+    comp: Any
+    name: str
+    kind: str
+    next: float = math.inf
+    period: float = 0.0
+
+
+class Clocks:
+    """The input clocks of the event-mode FMUs: when each ticks next, and the clock connections."""
+
+    def __init__(self, components: Sequence[Any], connections: Sequence[Any], system: Any, t0: float) -> None:
+        self.inputs = [InputClock(comp, v.name, v.extra.get("interval_variability") or "triggered")
+                       for comp in components for v in comp.variables.values()
+                       if v.kind == "clock" and v.causality == "input"]
+        self.links = [(system.component(c.src), c.src_var, system.component(c.dst), c.dst_var) for c in connections
+                      if system.component(c.src).variable(c.src_var).kind == "clock"]
+        for clock in self.inputs:
+            if clock.kind in PERIODIC:
+                clock.period = self._period(clock)
+                shift = clock.comp.shifts([clock.name])[0]
+                clock.next = t0 + (shift if shift > 0 else clock.period)
+        self.reported(t0)
+
+    @staticmethod
+    def _period(clock: InputClock) -> float:
+        interval, qualifier = clock.comp.intervals([clock.name])[0]
+        if qualifier != CHANGED or not interval > 0:
+            interval = clock.comp.variable(clock.name).extra.get("interval") or 0.0
+        if not interval > 0:
+            raise ComponentError(f"component {clock.comp.name!r}: input clock {clock.name!r} ({clock.kind}) has no "
+                                 "interval (fmi3GetIntervalDecimal, intervalDecimal)", component=clock.comp.name)
+        return interval
+
+    def reported(self, t: float) -> None:
+        """A countdown or changing clock set at t ticks its interval after t."""
+        for clock in self.inputs:
+            if clock.kind in REPORTED:
+                interval, qualifier = clock.comp.intervals([clock.name])[0]
+                if qualifier == CHANGED and interval > 0:
+                    clock.next = t + interval
+
+    def next_time(self) -> float:
+        return min((c.next for c in self.inputs), default=math.inf)
+
+    def due(self, t: float) -> list[InputClock]:
+        return [c for c in self.inputs if abs(c.next - t) <= tolerance(t)]
+
+    def advance(self, due: Sequence[InputClock], t: float) -> None:
+        """After the event at t: the next ticks of the clocks that ticked, and the intervals set there."""
+        for clock in due:
+            clock.next = clock.next + clock.period if clock.kind in PERIODIC else math.inf
+        self.reported(t)
 
 
 def tolerance(t: float) -> float:
@@ -65,6 +134,13 @@ class EventStep:
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
         self.steps: list[float | None] = [None] * len(plan.components)
+        system = algorithm.system
+        self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
+        # the connections of the event iteration: each with the clocks of its destination (clocked: None if not)
+        self.transfers = [(conn, system.component(conn.dst),
+                           system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
+                          for conn in system.connections
+                          if system.component(conn.src).variable(conn.src_var).kind != "clock"]
         self.times: list[float] = []
         self.end = plan.t0
 
@@ -75,11 +151,12 @@ class EventStep:
         for _ in range(MAX_PIECES):
             if t >= end - tolerance(end):
                 return
-            upto = min((c.component.next_event_time for c in self.members), default=math.inf)
+            upto = min(min((c.component.next_event_time for c in self.members), default=math.inf),
+                       self.clocks.next_time())
             if not t + tolerance(t) < upto < end - tolerance(end):
                 upto = end
             t = self._piece(t, upto)
-            if any(c.component.event_pending for c in self.members) or \
+            if any(c.component.event_pending for c in self.members) or self.clocks.due(t) or \
                     any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members):
                 self._event(t)
         raise ComponentError(f"more than {MAX_PIECES} events in the base step from t = {plan.t0 + k * plan.h:.12g} s: "
@@ -134,16 +211,21 @@ class EventStep:
             rows.record_at(t)
         for comp in members:
             comp.enter_event_mode()
+        due = self.clocks.due(t)
+        active = {(clock.comp, clock.name) for clock in due}
+        for clock in due:
+            clock.comp.tick([clock.name])
         transfer = self.algorithm._transfer
-        connections = self.algorithm.system.connections
-        previous = None
+        previous, triggered = None, False
         for _ in range(MAX_PASSES):
-            values = [transfer(conn) for conn in connections]
-            if values == previous:    # the last pass saw these inputs: settled
+            values = [transfer(conn) for conn, dst, clocks in self.transfers
+                      if clocks is None or any((dst, c) in active for c in clocks)]
+            if values == previous and not triggered:   # the last pass saw these inputs and clocks: settled
                 break
             for c in self.members:
                 if c.component.update_discrete_states():
                     self.failures.fail(c.index, c.component._terminated(t))
+            triggered = self._trigger(active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -155,12 +237,27 @@ class EventStep:
                 r.fetch()
         if rows is not None and t < self.end - tolerance(self.end):
             rows.record_at(t)
+        self.clocks.advance(due, t)
         self.times.append(t)
+
+    def _trigger(self, active: set) -> bool:
+        """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""
+        ticked: dict[tuple[Any, str], bool] = {}   # fmi3GetClock deactivates an output clock: read each once
+        triggered = False
+        for src, src_clock, dst, dst_clock in self.clocks.links:
+            if (src, src_clock) not in ticked:
+                ticked[src, src_clock] = src.ticked([src_clock])[0]
+            if ticked[src, src_clock]:
+                dst.tick([dst_clock])
+                active.add((dst, dst_clock))
+                triggered = True
+        return triggered
 
     def note(self) -> str:
         """For the run summary: how the events were handled."""
         names = ", ".join(c.name for c in self.members)
-        how = ("early return, the others rolled back to the event (fmi3GetFMUState/SetFMUState)" if self.early else
+        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)"
+               if self.early else
                "at the end of a communication step or at an announced time event (earlyReturnAllowed = false)")
         return (f"event mode ({names}): {len(self.times)} event{'s' if len(self.times) != 1 else ''} handled, "
                 f"{how}; the interpreted step (the compiled step and the native kernel do not handle events)")

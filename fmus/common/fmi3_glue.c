@@ -27,6 +27,7 @@ typedef struct {
     bool event_mode_used;       /* co-simulation: the importer handles events in event mode */
     bool early_return_allowed;  /* co-simulation: fmi3DoStep may stop at an event before its end */
     fmi3IntermediateUpdateCallback intermediate_update;
+    double reported[MODEL_N_CLOCKS + 1];   /* the interval fmi3GetIntervalDecimal last said changed, per clock */
 } Instance;
 
 static fmi3Status to_status(int status)
@@ -401,16 +402,63 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
     return no_such_type(instance, "fmi3SetBinary", nvr);
 }
 
+/* clocks --------------------------------------------------------------------------------------- */
+static const ModelClockInfo *find_clock(Instance *inst, const char *function, fmi3ValueReference vr)
+{
+    for (int i = 0; i < MODEL_N_CLOCKS; i++)
+        if (MODEL_CLOCKS[i].vr == vr)
+            return &MODEL_CLOCKS[i];
+    snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "%s: value reference %u is not a clock", function, vr);
+    return NULL;
+}
+
+static bool *clock_flag(Instance *inst, const ModelClockInfo *clock)
+{
+    return (bool *)((char *)&inst->core.m + clock->active);
+}
+
+/* Clocks are active at one instant only: all off when the FMU leaves event mode. */
+static void deactivate_clocks(Instance *inst, bool inputs_only)
+{
+    for (int i = 0; i < MODEL_N_CLOCKS; i++)
+        if (MODEL_CLOCKS[i].input || !inputs_only)
+            *clock_flag(inst, &MODEL_CLOCKS[i]) = false;
+}
+
+/* An output clock reads as active once (fmi3GetClock deactivates it). */
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
 {
-    (void)vr; (void)values;
-    return no_such_type(instance, "fmi3GetClock", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetClock", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetClock", vr[i]);
+        if (!clock)
+            return reject(inst);
+        values[i] = *clock_flag(inst, clock);
+        if (!clock->input)
+            *clock_flag(inst, clock) = false;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
 {
-    (void)vr; (void)values;
-    return no_such_type(instance, "fmi3SetClock", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3SetClock", PHASE_EVENT))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3SetClock", vr[i]);
+        if (!clock)
+            return reject(inst);
+        if (!clock->input) {
+            snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3SetClock: clock %u is an output clock", vr[i]);
+            return reject(inst);
+        }
+        *clock_flag(inst, clock) = values[i];
+    }
+    core_touch(&inst->core);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -507,11 +555,37 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return unsupported(instance, "fmi3EnterConfigurationMode"); }
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return unsupported(instance, "fmi3ExitConfigurationMode"); }
 
+/* A triggered clock's interval is not known; another's is "changed" the first time it is read (a countdown clock's
+ * each time the model set one: then it ticks once, that interval after now), "unchanged" after. */
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                   fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
 {
-    (void)vr; (void)intervals; (void)qualifiers;
-    return no_such_type(instance, "fmi3GetIntervalDecimal", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetIntervalDecimal", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetIntervalDecimal", vr[i]);
+        double *interval;
+        size_t k;
+        if (!clock)
+            return reject(inst);
+        k = (size_t)(clock - MODEL_CLOCKS);
+        interval = (double *)((char *)&inst->core.m + clock->interval);
+        intervals[i] = *interval;
+        if (clock->kind == CLOCK_TRIGGERED || !(*interval > 0.0)) {
+            qualifiers[i] = clock->kind == CLOCK_TRIGGERED ? fmi3IntervalNotYetKnown : fmi3IntervalUnchanged;
+        } else if (*interval != inst->reported[k]) {
+            qualifiers[i] = fmi3IntervalChanged;
+            inst->reported[k] = *interval;
+            if (clock->kind == CLOCK_COUNTDOWN) {   /* one tick per interval set */
+                *interval = 0.0;
+                inst->reported[k] = 0.0;
+            }
+        } else {
+            qualifiers[i] = fmi3IntervalUnchanged;
+        }
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -523,8 +597,16 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[])
 {
-    (void)vr; (void)shifts;
-    return no_such_type(instance, "fmi3GetShiftDecimal", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetShiftDecimal", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetShiftDecimal", vr[i]);
+        if (!clock)
+            return reject(inst);
+        shifts[i] = clock->shift;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -582,6 +664,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     bool changed;
     double next;
     fmi3Status status = finish(inst, core_event(&inst->core, &changed, &next));
+    deactivate_clocks(inst, true);   /* the input clocks' instant is handled; output clocks wait to be read */
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
@@ -718,6 +801,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
         return unsupported(instance, "fmi3EnterStepMode (the instance has no event mode: eventModeUsed = false)");
     if (!allowed(inst, "fmi3EnterStepMode", PHASE_EVENT))
         return fmi3Error;
+    deactivate_clocks(inst, false);
     inst->core.phase = PHASE_STEP;
     return fmi3OK;
 }

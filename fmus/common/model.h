@@ -40,6 +40,16 @@
  *                 c_name         the struct field name, if the default below does not suit
  *                 event_indicator true on a continuous Real output/local that model_outputs computes:
  *                                a state event where it crosses zero (needs events = true)
+ *                 clocks         on a discrete variable: the clocks it belongs to (names)
+ *   a Clock (type = "Clock", FMI 3.0 with co_simulation_events): causality input or output,
+ *                 interval_variability constant | fixed | calculated | tunable | changing | countdown |
+ *                                triggered; interval, shift (s) and priority as the XML's intervalDecimal,
+ *                                shiftDecimal and priority.  Its bool field is true while it ticks: an input
+ *                                clock during the fmi3UpdateDiscreteStates (model_event) after fmi3SetClock; an
+ *                                output clock model_event sets reads true once through fmi3GetClock (or until
+ *                                fmi3EnterStepMode).  The double field <name>_interval is what
+ *                                fmi3GetIntervalDecimal reports ("changed" once per new value; a countdown clock
+ *                                ticks once per interval model_event sets there)
  *
  * The builder (fmus/build.py) generates `model_variables.h` from model.toml.  It defines
  *

@@ -1,6 +1,7 @@
 """Clock variables of an FMI 3.0 FMU as the engine reads them (the type table's Clock, intervalVariability,
 intervalDecimal, shiftDecimal, priority, a clocked variable's clocks) and the clear refusal of a run that would
-need the master to tick them. The FMU is tests/fmus/counter (FMI 3.0) with clocks added to its modelDescription.
+need the master to tick them outside event mode (the FMU has no event mode). The FMU is tests/fmus/counter (FMI
+3.0) with clocks added to its modelDescription.
 """
 from __future__ import annotations
 
@@ -50,8 +51,8 @@ def test_a_run_that_would_need_an_input_clock_ticked_is_refused(build_test_fmu, 
     for command in ("validate", "run"):
         assert main([command, str(path), *(["-o", str(tmp_path / "o.csv")] if command == "run" else [])]) == 2
         err = capsys.readouterr().err
-        assert ("component 'c' has input clocks: tick (intervalVariability constant, interval 0.25 s). Clocks are not "
-                "supported by this master: it would never tick them") in err
+        assert ("component 'c' has input clocks: tick (intervalVariability constant, interval 0.25 s). Clocks are "
+                "ticked in FMI 3.0 event mode only ([experiment] event_mode = true)") in err
 
 
 def test_output_clocks_alone_run_with_a_note(build_test_fmu, tmp_path, capsys):
@@ -60,5 +61,5 @@ def test_output_clocks_alone_run_with_a_note(build_test_fmu, tmp_path, capsys):
                     f'fmu = "{with_clocks(build_test_fmu, tmp_path / "out.fmu", input_clock=False)}"\n'
                     '[output]\nvariables = ["c.count"]\n')   # the binary has no `ticks` (the XML is patched)
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 0
-    assert "note: c: output clocks not read (clocks are not supported): tick_ (intervalVariability constant, " \
+    assert "note: c: output clocks not read (clocks are ticked in event mode only): tick_ (intervalVariability constant, " \
            "interval 0.25 s); done (intervalVariability triggered)" in capsys.readouterr().out

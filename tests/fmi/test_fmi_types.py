@@ -312,10 +312,14 @@ def test_clock_variables_are_not_recorded_by_default_and_cannot_be_connected():
         def do_step(self, t: float, h: float) -> None:
             pass
 
+    from cosim.master.algorithm import Experiment
+    from cosim.master.execution import Execution
+
     system = _system(Wrong("w"), Sink("s"))
     assert system.all_outputs() == [("w", "y"), ("w", "n")]
-    with pytest.raises(ConfigError, match="w.tick is a Clock; clocked connections are not supported"):
-        system.connect("w.tick", "s.tick")
+    system.connect("w.tick", "s.tick")   # clocks connect in FMI 3.0 event mode only (tests/master/test_clocks.py)
+    with pytest.raises(ConfigError, match="w.tick -> s.tick: a clock connection needs both FMUs in event mode"):
+        Execution(system, Experiment(0.0, 0.2, 0.1))
     assert system.expand(["w.*"]) == [("w", "y"), ("w", "n")]
     with pytest.raises(ConfigError, match="w.tick is a Clock; clocks cannot be recorded"):
         system.expand(["w.tick"])

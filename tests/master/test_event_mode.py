@@ -116,7 +116,7 @@ def test_bounces_return_early_and_the_others_are_rolled_back_to_them(fmus, tmp_p
         assert x == pytest.approx(exact_integral_of_last_bounce(t), abs=1e-9)
     final = frame.iloc[-1]
     assert final["ball.bounces"] == final["use.changes"] == len(bounces) == 11
-    assert any("event mode (ball, use): 11 events handled, early return" in n for n in notes)
+    assert any("event mode (ball, use): 11 events handled, early return allowed" in n for n in notes)
 
 
 @pytest.mark.parametrize("table, key, message", [
