@@ -48,6 +48,12 @@ class CallLog:
 
     def __init__(self, stream: IO[str]) -> None:
         self.stream = stream
+        self._handles: dict[int, str] = {}
+
+    def handle(self, address: int) -> str:
+        """An opaque pointer (an FMU state) as `#n`, numbered in the order the log first shows it: the same in
+        every run, and a state's get, set and free lines name it alike."""
+        return self._handles.setdefault(address, f"#{len(self._handles) + 1}")
 
     def watch(self, fmu: Any, name: str) -> None:
         """Route every call the fmpy FMU object `fmu` makes (its `_call`: fmpy 0.3.x calls each FMI function
@@ -81,7 +87,8 @@ class CallLog:
     def record(self, name: str, fname: str, f: Any, args: tuple, res: Any) -> None:
         """One line: `fname(arg=value, ...) -> status` (for a function returning a pointer: the instance)."""
         names = f.argnames
-        parts = [f"{n}={_value(name, t, v, args, names, i)}" for i, (n, t, v) in enumerate(zip(names, f.argtypes, args))]
+        parts = [f"{n}={_value(self, name, t, v, args, names, i)}"
+                 for i, (n, t, v) in enumerate(zip(names, f.argtypes, args))]
         line = f"{fname}({', '.join(parts)})"
         if f.restype is ctypes.c_int:
             line += " -> " + (STATUS[res] if 0 <= res < len(STATUS) else str(res))
@@ -107,7 +114,7 @@ def _count(args: tuple, i: int, names: list[str]) -> int | None:
     return int(getattr(n, "value", n))
 
 
-def _value(name: str, t: Any, v: Any, args: tuple, names: list[str], i: int) -> str:
+def _value(log: CallLog, name: str, t: Any, v: Any, args: tuple, names: list[str], i: int) -> str:
     if i == 0 and t is ctypes.c_void_p:
         return name                      # the instance: its name, not its address
     if isinstance(v, ctypes.c_void_p):
@@ -117,7 +124,7 @@ def _value(name: str, t: Any, v: Any, args: tuple, names: list[str], i: int) -> 
     if v is None:
         return "NULL"
     if t is ctypes.c_void_p:
-        return "0x%x" % v                # an FMU state, an environment
+        return log.handle(v)             # an FMU state
     if isinstance(t, type) and issubclass(t, ctypes._Pointer):
         target = t._type_
         if issubclass(target, ctypes.Structure):
@@ -127,6 +134,8 @@ def _value(name: str, t: Any, v: Any, args: tuple, names: list[str], i: int) -> 
                 for k, ft in obj._fields_) + ")"
         n = _count(args, i, names)
         values = _array(v, target, 1 if n is None else n)
+        if target is ctypes.c_void_p:    # where the FMU writes a state
+            values = [log.handle(x) if x else "NULL" for x in values]
         return _scalar(values[0]) if n is None else "[" + ", ".join(map(_scalar, values)) + "]"
     return _scalar(v)
 
@@ -144,6 +153,8 @@ def _array(v: Any, target: Any, n: int) -> list:
 
 
 def _scalar(v: Any) -> str:
+    if isinstance(v, str) and v[:1] == "#" or v == "NULL":
+        return v
     if isinstance(v, ctypes._CFuncPtr):
         return "<callback>" if v else "NULL"
     v = getattr(v, "value", v)

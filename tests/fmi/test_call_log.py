@@ -119,3 +119,23 @@ def test_an_isolated_fmu_is_refused_rather_than_left_out_of_the_log(build_test_f
     scenario = _scenario(tmp_path, build_test_fmu("first_order_lag"), build_test_fmu("gain"))
     assert main(["run", str(scenario), "-o", str(tmp_path / "iso.csv"), "--log-fmi-calls", "--isolate-all"]) != 0
     assert "run it without isolation to log its calls" in capsys.readouterr().err
+
+
+def test_event_mode_calls_are_logged(build_test_fmu, tmp_path, capsys):
+    """FMI 3.0 co-simulation in event mode: the time event of switch_source at t = 0.5 s shows as the standard's
+    sequence, a step that asks for event handling, then enter event mode, update discrete states, enter step mode."""
+    path = tmp_path / "events.toml"
+    path.write_text(f'connections = ["src.y -> use.u"]\n[experiment]\nstop = 1.0\nstep = 0.25\nevent_mode = true\n'
+                    f'[components.src]\nfmu = "{build_test_fmu("switch_source", "3.0")}"\n'
+                    f'[components.use]\nfmu = "{build_test_fmu("switch_consumer", "3.0")}"\n')
+    log = _run(path, tmp_path / "events.csv", "--log-fmi-calls")
+    assert log == _run(path, tmp_path / "events_debug.csv", "--log-fmi-calls", "--debug")
+    src = [re.match(r"fmi3(\w+)\(", x).group(1) for x in log if re.search(r"\((instance|instanceName)=\"?src\b", x)]
+    assert "eventModeUsed=True" in next(x for x in log if x.startswith('fmi3InstantiateCoSimulation(instanceName="src"'))
+    steps = [x for x in log if x.startswith("fmi3DoStep(instance=src")]
+    flagged = [i for i, x in enumerate(steps) if "eventHandlingNeeded=True" in x]
+    assert flagged, steps
+    after = src[src.index("DoStep") :]
+    assert "EnterEventMode" in after and "UpdateDiscreteStates" in after and "EnterStepMode" in after
+    i = after.index("EnterEventMode")
+    assert after.index("UpdateDiscreteStates", i) < after.index("EnterStepMode", i)
