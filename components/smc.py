@@ -94,6 +94,11 @@ class SlidingModeController(PythonComponent):
             raise ConfigError(f"component {self.name!r}: parameter delay = {self.delay!r}: the computation delay "
                               "is 0 or 1 samples")
 
+    def law_coefficients(self) -> tuple:
+        """(phi, (n1, n2, n3, n4), o1, o2, o3, o4, c - n3, 1 / o5): the constants of the law (Eqs 19-23) that
+        update_coefficients derives from the parameters, for the compiled variant's state."""
+        return self._phi, self._n, self._o1, self._o2, self._o3, self._o4, self._cn3, self._inv_o5
+
     def surface(self) -> tuple[float, float, float]:
         """(e, e_dot, s) from the current inputs (Eqs 19, 20 with e_dot from Eq 15)."""
         n1, n2, n3, n4 = self._n

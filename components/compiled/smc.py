@@ -82,10 +82,11 @@ def kernel(t, h, state, inputs, outputs):
 def controller_state(c: SlidingModeController, size: int) -> np.ndarray:
     """The state slots of the SMC law, from the coefficients the Python controller derives in exit_initialization."""
     c.update_coefficients()
+    phi, n, o1, o2, o3, o4, cn3, inv_o5 = c.law_coefficients()
     s = np.zeros(size)
-    s[C], s[PHI], s[USE_ACC], s[U_MAX], s[DELAY] = c.c, c._phi, c.use_acceleration, c.u_max, c.delay
-    s[N1:N4 + 1] = c._n
-    s[O1], s[O2], s[O3], s[O4], s[CN3], s[INV_O5] = c._o1, c._o2, c._o3, c._o4, c._cn3, c._inv_o5
+    s[C], s[PHI], s[USE_ACC], s[U_MAX], s[DELAY] = c.c, phi, c.use_acceleration, c.u_max, c.delay
+    s[N1:N4 + 1] = n
+    s[O1], s[O2], s[O3], s[O4], s[CN3], s[INV_O5] = o1, o2, o3, o4, cn3, inv_o5
     return s
 
 

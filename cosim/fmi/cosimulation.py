@@ -116,7 +116,7 @@ class FMUComponent(EventMode, FastPaths, Component):
 
     def _instantiate_instance(self) -> None:
         if self.is_fmi3:
-            log = fmi3_logger(self._logged)
+            log = fmi3_logger(self.log_message)
             try:
                 self._fmu.instantiate(loggingOn=self._logging, logMessage=log, **self._instantiate_arguments())
             except Exception as exc:
@@ -182,11 +182,11 @@ class FMUComponent(EventMode, FastPaths, Component):
     def __del__(self) -> None:
         self.free()
 
-    def _logged(self, status: int, text: str) -> None:
+    def log_message(self, status: int, text: str) -> None:
+        """A message the FMU logged (cosim.fmi.fmu_log routes it here): kept for log_tail, warnings counted."""
         self._log.append(text)
         if status == 1:
-            self._warnings[0] += 1
-            self._warnings[1] = text
+            self._warnings[:] = [self._warnings[0] + 1, text]
 
     def warnings_note(self) -> str | None:
         """A one-line summary of the warnings the FMU logged during the run, or None if there were none."""
@@ -342,10 +342,10 @@ class FMUComponent(EventMode, FastPaths, Component):
         return ComponentError(f"component {self.name!r}: {function} returned {label}; FMU log: {self.log_tail()}",
                               component=self.name)
 
-    def _terminated(self, time: float | None) -> SimulationTerminated:
-        return SimulationTerminated(f"component {self.name!r} asked to end the simulation"
-                                    + (f" at t = {time:.12g} s" if time is not None else ""),
-                                    component=self.name, time=time)
+    def termination(self, time: float | None) -> SimulationTerminated:
+        """The end of the run this FMU asked for (terminateSimulation), at `time` if known."""
+        at = f" at t = {time:.12g} s" if time is not None else ""
+        return SimulationTerminated(f"component {self.name!r} asked to end the simulation{at}", self.name, time)
 
     def _fmi2_terminated(self) -> SimulationTerminated | None:
         """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
@@ -360,7 +360,7 @@ class FMUComponent(EventMode, FastPaths, Component):
             time: float | None = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
         except Exception:
             time = None
-        return self._terminated(time)
+        return self.termination(time)
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}

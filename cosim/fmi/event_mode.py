@@ -61,7 +61,7 @@ class EventMode:
             self.event_pending = bool(event)
             self.reached = float(last) if early else t + h
             if terminate:
-                raise self._terminated(self.reached)
+                raise self.termination(self.reached)
         return step
 
     def enter_event_mode(self) -> None:

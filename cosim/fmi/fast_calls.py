@@ -34,7 +34,8 @@ class FastPaths:
         """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
         return None
 
-    def _real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
+    def real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
+        """The value references of Float64 variables `names` as a C array (`what` names the use in errors)."""
         vrs = []
         for n in names:
             var = self.variable(n)
@@ -78,7 +79,7 @@ class FastPaths:
     def _plan(self, names: Sequence[str], what: str) -> tuple[ctypes.Array, int, list[tuple[int, int]], dict]:
         """For names that include array elements: the distinct value references, the number of values of
         one call on all of them, (name index, position in that call) pairs, and each vr's offset."""
-        self._real_vrs(names, what)
+        self.real_vrs(names, what)
         vars_ = [self.variable(n) for n in names]
         offsets, total = self._offsets(vars_)
         places = [(i, offsets[v.vr] + v.extra.get("element", 0)) for i, v in enumerate(vars_)]
@@ -206,7 +207,7 @@ class FastPaths:
         earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then the run
         ends at lastSuccessfulTime (else at t + h), where the FMU's values are."""
         if terminate:
-            raise self._terminated(last if early and last < t + h else t + h)
+            raise self.termination(last if early and last < t + h else t + h)
         raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
                              f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
                              f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
@@ -215,7 +216,7 @@ class FastPaths:
         if not self.can_interpolate_inputs or self.is_fmi3:
             raise ComponentError(f"component {self.name!r} cannot interpolate inputs "
                                  f"({'FMI 3.0 co-simulation has no input-derivative call' if self.is_fmi3 else 'canInterpolateInputs is false'})")
-        vr = self._real_vrs(names, "input derivatives")
+        vr = self.real_vrs(names, "input derivatives")
         n = len(names)
         buf = (ctypes.c_double * n)()
         order = (ctypes.c_int * n)(*([1] * n))

@@ -1,6 +1,6 @@
 """FMU log messages: the FMI 2.0 logger callback routed to its component, and the FMI 3.0 one.
 
-A component receives each message as `_logged(status, text)`, keeps the tail for error reports and counts
+A component receives each message as `log_message(status, text)`, keeps the tail for error reports and counts
 the warnings (FMUComponent.log_tail, warnings_note); the status names are cosim.core.component.STATUS.
 """
 from __future__ import annotations
@@ -30,7 +30,7 @@ _fmi2_logger: Any = None
 def _route_fmi2_log(env: int | None, instance: bytes, status: int, category: bytes, message: bytes) -> None:
     comp = _fmi2_routes.get(env or 0)
     if comp is not None:
-        comp._logged(status, f"[{status_name(status)}] "
+        comp.log_message(status, f"[{status_name(status)}] "
                              f"{(message or b'').decode('utf-8', 'replace')}")
 
 

@@ -47,7 +47,7 @@ class DrivenInputs:
         void, size = ctypes.c_void_p, ctypes.c_size_t
         fmi3 = comp.is_fmi3
         names = self.names
-        self.vr = comp._real_vrs(names, "reading")
+        self.vr = comp.real_vrs(names, "reading")
         n = self.n = len(names)
         self.u0, self.previous, self.u = ((ctypes.c_double * max(n, 1))() for _ in range(3))
         args = (void, void, size, void) + ((size,) if fmi3 else ())

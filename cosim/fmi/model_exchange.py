@@ -211,7 +211,7 @@ class MEComponent(FMUComponent):
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
-        self._real_vrs(names, "input derivatives")
+        self.real_vrs(names, "input derivatives")
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -221,7 +221,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise self._terminated(self._t)
+                raise self.termination(self._t)
             if not needed:
                 break
         else:
@@ -249,7 +249,7 @@ class MEComponent(FMUComponent):
         if st > 1:
             raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
-            raise self._terminated(self._t)
+            raise self.termination(self._t)
         return bool(self._enter.value)
 
     def do_step(self, t: float, h: float) -> None:

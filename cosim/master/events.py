@@ -143,7 +143,7 @@ class EventStep:
                 break
             for c in self.members:
                 if c.component.update_discrete_states():
-                    self.failures.fail(c.index, c.component._terminated(t))
+                    self.failures.fail(c.index, c.component.termination(t))
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "

@@ -313,7 +313,7 @@ class IsolatedFMUComponent(Component):
         """The C type of one value of `names` (None for String and Binary), checked as in process."""
         type_, _ = self._meta._typed_vrs(names, what)
         if what == "input derivatives" or self._meta._has_elements(names):
-            self._meta._real_vrs(names, what)
+            self._meta.real_vrs(names, what)
         info = TYPES[type_]
         return (info.c3 if self.is_fmi3 else info.c2) if info.numeric else None
 
