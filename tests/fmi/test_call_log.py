@@ -139,3 +139,19 @@ def test_event_mode_calls_are_logged(build_test_fmu, tmp_path, capsys):
     assert "EnterEventMode" in after and "UpdateDiscreteStates" in after and "EnterStepMode" in after
     i = after.index("EnterEventMode")
     assert after.index("UpdateDiscreteStates", i) < after.index("EnterStepMode", i)
+
+
+@pytest.mark.parametrize("options", [(), ("--debug",)])
+def test_a_failing_call_ends_the_log_with_its_status(build_test_fmu, tmp_path, capsys, options):
+    """crasher in mode 5 returns fmi2Error from the fmi2DoStep that reaches 0.02 s: the log (written though the run
+    fails) ends that call with ERROR, then the clean-up the master still does."""
+    path = tmp_path / "crash.toml"
+    path.write_text(f'[experiment]\nstop = 0.05\nstep = 0.01\n[components.c]\nfmu = "{build_test_fmu("crasher")}"\n'
+                    'parameters = { mode = 5, fail_time = 0.02 }\n')
+    assert main(["run", str(path), "-o", str(tmp_path / "crash.csv"), "--quiet", "--log-fmi-calls", *options]) == 1
+    log = _log(tmp_path / "crash.fmi.log")
+    steps = [x for x in log if x.startswith("fmi2DoStep(")]
+    assert steps[-1] == ("fmi2DoStep(c=c, currentCommunicationPoint=0.01, communicationStepSize=0.01, "
+                         "noSetFMUStatePriorToCurrentPoint=1) -> ERROR")
+    assert steps[0].endswith("-> OK") and len(steps) == 2
+    assert log[-1] == "fmi2FreeInstance(c=c)"
