@@ -224,7 +224,7 @@ class EventStep:
                 break
             for c in self.members:
                 if c.component.update_discrete_states():
-                    self.failures.fail(c.index, c.component._terminated(t))
+                    self.failures.fail(c.index, c.component.termination(t))
             triggered = self._trigger(active)
             previous = values
         else:
