@@ -183,7 +183,7 @@ class MEComponent(FMUComponent):
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
                                               event_tolerance=self.event_tolerance, **common)
 
-    def limit_tolerance(self, tolerance: float) -> None:
+    def limit_tolerance(self, tolerance: float) -> bool:
         """Step control at `tolerance`: integrate at least STEP_CONTROL_RATIO times tighter, so the controller's
         estimate sees the coupling error, not the integrator's own."""
         rtol = min(self.rtol, STEP_CONTROL_RATIO * tolerance)
@@ -192,6 +192,7 @@ class MEComponent(FMUComponent):
             self.rtol = rtol
             if self.integrator is not None:
                 self._make_integrator()
+        return True
 
     def stepper(self) -> Any:
         return self.do_step
@@ -210,7 +211,7 @@ class MEComponent(FMUComponent):
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
-        self._real_vrs(names, "input derivatives")
+        self.real_vrs(names, "input derivatives")
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -220,7 +221,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise self._terminated(self._t)
+                raise self.termination(self._t)
             if not needed:
                 break
         else:
@@ -248,7 +249,7 @@ class MEComponent(FMUComponent):
         if st > 1:
             raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
-            raise self._terminated(self._t)
+            raise self.termination(self._t)
         return bool(self._enter.value)
 
     def do_step(self, t: float, h: float) -> None:

@@ -23,7 +23,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
-from cosim.master.events import EventStep
+from cosim.master.events import EventStep, clocks_note
 from cosim.master.failures import StepFailures, lifecycle, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
@@ -111,9 +111,10 @@ class FixedStepAlgorithm(Algorithm):
 
     # preparation -------------------------------------------------------------------------------------
     def _configure_event_mode(self) -> None:
-        """Before instantiation: which FMUs run in FMI 3.0 event mode (a component's event_mode, else [experiment]
-        event_mode for every FMU that has one), and whether they may return early: only where every other
-        component can be rolled back to the start of the step (canGetAndSetFMUState)."""
+        """Before instantiation: input clocks refused (none is ticked), and which FMUs run in FMI 3.0 event mode (a
+        component's event_mode, else [experiment] event_mode for every FMU that has one), and whether they may
+        return early: only where every other component can be rolled back to the start of the step
+        (canGetAndSetFMUState)."""
         wanted = []
         for name, member in self.system.members.items():
             comp = member.component
@@ -123,6 +124,7 @@ class FixedStepAlgorithm(Algorithm):
                     raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
                                       "with hasEventMode, loaded in process (not through map or isolate = true)")
                 wanted.append(comp)
+        self._refuse_unticked_clocks(wanted)
         if not wanted:
             if self.experiment.event_mode:
                 raise ConfigError("[experiment] event_mode = true, but no component is an FMI 3.0 co-simulation FMU "
@@ -138,6 +140,27 @@ class FixedStepAlgorithm(Algorithm):
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
+
+    def events_only(self, conn: Any) -> bool:
+        """A clock connection, or one into a clocked variable: handed on at events only (cosim.master.events)."""
+        return bool(self.system.component(conn.src).variable(conn.src_var).kind == "clock" or
+                    self.system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
+
+    def _refuse_unticked_clocks(self, ticked: Sequence[Component]) -> None:
+        """Clocks are ticked in event mode only: an FMU outside it with an input clock is refused (an output clock
+        gets a note), and so is a clock connection unless both its FMUs run in event mode."""
+        for name, member in self.system.members.items():
+            comp = member.component
+            if comp.model_description is not None and comp not in ticked:   # Python components: no clock semantics
+                refusal, note = clocks_note(name, comp.variables)
+                if refusal:
+                    raise ConfigError(refusal)
+                self.notes += [note] if note else []
+        for c in self.system.connections:
+            if self.system.component(c.src).variable(c.src_var).kind == "clock" and not (
+                    self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+                raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
+                                  "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 
     def _linear_inputs(self, name: str) -> bool:
         member = self.system.members[name]
@@ -201,6 +224,8 @@ class FixedStepAlgorithm(Algorithm):
         """One writer per type of the connected inputs of component c, with the moves that fill it."""
         by_type: dict[str, list[Any]] = {}
         for conn in self.system.inputs_of(c.name):
+            if self.events_only(conn):
+                continue
             by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
         writes = []
         for type_, conns in by_type.items():
@@ -305,7 +330,8 @@ class FixedStepAlgorithm(Algorithm):
 
         With max_iterations = 1 it is a single pass (after initialisation, to hand on the initial outputs).
         """
-        conns = sorted(self.system.connections, key=lambda c: self.order.index(c.dst))
+        conns = sorted((c for c in self.system.connections if not self.events_only(c)),
+                       key=lambda c: self.order.index(c.dst))
         if not conns:
             return
         previous: list[Any] | None = None
@@ -326,7 +352,8 @@ class FixedStepAlgorithm(Algorithm):
     def feed(self, name: str) -> None:
         """Set the connected inputs of one component from the current values of their sources."""
         for c in self.system.inputs_of(name):
-            self._transfer(c)
+            if not self.events_only(c):
+                self._transfer(c)
 
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""

@@ -313,7 +313,7 @@ class IsolatedFMUComponent(Component):
         """The C type of one value of `names` (None for String and Binary), checked as in process."""
         type_, _ = self._meta._typed_vrs(names, what)
         if what == "input derivatives" or self._meta._has_elements(names):
-            self._meta._real_vrs(names, what)
+            self._meta.real_vrs(names, what)
         info = TYPES[type_]
         return (info.c3 if self.is_fmi3 else info.c2) if info.numeric else None
 
@@ -432,6 +432,11 @@ class IsolatedFMUComponent(Component):
 
     def input_files(self) -> list:
         return self._meta.input_files()
+
+    integration_note = None   # a co-simulation FMU: no integrator of the master's
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        return False
 
     def status_error(self, function: str, status: int) -> CosimError:
         """The hosted FMU's own error for `status` (a request to end the run, its log), made in the worker."""
