@@ -32,7 +32,7 @@ C_KEYWORDS = frozenset(
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
 MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs",
-              "events", "co_simulation_events"}
+              "events", "co_simulation_events", "scheduled_execution"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
                  "event_indicator", "interval_variability", "interval", "shift", "priority", "clocks"}
@@ -83,6 +83,7 @@ class ModelSpec:
     derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
     events: bool = False        # model.c defines model_event (model exchange, and FMI 3.0 co-simulation if:)
     co_simulation_events: bool = False   # FMI 3.0 co-simulation with event mode, early return, intermediate update
+    scheduled_execution: bool = False    # FMI 3.0 scheduled execution too: model_event is the partition of a clock
     token: str = ""
 
     @property
@@ -165,7 +166,8 @@ def load_model(source_dir: Path) -> ModelSpec:
         max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
         derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)),
         events=bool(model.get("events", False)),
-        co_simulation_events=bool(model.get("co_simulation_events", False)))
+        co_simulation_events=bool(model.get("co_simulation_events", False)),
+        scheduled_execution=bool(model.get("scheduled_execution", False)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -322,6 +324,11 @@ def _check(spec: ModelSpec, where: str) -> None:
         raise ConfigError(f"{where}: the model has event indicators; set events = true in [model] and define "
                           "model_event in model.c (what happens at a zero crossing)")
     clocks = {v.name for v in spec.clock_variables}
+    if spec.scheduled_execution and not any(v.causality == "input" for v in spec.clock_variables):
+        raise ConfigError(f"{where}: scheduled_execution = true needs input clocks (each activates a model partition)")
+    for v in spec.clock_variables:
+        if spec.scheduled_execution and v.causality == "input" and v.priority is None:
+            raise ConfigError(f"{where}: input clock {v.name!r} needs a priority (scheduled execution)")
     if clocks and not spec.co_simulation_events:
         raise ConfigError(f"{where}: clocks need co_simulation_events = true (FMI 3.0 co-simulation in event mode)")
     for v in spec.variables:
@@ -594,6 +601,8 @@ def fmi3_model_description(spec: ModelSpec) -> str:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
                    ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
                    f' hasEventMode="{events}" providesIntermediateUpdate="{events}"{early}/>')
+    if spec.scheduled_execution:
+        out.append(f'  <ScheduledExecution{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')

@@ -30,7 +30,7 @@ def build_test_fmu(fmu_build_dir: Path) -> Callable[..., Path]:
     Test models: first_order_lag, dahlquist, gain, twin, integrator, counter, crasher, stopper, deadline, sampler;
     model exchange: van_der_pol, bouncing_ball, timed_decay, state_space;
     FMI 3.0 co-simulation with event mode and early return: ball_cs, switch_source, switch_consumer;
-    clocks (event mode): clock_ticker, clock_counter
+    clocks (event mode): clock_ticker, clock_counter; scheduled execution: scheduled
     (see tests/fmus/*/model.toml).
     """
     from fmus.build import build_fmu

@@ -40,7 +40,8 @@ def cmd_inspect(args: argparse.Namespace) -> int:
         print(f"  description: {md.description}")
     print(f"  interfaces: {', '.join(interfaces(md))}")
     if comp is None:
-        print(f"  cannot run: {unsupported_interface('fmu', path, md).split('; ', 1)[-1]}")
+        print(f"  {'runs' if getattr(md, 'scheduledExecution', None) is not None else 'cannot run'}: "
+              f"{unsupported_interface('fmu', path, md).split('; ', 1)[-1]}")
         variables = read_variables(md, md.fmiVersion.startswith("3"))
     else:
         print("  capabilities: " + _capabilities(comp.capabilities))

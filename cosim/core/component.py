@@ -106,6 +106,15 @@ class Component(ABC):
     name: str
     capabilities: Capabilities = Capabilities()
     model_description: Any = None      # the FMU wrappers hold fmpy's ModelDescription here
+    interface = ""                     # an FMU's: "co-simulation", "model-exchange" or "scheduled-execution"
+    has_event_mode = False             # FMI 3.0 co-simulation with hasEventMode (cosim.fmi.event_mode)
+    event_mode = False                 # runs in event mode: its step ends at its events (cosim.master.events)
+    early_return = False               # ... and may return early there
+
+    def use_event_mode(self, early_return: bool) -> None:
+        """Run in FMI 3.0 event mode (before instantiate); only an FMU with hasEventMode can."""
+        raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                          "hasEventMode, loaded in process (not through map or isolate = true)")
 
     @property
     def can_get_set_state(self) -> bool:

@@ -47,16 +47,15 @@ class FMUComponent(EventMode, FastPaths, Component):
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
-        if md.coSimulation is None and md.modelExchange is None:
+        iface = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange,
+                 "scheduled-execution": getattr(md, "scheduledExecution", None)}[self.interface]
+        if iface is None:
             raise FMUError(self._missing_interface(md))
         if validate:
             problems = validate_fmu(str(self.path))
             if problems:
                 raise FMUError(f"component {name!r}: FMU {str(self.path)!r} fails validation:\n  - "
                                + "\n  - ".join(str(p) for p in problems))
-        iface = md.coSimulation if self.interface == "co-simulation" else md.modelExchange
-        if iface is None:
-            raise FMUError(self._missing_interface(md))
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.is_fmi3 = md.fmiVersion.startswith("3")

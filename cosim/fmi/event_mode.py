@@ -14,6 +14,18 @@ from cosim.core.errors import ComponentError, ConfigError
 MAX_EVENT_ITERATIONS = 100
 
 
+class WithoutEventMode:
+    """For the wrappers (map, isolate = true): an FMU reached through one runs without event mode, said so."""
+
+    has_event_mode = False
+    event_mode = False
+    early_return = False
+
+    def use_event_mode(self, early_return: bool) -> None:
+        raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                          "hasEventMode loaded in process, not through map or isolate = true")
+
+
 class EventMode:
     """Event mode of an FMI 3.0 co-simulation FMU (see the module docstring)."""
 

@@ -16,6 +16,7 @@ from cosim.core.component import Buffer, Capabilities, Component, Fetch, Flush
 from cosim.core.errors import ConfigError, CosimError, did_you_mean
 from cosim.core.tomlfile import flatten_dotted
 from cosim.core.variables import Variable
+from cosim.fmi.event_mode import WithoutEventMode
 
 if TYPE_CHECKING:
     from cosim.core.native import NativeStep
@@ -45,7 +46,7 @@ def _is_target(value: dict) -> bool:
     return isinstance(value.get("name"), str) and set(value) <= {"name", "unit"}
 
 
-class RenamedComponent(Component):
+class RenamedComponent(WithoutEventMode, Component):
     """`inner` with its variables renamed by `mapping` (scenario name -> inner name).
 
     Readers, writers and the stepper are the inner component's own, so the fast path is unchanged. Every
@@ -54,6 +55,10 @@ class RenamedComponent(Component):
     checks it), except those computed from `variables` (variable, inputs, outputs) and `capabilities`.
     Any other attribute (is_fmi3, reset, ...) is the inner component's, through __getattr__.
     """
+
+    @property
+    def interface(self) -> str:
+        return self.inner.interface
 
     def __init__(self, inner: Component, mapping: Mapping[str, str | tuple[str, str | None]], where: str = "") -> None:
         self.inner = inner

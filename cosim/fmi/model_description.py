@@ -118,8 +118,8 @@ def interfaces(md: Any) -> list[str]:
 def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
     """The message for an FMU with neither co-simulation nor model exchange."""
     if getattr(md, "scheduledExecution", None) is not None:
-        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
-                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
+        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; load it with "
+                "interface = \"scheduled-execution\" (or \"auto\")")
     return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
 
 
@@ -127,6 +127,8 @@ def capabilities(md: Any, interface: str) -> Capabilities:
     """The capability flags of the FMU's `interface` ("co-simulation" or "model-exchange"), as one object
     that every wrapper (renaming, isolation) passes on whole."""
     is_fmi3 = md.fmiVersion.startswith("3")
+    if interface == "scheduled-execution":   # the master activates partitions: any step, inputs held
+        return Capabilities(can_get_set_state=bool(md.scheduledExecution.canGetAndSetFMUstate))
     if interface == "model-exchange":   # the integrator takes any step; inputs are held or interpolated over it
         return Capabilities(can_get_set_state=bool(md.modelExchange.canGetAndSetFMUstate),
                             can_interpolate_inputs=True)

@@ -27,7 +27,18 @@ def model_exchange_only(path: str | Path) -> bool:
     return md.coSimulation is None and md.modelExchange is not None
 
 
-INTERFACES = ("auto", "co-simulation", "model-exchange")
+INTERFACES = ("auto", "co-simulation", "model-exchange", "scheduled-execution")
+
+
+def scheduled_execution_only(path: str | Path) -> bool:
+    """Whether the FMU at `path` offers FMI 3.0 scheduled execution and neither co-simulation nor model exchange."""
+    import fmpy
+
+    from cosim.fmi.archive import check_container
+
+    check_container(path)
+    md = fmpy.read_model_description(str(path), validate=False)
+    return md.coSimulation is None and md.modelExchange is None and getattr(md, "scheduledExecution", None) is not None
 
 
 def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: bool = True,
@@ -45,8 +56,16 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
     if interface == "auto" and Path(path).is_file() and zipfile.is_zipfile(path):
         try:
             use_me = model_exchange_only(path)
+            interface = "scheduled-execution" if scheduled_execution_only(path) else interface
         except Exception:
             use_me = False
+    if interface == "scheduled-execution":
+        from cosim.fmi.scheduled_execution import SEComponent
+
+        if solver:
+            raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs, not to scheduled "
+                              "execution")
+        return SEComponent(name, path, validate=validate)
     if interface == "co-simulation" or not use_me:
         if solver:
             md = fmpy.read_model_description(str(path), validate=False) if Path(path).is_file() else None

@@ -51,9 +51,9 @@ class ComponentSpec:
         if self.fmu is not None and self.isolate:
             from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent
 
-            if self.interface == "model-exchange":
+            if self.interface in ("model-exchange", "scheduled-execution"):
                 raise ConfigError(f"{self.where}: isolate = true runs co-simulation FMUs only, not interface = "
-                                  "\"model-exchange\"")
+                                  f"\"{self.interface}\"")
             comp: Component = IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
                                                    timeout=self.timeout or DEFAULT_TIMEOUT)
         elif self.fmu is not None:

@@ -77,10 +77,7 @@ class FixedStepAlgorithm:
         for name, member in self.system.members.items():
             comp = member.component
             if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
-                                     getattr(comp, "has_event_mode", False)):
-                if not hasattr(comp, "use_event_mode"):
-                    raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
-                                      "with hasEventMode, loaded in process (not through map or isolate = true)")
+                                     comp.has_event_mode):
                 wanted.append(comp)
         self._refuse_unticked_clocks(wanted)
         if not wanted:
@@ -100,21 +97,35 @@ class FixedStepAlgorithm:
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
 
     def events_only(self, conn: Any) -> bool:
-        """A clock connection, or one into a clocked variable: handed on at events only (cosim.master.events)."""
+        """A clock connection, or one into a clocked variable of an FMU in event mode: handed on at events only
+        (cosim.master.events)."""
+        dst = self.system.component(conn.dst)
         return bool(self.system.component(conn.src).variable(conn.src_var).kind == "clock" or
-                    self.system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
+                    (dst.event_mode and dst.variable(conn.dst_var).extra.get("clocks")))
 
     def _refuse_unticked_clocks(self, ticked: Sequence[Component]) -> None:
-        """Clocks are ticked in event mode only: an FMU outside it with an input clock is refused (an output clock
-        gets a note), and so is a clock connection unless both its FMUs run in event mode."""
+        """Clocks are ticked in event mode and scheduled execution only: an FMU outside them with an input clock is
+        refused (an output clock gets a note), and so is a clock connection unless both its FMUs run in event mode
+        or it joins two clocks of one scheduled-execution FMU."""
+        for c in self.system.connections:
+            src = self.system.component(c.src)
+            if src.variable(c.src_var).kind == "clock" and src.interface == "scheduled-execution":
+                if c.dst != c.src:
+                    raise ConfigError(f"connection {c}: an output clock of a scheduled-execution FMU triggers input "
+                                      "clocks of the same FMU only")
+                src.connect_clock(c.src_var, c.dst_var)
         for name, member in self.system.members.items():
             comp = member.component
+            if comp.interface == "scheduled-execution":
+                continue
             if comp.model_description is not None and comp not in ticked:   # Python components: no clock semantics
                 refusal, note = clocks_note(name, comp.variables)
                 if refusal:
                     raise ConfigError(refusal)
                 self.notes += [note] if note else []
         for c in self.system.connections:
+            if self.system.component(c.src).interface == "scheduled-execution":
+                continue
             if self.system.component(c.src).variable(c.src_var).kind == "clock" and not (
                     self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
                 raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
@@ -214,7 +225,7 @@ class FixedStepAlgorithm:
         plan = self.plan()
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
-        if any(getattr(c.component, "event_mode", False) for c in plan.components):
+        if any(c.component.event_mode for c in plan.components):
             self.events = self.step = EventStep(plan, self.failures, self)
             return
         if self.event_rows is not None:

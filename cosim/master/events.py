@@ -26,6 +26,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from cosim.core.clocks import CHANGED, PERIODIC, REPORTED
+from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
 from cosim.master.failures import StepFailures
@@ -52,11 +54,6 @@ def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | Non
     note = (f"{name}: output clocks not read (clocks are ticked in event mode only): {described(outputs)}"
             if outputs else None)
     return refusal, note
-
-
-PERIODIC = ("constant", "fixed", "calculated", "tunable")
-REPORTED = ("changing", "countdown")     # the FMU says each next interval
-CHANGED = 2                              # fmi3IntervalChanged
 
 
 @dataclass
@@ -113,11 +110,6 @@ class Clocks:
         for clock in due:
             clock.next = clock.next + clock.period if clock.kind in PERIODIC else math.inf
         self.reported(t)
-
-
-def tolerance(t: float) -> float:
-    """Times closer than this are the same instant."""
-    return 1e-12 * (1.0 + abs(t))
 
 
 class EventStep:

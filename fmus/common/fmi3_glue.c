@@ -15,7 +15,7 @@
 
 #define NAME_SIZE 128
 
-typedef enum { KIND_MODEL_EXCHANGE, KIND_CO_SIMULATION } Kind;
+typedef enum { KIND_MODEL_EXCHANGE, KIND_CO_SIMULATION, KIND_SCHEDULED_EXECUTION } Kind;
 
 typedef struct {
     ModelCore core;
@@ -28,6 +28,7 @@ typedef struct {
     bool early_return_allowed;  /* co-simulation: fmi3DoStep may stop at an event before its end */
     fmi3IntermediateUpdateCallback intermediate_update;
     double reported[MODEL_N_CLOCKS + 1];   /* the interval fmi3GetIntervalDecimal last said changed, per clock */
+    fmi3ClockUpdateCallback clock_update;  /* scheduled execution: an output clock ticked or an interval changed */
 } Instance;
 
 static fmi3Status to_status(int status)
@@ -175,11 +176,18 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption)
 {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError", "scheduled execution is not supported");
-    return NULL;
+    Instance *inst;
+    (void)resourcePath; (void)visible; (void)lockPreemption; (void)unlockPreemption;
+    if (MODEL_N_CLOCKS == 0) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", "scheduled execution needs clocks");
+        return NULL;
+    }
+    inst = instantiate(KIND_SCHEDULED_EXECUTION, instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
+    if (inst)
+        inst->clock_update = clockUpdate;
+    return inst;
 }
 
 void fmi3FreeInstance(fmi3Instance instance)
@@ -209,8 +217,10 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
     if (!allowed(inst, "fmi3ExitInitializationMode", PHASE_INITIALIZATION))
         return fmi3Error;
     /* co-simulation goes to step mode, or to event mode where the importer handles the events */
-    status = finish(inst, core_exit_initialization(&inst->core, inst->kind == KIND_CO_SIMULATION &&
-                                                   !inst->event_mode_used ? PHASE_STEP : PHASE_EVENT));
+    /* scheduled execution: PHASE_STEP stands for clock activation mode */
+    status = finish(inst, core_exit_initialization(&inst->core, inst->kind == KIND_SCHEDULED_EXECUTION ||
+                                                   (inst->kind == KIND_CO_SIMULATION && !inst->event_mode_used)
+                                                   ? PHASE_STEP : PHASE_EVENT));
     if (MODEL_HAS_EVENTS && inst->kind == KIND_CO_SIMULATION && !inst->event_mode_used && status <= fmi3Warning) {
         fmi3Status initial = finish(inst, core_event(&inst->core, &changed, &next));   /* the initial event */
         status = initial > status ? initial : status;
@@ -837,7 +847,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     Instance *inst = instance;
     fmi3Status status;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!allowed(inst, "fmi3DoStep", PHASE_STEP))
+    if (!allowed(inst, "fmi3DoStep", inst && inst->kind == KIND_CO_SIMULATION ? PHASE_STEP : 0))
         return fmi3Error;
     if (!(communicationStepSize >= 0.0)) {
         snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3DoStep: communication step size %g is negative",
@@ -868,9 +878,38 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 }
 
 /* scheduled execution ------------------------------------------------------------------------ */
+/* The partition of an input clock: model_event with that clock ticking at activationTime. The importer hears
+ * through clockUpdate when an output clock ticked or a clock's interval changed there. */
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    (void)clockReference; (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition");
+    Instance *inst = instance;
+    const ModelClockInfo *clock;
+    bool changed, update = false;
+    double next;
+    fmi3Status status;
+    if (!allowed(inst, "fmi3ActivateModelPartition",
+                 inst && inst->kind == KIND_SCHEDULED_EXECUTION ? PHASE_STEP : 0))
+        return fmi3Error;
+    clock = find_clock(inst, "fmi3ActivateModelPartition", clockReference);
+    if (!clock || !clock->input) {
+        if (clock)
+            snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3ActivateModelPartition: clock %u is an output "
+                     "clock", clockReference);
+        return reject(inst);
+    }
+    inst->core.m.time = activationTime;
+    *clock_flag(inst, clock) = true;
+    core_touch(&inst->core);
+    status = finish(inst, core_event(&inst->core, &changed, &next));
+    deactivate_clocks(inst, true);
+    for (int i = 0; i < MODEL_N_CLOCKS; i++) {
+        const ModelClockInfo *c = &MODEL_CLOCKS[i];
+        double interval = *(double *)((char *)&inst->core.m + c->interval);
+        if ((!c->input && *clock_flag(inst, c)) || (c->kind == CLOCK_COUNTDOWN && interval > 0.0))
+            update = true;
+    }
+    if (update && inst->clock_update)
+        inst->clock_update(inst->environment);
+    return status;
 }

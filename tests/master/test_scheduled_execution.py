@@ -1,10 +1,16 @@
-"""A scheduled-execution-only FMI 3.0 FMU: `cosim inspect` shows it, `cosim run` and `validate` refuse it
-(exit 2) saying that scheduled execution is not supported.
+"""FMI 3.0 scheduled execution (`interface = "scheduled-execution"`, cosim/fmi/scheduled_execution.py).
 
-The FMU is tests/fmus/stopper (FMI 3.0) with its CoSimulation element renamed ScheduledExecution: a
-modelDescription with only ScheduledExecution is all that inspect and the refusal need.
+* tests/fmus/scheduled: three model partitions on a periodic (0.1 s from 0.1 s), a countdown (set to 0.1 s at
+  every odd periodic tick) and a triggered input clock (from the FMU's output clock `out`, every third periodic
+  tick), priorities 1, 2, 3: the partition counts and their order at one instant as the clocks define them.
+* tests/fmus/stopper (FMI 3.0) with its CoSimulation element renamed ScheduledExecution: an FMU that offers only
+  scheduled execution but has no clocks: inspect shows it, run refuses it, and interface = "co-simulation" or
+  "model-exchange" on it says which interface to load it with.
 """
 from __future__ import annotations
+
+import math
+import textwrap
 
 from pathlib import Path
 
@@ -39,17 +45,69 @@ def test_inspect_shows_it(scheduled, capsys):
     assert main(["inspect", str(scheduled)]) == 0
     out = capsys.readouterr().out
     assert "interfaces: scheduled execution\n" in out
-    assert "cannot run: scheduled execution is not supported" in out
+    assert 'runs: load it with interface = "scheduled-execution" (or "auto")' in out
     assert "t_stop" in out and "steps" in out
 
 
-@pytest.mark.parametrize("interface", ["auto", "co-simulation", "model-exchange"])
+@pytest.mark.parametrize("interface, message", [
+    ("auto", "a scheduled-execution FMU needs input clocks (each activates a model partition); this one has none"),
+    ("scheduled-execution", "a scheduled-execution FMU needs input clocks"),
+    ("co-simulation", 'offers FMI 3.0 scheduled execution only; load it with interface = "scheduled-execution"'),
+    ("model-exchange", 'offers FMI 3.0 scheduled execution only; load it with interface = "scheduled-execution"'),
+])
 @pytest.mark.parametrize("command", ["validate", "run"])
-def test_run_refuses_it(scheduled, tmp_path, capsys, command, interface):
+def test_run_refuses_it(scheduled, tmp_path, capsys, command, interface, message):
     path = tmp_path / "s.toml"
     path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.01\n[components.m]\nfmu = "{scheduled}"\n'
                     f'interface = "{interface}"\n')
     assert main([command, str(path), *(["-o", str(tmp_path / "o.csv")] if command == "run" else [])]) == 2
-    err = capsys.readouterr().err
-    assert "offers FMI 3.0 scheduled execution only; scheduled execution is not supported" in err
-    assert "load it" not in err and "interface =" not in err
+    assert message in capsys.readouterr().err
+
+
+def partitions_scenario(tmp_path, fmu, step: float, interface: str = "scheduled-execution") -> Path:
+    path = tmp_path / "se.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 1.0
+        step = {step}
+        [components.se]
+        fmu = "{fmu}"
+        interface = "{interface}"
+        [[connections]]
+        from = "se.out"
+        to = "se.triggered"
+        """))
+    return path
+
+
+@pytest.mark.parametrize("step", [0.1, 0.25, 0.5])
+def test_partitions_run_at_their_clocks_ticks_in_priority_order(build_test_fmu, tmp_path, step):
+    from cosim.formats.load import load_scenario
+
+    fmu = build_test_fmu("scheduled", "3.0")
+    frame = load_scenario(partitions_scenario(tmp_path, fmu, step)).execution(csv=False).run()
+    for _, row in frame.iterrows():
+        n = math.floor(row["time"] / 0.1 + 1e-9)           # periodic ticks 0.1, 0.2, ...
+        assert (row["se.n_periodic"], row["se.n_countdown"], row["se.n_triggered"]) == (n, n // 2, n // 3)
+        if n:
+            assert row["se.t_last"] == pytest.approx(0.1 * n, abs=1e-12)
+    final = frame.iloc[-1]
+    assert final["se.seq"] == 12                            # at 1.0 s: periodic (priority 1), then countdown (2)
+    if step == 0.1:   # at 0.6 s all three: periodic, countdown, then the triggered one its output clock ticked
+        assert frame.loc[frame["time"].round(9) == 0.6, "se.seq"].item() == 23
+
+
+def test_auto_loads_a_scheduled_execution_only_fmu_as_such(build_test_fmu, tmp_path):
+    """tests/fmus/scheduled also has co-simulation and model exchange; stripped of both, "auto" picks scheduled
+    execution."""
+    from cosim.formats.load import load_scenario
+
+    def only_se(data: bytes) -> bytes:
+        for element in (b"  <ModelExchange", b"  <CoSimulation"):
+            start = data.index(element)
+            data = data[:start] + data[data.index(b"/>", start) + 3:]
+        return data
+
+    fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "se_only.fmu", only_se)
+    frame = load_scenario(partitions_scenario(tmp_path, fmu, 0.5, "auto")).execution(csv=False).run()
+    assert list(frame.iloc[-1][["se.n_periodic", "se.n_countdown", "se.n_triggered"]]) == [10, 5, 3]

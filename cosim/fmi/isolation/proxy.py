@@ -32,19 +32,22 @@ from cosim.core.errors import ComponentError, ConfigError, CosimError
 from cosim.core.variables import TYPES, Variable
 from cosim.fmi import archive, call_log
 from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.event_mode import WithoutEventMode
 from cosim.fmi.isolation.channel import (CHANNELS, CREDIT_MAX, DEFAULT_CHANNEL, DEFAULT_TIMEOUT,  # noqa: F401
                                          HEADER_BYTES, MASTER_SPIN_SECONDS, MISS_COST, OP_FETCH, OP_STEP,
                                          PROBE_EVERY, STARTUP_TIMEOUT, describe_exit, Duplex, Header,
                                          MSG_DONE, MSG_FETCH, MSG_STEP, MSG_WAKE, SpinPolicy, yield_cpu)
 
 
-class IsolatedFMUComponent(Component):
+class IsolatedFMUComponent(WithoutEventMode, Component):
     """An FMU run in a separate worker process, behind the ordinary Component contract.
 
     Parameters as for FMUComponent, plus the per-call ``timeout`` in seconds and the ``channel``.
     The model description is read in the master (variables, capabilities, validation); the binary is
     only ever loaded in the worker.
     """
+
+    interface = "co-simulation"
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, timeout: float = DEFAULT_TIMEOUT, channel: str | None = None) -> None:
