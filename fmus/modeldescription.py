@@ -31,7 +31,7 @@ C_KEYWORDS = frozenset(
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
 MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs",
-              "events"}
+              "events", "directional_derivatives"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
                  "event_indicator"}
@@ -76,6 +76,7 @@ class ModelSpec:
     step_hook: bool = False
     derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
     events: bool = False        # model.c defines model_event (model exchange only)
+    directional_derivatives: bool = False   # model.c defines model_directional
     token: str = ""
 
     @property
@@ -148,7 +149,8 @@ def load_model(source_dir: Path) -> ModelSpec:
         step_size=float(experiment.get("step", 0.01)), n_substeps=int(model.get("n_substeps", 1)),
         max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
         derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)),
-        events=bool(model.get("events", False)))
+        events=bool(model.get("events", False)),
+        directional_derivatives=bool(model.get("directional_derivatives", False)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -338,6 +340,7 @@ def generate_header(spec: ModelSpec) -> str:
 #define MODEL_HAS_STEP_HOOK {int(spec.step_hook)}
 #define MODEL_DERIVATIVES_USE_OUTPUTS {int(spec.derivatives_use_outputs)}
 #define MODEL_HAS_EVENTS {int(spec.events)}
+#define MODEL_HAS_DIRECTIONAL {int(spec.directional_derivatives)}
 #define MODEL_N_EVENT_INDICATORS {len(spec.event_indicators)}
 
 typedef struct Model {{
@@ -453,14 +456,15 @@ def fmi2_model_description(spec: ModelSpec, source_files: list[str]) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="2.0"{_attrs(modelName=spec.name, guid=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
            f' variableNamingConvention="structured" numberOfEventIndicators="{len(spec.event_indicators)}">']
+    provides = ' providesDirectionalDerivative="true"' if spec.directional_derivatives else ""
     if spec.model_exchange:
         not_needed = "false" if spec.has_events else "true"   # a model with events may ask for a step event
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} completedIntegratorStepNotNeeded="{not_needed}"'
-                   f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true">{sources}</ModelExchange>')
+                   f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true"{provides}>{sources}</ModelExchange>')
     if spec.co_simulation:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canHandleVariableCommunicationStepSize="true"'
                    ' canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true"'
-                   f' canNotUseMemoryManagementFunctions="true">{sources}</CoSimulation>')
+                   f' canNotUseMemoryManagementFunctions="true"{provides}>{sources}</CoSimulation>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')
@@ -507,12 +511,13 @@ def fmi3_model_description(spec: ModelSpec) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="3.0"{_attrs(modelName=spec.name, instantiationToken=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
            ' variableNamingConvention="structured">']
+    provides = ' providesDirectionalDerivatives="true"' if spec.directional_derivatives else ""
     if spec.model_exchange:
-        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
+        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"{provides}/>')
     if spec.co_simulation:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
                    ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
-                   ' hasEventMode="false" providesIntermediateUpdate="false"/>')
+                   f' hasEventMode="false" providesIntermediateUpdate="false"{provides}/>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')

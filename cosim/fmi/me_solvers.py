@@ -9,7 +9,10 @@ when the inputs change at communication points), stops early at the first zero c
 returns the time reached and whether it stopped at a crossing. The states at that time are then in the FMU.
 
 The right-hand side calls the FMU through `ModelCalls`: the FMI functions as plain C prototypes taking addresses,
-so one evaluation is three C calls and no allocation.
+so one evaluation is three C calls and no allocation. Where the FMU provides directional derivatives
+(providesDirectionalDerivative(s)) and the component asks for them, the Jacobian of the right-hand side comes from
+nx calls of fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative, one column each, instead of CVODE's (or
+scipy's) nx difference quotients.
 """
 from __future__ import annotations
 
@@ -32,10 +35,13 @@ _VECTOR_CALL = ctypes.CFUNCTYPE(ctypes.c_int, _void, _void, _size)
 class ModelCalls:
     """The FMU's continuous-time functions (FMI 2.0 or 3.0) as C calls on one instance, with status checks.
 
-    `inputs` (set by the component for linearly interpolated inputs) runs before each evaluation at t."""
+    `inputs` (set by the component for linearly interpolated inputs) runs before each evaluation at t.
+    `jacobian_vrs` (the value references of the states and of their derivatives, in state order) makes
+    `jacobian` available: the FMU's directional derivatives."""
 
     def __init__(self, dll: Any, instance: Any, fmi3: bool, nx: int, nz: int,
-                 error: Callable[[str, int], Exception]) -> None:
+                 error: Callable[[str, int], Exception],
+                 jacobian_vrs: tuple[list[int], list[int]] | None = None) -> None:
         p = "fmi3" if fmi3 else "fmi2"
         names = {"set_x": p + "SetContinuousStates", "get_x": p + "GetContinuousStates",
                  "get_dx": p + ("GetContinuousStateDerivatives" if fmi3 else "GetDerivatives"),
@@ -51,6 +57,22 @@ class ModelCalls:
         self.error = error
         self.inputs: Callable[[float], None] | None = None
         self.failure: Exception | None = None   # the FMU's failure inside a callback, raised after CVode returns
+        self.has_jacobian = jacobian_vrs is not None and nx > 0
+        self.jacobian_calls = 0   # Jacobians from the FMU's directional derivatives
+        if self.has_jacobian:
+            self._directional_setup(dll, p, *jacobian_vrs)
+
+    def _directional_setup(self, dll: Any, prefix: str, states: list[int], derivatives: list[int]) -> None:
+        self.dir_name = prefix + "GetDirectionalDerivative"
+        extra = (_size, _void, _size) if prefix == "fmi3" else (_void,)   # 3.0: seed and sensitivity counted
+        self._dir = ctypes.CFUNCTYPE(ctypes.c_int, _void, _void, _size, _void, _size, _void, *extra)(
+            ctypes.cast(getattr(dll, self.dir_name), _void).value)
+        self._fmi3_dir = prefix == "fmi3"
+        self._known = (ctypes.c_uint * len(states))(*states)
+        self._unknown = (ctypes.c_uint * len(derivatives))(*derivatives)
+        self._seed = ctypes.c_double(1.0)
+        self._known_p, self._unknown_p = ctypes.addressof(self._known), ctypes.addressof(self._unknown)
+        self._seed_p = ctypes.addressof(self._seed)
 
     def fail(self, function: str, status: int) -> int:
         self.failure = self.error(function, status)
@@ -85,6 +107,21 @@ class ModelCalls:
         st = self._get_z(self.inst, z, self.nz)
         return self.fail(self.names["get_z"], st) if st > 1 else 0
 
+    def jacobian(self, t: float, x: int, jac: int) -> int:
+        """d(der x)/dx at (t, x) into the nx * nx doubles at address jac, column-major (CVODE's dense layout): column
+        j is the directional derivative along state j. 0, or -1 after recording the failure."""
+        self.jacobian_calls += 1
+        if self.set_point(t, x):
+            return -1
+        nx, call, inst, unknown, seed = self.nx, self._dir, self.inst, self._unknown_p, self._seed_p
+        for j in range(nx):
+            column, known = jac + 8 * nx * j, self._known_p + 4 * j
+            st = (call(inst, unknown, nx, known, 1, seed, 1, column, nx) if self._fmi3_dir else
+                  call(inst, unknown, nx, known, 1, seed, column))
+            if st > 1:
+                return self.fail(self.dir_name, st)
+        return 0
+
     def states(self, x: int) -> None:
         """The FMU's continuous states into the nx doubles at address x."""
         if self.nx:
@@ -98,9 +135,9 @@ class ModelCalls:
             raise failure
 
 
-def _callbacks(calls: ModelCalls) -> tuple[Any, Any]:
-    """CVODE's right-hand side and root function over `calls`, as C function pointers (kept alive by the
-    integrator)."""
+def _callbacks(calls: ModelCalls, jac_data: int) -> tuple[Any, Any, Any]:
+    """CVODE's right-hand side, root function and (where `calls` has one) Jacobian over `calls`, as C function
+    pointers (kept alive by the integrator); the Jacobian goes into the dense matrix data at jac_data."""
     from_address = ctypes.c_void_p.from_address
 
     def address(v: int) -> int:
@@ -116,9 +153,12 @@ def _callbacks(calls: ModelCalls) -> tuple[Any, Any]:
 
     def g(t: float, y: int, gout: int, _: Any) -> int:
         return roots(t, address(y), gout)
+    def jac(t: float, y: int, _fy: Any, _matrix: Any, _data: Any, _t1: Any, _t2: Any, _t3: Any) -> int:
+        return calls.jacobian(t, address(y), jac_data)
     f_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
     g_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(g)
-    return f_c, g_c
+    j_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, *(_void,) * 7)(jac) if calls.has_jacobian else None
+    return f_c, g_c, j_c
 
 
 def _prototypes(sundials_cvode: Any) -> SimpleNamespace:
@@ -128,18 +168,20 @@ def _prototypes(sundials_cvode: Any) -> SimpleNamespace:
         sundials_cvode, name), v).value) for name, args in (
             ("CVodeInit", (v, v, d, v)), ("CVodeReInit", (v, d, v)), ("CVodeRootInit", (v, i, v)),
             ("CVodeSStolerances", (v, d, d)), ("CVodeSetStopTime", (v, d)), ("CVodeClearStopTime", (v,)),
-            ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)))})
+            ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)),
+            ("CVodeSetJacFn", (v, v)), ("CVodeGetNumJacEvals", (v, v)), ("CVodeGetNumLinRhsEvals", (v, v)))})
 
 
 class CVodeIntegrator:
     """CVODE (SUNDIALS 7, as shipped with fmpy): BDF or Adams-Moulton, Newton iteration with the dense linear
-    solver (difference-quotient Jacobian), root finding on the event indicators."""
+    solver, root finding on the event indicators. The Jacobian is the FMU's directional derivatives where
+    `calls` has them, else CVODE's difference quotients."""
 
     def __init__(self, calls: ModelCalls, t0: float, rtol: float, atol: float, method: str = "BDF",
                  max_step: float = math.inf, component: str = "") -> None:
         from fmpy.sundials import cvode as cv
         from fmpy.sundials import sundials_context as sc
-        from fmpy.sundials.libraries import sundials_core, sundials_cvode
+        from fmpy.sundials.libraries import sundials_core, sundials_cvode, sundials_sunmatrixdense
         from fmpy.sundials.nvector_serial import NV_DATA_S, N_VDestroy_Serial, N_VNew_Serial
         from fmpy.sundials.sundials_types import SUN_COMM_NULL, SUNContext
         from fmpy.sundials.sunlinsol_dense import SUNLinSol_Dense
@@ -159,7 +201,10 @@ class CVodeIntegrator:
         self.x[:] = 0.0
         calls.states(self._py)
         self.mem = cv.CVodeCreate(cv.CV_BDF if method == "BDF" else cv.CV_ADAMS, self.ctx)
-        self._f, self._g = _callbacks(calls)
+        self.A = SUNDenseMatrix(n, n, self.ctx)
+        matrix_data = ctypes.CFUNCTYPE(_void, _void)(ctypes.cast(sundials_sunmatrixdense.SUNDenseMatrix_Data,
+                                                                 _void).value)
+        self._f, self._g, self._j = _callbacks(calls, matrix_data(ctypes.cast(self.A, _void).value))
         lib = _prototypes(sundials_cvode)
         self._lib = lib
         self._y = ctypes.cast(self.y, _void).value
@@ -168,10 +213,11 @@ class CVodeIntegrator:
         if calls.nz:
             self._check(lib.CVodeRootInit(self.mem, calls.nz, ctypes.cast(self._g, _void).value), "CVodeRootInit")
             self._check(cv.CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
-        self.A = SUNDenseMatrix(n, n, self.ctx)
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
         from fmpy.sundials.cvode_ls import CVodeSetLinearSolver
         self._check(CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
+        if self._j is not None:
+            self._check(lib.CVodeSetJacFn(self.mem, ctypes.cast(self._j, _void).value), "CVodeSetJacFn")
         if math.isfinite(max_step):
             self._check(cv.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
         self._check(cv.CVodeSetMaxNumSteps(self.mem, 100_000), "CVodeSetMaxNumSteps")
@@ -218,10 +264,14 @@ class CVodeIntegrator:
         return t, flag == 2   # CV_ROOT_RETURN
 
     def statistics(self) -> dict[str, int]:
-        out = {}
-        for key, fn in (("steps", self._lib.CVodeGetNumSteps), ("rhs", self._lib.CVodeGetNumRhsEvals)):
+        """Steps, right-hand sides (with those of the difference-quotient Jacobian: `rhs` counts every evaluation)
+        and Jacobian evaluations of the run."""
+        lib, out = self._lib, {}
+        for key, fn in (("steps", lib.CVodeGetNumSteps), ("rhs", lib.CVodeGetNumRhsEvals),
+                        ("jacobians", lib.CVodeGetNumJacEvals), ("jacobian_rhs", lib.CVodeGetNumLinRhsEvals)):
             fn(self.mem, ctypes.addressof(self._count))
             out[key] = int(self._count.value)
+        out["rhs"] += out.pop("jacobian_rhs")
         return out
 
     def free(self) -> None:
@@ -252,7 +302,9 @@ class ScipyIntegrator:
         self._dx = np.ctypeslib.as_array(self._dxb)
         self._z = np.ctypeslib.as_array(self._zb)[:calls.nz]
         self._pxb, self._pdx, self._pz = (ctypes.addressof(b) for b in (self._xb, self._dxb, self._zb))
-        self.steps = self.rhs_count = 0
+        self._jac = np.zeros((n, n), order="F")   # column-major, as ModelCalls.jacobian writes it
+        self._pjac = self._jac.ctypes.data
+        self.steps = self.rhs_count = self.jac_count = 0
         self.reset(t0)
 
     def _rhs(self, t: float, x: np.ndarray) -> np.ndarray:
@@ -263,6 +315,13 @@ class ScipyIntegrator:
                 self.calls.raise_failure()
             return self._dx.copy()
         return np.zeros(1)
+
+    def _jacobian(self, t: float, x: np.ndarray) -> np.ndarray:
+        self.jac_count += 1
+        self.x[:] = x
+        if self.calls.jacobian(t, self._pxb, self._pjac):
+            self.calls.raise_failure()
+        return self._jac.copy()
 
     def _indicators(self, t: float, x: np.ndarray) -> np.ndarray:
         self.x[:] = x
@@ -275,8 +334,10 @@ class ScipyIntegrator:
 
         self.calls.states(self._pxb)
         self.t, x0 = t, self.x.copy()
+        implicit = self.calls.has_jacobian and self.method in ("LSODA", "Radau", "BDF")   # the others take no jac
         self._solver = getattr(integrate, self.method)(self._rhs, t, x0, math.inf, rtol=self.rtol,
-                                                       atol=self.atol, max_step=self.max_step)
+                                                       atol=self.atol, max_step=self.max_step,
+                                                       **({"jac": self._jacobian} if implicit else {}))
         self._dense, self._t_prev = None, t
         self._pending: np.ndarray | None = None   # indicators that crossed in the last step, past the last t_out
         self._z_prev = self._indicators(t, x0) if self.calls.nz else None
@@ -346,7 +407,7 @@ class ScipyIntegrator:
         return t, root
 
     def statistics(self) -> dict[str, int]:
-        return {"steps": self.steps, "rhs": self.rhs_count}
+        return {"steps": self.steps, "rhs": self.rhs_count, "jacobians": self.jac_count}
 
     def free(self) -> None:
         self._solver = None

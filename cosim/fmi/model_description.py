@@ -121,6 +121,20 @@ def capabilities(md: Any, interface: str) -> Capabilities:
         might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
 
+def provides_directional_derivatives(path: str | Path, md: Any) -> bool:
+    """Whether the model-exchange interface declares directional derivatives: FMI 2.0 providesDirectionalDerivative,
+    FMI 3.0 providesDirectionalDerivatives (read from the XML: fmpy does not keep the 3.0 attribute)."""
+    if not md.fmiVersion.startswith("3"):
+        return bool(getattr(md.modelExchange, "providesDirectionalDerivative", False))
+    if Path(path).is_dir():   # an extracted FMU
+        root = ET.parse(Path(path) / "modelDescription.xml").getroot()
+    else:
+        with zipfile.ZipFile(path) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+    me = root.find("ModelExchange")
+    return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
+
+
 def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
     """min and max of a structural parameter as declared (read from the XML: fmpy keeps no min/max for the
     unsigned types); a size is never negative."""

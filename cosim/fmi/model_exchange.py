@@ -41,6 +41,7 @@ from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.me_inputs import DrivenInputs
 from cosim.fmi.me_solvers import CVODE_METHODS, SCIPY_METHODS, CVodeIntegrator, ModelCalls, ScipyIntegrator
+from cosim.fmi.model_description import provides_directional_derivatives
 
 SOLVERS = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + SCIPY_METHODS
 DEFAULT_SOLVER = "CVODE:BDF"
@@ -50,6 +51,10 @@ STEP_CONTROL_RATIO = 1e-2   # under step control, the component's rtol is at mos
 # rtol lets the global error of a run grow to 15-130 rtol (CVODE BDF, x' = -x to 10 s); at rtol / 10 it stays
 # within a few rtol (BDF 1.5-25, Adams and LSODA below 3) and falls in proportion to it.
 LOCAL_TOLERANCE_FRACTION = 0.1
+# The Jacobian of the right-hand side: "auto" the FMU's directional derivatives where it provides them, else
+# difference quotients; "fmu" the FMU's (an error where it provides none); "difference" always difference quotients.
+JACOBIANS = ("auto", "fmu", "difference")
+_TAKES_JACOBIAN = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + ("LSODA", "Radau", "BDF")
 
 
 def solver_name(name: str, component: str) -> str:
@@ -72,7 +77,8 @@ class MEComponent(FMUComponent):
 
     `solver` picks the integrator (solver_name); `rtol` and `atol` are the run's tolerances, the integrator's
     local ones LOCAL_TOLERANCE_FRACTION of them; `max_step` goes to it. Without `rtol` the FMU's
-    DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol.
+    DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol. `jacobian` (JACOBIANS)
+    says where the Jacobian of the right-hand side comes from.
     Variable access, readers and writers are those of FMUComponent (the FMI get/set calls are the same).
     """
 
@@ -81,8 +87,14 @@ class MEComponent(FMUComponent):
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
                  rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
-                 event_tolerance: float | None = None) -> None:
+                 event_tolerance: float | None = None, jacobian: str = "auto") -> None:
         self.solver = solver_name(solver, name)
+        if jacobian not in JACOBIANS:
+            raise ConfigError(f"component {name!r}: solver: jacobian {jacobian!r} is not one of {', '.join(JACOBIANS)}"
+                              f"{did_you_mean(str(jacobian), JACOBIANS)}")
+        if jacobian == "fmu" and self.solver not in _TAKES_JACOBIAN:
+            raise ConfigError(f"component {name!r}: solver: jacobian = \"fmu\" needs an implicit solver "
+                              f"({', '.join(_TAKES_JACOBIAN)}); {self.solver} uses no Jacobian")
         if event_tolerance is not None and self.solver.startswith("CVODE"):
             raise ConfigError(f"component {name!r}: solver: event_tolerance applies to the scipy solvers (bisection "
                               f"on their dense output); {self.solver} locates zero crossings itself, to about 100 "
@@ -101,6 +113,21 @@ class MEComponent(FMUComponent):
         self.events = {"time": 0, "state": 0, "step": 0}
         self.event_log: deque[tuple[float, str]] = deque(maxlen=10_000)   # (time, kind) of the latest events
         self._inputs = DrivenInputs(self)   # the inputs the master writes: stop at every communication point
+        self.jacobian = self._jacobian_source(jacobian)
+
+    def _jacobian_source(self, wanted: str) -> str:
+        """"fmu" or "difference": where the Jacobian comes from (scalar states only: the columns are seeded one
+        state value reference at a time)."""
+        provided = provides_directional_derivatives(self.path, self.model_description)
+        scalar = self.nx == len(self.model_description.derivatives)
+        if wanted == "fmu" and not (provided and scalar):
+            why = ("does not declare providesDirectionalDerivative" + ("s" if self.is_fmi3 else "")
+                   if not provided else "has array states")
+            raise ConfigError(f"component {self.name!r}: solver: jacobian = \"fmu\", but FMU {str(self.path)!r} {why}; "
+                              "leave jacobian out (difference quotients)")
+        if wanted == "difference" or self.solver not in _TAKES_JACOBIAN:
+            return "difference"
+        return "fmu" if provided and scalar else "difference"
 
     def _missing_interface(self, md: Any) -> str:
         if md.coSimulation is None:
@@ -118,8 +145,9 @@ class MEComponent(FMUComponent):
     def integration_note(self) -> str:
         """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
-        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}) for the whole run, "
-                "its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
+        jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
+        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
+                "run, its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -146,7 +174,13 @@ class MEComponent(FMUComponent):
         inst = ctypes.cast(self.instance, void).value
         self._completed_call = fn
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
-        self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error)
+        self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error,
+                                self._jacobian_vrs() if self.jacobian == "fmu" else None)
+
+    def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
+        """The value references of the states and of their derivatives, in state order."""
+        derivatives = [d.variable for d in self.model_description.derivatives]
+        return [d.derivative.valueReference for d in derivatives], [d.valueReference for d in derivatives]
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._start_time, self._stop_time = start_time, stop_time

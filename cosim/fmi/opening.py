@@ -34,7 +34,7 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
              solver: Mapping[str, Any] | None = None) -> FMUComponent:
     """The FMU at `path` as a component: co-simulation when it has it (or is asked to), else model exchange.
 
-    `solver` (method, rtol, atol, max_step, event_tolerance) configures the model-exchange integrator.
+    `solver` (method, rtol, atol, max_step, event_tolerance, jacobian) configures the model-exchange integrator.
     """
     import fmpy
 
@@ -55,10 +55,10 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
                                   "as co-simulation (set interface = \"model-exchange\" to integrate it here)")
         return FMUComponent(name, path, validate=validate)
     options = dict(solver or {})
-    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance"}
+    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance", "jacobian"}
     if unknown:
         raise ConfigError(f"component {name!r}: solver: unknown key {sorted(unknown)[0]!r} "
-                          "(known: method, rtol, atol, max_step, event_tolerance)")
+                          "(known: method, rtol, atol, max_step, event_tolerance, jacobian)")
     if "method" in options:
         options["solver"] = options.pop("method")
     return MEComponent(name, path, validate=validate, **options)

@@ -379,11 +379,11 @@ fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReferenc
                                         const fmi2Real dvKnown[], fmi2Real dvUnknown[])
 {
     Instance *inst = c;
-    (void)vUnknown_ref; (void)nUnknown; (void)vKnown_ref; (void)nKnown; (void)dvKnown; (void)dvUnknown;
-    if (!inst)
+    if (!allowed(inst, "fmi2GetDirectionalDerivative", GET_PHASES & ~(PHASE_TERMINATED | PHASE_ERROR)))
         return fmi2Error;
-    snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "directional derivatives are not provided");
-    return reject(inst);
+    int status = core_directional(&inst->core, "fmi2GetDirectionalDerivative", vUnknown_ref, nUnknown, vKnown_ref,
+                                  nKnown, dvKnown, dvUnknown);
+    return status == CORE_REJECTED ? reject(inst) : finish(inst, status);
 }
 
 /* model exchange ----------------------------------------------------------------------------- */

@@ -469,9 +469,17 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetDirectionalDerivative", GET_PHASES & ~(PHASE_TERMINATED | PHASE_ERROR)))
+        return fmi3Error;
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) {   /* every variable is a scalar */
+        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3GetDirectionalDerivative: %zu seeds for %zu knowns "
+                 "and %zu sensitivities for %zu unknowns (all scalars)", nSeed, nKnowns, nSensitivity, nUnknowns);
+        return reject(inst);
+    }
+    int status = core_directional(&inst->core, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns,
+                                  seed, sensitivity);
+    return status == CORE_REJECTED ? reject(inst) : finish(inst, status);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,

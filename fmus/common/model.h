@@ -18,6 +18,9 @@
  *                 step_hook    true: model.c also defines model_step_end (co-simulation only)
  *                 events       true: model.c also defines model_event (model exchange only: the FMU
  *                              gets no co-simulation interface)
+ *                 directional_derivatives  true: model.c also defines model_directional; the FMU then
+ *                              provides directional derivatives (fmi2GetDirectionalDerivative /
+ *                              fmi3GetDirectionalDerivative), which an importer uses for the Jacobian
  *   [experiment]  start, stop, step     DefaultExperiment
  *   [[variables]] one table per scalar variable, in the order they appear in the XML:
  *                 name           FMI name; "der(x)" and "a.b" are fine (structured naming)
@@ -97,6 +100,16 @@
  *       variables, re-initialise states (a bounce), set next_event_time.  The glue reports the continuous
  *       states as changed after every call.
  *
+ * A model whose model.toml sets `directional_derivatives = true` in [model] also implements
+ *
+ *   int model_directional(const Model *m, Model *d);
+ *       The linearisation at the point m (evaluated: outputs, locals and derivatives are current).  d holds
+ *       a seed on the continuous states and Real inputs (every other field zero); set every derivative
+ *       field and every output field of d to its directional derivative, e.g. for x' = mu (1 - x^2) v - x:
+ *       d->der_v = mu * (1 - m->x * m->x) * d->v - (2 * mu * m->x * m->v + 1) * d->x.  An output that is a
+ *       state needs nothing: its field already holds its seed.  Give the derivatives and outputs
+ *       `depends_on` in model.toml, so that the ModelStructure states the sparsity an importer may use.
+ *
  * What the glue does for you: FMI 2.0 and 3.0 entry points, value references, the state machine,
  * state save/restore (a struct copy, so keep everything in the struct), logging, and in
  * co-simulation a fixed-step classical RK4 with n = max(n_substeps, ceil(h / max_substep)) equal
@@ -133,6 +146,9 @@ int model_step_end(Model *m);
 #endif
 #if MODEL_HAS_EVENTS
 int model_event(Model *m);
+#endif
+#if MODEL_HAS_DIRECTIONAL
+int model_directional(const Model *m, Model *d);
 #endif
 
 /* Record a printf-style message and return MODEL_ERROR:  return model_fail(m, "T = %g must be > 0", m->T); */

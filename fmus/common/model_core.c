@@ -235,6 +235,67 @@ int core_get_derivatives(ModelCore *c, double dx[])
     return status;
 }
 
+#if MODEL_HAS_DIRECTIONAL
+/* The role of a variable in a directional derivative: a known is a continuous state or a Real input, an unknown
+ * a state derivative or an output. */
+static bool is_state(const ModelVariableInfo *info)
+{
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (MODEL_STATE_OFFSETS[i] == info->offset)
+            return true;
+    return false;
+}
+
+static bool is_derivative(const ModelVariableInfo *info)
+{
+    for (int i = 0; i < MODEL_N_STATES; i++)
+        if (MODEL_DERIVATIVE_OFFSETS[i] == info->offset)
+            return true;
+    return false;
+}
+#endif
+
+int core_directional(ModelCore *c, const char *fn, const unsigned int unknowns[], size_t n_unknowns,
+                     const unsigned int knowns[], size_t n_knowns, const double seed[], double sensitivity[])
+{
+#if MODEL_HAS_DIRECTIONAL
+    Model d;
+    int status;
+    if ((n_unknowns && (!unknowns || !sensitivity)) || (n_knowns && (!knowns || !seed))) {
+        snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: NULL argument", fn);
+        return CORE_REJECTED;
+    }
+    memset(&d, 0, sizeof d);
+    for (size_t i = 0; i < n_knowns; i++) {
+        const ModelVariableInfo *info = core_find(knowns[i]);
+        if (!info || info->type != MODEL_REAL || !(is_state(info) || info->causality == MODEL_INPUT)) {
+            snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: known value reference %u (%s) is not a continuous "
+                     "state or a Real input", fn, knowns[i], info ? info->name : "unknown");
+            return CORE_REJECTED;
+        }
+        *field(&d, info->offset) += seed[i];
+    }
+    for (size_t i = 0; i < n_unknowns; i++) {
+        const ModelVariableInfo *info = core_find(unknowns[i]);
+        if (!info || info->type != MODEL_REAL || !(is_derivative(info) || info->causality == MODEL_OUTPUT)) {
+            snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: unknown value reference %u (%s) is not a state "
+                     "derivative or a Real output", fn, unknowns[i], info ? info->name : "unknown");
+            return CORE_REJECTED;
+        }
+    }
+    status = core_evaluate(c);   /* the point: outputs and locals up to date */
+    if (status < MODEL_ERROR)
+        status = worst(status, model_directional(&c->m, &d));
+    for (size_t i = 0; i < n_unknowns && status < MODEL_ERROR; i++)
+        sensitivity[i] = *field(&d, core_find(unknowns[i])->offset);
+    return status;
+#else
+    (void)unknowns; (void)n_unknowns; (void)knowns; (void)n_knowns; (void)seed; (void)sensitivity;
+    snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: directional derivatives are not provided by this FMU", fn);
+    return CORE_REJECTED;
+#endif
+}
+
 int core_get_event_indicators(ModelCore *c, double z[])
 {
     int status = core_evaluate(c);

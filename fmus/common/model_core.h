@@ -63,6 +63,16 @@ void core_get_states(const ModelCore *c, double x[]);
 void core_set_states(ModelCore *c, const double x[]);
 int core_get_derivatives(ModelCore *c, double dx[]);
 
+/* Returned where a call's arguments are wrong (the message says which): the glue rejects the call and the
+ * instance stays usable. */
+#define CORE_REJECTED (-1)
+
+/* Directional derivatives (model.toml: directional_derivatives = true, model_directional in model.c): the
+ * sensitivities of `unknowns` (state derivatives, outputs) to the seed on `knowns` (states, Real inputs) at the
+ * current point; CORE_REJECTED naming the variable for anything else, or where the model provides none. */
+int core_directional(ModelCore *c, const char *fn, const unsigned int unknowns[], size_t n_unknowns,
+                     const unsigned int knowns[], size_t n_knowns, const double seed[], double sensitivity[]);
+
 /* Model exchange events: the event indicators (the variables model.toml marks event_indicator), and the
  * event-mode update (model_event when the model has events).  *next_time is the next time event, or a value
  * <= the current time when there is none. */

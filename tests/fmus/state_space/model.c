@@ -24,3 +24,15 @@ int model_derivatives(Model *m)
     m->der_x3 = m->a31 * m->x1 + m->a32 * m->x2 + m->a33 * m->x3 + m->b3 * m->u3;
     return MODEL_OK;
 }
+
+/* The directional derivatives: the linear map itself (the outputs y are fields of their own, y = x). */
+int model_directional(const Model *m, Model *d)
+{
+    d->der_x1 = m->a11 * d->x1 + m->a12 * d->x2 + m->a13 * d->x3 + m->b1 * d->u1;
+    d->der_x2 = m->a21 * d->x1 + m->a22 * d->x2 + m->a23 * d->x3 + m->b2 * d->u2;
+    d->der_x3 = m->a31 * d->x1 + m->a32 * d->x2 + m->a33 * d->x3 + m->b3 * d->u3;
+    d->y1 = d->x1;
+    d->y2 = d->x2;
+    d->y3 = d->x3;
+    return MODEL_OK;
+}

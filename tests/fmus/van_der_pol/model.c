@@ -19,3 +19,11 @@ int model_derivatives(Model *m)
     m->der_x1 = m->mu * (1.0 - m->x0 * m->x0) * m->x1 - m->x0;
     return MODEL_OK;
 }
+
+/* The Jacobian's columns for fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative. */
+int model_directional(const Model *m, Model *d)
+{
+    d->der_x0 = d->x1;
+    d->der_x1 = m->mu * (1.0 - m->x0 * m->x0) * d->x1 - (2.0 * m->mu * m->x0 * m->x1 + 1.0) * d->x0;
+    return MODEL_OK;
+}
