@@ -1,6 +1,6 @@
 """Model-exchange FMUs: cosim's integrator (cosim.fmi.model_exchange) against fmpy.simulate_fmu with CVode, same run.
 
-    python benchmarks/model_exchange.py [--quick] [--repeat 3] [--solver CVODE:BDF]
+    python benchmarks/model_exchange.py [--quick] [--repeat 3] [--solver CVODE:BDF] [--jacobian-only]
 
 The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, each alone, rtol 1e-6 in both tools
 (fmpy's default atol is rtol times the state's nominal, cosim's 1e-3 rtol), at communication (output) steps of
@@ -13,7 +13,13 @@ The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, eac
 
 Wall time covers what a user waits for: opening (extraction; cosim's MEComponent with validate=False, as fmpy's
 simulate_fmu checks the schema only), initialisation, the run, the result; the ratio is fmpy's time over cosim's
-(> 1: cosim is faster), each the best of --repeat runs, the two tools' runs alternated.
+(> 1: cosim is faster), each the best of --repeat runs, the two tools' runs alternated. van_der_pol and
+state_space provide directional derivatives, so cosim's CVODE takes its Jacobian from them (fmpy's does not).
+
+A second table: cosim with the FMU's Jacobian (solver jacobian = "fmu") against CVODE's difference quotients
+("difference") on the models that provide one, Van der Pol also stiff (mu = 1000, 3000 s; reference Radau at
+rtol 1e-10): error, integrator steps, right-hand sides (with the difference quotients' nx per Jacobian),
+Jacobians, and the wall-time ratio difference / fmu.
 """
 from __future__ import annotations
 
@@ -102,14 +108,59 @@ def run_fmpy(path: Path, model: str, h: float) -> tuple[float, np.ndarray, np.nd
     return wall, t[keep], values[keep], bounces
 
 
+JACOBIAN_CASES = (("van_der_pol", 1.0, 20.0), ("van_der_pol", 1000.0, 3000.0), ("state_space", None, 5.0))
+
+
+def jacobian_table(versions: tuple[str, ...], repeat: int, solver: str) -> None:
+    out = build_dir() / "test-fmus"
+    print(f"\ncosim {solver}, rtol {RTOL:g}: the FMU's Jacobian (directional derivatives) against difference quotients;"
+          f" wall: best of {repeat}; ratio = difference wall / fmu wall")
+    print(f"{'model':<20} {'FMI':<4} {'jacobian':<10} {'error':>9} {'steps':>6} {'rhs':>6} {'jac':>4} {'wall s':>7} "
+          f"{'ratio':>6}")
+    for model, mu, stop in JACOBIAN_CASES:
+        parameters = {"mu": mu} if mu is not None else SS_PARAMETERS
+        t_ref = np.linspace(0.0, stop, 1001)
+        if mu is not None:
+            ref = solve_ivp(lambda t, x: [x[1], mu * (1 - x[0] ** 2) * x[1] - x[0]], (0, stop), [2.0, 0.0],
+                            method="Radau" if mu > 10 else "DOP853", rtol=1e-10 if mu > 10 else 1e-12, atol=1e-12,
+                            t_eval=t_ref).y.T
+        else:
+            ref = np.array([scipy.linalg.expm(A * tk) @ X0 for tk in t_ref])
+        names = OUTPUTS[model][:2]
+        label = f"{model}" + (f" mu={mu:g}" if mu is not None else "")
+        for version in versions:
+            path = build_fmu(ROOT / "tests" / "fmus" / model, version, out_dir=out)
+            walls = {}
+            for jacobian in ("fmu", "difference"):
+                best = math.inf
+                for _ in range(repeat):
+                    wall = time.perf_counter()
+                    comp = MEComponent("m", path, parameters=parameters, solver=solver, rtol=RTOL, validate=False,
+                                       jacobian=jacobian)
+                    system = System()
+                    system.add(comp)
+                    df = simulate(system, 0.0, stop, stop / 1000, record=[f"m.{n}" for n in names])
+                    best = min(best, time.perf_counter() - wall)
+                walls[jacobian] = best
+                error = float(np.abs(df[[f"m.{n}" for n in names]].to_numpy() - ref[:, :2]).max())
+                st = comp.statistics
+                ratio = f"{walls['difference'] / walls['fmu']:>6.2f}" if jacobian == "difference" else ""
+                print(f"{label:<20} {version:<4} {jacobian:<10} {error:>9.2e} {st['steps']:>6} {st['rhs']:>6} "
+                      f"{st['jacobians']:>4} {best:>7.3f} {ratio:>6}", flush=True)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="the 1e-2 s step only, FMI 2.0 only")
     parser.add_argument("--repeat", type=int, default=3, help="runs per case; the best wall time counts")
     parser.add_argument("--solver", default="CVODE:BDF", help="cosim's solver (CVODE:BDF, CVODE:Adams, LSODA, ...)")
+    parser.add_argument("--jacobian-only", action="store_true", help="the Jacobian table only")
     args = parser.parse_args()
     steps = (1e-2,) if args.quick else STEPS
     versions = ("2.0",) if args.quick else ("2.0", "3.0")
+    if args.jacobian_only:
+        jacobian_table(versions, args.repeat, args.solver)
+        return
     reference = Reference()
     out = build_dir() / "test-fmus"
     print(f"cosim {args.solver} vs fmpy CVode (BDF), rtol {RTOL:g}; wall: best of {args.repeat}; "
@@ -128,6 +179,7 @@ def main() -> None:
                 e_theirs = reference.error(model, *fmpy_runs[0][1:])
                 print(f"{model:<14} {version:<4} {h:>6g} {e_ours:>12.2e} {e_theirs:>12.2e} {ours:>8.3f} "
                       f"{theirs:>8.3f} {theirs / ours:>6.2f}", flush=True)
+    jacobian_table(versions, args.repeat, args.solver)
 
 
 if __name__ == "__main__":
