@@ -54,11 +54,20 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
                 raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs; this one runs "
                                   "as co-simulation (set interface = \"model-exchange\" to integrate it here)")
         return FMUComponent(name, path, validate=validate)
+    return MEComponent(name, path, validate=validate, **me_options(name, solver))
+
+
+SOLVER_KEYS = ("method", "rtol", "atol", "max_step", "event_tolerance", "jacobian")
+
+
+def me_options(name: str, solver: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A scenario's `solver` table as MEComponent's keyword arguments (method -> solver); unknown keys are an
+    error naming them."""
     options = dict(solver or {})
-    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance", "jacobian"}
+    unknown = set(options) - set(SOLVER_KEYS)
     if unknown:
         raise ConfigError(f"component {name!r}: solver: unknown key {sorted(unknown)[0]!r} "
-                          "(known: method, rtol, atol, max_step, event_tolerance, jacobian)")
+                          f"(known: {', '.join(SOLVER_KEYS)})")
     if "method" in options:
         options["solver"] = options.pop("method")
-    return MEComponent(name, path, validate=validate, **options)
+    return options

@@ -48,13 +48,14 @@ class ComponentSpec:
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
         if self.fmu is not None and self.isolate:
-            from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent
+            from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent, IsolatedMEComponent
 
-            if self.interface == "model-exchange":
-                raise ConfigError(f"{self.where}: isolate = true runs co-simulation FMUs only, not interface = "
-                                  "\"model-exchange\"")
-            comp: Component = IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
-                                                   timeout=self.timeout or DEFAULT_TIMEOUT)
+            timeout = self.timeout or DEFAULT_TIMEOUT
+            comp: Component = (IsolatedMEComponent(self.name, self.resolve_fmu(), validate=self.validate,
+                                                   timeout=timeout, solver=self.solver)
+                               if self._model_exchange() else
+                               IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
+                                                    timeout=timeout))
         elif self.fmu is not None:
             from cosim.fmi.opening import open_fmu
 
@@ -75,6 +76,18 @@ class ComponentSpec:
                 raise
         self.apply_parameters(comp)
         return comp
+
+    def _model_exchange(self) -> bool:
+        """Whether the FMU runs as model exchange: asked for, or (interface = "auto") the only interface it has."""
+        if self.interface != "auto":
+            return self.interface == "model-exchange"
+        from cosim.fmi.opening import model_exchange_only
+
+        path = self.resolve_fmu()
+        try:
+            return path.is_file() and model_exchange_only(path)
+        except Exception:   # an unreadable FMU: the co-simulation path reports it
+            return False
 
     def resolve_fmu(self) -> Path:
         """The FMU's path: `prefix:name` (builtin:...) through its resolver, else relative to base_dir."""
@@ -256,20 +269,8 @@ def _check_stop_time(stop_time: float, start: float, step: float | None) -> None
 
 
 def isolate_if_possible(spec: ComponentSpec) -> list[str]:
-    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate) unless it runs as model exchange,
-    which is integrated in the master process; then a note says so and the FMU stays in-process."""
-    me = spec.interface == "model-exchange"
-    if spec.interface == "auto":
-        from cosim.fmi.opening import model_exchange_only
-
-        path = spec.resolve_fmu()
-        try:
-            me = path.is_file() and model_exchange_only(path)
-        except Exception:
-            me = False
-    if me:
-        spec.isolate = False
-        return [f"{spec.name} is not isolated: a model-exchange FMU is integrated in the master process"]
+    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate): co-simulation and model exchange alike (a
+    model-exchange FMU is integrated in its worker process). A list of notes, for the callers' sake (none now)."""
     spec.isolate = True
     return []
 

@@ -1,4 +1,4 @@
-"""--isolate-all isolates every co-simulation FMU and says which model-exchange FMUs stay in the master."""
+"""--isolate-all isolates every FMU, co-simulation and model exchange (integrated in its worker process)."""
 from __future__ import annotations
 
 import subprocess
@@ -8,8 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cosim.fmi.isolation.proxy import IsolatedFMUComponent
-from cosim.fmi.model_exchange import MEComponent
+from cosim.fmi.isolation.proxy import IsolatedFMUComponent, IsolatedMEComponent
 from cosim.fmi.opening import strip_co_simulation
 from cosim.formats.load import load_scenario
 from cosim.formats.ssp_import import export_ssp, load_ssp
@@ -39,22 +38,21 @@ def _scenario(build_test_fmu, tmp_path: Path) -> Path:
     return path
 
 
-def test_isolate_all_isolates_what_it_can_and_notes_the_rest(build_test_fmu, tmp_path: Path) -> None:
+def test_isolate_all_isolates_co_simulation_and_model_exchange(build_test_fmu, tmp_path: Path) -> None:
     path = _scenario(build_test_fmu, tmp_path)
     sc = load_scenario(path, isolate=True)
-    assert {n: s.isolate for n, s in sc.components.items()} == {"cs": True, "me": False, "auto_me": False}
-    ours = [f"{n} is not isolated: a model-exchange FMU is integrated in the master process" for n in ("me", "auto_me")]
-    assert [n for n in sc.notes if "isolated" in n] == ours
+    assert {n: s.isolate for n, s in sc.components.items()} == {"cs": True, "me": True, "auto_me": True}
+    assert not [n for n in sc.notes if "isolated" in n]
     system = sc.build()
     try:
-        assert isinstance(system.component("cs"), IsolatedFMUComponent)
-        assert isinstance(system.component("me"), MEComponent) and isinstance(system.component("auto_me"), MEComponent)
+        assert type(system.component("cs")) is IsolatedFMUComponent
+        assert isinstance(system.component("me"), IsolatedMEComponent)
+        assert isinstance(system.component("auto_me"), IsolatedMEComponent)
     finally:
         for comp in system.components:
             comp.free()
     ssp = load_ssp(export_ssp(load_scenario(path), tmp_path / "mixed.ssp"), isolate=True)
-    assert {n: s.isolate for n, s in ssp.components.items()} == {"cs": True, "me": False, "auto_me": False}
-    assert [n for n in ssp.notes if "isolated" in n] == ours
+    assert {n: s.isolate for n, s in ssp.components.items()} == {"cs": True, "me": True, "auto_me": True}
 
 
 def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_path: Path) -> None:
@@ -62,8 +60,6 @@ def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_
     run = [sys.executable, "-m", "cosim.cli", "run", str(path), "--quiet"]
     isolated = subprocess.run([*run, "--isolate-all", "-o", str(tmp_path / "iso.csv")], capture_output=True, text=True)
     assert isolated.returncode == 0, isolated.stderr
-    assert isolated.stdout.count("note: me is not isolated: a model-exchange FMU") == 1   # said once
-    assert isolated.stdout.count("note: auto_me is not isolated") == 1
     plain = subprocess.run([*run, "-o", str(tmp_path / "plain.csv")], capture_output=True, text=True)
     assert plain.returncode == 0, plain.stderr
     a, b = pd.read_csv(tmp_path / "iso.csv"), pd.read_csv(tmp_path / "plain.csv")
@@ -72,4 +68,4 @@ def test_cli_run_with_isolate_all_equals_the_in_process_run(build_test_fmu, tmp_
     np.testing.assert_allclose(a["cs.y"], 1.0 - np.exp(-t / 0.1), atol=1e-6)
     validate = subprocess.run([sys.executable, "-m", "cosim.cli", "validate", str(path), "--isolate-all"],
                               capture_output=True, text=True)
-    assert validate.returncode == 0 and validate.stdout.count("note: me is not isolated") == 1
+    assert validate.returncode == 0 and "not isolated" not in validate.stdout

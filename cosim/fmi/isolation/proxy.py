@@ -57,7 +57,7 @@ class IsolatedFMUComponent(Component):
         self.path = Path(path)
         self.timeout = float(timeout)
         self.channel = channel
-        self._meta = FMUComponent(name, path, validate=validate)
+        self._meta = self._metadata(validate)
         meta = self._meta
         self.model_description = meta.model_description
         self.fmi_version, self.is_fmi3 = meta.fmi_version, meta.is_fmi3
@@ -79,6 +79,12 @@ class IsolatedFMUComponent(Component):
         if parameters:
             self.set(parameters)
 
+    _solver: dict[str, Any] | None = None   # model exchange: the MEComponent's options (IsolatedMEComponent)
+
+    def _metadata(self, validate: bool) -> Any:
+        """The component in the master that reads the model description (its binary is never loaded here)."""
+        return FMUComponent(self.name, self.path, validate=validate)
+
     @property
     def variables(self) -> dict[str, Variable]:
         return self._meta.variables
@@ -92,7 +98,8 @@ class IsolatedFMUComponent(Component):
         try:
             self._start_worker()
             pending, self._meta._pending = self._meta._pending, {}
-            self._call("construct", str(self.path), pending, timeout=STARTUP_TIMEOUT, what="loading the FMU")
+            self._call("construct", str(self.path), pending, self._solver, timeout=STARTUP_TIMEOUT,
+                       what="loading the FMU")
             self._call("instantiate", timeout=max(self.timeout, STARTUP_TIMEOUT))
         except BaseException:
             self.free()
@@ -480,3 +487,42 @@ class IsolatedFMUComponent(Component):
             self.free()
         except Exception:
             pass
+
+
+class IsolatedMEComponent(IsolatedFMUComponent):
+    """A model-exchange FMU with its integrator (cosim.fmi.model_exchange.MEComponent) in a worker process: the
+    worker integrates exactly as the master would in process; `solver` as in a scenario's solver table."""
+
+    interface = "model-exchange"
+
+    def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
+                 validate: bool = True, timeout: float = DEFAULT_TIMEOUT, channel: str | None = None,
+                 solver: Mapping[str, Any] | None = None) -> None:
+        from cosim.fmi.opening import me_options
+
+        self._solver = me_options(name, solver)
+        super().__init__(name, path, parameters, validate, timeout, channel)
+
+    def _metadata(self, validate: bool) -> Any:
+        from cosim.fmi.model_exchange import MEComponent
+
+        return MEComponent(self.name, self.path, validate=validate, **self._solver)   # the options checked here
+
+    @property
+    def integration_note(self) -> str:
+        return self._meta.integration_note + "; in its own worker process (isolate = true)"
+
+    def limit_tolerance(self, tolerance: float) -> None:
+        """Step control: the integrator in the worker runs tighter (and the note here says so)."""
+        self._meta.limit_tolerance(tolerance)
+        if self._proc is not None:
+            self._call("limit_tolerance", tolerance)
+
+    def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
+        """Linear inputs, FMI 2.0 and 3.0: the wrapper in the worker interpolates them."""
+        buf, index = self._region("derivatives", names, "input derivatives")
+        bit = 1 << index
+
+        def flush() -> None:
+            self._dirty |= bit
+        return buf, flush

@@ -38,8 +38,14 @@ class _Worker:
         self.states: dict[int, Any] = {}
 
     # commands -----------------------------------------------------------------------------------
-    def construct(self, path: str, pending: dict) -> None:
-        self.comp = FMUComponent(self.name, path, parameters=pending, validate=False)
+    def construct(self, path: str, pending: dict, solver: dict | None = None) -> None:
+        """The hosted component: a co-simulation FMU, or (`solver` given) a model-exchange FMU and its integrator."""
+        if solver is None:
+            self.comp = FMUComponent(self.name, path, parameters=pending, validate=False)
+        else:
+            from cosim.fmi.model_exchange import MEComponent
+
+            self.comp = MEComponent(self.name, path, parameters=pending, validate=False, **solver)
 
     def _region(self, kind: str, names: list[str], offset: int, index: int) -> None:
         if kind == "reader":
