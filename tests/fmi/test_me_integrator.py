@@ -190,6 +190,28 @@ def test_step_control_notes_held_inputs_into_model_exchange(me_only):
     assert ('model-exchange a, b with held inputs: input_approximation = "linear" lets the steps grow') in note
 
 
+def test_step_control_error_follows_the_tolerance_held_and_linear(me_only):
+    """The feedback pair for 5 s at tolerances 1e-3 and 1e-4: the largest error over the run against expm stays
+    within 2 tolerances and above a tenth of one (the estimate neither loose nor wasteful) with held and with
+    linear inputs. Held, the coupling is first order, so 10 times tighter costs 10 times the steps (76,000 at 1e-5:
+    no estimate can do better for a hold whose error is h |dy/dt| over the run); linear, it is second order and
+    costs sqrt(10) times (683 at 1e-5)."""
+    path = me_only("state_space", "2.0")
+    for approx, growth in (("zoh", (7.0, 14.0)), ("linear", (2.0, 5.0))):
+        steps = []
+        for tol in (1e-3, 1e-4):
+            system = feedback_pair(path, approx)
+            ex = Execution(system, Experiment(stop=5.0, step=1e-3, step_control=StepControl(
+                tolerance=tol, min_step=1e-6, max_step=0.5)))
+            df = ex.run()
+            rows = df.iloc[::max(1, len(df) // 400)]
+            exact = np.array([feedback_exact(t) for t in rows["time"]])
+            error = np.abs(rows[["a.y1", "b.y1"]].to_numpy() - exact).max()
+            assert 0.1 * tol < error < 2 * tol, (approx, tol, error)
+            steps.append(ex.result.steps)
+        assert growth[0] < steps[1] / steps[0] < growth[1], (approx, steps)
+
+
 @pytest.mark.parametrize("version", VERSIONS)
 def test_linear_inputs_converge_at_second_order(me_only, version):
     """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h (the

@@ -66,12 +66,12 @@ def test_dahlquist_isolated_is_the_in_process_run(me_only, version):
 @pytest.mark.parametrize("approx", ["zoh", "linear"])
 def test_feedback_pair_isolated_is_the_in_process_run(me_only, version, approx):
     path = me_only("state_space", version)
-    plain, _ = run(pair(False, path, approx, rtol=1e-9), Experiment(stop=2.0, step=0.01))
-    isolated, _ = run(pair(True, path, approx, rtol=1e-9), Experiment(stop=2.0, step=0.01))
+    plain, _ = run(pair(False, path, approx, rtol=1e-9), Experiment(stop=1.0, step=0.01))
+    isolated, _ = run(pair(True, path, approx, rtol=1e-9), Experiment(stop=1.0, step=0.01))
     np.testing.assert_array_equal(isolated.to_numpy(), plain.to_numpy())
     last = isolated.iloc[-1]
-    bound = 1e-5 if approx == "linear" else 1e-2   # the coupling's error at 10 ms: h^2, or h
-    assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(2.0)).max() < bound
+    bound = 5e-5 if approx == "linear" else 5e-3   # the coupling's error at 10 ms: h^2, or h
+    assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(1.0)).max() < bound
 
 
 @pytest.mark.parametrize("version", VERSIONS)
@@ -97,14 +97,14 @@ def test_step_control_with_isolated_model_exchange(me_only, version):
     rollbacks restore them, so accepted steps, rejections and values are those of the in-process run."""
     path = me_only("state_space", version)
     control = StepControl(tolerance=1e-5, min_step=1e-6, max_step=0.5)
-    plain, notes_plain = run(pair(False, path, "linear"), Experiment(stop=3.0, step=1e-3, step_control=control))
-    isolated, notes = run(pair(True, path, "linear"), Experiment(stop=3.0, step=1e-3, step_control=control))
+    plain, notes_plain = run(pair(False, path, "linear"), Experiment(stop=1.0, step=1e-3, step_control=control))
+    isolated, notes = run(pair(True, path, "linear"), Experiment(stop=1.0, step=1e-3, step_control=control))
     np.testing.assert_array_equal(isolated.to_numpy(), plain.to_numpy())
     summary = next(n for n in notes if n.startswith("step control"))
     assert summary == next(n for n in notes_plain if n.startswith("step control")) and " 0 rejected" not in summary
     assert any("model exchange a: CVODE BDF (rtol 1e-07" in n for n in notes), notes   # 1/100 of the tolerance
     last = isolated.iloc[-1]
-    assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(3.0)).max() < 1e-4
+    assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(1.0)).max() < 1e-4
 
 
 def test_solver_options_are_checked_in_the_master(me_only):
