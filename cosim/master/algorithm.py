@@ -2,9 +2,10 @@
 
 Before the run the algorithm prepares one reader (batched get) and one writer (batched set) per
 component and variable type, and puts them with the steppers and the connection moves into a StepPlan
-(plan.py). The step runs that plan: interpreted (step.py, for --debug) or compiled into one Python
-function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step.
-The algorithm also initialises the system: propagate, feed and refresh.
+(plan.py): an ordered list of ops, in the order of the algorithm (`ordered`, the one place where Gauss-Seidel
+and Jacobi differ). The step runs that list: interpreted (step.py, for --debug), compiled into one Python
+function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step, or in the
+native kernel (native/). The algorithm also initialises the system: propagate, feed and refresh.
 """
 from __future__ import annotations
 
@@ -19,11 +20,31 @@ from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import compile_step
 from cosim.master.coupling import IteratedStep, iterated_step
+from cosim.master.events import EventStep
 from cosim.master.failures import StepFailures, not_an_item
-from cosim.master.plan import ComponentPlan, LinearMove, Move, Read, StepPlan, Write
+from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
 SAMPLE_PERIODS = ("sample_period", "sample_time")   # parameters (s) by which a component declares its sample period
+
+
+def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]:
+    """One base step's ops. Gauss-Seidel: component after component, each its inputs, its step, its outputs (a
+    component reads what the ones before it computed in this step); Jacobi: every component's inputs, then every
+    step, then every output (all read the values at t). A linear input whose source's fetch runs before it
+    interpolates from the source's value at t (source_ahead)."""
+    phases = [c.ops() for c in components]
+    if gauss_seidel:
+        ops = [op for p in phases for phase in p for op in phase]
+    else:
+        ops = [op for phase in range(3) for p in phases for op in p[phase]]
+    fetched: set[int] = set()
+    for op in ops:
+        if isinstance(op, Fetch):
+            fetched.add(id(op.read.buffer))
+        elif isinstance(op, LinearMove):
+            op.source_ahead = id(op.src) in fetched
+    return ops
 
 
 class FixedStepAlgorithm:
@@ -42,8 +63,39 @@ class FixedStepAlgorithm:
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
         self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
+        self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
+        self._configure_event_mode()
 
     # preparation -------------------------------------------------------------------------------------
+    def _configure_event_mode(self) -> None:
+        """Before instantiation: which FMUs run in FMI 3.0 event mode (a component's event_mode, else [experiment]
+        event_mode for every FMU that has one), and whether they may return early: only where every other
+        component can be rolled back to the start of the step (canGetAndSetFMUState)."""
+        wanted = []
+        for name, member in self.system.members.items():
+            comp = member.component
+            if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
+                                     getattr(comp, "has_event_mode", False)):
+                if not hasattr(comp, "use_event_mode"):
+                    raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
+                                      "with hasEventMode, loaded in process (not through map or isolate = true)")
+                wanted.append(comp)
+        if not wanted:
+            if self.experiment.event_mode:
+                raise ConfigError("[experiment] event_mode = true, but no component is an FMI 3.0 co-simulation FMU "
+                                  "with hasEventMode = true")
+            return
+        if self.experiment.step_control is not None or (self.experiment.coupling is not None and
+                                                        self.experiment.coupling.iterate):
+            raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
+                              "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
+        rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
+        for comp in wanted:
+            comp.use_event_mode(early_return=not rollback)
+        if rollback:
+            self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
+                              "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
+
     def _linear_inputs(self, name: str) -> bool:
         member = self.system.members[name]
         wanted = member.input_approximation or self.experiment.input_approximation
@@ -71,10 +123,10 @@ class FixedStepAlgorithm:
             components.append(ComponentPlan(index=i, name=n, component=member.component,
                                             multiplier=member.step_multiplier, h=h, writes=[],
                                             step=member.component.stepper(), reads=self._reads(n)))
-        plan = StepPlan(t0=float(exp.start), h=float(exp.step), gauss_seidel=exp.algorithm == "gauss-seidel",
-                        components=components, slots=self.slots)
         for c in components:
-            c.writes = self._writes(c, plan)
+            c.writes = self._writes(c)
+        plan = StepPlan(t0=float(exp.start), h=float(exp.step), components=components,
+                        ops=ordered(components, exp.algorithm == "gauss-seidel"), slots=self.slots)
         self.step_plan = plan
         return plan
 
@@ -102,12 +154,11 @@ class FixedStepAlgorithm:
         self._readers[name] = reads
         return reads
 
-    def _writes(self, c: ComponentPlan, plan: StepPlan) -> list[Write]:
+    def _writes(self, c: ComponentPlan) -> list[Write]:
         """One writer per type of the connected inputs of component c, with the moves that fill it."""
         by_type: dict[str, list[Any]] = {}
         for conn in self.system.inputs_of(c.name):
             by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
-        index = {p.name: p.index for p in plan.components}
         writes = []
         for type_, conns in by_type.items():
             buf, flush = c.component.writer([conn.dst_var for conn in conns])
@@ -121,12 +172,12 @@ class FixedStepAlgorithm:
                 src, src_index = self.slots[(conn.src, conn.src_var)]
                 allowed = checked_items(self.system.component(conn.src).variable(conn.src_var),
                                         c.component.variable(conn.dst_var))
-                common = dict(src=src, src_index=src_index, dst_index=j, gain=conn.gain, offset=conn.offset,
+                common = dict(comp=c.index, multiplier=c.multiplier, src=src, src_index=src_index, dst=buf,
+                              dst_index=j, gain=conn.gain, offset=conn.offset,
                               converts=conn.has_conversion, allowed=allowed,
                               to_bool=TYPES[type_].kind == "boolean" and isinstance(buf, list), connection=conn)
                 if linear:
-                    write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h,
-                                                  source_ahead=plan.gauss_seidel and index[conn.src] < c.index))
+                    write.moves.append(LinearMove(**common, previous=previous, derivative=dbuf, inv_h=1.0 / c.h))
                 else:
                     write.moves.append(Move(**common))
             writes.append(write)
@@ -137,6 +188,9 @@ class FixedStepAlgorithm:
         plan = self.plan()
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
+        if any(getattr(c.component, "event_mode", False) for c in plan.components):
+            self.events = self.step = EventStep(plan, self.failures, self)
+            return
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
         coupling = self.experiment.coupling
         if coupling is not None and coupling.iterate:
@@ -148,6 +202,8 @@ class FixedStepAlgorithm:
         """After the run (also a failed one), before the components are freed: release saved states, add notes."""
         if self.iterated is not None:
             self.notes += self.iterated.finish()
+        if self.events is not None:
+            self.notes.append(self.events.note())
 
     def _check_sample_period(self, name: str, comp: Component, h: float) -> None:
         """A communication step longer than the sample period a component declares (a parameter sample_period or
