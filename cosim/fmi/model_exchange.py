@@ -4,7 +4,7 @@ The master sees an ordinary component: inputs are set at the communication point
 interpolated linearly, with input_approximation = "linear": the slope the master gives is applied at every
 evaluation of the right-hand side), and ``do_step(t, h)`` integrates the FMU's continuous states from t to t + h
 with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by default, BDF or Adams; or a scipy
-OdeSolver). It keeps its order and step size across communication points, so the global error follows the
+OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error follows the
 tolerance, not the number of communication steps. It starts again (order 1) only where the standard's
 trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
 change of the FMU's values from outside between steps (set: an [[events]] action).
@@ -40,7 +40,8 @@ from cosim.core.component import Buffer, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.me_inputs import DrivenInputs
-from cosim.fmi.me_solvers import CVODE_METHODS, SCIPY_METHODS, CVodeIntegrator, ModelCalls, ScipyIntegrator
+from cosim.fmi.me_scipy import SCIPY_METHODS, ScipyIntegrator
+from cosim.fmi.me_solvers import CVODE_METHODS, CVodeIntegrator, ModelCalls
 from cosim.fmi.model_description import provides_directional_derivatives
 
 SOLVERS = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + SCIPY_METHODS

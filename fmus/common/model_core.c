@@ -379,19 +379,11 @@ int core_get_derivatives(ModelCore *c, double dx[])
 
 #if MODEL_HAS_DIRECTIONAL
 /* The role of a variable in a directional derivative: a known is a continuous state or a Real input, an unknown
- * a state derivative or an output. */
-static bool is_state(const ModelVariableInfo *info)
+ * a state derivative or an output.  `offsets`: MODEL_STATE_OFFSETS or MODEL_DERIVATIVE_OFFSETS. */
+static bool among(const size_t offsets[], const ModelVariableInfo *info)
 {
     for (int i = 0; i < MODEL_N_STATES; i++)
-        if (MODEL_STATE_OFFSETS[i] == info->offset)
-            return true;
-    return false;
-}
-
-static bool is_derivative(const ModelVariableInfo *info)
-{
-    for (int i = 0; i < MODEL_N_STATES; i++)
-        if (MODEL_DERIVATIVE_OFFSETS[i] == info->offset)
+        if (offsets[i] == info->offset)
             return true;
     return false;
 }
@@ -410,7 +402,8 @@ int core_directional(ModelCore *c, const char *fn, const unsigned int unknowns[]
     memset(&d, 0, sizeof d);
     for (size_t i = 0; i < n_knowns; i++) {
         const ModelVariableInfo *info = core_find(knowns[i]);
-        if (!info || info->type != MODEL_REAL || !(is_state(info) || info->causality == MODEL_INPUT)) {
+        if (!info || info->type != MODEL_REAL
+            || !(among(MODEL_STATE_OFFSETS, info) || info->causality == MODEL_INPUT)) {
             snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: known value reference %u (%s) is not a continuous "
                      "state or a Real input", fn, knowns[i], info ? info->name : "unknown");
             return CORE_REJECTED;
@@ -419,7 +412,8 @@ int core_directional(ModelCore *c, const char *fn, const unsigned int unknowns[]
     }
     for (size_t i = 0; i < n_unknowns; i++) {
         const ModelVariableInfo *info = core_find(unknowns[i]);
-        if (!info || info->type != MODEL_REAL || !(is_derivative(info) || info->causality == MODEL_OUTPUT)) {
+        if (!info || info->type != MODEL_REAL
+            || !(among(MODEL_DERIVATIVE_OFFSETS, info) || info->causality == MODEL_OUTPUT)) {
             snprintf(c->m.message, MODEL_MESSAGE_SIZE, "%s: unknown value reference %u (%s) is not a state "
                      "derivative or a Real output", fn, unknowns[i], info ? info->name : "unknown");
             return CORE_REJECTED;

@@ -1,7 +1,7 @@
 """Directional derivatives (fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative) from the test FMUs' model
 hook, read through fmpy's own bindings against the analytic Jacobians, and the Jacobian CVODE and the implicit
-scipy solvers get from them (cosim.fmi.me_solvers): the same accuracy against a tight reference, fewer
-right-hand sides than difference quotients.
+scipy solvers get from them (cosim.fmi.me_solvers, me_scipy): every Jacobian they ask for comes from the FMU, at the
+accuracy of difference quotients against a tight reference.
 """
 from __future__ import annotations
 
