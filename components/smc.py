@@ -74,11 +74,11 @@ class SlidingModeController(PythonComponent):
 
     # ------------------------------------------------------------------------------------------
     def exit_initialization(self) -> None:
-        self._update_coefficients()
+        self.update_coefficients()
         self.u = self.s = self.e = self.e_dot = 0.0
         self._u_next = 0.0
 
-    def _update_coefficients(self) -> None:
+    def update_coefficients(self) -> None:
         n1, n2, n3, n4 = component_coefficients(self)
         c = self.c
         self._n = (n1, n2, n3, n4)
@@ -93,6 +93,11 @@ class SlidingModeController(PythonComponent):
         if self.delay not in (0.0, 1.0):
             raise ConfigError(f"component {self.name!r}: parameter delay = {self.delay!r}: the computation delay "
                               "is 0 or 1 samples")
+
+    def law_coefficients(self) -> tuple:
+        """(phi, (n1, n2, n3, n4), o1, o2, o3, o4, c - n3, 1 / o5): the constants of the law (Eqs 19-23) that
+        update_coefficients derives from the parameters, for the compiled variant's state."""
+        return self._phi, self._n, self._o1, self._o2, self._o3, self._o4, self._cn3, self._inv_o5
 
     def surface(self) -> tuple[float, float, float]:
         """(e, e_dot, s) from the current inputs (Eqs 19, 20 with e_dot from Eq 15)."""

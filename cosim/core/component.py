@@ -94,6 +94,13 @@ class Component(ABC):
 
     Fast paths: reader, writer and stepper may return a FastFunction (a Python callable with the C call
     that does the same, see FastCall), which the compiled step calls directly.
+
+    Parameters
+    ----------
+    A subclass sets, before the master uses it:
+    name: the component's name in the system (`name.variable` in connections and CSV columns).
+    capabilities: what it can do (Capabilities: state save/restore, input interpolation, ...); default none.
+    model_description: fmpy's ModelDescription for an FMU, else None.
     """
 
     name: str
@@ -205,6 +212,16 @@ class Component(ABC):
         """A note for the user after the run (such as how many warnings the component logged), or None."""
         return None
 
+    @property
+    def integration_note(self) -> str | None:
+        """How the component integrates its own equations, for the run's notes (model exchange), or None."""
+        return None
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        """Step control at `tolerance`: tighten the component's own integrator below it, so the controller's
+        estimate sees the coupling error; whether the component has one (model exchange). Default: none."""
+        return False
+
     def log_tail(self) -> str:
         """The last lines the component logged, for an error message ("" if none)."""
         return ""
@@ -212,6 +229,11 @@ class Component(ABC):
     def inner_names(self) -> Mapping[str, str]:
         """Each variable's name inside the component (an FMU renamed by a map differs from its scenario name)."""
         return {n: n for n in self.variables}
+
+    def input_files(self) -> list:
+        """The files the component reads besides its class's module (paths, relative ones to the scenario file):
+        part of a sweep's cache fingerprint, so a changed table reruns the cases. An FMU: its .fmu file."""
+        return []
 
     # helpers ------------------------------------------------------------------------------------
     def variable(self, name: str) -> Variable:

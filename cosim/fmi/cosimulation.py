@@ -14,21 +14,19 @@ from typing import Any
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError, ConfigError, FMUError, SimulationTerminated
 from cosim.core.variables import TYPES, Variable, convert
-from cosim.fmi import archive, pythonfmu_teardown
+from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
-
-_variables = read_variables   # the name tests import
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
+                                         unsupported_interface)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
     """A co-simulation FMU (model-exchange ones: cosim.fmi.model_exchange.MEComponent).
 
-    Parameters and start values given at construction are applied before initialisation.
-    Every resource (extracted folder, library, instance) is released by ``free``.
-    """
+    Parameters and start values given at construction are applied before initialisation; every resource
+    (extracted folder, library, instance) is released by ``free``."""
 
     interface = "co-simulation"
 
@@ -65,6 +63,7 @@ class FMUComponent(EventMode, FastPaths, Component):
         self._interface = iface
         self.capabilities = capabilities(md, self.interface)
         self._variables = read_variables(md, self.is_fmi3)
+        read_clocks(self.path, self._variables)
         self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
@@ -105,6 +104,9 @@ class FMUComponent(EventMode, FastPaths, Component):
                     if Path(self._unzipdir, "binaries").is_dir() else []
                 raise FMUError(f"component {self.name!r}: cannot load the binary of {str(self.path)!r} for this "
                                f"platform ({exc}); the FMU has binaries for: {', '.join(binaries) or 'none'}") from None
+            self.call_log = call_log.active()
+            if self.call_log is not None:
+                self.call_log.watch(self._fmu, self.name)
             self._instantiate_instance()
         except BaseException:
             self.free()
@@ -114,7 +116,7 @@ class FMUComponent(EventMode, FastPaths, Component):
 
     def _instantiate_instance(self) -> None:
         if self.is_fmi3:
-            log = fmi3_logger(self._logged)
+            log = fmi3_logger(self.log_message)
             try:
                 self._fmu.instantiate(loggingOn=self._logging, logMessage=log, **self._instantiate_arguments())
             except Exception as exc:
@@ -180,11 +182,11 @@ class FMUComponent(EventMode, FastPaths, Component):
     def __del__(self) -> None:
         self.free()
 
-    def _logged(self, status: int, text: str) -> None:
+    def log_message(self, status: int, text: str) -> None:
+        """A message the FMU logged (cosim.fmi.fmu_log routes it here): kept for log_tail, warnings counted."""
         self._log.append(text)
         if status == 1:
-            self._warnings[0] += 1
-            self._warnings[1] = text
+            self._warnings[:] = [self._warnings[0] + 1, text]
 
     def warnings_note(self) -> str | None:
         """A one-line summary of the warnings the FMU logged during the run, or None if there were none."""
@@ -329,7 +331,7 @@ class FMUComponent(EventMode, FastPaths, Component):
                 self._arrays[vr][:] = segment
 
     # values: fast path -------------------------------------------------------------------------------
-    def _status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
+    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
         """The error for a bad status (fmi2DoStep's Discard with fmi2Terminated true: the end the FMU asked for)."""
         label = status_name(status)
         if function == "fmi2DoStep" and status == 2:
@@ -340,10 +342,10 @@ class FMUComponent(EventMode, FastPaths, Component):
         return ComponentError(f"component {self.name!r}: {function} returned {label}; FMU log: {self.log_tail()}",
                               component=self.name)
 
-    def _terminated(self, time: float | None) -> SimulationTerminated:
-        return SimulationTerminated(f"component {self.name!r} asked to end the simulation"
-                                    + (f" at t = {time:.12g} s" if time is not None else ""),
-                                    component=self.name, time=time)
+    def termination(self, time: float | None) -> SimulationTerminated:
+        """The end of the run this FMU asked for (terminateSimulation), at `time` if known."""
+        at = f" at t = {time:.12g} s" if time is not None else ""
+        return SimulationTerminated(f"component {self.name!r} asked to end the simulation{at}", self.name, time)
 
     def _fmi2_terminated(self) -> SimulationTerminated | None:
         """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
@@ -358,13 +360,13 @@ class FMUComponent(EventMode, FastPaths, Component):
             time: float | None = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
         except Exception:
             time = None
-        return self._terminated(time)
-
-    def status_error(self, function: str, status: int) -> ComponentError | SimulationTerminated:
-        return self._status_error(function, status)
+        return self.termination(time)
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}
+
+    def input_files(self) -> list:
+        return [self.path]
 
     def set_input_derivatives(self, names: Sequence[str], derivatives: Sequence[float]) -> None:
         buf, flush = self.derivative_writer(names)

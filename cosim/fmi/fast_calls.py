@@ -21,13 +21,21 @@ ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string"
 
 class FastPaths:
     """The fast-path half of FMUComponent (cosim.fmi.cosimulation), which provides instance, dll, is_fmi3,
-    variable(), _function(), _call(), _normalised(), _offsets(), _arrays and _status_error()."""
+    variable(), _function(), _call(), _normalised(), _offsets(), _arrays and status_error()."""
+
+    call_log: Any = None   # the FMI call log (cosim.fmi.call_log) of this instance, set by instantiate
+
+    def logged(self, fname: str, func: Callable[..., int]) -> Callable[..., int]:
+        """The C function `fname` as given, or with the FMI call log on, through the log."""
+        log = self.call_log
+        return func if log is None else log.wrap(self._fmu, self.name, fname, func)
 
     def native_step(self) -> None:
         """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
         return None
 
-    def _real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
+    def real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
+        """The value references of Float64 variables `names` as a C array (`what` names the use in errors)."""
         vrs = []
         for n in names:
             var = self.variable(n)
@@ -71,7 +79,7 @@ class FastPaths:
     def _plan(self, names: Sequence[str], what: str) -> tuple[ctypes.Array, int, list[tuple[int, int]], dict]:
         """For names that include array elements: the distinct value references, the number of values of
         one call on all of them, (name index, position in that call) pairs, and each vr's offset."""
-        self._real_vrs(names, what)
+        self.real_vrs(names, what)
         vars_ = [self.variable(n) for n in names]
         offsets, total = self._offsets(vars_)
         places = [(i, offsets[v.vr] + v.extra.get("element", 0)) for i, v in enumerate(vars_)]
@@ -82,12 +90,12 @@ class FastPaths:
         nvr = len(vr)
         buf = (ctypes.c_double * len(names))()
         scratch = (ctypes.c_double * total)()
-        inst, f = self.instance, self.dll.fmi3GetFloat64
+        inst, f = self.instance, self.logged("fmi3GetFloat64", self.dll.fmi3GetFloat64)
 
         def fetch() -> None:
             st = f(inst, vr, nvr, scratch, total)
             if st > 1:
-                raise self._status_error("fmi3GetFloat64", st)
+                raise self.status_error("fmi3GetFloat64", st)
             for i, p in places:
                 buf[i] = scratch[p]
         return buf, fetch
@@ -99,7 +107,7 @@ class FastPaths:
         scratch = (ctypes.c_double * total)()
         arrays = [(offsets[a], offsets[a] + len(values), values) for a, values in self._arrays.items()
                   if a in offsets]
-        inst, f = self.instance, self.dll.fmi3SetFloat64
+        inst, f = self.instance, self.logged("fmi3SetFloat64", self.dll.fmi3SetFloat64)
 
         def flush() -> None:
             for start, end, values in arrays:
@@ -108,7 +116,7 @@ class FastPaths:
                 scratch[p] = buf[i]
             st = f(inst, vr, nvr, scratch, total)
             if st > 1:
-                raise self._status_error("fmi3SetFloat64", st)
+                raise self.status_error("fmi3SetFloat64", st)
             for start, end, values in arrays:
                 values[:] = scratch[start:end]
         return buf, flush
@@ -169,9 +177,11 @@ class FastPaths:
     def _fast_call(self, func: Any, args: tuple, name: str, flags: tuple = (),
                    on_flag: Callable[[float, float], None] | None = None, keep: tuple = ()) -> FastFunction:
         """The FastCall and, for the interpreted path, a Python function doing the same: call, check the status,
-        test the flags. T and H in `args` stand for the call's (t, h)."""
+        test the flags. T and H in `args` stand for the call's (t, h). With the FMI call log on: the Python
+        function alone, calling through the log (the compiled step calls it, the native kernel calls it back)."""
         fast = FastCall(func, args, name, flags, on_flag, keep)
-        status_error = self._status_error
+        func = self.logged(name, func)
+        status_error = self.status_error
         if T in args:   # (..., T, H, ...): the step's time and step size in that place
             i = args.index(T)
             before, after = args[:i], args[i + 2:]
@@ -187,14 +197,17 @@ class FastPaths:
                 st = func(*args)
                 if st > 1:
                     raise status_error(name, st)
-        return FastFunction(call, fast)
+        if self.call_log is None:
+            return FastFunction(call, fast)
+        call.keep = keep   # what the integer arguments point to, alive with the call
+        return call
 
     def _step_flags(self, t: float, h: float, terminate: bool, early: bool, last: float) -> None:
         """fmi3DoStep's terminateSimulation and earlyReturn. The FMU is instantiated with
         earlyReturnAllowed = false, so it may stop before t + h only when it ends the simulation; then the run
         ends at lastSuccessfulTime (else at t + h), where the FMU's values are."""
         if terminate:
-            raise self._terminated(last if early and last < t + h else t + h)
+            raise self.termination(last if early and last < t + h else t + h)
         raise ComponentError(f"component {self.name!r}: fmi3DoStep returned early (earlyReturn = true, "
                              f"lastSuccessfulTime = {last:.12g} s) although the importer did not allow early "
                              f"return (earlyReturnAllowed = false); FMU log: {self.log_tail()}", component=self.name)
@@ -203,7 +216,7 @@ class FastPaths:
         if not self.can_interpolate_inputs or self.is_fmi3:
             raise ComponentError(f"component {self.name!r} cannot interpolate inputs "
                                  f"({'FMI 3.0 co-simulation has no input-derivative call' if self.is_fmi3 else 'canInterpolateInputs is false'})")
-        vr = self._real_vrs(names, "input derivatives")
+        vr = self.real_vrs(names, "input derivatives")
         n = len(names)
         buf = (ctypes.c_double * n)()
         order = (ctypes.c_int * n)(*([1] * n))

@@ -47,13 +47,13 @@ class DrivenInputs:
         void, size = ctypes.c_void_p, ctypes.c_size_t
         fmi3 = comp.is_fmi3
         names = self.names
-        self.vr = comp._real_vrs(names, "reading")
+        self.vr = comp.real_vrs(names, "reading")
         n = self.n = len(names)
         self.u0, self.previous, self.u = ((ctypes.c_double * max(n, 1))() for _ in range(3))
         args = (void, void, size, void) + ((size,) if fmi3 else ())
         self.get_name, self.set_name = ("fmi3GetFloat64", "fmi3SetFloat64") if fmi3 else ("fmi2GetReal", "fmi2SetReal")
-        self._get, self._set = (ctypes.CFUNCTYPE(ctypes.c_int, *args)(ctypes.cast(getattr(comp.dll, f), void).value)
-                                for f in (self.get_name, self.set_name))
+        self._get, self._set = (comp.logged(f, ctypes.CFUNCTYPE(ctypes.c_int, *args)(
+            ctypes.cast(getattr(comp.dll, f), void).value)) for f in (self.get_name, self.set_name))
         self.inst = ctypes.cast(comp.instance, void).value
         self.extra = (n,) if fmi3 else ()
         index = {name: i for i, name in enumerate(names)}

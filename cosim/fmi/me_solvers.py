@@ -38,7 +38,7 @@ class ModelCalls:
     `jacobian_vrs` (the value references of the states and of their derivatives, in state order) makes
     `jacobian` available: the FMU's directional derivatives."""
 
-    def __init__(self, dll: Any, instance: Any, fmi3: bool, nx: int, nz: int,
+    def __init__(self, dll: Any, logged: Callable[[str, Any], Any], instance: Any, fmi3: bool, nx: int, nz: int,
                  error: Callable[[str, int], Exception],
                  jacobian_vrs: tuple[list[int], list[int]] | None = None) -> None:
         p = "fmi3" if fmi3 else "fmi2"
@@ -48,9 +48,9 @@ class ModelCalls:
         self.names = names
         self.inst = ctypes.cast(instance, _void).value if not isinstance(instance, int) else instance
         for key, fname in names.items():
-            setattr(self, "_" + key, _VECTOR_CALL(ctypes.cast(getattr(dll, fname), _void).value))
-        self._set_time = ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double)(
-            ctypes.cast(getattr(dll, p + "SetTime"), _void).value)
+            setattr(self, "_" + key, logged(fname, _VECTOR_CALL(ctypes.cast(getattr(dll, fname), _void).value)))
+        self._set_time = logged(p + "SetTime", ctypes.CFUNCTYPE(ctypes.c_int, _void, ctypes.c_double)(
+            ctypes.cast(getattr(dll, p + "SetTime"), _void).value))
         self.set_time_name = p + "SetTime"
         self.nx, self.nz = nx, nz
         self.error = error
@@ -59,13 +59,14 @@ class ModelCalls:
         self.has_jacobian = jacobian_vrs is not None and nx > 0
         self.jacobian_calls = 0   # Jacobians from the FMU's directional derivatives
         if self.has_jacobian:
-            self._directional_setup(dll, p, *jacobian_vrs)
+            self._directional_setup(dll, logged, p, *jacobian_vrs)
 
-    def _directional_setup(self, dll: Any, prefix: str, states: list[int], derivatives: list[int]) -> None:
+    def _directional_setup(self, dll: Any, logged: Callable[[str, Any], Any], prefix: str, states: list[int],
+                           derivatives: list[int]) -> None:
         self.dir_name = prefix + "GetDirectionalDerivative"
         extra = (_size, _void, _size) if prefix == "fmi3" else (_void,)   # 3.0: seed and sensitivity counted
-        self._dir = ctypes.CFUNCTYPE(ctypes.c_int, _void, _void, _size, _void, _size, _void, *extra)(
-            ctypes.cast(getattr(dll, self.dir_name), _void).value)
+        prototype = ctypes.CFUNCTYPE(ctypes.c_int, _void, _void, _size, _void, _size, _void, *extra)
+        self._dir = logged(self.dir_name, prototype(ctypes.cast(getattr(dll, self.dir_name), _void).value))
         self._fmi3_dir = prefix == "fmi3"
         self._known = (ctypes.c_uint * len(states))(*states)
         self._unknown = (ctypes.c_uint * len(derivatives))(*derivatives)

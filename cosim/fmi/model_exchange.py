@@ -4,9 +4,9 @@ The master sees an ordinary component: inputs are set at the communication point
 interpolated linearly, with input_approximation = "linear": the slope the master gives is applied at every
 evaluation of the right-hand side), and ``do_step(t, h)`` integrates the FMU's continuous states from t to t + h
 with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by default, BDF or Adams; or a scipy
-OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error follows the
-tolerance, not the number of communication steps. It starts again (order 1) only where the standard's
-trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
+OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error
+follows the tolerance, not the number of communication steps. It starts again (order 1) only where the
+standard's trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
 change of the FMU's values from outside between steps (set: an [[events]] action).
 
 Events, as FMI 2.0 / 3.0 describe them:
@@ -173,10 +173,10 @@ class MEComponent(FMUComponent):
         fn = ctypes.CFUNCTYPE(ctypes.c_int, void, ctypes.c_int, void, void)(ctypes.cast(getattr(self.dll, fname),
                                                                                        void).value)
         inst = ctypes.cast(self.instance, void).value
-        self._completed_call = fn
+        self._completed_call = self.logged(fname, fn)
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
-        self.calls = ModelCalls(self.dll, self.instance, self.is_fmi3, self.nx, self.nz, self._status_error,
-                                self._jacobian_vrs() if self.jacobian == "fmu" else None)
+        self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz,
+                                self.status_error, self._jacobian_vrs() if self.jacobian == "fmu" else None)
 
     def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
         """The value references of the states and of their derivatives, in state order."""
@@ -218,7 +218,7 @@ class MEComponent(FMUComponent):
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
                                               event_tolerance=self.event_tolerance, **common)
 
-    def limit_tolerance(self, tolerance: float) -> None:
+    def limit_tolerance(self, tolerance: float) -> bool:
         """Step control at `tolerance`: integrate at least STEP_CONTROL_RATIO times tighter, so the controller's
         estimate sees the coupling error, not the integrator's own."""
         rtol = min(self.rtol, STEP_CONTROL_RATIO * tolerance)
@@ -227,6 +227,7 @@ class MEComponent(FMUComponent):
             self.rtol = rtol
             if self.integrator is not None:
                 self._make_integrator()
+        return True
 
     def stepper(self) -> Any:
         return self.do_step
@@ -245,7 +246,7 @@ class MEComponent(FMUComponent):
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
-        self._real_vrs(names, "input derivatives")
+        self.real_vrs(names, "input derivatives")
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -255,7 +256,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise self._terminated(self._t)
+                raise self.termination(self._t)
             if not needed:
                 break
         else:
@@ -281,9 +282,9 @@ class MEComponent(FMUComponent):
         inst, enter, stop = self._completed_args
         st = self._completed_call(inst, self._no_restore, enter, stop)
         if st > 1:
-            raise self._status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
+            raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
-            raise self._terminated(self._t)
+            raise self.termination(self._t)
         return bool(self._enter.value)
 
     def do_step(self, t: float, h: float) -> None:

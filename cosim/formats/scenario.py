@@ -155,6 +155,8 @@ class OutputSpec:
     variables: list[str] | None = None
     every: int = 1
     precision: int = 12
+    fmi_log: bool = False            # write every FMI call to <csv>.fmi.log (cosim.fmi.call_log)
+    events: bool = False             # rows just before and after each event (FMI 3.0 event mode)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 
@@ -231,6 +233,7 @@ class Scenario:
                                   every=self.output.every, events=self.events, progress=progress, keep=keep,
                                   precision=self.output.precision)
             execution.algorithm.notes[:0] = self.notes
+            execution.algorithm.event_rows = execution.recorder if self.output.events else None
             return execution
         except BaseException:
             for comp in system.components:
@@ -238,7 +241,7 @@ class Scenario:
             raise
 
 
-def _interface(value: Any, where: str) -> str:
+def check_interface(value: Any, where: str) -> str:
     from cosim.fmi.opening import INTERFACES
 
     if value not in INTERFACES:
@@ -250,7 +253,7 @@ def _article(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 
 
-def _check_stop_time(stop_time: float, start: float, step: float | None) -> None:
+def check_stop_time(stop_time: float, start: float, step: float | None) -> None:
     """The --stop-time value against the file's start and step (when given); errors name the option.
 
     A bad start or step is the file's mistake, reported by the experiment's own check."""
