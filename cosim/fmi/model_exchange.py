@@ -6,8 +6,8 @@ evaluation of the right-hand side), and ``do_step(t, h)`` integrates the FMU's c
 with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by default, BDF or Adams; or a scipy
 OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error
 follows the tolerance, not the number of communication steps. It starts again (order 1) only where the
-standard's trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
-change of the FMU's values from outside between steps (set: an [[events]] action).
+standard's trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative
+coupling) and a change of the FMU's values from outside between steps (set: an [[events]] action).
 
 Events, as FMI 2.0 / 3.0 describe them:
 
