@@ -77,3 +77,23 @@ int model_derivatives(Model *m)
     m->der_x_v = (m->k_s * m->u - m->x_v) / m->tau;
     return MODEL_OK;
 }
+
+/* The linearisation (fmi2GetDirectionalDerivative / fmi3GetDirectionalDerivative): the derivatives and pressures
+ * are linear; the friction's slope is that of its smooth part, b and the Stribeck term, also at v = 0, where the
+ * Coulomb and static parts jump and have none. */
+int model_directional(const Model *m, Model *d)
+{
+    const double ratio = m->xc_dot / m->v_s;
+    const double sgn = (m->xc_dot > 0.0) - (m->xc_dot < 0.0);
+    const double df_dv = -2.0 * (m->F_s - m->F_c) * exp(-ratio * ratio) * ratio / m->v_s * sgn + m->b;
+
+    d->der_F_L = m->n1 * d->x_v - m->n2 * d->xc_dot - m->n3 * d->F_L;
+    d->der_x_v = (m->k_s * d->u - d->x_v) / m->tau;
+    d->p_L = 2.0 * d->F_L / (m->A1 + m->A2);
+    d->p_1 = 0.5 * d->p_L;
+    d->p_2 = -0.5 * d->p_L;
+    d->q_L = m->K_q * d->x_v - m->K_c * d->p_L;
+    d->F_f = df_dv * d->xc_dot;
+    d->F_rod = d->F_L - d->F_f;
+    return MODEL_OK;
+}

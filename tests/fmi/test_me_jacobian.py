@@ -177,3 +177,43 @@ def test_scipy_implicit_solvers_take_the_fmu_jacobian(me_only, solver):
     exact = scipy.linalg.expm(2.0 * a) @ [1.0, -0.5, 0.25]
     np.testing.assert_allclose([last["s.y1"], last["s.y2"], last["s.y3"]], exact, rtol=0, atol=1e-7)
     assert comp.statistics["jacobians"] == comp.calls.jacobian_calls > 0
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_the_plant_linearisation_matches_central_differences(version):
+    """The hydraulic servo (fmus/hydraulic_servo): every derivative and output against states and inputs, at
+    points with the rod moving either way (the friction is smooth there), against central differences of the
+    FMU's own derivatives and outputs; fmpy validates the FMU."""
+    from fmus.build import builtin_fmu
+
+    path = builtin_fmu("hydraulic_servo", version)
+    assert validate_fmu(str(path)) == []
+    comp = MEComponent("p", path)
+    comp.instantiate()
+    comp.setup(0.0, 1.0)
+    comp.enter_initialization()
+    comp.exit_initialization()
+    fmu = comp._fmu
+    knowns = ["F_L", "x_v", "u", "xc_dot"]
+    unknowns = ["der(F_L)", "der(x_v)", "F_f", "F_rod", "p_L", "p_1", "p_2", "q_L"]
+    k_vr, u_vr = vrs(comp, *knowns), vrs(comp, *unknowns)
+    get = fmu.getFloat64 if version == "3.0" else fmu.getReal
+    put = fmu.setFloat64 if version == "3.0" else fmu.setReal
+
+    def values(point: np.ndarray) -> np.ndarray:
+        fmu.setContinuousStates((ctypes.c_double * 2)(*point[:2]), 2)
+        put(k_vr[2:], list(point[2:]))
+        return np.array(get(u_vr))
+
+    for point in (np.array([500.0, 0.2, 0.1, 0.03]), np.array([-800.0, -0.5, -0.2, -0.004])):
+        values(point)
+        exact = np.array([directional(comp, u_vr, k_vr, list(e)) for e in np.eye(4)]).T
+        steps = 1e-6 * np.maximum(np.abs(point), [1.0, 1e-3, 1e-3, 1e-4])
+        central = np.column_stack([(values(point + h * e) - values(point - h * e)) / (2 * h)
+                                   for h, e in zip(steps, np.eye(4))])
+        values(point)
+        for row, name in enumerate(unknowns):   # each row on its own scale (der(F_L) ~ 1e9, der(x_v) ~ 1e2)
+            np.testing.assert_allclose(exact[row], central[row], rtol=1e-6, atol=1e-8 * np.abs(central[row]).max(),
+                                       err_msg=name)
+    comp.terminate()
+    comp.free()
