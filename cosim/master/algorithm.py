@@ -90,8 +90,8 @@ class FixedStepAlgorithm:
             raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
                               "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
         rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
-        for comp in wanted:
-            comp.use_event_mode(early_return=not rollback)
+        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep) and the others roll back
+            comp.use_event_mode(early_return=not rollback and comp.capabilities.might_return_early)
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")

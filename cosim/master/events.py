@@ -125,6 +125,7 @@ class EventStep:
         self.plan, self.failures, self.algorithm = plan, failures, algorithm
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
+        self.rollback = self.early and len(plan.components) > 1   # alone, an FMU that returns early has no others
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
@@ -157,8 +158,8 @@ class EventStep:
     def _piece(self, t: float, upto: float) -> float:
         """Step every component from t to upto, or to the earliest early return; the time reached."""
         comps = self.plan.components
-        states = [c.component.get_state() for c in comps] if self.early else None
-        saved = [list(r.buffer) for c in comps for r in c.reads] if self.early else None
+        states = [c.component.get_state() for c in comps] if self.rollback else None
+        saved = [list(r.buffer) for c in comps for r in c.reads] if self.rollback else None
         try:
             self._run(t, {c.index: upto - t for c in comps})
             if not self.early:
@@ -169,6 +170,8 @@ class EventStep:
                 return upto
             t_e = min(c.component.reached for c in early)
             stopped = {c.index for c in early if c.component.reached <= t_e + tolerance(t_e)}
+            if not self.rollback:
+                return t_e
             self._restore(states, saved, stopped)
             self._run(t, {c.index: t_e - t for c in comps if c.index not in stopped})
             return t_e
