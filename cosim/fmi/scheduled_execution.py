@@ -12,11 +12,10 @@ Inputs are set and outputs read between steps, as for co-simulation.
 """
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import Any
 
-from cosim.core.clocks import CHANGED, PERIODIC, REPORTED
+from cosim.core.clocks import ClockSchedule
 from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError, FMUError
 from cosim.fmi.cosimulation import FMUComponent
@@ -32,14 +31,13 @@ class SEComponent(FMUComponent):
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
         self.triggers: dict[str, list[str]] = {}   # output clock -> the input clocks it triggers
-        self.activations = 0
         inputs = [v for v in self.variables.values() if v.kind == "clock" and v.causality == "input"]
         if not inputs:
             raise ConfigError(f"component {self.name!r}: a scheduled-execution FMU needs input clocks (each "
                               "activates a model partition); this one has none")
-        self._inputs = {v.name: v for v in inputs}
+        self._priority = {v.name: v.extra.get("priority", 0) for v in inputs}
         self._outputs = [v.name for v in self.variables.values() if v.kind == "clock" and v.causality == "output"]
-        self._next: dict[str, float] = {}
+        self._schedule: ClockSchedule | None = None
 
     def _missing_interface(self, md: Any) -> str:
         if getattr(md, "scheduledExecution", None) is None:
@@ -63,71 +61,38 @@ class SEComponent(FMUComponent):
 
     def connect_clock(self, output: str, input_: str) -> None:
         """A clock connection inside this FMU: the output clock triggers the (triggered) input clock."""
-        if self._inputs.get(input_) is None or output not in self._outputs:
+        if input_ not in self._priority or output not in self._outputs:
             raise ConfigError(f"component {self.name!r}: {output} -> {input_} must connect an output clock to an "
                               "input clock of the same scheduled-execution FMU")
         self.triggers.setdefault(output, []).append(input_)
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode")
-        start = self._start_time
-        for name, var in self._inputs.items():
-            kind = var.extra.get("interval_variability")
-            if kind in PERIODIC:
-                period = self._period(name)
-                shift = self.shifts([name])[0]
-                self._next[name] = start + (shift if shift > 0 else period)
-            else:
-                self._next[name] = math.inf
-        self._reported(start)
-
-    def _period(self, name: str) -> float:
-        interval, qualifier = self.intervals([name])[0]
-        if qualifier != CHANGED or not interval > 0:
-            interval = self._inputs[name].extra.get("interval") or 0.0
-        if not interval > 0:
-            raise ComponentError(f"component {self.name!r}: input clock {name!r} has no interval "
-                                 "(fmi3GetIntervalDecimal, intervalDecimal)", component=self.name)
-        return interval
-
-    def _reported(self, t: float) -> None:
-        for name, var in self._inputs.items():
-            if var.extra.get("interval_variability") in REPORTED:
-                interval, qualifier = self.intervals([name])[0]
-                if qualifier == CHANGED and interval > 0:
-                    self._next[name] = t + interval
+        self._schedule = ClockSchedule([self], self._start_time)
 
     def stepper(self) -> Callable[[float, float], None]:
         def step(t: float, h: float) -> None:
             end = t + h
-            while True:
-                now = min(self._next.values(), default=math.inf)
-                if now > end + tolerance(end):
-                    return
-                self._instant(now)
+            while self._schedule.next_time() <= end + tolerance(end):
+                self._instant(self._schedule.next_time())
         return step
 
     def _instant(self, now: float) -> None:
         """Every partition due at `now`, in priority order, with the triggered ones their output clocks tick."""
-        due = {n for n, at in self._next.items() if abs(at - now) <= tolerance(now)}
-        for n in due:
-            var = self._inputs[n]
-            self._next[n] = self._next[n] + self._period(n) if var.extra.get("interval_variability") in PERIODIC \
-                else math.inf
-        done: set[str] = set()
+        ticks = self._schedule.due(now)
+        self._schedule.advance(ticks, now)
+        due, done = {c.name for c in ticks}, set()
         for _ in range(MAX_ACTIVATIONS):
-            pending = sorted(due - done, key=lambda n: (self._inputs[n].extra.get("priority", 0), n))
+            pending = sorted(due - done, key=lambda n: (self._priority[n], n))
             if not pending:
-                break
+                return
             name = pending[0]
-            self._call("activateModelPartition", self._inputs[name].vr, now)
-            self.activations += 1
+            self._call("activateModelPartition", self.variable(name).vr, now)
             done.add(name)
             if self._outputs:
                 for out, ticked in zip(self._outputs, self.ticked(self._outputs)):
                     if ticked:
                         due.update(self.triggers.get(out, ()))
-            self._reported(now)
-        else:
-            raise ComponentError(f"component {self.name!r}: more than {MAX_ACTIVATIONS} partitions at t = {now:.12g} s",
-                                 component=self.name)
+            self._schedule.reported(now)
+        raise ComponentError(f"component {self.name!r}: more than {MAX_ACTIVATIONS} partitions at t = {now:.12g} s",
+                             component=self.name)

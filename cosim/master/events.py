@@ -23,10 +23,9 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from typing import Any
 
-from cosim.core.clocks import CHANGED, PERIODIC, REPORTED
+from cosim.core.clocks import ClockSchedule
 from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
@@ -56,60 +55,13 @@ def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | Non
     return refusal, note
 
 
-@dataclass
-class InputClock:
-    comp: Any
-    name: str
-    kind: str
-    next: float = math.inf
-    period: float = 0.0
-
-
-class Clocks:
-    """The input clocks of the event-mode FMUs: when each ticks next, and the clock connections."""
+class Clocks(ClockSchedule):
+    """The input clocks of the event-mode FMUs (ClockSchedule), and the clock connections between them."""
 
     def __init__(self, components: Sequence[Any], connections: Sequence[Any], system: Any, t0: float) -> None:
-        self.inputs = [InputClock(comp, v.name, v.extra.get("interval_variability") or "triggered")
-                       for comp in components for v in comp.variables.values()
-                       if v.kind == "clock" and v.causality == "input"]
+        super().__init__(components, t0)
         self.links = [(system.component(c.src), c.src_var, system.component(c.dst), c.dst_var) for c in connections
                       if system.component(c.src).variable(c.src_var).kind == "clock"]
-        for clock in self.inputs:
-            if clock.kind in PERIODIC:
-                clock.period = self._period(clock)
-                shift = clock.comp.shifts([clock.name])[0]
-                clock.next = t0 + (shift if shift > 0 else clock.period)
-        self.reported(t0)
-
-    @staticmethod
-    def _period(clock: InputClock) -> float:
-        interval, qualifier = clock.comp.intervals([clock.name])[0]
-        if qualifier != CHANGED or not interval > 0:
-            interval = clock.comp.variable(clock.name).extra.get("interval") or 0.0
-        if not interval > 0:
-            raise ComponentError(f"component {clock.comp.name!r}: input clock {clock.name!r} ({clock.kind}) has no "
-                                 "interval (fmi3GetIntervalDecimal, intervalDecimal)", component=clock.comp.name)
-        return interval
-
-    def reported(self, t: float) -> None:
-        """A countdown or changing clock set at t ticks its interval after t."""
-        for clock in self.inputs:
-            if clock.kind in REPORTED:
-                interval, qualifier = clock.comp.intervals([clock.name])[0]
-                if qualifier == CHANGED and interval > 0:
-                    clock.next = t + interval
-
-    def next_time(self) -> float:
-        return min((c.next for c in self.inputs), default=math.inf)
-
-    def due(self, t: float) -> list[InputClock]:
-        return [c for c in self.inputs if abs(c.next - t) <= tolerance(t)]
-
-    def advance(self, due: Sequence[InputClock], t: float) -> None:
-        """After the event at t: the next ticks of the clocks that ticked, and the intervals set there."""
-        for clock in due:
-            clock.next = clock.next + clock.period if clock.kind in PERIODIC else math.inf
-        self.reported(t)
 
 
 class EventStep:

@@ -5,7 +5,6 @@ need the master to tick them outside event mode (the FMU has no event mode). The
 """
 from __future__ import annotations
 
-import pytest
 from patched_fmus import patch_model_description
 
 from cosim.cli import main
