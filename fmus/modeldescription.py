@@ -32,7 +32,7 @@ C_KEYWORDS = frozenset(
 TOP_KEYS = {"model", "experiment", "variables"}
 EXPERIMENT_KEYS = {"start", "stop", "step"}
 MODEL_KEYS = {"name", "description", "n_substeps", "max_substep", "step_hook", "derivatives_use_outputs",
-              "events", "co_simulation_events"}
+              "events", "co_simulation_events", "scheduled_execution", "directional_derivatives"}
 VARIABLE_KEYS = {"name", "valueReference", "causality", "variability", "type", "unit", "start",
                  "description", "min", "max", "initial", "derivative_of", "depends_on", "c_name",
                  "event_indicator", "interval_variability", "interval", "shift", "priority", "clocks"}
@@ -83,6 +83,8 @@ class ModelSpec:
     derivatives_use_outputs: bool = True   # false: RK4 stages skip model_outputs (it feeds no derivative)
     events: bool = False        # model.c defines model_event (model exchange, and FMI 3.0 co-simulation if:)
     co_simulation_events: bool = False   # FMI 3.0 co-simulation with event mode, early return, intermediate update
+    scheduled_execution: bool = False    # FMI 3.0 scheduled execution too: model_event is the partition of a clock
+    directional_derivatives: bool = False   # model.c defines model_directional
     token: str = ""
 
     @property
@@ -165,7 +167,9 @@ def load_model(source_dir: Path) -> ModelSpec:
         max_substep=float(model.get("max_substep", 0.0)), step_hook=bool(model.get("step_hook", False)),
         derivatives_use_outputs=bool(model.get("derivatives_use_outputs", True)),
         events=bool(model.get("events", False)),
-        co_simulation_events=bool(model.get("co_simulation_events", False)))
+        co_simulation_events=bool(model.get("co_simulation_events", False)),
+        scheduled_execution=bool(model.get("scheduled_execution", False)),
+        directional_derivatives=bool(model.get("directional_derivatives", False)))
     if spec.n_substeps < 1:
         raise ConfigError(f"{where}: n_substeps must be >= 1, not {spec.n_substeps}")
     if spec.max_substep < 0:
@@ -322,6 +326,11 @@ def _check(spec: ModelSpec, where: str) -> None:
         raise ConfigError(f"{where}: the model has event indicators; set events = true in [model] and define "
                           "model_event in model.c (what happens at a zero crossing)")
     clocks = {v.name for v in spec.clock_variables}
+    if spec.scheduled_execution and not any(v.causality == "input" for v in spec.clock_variables):
+        raise ConfigError(f"{where}: scheduled_execution = true needs input clocks (each activates a model partition)")
+    for v in spec.clock_variables:
+        if spec.scheduled_execution and v.causality == "input" and v.priority is None:
+            raise ConfigError(f"{where}: input clock {v.name!r} needs a priority (scheduled execution)")
     if clocks and not spec.co_simulation_events:
         raise ConfigError(f"{where}: clocks need co_simulation_events = true (FMI 3.0 co-simulation in event mode)")
     for v in spec.variables:
@@ -396,6 +405,7 @@ def generate_header(spec: ModelSpec) -> str:
 #define MODEL_HAS_STEP_HOOK {int(spec.step_hook)}
 #define MODEL_DERIVATIVES_USE_OUTPUTS {int(spec.derivatives_use_outputs)}
 #define MODEL_HAS_EVENTS {int(spec.events)}
+#define MODEL_HAS_DIRECTIONAL {int(spec.directional_derivatives)}
 #define MODEL_N_EVENT_INDICATORS {len(spec.event_indicators)}
 #define MODEL_N_CLOCKS {len(clocks)}
 
@@ -531,14 +541,15 @@ def fmi2_model_description(spec: ModelSpec, source_files: list[str]) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="2.0"{_attrs(modelName=spec.name, guid=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
            f' variableNamingConvention="structured" numberOfEventIndicators="{len(spec.event_indicators)}">']
+    provides = ' providesDirectionalDerivative="true"' if spec.directional_derivatives else ""
     if spec.model_exchange:
         not_needed = "false" if spec.has_events else "true"   # a model with events may ask for a step event
         out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} completedIntegratorStepNotNeeded="{not_needed}"'
-                   f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true">{sources}</ModelExchange>')
+                   f' canGetAndSetFMUstate="true" canNotUseMemoryManagementFunctions="true"{provides}>{sources}</ModelExchange>')
     if spec.co_simulation:
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canHandleVariableCommunicationStepSize="true"'
                    ' canInterpolateInputs="true" maxOutputDerivativeOrder="0" canGetAndSetFMUstate="true"'
-                   f' canNotUseMemoryManagementFunctions="true">{sources}</CoSimulation>')
+                   f' canNotUseMemoryManagementFunctions="true"{provides}>{sources}</CoSimulation>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')
@@ -585,15 +596,18 @@ def fmi3_model_description(spec: ModelSpec) -> str:
     out = ['<?xml version="1.0" encoding="UTF-8"?>',
            f'<fmiModelDescription fmiVersion="3.0"{_attrs(modelName=spec.name, instantiationToken=spec.token, description=spec.description, generationTool=GENERATION_TOOL)}'
            ' variableNamingConvention="structured">']
+    provides = ' providesDirectionalDerivatives="true"' if spec.directional_derivatives else ""
     if spec.model_exchange:
-        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
+        out.append(f'  <ModelExchange{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"{provides}/>')
     if spec.co_simulation_3:
         events = "true" if spec.co_simulation_events else "false"
         early = (' mightReturnEarlyFromDoStep="true" canReturnEarlyAfterIntermediateUpdate="true"'
                  if spec.co_simulation_events else "")
         out.append(f'  <CoSimulation{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"'
                    ' canHandleVariableCommunicationStepSize="true" maxOutputDerivativeOrder="0"'
-                   f' hasEventMode="{events}" providesIntermediateUpdate="{events}"{early}/>')
+                   f' hasEventMode="{events}" providesIntermediateUpdate="{events}"{early}{provides}/>')
+    if spec.scheduled_execution:
+        out.append(f'  <ScheduledExecution{_attrs(modelIdentifier=spec.name)} canGetAndSetFMUState="true"/>')
     out += _units(spec)
     out.append('  <LogCategories>\n    <Category name="logStatusError"/>\n    <Category name="logAll"/>\n  </LogCategories>')
     out.append(f'  <DefaultExperiment{_attrs(startTime=repr(spec.start_time), stopTime=repr(spec.stop_time), stepSize=repr(spec.step_size))}/>')

@@ -27,14 +27,25 @@ def model_exchange_only(path: str | Path) -> bool:
     return md.coSimulation is None and md.modelExchange is not None
 
 
-INTERFACES = ("auto", "co-simulation", "model-exchange")
+INTERFACES = ("auto", "co-simulation", "model-exchange", "scheduled-execution")
+
+
+def scheduled_execution_only(path: str | Path) -> bool:
+    """Whether the FMU at `path` offers FMI 3.0 scheduled execution and neither co-simulation nor model exchange."""
+    import fmpy
+
+    from cosim.fmi.archive import check_container
+
+    check_container(path)
+    md = fmpy.read_model_description(str(path), validate=False)
+    return md.coSimulation is None and md.modelExchange is None and getattr(md, "scheduledExecution", None) is not None
 
 
 def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: bool = True,
              solver: Mapping[str, Any] | None = None) -> FMUComponent:
     """The FMU at `path` as a component: co-simulation when it has it (or is asked to), else model exchange.
 
-    `solver` (method, rtol, atol, max_step, event_tolerance) configures the model-exchange integrator.
+    `solver` (method, rtol, atol, max_step, event_tolerance, jacobian) configures the model-exchange integrator.
     """
     import fmpy
 
@@ -45,8 +56,16 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
     if interface == "auto" and Path(path).is_file() and zipfile.is_zipfile(path):
         try:
             use_me = model_exchange_only(path)
+            interface = "scheduled-execution" if scheduled_execution_only(path) else interface
         except Exception:
             use_me = False
+    if interface == "scheduled-execution":
+        from cosim.fmi.scheduled_execution import SEComponent
+
+        if solver:
+            raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs, not to scheduled "
+                              "execution")
+        return SEComponent(name, path, validate=validate)
     if interface == "co-simulation" or not use_me:
         if solver:
             md = fmpy.read_model_description(str(path), validate=False) if Path(path).is_file() else None
@@ -54,11 +73,20 @@ def open_fmu(name: str, path: str | Path, interface: str = "auto", validate: boo
                 raise ConfigError(f"component {name!r}: 'solver' only applies to model-exchange FMUs; this one runs "
                                   "as co-simulation (set interface = \"model-exchange\" to integrate it here)")
         return FMUComponent(name, path, validate=validate)
+    return MEComponent(name, path, validate=validate, **me_options(name, solver))
+
+
+SOLVER_KEYS = ("method", "rtol", "atol", "max_step", "event_tolerance", "jacobian")
+
+
+def me_options(name: str, solver: Mapping[str, Any] | None) -> dict[str, Any]:
+    """A scenario's `solver` table as MEComponent's keyword arguments (method -> solver); unknown keys are an
+    error naming them."""
     options = dict(solver or {})
-    unknown = set(options) - {"method", "rtol", "atol", "max_step", "event_tolerance"}
+    unknown = set(options) - set(SOLVER_KEYS)
     if unknown:
         raise ConfigError(f"component {name!r}: solver: unknown key {sorted(unknown)[0]!r} "
-                          "(known: method, rtol, atol, max_step, event_tolerance)")
+                          f"(known: {', '.join(SOLVER_KEYS)})")
     if "method" in options:
         options["solver"] = options.pop("method")
-    return MEComponent(name, path, validate=validate, **options)
+    return options
