@@ -8,8 +8,8 @@ function (compiled_step.py), which does no name look-ups, no dict access and no 
 native kernel (native/). The algorithm also initialises the system: propagate, feed, exit initialisation and
 refresh (Algorithm.initialize and start).
 
-`Algorithm` is what an Execution is handed: FixedStepAlgorithm here, IteratedAlgorithm (coupling.py) and
-VariableStepAlgorithm (step_control.py) on top of it.
+FixedStepAlgorithm implements the interface an Execution is handed (Algorithm, algorithm_base.py);
+IteratedAlgorithm (coupling.py) and VariableStepAlgorithm (step_control.py) build on it.
 """
 from __future__ import annotations
 
@@ -22,6 +22,7 @@ from cosim.core.errors import ComponentError, ConfigError, CosimError, Simulatio
 from cosim.core.experiment import Experiment
 from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
+from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import compile_step
 from cosim.master.events import EventStep, clocks_note
 from cosim.master.failures import StepFailures, lifecycle, not_an_item
@@ -48,46 +49,6 @@ def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]
         elif isinstance(op, LinearMove):
             op.source_ahead = id(op.src) in fetched
     return ops
-
-
-class Algorithm:
-    """A master algorithm: how the components are initialised and what one step does. The Execution keeps the time,
-    the observers, the manipulators and the loop around the steps; it calls, in this order:
-
-    1. initialize(observed, debug), once, after every component has entered initialisation mode (in `order`): hand
-       the connected values on, exit each component's initialisation, build the step (`debug`: the interpreted
-       one), with readers for the signals `observed` (their values then in `slots`).
-    2. start(), once, after the changes the manipulators make at the start time: read the values at the start.
-    3. with `variable_step` False, step(k) for each base step k from t0 + k h to t0 + (k + 1) h; with it True,
-       do_step(t, t_max), which takes one accepted step from t, not past t_max, and returns its end time.
-       A component's request to end the run lands in `terminations`; the Execution then ends the loop.
-    4. finish(), once, also after a failure, before the components are freed.
-
-    `python_only` says why the native kernel cannot run the step (None: it may run `step_plan`)."""
-
-    order: list[str]
-    notes: list[str]
-    slots: dict[tuple[str, str], tuple[Any, int]]
-    terminations: list[SimulationTerminated]
-    step_plan: StepPlan | None
-    failures: StepFailures | None
-    variable_step = False
-    python_only: str | None = None
-
-    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
-        raise NotImplementedError
-
-    def start(self) -> None:
-        raise NotImplementedError
-
-    def step(self, k: int) -> None:
-        raise NotImplementedError
-
-    def do_step(self, t: float, t_max: float) -> float:
-        raise NotImplementedError
-
-    def finish(self) -> None:
-        """Release what the algorithm holds (saved states), add its notes."""
 
 
 class FixedStepAlgorithm(Algorithm):

@@ -24,7 +24,8 @@ from cosim.core import interrupts
 from cosim.core.errors import ComponentError, ConfigError, CosimError, SimulationTerminated, locate
 from cosim.core.experiment import Experiment
 from cosim.core.system import System
-from cosim.master.algorithm import Algorithm, FixedStepAlgorithm
+from cosim.master.algorithm import FixedStepAlgorithm
+from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import call_in_progress
 from cosim.master.coupling import IteratedAlgorithm
 from cosim.master.execution_options import RECORDING, ExecutionOptions, options_from
@@ -86,7 +87,7 @@ class Execution:
     observers: told of every step after the recorder (cosim.master.observers.Observer).
     manipulators: change values between steps (cosim.master.manipulators.Manipulator).
     options: how the execution runs and records, as one ExecutionOptions.
-    algorithm: the master algorithm (cosim.master.algorithm.Algorithm) of `system` and `experiment`; None: the one
+    algorithm: the master algorithm (cosim.master.algorithm_base.Algorithm) of `system` and `experiment`; None: the one
         the experiment asks for (algorithm_for).
     """
 
