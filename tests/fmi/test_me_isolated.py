@@ -113,3 +113,23 @@ def test_solver_options_are_checked_in_the_master(me_only):
         IsolatedMEComponent("d", path, solver={"mthod": "CVODE:Adams"})
     with pytest.raises(ConfigError, match="jacobian = \"fmu\", but FMU"):
         IsolatedMEComponent("d", path, solver={"jacobian": "fmu"})
+
+
+def test_a_scenario_isolates_a_model_exchange_fmu_with_its_solver_options(me_only, tmp_path, capsys):
+    """`isolate = true` on a model-exchange component: cosim run integrates it in the worker with the scenario's
+    solver table, says so, and writes the rows of the in-process run."""
+    from cosim.cli import main
+
+    fmu = me_only("van_der_pol", "3.0")
+    rows = {}
+    for isolate in ("false", "true"):
+        scenario = tmp_path / f"vdp_{isolate}.toml"
+        scenario.write_text(f'[experiment]\nstop = 2.0\nstep = 0.01\n[components.v]\nfmu = "{fmu}"\n'
+                            f'isolate = {isolate}\nsolver = {{ method = "cvode:adams", rtol = 1e-8 }}\n')
+        assert main(["run", str(scenario), "-o", str(tmp_path / f"{isolate}.csv")]) == 0
+        rows[isolate] = (tmp_path / f"{isolate}.csv").read_bytes()
+        out = capsys.readouterr().out
+        assert ("note: model exchange v: CVODE Adams (rtol 1e-08, atol 1e-11, Jacobian from the FMU's directional "
+                "derivatives) for the whole run") in out
+        assert ("in its own worker process (isolate = true)" in out) is (isolate == "true")
+    assert rows["true"] == rows["false"]
