@@ -51,6 +51,9 @@ class ComponentSpec:
         if self.fmu is not None and self.isolate:
             from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent, IsolatedMEComponent
 
+            if self.interface == "scheduled-execution":
+                raise ConfigError(f"{self.where}: isolate = true runs co-simulation and model-exchange FMUs, not "
+                                  "interface = \"scheduled-execution\"")
             timeout = self.timeout or DEFAULT_TIMEOUT
             comp: Component = (IsolatedMEComponent(self.name, self.resolve_fmu(), validate=self.validate,
                                                    timeout=timeout, solver=self.solver)

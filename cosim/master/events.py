@@ -26,6 +26,8 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from cosim.core.clocks import CHANGED, PERIODIC, REPORTED
+from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
 from cosim.master.failures import StepFailures
@@ -52,11 +54,6 @@ def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | Non
     note = (f"{name}: output clocks not read (clocks are ticked in event mode only): {described(outputs)}"
             if outputs else None)
     return refusal, note
-
-
-PERIODIC = ("constant", "fixed", "calculated", "tunable")
-REPORTED = ("changing", "countdown")     # the FMU says each next interval
-CHANGED = 2                              # fmi3IntervalChanged
 
 
 @dataclass
@@ -115,11 +112,6 @@ class Clocks:
         self.reported(t)
 
 
-def tolerance(t: float) -> float:
-    """Times closer than this are the same instant."""
-    return 1e-12 * (1.0 + abs(t))
-
-
 class EventStep:
     """step(k): base step k in pieces that end at events (see the module docstring)."""
 
@@ -133,6 +125,7 @@ class EventStep:
         self.plan, self.failures, self.algorithm = plan, failures, algorithm
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
+        self.rollback = self.early and len(plan.components) > 1   # alone, an FMU that returns early has no others
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
@@ -165,8 +158,8 @@ class EventStep:
     def _piece(self, t: float, upto: float) -> float:
         """Step every component from t to upto, or to the earliest early return; the time reached."""
         comps = self.plan.components
-        states = [c.component.get_state() for c in comps] if self.early else None
-        saved = [list(r.buffer) for c in comps for r in c.reads] if self.early else None
+        states = [c.component.get_state() for c in comps] if self.rollback else None
+        saved = [list(r.buffer) for c in comps for r in c.reads] if self.rollback else None
         try:
             self._run(t, {c.index: upto - t for c in comps})
             if not self.early:
@@ -177,6 +170,8 @@ class EventStep:
                 return upto
             t_e = min(c.component.reached for c in early)
             stopped = {c.index for c in early if c.component.reached <= t_e + tolerance(t_e)}
+            if not self.rollback:
+                return t_e
             self._restore(states, saved, stopped)
             self._run(t, {c.index: t_e - t for c in comps if c.index not in stopped})
             return t_e
