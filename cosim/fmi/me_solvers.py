@@ -153,6 +153,7 @@ def _callbacks(calls: ModelCalls, jac_data: int) -> tuple[Any, Any, Any]:
 
     def g(t: float, y: int, gout: int, _: Any) -> int:
         return roots(t, address(y), gout)
+
     def jac(t: float, y: int, _fy: Any, _matrix: Any, _data: Any, _t1: Any, _t2: Any, _t3: Any) -> int:
         return calls.jacobian(t, address(y), jac_data)
     f_c = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, _void, _void, _void)(f)
