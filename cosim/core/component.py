@@ -106,11 +106,20 @@ class Component(ABC):
     name: str
     capabilities: Capabilities = Capabilities()
     model_description: Any = None      # the FMU wrappers hold fmpy's ModelDescription here
-    # Variants of a Python component ("package.module:Class"), read from a class's own namespace only, so that a
-    # subclass never inherits its parent's twin: a plain class names its compiled twin (compiled_variant), the
-    # twin its plain class (plain_variant). Scenarios choose one by `compiled` (cosim.formats.variants).
+    interface = ""                     # an FMU's: "co-simulation", "model-exchange" or "scheduled-execution"
+    has_event_mode = False             # FMI 3.0 co-simulation with hasEventMode (cosim.fmi.event_mode)
+    event_mode = False                 # runs in event mode: its step ends at its events (cosim.master.events)
+    early_return = False               # ... and may return early there
+    # Variants of a Python component ("package.module:Class"): a plain class names its compiled twin, the twin its
+    # plain class; two classes that name each other are twins (a subclass inherits a name that is not its own).
+    # Scenarios choose one by `compiled` (cosim.formats.variants).
     compiled_variant: ClassVar[str | None] = None
     plain_variant: ClassVar[str | None] = None
+
+    def use_event_mode(self, early_return: bool) -> None:
+        """Run in FMI 3.0 event mode (before instantiate); only an FMU with hasEventMode can."""
+        raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                          "hasEventMode, loaded in process (not through map or isolate = true)")
 
     @property
     def can_get_set_state(self) -> bool:

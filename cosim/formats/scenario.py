@@ -6,9 +6,9 @@ cosim.formats.toml_scenario (TOML) and cosim.formats.ssp_import (SSP); cosim.for
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from cosim.core.component import Component
 from cosim.core.errors import ConfigError, CosimError, did_you_mean
@@ -19,6 +19,8 @@ from cosim.core.variables import BadValue, convert
 from cosim.fmi.resolvers import resolve_fmu
 from cosim.master.manipulators import Event
 
+if TYPE_CHECKING:
+    from cosim.master.execution import Execution, ExecutionOptions
 
 
 @dataclass
@@ -50,13 +52,17 @@ class ComponentSpec:
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
         if self.fmu is not None and self.isolate:
-            from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent
+            from cosim.fmi.isolation.proxy import DEFAULT_TIMEOUT, IsolatedFMUComponent, IsolatedMEComponent
 
-            if self.interface == "model-exchange":
-                raise ConfigError(f"{self.where}: isolate = true runs co-simulation FMUs only, not interface = "
-                                  "\"model-exchange\"")
-            comp: Component = IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
-                                                   timeout=self.timeout or DEFAULT_TIMEOUT)
+            if self.interface == "scheduled-execution":
+                raise ConfigError(f"{self.where}: isolate = true runs co-simulation and model-exchange FMUs, not "
+                                  "interface = \"scheduled-execution\"")
+            timeout = self.timeout or DEFAULT_TIMEOUT
+            comp: Component = (IsolatedMEComponent(self.name, self.resolve_fmu(), validate=self.validate,
+                                                   timeout=timeout, solver=self.solver)
+                               if self._model_exchange() else
+                               IsolatedFMUComponent(self.name, self.resolve_fmu(), validate=self.validate,
+                                                    timeout=timeout))
         elif self.fmu is not None:
             from cosim.fmi.opening import open_fmu
 
@@ -77,6 +83,18 @@ class ComponentSpec:
                 raise
         self.apply_parameters(comp)
         return comp
+
+    def _model_exchange(self) -> bool:
+        """Whether the FMU runs as model exchange: asked for, or (interface = "auto") the only interface it has."""
+        if self.interface != "auto":
+            return self.interface == "model-exchange"
+        from cosim.fmi.opening import model_exchange_only
+
+        path = self.resolve_fmu()
+        try:
+            return path.is_file() and model_exchange_only(path)
+        except Exception:   # an unreadable FMU: the co-simulation path reports it
+            return False
 
     def resolve_fmu(self) -> Path:
         """The FMU's path: `prefix:name` (builtin:...) through its resolver, else relative to base_dir."""
@@ -211,15 +229,19 @@ class Scenario:
             except ConfigError as exc:   # a variable's own error does not say where the name was written
                 raise ConfigError(str(exc) if str(exc).startswith(where) else where + str(exc)) from None
 
-    def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True):
-        from cosim.master.execution import Execution
+    def execution(self, csv: str | Path | None | bool = None, progress: bool = False, keep: bool = True,
+                  options: ExecutionOptions | None = None) -> Execution:
+        """The scenario built into an Execution: its [output] (what to record, every, precision) and events, with
+        `options` (an ExecutionOptions: debug, native, timeout, ...) for how it runs. `csv`: None writes to
+        [output] csv, False writes none, a path writes there."""
+        from cosim.master.execution import Execution, ExecutionOptions
 
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
+        options = replace(options or ExecutionOptions(), record=self.output.variables, csv=target,
+                          every=self.output.every, precision=self.output.precision, progress=progress, keep=keep)
         try:
-            execution = Execution(system, self.experiment, record=self.output.variables, csv=target,
-                                  every=self.output.every, events=self.events, progress=progress, keep=keep,
-                                  precision=self.output.precision)
+            execution = Execution(system, self.experiment, events=self.events, options=options)
             execution.algorithm.notes[:0] = self.notes
             execution.algorithm.event_rows = execution.recorder if self.output.events else None
             return execution
@@ -261,20 +283,8 @@ def check_stop_time(stop_time: float, start: float, step: float | None) -> None:
 
 
 def isolate_if_possible(spec: ComponentSpec) -> list[str]:
-    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate) unless it runs as model exchange,
-    which is integrated in the master process; then a note says so and the FMU stays in-process."""
-    me = spec.interface == "model-exchange"
-    if spec.interface == "auto":
-        from cosim.fmi.opening import model_exchange_only
-
-        path = spec.resolve_fmu()
-        try:
-            me = path.is_file() and model_exchange_only(path)
-        except Exception:
-            me = False
-    if me:
-        spec.isolate = False
-        return [f"{spec.name} is not isolated: a model-exchange FMU is integrated in the master process"]
+    """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate): co-simulation and model exchange alike (a
+    model-exchange FMU is integrated in its worker process). A list of notes, for the callers' sake (none now)."""
     spec.isolate = True
     return []
 

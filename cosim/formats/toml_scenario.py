@@ -21,7 +21,7 @@ from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_in
 from cosim.formats.scenario import isolate_if_possible
 from cosim.formats.variants import choose_variants, compiled_key
 from cosim.master.manipulators import Event
-from cosim.master.recorder import check_precision
+from cosim.master.csv_format import check_precision
 
 TOP_KEYS = ("connections", "experiment", "components", "output", "events", "description", "title")
 EXPERIMENT_KEYS = ("start", "stop", "step", "algorithm", "order", "input_approximation", "isolate", "strict_fixed_step",

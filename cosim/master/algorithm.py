@@ -5,7 +5,11 @@ component and variable type, and puts them with the steppers and the connection 
 (plan.py): an ordered list of ops, in the order of the algorithm (`ordered`, the one place where Gauss-Seidel
 and Jacobi differ). The step runs that list: interpreted (step.py, for --debug), compiled into one Python
 function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step, or in the
-native kernel (native/). The algorithm also initialises the system: propagate, feed and refresh.
+native kernel (native/). The algorithm also initialises the system: propagate, feed, exit initialisation and
+refresh (Algorithm.initialize and start).
+
+FixedStepAlgorithm implements the interface an Execution is handed (Algorithm, algorithm_base.py);
+IteratedAlgorithm (coupling.py) and VariableStepAlgorithm (step_control.py) build on it.
 """
 from __future__ import annotations
 
@@ -18,10 +22,10 @@ from cosim.core.errors import ComponentError, ConfigError, CosimError, Simulatio
 from cosim.core.experiment import Experiment
 from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
+from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import compile_step
-from cosim.master.coupling import IteratedStep, iterated_step
 from cosim.master.events import EventStep, clocks_note
-from cosim.master.failures import StepFailures, not_an_item
+from cosim.master.failures import StepFailures, lifecycle, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
@@ -47,7 +51,7 @@ def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]
     return ops
 
 
-class FixedStepAlgorithm:
+class FixedStepAlgorithm(Algorithm):
     """Builds the step plan of a system for a fixed base step: readers, writers, steppers, moves."""
 
     def __init__(self, system: System, experiment: Experiment, observed: Sequence[tuple[str, str]] = ()) -> None:
@@ -56,13 +60,12 @@ class FixedStepAlgorithm:
         self.order, self.cycles = system.stepping_order()
         self.observed = list(observed)
         self.notes: list[str] = []
-        self.step: Callable[[int], None] | None = None
+        self.step: Callable[[int], None] = _not_prepared
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
         self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
         self._readers: dict[str, list[Read]] = {}
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
-        self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
         self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
         self.event_rows: Any = None                 # [output] events: the recorder that adds the rows at events
         self._configure_event_mode()
@@ -76,17 +79,10 @@ class FixedStepAlgorithm:
         wanted = []
         for name, member in self.system.members.items():
             comp = member.component
-            if comp.model_description is not None:   # an FMU: Python components declare no clock semantics
-                refusal, note = clocks_note(name, comp.variables)
-                if refusal:
-                    raise ConfigError(refusal)
-                self.notes += [note] if note else []
             if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
-                                     getattr(comp, "has_event_mode", False)):
-                if not hasattr(comp, "use_event_mode"):
-                    raise ConfigError(f"component {name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU "
-                                      "with hasEventMode, loaded in process (not through map or isolate = true)")
+                                     comp.has_event_mode):
                 wanted.append(comp)
+        self._refuse_unticked_clocks(wanted)
         if not wanted:
             if self.experiment.event_mode:
                 raise ConfigError("[experiment] event_mode = true, but no component is an FMI 3.0 co-simulation FMU "
@@ -97,11 +93,46 @@ class FixedStepAlgorithm:
             raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
                               "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
         rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
-        for comp in wanted:
-            comp.use_event_mode(early_return=not rollback)
+        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep) and the others roll back
+            comp.use_event_mode(early_return=not rollback and comp.capabilities.might_return_early)
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
+
+    def events_only(self, conn: Any) -> bool:
+        """A clock connection, or one into a clocked variable of an FMU in event mode: handed on at events only
+        (cosim.master.events)."""
+        dst = self.system.component(conn.dst)
+        return bool(self.system.component(conn.src).variable(conn.src_var).kind == "clock" or
+                    (dst.event_mode and dst.variable(conn.dst_var).extra.get("clocks")))
+
+    def _refuse_unticked_clocks(self, ticked: Sequence[Component]) -> None:
+        """Clocks are ticked in event mode and scheduled execution only: an FMU outside them with an input clock is
+        refused (an output clock gets a note), and so is a clock connection unless both its FMUs run in event mode
+        or it joins two clocks of one scheduled-execution FMU."""
+        for c in self.system.connections:
+            src = self.system.component(c.src)
+            if src.variable(c.src_var).kind == "clock" and src.interface == "scheduled-execution":
+                if c.dst != c.src:
+                    raise ConfigError(f"connection {c}: an output clock of a scheduled-execution FMU triggers input "
+                                      "clocks of the same FMU only")
+                src.connect_clock(c.src_var, c.dst_var)
+        for name, member in self.system.members.items():
+            comp = member.component
+            if comp.interface == "scheduled-execution":
+                continue
+            if comp.model_description is not None and comp not in ticked:   # Python components: no clock semantics
+                refusal, note = clocks_note(name, comp.variables)
+                if refusal:
+                    raise ConfigError(refusal)
+                self.notes += [note] if note else []
+        for c in self.system.connections:
+            if self.system.component(c.src).interface == "scheduled-execution":
+                continue
+            if self.system.component(c.src).variable(c.src_var).kind == "clock" and not (
+                    self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+                raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
+                                  "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 
     def _linear_inputs(self, name: str) -> bool:
         member = self.system.members[name]
@@ -165,6 +196,8 @@ class FixedStepAlgorithm:
         """One writer per type of the connected inputs of component c, with the moves that fill it."""
         by_type: dict[str, list[Any]] = {}
         for conn in self.system.inputs_of(c.name):
+            if self.events_only(conn):
+                continue
             by_type.setdefault(c.component.variable(conn.dst_var).type, []).append(conn)
         writes = []
         for type_, conns in by_type.items():
@@ -195,23 +228,17 @@ class FixedStepAlgorithm:
         plan = self.plan()
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
-        if any(getattr(c.component, "event_mode", False) for c in plan.components):
+        if any(c.component.event_mode for c in plan.components):
             self.events = self.step = EventStep(plan, self.failures, self)
+            self.python_only = "event mode"
             return
         if self.event_rows is not None:
             raise ConfigError("[output] events = true records the rows at FMI 3.0 events: it needs event mode "
                               "([experiment] event_mode = true) and an FMU with hasEventMode")
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
-        coupling = self.experiment.coupling
-        if coupling is not None and coupling.iterate:
-            self.iterated = iterated_step(plan, self.failures, self.cycles, coupling, self.notes, debug)
-            if self.iterated is not None:
-                self.step = self.iterated
 
     def finish(self) -> None:
-        """After the run (also a failed one), before the components are freed: release saved states, add notes."""
-        if self.iterated is not None:
-            self.notes += self.iterated.finish()
+        """After the run (also a failed one), before the components are freed: add the event-mode note."""
         if self.events is not None:
             self.notes.append(self.events.note())
 
@@ -256,12 +283,27 @@ class FixedStepAlgorithm:
         self.failures.nonfinite(i)
 
     # initialisation ----------------------------------------------------------------------------------
+    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
+        """Connected values handed on (to a fixed point on loops), each component's inputs set before it exits
+        initialisation, the initial outputs handed on once more, then the plan and its step."""
+        self.observed += [s for s in observed if s not in self.observed]
+        self.propagate()
+        for name in self.order:
+            self.feed(name)
+            lifecycle(self.system.component(name), "exit_initialization")
+        self.propagate(max_iterations=1)
+        self.prepare(debug=debug)
+
+    def start(self) -> None:
+        self.refresh()
+
     def propagate(self, max_iterations: int = 100, rtol: float = 1e-10) -> None:
         """Push connected values downstream in stepping order; iterate until a fixed point on cycles.
 
         With max_iterations = 1 it is a single pass (after initialisation, to hand on the initial outputs).
         """
-        conns = sorted(self.system.connections, key=lambda c: self.order.index(c.dst))
+        conns = sorted((c for c in self.system.connections if not self.events_only(c)),
+                       key=lambda c: self.order.index(c.dst))
         if not conns:
             return
         previous: list[Any] | None = None
@@ -282,7 +324,8 @@ class FixedStepAlgorithm:
     def feed(self, name: str) -> None:
         """Set the connected inputs of one component from the current values of their sources."""
         for c in self.system.inputs_of(name):
-            self._transfer(c)
+            if not self.events_only(c):
+                self._transfer(c)
 
     def _transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
@@ -320,3 +363,7 @@ class FixedStepAlgorithm:
                     self._nonfinite(i)
         for m in self.step_plan.linear_moves:
             m.previous[m.dst_index] = m.src[m.src_index] * m.gain + m.offset
+
+
+def _not_prepared(k: int) -> None:
+    raise RuntimeError("the algorithm's step is built by initialize()")

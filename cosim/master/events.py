@@ -9,6 +9,12 @@ neighbours at the time it happens:
     rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e only;
   * at an event every event-mode FMU enters event mode; the master hands the connected values on and repeats
     fmi3UpdateDiscreteStates until the values no longer change (an event iteration), then fmi3EnterStepMode.
+Clocks (`Clocks`): a time-based input clock (constant, fixed, calculated, tunable) ticks at its shift after the
+start and every interval after (fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a
+countdown or changing one that interval after the event where the FMU set it; a triggered one when the output
+clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates). A tick is an event: fmi3SetClock
+on the clocks that tick, then the event iteration, which hands a clocked variable on only while a clock of its
+destination ticks.
 The communication grid (the CSV's rows) stays as it is; with [output] events = true (algorithm.event_rows, the
 recorder) each event adds a row just before it and one just after (the grid's own row where it falls on the grid).
 `times` keeps the events' times for the run summary.
@@ -19,6 +25,8 @@ import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
+from cosim.core.clocks import ClockSchedule
+from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
 from cosim.master.failures import StepFailures
@@ -30,25 +38,30 @@ MAX_PIECES = 10000     # pieces of one base step (events that never stop: a Zeno
 
 
 def clocks_note(name: str, variables: Mapping[str, Variable]) -> tuple[str | None, str | None]:
-    """(refusal, note) for an FMU's clocks: the master ticks no clock, so an FMU with an input clock is refused
-    (what that clock activates, clocked variables and model partitions, would never run); output clocks are only
-    not read (what they mark still happens inside the FMU)."""
+    """(refusal, note) for the clocks of an FMU that does not run in event mode: the master ticks no clock of it,
+    so an input clock is refused (what it activates, clocked variables and model partitions, would never run);
+    output clocks are only not read (what they mark still happens inside the FMU)."""
     def described(clocks: list[Variable]) -> str:
         return "; ".join(f"{v.name} (intervalVariability {v.extra.get('interval_variability')}"
                          + (f", interval {v.extra['interval']:g} s" if "interval" in v.extra else "") + ")"
                          for v in clocks)
     inputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "input"]
     outputs = [v for v in variables.values() if v.kind == "clock" and v.causality == "output"]
-    refusal = (f"component {name!r} has input clocks: {described(inputs)}. Clocks are not supported by this master: "
-               "it would never tick them, so what they activate (clocked variables, model partitions) would never "
-               "run" if inputs else None)
-    note = (f"{name}: output clocks not read (clocks are not supported): {described(outputs)}" if outputs else None)
+    refusal = (f"component {name!r} has input clocks: {described(inputs)}. Clocks are ticked in FMI 3.0 event mode "
+               "only ([experiment] event_mode = true): else what they activate (clocked variables, model partitions) "
+               "would never run" if inputs else None)
+    note = (f"{name}: output clocks not read (clocks are ticked in event mode only): {described(outputs)}"
+            if outputs else None)
     return refusal, note
 
 
-def tolerance(t: float) -> float:
-    """Times closer than this are the same instant."""
-    return 1e-12 * (1.0 + abs(t))
+class Clocks(ClockSchedule):
+    """The input clocks of the event-mode FMUs (ClockSchedule), and the clock connections between them."""
+
+    def __init__(self, components: Sequence[Any], connections: Sequence[Any], system: Any, t0: float) -> None:
+        super().__init__(components, t0)
+        self.links = [(system.component(c.src), c.src_var, system.component(c.dst), c.dst_var) for c in connections
+                      if system.component(c.src).variable(c.src_var).kind == "clock"]
 
 
 class EventStep:
@@ -64,7 +77,15 @@ class EventStep:
         self.plan, self.failures, self.algorithm = plan, failures, algorithm
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
+        self.rollback = self.early and len(plan.components) > 1   # alone, an FMU that returns early has no others
         self.steps: list[float | None] = [None] * len(plan.components)
+        system = algorithm.system
+        self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
+        # the connections of the event iteration: each with the clocks of its destination (clocked: None if not)
+        self.transfers = [(conn, system.component(conn.dst),
+                           system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
+                          for conn in system.connections
+                          if system.component(conn.src).variable(conn.src_var).kind != "clock"]
         self.times: list[float] = []
         self.end = plan.t0
 
@@ -75,11 +96,12 @@ class EventStep:
         for _ in range(MAX_PIECES):
             if t >= end - tolerance(end):
                 return
-            upto = min((c.component.next_event_time for c in self.members), default=math.inf)
+            upto = min(min((c.component.next_event_time for c in self.members), default=math.inf),
+                       self.clocks.next_time())
             if not t + tolerance(t) < upto < end - tolerance(end):
                 upto = end
             t = self._piece(t, upto)
-            if any(c.component.event_pending for c in self.members) or \
+            if any(c.component.event_pending for c in self.members) or self.clocks.due(t) or \
                     any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members):
                 self._event(t)
         raise ComponentError(f"more than {MAX_PIECES} events in the base step from t = {plan.t0 + k * plan.h:.12g} s: "
@@ -88,8 +110,8 @@ class EventStep:
     def _piece(self, t: float, upto: float) -> float:
         """Step every component from t to upto, or to the earliest early return; the time reached."""
         comps = self.plan.components
-        states = [c.component.get_state() for c in comps] if self.early else None
-        saved = [list(r.buffer) for c in comps for r in c.reads] if self.early else None
+        states = [c.component.get_state() for c in comps] if self.rollback else None
+        saved = [list(r.buffer) for c in comps for r in c.reads] if self.rollback else None
         try:
             self._run(t, {c.index: upto - t for c in comps})
             if not self.early:
@@ -100,6 +122,8 @@ class EventStep:
                 return upto
             t_e = min(c.component.reached for c in early)
             stopped = {c.index for c in early if c.component.reached <= t_e + tolerance(t_e)}
+            if not self.rollback:
+                return t_e
             self._restore(states, saved, stopped)
             self._run(t, {c.index: t_e - t for c in comps if c.index not in stopped})
             return t_e
@@ -134,16 +158,21 @@ class EventStep:
             rows.record_at(t)
         for comp in members:
             comp.enter_event_mode()
+        due = self.clocks.due(t)
+        active = {(clock.comp, clock.name) for clock in due}
+        for clock in due:
+            clock.comp.tick([clock.name])
         transfer = self.algorithm._transfer
-        connections = self.algorithm.system.connections
-        previous = None
+        previous, triggered = None, False
         for _ in range(MAX_PASSES):
-            values = [transfer(conn) for conn in connections]
-            if values == previous:    # the last pass saw these inputs: settled
+            values = [transfer(conn) for conn, dst, clocks in self.transfers
+                      if clocks is None or any((dst, c) in active for c in clocks)]
+            if values == previous and not triggered:   # the last pass saw these inputs and clocks: settled
                 break
             for c in self.members:
                 if c.component.update_discrete_states():
-                    self.failures.fail(c.index, c.component._terminated(t))
+                    self.failures.fail(c.index, c.component.termination(t))
+            triggered = self._trigger(active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -155,12 +184,27 @@ class EventStep:
                 r.fetch()
         if rows is not None and t < self.end - tolerance(self.end):
             rows.record_at(t)
+        self.clocks.advance(due, t)
         self.times.append(t)
+
+    def _trigger(self, active: set) -> bool:
+        """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""
+        ticked: dict[tuple[Any, str], bool] = {}   # fmi3GetClock deactivates an output clock: read each once
+        triggered = False
+        for src, src_clock, dst, dst_clock in self.clocks.links:
+            if (src, src_clock) not in ticked:
+                ticked[src, src_clock] = src.ticked([src_clock])[0]
+            if ticked[src, src_clock]:
+                dst.tick([dst_clock])
+                active.add((dst, dst_clock))
+                triggered = True
+        return triggered
 
     def note(self) -> str:
         """For the run summary: how the events were handled."""
         names = ", ".join(c.name for c in self.members)
-        how = ("early return, the others rolled back to the event (fmi3GetFMUState/SetFMUState)" if self.early else
+        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)"
+               if self.early else
                "at the end of a communication step or at an announced time event (earlyReturnAllowed = false)")
         return (f"event mode ({names}): {len(self.times)} event{'s' if len(self.times) != 1 else ''} handled, "
                 f"{how}; the interpreted step (the compiled step and the native kernel do not handle events)")

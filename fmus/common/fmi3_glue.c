@@ -15,7 +15,7 @@
 
 #define NAME_SIZE 128
 
-typedef enum { KIND_MODEL_EXCHANGE, KIND_CO_SIMULATION } Kind;
+typedef enum { KIND_MODEL_EXCHANGE, KIND_CO_SIMULATION, KIND_SCHEDULED_EXECUTION } Kind;
 
 typedef struct {
     ModelCore core;
@@ -27,6 +27,8 @@ typedef struct {
     bool event_mode_used;       /* co-simulation: the importer handles events in event mode */
     bool early_return_allowed;  /* co-simulation: fmi3DoStep may stop at an event before its end */
     fmi3IntermediateUpdateCallback intermediate_update;
+    double reported[MODEL_N_CLOCKS + 1];   /* the interval fmi3GetIntervalDecimal last said changed, per clock */
+    fmi3ClockUpdateCallback clock_update;  /* scheduled execution: an output clock ticked or an interval changed */
 } Instance;
 
 static fmi3Status to_status(int status)
@@ -174,11 +176,18 @@ fmi3Instance fmi3InstantiateScheduledExecution(fmi3String instanceName, fmi3Stri
                                                fmi3LockPreemptionCallback lockPreemption,
                                                fmi3UnlockPreemptionCallback unlockPreemption)
 {
-    (void)instanceName; (void)instantiationToken; (void)resourcePath; (void)visible; (void)loggingOn;
-    (void)clockUpdate; (void)lockPreemption; (void)unlockPreemption;
-    if (logMessage)
-        logMessage(instanceEnvironment, fmi3Error, "logStatusError", "scheduled execution is not supported");
-    return NULL;
+    Instance *inst;
+    (void)resourcePath; (void)visible; (void)lockPreemption; (void)unlockPreemption;
+    if (MODEL_N_CLOCKS == 0) {
+        if (logMessage)
+            logMessage(instanceEnvironment, fmi3Error, "logStatusError", "scheduled execution needs clocks");
+        return NULL;
+    }
+    inst = instantiate(KIND_SCHEDULED_EXECUTION, instanceName, instantiationToken, loggingOn, instanceEnvironment,
+                       logMessage);
+    if (inst)
+        inst->clock_update = clockUpdate;
+    return inst;
 }
 
 void fmi3FreeInstance(fmi3Instance instance)
@@ -208,8 +217,10 @@ fmi3Status fmi3ExitInitializationMode(fmi3Instance instance)
     if (!allowed(inst, "fmi3ExitInitializationMode", PHASE_INITIALIZATION))
         return fmi3Error;
     /* co-simulation goes to step mode, or to event mode where the importer handles the events */
-    status = finish(inst, core_exit_initialization(&inst->core, inst->kind == KIND_CO_SIMULATION &&
-                                                   !inst->event_mode_used ? PHASE_STEP : PHASE_EVENT));
+    /* scheduled execution: PHASE_STEP stands for clock activation mode */
+    status = finish(inst, core_exit_initialization(&inst->core, inst->kind == KIND_SCHEDULED_EXECUTION ||
+                                                   (inst->kind == KIND_CO_SIMULATION && !inst->event_mode_used)
+                                                   ? PHASE_STEP : PHASE_EVENT));
     if (MODEL_HAS_EVENTS && inst->kind == KIND_CO_SIMULATION && !inst->event_mode_used && status <= fmi3Warning) {
         fmi3Status initial = finish(inst, core_event(&inst->core, &changed, &next));   /* the initial event */
         status = initial > status ? initial : status;
@@ -401,16 +412,63 @@ fmi3Status fmi3SetBinary(fmi3Instance instance, const fmi3ValueReference vr[], s
     return no_such_type(instance, "fmi3SetBinary", nvr);
 }
 
+/* clocks --------------------------------------------------------------------------------------- */
+static const ModelClockInfo *find_clock(Instance *inst, const char *function, fmi3ValueReference vr)
+{
+    for (int i = 0; i < MODEL_N_CLOCKS; i++)
+        if (MODEL_CLOCKS[i].vr == vr)
+            return &MODEL_CLOCKS[i];
+    snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "%s: value reference %u is not a clock", function, vr);
+    return NULL;
+}
+
+static bool *clock_flag(Instance *inst, const ModelClockInfo *clock)
+{
+    return (bool *)((char *)&inst->core.m + clock->active);
+}
+
+/* Clocks are active at one instant only: all off when the FMU leaves event mode. */
+static void deactivate_clocks(Instance *inst, bool inputs_only)
+{
+    for (int i = 0; i < MODEL_N_CLOCKS; i++)
+        if (MODEL_CLOCKS[i].input || !inputs_only)
+            *clock_flag(inst, &MODEL_CLOCKS[i]) = false;
+}
+
+/* An output clock reads as active once (fmi3GetClock deactivates it). */
 fmi3Status fmi3GetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Clock values[])
 {
-    (void)vr; (void)values;
-    return no_such_type(instance, "fmi3GetClock", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetClock", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetClock", vr[i]);
+        if (!clock)
+            return reject(inst);
+        values[i] = *clock_flag(inst, clock);
+        if (!clock->input)
+            *clock_flag(inst, clock) = false;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3SetClock(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, const fmi3Clock values[])
 {
-    (void)vr; (void)values;
-    return no_such_type(instance, "fmi3SetClock", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3SetClock", PHASE_EVENT))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3SetClock", vr[i]);
+        if (!clock)
+            return reject(inst);
+        if (!clock->input) {
+            snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3SetClock: clock %u is an output clock", vr[i]);
+            return reject(inst);
+        }
+        *clock_flag(inst, clock) = values[i];
+    }
+    core_touch(&inst->core);
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetNumberOfVariableDependencies(fmi3Instance instance, fmi3ValueReference valueReference,
@@ -489,9 +547,17 @@ fmi3Status fmi3GetDirectionalDerivative(fmi3Instance instance, const fmi3ValueRe
                                         const fmi3ValueReference knowns[], size_t nKnowns, const fmi3Float64 seed[],
                                         size_t nSeed, fmi3Float64 sensitivity[], size_t nSensitivity)
 {
-    (void)unknowns; (void)nUnknowns; (void)knowns; (void)nKnowns; (void)seed; (void)nSeed; (void)sensitivity;
-    (void)nSensitivity;
-    return unsupported(instance, "fmi3GetDirectionalDerivative");
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetDirectionalDerivative", GET_PHASES & ~(PHASE_TERMINATED | PHASE_ERROR)))
+        return fmi3Error;
+    if (nSeed != nKnowns || nSensitivity != nUnknowns) {   /* every variable is a scalar */
+        snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3GetDirectionalDerivative: %zu seeds for %zu knowns "
+                 "and %zu sensitivities for %zu unknowns (all scalars)", nSeed, nKnowns, nSensitivity, nUnknowns);
+        return reject(inst);
+    }
+    int status = core_directional(&inst->core, "fmi3GetDirectionalDerivative", unknowns, nUnknowns, knowns, nKnowns,
+                                  seed, sensitivity);
+    return status == CORE_REJECTED ? reject(inst) : finish(inst, status);
 }
 
 fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueReference unknowns[], size_t nUnknowns,
@@ -507,11 +573,37 @@ fmi3Status fmi3GetAdjointDerivative(fmi3Instance instance, const fmi3ValueRefere
 fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return unsupported(instance, "fmi3EnterConfigurationMode"); }
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return unsupported(instance, "fmi3ExitConfigurationMode"); }
 
+/* A triggered clock's interval is not known; another's is "changed" the first time it is read (a countdown clock's
+ * each time the model set one: then it ticks once, that interval after now), "unchanged" after. */
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                   fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
 {
-    (void)vr; (void)intervals; (void)qualifiers;
-    return no_such_type(instance, "fmi3GetIntervalDecimal", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetIntervalDecimal", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetIntervalDecimal", vr[i]);
+        double *interval;
+        size_t k;
+        if (!clock)
+            return reject(inst);
+        k = (size_t)(clock - MODEL_CLOCKS);
+        interval = (double *)((char *)&inst->core.m + clock->interval);
+        intervals[i] = *interval;
+        if (clock->kind == CLOCK_TRIGGERED || !(*interval > 0.0)) {
+            qualifiers[i] = clock->kind == CLOCK_TRIGGERED ? fmi3IntervalNotYetKnown : fmi3IntervalUnchanged;
+        } else if (*interval != inst->reported[k]) {
+            qualifiers[i] = fmi3IntervalChanged;
+            inst->reported[k] = *interval;
+            if (clock->kind == CLOCK_COUNTDOWN) {   /* one tick per interval set */
+                *interval = 0.0;
+                inst->reported[k] = 0.0;
+            }
+        } else {
+            qualifiers[i] = fmi3IntervalUnchanged;
+        }
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -523,8 +615,16 @@ fmi3Status fmi3GetIntervalFraction(fmi3Instance instance, const fmi3ValueReferen
 
 fmi3Status fmi3GetShiftDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr, fmi3Float64 shifts[])
 {
-    (void)vr; (void)shifts;
-    return no_such_type(instance, "fmi3GetShiftDecimal", nvr);
+    Instance *inst = instance;
+    if (!allowed(inst, "fmi3GetShiftDecimal", GET_PHASES))
+        return fmi3Error;
+    for (size_t i = 0; i < nvr; i++) {
+        const ModelClockInfo *clock = find_clock(inst, "fmi3GetShiftDecimal", vr[i]);
+        if (!clock)
+            return reject(inst);
+        shifts[i] = clock->shift;
+    }
+    return fmi3OK;
 }
 
 fmi3Status fmi3GetShiftFraction(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
@@ -582,6 +682,7 @@ fmi3Status fmi3UpdateDiscreteStates(fmi3Instance instance, fmi3Boolean *discrete
     bool changed;
     double next;
     fmi3Status status = finish(inst, core_event(&inst->core, &changed, &next));
+    deactivate_clocks(inst, true);   /* the input clocks' instant is handled; output clocks wait to be read */
     if (discreteStatesNeedUpdate) *discreteStatesNeedUpdate = fmi3False;
     if (terminateSimulation) *terminateSimulation = inst->core.m.terminate ? fmi3True : fmi3False;
     if (nominalsOfContinuousStatesChanged) *nominalsOfContinuousStatesChanged = fmi3False;
@@ -718,6 +819,7 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
         return unsupported(instance, "fmi3EnterStepMode (the instance has no event mode: eventModeUsed = false)");
     if (!allowed(inst, "fmi3EnterStepMode", PHASE_EVENT))
         return fmi3Error;
+    deactivate_clocks(inst, false);
     inst->core.phase = PHASE_STEP;
     return fmi3OK;
 }
@@ -753,7 +855,7 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
     Instance *inst = instance;
     fmi3Status status;
     (void)noSetFMUStatePriorToCurrentPoint;
-    if (!allowed(inst, "fmi3DoStep", PHASE_STEP))
+    if (!allowed(inst, "fmi3DoStep", inst && inst->kind == KIND_CO_SIMULATION ? PHASE_STEP : 0))
         return fmi3Error;
     if (!(communicationStepSize >= 0.0)) {
         snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3DoStep: communication step size %g is negative",
@@ -784,9 +886,38 @@ fmi3Status fmi3DoStep(fmi3Instance instance, fmi3Float64 currentCommunicationPoi
 }
 
 /* scheduled execution ------------------------------------------------------------------------ */
+/* The partition of an input clock: model_event with that clock ticking at activationTime. The importer hears
+ * through clockUpdate when an output clock ticked or a clock's interval changed there. */
 fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference clockReference,
                                       fmi3Float64 activationTime)
 {
-    (void)clockReference; (void)activationTime;
-    return unsupported(instance, "fmi3ActivateModelPartition");
+    Instance *inst = instance;
+    const ModelClockInfo *clock;
+    bool changed, update = false;
+    double next;
+    fmi3Status status;
+    if (!allowed(inst, "fmi3ActivateModelPartition",
+                 inst && inst->kind == KIND_SCHEDULED_EXECUTION ? PHASE_STEP : 0))
+        return fmi3Error;
+    clock = find_clock(inst, "fmi3ActivateModelPartition", clockReference);
+    if (!clock || !clock->input) {
+        if (clock)
+            snprintf(inst->core.m.message, MODEL_MESSAGE_SIZE, "fmi3ActivateModelPartition: clock %u is an output "
+                     "clock", clockReference);
+        return reject(inst);
+    }
+    inst->core.m.time = activationTime;
+    *clock_flag(inst, clock) = true;
+    core_touch(&inst->core);
+    status = finish(inst, core_event(&inst->core, &changed, &next));
+    deactivate_clocks(inst, true);
+    for (int i = 0; i < MODEL_N_CLOCKS; i++) {
+        const ModelClockInfo *c = &MODEL_CLOCKS[i];
+        double interval = *(double *)((char *)&inst->core.m + c->interval);
+        if ((!c->input && *clock_flag(inst, c)) || (c->kind == CLOCK_COUNTDOWN && interval > 0.0))
+            update = true;
+    }
+    if (update && inst->clock_update)
+        inst->clock_update(inst->environment);
+    return status;
 }

@@ -21,6 +21,9 @@
  *                 co_simulation_events  true (with events): FMI 3.0 co-simulation too, with event mode,
  *                              early return and intermediate update (hasEventMode and
  *                              providesIntermediateUpdate); FMI 2.0 stays model exchange only
+ *                 directional_derivatives  true: model.c also defines model_directional; the FMU then
+ *                              provides directional derivatives (fmi2GetDirectionalDerivative /
+ *                              fmi3GetDirectionalDerivative), which an importer uses for the Jacobian
  *   [experiment]  start, stop, step     DefaultExperiment
  *   [[variables]] one table per scalar variable, in the order they appear in the XML:
  *                 name           FMI name; "der(x)" and "a.b" are fine (structured naming)
@@ -40,6 +43,16 @@
  *                 c_name         the struct field name, if the default below does not suit
  *                 event_indicator true on a continuous Real output/local that model_outputs computes:
  *                                a state event where it crosses zero (needs events = true)
+ *                 clocks         on a discrete variable: the clocks it belongs to (names)
+ *   a Clock (type = "Clock", FMI 3.0 with co_simulation_events): causality input or output,
+ *                 interval_variability constant | fixed | calculated | tunable | changing | countdown |
+ *                                triggered; interval, shift (s) and priority as the XML's intervalDecimal,
+ *                                shiftDecimal and priority.  Its bool field is true while it ticks: an input
+ *                                clock during the fmi3UpdateDiscreteStates (model_event) after fmi3SetClock; an
+ *                                output clock model_event sets reads true once through fmi3GetClock (or until
+ *                                fmi3EnterStepMode).  The double field <name>_interval is what
+ *                                fmi3GetIntervalDecimal reports ("changed" once per new value; a countdown clock
+ *                                ticks once per interval model_event sets there)
  *
  * The builder (fmus/build.py) generates `model_variables.h` from model.toml.  It defines
  *
@@ -107,6 +120,16 @@
  * eventHandlingNeeded), else at an event at the step's end only; the importer then calls
  * fmi3EnterEventMode / fmi3UpdateDiscreteStates (model_event) / fmi3EnterStepMode.
  *
+ * A model whose model.toml sets `directional_derivatives = true` in [model] also implements
+ *
+ *   int model_directional(const Model *m, Model *d);
+ *       The linearisation at the point m (evaluated: outputs, locals and derivatives are current).  d holds
+ *       a seed on the continuous states and Real inputs (every other field zero); set every derivative
+ *       field and every output field of d to its directional derivative, e.g. for x' = mu (1 - x^2) v - x:
+ *       d->der_v = mu * (1 - m->x * m->x) * d->v - (2 * mu * m->x * m->v + 1) * d->x.  An output that is a
+ *       state needs nothing: its field already holds its seed.  Give the derivatives and outputs
+ *       `depends_on` in model.toml, so that the ModelStructure states the sparsity an importer may use.
+ *
  * What the glue does for you: FMI 2.0 and 3.0 entry points, value references, the state machine,
  * state save/restore (a struct copy, so keep everything in the struct), logging, and in
  * co-simulation a fixed-step classical RK4 with n = max(n_substeps, ceil(h / max_substep)) equal
@@ -143,6 +166,9 @@ int model_step_end(Model *m);
 #endif
 #if MODEL_HAS_EVENTS
 int model_event(Model *m);
+#endif
+#if MODEL_HAS_DIRECTIONAL
+int model_directional(const Model *m, Model *d);
 #endif
 
 /* Record a printf-style message and return MODEL_ERROR:  return model_fail(m, "T = %g must be > 0", m->T); */
