@@ -59,7 +59,8 @@ class FastCall:
 
 
 class FastFunction:
-    """A Python callable (the interpreted path) with the FastCall that does the same thing (compiled path)."""
+    """A Python callable with the FastCall that does the same thing: the master's steps make the FastCall and judge
+    the status it returns with the component's status_error."""
 
     __slots__ = ("call", "fast")
 

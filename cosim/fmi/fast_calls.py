@@ -1,9 +1,10 @@
 """The fast paths of an FMU: readers, writers and the stepper as C calls prepared once before the run.
 
-Each is a FastFunction (cosim.core.component): a Python callable for the interpreted step and the FastCall
-that the compiled step inlines, for FMI 2.0 and 3.0 alike (fmi3DoStep included, with its terminateSimulation
-and earlyReturn flags). Value-reference and value arrays are allocated once per reader or writer; fmpy has
-declared the C functions' argument types. String and Binary values, which are not C numbers, go through fmpy.
+Each is a FastFunction (cosim.core.component): a Python callable (initialisation, checkpoints) and the FastCall
+every step makes (the interpreted step calls it, the compiled step inlines it, the native kernel calls it from C),
+for FMI 2.0 and 3.0 alike (fmi3DoStep included, with its terminateSimulation and earlyReturn flags).
+Value-reference and value arrays are allocated once per reader or writer; fmpy has declared the C functions'
+argument types. String and Binary values, which are not C numbers, go through fmpy.
 """
 from __future__ import annotations
 
