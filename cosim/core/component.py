@@ -107,6 +107,15 @@ class Component(ABC):
     name: str
     capabilities: Capabilities = Capabilities()
     model_description: Any = None      # the FMU wrappers hold fmpy's ModelDescription here
+    interface = ""                     # an FMU's: "co-simulation", "model-exchange" or "scheduled-execution"
+    has_event_mode = False             # FMI 3.0 co-simulation with hasEventMode (cosim.fmi.event_mode)
+    event_mode = False                 # runs in event mode: its step ends at its events (cosim.master.events)
+    early_return = False               # ... and may return early there
+
+    def use_event_mode(self, early_return: bool) -> None:
+        """Run in FMI 3.0 event mode (before instantiate); only an FMU with hasEventMode can."""
+        raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                          "hasEventMode, loaded in process (not through map or isolate = true)")
 
     @property
     def can_get_set_state(self) -> bool:
@@ -212,6 +221,16 @@ class Component(ABC):
     def warnings_note(self) -> str | None:
         """A note for the user after the run (such as how many warnings the component logged), or None."""
         return None
+
+    @property
+    def integration_note(self) -> str | None:
+        """How the component integrates its own equations, for the run's notes (model exchange), or None."""
+        return None
+
+    def limit_tolerance(self, tolerance: float) -> bool:
+        """Step control at `tolerance`: tighten the component's own integrator below it, so the controller's
+        estimate sees the coupling error; whether the component has one (model exchange). Default: none."""
+        return False
 
     def log_tail(self) -> str:
         """The last lines the component logged, for an error message ("" if none)."""

@@ -18,7 +18,8 @@ from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import capabilities, declared_range, read_variables, unsupported_interface
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
+                                         unsupported_interface)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
@@ -46,22 +47,22 @@ class FMUComponent(EventMode, FastPaths, Component):
             md = fmpy.read_model_description(str(self.path), validate=False)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
-        if md.coSimulation is None and md.modelExchange is None:
+        iface = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange,
+                 "scheduled-execution": getattr(md, "scheduledExecution", None)}[self.interface]
+        if iface is None:
             raise FMUError(self._missing_interface(md))
         if validate:
             problems = validate_fmu(str(self.path))
             if problems:
                 raise FMUError(f"component {name!r}: FMU {str(self.path)!r} fails validation:\n  - "
                                + "\n  - ".join(str(p) for p in problems))
-        iface = md.coSimulation if self.interface == "co-simulation" else md.modelExchange
-        if iface is None:
-            raise FMUError(self._missing_interface(md))
         self.model_description = md
         self.fmi_version = md.fmiVersion
         self.is_fmi3 = md.fmiVersion.startswith("3")
         self._interface = iface
         self.capabilities = capabilities(md, self.interface)
         self._variables = read_variables(md, self.is_fmi3)
+        read_clocks(self.path, self._variables)
         self._sizes: dict[int, int] = {}     # structural parameters set by the user: vr -> value (array sizes)
         self._arrays: dict[int, list] = {}   # vr -> every element's value as last set (start values at first)
         self._reset_arrays()
@@ -114,7 +115,7 @@ class FMUComponent(EventMode, FastPaths, Component):
 
     def _instantiate_instance(self) -> None:
         if self.is_fmi3:
-            log = fmi3_logger(self._logged)
+            log = fmi3_logger(self.log_message)
             try:
                 self._fmu.instantiate(loggingOn=self._logging, logMessage=log, **self._instantiate_arguments())
             except Exception as exc:
@@ -180,11 +181,11 @@ class FMUComponent(EventMode, FastPaths, Component):
     def __del__(self) -> None:
         self.free()
 
-    def _logged(self, status: int, text: str) -> None:
+    def log_message(self, status: int, text: str) -> None:
+        """A message the FMU logged (cosim.fmi.fmu_log routes it here): kept for log_tail, warnings counted."""
         self._log.append(text)
         if status == 1:
-            self._warnings[0] += 1
-            self._warnings[1] = text
+            self._warnings[:] = [self._warnings[0] + 1, text]
 
     def warnings_note(self) -> str | None:
         """A one-line summary of the warnings the FMU logged during the run, or None if there were none."""
@@ -340,10 +341,10 @@ class FMUComponent(EventMode, FastPaths, Component):
         return ComponentError(f"component {self.name!r}: {function} returned {label}; FMU log: {self.log_tail()}",
                               component=self.name)
 
-    def _terminated(self, time: float | None) -> SimulationTerminated:
-        return SimulationTerminated(f"component {self.name!r} asked to end the simulation"
-                                    + (f" at t = {time:.12g} s" if time is not None else ""),
-                                    component=self.name, time=time)
+    def termination(self, time: float | None) -> SimulationTerminated:
+        """The end of the run this FMU asked for (terminateSimulation), at `time` if known."""
+        at = f" at t = {time:.12g} s" if time is not None else ""
+        return SimulationTerminated(f"component {self.name!r} asked to end the simulation{at}", self.name, time)
 
     def _fmi2_terminated(self) -> SimulationTerminated | None:
         """After fmi2DoStep returned Discard: the FMU's request to end the run (fmi2GetBooleanStatus
@@ -358,7 +359,7 @@ class FMUComponent(EventMode, FastPaths, Component):
             time: float | None = float(self._fmu.getRealStatus(fmi2LastSuccessfulTime))
         except Exception:
             time = None
-        return self._terminated(time)
+        return self.termination(time)
 
     def inner_names(self) -> Mapping[str, str]:
         return {n: n for n in self._variables}

@@ -7,11 +7,23 @@ last step is `event_pending` and `reached`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 from cosim.core.errors import ComponentError, ConfigError
 
 MAX_EVENT_ITERATIONS = 100
+
+
+class WithoutEventMode:
+    """For the wrappers (map, isolate = true): an FMU reached through one runs without event mode, said so."""
+
+    has_event_mode = False
+    event_mode = False
+    early_return = False
+
+    def use_event_mode(self, early_return: bool) -> None:
+        raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
+                          "hasEventMode loaded in process, not through map or isolate = true")
 
 
 class EventMode:
@@ -61,7 +73,7 @@ class EventMode:
             self.event_pending = bool(event)
             self.reached = float(last) if early else t + h
             if terminate:
-                raise self._terminated(self.reached)
+                raise self.termination(self.reached)
         return step
 
     def enter_event_mode(self) -> None:
@@ -82,3 +94,34 @@ class EventMode:
 
     def enter_step_mode(self) -> None:
         self._call("enterStepMode")
+
+    # clocks (in event mode) ---------------------------------------------------------------------------
+    def _clock_vrs(self, names: Sequence[str]) -> list[int]:
+        return [self.variable(n).vr for n in names]
+
+    def tick(self, names: Sequence[str]) -> None:
+        """fmi3SetClock: these input clocks tick now."""
+        self._call("setClock", self._clock_vrs(names), [True] * len(names))
+
+    def ticked(self, names: Sequence[str]) -> list[bool]:
+        """fmi3GetClock: which of these output clocks ticked."""
+        return [bool(x) for x in self._call("getClock", self._clock_vrs(names))]
+
+    def intervals(self, names: Sequence[str]) -> list[tuple[float, int]]:
+        """fmi3GetIntervalDecimal: each clock's interval (s) and qualifier (0 not yet known, 1 unchanged, 2 changed)."""
+        from fmpy.fmi3 import fmi3Float64, fmi3IntervalQualifier, fmi3ValueReference
+
+        n = len(names)
+        vrs, values, qualifiers = (fmi3ValueReference * n)(*self._clock_vrs(names)), (fmi3Float64 * n)(), \
+            (fmi3IntervalQualifier * n)()
+        self._call("getIntervalDecimal", vrs, values, qualifiers)
+        return [(float(v), int(q)) for v, q in zip(values, qualifiers)]
+
+    def shifts(self, names: Sequence[str]) -> list[float]:
+        """fmi3GetShiftDecimal: each clock's first tick after the start (s)."""
+        from fmpy.fmi3 import fmi3Float64, fmi3ValueReference
+
+        n = len(names)
+        vrs, values = (fmi3ValueReference * n)(*self._clock_vrs(names)), (fmi3Float64 * n)()
+        self._call("getShiftDecimal", vrs, values)
+        return list(values)

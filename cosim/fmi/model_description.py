@@ -70,9 +70,13 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
                       description=sv.description or "", min=_start_value(sv.min, type_) if bounds else None,
                       max=_start_value(sv.max, type_) if bounds else None,
                       items=_items(sv) if kind == "enumeration" else ())
+        extra = {"fmi_type": sv.type, "initial": sv.initial}
+        if kind == "clock":
+            extra["interval_variability"] = sv.intervalVariability
+        if getattr(sv, "clocks", None):
+            extra["clocks"] = [c.name for c in sv.clocks]
         if not (is_fmi3 and sv.dimensions):
-            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_),
-                                    extra={"fmi_type": sv.type, "initial": sv.initial}, **common)
+            out[sv.name] = Variable(name=sv.name, start=_start_value(sv.start, type_), extra=extra, **common)
             continue
         shape = _shape(sv, by_vr, sizes)
         indices = list(itertools.product(*(range(n) for n in shape)))
@@ -87,6 +91,23 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
     return out
 
 
+def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
+    """Each Clock's intervalDecimal, shiftDecimal and priority into its extra (read from the XML: fmpy reads only
+    intervalVariability)."""
+    clocks = {v.vr: v for v in variables.values() if v.kind == "clock"}
+    if not clocks:
+        return
+    with zipfile.ZipFile(path) as zf:
+        root = ET.fromstring(zf.read("modelDescription.xml"))
+    for element in root.iter("Clock"):
+        var = clocks.get(int(element.get("valueReference", -1)))
+        if var is not None:
+            for key, name, kind in (("interval", "intervalDecimal", float), ("shift", "shiftDecimal", float),
+                                    ("priority", "priority", int)):
+                if element.get(name) is not None:
+                    var.extra[key] = kind(element.get(name))
+
+
 def interfaces(md: Any) -> list[str]:
     """The FMI interfaces an FMU offers, by their names in the standard."""
     return [label for label, iface in (("co-simulation", md.coSimulation), ("model exchange", md.modelExchange),
@@ -97,8 +118,8 @@ def interfaces(md: Any) -> list[str]:
 def unsupported_interface(name: str, path: str | Path, md: Any) -> str:
     """The message for an FMU with neither co-simulation nor model exchange."""
     if getattr(md, "scheduledExecution", None) is not None:
-        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; scheduled "
-                "execution is not supported (cosim runs co-simulation and model-exchange FMUs)")
+        return (f"component {name!r}: FMU {str(path)!r} offers FMI 3.0 scheduled execution only; load it with "
+                "interface = \"scheduled-execution\" (or \"auto\")")
     return f"component {name!r}: FMU {str(path)!r} offers neither co-simulation nor model exchange"
 
 
@@ -106,6 +127,8 @@ def capabilities(md: Any, interface: str) -> Capabilities:
     """The capability flags of the FMU's `interface` ("co-simulation" or "model-exchange"), as one object
     that every wrapper (renaming, isolation) passes on whole."""
     is_fmi3 = md.fmiVersion.startswith("3")
+    if interface == "scheduled-execution":   # the master activates partitions: any step, inputs held
+        return Capabilities(can_get_set_state=bool(md.scheduledExecution.canGetAndSetFMUstate))
     if interface == "model-exchange":   # the integrator takes any step; inputs are held or interpolated over it
         return Capabilities(can_get_set_state=bool(md.modelExchange.canGetAndSetFMUstate),
                             can_interpolate_inputs=True)
@@ -119,6 +142,20 @@ def capabilities(md: Any, interface: str) -> Capabilities:
         can_handle_variable_step=bool(getattr(cs, "canHandleVariableCommunicationStepSize", False)),
         fixed_internal_step=float(fixed) if fixed else None,
         might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
+
+
+def provides_directional_derivatives(path: str | Path, md: Any) -> bool:
+    """Whether the model-exchange interface declares directional derivatives: FMI 2.0 providesDirectionalDerivative,
+    FMI 3.0 providesDirectionalDerivatives (read from the XML: fmpy does not keep the 3.0 attribute)."""
+    if not md.fmiVersion.startswith("3"):
+        return bool(getattr(md.modelExchange, "providesDirectionalDerivative", False))
+    if Path(path).is_dir():   # an extracted FMU
+        root = ET.parse(Path(path) / "modelDescription.xml").getroot()
+    else:
+        with zipfile.ZipFile(path) as zf:
+            root = ET.fromstring(zf.read("modelDescription.xml"))
+    me = root.find("ModelExchange")
+    return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
 
 
 def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:

@@ -4,10 +4,10 @@ The master sees an ordinary component: inputs are set at the communication point
 interpolated linearly, with input_approximation = "linear": the slope the master gives is applied at every
 evaluation of the right-hand side), and ``do_step(t, h)`` integrates the FMU's continuous states from t to t + h
 with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by default, BDF or Adams; or a scipy
-OdeSolver). It keeps its order and step size across communication points, so the global error follows the
-tolerance, not the number of communication steps. It starts again (order 1) only where the standard's
-trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative coupling) and a
-change of the FMU's values from outside between steps (set: an [[events]] action).
+OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error
+follows the tolerance, not the number of communication steps. It starts again (order 1) only where the
+standard's trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative
+coupling) and a change of the FMU's values from outside between steps (set: an [[events]] action).
 
 Events, as FMI 2.0 / 3.0 describe them:
 
@@ -40,7 +40,9 @@ from cosim.core.component import Buffer, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.me_inputs import DrivenInputs
-from cosim.fmi.me_solvers import CVODE_METHODS, SCIPY_METHODS, CVodeIntegrator, ModelCalls, ScipyIntegrator
+from cosim.fmi.me_scipy import SCIPY_METHODS, ScipyIntegrator
+from cosim.fmi.me_solvers import CVODE_METHODS, CVodeIntegrator, ModelCalls
+from cosim.fmi.model_description import provides_directional_derivatives
 
 SOLVERS = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + SCIPY_METHODS
 DEFAULT_SOLVER = "CVODE:BDF"
@@ -50,6 +52,10 @@ STEP_CONTROL_RATIO = 1e-2   # under step control, the component's rtol is at mos
 # rtol lets the global error of a run grow to 15-130 rtol (CVODE BDF, x' = -x to 10 s); at rtol / 10 it stays
 # within a few rtol (BDF 1.5-25, Adams and LSODA below 3) and falls in proportion to it.
 LOCAL_TOLERANCE_FRACTION = 0.1
+# The Jacobian of the right-hand side: "auto" the FMU's directional derivatives where it provides them, else
+# difference quotients; "fmu" the FMU's (an error where it provides none); "difference" always difference quotients.
+JACOBIANS = ("auto", "fmu", "difference")
+_TAKES_JACOBIAN = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + ("LSODA", "Radau", "BDF")
 
 
 def solver_name(name: str, component: str) -> str:
@@ -72,7 +78,8 @@ class MEComponent(FMUComponent):
 
     `solver` picks the integrator (solver_name); `rtol` and `atol` are the run's tolerances, the integrator's
     local ones LOCAL_TOLERANCE_FRACTION of them; `max_step` goes to it. Without `rtol` the FMU's
-    DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol.
+    DefaultExperiment tolerance is used, else DEFAULT_RTOL; without `atol`, 1e-3 * rtol. `jacobian` (JACOBIANS)
+    says where the Jacobian of the right-hand side comes from.
     Variable access, readers and writers are those of FMUComponent (the FMI get/set calls are the same).
     """
 
@@ -81,8 +88,14 @@ class MEComponent(FMUComponent):
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
                  rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
-                 event_tolerance: float | None = None) -> None:
+                 event_tolerance: float | None = None, jacobian: str = "auto") -> None:
         self.solver = solver_name(solver, name)
+        if jacobian not in JACOBIANS:
+            raise ConfigError(f"component {name!r}: solver: jacobian {jacobian!r} is not one of {', '.join(JACOBIANS)}"
+                              f"{did_you_mean(str(jacobian), JACOBIANS)}")
+        if jacobian == "fmu" and self.solver not in _TAKES_JACOBIAN:
+            raise ConfigError(f"component {name!r}: solver: jacobian = \"fmu\" needs an implicit solver "
+                              f"({', '.join(_TAKES_JACOBIAN)}); {self.solver} uses no Jacobian")
         if event_tolerance is not None and self.solver.startswith("CVODE"):
             raise ConfigError(f"component {name!r}: solver: event_tolerance applies to the scipy solvers (bisection "
                               f"on their dense output); {self.solver} locates zero crossings itself, to about 100 "
@@ -101,6 +114,21 @@ class MEComponent(FMUComponent):
         self.events = {"time": 0, "state": 0, "step": 0}
         self.event_log: deque[tuple[float, str]] = deque(maxlen=10_000)   # (time, kind) of the latest events
         self._inputs = DrivenInputs(self)   # the inputs the master writes: stop at every communication point
+        self.jacobian = self._jacobian_source(jacobian)
+
+    def _jacobian_source(self, wanted: str) -> str:
+        """"fmu" or "difference": where the Jacobian comes from (scalar states only: the columns are seeded one
+        state value reference at a time)."""
+        provided = provides_directional_derivatives(self.path, self.model_description)
+        scalar = self.nx == len(self.model_description.derivatives)
+        if wanted == "fmu" and not (provided and scalar):
+            why = ("does not declare providesDirectionalDerivative" + ("s" if self.is_fmi3 else "")
+                   if not provided else "has array states")
+            raise ConfigError(f"component {self.name!r}: solver: jacobian = \"fmu\", but FMU {str(self.path)!r} {why}; "
+                              "leave jacobian out (difference quotients)")
+        if wanted == "difference" or self.solver not in _TAKES_JACOBIAN:
+            return "difference"
+        return "fmu" if provided and scalar else "difference"
 
     def _missing_interface(self, md: Any) -> str:
         if md.coSimulation is None:
@@ -118,8 +146,9 @@ class MEComponent(FMUComponent):
     def integration_note(self) -> str:
         """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
-        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}) for the whole run, "
-                "its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
+        jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
+        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
+                "run, its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -146,7 +175,13 @@ class MEComponent(FMUComponent):
         inst = ctypes.cast(self.instance, void).value
         self._completed_call = self.logged(fname, fn)
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
-        self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz, self.status_error)
+        self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz,
+                                self.status_error, self._jacobian_vrs() if self.jacobian == "fmu" else None)
+
+    def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
+        """The value references of the states and of their derivatives, in state order."""
+        derivatives = [d.variable for d in self.model_description.derivatives]
+        return [d.derivative.valueReference for d in derivatives], [d.valueReference for d in derivatives]
 
     def setup(self, start_time: float, stop_time: float | None = None) -> None:
         self._start_time, self._stop_time = start_time, stop_time
@@ -183,7 +218,7 @@ class MEComponent(FMUComponent):
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
                                               event_tolerance=self.event_tolerance, **common)
 
-    def limit_tolerance(self, tolerance: float) -> None:
+    def limit_tolerance(self, tolerance: float) -> bool:
         """Step control at `tolerance`: integrate at least STEP_CONTROL_RATIO times tighter, so the controller's
         estimate sees the coupling error, not the integrator's own."""
         rtol = min(self.rtol, STEP_CONTROL_RATIO * tolerance)
@@ -192,6 +227,7 @@ class MEComponent(FMUComponent):
             self.rtol = rtol
             if self.integrator is not None:
                 self._make_integrator()
+        return True
 
     def stepper(self) -> Any:
         return self.do_step
@@ -210,7 +246,7 @@ class MEComponent(FMUComponent):
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
-        self._real_vrs(names, "input derivatives")
+        self.real_vrs(names, "input derivatives")
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -220,7 +256,7 @@ class MEComponent(FMUComponent):
         for _ in range(1000):
             needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
             if terminate:
-                raise self._terminated(self._t)
+                raise self.termination(self._t)
             if not needed:
                 break
         else:
@@ -248,7 +284,7 @@ class MEComponent(FMUComponent):
         if st > 1:
             raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
-            raise self._terminated(self._t)
+            raise self.termination(self._t)
         return bool(self._enter.value)
 
     def do_step(self, t: float, h: float) -> None:
