@@ -54,6 +54,8 @@ class Experiment:
         if self.algorithm not in ALGORITHMS:
             raise ConfigError(f"{where}algorithm {self.algorithm!r} is not 'gauss-seidel' or 'jacobi'"
                               f"{did_you_mean(self.algorithm, ALGORITHMS)}")
+        if not isinstance(self.event_mode, bool):
+            raise ConfigError(f"{where}event_mode must be true or false, not {self.event_mode!r}")
         if self.input_approximation not in INPUT_APPROXIMATIONS:
             raise ConfigError(f"{where}input_approximation {self.input_approximation!r} is not 'zoh' or 'linear'")
         if self.coupling is not None:

@@ -94,7 +94,7 @@ class EventStep:
         t, end = plan.t0 + k * plan.h, plan.t0 + (k + 1) * plan.h
         self.end = end
         for _ in range(MAX_PIECES):
-            if t >= end - tolerance(end):
+            if t >= end - tolerance(end) or self.failures.terminations:   # a component ended the run: no more pieces
                 return
             upto = min(min((c.component.next_event_time for c in self.members), default=math.inf),
                        self.clocks.next_time())

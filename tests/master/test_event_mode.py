@@ -196,3 +196,11 @@ def test_linear_inputs_are_refused_with_event_mode(fmus, build_test_fmu, tmp_pat
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
     assert "input_approximation = 'linear' (i) would extrapolate over the wrong span: use 'zoh'" in \
         capsys.readouterr().err
+
+
+def test_experiment_event_mode_must_be_a_bool():
+    from cosim.core.errors import ConfigError
+    from cosim.core.experiment import Experiment
+
+    with pytest.raises(ConfigError, match="event_mode must be true or false, not 'yes'"):
+        Experiment(0.0, 1.0, 0.1, event_mode="yes").check()
