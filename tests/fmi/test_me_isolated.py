@@ -103,6 +103,8 @@ def test_step_control_with_isolated_model_exchange(me_only, version):
     summary = next(n for n in notes if n.startswith("step control"))
     assert summary == next(n for n in notes_plain if n.startswith("step control")) and " 0 rejected" not in summary
     assert any("model exchange a: CVODE BDF (rtol 1e-07" in n for n in notes), notes   # 1/100 of the tolerance
+    _, notes = run(pair(True, path, "zoh"), Experiment(stop=0.01, step=1e-3, step_control=control))
+    assert 'model-exchange a, b with held inputs' in next(n for n in notes if n.startswith("step control"))
     last = isolated.iloc[-1]
     assert np.abs(np.array([last["a.y1"], last["b.y1"]]) - feedback_exact(1.0)).max() < 1e-4
 

@@ -527,11 +527,12 @@ class IsolatedMEComponent(IsolatedFMUComponent):
     def integration_note(self) -> str:
         return self._meta.integration_note + "; in its own worker process (isolate = true)"
 
-    def limit_tolerance(self, tolerance: float) -> None:
+    def limit_tolerance(self, tolerance: float) -> bool:
         """Step control: the integrator in the worker runs tighter (and the note here says so)."""
         self._meta.limit_tolerance(tolerance)
         if self._proc is not None:
             self._call("limit_tolerance", tolerance)
+        return True
 
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs, FMI 2.0 and 3.0: the wrapper in the worker interpolates them."""
