@@ -5,7 +5,11 @@ component and variable type, and puts them with the steppers and the connection 
 (plan.py): an ordered list of ops, in the order of the algorithm (`ordered`, the one place where Gauss-Seidel
 and Jacobi differ). The step runs that list: interpreted (step.py, for --debug), compiled into one Python
 function (compiled_step.py), which does no name look-ups, no dict access and no allocation per step, or in the
-native kernel (native/). The algorithm also initialises the system: propagate, feed and refresh.
+native kernel (native/). The algorithm also initialises the system: propagate, feed, exit initialisation and
+refresh (Algorithm.initialize and start).
+
+FixedStepAlgorithm implements the interface an Execution is handed (Algorithm, algorithm_base.py);
+IteratedAlgorithm (coupling.py) and VariableStepAlgorithm (step_control.py) build on it.
 """
 from __future__ import annotations
 
@@ -18,10 +22,10 @@ from cosim.core.errors import ComponentError, ConfigError, CosimError, Simulatio
 from cosim.core.experiment import Experiment
 from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
+from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import compile_step
-from cosim.master.coupling import IteratedStep, iterated_step
 from cosim.master.events import EventStep, clocks_note
-from cosim.master.failures import StepFailures, not_an_item
+from cosim.master.failures import StepFailures, lifecycle, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
 from cosim.master.step import interpreted_step
 
@@ -47,7 +51,7 @@ def ordered(components: Sequence[ComponentPlan], gauss_seidel: bool) -> list[Op]
     return ops
 
 
-class FixedStepAlgorithm:
+class FixedStepAlgorithm(Algorithm):
     """Builds the step plan of a system for a fixed base step: readers, writers, steppers, moves."""
 
     def __init__(self, system: System, experiment: Experiment, observed: Sequence[tuple[str, str]] = ()) -> None:
@@ -56,13 +60,12 @@ class FixedStepAlgorithm:
         self.order, self.cycles = system.stepping_order()
         self.observed = list(observed)
         self.notes: list[str] = []
-        self.step: Callable[[int], None] | None = None
+        self.step: Callable[[int], None] = _not_prepared
         self.slots: dict[tuple[str, str], tuple[Any, int]] = {}
         self.terminations: list[SimulationTerminated] = []   # components that asked to end the run
         self._readers: dict[str, list[Read]] = {}
         self.step_plan: StepPlan | None = None
         self.failures: StepFailures | None = None
-        self.iterated: IteratedStep | None = None   # the step with iterated loops ([experiment.coupling])
         self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
         self.event_rows: Any = None                 # [output] events: the recorder that adds the rows at events
         self._configure_event_mode()
@@ -227,21 +230,15 @@ class FixedStepAlgorithm:
         self.terminations = self.failures.terminations
         if any(c.component.event_mode for c in plan.components):
             self.events = self.step = EventStep(plan, self.failures, self)
+            self.python_only = "event mode"
             return
         if self.event_rows is not None:
             raise ConfigError("[output] events = true records the rows at FMI 3.0 events: it needs event mode "
                               "([experiment] event_mode = true) and an FMU with hasEventMode")
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
-        coupling = self.experiment.coupling
-        if coupling is not None and coupling.iterate:
-            self.iterated = iterated_step(plan, self.failures, self.cycles, coupling, self.notes, debug)
-            if self.iterated is not None:
-                self.step = self.iterated
 
     def finish(self) -> None:
-        """After the run (also a failed one), before the components are freed: release saved states, add notes."""
-        if self.iterated is not None:
-            self.notes += self.iterated.finish()
+        """After the run (also a failed one), before the components are freed: add the event-mode note."""
         if self.events is not None:
             self.notes.append(self.events.note())
 
@@ -286,6 +283,20 @@ class FixedStepAlgorithm:
         self.failures.nonfinite(i)
 
     # initialisation ----------------------------------------------------------------------------------
+    def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
+        """Connected values handed on (to a fixed point on loops), each component's inputs set before it exits
+        initialisation, the initial outputs handed on once more, then the plan and its step."""
+        self.observed += [s for s in observed if s not in self.observed]
+        self.propagate()
+        for name in self.order:
+            self.feed(name)
+            lifecycle(self.system.component(name), "exit_initialization")
+        self.propagate(max_iterations=1)
+        self.prepare(debug=debug)
+
+    def start(self) -> None:
+        self.refresh()
+
     def propagate(self, max_iterations: int = 100, rtol: float = 1e-10) -> None:
         """Push connected values downstream in stepping order; iterate until a fixed point on cycles.
 
@@ -352,3 +363,7 @@ class FixedStepAlgorithm:
                     self._nonfinite(i)
         for m in self.step_plan.linear_moves:
             m.previous[m.dst_index] = m.src[m.src_index] * m.gain + m.offset
+
+
+def _not_prepared(k: int) -> None:
+    raise RuntimeError("the algorithm's step is built by initialize()")
