@@ -64,14 +64,16 @@ class RunResult:
     terminated: tuple[str, float] | None = None   # (component, time) when a component ended the run early
 
 
-def _read_only(name: str) -> property:
-    def get(self: "Execution") -> Any:
-        return getattr(self.options, name)
-
+def _refuse(name: str) -> Any:
+    """The setter of an option's attribute: an error, where a plain attribute would be written and then ignored."""
     def refuse(self: "Execution", value: Any) -> None:
         raise AttributeError(f"Execution.{name} is one of its options: give it as Execution(..., {name}=...) or "
                              f"options=ExecutionOptions({name}=...), or Execution.configure({name}=...) before the run")
-    return property(get, refuse, doc=f"options.{name} (read-only)")
+    return refuse
+
+
+def _read_only(name: str) -> property:
+    return property(lambda self: getattr(self.options, name), _refuse(name), doc=f"options.{name} (read-only)")
 
 
 class Execution:
@@ -139,9 +141,7 @@ class Execution:
         """The native kernel is wanted: the experiment's native and the options' native."""
         return self.experiment.native and self.options.native
 
-    @native.setter
-    def native(self, value: Any) -> None:
-        _read_only("native").fset(self, value)
+    native = native.setter(_refuse("native"))
 
     def configure(self, **changes: Any) -> None:
         """Change how the run runs before it starts (debug, native, progress, reuse, timeout, timeout_since): a
