@@ -23,7 +23,8 @@ from cosim.master.execution import Execution
 # computed by Component from `variables` and `capabilities`, which every wrapper forwards itself: a wrapper keeps
 # these defaults on purpose (the renamed component's `outputs` are its own, scenario-side names)
 DERIVED = {"variable", "inputs", "outputs", "can_get_set_state", "can_interpolate_inputs",
-           "max_output_derivative_order", "fixed_internal_step"}
+           "max_output_derivative_order", "fixed_internal_step",
+           "compiled_variant", "plain_variant"}   # what a Python class declares of itself (cosim.formats.variants)
 PUBLIC = sorted(n for n in dir(Component) if not n.startswith("_"))
 
 
