@@ -286,10 +286,6 @@ def _private_imports(name: str, path: Path, modules: dict[str, Path] = MODULES) 
             for f in found]
 
 
-# Private names still imported across modules, by module, until their owners make them public.
-PRIVATE_IMPORTS_LEFT = ("exo.report",)
-
-
 def test_the_private_import_check_catches_both_forms(tmp_path):
     modules, _ = _tree(tmp_path, {"cosim/__init__.py": "", "cosim/core/__init__.py": "", "cosim/core/a.py": "",
                                   "cosim/core/b.py": "from cosim.core.a import _x, y\nimport cosim.core.a as a\n"
@@ -299,7 +295,7 @@ def test_the_private_import_check_catches_both_forms(tmp_path):
 
 
 def test_no_private_name_is_imported_across_modules():
-    bad = [line for m in MODULES if not m.startswith(PRIVATE_IMPORTS_LEFT) for line in _private_imports(m, MODULES[m])]
+    bad = [line for m in MODULES for line in _private_imports(m, MODULES[m])]
     assert not bad, "private names imported from another module (make them public there):\n" + "\n".join(bad)
 
 

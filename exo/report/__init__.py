@@ -52,12 +52,12 @@ from typing import Any
 
 from cosim.core.errors import ConfigError, did_you_mean
 from exo.report.coupling import coupling_jobs, coupling_section
-from exo.report.figures import _figures, _system_figure, has_figures  # noqa: F401 (_system_figure: tests use it)
-from exo.report.runs import Job, _prebuild, _robustness_cases, _run_all, _scaled
-from exo.report.spec import _Spec
+from exo.report.figures import has_figures, make_figures, system_figure
+from exo.report.runs import Job, prebuild, robustness_cases, run_all, scaled
+from exo.report.spec import ReportSpec
 from exo.report.structure import structure_jobs, structure_section
-from exo.report.tables import _fmt, _md_table, _reduction, _write_csv
-from exo.report.tuning import _judge, _tune, _tuned_section
+from exo.report.tables import fmt, md_table, reduction, write_csv
+from exo.report.tuning import judge, tune, tuned_section
 
 
 def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any = None, resume: bool = False) -> Path:
@@ -69,20 +69,20 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     it uses: resume only when those are unchanged); by default they are cleared first."""
     spec = Path(spec)
     out_dir = Path(out_dir)
-    S = _Spec(spec, quick)
+    S = ReportSpec(spec, quick)
     if not resume and (out_dir / "tuning").is_dir():
         shutil.rmtree(out_dir / "tuning")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir / "runs").mkdir(exist_ok=True)
     ctrls = list(S.controllers)
-    _prebuild(S)
+    prebuild(S)
     studies = {}      # 1. tuning studies, judged on every case
     if any(c.get("tune") for c in S.comparisons):
         case = S.case_by_name[S.tuning["case"]]
-        studies = {ctrl: _tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
+        studies = {ctrl: tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
                    if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
     tuned = {ctrl: r.best for ctrl, r in studies.items()}
-    judged = _judge(S, tuned, out_dir, scheduler) if studies else {}
+    judged = judge(S, tuned, out_dir, scheduler) if studies else {}
     rob_settings = _robustness_settings(S)
     jobs = _comparison_jobs(S, tuned, ctrls) + _robustness_jobs(S, tuned, ctrls, rob_settings)
     if S.structure:
@@ -90,13 +90,13 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
         jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
     jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
     jobs = [_with_outputs(S, job, out_dir) for job in jobs]
-    results = _run_all(jobs, S.errors, S.window, S.workers, S.validity, S.compiled)  # 2. comparisons, robustness
+    results = run_all(jobs, S.errors, S.window, S.workers, S.validity, S.compiled)  # 2. comparisons, robustness
     md: list[str] = [f"# {S.title}", ""]
     if S.notes:
         md += [S.notes, ""]
     md += [f"Runs of {S.stop:g} s; steady-state window {S.window[0]:g} .. {S.window[1]:g} s."
            + (" **Quick mode** (short runs, tiny tuning budget): not for conclusions." if quick else ""), ""]
-    md += _system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)
+    md += system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)
     md += _comparison_sections(S, results, ctrls, studies, judged, out_dir)
     md += structure_section(S, results, out_dir)
     md += coupling_section(S, results, out_dir)
@@ -109,7 +109,7 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     return path
 
 
-def _with_outputs(S: _Spec, job: Job, out_dir: Path) -> Job:
+def _with_outputs(S: ReportSpec, job: Job, out_dir: Path) -> Job:
     """The job writing its CSV (runs/*.csv: every run whose recording the report keeps) and drawing its figures
     where it runs; a robustness run returns its metrics only."""
     if not job.keep:
@@ -131,7 +131,7 @@ def _overrides_for(comp: dict, tuned: dict[str, dict[str, Any]], ctrl: str) -> d
     return dict(comp.get("overrides", {}).get(ctrl, {}))
 
 
-def _comparison_named(S: _Spec, name: str | None) -> dict | None:
+def _comparison_named(S: ReportSpec, name: str | None) -> dict | None:
     """The comparison called `name` (None: no name given), or a clear error."""
     if name is None:
         return None
@@ -141,7 +141,7 @@ def _comparison_named(S: _Spec, name: str | None) -> dict | None:
     raise ConfigError(f"{S.path}: unknown comparison {name!r}{did_you_mean(name, [c['name'] for c in S.comparisons])}")
 
 
-def _comparison_jobs(S: _Spec, tuned: dict, ctrls: list[str]) -> list[Job]:
+def _comparison_jobs(S: ReportSpec, tuned: dict, ctrls: list[str]) -> list[Job]:
     jobs = []
     for comp in S.comparisons:
         stop, window = S.comparison_span(comp)
@@ -151,7 +151,7 @@ def _comparison_jobs(S: _Spec, tuned: dict, ctrls: list[str]) -> list[Job]:
     return jobs
 
 
-def _robustness_settings(S: _Spec) -> list[str]:
+def _robustness_settings(S: ReportSpec) -> list[str]:
     """[robustness] settings: the comparisons whose parameters the robustness runs use, checked."""
     settings = S.robustness.get("settings", [])
     settings = [settings] if isinstance(settings, str) else list(settings)
@@ -162,18 +162,18 @@ def _robustness_settings(S: _Spec) -> list[str]:
     return settings
 
 
-def _robustness_variations(S: _Spec, cname: str) -> list[tuple[int, dict]]:
+def _robustness_variations(S: ReportSpec, cname: str) -> list[tuple[int, dict]]:
     """The (index, variation) pairs that apply to the case `cname`."""
     rob = S.robustness
     return [(vi, var) for vi, var in enumerate(rob.get("variations", []))
             if cname in var.get("cases", rob.get("cases", []))]
 
 
-def _robustness_jobs(S: _Spec, tuned: dict, ctrls: list[str], settings: list[str]) -> list[Job]:
+def _robustness_jobs(S: ReportSpec, tuned: dict, ctrls: list[str], settings: list[str]) -> list[Job]:
     comp_by_name = {c["name"]: c for c in S.comparisons}
     jobs = []
     for sname in settings:
-        for cname in _robustness_cases(S.robustness):
+        for cname in robustness_cases(S.robustness):
             case = S.case_by_name.get(cname)
             if case is None:
                 raise ConfigError(f"{S.path}: [robustness] cases: unknown case {cname!r}")
@@ -182,7 +182,7 @@ def _robustness_jobs(S: _Spec, tuned: dict, ctrls: list[str], settings: list[str
                     if ctrl not in case["scenarios"]:
                         continue
                     ov = _overrides_for(comp_by_name[sname], tuned, ctrl)
-                    ov.update(_scaled(S.scenario(case, ctrl), var.get("scale", {}), S.path))
+                    ov.update(scaled(S.scenario(case, ctrl), var.get("scale", {}), S.path))
                     ov.update(var.get("set", {}))
                     jobs.append(Job(("rob", sname, cname, vi, ctrl), S.scenario(case, ctrl), ov, S.stop))
     return jobs
@@ -193,7 +193,7 @@ def _metrics_of(results: dict, key: tuple, ekey: str) -> tuple[float, float]:
     return o.metrics.get(ekey, (math.nan, math.nan)) if o else (math.nan, math.nan)
 
 
-def _comparison_header(S: _Spec, ctrls: list[str]) -> list[str]:
+def _comparison_header(S: ReportSpec, ctrls: list[str]) -> list[str]:
     label = {c: S.controllers[c].get("label", c) for c in ctrls}
     header = ["comparison", "case", "error"]
     header += [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
@@ -215,7 +215,7 @@ def _mark(cells: list[str], results: dict, keys: dict[str, tuple], ctrls: list[s
     return out
 
 
-def _validity_note(S: _Spec, notes: list[str]) -> list[str]:
+def _validity_note(S: ReportSpec, notes: list[str]) -> list[str]:
     if not S.validity:
         return []
     head = ("Validity (" + ", ".join(f"{s} in [{lo:g}, {hi:g}]" for s, (lo, hi) in S.validity.items())
@@ -224,7 +224,7 @@ def _validity_note(S: _Spec, notes: list[str]) -> list[str]:
         [f"* {n}" for n in dict.fromkeys(notes)] + ([""] if notes else [])
 
 
-def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dict, judged: dict,
+def _comparison_sections(S: ReportSpec, results: dict, ctrls: list[str], studies: dict, judged: dict,
                          out_dir: Path) -> list[str]:
     """One section per comparison: its table (also comparison.csv), failed runs, tuned section and figures."""
     header = _comparison_header(S, ctrls)
@@ -242,28 +242,28 @@ def _comparison_sections(S: _Spec, results: dict, ctrls: list[str], studies: dic
                 per = {c: _metrics_of(results, ("cmp", comp["name"], case["name"], c), ekey) for c in ctrls}
                 vals: list[Any] = [x for c in ctrls for x in per[c]]
                 for c in ctrls[1:]:
-                    vals += [_reduction(per[ctrls[0]][0], per[c][0]), _reduction(per[ctrls[0]][1], per[c][1])]
+                    vals += [reduction(per[ctrls[0]][0], per[c][0]), reduction(per[ctrls[0]][1], per[c][1])]
                 paper = case.get("paper", {}).get(ekey, {})
                 vals += [paper.get(c) for c in ctrls] + [paper.get("reduction")]
                 labels = [case.get("label", case["name"]), S.errors[ekey].get("label", ekey)]
-                cells = [_fmt(v) if not isinstance(v, str) else v for v in vals]
+                cells = [fmt(v) if not isinstance(v, str) else v for v in vals]
                 keys = {c: ("cmp", comp["name"], case["name"], c) for c in ctrls}
                 why = _mark(cells, results, keys, ctrls, notes, labels[0], label)
                 csv_rows.append([comp["name"], *labels, *vals, *why])
                 rows.append(labels + cells)
-        md += [_md_table(header[1:-len(ctrls)], rows), ""] + _validity_note(S, notes)
+        md += [md_table(header[1:-len(ctrls)], rows), ""] + _validity_note(S, notes)
         md += [f"* run {k[2]} / {k[3]} failed: {o.error}" for k, o in results.items()
                if k[0] == "cmp" and k[1] == comp["name"] and o.error]
         if stop > S.stop:
             md += _gain_drift(S, comp, results, ctrls, window)
         if comp.get("tune") and studies:
-            md += _tuned_section(S, studies, judged, ctrls, out_dir)
-        md += _figures(S, comp, results, ctrls)
-    _write_csv(out_dir / "comparison.csv", header, csv_rows)
+            md += tuned_section(S, studies, judged, ctrls, out_dir)
+        md += make_figures(S, comp, results, ctrls)
+    write_csv(out_dir / "comparison.csv", header, csv_rows)
     return md
 
 
-def _gain_drift(S: _Spec, comp: dict, results: dict, ctrls: list[str], window: tuple[float, float]) -> list[str]:
+def _gain_drift(S: ReportSpec, comp: dict, results: dict, ctrls: list[str], window: tuple[float, float]) -> list[str]:
     """Long runs: does an adaptive gain stay bounded? Its largest value over the report's window and over this
     comparison's late window, per case."""
     rows = []
@@ -277,34 +277,34 @@ def _gain_drift(S: _Spec, comp: dict, results: dict, ctrls: list[str], window: t
             late = k[(t >= window[0]) & (t <= window[1])]
             if early.size and late.size:
                 rows.append([case.get("label", case["name"]), S.controllers[c].get("label", c),
-                             _fmt(float(np.max(np.abs(early)))), _fmt(float(np.max(np.abs(late)))),
-                             _fmt(float(np.max(np.abs(late))) / float(np.max(np.abs(early))))])
+                             fmt(float(np.max(np.abs(early)))), fmt(float(np.max(np.abs(late)))),
+                             fmt(float(np.max(np.abs(late))) / float(np.max(np.abs(early))))])
     if not rows:
         return []
     return ["", "Adaptive gain over the run (bounded: the ratio stays near 1 or falls):", "",
-            _md_table(["case", "controller", f"max |gain|, {S.window[0]:g} .. {S.window[1]:g} s",
+            md_table(["case", "controller", f"max |gain|, {S.window[0]:g} .. {S.window[1]:g} s",
                        f"max |gain|, {window[0]:g} .. {window[1]:g} s", "ratio"], rows), ""]
 
 
-def _robustness_section(S: _Spec, results: dict, ctrls: list[str], settings: list[str], out_dir: Path) -> list[str]:
+def _robustness_section(S: ReportSpec, results: dict, ctrls: list[str], settings: list[str], out_dir: Path) -> list[str]:
     """The robustness table (also robustness.csv): each setting, case and variation, the first error."""
     label = {c: S.controllers[c].get("label", c) for c in ctrls}
     header = ["settings", "case", "variation", "error"] + [f"{label[c]} {m}" for c in ctrls for m in ("max", "RMS")]
     header += [f"{label[c]} reduction of RMS %" for c in ctrls[1:]]
     rows, cells, notes = [], [], []
     for sname in settings:
-        for cname in _robustness_cases(S.robustness):
+        for cname in robustness_cases(S.robustness):
             case = S.case_by_name[cname]
             ekey = case.get("errors", list(S.errors))[0]
             for vi, var in _robustness_variations(S, cname):
                 per = {c: _metrics_of(results, ("rob", sname, cname, vi, c), ekey) for c in ctrls}
-                vals = [x for c in ctrls for x in per[c]] + [_reduction(per[ctrls[0]][1], per[c][1]) for c in ctrls[1:]]
+                vals = [x for c in ctrls for x in per[c]] + [reduction(per[ctrls[0]][1], per[c][1]) for c in ctrls[1:]]
                 labels = [sname, case.get("label", cname), var.get("label", str(vi)), S.errors[ekey].get("label", ekey)]
-                shown = [_fmt(v) for v in vals]
+                shown = [fmt(v) for v in vals]
                 keys = {c: ("rob", sname, cname, vi, c) for c in ctrls}
                 why = _mark(shown, results, keys, ctrls, notes, f"{sname}, {labels[1]}, {labels[2]}", label)
                 rows.append(labels + vals + why)
                 cells.append(labels + shown)
-    _write_csv(out_dir / "robustness.csv", header + [f"{label[c]} validity" for c in ctrls], rows)
+    write_csv(out_dir / "robustness.csv", header + [f"{label[c]} validity" for c in ctrls], rows)
     return ["## Robustness: plant off from the model the observer and controller assume", "",
-            _md_table(header, cells), ""] + _validity_note(S, notes)
+            md_table(header, cells), ""] + _validity_note(S, notes)

@@ -16,15 +16,15 @@ from pathlib import Path
 from typing import Any
 
 from exo.report.runs import Job
-from exo.report.spec import _Spec
-from exo.report.tables import _fmt, _md_table, _write_csv
+from exo.report.spec import ReportSpec
+from exo.report.tables import fmt, md_table, write_csv
 
 
-def _divisions(S: _Spec) -> list[int]:
+def _divisions(S: ReportSpec) -> list[int]:
     return [int(n) for n in S.coupling.get("divisions", [1, 10, 100])]
 
 
-def coupling_jobs(S: _Spec, overrides_of: Any) -> list[Job]:
+def coupling_jobs(S: ReportSpec, overrides_of: Any) -> list[Job]:
     """overrides_of(comparison name, controller) -> the parameters of that setting."""
     c = S.coupling
     fast = tuple(c.get("plant", ["plant", "shank"]))
@@ -40,7 +40,7 @@ def coupling_jobs(S: _Spec, overrides_of: Any) -> list[Job]:
     return jobs
 
 
-def coupling_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
+def coupling_section(S: ReportSpec, results: dict, out_dir: Path) -> list[str]:
     if not S.coupling:
         return []
     c, div = S.coupling, _divisions(S)
@@ -60,15 +60,15 @@ def coupling_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
                 row = [sname, case.get("label", cname), S.controllers[ctrl].get("label", ctrl), *rms]
                 row += [100.0 * abs(r - ref) / ref if ref else math.nan for r in rms[:-1]]
                 rows.append(row)
-                shown.append(row[:3] + [_fmt(x) + (" †" if k < len(runs) and runs[k] and runs[k].invalid else "")
+                shown.append(row[:3] + [fmt(x) + (" †" if k < len(runs) and runs[k] and runs[k].invalid else "")
                                         for k, x in enumerate(row[3:])])
                 notes += [f"† {sname}, {row[1]}, {row[2]}, plant at 1/{n} step: {o.invalid}"
                           for n, o in zip(div, runs) if o and o.invalid]
-    _write_csv(out_dir / "coupling.csv", header, rows)
+    write_csv(out_dir / "coupling.csv", header, rows)
     return ["## Coupling error of the plant pair", "",
             f"The plant FMUs (`{'`, `'.join(c.get('plant', ['plant', 'shank']))}`) exchange once per controller "
             "step in every other table (1 ms, the paper's sampling). Here the same runs with them exchanging "
             f"{', '.join(str(n) for n in div[1:])} times per step (the controller, sensor and reference still at "
             f"1 kHz); the last is the reference. Coupling error = |RMS - reference RMS| / reference RMS of the "
             "case's first error.", "",
-            _md_table(header, shown), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])
+            md_table(header, shown), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])

@@ -8,7 +8,7 @@ import numpy as np
 
 from cosim.formats.diagram import scenario_picture
 from cosim.studies.plots import scenario_units
-from exo.report.spec import _Spec
+from exo.report.spec import ReportSpec
 
 
 def has_figures(comp: dict, case: dict) -> bool:
@@ -16,14 +16,14 @@ def has_figures(comp: dict, case: dict) -> bool:
     return comp.get("figures", True) is not False and bool(case.get("figures", False))
 
 
-def _figures(S: _Spec, comp: dict, results: dict, ctrls: list[str]) -> list[str]:
+def make_figures(S: ReportSpec, comp: dict, results: dict, ctrls: list[str]) -> list[str]:
     """The comparison's figure lines, per case and controller, from the runs that drew them (case_figures)."""
     md = [line for case in S.comparison_cases(comp) if has_figures(comp, case) for ctrl in ctrls
           for line in getattr(results.get(("cmp", comp["name"], case["name"], ctrl)), "figures", [])]
     return md + [""] if md else []
 
 
-def case_figures(S: _Spec, comp: dict, case: dict, ctrl: str, out_dir: Path, df) -> list[str]:
+def case_figures(S: ReportSpec, comp: dict, case: dict, ctrl: str, out_dir: Path, df) -> list[str]:
     """Figs 5/6 layout of one run: overall, zoom, error, control; plus the adaptive gain. Drawn where the run ran
     (a worker process), so that the figures are drawn in parallel; returns the report's lines for them."""
     import matplotlib
@@ -62,7 +62,7 @@ def case_figures(S: _Spec, comp: dict, case: dict, ctrl: str, out_dir: Path, df)
     return [f"![{lab}, {case['name']}]({name})", *_gain_figure(S, comp, case, ctrl, df, t, lab, out_dir)]
 
 
-def _force_axes(S: _Spec, case: dict, ax, t, df, ref: str, act: str, fu: str) -> None:
+def _force_axes(S: ReportSpec, case: dict, ax, t, df, ref: str, act: str, fu: str) -> None:
     """Panels a) and b): desired and actual force, overall and zoomed (the zoom marked in a)."""
     ax[0].plot(t, df[ref], "k--", lw=1, label="desired")
     ax[0].plot(t, df[act], "b", lw=0.8, label="actual")
@@ -79,7 +79,7 @@ def _force_axes(S: _Spec, case: dict, ax, t, df, ref: str, act: str, fu: str) ->
     ax[0].axvspan(z0, z1, color="0.85")
 
 
-def _error_axes(S: _Spec, case: dict, ctrl: str, a, t, df, keys: list[str], fu: str,
+def _error_axes(S: ReportSpec, case: dict, ctrl: str, a, t, df, keys: list[str], fu: str,
                 window: tuple[float, float]) -> None:
     """An error panel: the errors `keys` (the first drawn on top), the y range set by their steady state, and the
     paper's band (+/- its steady-state amplitude for this controller) when the panel shows one error."""
@@ -100,7 +100,7 @@ def _error_axes(S: _Spec, case: dict, ctrl: str, a, t, df, keys: list[str], fu: 
     a.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=3, fontsize=8, frameon=False)
 
 
-def _gain_figure(S: _Spec, comp: dict, case: dict, ctrl: str, df, t, lab: str, out_dir: Path) -> list[str]:
+def _gain_figure(S: ReportSpec, comp: dict, case: dict, ctrl: str, df, t, lab: str, out_dir: Path) -> list[str]:
     """The adaptive gain over time, for a controller whose spec names a `gain` signal."""
     import matplotlib.pyplot as plt
 
@@ -123,7 +123,7 @@ def _gain_figure(S: _Spec, comp: dict, case: dict, ctrl: str, df, t, lab: str, o
     return md
 
 
-def _system_figure(scenario: Path, out_dir: Path) -> list[str]:
+def system_figure(scenario: Path, out_dir: Path) -> list[str]:
     """The loop's picture (cosim graph) for the report's first scenario."""
     target = scenario_picture(scenario, out_dir / "system.png")
     return ["## The loop", "", f"![The loop of {scenario.name}: boxes numbered in stepping order, the loop in colour]"

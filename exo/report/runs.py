@@ -13,7 +13,7 @@ from cosim.formats.load import load_scenario
 from cosim.master.simulation import run_scenario
 from cosim.studies.metrics import peak_abs, rms
 from exo.report.figures import case_figures
-from exo.report.spec import _Spec
+from exo.report.spec import ReportSpec
 
 
 @dataclass
@@ -105,7 +105,7 @@ def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:
                                output=dataclasses.replace(sc.output, every=sc.output.every * n))
 
 
-def _run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int,
+def run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int,
              ranges: dict | None = None, compiled: bool | None = None) -> dict[tuple, Outcome]:
     """Every job's outcome; `compiled` (the spec's compiled_components) for the jobs that do not choose."""
     args = [(j if j.compiled is not None or compiled is None else dataclasses.replace(j, compiled=compiled),
@@ -116,14 +116,14 @@ def _run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers
         return {o.key: o for o in pool.map(_execute, args, chunksize=max(1, len(args) // (8 * workers)))}
 
 
-def _robustness_cases(rob: dict) -> list[str]:
+def robustness_cases(rob: dict) -> list[str]:
     """The robustness table's cases and those of its variations (a variation's own ``cases`` replace the table's,
     e.g. friction variations only on the cases with friction), in order of appearance."""
     own = (c for v in rob.get("variations", []) for c in v.get("cases", []))
     return list(dict.fromkeys([*rob.get("cases", []), *own]))
 
 
-def _prebuild(S: _Spec) -> None:
+def prebuild(S: ReportSpec) -> None:
     """Load (and so build) every scenario once in this process, so that workers find the built FMUs and the
     compiled components' machine code cached."""
     for case in S.cases:
@@ -134,7 +134,7 @@ def _prebuild(S: _Spec) -> None:
                     comp.resolve_fmu()
 
 
-def _scaled(scenario: Path, scale: dict[str, float], spec: Path) -> dict[str, float]:
+def scaled(scenario: Path, scale: dict[str, float], spec: Path) -> dict[str, float]:
     """{"comp.var": factor} -> {"comp.var": factor * value the scenario gives}."""
     if not scale:
         return {}

@@ -9,7 +9,7 @@ from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.tomlfile import read_toml
 
 
-class _Spec:
+class ReportSpec:
     """The spec file, checked, with paths resolved and the quick settings applied."""
 
     def __init__(self, path: Path, quick: bool) -> None:

@@ -22,11 +22,11 @@ from components.hydraulics import HYDRAULIC_PARAMETERS, coefficients
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.formats.load import load_scenario
 from exo.report.runs import Job
-from exo.report.spec import _Spec
-from exo.report.tables import _fmt, _md_table, _write_csv
+from exo.report.spec import ReportSpec
+from exo.report.tables import fmt, md_table, write_csv
 
 
-def _cases(S: _Spec) -> list[dict]:
+def _cases(S: ReportSpec) -> list[dict]:
     """The structure's cases, checked (one table each)."""
     st = S.structure
     where = f"{S.path}: [structure]"
@@ -49,7 +49,7 @@ def _cases(S: _Spec) -> list[dict]:
     return out
 
 
-def structure_jobs(S: _Spec, base: dict[str, Any]) -> list[Job]:
+def structure_jobs(S: ReportSpec, base: dict[str, Any]) -> list[Job]:
     """Runs at every value of the parameter, without and with the bias; `base`: the settings' overrides."""
     if not S.structure:
         return []
@@ -75,7 +75,7 @@ def _mean_error(frame, err: dict, window: tuple[float, float]) -> float:
     return float(np.mean((frame[err["signal"]] - frame[err["minus"]]).to_numpy()[m]))
 
 
-def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
+def structure_section(S: ReportSpec, results: dict, out_dir: Path) -> list[str]:
     """The tables (also structure.csv) and the words that say what c = n3 does."""
     if not S.structure:
         return []
@@ -87,12 +87,12 @@ def structure_section(S: _Spec, results: dict, out_dir: Path) -> list[str]:
         csv_rows += [[case["name"], *r] for r in rows]
     par = S.structure.get("parameter", "controller.c")
     (bias_name, bias), = S.structure["bias"].items()
-    _write_csv(out_dir / "structure.csv", ["case", par, f"{par} / n3", "max", "RMS", f"max, bias {bias:g}",
+    write_csv(out_dir / "structure.csv", ["case", par, f"{par} / n3", "max", "RMS", f"max, bias {bias:g}",
                                            f"RMS, bias {bias:g}", "bias pass-through"], csv_rows)
     return md
 
 
-def _case_table(S: _Spec, case: dict, results: dict) -> tuple[list[list[float]], list[str]]:
+def _case_table(S: ReportSpec, case: dict, results: dict) -> tuple[list[list[float]], list[str]]:
     st = S.structure
     ekey = case.get("errors", list(S.errors))[0]
     err = S.errors[ekey]
@@ -121,6 +121,6 @@ def _case_table(S: _Spec, case: dict, results: dict) -> tuple[list[list[float]],
             f"without and with a constant bias of {bias:g} on `{bias_name}`. Bias pass-through = the shift of "
             f"the mean true error over -{bias:g}: 1 = the loop follows its sensor (full force feedback), "
             "0 = the sensor is ignored; far outside 0 .. 1, the loop ran away (a failed run shows 'diverged').", "",
-            _md_table(header, [[_fmt(r[0], 5), _fmt(r[1], 3), _fmt(r[2]) + (" †" if mk[0] else ""), _fmt(r[3]),
-                               _fmt(r[4]) + (" †" if mk[1] else "")] + [_fmt(x) for x in r[5:]]
+            md_table(header, [[fmt(r[0], 5), fmt(r[1], 3), fmt(r[2]) + (" †" if mk[0] else ""), fmt(r[3]),
+                               fmt(r[4]) + (" †" if mk[1] else "")] + [fmt(x) for x in r[5:]]
                               for r, mk in zip(rows, marks)]), ""] + [f"* {n}" for n in notes] + ([""] if notes else [])

@@ -8,10 +8,10 @@ from typing import Any
 
 import numpy as np
 
-from exo.report.spec import _Spec
+from exo.report.spec import ReportSpec
 
 
-def _fmt(x: float | None, digits: int = 3) -> str:
+def fmt(x: float | None, digits: int = 3) -> str:
     if x is None or (isinstance(x, float) and math.isnan(x)):
         return ""
     if isinstance(x, float) and math.isinf(x):
@@ -19,26 +19,26 @@ def _fmt(x: float | None, digits: int = 3) -> str:
     return f"{x:.{digits}g}"
 
 
-def _reduction(base: float, other: float) -> float:
+def reduction(base: float, other: float) -> float:
     if not (math.isfinite(base) and math.isfinite(other)) or base == 0.0:
         return math.nan
     return 100.0 * (1.0 - other / base)
 
 
-def _md_table(header: list[str], rows: list[list[str]]) -> str:
+def md_table(header: list[str], rows: list[list[str]]) -> str:
     lines = ["| " + " | ".join(header) + " |", "|" + "|".join("---" for _ in header) + "|"]
     lines += ["| " + " | ".join(r) + " |" for r in rows]
     return "\n".join(lines)
 
 
-def _write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
+def write_csv(path: Path, header: list[str], rows: list[list[Any]]) -> None:
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(header)
         w.writerows(rows)
 
 
-def _spread(values: Any) -> tuple[float, float, float, float, int]:
+def spread(values: Any) -> tuple[float, float, float, float, int]:
     """(mean, std, min, max, n) of the finite values."""
     v = np.asarray(values, dtype=float)
     v = v[np.isfinite(v)]
@@ -47,16 +47,16 @@ def _spread(values: Any) -> tuple[float, float, float, float, int]:
     return (float(v.mean()), float(v.std()), float(v.min()), float(v.max()), int(v.size))
 
 
-def _pm(mean: float, std: float, n: int) -> str:
-    return _fmt(mean) if n <= 1 else f"{_fmt(mean)} ± {_fmt(std, 2)}"
+def pm(mean: float, std: float, n: int) -> str:
+    return fmt(mean) if n <= 1 else f"{fmt(mean)} ± {fmt(std, 2)}"
 
 
-def _error_expr(S: _Spec, ekey: str) -> str:
+def error_expr(S: ReportSpec, ekey: str) -> str:
     e = S.errors[ekey]
     return f"col({e['signal']!r}) - col({e['minus']!r})"
 
 
-def _effort_metrics(S: _Spec) -> dict[str, str]:
+def effort_metrics(S: ReportSpec) -> dict[str, str]:
     """Effort and chattering of the control signal (times control_scale): RMS, peak, total variation per second."""
     u, k = f"col({S.signals.get('control', 'controller.u')!r})", float(S.signals.get("control_scale", 1.0))
     return {"u_rms": f"{k!r} * rms({u})", "u_peak": f"{k!r} * max(abs({u}))",

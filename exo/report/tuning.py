@@ -10,19 +10,19 @@ from cosim.core.errors import ConfigError, did_you_mean
 from cosim.formats.load import load_scenario
 from cosim.studies.optimization import Study, Variant, optimize, variables_from_table
 from cosim.studies.sweep import Sweep, run_sweep
-from exo.report.runs import _scaled, invalidity
-from exo.report.spec import _Spec
-from exo.report.tables import _effort_metrics, _error_expr, _fmt, _md_table, _pm, _reduction, _spread, _write_csv
+from exo.report.runs import scaled, invalidity
+from exo.report.spec import ReportSpec
+from exo.report.tables import effort_metrics, error_expr, fmt, md_table, pm, reduction, spread, write_csv
 
 
-def _run_metrics(S: _Spec, case: dict) -> dict[str, str]:
+def _run_metrics(S: ReportSpec, case: dict) -> dict[str, str]:
     """The tuning metrics of a case's run: e_rms, e_max of its first error, and the control effort."""
     ekey = case.get("errors", list(S.errors))[0]
-    return {"e_rms": f"rms({_error_expr(S, ekey)})", "e_max": f"max(abs({_error_expr(S, ekey)}))",
-            **_effort_metrics(S)}
+    return {"e_rms": f"rms({error_expr(S, ekey)})", "e_max": f"max(abs({error_expr(S, ekey)}))",
+            **effort_metrics(S)}
 
 
-def _variants(S: _Spec, ctrl: str, given: dict[str, Any]) -> list[Variant]:
+def _variants(S: ReportSpec, ctrl: str, given: dict[str, Any]) -> list[Variant]:
     """[[tuning.cases]]: the cases a robust study judges every point on (none: the tuning case alone).
 
     Each: ``label``, ``case`` (a report case), ``set`` (parameters given), ``scale`` (factors on the scenario's
@@ -40,7 +40,7 @@ def _variants(S: _Spec, ctrl: str, given: dict[str, Any]) -> list[Variant]:
         if ctrl not in case["scenarios"]:
             continue
         scen = S.scenario(case, ctrl)
-        fixed = {**_scaled(scen, v.get("scale", {}), S.path), **v.get("set", {})}
+        fixed = {**scaled(scen, v.get("scale", {}), S.path), **v.get("set", {})}
         seeds = v.get("seeds", False)
         seeds = list(t.get("seeds", [])) if seeds is True else list(seeds or [])
         if seeds and "seed_parameter" not in t:
@@ -52,7 +52,7 @@ def _variants(S: _Spec, ctrl: str, given: dict[str, Any]) -> list[Variant]:
     return out
 
 
-def _tune(S: _Spec, ctrl: str, out_dir: Path, scheduler: Any = None):
+def tune(S: ReportSpec, ctrl: str, out_dir: Path, scheduler: Any = None):
     """One controller's study on the tuning case or, with [[tuning.cases]], on several at once (their worst case
     or mean, `combine`), resumable from out_dir/tuning/<ctrl>."""
     t = S.tuning
@@ -72,7 +72,7 @@ def _tune(S: _Spec, ctrl: str, out_dir: Path, scheduler: Any = None):
     return optimize(study, out_dir=out_dir / "tuning" / ctrl, workers=S.workers, scheduler=scheduler)
 
 
-def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
+def judge(S: ReportSpec, tuned: dict[str, dict[str, Any]], out_dir: Path,
            scheduler: Any = None) -> dict[tuple[str, str], Any]:
     """Every case run with each controller's tuned parameters (over the seeds on noisy cases): summaries."""
     t = S.tuning
@@ -81,8 +81,8 @@ def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
         errs = case.get("errors", list(S.errors))
         metrics = {}
         for e in errs:
-            metrics.update({f"{e}_rms": f"rms({_error_expr(S, e)})", f"{e}_max": f"max(abs({_error_expr(S, e)}))"})
-        metrics.update(_effort_metrics(S))
+            metrics.update({f"{e}_rms": f"rms({error_expr(S, e)})", f"{e}_max": f"max(abs({error_expr(S, e)}))"})
+        metrics.update(effort_metrics(S))
         grid = {t["seed_parameter"]: list(t["seeds"])} if case["name"] in t.get("noisy", []) else {}
         for ctrl, best in tuned.items():
             if ctrl not in case["scenarios"]:
@@ -98,7 +98,7 @@ def _judge(S: _Spec, tuned: dict[str, dict[str, Any]], out_dir: Path,
     return out
 
 
-def _judged_invalidity(S: _Spec, ok) -> str:
+def _judged_invalidity(S: ReportSpec, ok) -> str:
     """What left its [validity] range in any of a judged sweep's runs (their min/max metrics), "" when nothing."""
     extremes = {}
     for k, sig in enumerate(S.validity):
@@ -107,7 +107,7 @@ def _judged_invalidity(S: _Spec, ok) -> str:
     return invalidity(extremes, S.validity)
 
 
-def _command(S: _Spec, scenario: Path, params: dict[str, Any]) -> str:
+def _command(S: ReportSpec, scenario: Path, params: dict[str, Any]) -> str:
     """The `cosim run` line that reproduces a tuned run (exact values: shortest round-trip repr)."""
     try:
         shown = os.path.relpath(scenario)
@@ -118,7 +118,7 @@ def _command(S: _Spec, scenario: Path, params: dict[str, Any]) -> str:
     return f"cosim run {shown} --stop-time {S.stop!r} {variant} {sets} -o results/tuned.csv"
 
 
-def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_dir: Path) -> list[str]:
+def tuned_section(S: ReportSpec, studies: dict, judged: dict, ctrls: list[str], out_dir: Path) -> list[str]:
     """Tables (error, effort, chattering per case and controller; tuned parameters and commands) and the
     convergence figure of the tuned comparison; writes tuned.csv."""
     t = S.tuning
@@ -147,34 +147,34 @@ def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_
                 if summary is None:
                     continue
                 ok = summary[summary["status"] == "ok"]
-                stats = {m: _spread(ok[m]) for m in (f"{ekey}_rms", f"{ekey}_max", "u_rms", "u_peak", "u_tv")}
+                stats = {m: spread(ok[m]) for m in (f"{ekey}_rms", f"{ekey}_max", "u_rms", "u_peak", "u_tv")}
                 rms = stats[f"{ekey}_rms"]
                 if ctrl == ctrls[0]:
                     base_rms = rms[0]
-                red = _reduction(base_rms, rms[0]) if base_rms is not None and ctrl != ctrls[0] else math.nan
+                red = reduction(base_rms, rms[0]) if base_rms is not None and ctrl != ctrls[0] else math.nan
                 failed = len(summary) - len(ok)
                 why = _judged_invalidity(S, ok)
                 if why:
                     notes.append(f"† {case.get('label', case['name'])}, {lab[ctrl]}: {why}")
                 rows.append([case.get("label", case["name"]) + (" (tuning case)" if case["name"] == t["case"] else ""),
                              S.errors[ekey].get("label", ekey), lab[ctrl]]
-                            + [_pm(st[0], st[1], st[4]) + (" †" if why and k == 0 else "")
-                               for k, st in enumerate(stats.values())] + [_fmt(red, 2)]
+                            + [pm(st[0], st[1], st[4]) + (" †" if why and k == 0 else "")
+                               for k, st in enumerate(stats.values())] + [fmt(red, 2)]
                             + ([f"{failed} runs failed"] if failed else []))
                 csv_rows.append([case["name"], ekey, ctrl, rms[4], *[x for st in stats.values() for x in st[:4]],
                                  red])
-    md += [_md_table(header, rows), ""] + [f"* {n}" for n in dict.fromkeys(notes)] + ([""] if notes else [])
-    _write_csv(out_dir / "tuned.csv", ["case", "error", "controller", "runs"]
+    md += [md_table(header, rows), ""] + [f"* {n}" for n in dict.fromkeys(notes)] + ([""] if notes else [])
+    write_csv(out_dir / "tuned.csv", ["case", "error", "controller", "runs"]
                + [f"{m}_{s}" for m in ("rms", "max", "u_rms", "u_peak", "u_tv") for s in ("mean", "std", "min", "max")]
                + ["rms_reduction_pct"], csv_rows)
     md += ["Tuned parameters (bounds in the spec; `cosim run` lines below reproduce the tuning-case runs):", ""]
     names = []
     for r in studies.values():
         names += [v.name for v in r.study.variables if v.name not in names]
-    prow = [[name] + [next((f"{_fmt(float(r.best[name]), 4)} (in {v.low:g} .. {v.high:g})"
+    prow = [[name] + [next((f"{fmt(float(r.best[name]), 4)} (in {v.low:g} .. {v.high:g})"
                             for v in r.study.variables if v.name == name), "") for r in studies.values()]
             for name in names]
-    md += [_md_table(["parameter"] + [lab[c] for c in studies], prow), ""]
+    md += [md_table(["parameter"] + [lab[c] for c in studies], prow), ""]
     md += ["Objective of the best point: " + ", ".join(
         f"{lab[c]} {r.value:.4g} (" + ", ".join(f"{k} {v:.4g}" for k, v in r.metrics.items()) + ")"
         for c, r in studies.items()), ""]
@@ -185,7 +185,7 @@ def _tuned_section(S: _Spec, studies: dict, judged: dict, ctrls: list[str], out_
     return md
 
 
-def _convergence_figure(S: _Spec, studies: dict, lab: dict[str, str], out_dir: Path) -> None:
+def _convergence_figure(S: ReportSpec, studies: dict, lab: dict[str, str], out_dir: Path) -> None:
     """fig_tuning_convergence.png: the best objective so far against evaluations, per controller."""
     t = S.tuning
     import matplotlib

@@ -136,15 +136,15 @@ def test_the_report_runs_the_compiled_components_which_agree_with_the_plain_ones
     size) run both ways gives every recorded signal byte for byte (the compiled components' own tolerance,
     docs/model.md, is 0) and so the same error metrics."""
     from cosim.formats.load import load_scenario
-    from exo.report.runs import Job, _run_all
-    from exo.report.spec import _Spec
+    from exo.report.runs import Job, run_all
+    from exo.report.spec import ReportSpec
 
-    S = _Spec(SCEN / "paper_report.toml", quick=True)
+    S = ReportSpec(SCEN / "paper_report.toml", quick=True)
     assert S.compiled is True
     case = S.case_by_name["rig_10hz"]            # friction, noise, 16-bit A/D, the RBF-SMC
     job = Job(("cmp", "operating_point", "rig_10hz", "rbf"), S.scenario(case, "rbf"),
               {"controller.c": 2000.0, "controller.bias": 5.0e6}, 1.0, window=(0.5, 1.0))
-    runs = {c: _run_all([job], S.errors, S.window, 1, S.validity, compiled=c)[job.key] for c in (True, False)}
+    runs = {c: run_all([job], S.errors, S.window, 1, S.validity, compiled=c)[job.key] for c in (True, False)}
     for c in (True, False):
         classes = {n: s.cls for n, s in load_scenario(job.scenario, compiled=c).components.items() if s.cls}
         assert (".compiled." in classes["controller"]) is c and (".compiled." in classes["observer"]) is c

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from exo.report import _system_figure
+from exo.report.figures import system_figure
 from cosim.formats.load import load_scenario
 from cosim.formats.diagram import describe, scenario_picture, to_dot
 
@@ -130,7 +130,7 @@ def test_the_exoskeleton_loop_and_the_report_picture(tmp_path: Path) -> None:
             comp.free()
     assert pic.order[0] == "reference" and pic.loops == [["sensor", "observer", "controller", "shank", "plant"]]
     assert dot.count('" -> "') == len(system.connections) == 17
-    md = _system_figure(path, tmp_path)
+    md = system_figure(path, tmp_path)
     assert (tmp_path / "system.png").stat().st_size > 5000 and "![" in md[2] and "(system.png)" in md[2]
 
 
