@@ -2,11 +2,11 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import dataclasses
 import math
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 from cosim.cli.options import (EXIT_TIMEOUT, add_compiled, add_set, expect_kind, not_an_input, output_file,
@@ -114,10 +114,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     size = _projected_size(sc, execution)
     if size:
         print(f"note: {size}", file=sys.stderr)
-    calls = csv.with_suffix(".fmi.log") if args.log_fmi_calls or sc.output.fmi_log else None
+    calls = sc.fmi_log_path(csv) if args.log_fmi_calls or sc.output.fmi_log else None
     try:
-        with call_log.recording(calls) if calls is not None else contextlib.nullcontext():
-            result = execution.execute()
+        result = execution.execute()
         ok = True
     except KeyboardInterrupt as exc:      # Ctrl-C, SIGTERM, SIGHUP, --timeout: the rows so far are kept
         interrupted = True
@@ -161,8 +160,9 @@ def _prepare(args: argparse.Namespace, since: float | None):
             raise ConfigError(f"--real-time {factor!r}: give a positive factor (1 = real time, 2 = twice as fast)")
         sc.experiment = dataclasses.replace(sc.experiment, real_time=factor)
     # --debug: the interpreted step, the same plan with readable tracebacks
+    calls = partial(call_log.recording, sc.fmi_log_path(csv)) if args.log_fmi_calls else None
     options = ExecutionOptions(debug=args.debug, native=not args.no_native, timeout=args.timeout,
-                               timeout_since=since)
+                               timeout_since=since, context=calls)
     return sc, csv, sc.execution(csv=csv, progress=progress(args.quiet), keep=False, options=options)
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field, replace
+from functools import partial
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -16,6 +17,7 @@ from cosim.core.experiment import Experiment
 from cosim.core.loading import load_object
 from cosim.core.system import System
 from cosim.core.variables import BadValue, convert
+from cosim.fmi import call_log
 from cosim.fmi.resolvers import resolve_fmu
 from cosim.master.manipulators import Event
 
@@ -187,6 +189,11 @@ class Scenario:
         """Where `cosim run` writes without -o: [output] csv, else results/<name>.csv next to the scenario file."""
         return self.output.csv or self.path.parent / "results" / f"{self.path.stem}.csv"
 
+    def fmi_log_path(self, csv: Path | None) -> Path:
+        """Where [output] fmi_log writes the FMI calls: beside the run's CSV (beside csv_path() for a run that
+        writes none)."""
+        return Path(csv if csv is not None else self.csv_path()).with_suffix(".fmi.log")
+
     def build(self) -> System:
         """Construct every component and check every connection."""
         system = System(order=list(self.order))
@@ -240,6 +247,8 @@ class Scenario:
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
         options = replace(options or ExecutionOptions(), record=self.output.variables, csv=target,
                           every=self.output.every, precision=self.output.precision, progress=progress, keep=keep)
+        if self.output.fmi_log and options.context is None:
+            options = replace(options, context=partial(call_log.recording, self.fmi_log_path(target)))
         try:
             execution = Execution(system, self.experiment, events=self.events, options=options)
             execution.algorithm.notes[:0] = self.notes

@@ -15,7 +15,7 @@ import sys
 import threading
 import time as _time
 from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -135,6 +135,7 @@ class Execution:
         self._failed_step: int | None = None    # the base step a failure happened in
         self._initialized = False
         self._unhook: Any = _nothing_at_all
+        self._context = ExitStack()
 
     @property
     def native(self) -> bool:
@@ -191,6 +192,8 @@ class Execution:
     def initialize(self) -> None:
         """Instantiate, set up and initialise every component, build the step, start manipulators and observers."""
         self._initialized = True
+        if self.options.context is not None:
+            self._context.enter_context(self.options.context())
         self._unhook = interrupts.on_emergency(self._rescue)
         with interrupts.handled():
             self._initialize()
@@ -264,6 +267,7 @@ class Execution:
             for comp in reversed(self._instantiated):
                 comp.free()
             self._instantiated = []
+            self._context.close()
             self.result.wall_time = _time.perf_counter() - self._wall0
             self.result.rows = self.recorder.rows_written
             self.result.notes = list(self.algorithm.notes)

@@ -1,7 +1,8 @@
 """The options of an Execution: how a run runs and records, as one immutable object."""
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,8 @@ class ExecutionOptions:
         False: the compiled Python step.
     timeout: wall-clock limit of execute(), s (RunTimeout past it); None: no limit.
     timeout_since: the perf_counter() time the limit counts from (None: from initialize()).
+    context: a context entered before the components are instantiated and left after they are freed (the FMI call
+        log of [output] fmi_log: Scenario.execution gives cosim.fmi.call_log.recording); None: none.
     """
 
     record: Sequence[str] | None = None
@@ -41,6 +44,7 @@ class ExecutionOptions:
     native: bool = True
     timeout: float | None = None
     timeout_since: float | None = None
+    context: Callable[[], AbstractContextManager[Any]] | None = None
 
 
 _DEFAULTS = ExecutionOptions()

@@ -115,6 +115,22 @@ def test_fmi_log_in_the_scenario_is_validated_and_turns_the_log_on(build_test_fm
     assert any(line.startswith("fmi2DoStep(c=lag") for line in _log(tmp_path / "on.fmi.log"))
 
 
+def test_fmi_log_in_the_scenario_holds_for_python_runs_too(build_test_fmu, tmp_path):
+    """run_scenario and Simulation act on [output] fmi_log as `cosim run` does (it is not ignored from Python):
+    the same lines beside the CSV, and beside [output] csv for a run that writes no file."""
+    from cosim import Simulation, load_scenario, run_scenario
+
+    scenario = _scenario(tmp_path, build_test_fmu("first_order_lag"), build_test_fmu("gain"),
+                         f'[output]\nfmi_log = true\ncsv = "{tmp_path / "file.csv"}"\n')
+    assert main(["run", str(scenario), "-o", str(tmp_path / "cli.csv"), "--quiet"]) == 0
+    run_scenario(load_scenario(scenario), csv=tmp_path / "python.csv")
+    assert _log(tmp_path / "python.fmi.log") == _log(tmp_path / "cli.fmi.log")
+    with Simulation(load_scenario(scenario)) as sim:
+        sim.run()
+    assert _log(tmp_path / "file.fmi.log") == _log(tmp_path / "cli.fmi.log")
+    assert not (tmp_path / "file.csv").exists()
+
+
 def test_an_isolated_fmu_is_refused_rather_than_left_out_of_the_log(build_test_fmu, tmp_path, capsys):
     scenario = _scenario(tmp_path, build_test_fmu("first_order_lag"), build_test_fmu("gain"))
     assert main(["run", str(scenario), "-o", str(tmp_path / "iso.csv"), "--log-fmi-calls", "--isolate-all"]) != 0
