@@ -78,6 +78,12 @@ class PythonComponent(Component):
         except Exception:       # state that does not copy: a sweep builds the component afresh for every run
             self._reset_point = None
 
+    def free(self) -> None:
+        """Give the reset point back (a subclass's get_state may hand out states it counts or owns)."""
+        point, self._reset_point = self._reset_point, None
+        if point is not None:
+            self.free_state(point)
+
     @property
     def can_reset(self) -> bool:
         return self._reset_point is not None

@@ -113,7 +113,8 @@ def test_a_zip_bomb_is_refused_before_anything_is_extracted(command, build_test_
     monkeypatch.setenv("COSIM_ARCHIVE_MAX_RATIO", "2000")          # the documented setting lets it through ...
     monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "8MiB")          # ... unless the total is over its own limit
     code, err = cosim(capsys, *argv)
-    assert code == 2 and "COSIM_ARCHIVE_MAX_TOTAL = 8,388,608" in err and "unpacks to 16,8" in err, err
+    total = sum(info.file_size for info in zipfile.ZipFile(fmu).infolist())     # 16 MiB and the FMU's own files
+    assert code == 2 and "COSIM_ARCHIVE_MAX_TOTAL = 8,388,608" in err and f"unpacks to {total:,} bytes" in err, err
     monkeypatch.setenv("COSIM_ARCHIVE_MAX_TOTAL", "1GiB")
     code, err = cosim(capsys, *argv)
     assert code == 0, err

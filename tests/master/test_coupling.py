@@ -411,7 +411,8 @@ def test_every_saved_state_is_freed_at_the_end(fail: bool) -> None:
             ex.run()
     else:
         ex.run()
-    assert len(CountingAffine.taken) == (1 if fail else round(STOP / STEP))
+    # one state per macro step (the failing run fails in its first), and the reset point taken at instantiation
+    assert len(CountingAffine.taken) == 1 + (1 if fail else round(STOP / STEP))
     assert sorted(CountingAffine.taken) == sorted(CountingAffine.freed)
 
 
