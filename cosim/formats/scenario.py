@@ -246,14 +246,12 @@ class Scenario:
         system = self.build()
         target = self.output.csv if csv is None else (None if csv is False else Path(csv))
         options = replace(options or ExecutionOptions(), record=self.output.variables, csv=target,
-                          every=self.output.every, precision=self.output.precision, progress=progress, keep=keep)
+                          every=self.output.every, precision=self.output.precision, progress=progress, keep=keep,
+                          event_rows=self.output.events, notes=tuple(self.notes))
         if self.output.fmi_log and options.context is None:
             options = replace(options, context=partial(call_log.recording, self.fmi_log_path(target)))
         try:
-            execution = Execution(system, self.experiment, events=self.events, options=options)
-            execution.algorithm.notes[:0] = self.notes
-            execution.algorithm.event_rows = execution.recorder if self.output.events else None
-            return execution
+            return Execution(system, self.experiment, events=self.events, options=options)
         except BaseException:
             for comp in system.components:
                 comp.free()

@@ -68,6 +68,7 @@ class FixedStepAlgorithm(Algorithm):
         self.failures: StepFailures | None = None
         self.events: EventStep | None = None        # the step in pieces between events (FMI 3.0 event mode)
         self.event_rows: Any = None                 # [output] events: the recorder that adds the rows at events
+                                                    # (Execution sets it from its options)
         self._configure_event_mode()
 
     # preparation -------------------------------------------------------------------------------------
@@ -308,7 +309,7 @@ class FixedStepAlgorithm(Algorithm):
             return
         previous: list[Any] | None = None
         for _ in range(max_iterations):
-            values = [self._transfer(c) for c in conns]
+            values = [self.transfer(c) for c in conns]
             if previous is not None and all(
                     (a == b) or (isinstance(a, float) and abs(a - b) <= rtol * max(1.0, abs(a), abs(b)))
                     for a, b in zip(values, previous)):
@@ -325,9 +326,9 @@ class FixedStepAlgorithm(Algorithm):
         """Set the connected inputs of one component from the current values of their sources."""
         for c in self.system.inputs_of(name):
             if not self.events_only(c):
-                self._transfer(c)
+                self.transfer(c)
 
-    def _transfer(self, c: Any) -> Any:
+    def transfer(self, c: Any) -> Any:
         """Slow path: copy one connection's value (with its gain and offset) and return it."""
         try:
             v = self.system.component(c.src).get([c.src_var])[0]

@@ -162,7 +162,7 @@ class EventStep:
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
-        transfer = self.algorithm._transfer
+        transfer = self.algorithm.transfer
         previous, triggered = None, False
         for _ in range(MAX_PASSES):
             values = [transfer(conn) for conn, dst, clocks in self.transfers

@@ -121,6 +121,8 @@ class Execution:
         self.changes.check(system, experiment.start, experiment.step, experiment.n_steps)
         self.manipulators: list[Manipulator] = [self.changes, *manipulators]
         self.algorithm = algorithm if algorithm is not None else algorithm_for(system, experiment)
+        self.algorithm.notes[:0] = options.notes
+        self.algorithm.event_rows = self.recorder if options.event_rows else None
         self._signals = signals
         self._native: Any = None
         self.result = RunResult(csv=Path(options.csv) if options.csv is not None else None)

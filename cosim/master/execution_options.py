@@ -28,6 +28,8 @@ class ExecutionOptions:
         False: the compiled Python step.
     timeout: wall-clock limit of execute(), s (RunTimeout past it); None: no limit.
     timeout_since: the perf_counter() time the limit counts from (None: from initialize()).
+    event_rows: [output] events: a row just before and one just after each FMI 3.0 event (needs event mode).
+    notes: notes for the run's summary from what made the execution (a scenario's loading notes), first.
     context: a context entered before the components are instantiated and left after they are freed (the FMI call
         log of [output] fmi_log: Scenario.execution gives cosim.fmi.call_log.recording); None: none.
     """
@@ -44,6 +46,8 @@ class ExecutionOptions:
     native: bool = True
     timeout: float | None = None
     timeout_since: float | None = None
+    event_rows: bool = False
+    notes: tuple[str, ...] = ()
     context: Callable[[], AbstractContextManager[Any]] | None = None
 
 
@@ -61,4 +65,4 @@ def options_from(options: ExecutionOptions | None, **keywords: Any) -> Execution
     return options
 
 
-RECORDING = ("record", "csv", "every", "keep", "precision", "chunk_rows")   # fixed once the recorder is made
+RECORDING = ("record", "csv", "every", "keep", "precision", "chunk_rows", "event_rows")   # fixed once the recorder is made

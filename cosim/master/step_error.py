@@ -32,7 +32,7 @@ def _move(plan: StepPlan, conn: Any) -> tuple[Any, Any]:
             for m in w.moves:
                 if m.connection is conn:
                     return w.buffer, m
-    raise AssertionError(f"no move for {conn}")   # every connection has one (algorithm._writes)
+    raise AssertionError(f"no move for {conn}")   # every connection has one (FixedStepAlgorithm builds them)
 
 
 class CouplingError:
