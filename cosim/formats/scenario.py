@@ -291,8 +291,22 @@ def check_stop_time(stop_time: float, start: float, step: float | None) -> None:
 
 def isolate_if_possible(spec: ComponentSpec) -> list[str]:
     """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate): co-simulation and model exchange alike (a
-    model-exchange FMU is integrated in its worker process). A list of notes, for the callers' sake (none now)."""
+    model-exchange FMU is integrated in its worker process); a scheduled-execution FMU, which the worker cannot
+    run, stays in the master process with a note. The notes."""
+    if spec.interface == "scheduled-execution" or spec.interface == "auto" and _scheduled_execution_only(spec):
+        return [f"{spec.name}: not isolated: the isolation worker runs co-simulation and model-exchange FMUs, and "
+                "this one runs as scheduled execution (in the master process)"]
     spec.isolate = True
     return []
+
+
+def _scheduled_execution_only(spec: ComponentSpec) -> bool:
+    from cosim.fmi.opening import scheduled_execution_only
+
+    path = spec.resolve_fmu()
+    try:
+        return path.is_file() and scheduled_execution_only(path)
+    except Exception:   # an unreadable FMU: opening it reports it
+        return False
 
 

@@ -111,3 +111,23 @@ def test_auto_loads_a_scheduled_execution_only_fmu_as_such(build_test_fmu, tmp_p
     fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "se_only.fmu", only_se)
     frame = load_scenario(partitions_scenario(tmp_path, fmu, 0.5, "auto")).execution(csv=False).run()
     assert list(frame.iloc[-1][["se.n_periodic", "se.n_countdown", "se.n_triggered"]]) == [10, 5, 3]
+
+
+@pytest.mark.parametrize("interface", ["scheduled-execution", "auto"])
+def test_isolate_all_leaves_a_scheduled_execution_fmu_in_the_master_with_a_note(build_test_fmu, tmp_path, capsys,
+                                                                                   interface):
+    """The isolation worker runs co-simulation and model exchange; --isolate-all (a blanket request) keeps a
+    scheduled-execution FMU in process and says so, rather than failing the run."""
+    import pandas as pd
+
+    def only_se(data: bytes) -> bytes:
+        for element in (b"  <ModelExchange", b"  <CoSimulation"):
+            start = data.index(element)
+            data = data[:start] + data[data.index(b"/>", start) + 3:]
+        return data
+
+    fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "se_only.fmu", only_se)
+    scenario, csv = partitions_scenario(tmp_path, fmu, 0.5, interface), tmp_path / "iso.csv"
+    assert main(["run", str(scenario), "-o", str(csv), "--isolate-all", "--quiet"]) == 0
+    assert "se: not isolated: the isolation worker runs co-simulation and model-exchange FMUs" in capsys.readouterr().out
+    assert list(pd.read_csv(csv).iloc[-1][["se.n_periodic", "se.n_countdown", "se.n_triggered"]]) == [10, 5, 3]
