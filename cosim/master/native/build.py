@@ -43,10 +43,19 @@ def _suffix() -> str:
     return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
 
 
+_PATHS: dict[tuple, Path] = {}
+
+
 def library_path() -> Path:
-    """Where the kernel built from the current source is cached."""
-    digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    return _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
+    """Where the kernel built from the current source is cached. The source's hash is kept per file version
+    (mtime, size) and build folder: every run asks, several times (hashing the source took 1 ms a call)."""
+    st = SOURCE.stat()
+    key = (st.st_mtime_ns, st.st_size, os.environ.get("COSIM_BUILD_DIR"))
+    found = _PATHS.get(key)
+    if found is None:
+        digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+        found = _PATHS[key] = _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
+    return found
 
 
 def _build(path: Path) -> None:
