@@ -27,7 +27,7 @@ from cosim.core.errors import ConfigError, CosimError, did_you_mean
 from cosim.core.interrupts import die_with_parent
 from cosim.studies.metrics import CompiledMetric, Metric, compile_metric, evaluate_metrics
 
-__all__ = ["RunTask", "run_case", "clear_cache", "worker_stats"]
+__all__ = ["RunTask", "run_case", "run_kept", "forget_inherited", "clear_cache", "worker_stats"]
 
 
 @dataclass(frozen=True)
@@ -95,6 +95,12 @@ def clear_cache() -> None:
     for entry in cache.values():
         entry.free()
     cache.clear()
+
+
+def forget_inherited() -> None:
+    """In a forked child process: forget the systems the parent kept, without freeing them (their instances and
+    extracted folders are the parent's); the child builds its own."""
+    _local.cache = {}
 
 
 def _split(parameters: dict[str, Any], scenario: Any) -> dict[str, dict[str, Any]]:
@@ -279,9 +285,50 @@ def _first_warning(caught: list[warnings.WarningMessage]) -> str:
     return f"; before it: {w.category.__name__}: {w.message} ({Path(w.filename).name}:{w.lineno}){more}"
 
 
+def _run(task: RunTask, own_output: bool = False) -> Any:
+    """The task's run on this thread's kept system (built on first use, else reset): the recorded DataFrame.
+    own_output: record what the scenario's [output] records (its variables, its event rows), as run_scenario."""
+    from cosim.master.execution import Execution, ExecutionOptions
+
+    scenario, system, reuse = _prepared(task)
+    out = scenario.output
+    if own_output and out.fmi_log:
+        raise ConfigError(f"{task.scenario}: [output] fmi_log: a kept system's run writes no FMI call log; "
+                          "run it with run_scenario")
+    record = out.variables if own_output else list(task.record) if task.record else None
+    try:
+        options = ExecutionOptions(record=record, csv=task.csv, every=out.every, keep=True, precision=out.precision,
+                                   reuse=reuse, timeout=task.timeout, event_rows=own_output and out.events)
+        execution = Execution(system, scenario.experiment, events=scenario.events, options=options)
+        execution.execute()
+    finally:
+        if not reuse:
+            for comp in system.components:
+                comp.free()
+    return execution.recorder.dataframe()
+
+
+def run_kept(scenario: str | Path, parameters: dict[str, Any], stop_time: float | None = None,
+             compiled: bool | None = None, csv: str | Path | None = None) -> Any:
+    """One run of a scenario file with `parameters` ({"comp.var": value}) on the system this thread keeps for
+    it, as a sweep's run: built and instantiated on first use, reset before every later run. The same rows as
+    load_scenario(overrides=parameters) and run_scenario, without loading, building and instantiating the
+    system every time (the report's comparison and robustness runs). Returns the recorded DataFrame; `csv`
+    writes the run's CSV there. Raises what the run raises."""
+    path = Path(scenario).resolve()
+    task = RunTask(case=0, run_id="", scenario=str(path), stop_time=stop_time, parameters=dict(parameters),
+                   record=None, metrics=(), csv=None if csv is None else str(csv),
+                   system_key=f"compiled={compiled}", compiled=compiled)
+    try:
+        return _run(task, own_output=True)
+    except BaseException:
+        _forget(task)           # a failed run may leave its components mid-call: the next one builds anew
+        raise
+
+
 def run_case(task: RunTask) -> dict[str, Any]:
     """Run one case and return its result row; never raises for a failing run (the row says why)."""
-    from cosim.master.execution import Execution, ExecutionOptions, RunTimeout
+    from cosim.master.execution import RunTimeout
 
     wall0 = time.perf_counter()
     marker = Path(_marker_dir, str(os.getpid())) if _marker_dir is not None else None
@@ -291,21 +338,9 @@ def run_case(task: RunTask) -> dict[str, Any]:
                            "metrics": {}, "worker": f"{socket.gethostname()}:{os.getpid()}", "csv": None}
     caught: list[warnings.WarningMessage] = []
     try:
-        scenario, system, reuse = _prepared(task)
-        out = scenario.output
         with _one_thread(), warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("default")
-            try:
-                options = ExecutionOptions(record=list(task.record) if task.record else None, csv=task.csv,
-                                           every=out.every, keep=True, precision=out.precision, reuse=reuse,
-                                           timeout=task.timeout)
-                execution = Execution(system, scenario.experiment, events=scenario.events, options=options)
-                execution.execute()
-            finally:
-                if not reuse:
-                    for comp in system.components:
-                        comp.free()
-            frame = execution.recorder.dataframe()
+            frame = _run(task)
             columns = {c: frame[c].to_numpy() for c in frame.columns}
             row["metrics"] = evaluate_metrics(_metrics(task.metrics), columns)
     except RunTimeout as exc:

@@ -12,6 +12,7 @@ from cosim.core.errors import ConfigError, CosimError
 from cosim.formats.load import load_scenario
 from cosim.master.simulation import run_scenario
 from cosim.studies.metrics import peak_abs, rms
+from cosim.studies.worker import forget_inherited, run_kept
 from exo.report.figures import case_figures
 from exo.report.spec import ReportSpec
 
@@ -77,10 +78,11 @@ def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
     job, errors, window, ranges = args
     window = job.window or window
     try:
-        sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop, compiled=job.compiled)
         if job.exchange:
-            sc = finer_exchange(sc, *job.exchange)
-        df = run_scenario(sc, csv=job.csv or False, progress=False)
+            sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop, compiled=job.compiled)
+            df = run_scenario(finer_exchange(sc, *job.exchange), csv=job.csv or False, progress=False)
+        else:               # the worker's system of the scenario, reset: loading and building cost more than a run
+            df = run_kept(job.scenario, job.overrides, job.stop, job.compiled, csv=job.csv)
     except CosimError as exc:
         return Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, str(exc))
     m = _metrics(df, errors, window)
@@ -112,7 +114,7 @@ def run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers:
              errors, window, ranges or {}) for j in jobs]
     if workers <= 1 or len(jobs) <= 1:
         return {o.key: o for o in map(_execute, args)}
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    with ProcessPoolExecutor(max_workers=workers, initializer=forget_inherited) as pool:
         return {o.key: o for o in pool.map(_execute, args, chunksize=max(1, len(args) // (8 * workers)))}
 
 
