@@ -115,7 +115,7 @@ def run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers:
     if workers <= 1 or len(jobs) <= 1:
         return {o.key: o for o in map(_execute, args)}
     with ProcessPoolExecutor(max_workers=workers, initializer=forget_inherited) as pool:
-        return {o.key: o for o in pool.map(_execute, args, chunksize=max(1, len(args) // (8 * workers)))}
+        return {o.key: o for o in pool.map(_execute, args)}   # one job at a time: a run with figures takes 20 times one without
 
 
 def robustness_cases(rob: dict) -> list[str]:
