@@ -83,8 +83,8 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
                    if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
     tuned = {ctrl: r.best for ctrl, r in studies.items()}
     judged = judge(S, tuned, out_dir, scheduler) if studies else {}
-    rob_settings = _robustness_settings(S)
-    jobs = _comparison_jobs(S, tuned, ctrls) + _robustness_jobs(S, tuned, ctrls, rob_settings)
+    rob_settings = robustness_settings(S)
+    jobs = _comparison_jobs(S, tuned, ctrls) + robustness_jobs(S, tuned, ctrls, rob_settings)
     if S.structure:
         comp = _comparison_named(S, S.structure.get("settings"))
         jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
@@ -151,7 +151,7 @@ def _comparison_jobs(S: ReportSpec, tuned: dict, ctrls: list[str]) -> list[Job]:
     return jobs
 
 
-def _robustness_settings(S: ReportSpec) -> list[str]:
+def robustness_settings(S: ReportSpec) -> list[str]:
     """[robustness] settings: the comparisons whose parameters the robustness runs use, checked."""
     settings = S.robustness.get("settings", [])
     settings = [settings] if isinstance(settings, str) else list(settings)
@@ -169,7 +169,9 @@ def _robustness_variations(S: ReportSpec, cname: str) -> list[tuple[int, dict]]:
             if cname in var.get("cases", rob.get("cases", []))]
 
 
-def _robustness_jobs(S: ReportSpec, tuned: dict, ctrls: list[str], settings: list[str]) -> list[Job]:
+def robustness_jobs(S: ReportSpec, tuned: dict, ctrls: list[str], settings: list[str]) -> list[Job]:
+    """The robustness runs: per setting, case, variation and controller, the setting's parameters (the tuned ones
+    from `tuned`) with the variation's scale and set."""
     comp_by_name = {c["name"]: c for c in S.comparisons}
     jobs = []
     for sname in settings:
