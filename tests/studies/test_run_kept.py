@@ -19,7 +19,7 @@ def test_kept_runs_equal_fresh_runs_byte_for_byte(tmp_path):
     try:
         builds = worker_stats()["builds"]
         for k, c in enumerate([3000.0, 800.0, 3000.0]):       # the first again after another: reset, not leftovers
-            params = {"controller.c": c, "plant.K_q": 18.2e-3 * (1.2 if k == 1 else 1.0)}
+            params = {"controller.c": c, **({"plant.K_q": 18.2e-3 * 1.2} if k == 1 else {})}
             fresh = run_scenario(load_scenario(SCENARIO, overrides=params, stop_time=0.2), csv=tmp_path / "fresh.csv")
             kept = run_kept(SCENARIO, params, stop_time=0.2, csv=tmp_path / "kept.csv")
             assert list(kept.columns) == list(fresh.columns)
