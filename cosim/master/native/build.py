@@ -22,13 +22,6 @@ class NativeUnavailable(Exception):
     """The kernel cannot be used here (no compiler, a failed build, a plan it cannot run); the text says why."""
 
 
-def _compiler() -> list[str]:
-    try:
-        return find_compiler()
-    except CompilerNotFound as exc:
-        raise NativeUnavailable(str(exc)) from None
-
-
 def _build_dir() -> Path:
     env = os.environ.get("COSIM_BUILD_DIR")
     if env:
@@ -51,7 +44,10 @@ def library_path() -> Path:
 
 def _build(path: Path) -> None:
     """Compile kernel.c into `path` (through a temporary file, so concurrent first runs do not collide)."""
-    command = _compiler()
+    try:
+        command = find_compiler()
+    except CompilerNotFound as exc:
+        raise NativeUnavailable(str(exc)) from None
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     os.close(fd)

@@ -2,8 +2,7 @@
 
 Each op of such a component is the compiled step's own generated code (compiled_step.StepCode), so it computes
 what the Python step computes; consecutive ops, in plan order, become one callback. After each fetch, the values
-are copied into C mirrors,
-which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again in Python
+are copied into C mirrors, which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again in Python
 once the kernel has returned; a request to end the run tells the kernel to stop after that step. Signals wait
 while the kernel runs (cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
 """

@@ -46,11 +46,11 @@ def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
 class NativeRun:
     """The kernel with the tables of one plan; attach(recorder) before the first run (after the recorder's start)."""
 
-    def __init__(self, plan: StepPlan, failures: StepFailures, callbacks: bool = True) -> None:
+    def __init__(self, plan: StepPlan, failures: StepFailures) -> None:
         self.lib = load_kernel()
         self.plan = plan
         self.failures = failures
-        self.python = PythonBlocks(plan, failures) if callbacks else None
+        self.python = PythonBlocks(plan, failures)
         self.operations = Operations(plan, self.python)
         self.kernel = Kernel(nops=len(self.operations.rows), ops=self.operations.table(), t0=plan.t0, h=plan.h,
                              slice=SLICE)
@@ -94,17 +94,16 @@ class NativeRun:
     def run(self, k: int, stop: int) -> int:
         """Base steps k .. stop - 1 (fewer when a component ends the run): the last step taken."""
         ops = self.operations
-        for previous, copy in ops.histories:
+        for previous, copy in ops.histories.values():
             copy[:] = previous
-        if self.python is not None:
-            self.python.sync()
+        self.python.sync()
         try:
             with interrupts.held:
                 return self._run(k, stop)
         finally:
-            for previous, copy in ops.histories:
+            for previous, copy in ops.histories.values():
                 previous[:] = copy[:]
-            for fetch in ops.native_reads:    # the plan's readers of native components, for Python after the run
+            for fetch in ops.native_reads.values():    # the readers of native components, for Python
                 fetch()
 
     def _run(self, k: int, stop: int) -> int:

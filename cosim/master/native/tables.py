@@ -90,30 +90,24 @@ class Operations:
     A component with a NativeStep is stepped through its C function: the kernel writes its `inputs`, reads its
     `outputs` (wherever the plan reads it from), and `native_reads` are the plan's readers to refresh after a run."""
 
-    def __init__(self, plan: StepPlan, python: Any = None) -> None:
+    def __init__(self, plan: StepPlan, python: Any) -> None:
         self.plan = plan
         self.rows: list[Row] = []
         self.entries: list[Any] = []
         self.keep: list[Any] = []
-        self.histories: list[tuple[list[float], Any]] = []   # (the plan's list, the kernel's copy)
-        self._history: dict[int, Any] = {}
+        self.histories: dict[int, tuple[list[float], Any]] = {}   # id -> (the plan's list, the kernel's copy)
         self.natives: dict[int, Any] = {}
-        self.native_reads: list[Any] = []
+        self.native_reads: dict[int, Any] = {}      # id of a native component's reader buffer -> its fetch
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
         self.python = python
         self.called_back: list[str] = []
         for c in plan.components:
             self._native(c)
         for c in plan.components:
-            why = None if c.index in self.natives else self._not_drivable(c)
-            if why is not None and python is None:
-                self._refuse(c, why)
-            if why is not None:
+            if c.index not in self.natives and not self._drivable(c):
                 self.called_back.append(c.name)
                 self._redirect.update(python.mirror(c))
-        if self.called_back:    # a called-back component reading a native one refreshes that reader first
-            python.native_readers({id(r.buffer): r.fetch for c in plan.components if c.index in self.natives
-                                   for r in c.reads})
+        python.native_readers(self.native_reads)   # a called-back component reading a native one refreshes it first
         back = {c.index for c in plan.components if c.name in self.called_back}
         for op in plan.ops:
             if op.comp in back:
@@ -138,39 +132,27 @@ class Operations:
 
     def _close(self) -> None:
         """The Python ops added since the last row, as one callback row."""
-        block = self.python.close() if self.python is not None else None
+        block = self.python.close()
         if block is not None:
             row = Row(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
             row.a[0], row.a[1] = block, ctypes.addressof(self.python.finished)
             self.rows.append(row)
             self.entries.append(None)
 
-    def _not_drivable(self, c: ComponentPlan) -> str | None:
-        """Why the kernel cannot drive c itself (None: it can)."""
-        for w in c.writes:
-            if c_type(w.buffer) is None:
-                return "its inputs are not in C buffers"
-            if any(m.allowed is not None for m in w.moves):
-                return "an input is an Enumeration whose items Python checks"
-            for fn in (w.flush, w.derivative_flush):
-                if fn is not None and _spec(fn) is None:
-                    return "its inputs are set by Python code"
-        if _spec(c.step) is None:
-            return "its step is Python code"
-        for r in c.reads:
-            if c_type(r.buffer) is None or _spec(r.fetch) is None:
-                return "its outputs are not read into C buffers"
-        return None
+    @staticmethod
+    def _drivable(c: ComponentPlan) -> bool:
+        """The kernel can drive c itself: its buffers in C, its calls C calls, no Enumeration input Python checks."""
+        inputs = all(c_type(w.buffer) is not None and all(m.allowed is None for m in w.moves)
+                     and all(fn is None or _spec(fn) is not None for fn in (w.flush, w.derivative_flush))
+                     for w in c.writes)
+        outputs = all(c_type(r.buffer) is not None and _spec(r.fetch) is not None for r in c.reads)
+        return inputs and outputs and _spec(c.step) is not None
 
-    def _refuse(self, c: ComponentPlan | int, why: str) -> None:
-        name = self.plan.components[c].name if isinstance(c, int) else c.name
-        raise NativeUnavailable(f"{name}: {why}")
+    def _refuse(self, comp: int, why: str) -> None:
+        raise NativeUnavailable(f"{self.plan.components[comp].name}: {why}")
 
     def _call(self, op: Call) -> None:
-        spec = _spec(op.fn)
-        if spec is None:
-            self._refuse(op.comp, f"its {type(op).__name__.lower()} is not a C call the kernel knows")
-        kind, pointer, a = spec
+        kind, pointer, a = _spec(op.fn)     # a C call: the component is drivable
         self.keep.append(op.fn.fast)
         row = self._add(op, kind, fn=pointer, nargs=len(a))
         row.a[:len(a)] = a
@@ -182,15 +164,15 @@ class Operations:
             return
         for a, names in ((ns.state, None), (ns.inputs, ns.input_names), (ns.outputs, ns.output_names)):
             if a.dtype != np.float64 or not a.flags.c_contiguous or (names is not None and len(a) != len(names)):
-                self._refuse(c, "its native step's arrays are not C-contiguous float64 of the declared length")
+                self._refuse(c.index, "its native step's arrays are not C-contiguous float64 of the declared length")
         self.natives[c.index] = ns
         self.keep.append(ns)
         for r in c.reads:
             for j, name in enumerate(r.names):
                 if name not in ns.output_names:
-                    self._refuse(c, f"{name} is read but is no output of its native step")
+                    self._refuse(c.index, f"{name} is read but is no output of its native step")
                 self._redirect[(id(r.buffer), j)] = (ns.outputs.ctypes.data + 8 * ns.output_names.index(name), T_F64)
-            self.native_reads.append(r.fetch)
+            self.native_reads[id(r.buffer)] = r.fetch
 
     def where(self, buffer: Any, j: int) -> tuple[int, int] | None:
         """The address and kernel type of the value the plan holds in buffer[j] (None: not in C memory)."""
@@ -225,11 +207,10 @@ class Operations:
                   ahead=int(m.source_ahead), inv_h=m.inv_h, **fields)
 
     def _copy_of(self, previous: list[float]) -> Any:
-        if id(previous) not in self._history:
-            copy = (ctypes.c_double * len(previous))(*previous)
-            self._history[id(previous)] = copy
-            self.histories.append((previous, copy))
-        return self._history[id(previous)]
+        """The kernel's copy of a linear input's history (one per writer, shared by its moves)."""
+        if id(previous) not in self.histories:
+            self.histories[id(previous)] = (previous, (ctypes.c_double * len(previous))(*previous))
+        return self.histories[id(previous)][1]
 
     def _native_step(self, op: Step) -> None:
         ns = self.natives[op.comp]
