@@ -1,6 +1,7 @@
 """Master overhead: microseconds per component-step for a chain of N FMUs, engine vs hand-written fmpy loops.
 
     python benchmarks/master_overhead.py [--steps 10000] [--types-only] [--versions-only] [--native-only]
+                                         [--recording-only]
 
 The native table: the native kernel (cosim/master/native, the default), the compiled Python step
 ([experiment] native = false), a plain C loop over the same FMU instances (compiled here: the floor, what a
@@ -20,6 +21,11 @@ the native kernel (the default), which calls the FMUs from C, FMI 3.0 costs 1.1x
 The types table is the cost of a connection by variable type: a chain of N all-types Feedthrough
 FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String
 variables, the last output recorded; the ratio is against the Real chain of the same run.
+
+The recording table: the chain first-order lag -> all-types Feedthrough -> Feedthrough in the native kernel,
+recording every output (the default: the Feedthroughs' String outputs too, read and recorded through Python
+callbacks while the rest stays in C) against recording the three Float64 outputs only, and the compiled Python
+step recording every output; wall time of the whole run with its CSV, the ratio against Float64-only.
 """
 from __future__ import annotations
 
@@ -259,6 +265,50 @@ def types_table(steps: int, repeat: int) -> None:
                 print(f"{type_:>8} | {n:>3} | {us:>8.2f} | {us / real:>7.2f}")
 
 
+def string_chain(lag: Path, feedthrough: Path, steps: int, floats_only: bool, native: bool) -> tuple[float, float]:
+    """Wall time of lag -> Feedthrough -> Feedthrough with its CSV (every output or the Float64 outputs recorded),
+    and its stepping loop's."""
+    from cosim.master.execution import Execution, Experiment
+
+    system = System()
+    system.add(FMUComponent("lag", lag, parameters={"T": 0.1, "y0": 1.0, "n_substeps": 1}))
+    system.add(FMUComponent("x", feedthrough))
+    system.add(FMUComponent("y", feedthrough))
+    system.connect("lag.y", "x.Real_input")
+    system.connect("x.Real_output", "y.Real_input")
+    system.connect("x.String_output", "y.String_input")
+    record = ["lag.y", "x.Real_output", "y.Real_output"] if floats_only else None
+    with tempfile.TemporaryDirectory() as d:
+        ex = Execution(system, Experiment(0.0, steps * H, H, native=native), record=record, csv=Path(d) / "out.csv",
+                       keep=False)
+        t0 = time.perf_counter()
+        result = ex.execute()
+        wall = time.perf_counter() - t0
+    assert not native or any(n.startswith("native stepping: lag") for n in result.notes), result.notes
+    return wall, result.loop_time
+
+
+def recording_table(steps: int, repeat: int) -> None:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from raw_fmus import build_all_types
+
+    with tempfile.TemporaryDirectory() as d:
+        lag, feedthrough = build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", out_dir=Path(d)), \
+            build_all_types("2.0", Path(d))
+        print(f"\nlag -> Feedthrough -> Feedthrough (FMI 2.0), {steps} steps, best of {repeat}; s of the whole run "
+              "with its CSV (wall) and of its stepping loop (loop), ratios against Float64 only")
+        print(f"{'recording':>22} | {'executor':>8} | {'wall':>6} | {'ratio':>5} | {'loop':>6} | {'ratio':>5}")
+        print("-" * 68)
+        base = None
+        for label, floats_only, native in (("Float64 outputs only", True, True), ("every output (default)", False, True),
+                                           ("every output (default)", False, False)):
+            runs = [string_chain(lag, feedthrough, steps, floats_only, native) for _ in range(repeat)]
+            wall, loop = min(r[0] for r in runs), min(r[1] for r in runs)
+            base = base or (wall, loop)
+            print(f"{label:>22} | {'native' if native else 'compiled':>8} | {wall:>6.3f} | {wall / base[0]:>5.2f} | "
+                  f"{loop:>6.3f} | {loop / base[1]:>5.2f}")
+
+
 def versions_table(steps: int, repeat: int) -> None:
     with tempfile.TemporaryDirectory() as d:
         fmus = {v: build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", v, out_dir=Path(d)) for v in ("2.0", "3.0")}
@@ -285,7 +335,11 @@ def main() -> None:
     ap.add_argument("--types-only", action="store_true", help="only the table by connection type")
     ap.add_argument("--versions-only", action="store_true", help="only the FMI 2.0 / 3.0 / interpreted table")
     ap.add_argument("--native-only", action="store_true", help="only the native kernel / C floor / libcosim table")
+    ap.add_argument("--recording-only", action="store_true", help="only the table by what is recorded")
     args = ap.parse_args()
+    if args.recording_only:
+        recording_table(args.steps, args.repeat)
+        return
     if args.native_only:
         with tempfile.TemporaryDirectory() as d:
             native_table(build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", out_dir=Path(d)), args.steps,
@@ -312,6 +366,7 @@ def main() -> None:
         native_table(fmu, args.steps, args.repeat)
     versions_table(args.steps, args.repeat)
     types_table(args.steps, args.repeat)
+    recording_table(args.steps, args.repeat)
 
 
 if __name__ == "__main__":

@@ -45,6 +45,8 @@ class Recorder(Observer):
         self.keep = keep
         self.precision = check_precision(precision)
         self.sink: RowSink | None = None     # made by start(): the rows, for the native kernel to write too
+        self._env: dict[str, Any] = {}      # start(): the recorder's generated code's names, and its lines by column
+        self._lines: dict[int, list[str]] = {}
         self.after_step: Callable[[int], None] = lambda k: None
         # record_at(t): the current values as one row at time t, whatever `every` says (the last row of a
         # run that a component ended early, the rows of the variable-step loop)
@@ -65,7 +67,7 @@ class Recorder(Observer):
                                "wrong": self._wrong}
         place = {j: ("a", "o", q) for q, j in enumerate(sink.float_columns)}
         place.update({j: ("l", "p", q) for q, j in enumerate(sink.other_columns)})
-        lines = []
+        self._env, self._lines = env, {}
         for j, signal in enumerate(self.signals, start=1):
             target, offset, q = place[j]
             slot = view.slot(signal)
@@ -73,14 +75,15 @@ class Recorder(Observer):
             if slot is not None and target == "l" and isinstance(slot[0], list):
                 # a Python component's list holds whatever it was given: check the kind as it is recorded
                 env[key], env[f"ok{j}"] = slot[0], _ACCEPTED[TYPES[types[j]].kind]
-                lines += [f"v = {key}[{slot[1]}]", f"if not isinstance(v, ok{j}):", f"    wrong({j}, v)",
-                          f"l[p + {q}] = v"]
+                self._lines[j] = [f"v = {key}[{slot[1]}]", f"if not isinstance(v, ok{j}):", f"    wrong({j}, v)",
+                                  f"l[p + {q}] = v"]
             elif slot is not None:
                 env[key] = slot[0]
-                lines.append(f"{target}[{offset} + {q}] = {key}[{slot[1]}]")
+                self._lines[j] = [f"{target}[{offset} + {q}] = {key}[{slot[1]}]"]
             else:
                 env[key] = (lambda signal=signal: view.get(signal))
-                lines.append(f"{target}[{offset} + {q}] = {key}()")
+                self._lines[j] = [f"{target}[{offset} + {q}] = {key}()"]
+        lines = [ln for j in self._lines for ln in self._lines[j]]
         guard = [f"if (k + 1) % {self.every}:", "    return"] if self.every > 1 else []
         body = guard + ["i = pos[0]", f"o = i * {nf}", *([f"p = i * {no}"] if no else []),
                         "a[o] = t0 + (k + 1) * h", *lines, "i += 1", "pos[0] = i", "if i == N:", "    flush()"]
@@ -90,6 +93,12 @@ class Recorder(Observer):
                                            "a[o] = t", *lines, "i += 1", "pos[0] = i", "if i == N:", "    flush()"],
                                           env, "<cosim-recorder-at>")
         self.after_step(-1)   # the start time
+
+    def object_writer(self, columns: Sequence[int]) -> Callable[[int], None]:
+        """put(i): the values of the non-float columns `columns` (signal indices from 1) into row i of the sink,
+        each checked as after_step checks it; for a writer that fills the other columns itself (the native kernel)."""
+        lines = [f"p = i * {self.sink.no}", *(ln for j in columns for ln in self._lines[j])]
+        return compile_function("put", ["i"], lines, self._env, "<cosim-recorder-put>")
 
     def _wrong(self, j: int, value: Any) -> None:
         c, v = self.signals[j - 1]

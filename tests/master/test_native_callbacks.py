@@ -2,6 +2,9 @@
 CSV, the errors and the end of the run are those of the Python step."""
 from __future__ import annotations
 
+import csv
+import io
+
 import pytest
 from pycomps import Faulty, Gain, StepLog
 
@@ -15,10 +18,11 @@ from cosim.master.execution import Execution
 WAYS = ("native", "compiled", "interpreted")
 
 
-def _run(make, tmp_path, way: str, **exp):
+def _run(make, tmp_path, way: str, every: int = 1, **exp):
     csv = tmp_path / f"{way}.csv"
     experiment = Experiment(**{"start": 0.0, "stop": 0.3, "step": 0.01, **exp}, native=way == "native")
-    execution = Execution(make(), experiment, csv=csv, keep=False, debug=way == "interpreted", chunk_rows=8)
+    execution = Execution(make(), experiment, csv=csv, keep=False, debug=way == "interpreted", chunk_rows=8,
+                          every=every)
     try:
         execution.execute()
         error = None
@@ -111,3 +115,59 @@ def test_the_paper_loop_runs_natively_with_its_python_components_called_back(tmp
     assert main(["run", str(scenario), "-o", str(b), "--quiet", "--stop-time", "0.2", "--no-native", *plain]) == 0
     assert "native stepping" not in capsys.readouterr().out
     assert a.read_bytes() == b.read_bytes()
+
+
+class Label(PythonComponent):
+    """A String output that names the sign of its input; from `bad_at` on it holds a number instead."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.declare("u", "input", 0.0)
+        self.declare("label", "output", "", type="String")
+        self.declare("bad_at", "parameter", 1e9)
+
+    def do_step(self, t: float, h: float) -> None:
+        self.label = 42 if t + h >= self.bad_at else ("up, \"rising\"" if self.u > 0.5 else "down")
+
+
+def _string_chain(build_test_fmu, fmu, bad_at=1e9):
+    def make() -> System:
+        system = System()
+        system.add(FMUComponent("lag", build_test_fmu("first_order_lag", "2.0"), parameters={"y0": 1.0, "T": 0.1}))
+        system.add(FMUComponent("x", fmu))
+        system.add(FMUComponent("y", fmu), step_multiplier=2)
+        system.add(Label("l"))
+        system.component("l").bad_at = bad_at
+        system.connect("lag.y", "x.Real_input")
+        system.connect("x.Real_output", "y.Real_input", gain=2.0)
+        system.connect("x.String_output", "y.String_input")
+        system.connect("y.Real_output", "l.u")
+        return system
+    return make
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+@pytest.mark.parametrize("every", [1, 3])
+def test_string_outputs_are_recorded_with_the_rest_of_the_system_in_c(build_test_fmu, tmp_path, algorithm, every):
+    """Every output recorded (the FMUs' String outputs too): the numeric ops stay in the kernel, only the String
+    reads and the Python component are called back, and the CSV is the Python step's, byte for byte."""
+    from raw_fmus import build_all_types
+
+    make = _string_chain(build_test_fmu, build_all_types("2.0", tmp_path))
+    runs = {way: _run(make, tmp_path, way, every=every, algorithm=algorithm) for way in WAYS}
+    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
+    data, notes, error, _ = runs["native"]
+    assert error is None and notes == ["native stepping: lag in C; x, y, l called back from C"]
+    header, *rows = list(csv.reader(io.StringIO(data.decode())))
+    assert len(rows) == 1 + 30 // every and {"x.String_output", "y.String_output", "l.label"} <= set(header)
+    assert {r[header.index("y.String_output")] for r in rows} == {'a, "quoted" text'}   # x's start value, moved
+    assert {r[header.index("l.label")] for r in rows[1:]} == {"down", 'up, "rising"'}
+
+
+def test_a_string_output_of_the_wrong_type_fails_the_native_run_as_the_python_step(build_test_fmu, tmp_path):
+    from raw_fmus import build_all_types
+
+    data, _, error, _ = _all_ways(_string_chain(build_test_fmu, build_all_types("2.0", tmp_path), bad_at=0.15),
+                                  tmp_path)
+    assert "cannot record l.label (String): the value 42 is not of that type" in error
+    assert data.count(b"\n") == 16      # the header, the start and the 14 steps before the failing one

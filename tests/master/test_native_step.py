@@ -196,7 +196,7 @@ def test_without_a_compiler_the_python_step_runs_with_a_note(build_test_fmu, tmp
     assert _native_note(notes).endswith("the compiled Python step runs")
 
 
-def test_a_string_output_of_a_python_component_makes_the_system_fall_back(build_test_fmu, tmp_path):
+def test_a_string_output_of_a_python_component_keeps_the_rest_of_the_system_in_c(build_test_fmu, tmp_path):
     from cosim.core.python_component import PythonComponent
 
     class Label(PythonComponent):
@@ -217,8 +217,7 @@ def test_a_string_output_of_a_python_component_makes_the_system_fall_back(build_
     data, notes, _, _ = _run(make, tmp_path, "native", dict(start=0.0, stop=1.0, step=0.01))
     assert data == _run(make, tmp_path, "compiled", dict(start=0.0, stop=1.0, step=0.01))[0]
     assert b"high" in data and b"low" in data
-    assert _native_note(notes) == ("native stepping unavailable (g: its string outputs have no C image): "
-                                   "the compiled Python step runs")
+    assert _native_note(notes) == "native stepping: a in C; g called back from C"
 
 
 def test_the_scenario_key_and_the_command_line(build_test_fmu, tmp_path, capsys):

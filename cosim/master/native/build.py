@@ -32,14 +32,11 @@ def _build_dir() -> Path:
     return Path.home() / ".cache" / "cosim" / "fmus"
 
 
-def _suffix() -> str:
-    return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
-
-
 def library_path() -> Path:
     """Where the kernel built from the current source is cached."""
     digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-    return _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
+    suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+    return _build_dir() / f"cosim_kernel_{digest}{suffix}"
 
 
 def _build(path: Path) -> None:

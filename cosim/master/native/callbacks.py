@@ -1,23 +1,24 @@
-"""Python components inside a native run: the kernel calls them back through one C function pointer.
+"""Python ops inside a native run: the kernel calls them back through one C function pointer.
 
-Each op of such a component is the compiled step's own generated code (compiled_step.StepCode), so it computes
-what the Python step computes; consecutive ops, in plan order, become one callback. After each fetch, the values
-are copied into C mirrors, which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again in Python
-once the kernel has returned; a request to end the run tells the kernel to stop after that step. Signals wait
-while the kernel runs (cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
+The ops the kernel cannot run itself (those of Python components, an FMU's String and Binary gets and sets) are
+the compiled step's own generated code (compiled_step.StepCode), so they compute what the Python step computes;
+consecutive ones, in plan order, become one callback. After each fetch into a list, its numeric values are copied
+into C mirrors, which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again
+in Python once the kernel has returned; a request to end the run tells the kernel to stop after that step. Signals
+wait while the kernel runs (cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
 """
 from __future__ import annotations
 
 import ctypes
 import itertools
+from collections.abc import Callable
 from typing import Any
 
 from cosim.core.codegen import compile_function
 from cosim.core.variables import TYPES
 from cosim.master.compiled_step import StepCode, due, guarded
 from cosim.master.failures import StepFailures
-from cosim.master.native.build import NativeUnavailable
-from cosim.master.native.tables import T_F64, T_I64
+from cosim.master.native.tables import T_F64, T_I64, address
 from cosim.master.plan import ComponentPlan, Fetch, Move, Op, StepPlan
 
 CALLBACK = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_int64, ctypes.c_int32)
@@ -43,12 +44,13 @@ class PythonBlocks:
         self.address = ctypes.cast(self._function, ctypes.c_void_p).value
 
     def mirror(self, c: ComponentPlan) -> dict[tuple[int, int], tuple[int, int]]:
-        """C copies of c's reader lists: where the kernel finds each value."""
+        """C copies of c's numeric reader lists: where the kernel finds each value (String and Binary values stay
+        in Python: what reads them is called back, the recorder's columns through record())."""
         where = {}
         for g, r in enumerate(c.reads):
             kind = TYPES[c.component.variable(r.names[0]).type].kind
-            if kind not in ("float", "integer", "boolean", "enumeration"):
-                raise NativeUnavailable(f"{c.name}: its {kind} outputs have no C image")
+            if not isinstance(r.buffer, list) or kind in ("string", "binary"):
+                continue
             ctype, code = (ctypes.c_double, T_F64) if kind == "float" else (ctypes.c_int64, T_I64)
             copy = (ctype * len(r.names))()
             self.mirrors.append((r.buffer, copy))
@@ -56,8 +58,7 @@ class PythonBlocks:
             self.code.env[key] = copy
             source = self.code.name(r.buffer)
             self._copies[id(r.buffer)] = [f"{key}[{j}] = {source}[{j}]" for j in range(len(r.names))]
-            where.update({(id(r.buffer), j): (ctypes.addressof(copy) + j * ctypes.sizeof(ctype), code)
-                          for j in range(len(r.names))})
+            where.update({(id(r.buffer), j): (address(copy, j), code) for j in range(len(r.names))})
         return where
 
     def native_readers(self, fetches: dict[int, Any]) -> None:
@@ -80,13 +81,21 @@ class PythonBlocks:
             for op in ops:
                 group += guarded(op, code.lines(op))
                 if isinstance(op, Fetch):
-                    group += self._copies[id(op.read.buffer)]
+                    group += self._copies.get(id(op.read.buffer), [])
                 elif isinstance(op, Move) and id(op.src) in self._native_fetch:
                     refresh.append(f"{self._native_fetch[id(op.src)]}()")
             lines += due(multiplier, group)
         self._ops = []
         body = ["t = t0 + k * h", *dict.fromkeys(refresh), *lines]
         self.blocks.append(compile_function("block", ["k"], body, code.env, "<cosim-step-callback>"))
+        return len(self.blocks) - 1
+
+    def record(self, put: Callable[[int], None], every: int, kernel: Any) -> int:
+        """A block, after each step's ops, writing the recorder's columns in Python (put) into the row the kernel
+        writes next, at the steps it records; its number."""
+        self.code.env.update(put=put, kern=kernel, ended=self.failures.terminations)
+        lines = [f"if ended or (k + 1) % {every}:", "    return", "put(kern.pos)"]
+        self.blocks.append(compile_function("record", ["k"], lines, self.code.env, "<cosim-record-callback>"))
         return len(self.blocks) - 1
 
     def sync(self) -> None:

@@ -24,7 +24,7 @@ from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
 from cosim.master.native.callbacks import ENDED, PythonBlocks
-from cosim.master.native.tables import FLOATS, T_U64, Kernel, Operations, Val
+from cosim.master.native.tables import FLOATS, T_I64, T_U64, Kernel, Operations, Row, Val
 from cosim.master.plan import StepPlan
 from cosim.master.recorder import Recorder
 from cosim.master.row_sink import RowSink
@@ -33,12 +33,10 @@ R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD = r
 SLICE = 0.002     # s of wall clock after which the kernel returns between two steps (signals, the time limit)
 
 
-def csv_text(block: np.ndarray, precision: int, out: Any = None) -> str:
-    """Rows of floats as CSV text, formatted in C: what np.savetxt(fmt=f"%.{precision}g", delimiter=",") writes.
-    `out`: a ctypes char buffer to reuse (large enough: precision + 40 bytes a value)."""
+def csv_text(block: np.ndarray, precision: int) -> str:
+    """Rows of floats as CSV text, formatted in C: what np.savetxt(fmt=f"%.{precision}g", delimiter=",") writes."""
     rows, cols = block.shape
-    if out is None or len(out) < rows * cols * (precision + 40):
-        out = ctypes.create_string_buffer(int(rows * cols * (precision + 40)) + 1)
+    out = ctypes.create_string_buffer(int(rows * cols * (precision + 40)) + 1)    # room for the longest value
     n = load_kernel().cosim_format(np.ascontiguousarray(block).ctypes.data, rows, cols, precision, out, len(out))
     return ctypes.string_at(out, n).decode("ascii")
 
@@ -52,29 +50,34 @@ class NativeRun:
         self.failures = failures
         self.python = PythonBlocks(plan, failures)
         self.operations = Operations(plan, self.python)
-        self.kernel = Kernel(nops=len(self.operations.rows), ops=self.operations.table(), t0=plan.t0, h=plan.h,
-                             slice=SLICE)
+        self.kernel = Kernel(t0=plan.t0, h=plan.h, slice=SLICE)
         self.sink: RowSink | None = None
         self.k = 0        # the step the last run stopped at (an error names it)
-        self.check: Callable[[], None] = _nothing    # the time limit's check outside the main thread (no SIGALRM)
+        self.check: Callable[[], None] = lambda: None    # the time limit's check outside the main thread (no SIGALRM)
         self._pos0 = 0    # the recorder's position when the current kernel call began
+        self._unused = ctypes.c_int64()     # what the kernel copies for a column a callback records
 
     def attach(self, recorder: Recorder) -> None:
         """Write the recorder's rows from the kernel into its row sink: float columns into the sink's chunk, the
         others through an int64 chunk copied into its list; NativeUnavailable when a column is not in a C buffer of
         the plan."""
         sink = recorder.sink
-        floats, others = [], []
+        floats, others, objects = [], [], []
         for j, (c, v) in enumerate(recorder.signals, start=1):
             slot = self.plan.slots.get((c, v))
             kind = TYPES[sink.types[j]].kind
             where = self.operations.where(*slot) if slot is not None else None
+            if kind in ("string", "binary") and slot is not None and isinstance(slot[0], list):
+                objects.append(j)     # recorded by a callback (PythonBlocks.record)
+                others.append(Val(ctypes.addressof(self._unused), T_I64))
+                continue
             if isinstance(slot[0] if slot else None, list) and kind != "float":   # the recorder checks what it gets
                 raise NativeUnavailable(f"{c}.{v} ({sink.types[j]}) is recorded from Python")
             if where is None or (kind == "float") != (where[1] in FLOATS) or where[1] == T_U64:   # no int64 image
                 raise NativeUnavailable(f"{c}.{v} is not recorded from a C buffer")
             (floats if kind == "float" else others).append(where)
         self.sink = sink
+        self._numeric = [q for q, j in enumerate(sink.other_columns) if j not in objects]
         self._frec = (Val * max(1, len(floats)))(*floats)
         self._orec = (Val * max(1, len(others)))(*others)
         self._obuf = np.zeros(max(1, sink.no * sink.rows), dtype=np.int64)
@@ -83,9 +86,12 @@ class NativeRun:
         kern.fbuf = sink.floats.buffer_info()[0]
         kern.obuf = self._obuf.ctypes.data
         kern.frec, kern.orec = self._frec, self._orec
+        if objects:     # after every other op
+            self.operations.close(self.python.record(recorder.object_writer(objects), recorder.every, kern))
+        self._table = (Row * len(self.operations.rows))(*self.operations.rows)
+        kern.nops, kern.ops = len(self._table), self._table
         if not sink.no:
-            out = ctypes.create_string_buffer(sink.rows * sink.nf * (sink.precision + 40) + 1)
-            sink.use_float_formatter(partial(csv_text, precision=sink.precision, out=out))
+            sink.use_float_formatter(partial(csv_text, precision=sink.precision))
 
     def step(self, k: int) -> None:
         """One base step k, its row recorded (the loop for observers that need every step)."""
@@ -150,9 +156,10 @@ class NativeRun:
     def _rows(self, pos: int) -> None:
         """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list."""
         sink, end = self.sink, self.kernel.pos
-        if sink.no and end > pos:
+        if end > pos:
             no = sink.no
-            sink.objects[pos * no:end * no] = self._obuf[pos * no:end * no].tolist()
+            for q in self._numeric:
+                sink.objects[pos * no + q:end * no:no] = self._obuf[pos * no + q:end * no:no].tolist()
         sink.position[0] = end
 
     def _stopped(self, reason: int, j: int, k: int) -> None:
@@ -188,7 +195,3 @@ class NativeRun:
 
 
 interrupts.C_CALLERS.add(NativeRun._run.__code__)
-
-
-def _nothing() -> None:
-    pass

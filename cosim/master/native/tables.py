@@ -16,7 +16,7 @@ import numpy as np
 
 from cosim.core.component import FastFunction, H, T
 from cosim.master.native.build import NativeUnavailable
-from cosim.master.plan import Call, Check, ComponentPlan, LinearMove, Move, Step, StepPlan
+from cosim.master.plan import Call, Check, ComponentPlan, Fetch, LinearMove, Move, Step, StepPlan
 
 (T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL) = range(11)
 (OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK) = range(8)
@@ -100,18 +100,15 @@ class Operations:
         self.native_reads: dict[int, Any] = {}      # id of a native component's reader buffer -> its fetch
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
         self.python = python
-        self.called_back: list[str] = []
         for c in plan.components:
-            self._native(c)
-        for c in plan.components:
-            if c.index not in self.natives and not self._drivable(c):
-                self.called_back.append(c.name)
+            if not self._native(c):
                 self._redirect.update(python.mirror(c))
-        python.native_readers(self.native_reads)   # a called-back component reading a native one refreshes it first
-        back = {c.index for c in plan.components if c.name in self.called_back}
+        python.native_readers(self.native_reads)   # a called-back op reading a native component refreshes it first
+        back = set()
         for op in plan.ops:
-            if op.comp in back:
+            if op.comp not in self.natives and not self._in_c(op):
                 python.add(op)
+                back.add(op.comp)
             elif isinstance(op, Move):
                 self._move(op)
             elif isinstance(op, Check):
@@ -120,48 +117,55 @@ class Operations:
                 self._call(op)
             elif isinstance(op, Step):
                 self._native_step(op)
-        self._close()
+        self.close()
+        self.called_back = [c.name for c in plan.components if c.index in back]   # some of their ops, at least
 
     def _add(self, op: Any, kind: int, **fields: Any) -> Row:
-        self._close()
+        self.close()
         c = self.plan.components[op.comp]
         row = Row(kind=kind, comp=c.index, mult=c.multiplier, H=c.h, **fields)
         self.rows.append(row)
         self.entries.append(op)
         return row
 
-    def _close(self) -> None:
-        """The Python ops added since the last row, as one callback row."""
-        block = self.python.close()
+    def close(self, block: int | None = None) -> None:
+        """A callback row for the Python ops added since the last row (or for the Python block `block`)."""
+        block = self.python.close() if block is None else block
         if block is not None:
             row = Row(kind=OP_CALLBACK, comp=-1, mult=1, fn=self.python.address)
             row.a[0], row.a[1] = block, ctypes.addressof(self.python.finished)
             self.rows.append(row)
             self.entries.append(None)
 
-    @staticmethod
-    def _drivable(c: ComponentPlan) -> bool:
-        """The kernel can drive c itself: its buffers in C, its calls C calls, no Enumeration input Python checks."""
-        inputs = all(c_type(w.buffer) is not None and all(m.allowed is None for m in w.moves)
-                     and all(fn is None or _spec(fn) is not None for fn in (w.flush, w.derivative_flush))
-                     for w in c.writes)
-        outputs = all(c_type(r.buffer) is not None and _spec(r.fetch) is not None for r in c.reads)
-        return inputs and outputs and _spec(c.step) is not None
+    def _in_c(self, op: Any) -> bool:
+        """Whether the kernel runs op of a component without a NativeStep itself (else a callback runs it): a C call
+        on C buffers, a move between C buffers of the same kind (an Enumeration's items are checked in Python), a
+        check of C values."""
+        if isinstance(op, Move):
+            src, dst = self.where(op.src, op.src_index), c_type(op.dst)
+            same = src is not None and dst is not None and (src[1] in FLOATS) == (dst in FLOATS)
+            if isinstance(op, LinearMove) and dst is not None and not (same and src[1] == dst == T_F64 and
+                                                                       c_type(op.derivative) == T_F64):
+                self._refuse(op.comp, "a linear input that is not Float64 in C buffers")   # its history is in C
+            return same and op.allowed is None
+        if isinstance(op, Check):
+            return not op.untyped and all(self.where(r.buffer, 0) is not None for r in op.reads)
+        return _spec(op.fn) is not None and (not isinstance(op, Fetch) or c_type(op.read.buffer) is not None)
 
     def _refuse(self, comp: int, why: str) -> None:
         raise NativeUnavailable(f"{self.plan.components[comp].name}: {why}")
 
     def _call(self, op: Call) -> None:
-        kind, pointer, a = _spec(op.fn)     # a C call: the component is drivable
+        kind, pointer, a = _spec(op.fn)     # a C call (_in_c)
         self.keep.append(op.fn.fast)
         row = self._add(op, kind, fn=pointer, nargs=len(a))
         row.a[:len(a)] = a
 
-    def _native(self, c: ComponentPlan) -> None:
-        """c's NativeStep, if it has one: where the plan's readers of c find its values in `outputs`."""
+    def _native(self, c: ComponentPlan) -> bool:
+        """c's NativeStep, if it has one (True): where the plan's readers of c find its values in `outputs`."""
         ns = c.component.native_step()
         if ns is None:
-            return
+            return False
         for a, names in ((ns.state, None), (ns.inputs, ns.input_names), (ns.outputs, ns.output_names)):
             if a.dtype != np.float64 or not a.flags.c_contiguous or (names is not None and len(a) != len(names)):
                 self._refuse(c.index, "its native step's arrays are not C-contiguous float64 of the declared length")
@@ -173,6 +177,7 @@ class Operations:
                     self._refuse(c.index, f"{name} is read but is no output of its native step")
                 self._redirect[(id(r.buffer), j)] = (ns.outputs.ctypes.data + 8 * ns.output_names.index(name), T_F64)
             self.native_reads[id(r.buffer)] = r.fetch
+        return True
 
     def where(self, buffer: Any, j: int) -> tuple[int, int] | None:
         """The address and kernel type of the value the plan holds in buffer[j] (None: not in C memory)."""
@@ -186,22 +191,16 @@ class Operations:
         ns, src = self.natives.get(m.comp), self.where(m.src, m.src_index)
         if ns is not None:
             name = m.connection.dst_var if m.connection is not None else None
-            if name not in ns.input_names or isinstance(m, LinearMove):
-                self._refuse(m.comp, "its connected inputs are not the Float64 inputs of its native step")
+            if name not in ns.input_names or isinstance(m, LinearMove) or src is None or src[1] not in FLOATS:
+                self._refuse(m.comp, "its connected inputs are not float values in C into its native step's inputs")
             dst, dst_type = ns.inputs.ctypes.data + 8 * ns.input_names.index(name), T_F64
-        else:
+        else:               # checked by _in_c
             dst, dst_type = address(m.dst, m.dst_index), c_type(m.dst)
-            if dst_type is None:
-                self._refuse(m.comp, "its inputs are not in C buffers")
-        if src is None or (src[1] in FLOATS) != (dst_type in FLOATS):
-            self._refuse(m.comp, "an input connected from a value that is not in a C buffer")
         fields = dict(src=src[0], dst=dst, src_type=src[1], dst_type=dst_type, converts=int(m.converts),
                       gain=m.gain, offset=m.offset)
         if not isinstance(m, LinearMove):
             self._add(m, OP_MOVE, **fields)
             return
-        if src[1] != T_F64 or dst_type != T_F64 or c_type(m.derivative) != T_F64:
-            self._refuse(m.comp, "a linear input that is not Float64 in C buffers")
         previous = self._copy_of(m.previous)
         self._add(m, OP_LINEAR, prev=address(previous, m.dst_index), deriv=address(m.derivative, m.dst_index),
                   ahead=int(m.source_ahead), inv_h=m.inv_h, **fields)
@@ -222,8 +221,3 @@ class Operations:
         table = (Val * len(values))(*values)
         self.keep.append(table)
         self._add(op, OP_CHECK, src=ctypes.addressof(table), nargs=len(values))
-
-    def table(self) -> Any:
-        rows = (Row * len(self.rows))(*self.rows)
-        self.keep.append(rows)
-        return rows
