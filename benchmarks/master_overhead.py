@@ -276,7 +276,6 @@ def string_chain(lag: Path, feedthrough: Path, steps: int, floats_only: bool, na
     system.add(FMUComponent("y", feedthrough))
     system.connect("lag.y", "x.Real_input")
     system.connect("x.Real_output", "y.Real_input")
-    system.connect("x.String_output", "y.String_input")
     record = ["lag.y", "x.Real_output", "y.Real_output"] if floats_only else None
     with tempfile.TemporaryDirectory() as d:
         ex = Execution(system, Experiment(0.0, steps * H, H, native=native), record=record, csv=Path(d) / "out.csv",

@@ -18,11 +18,11 @@ from cosim.master.execution import Execution
 WAYS = ("native", "compiled", "interpreted")
 
 
-def _run(make, tmp_path, way: str, every: int = 1, **exp):
+def _run(make, tmp_path, way: str, every: int = 1, record=None, **exp):
     csv = tmp_path / f"{way}.csv"
     experiment = Experiment(**{"start": 0.0, "stop": 0.3, "step": 0.01, **exp}, native=way == "native")
     execution = Execution(make(), experiment, csv=csv, keep=False, debug=way == "interpreted", chunk_rows=8,
-                          every=every)
+                          every=every, record=record)
     try:
         execution.execute()
         error = None
@@ -171,3 +171,26 @@ def test_a_string_output_of_the_wrong_type_fails_the_native_run_as_the_python_st
                                   tmp_path)
     assert "cannot record l.label (String): the value 42 is not of that type" in error
     assert data.count(b"\n") == 16      # the header, the start and the 14 steps before the failing one
+
+
+def test_binary_outputs_of_an_fmi3_fmu_are_recorded_from_the_kernel(build_test_fmu, tmp_path):
+    from raw_fmus import build_all_types
+
+    at3 = build_all_types("3.0", tmp_path)
+
+    def make() -> System:
+        system = System()
+        system.add(FMUComponent("lag", build_test_fmu("first_order_lag", "3.0"), parameters={"y0": 1.0, "T": 0.1}))
+        system.add(FMUComponent("x", at3))
+        system.add(FMUComponent("y", at3))
+        system.connect("lag.y", "x.Float64_input")
+        system.connect("x.Float64_output", "y.Float64_input", gain=-1.0)
+        system.connect("x.Binary_output", "y.Binary_input")
+        return system
+    record = ["lag.y", "x.String_output", "x.Binary_output", "y.Float64_output", "y.Binary_output", "y.Int32_output"]
+    runs = {way: _run(make, tmp_path, way, record=record) for way in WAYS}
+    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
+    assert runs["native"][1] == ["native stepping: lag in C; x, y called back from C"]
+    header, *rows = list(csv.reader(io.StringIO(runs["native"][0].decode())))
+    assert len(rows) == 31 and float(rows[-1][header.index("y.Float64_output")]) == -float(rows[-1][1])
+    assert rows[-1][header.index("y.Binary_output")] == rows[-1][header.index("x.Binary_output")] == "0001ff"

@@ -2,10 +2,10 @@
 
 A Move is an OP_MOVE, a LinearMove an OP_LINEAR, a Flush, Step or Fetch of an FMU its fast call (OP_CALL,
 OP_STEP2, OP_STEP3), a Check an OP_CHECK. A component with a NativeStep is stepped through its C function
-(OP_NATIVE): its moves go into the step's inputs, its flushes and fetches have no row. The ops of any other
-component go to Python callbacks (callbacks.py), consecutive ones as one OP_CALLBACK row. What the kernel cannot
-run at all (mismatched buffers, a callback that cannot be mirrored) makes Operations raise NativeUnavailable with
-the component and the reason.
+(OP_NATIVE): its moves go into the step's inputs, its flushes and fetches have no row. An op that is not a C call
+on C buffers (a Python component's, an FMU's String get) goes to Python callbacks (callbacks.py), consecutive ones
+as one OP_CALLBACK row. What the kernel cannot run at all (a native step's mismatched arrays, a linear input that
+is not Float64) makes Operations raise NativeUnavailable with the component and the reason.
 """
 from __future__ import annotations
 
