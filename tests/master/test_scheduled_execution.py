@@ -97,16 +97,18 @@ def test_partitions_run_at_their_clocks_ticks_in_priority_order(build_test_fmu, 
         assert frame.loc[frame["time"].round(9) == 0.6, "se.seq"].item() == 23
 
 
+def only_se(data: bytes) -> bytes:
+    """tests/fmus/scheduled's model description without its ModelExchange and CoSimulation elements."""
+    for element in (b"  <ModelExchange", b"  <CoSimulation"):
+        start = data.index(element)
+        data = data[:start] + data[data.index(b"/>", start) + 3:]
+    return data
+
+
 def test_auto_loads_a_scheduled_execution_only_fmu_as_such(build_test_fmu, tmp_path):
     """tests/fmus/scheduled also has co-simulation and model exchange; stripped of both, "auto" picks scheduled
     execution."""
     from cosim.formats.load import load_scenario
-
-    def only_se(data: bytes) -> bytes:
-        for element in (b"  <ModelExchange", b"  <CoSimulation"):
-            start = data.index(element)
-            data = data[:start] + data[data.index(b"/>", start) + 3:]
-        return data
 
     fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "se_only.fmu", only_se)
     frame = load_scenario(partitions_scenario(tmp_path, fmu, 0.5, "auto")).execution(csv=False).run()
@@ -119,12 +121,6 @@ def test_isolate_all_leaves_a_scheduled_execution_fmu_in_the_master_with_a_note(
     """The isolation worker runs co-simulation and model exchange; --isolate-all (a blanket request) keeps a
     scheduled-execution FMU in process and says so, rather than failing the run."""
     import pandas as pd
-
-    def only_se(data: bytes) -> bytes:
-        for element in (b"  <ModelExchange", b"  <CoSimulation"):
-            start = data.index(element)
-            data = data[:start] + data[data.index(b"/>", start) + 3:]
-        return data
 
     fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "se_only.fmu", only_se)
     scenario, csv = partitions_scenario(tmp_path, fmu, 0.5, interface), tmp_path / "iso.csv"
