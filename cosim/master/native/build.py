@@ -22,13 +22,6 @@ class NativeUnavailable(Exception):
     """The kernel cannot be used here (no compiler, a failed build, a plan it cannot run); the text says why."""
 
 
-def _compiler() -> list[str]:
-    try:
-        return find_compiler()
-    except CompilerNotFound as exc:
-        raise NativeUnavailable(str(exc)) from None
-
-
 def _build_dir() -> Path:
     env = os.environ.get("COSIM_BUILD_DIR")
     if env:
@@ -37,10 +30,6 @@ def _build_dir() -> Path:
     if (repo / "pyproject.toml").is_file():
         return repo / "build" / "fmus"
     return Path.home() / ".cache" / "cosim" / "fmus"
-
-
-def _suffix() -> str:
-    return ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
 
 
 _PATHS: dict[tuple, Path] = {}
@@ -54,13 +43,17 @@ def library_path() -> Path:
     found = _PATHS.get(key)
     if found is None:
         digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
-        found = _PATHS[key] = _build_dir() / f"cosim_kernel_{digest}{_suffix()}"
+        suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
+        found = _PATHS[key] = _build_dir() / f"cosim_kernel_{digest}{suffix}"
     return found
 
 
 def _build(path: Path) -> None:
     """Compile kernel.c into `path` (through a temporary file, so concurrent first runs do not collide)."""
-    command = _compiler()
+    try:
+        command = find_compiler()
+    except CompilerNotFound as exc:
+        raise NativeUnavailable(str(exc)) from None
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, partial = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     os.close(fd)
