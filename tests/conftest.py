@@ -6,6 +6,7 @@ them, and nothing is ever downloaded.
 """
 from __future__ import annotations
 
+import subprocess
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
