@@ -6,6 +6,7 @@ cosim.formats.toml_scenario (TOML) and cosim.formats.ssp_import (SSP); cosim.for
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from functools import partial
 from pathlib import Path
@@ -47,7 +48,7 @@ class ComponentSpec:
     source_options: dict[str, Any] = field(default_factory=dict)   # SOURCE_KEYS
     base_dir: Path = Path(".")
     where: str = ""
-    set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption)   # variable -> its --set, for messages
+    set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption), for messages
     configs: tuple[Path, ...] = ()          # the config files merged into this spec, outermost first
     compiled: bool | None = None            # the component's own `compiled` key (cosim.formats.variants)
 
@@ -92,10 +93,15 @@ class ComponentSpec:
             return self.interface == "model-exchange"
         from cosim.fmi.opening import model_exchange_only
 
+        return self.offers_only(model_exchange_only)
+
+    def offers_only(self, only: Callable[[Path], bool]) -> bool:
+        """`only(path)` of the FMU (cosim.fmi.opening's model_exchange_only, scheduled_execution_only); False for an
+        FMU that is missing or unreadable (opening it reports that)."""
         path = self.resolve_fmu()
         try:
-            return path.is_file() and model_exchange_only(path)
-        except Exception:   # an unreadable FMU: the co-simulation path reports it
+            return path.is_file() and only(path)
+        except Exception:
             return False
 
     def resolve_fmu(self) -> Path:
@@ -293,20 +299,14 @@ def isolate_if_possible(spec: ComponentSpec) -> list[str]:
     """Isolate the FMU of `spec` (--isolate-all, [experiment] isolate): co-simulation and model exchange alike (a
     model-exchange FMU is integrated in its worker process); a scheduled-execution FMU, which the worker cannot
     run, stays in the master process with a note. The notes."""
-    if spec.interface == "scheduled-execution" or spec.interface == "auto" and _scheduled_execution_only(spec):
+    from cosim.fmi.opening import scheduled_execution_only
+
+    scheduled = spec.interface == "scheduled-execution" or (spec.interface == "auto"
+                                                            and spec.offers_only(scheduled_execution_only))
+    if scheduled:
         return [f"{spec.name}: not isolated: the isolation worker runs co-simulation and model-exchange FMUs, and "
                 "this one runs as scheduled execution (in the master process)"]
     spec.isolate = True
     return []
-
-
-def _scheduled_execution_only(spec: ComponentSpec) -> bool:
-    from cosim.fmi.opening import scheduled_execution_only
-
-    path = spec.resolve_fmu()
-    try:
-        return path.is_file() and scheduled_execution_only(path)
-    except Exception:   # an unreadable FMU: opening it reports it
-        return False
 
 
