@@ -4,10 +4,12 @@
     python benchmarks/report_phases.py --per-run 40 [spec]
 
 
-Phases: prebuild (every scenario loaded and its FMUs built once), tuning (one differential-evolution study per
-controller: batches of sweeps), judging (the tuned parameters on every case), runs (comparison, robustness,
-structure and coupling runs with their CSVs and figures), tables (the sections and the master's figures).
-CPU counts the worker processes too (finished and alive). The machine's load average is printed before and
+Phases of the master process: prebuild (every scenario loaded and its FMUs built once), tuning (one
+differential-evolution study per controller: batches of sweeps), judging (the tuned parameters on every case),
+runs wait (the master waiting for the comparison, robustness, structure and coupling runs, which go to their own
+workers as soon as their parameters are known: most of them during tuning), other (building the job lists, the
+tables and the master's figures). CPU counts the worker processes too (finished and alive), so a phase's CPU
+includes the report runs that went on meanwhile; their own CPU (run, CSVs, figures) is printed below. The machine's load average is printed before and
 after: on a shared machine other jobs slow every phase. --profile writes the master process's cProfile stats.
 
 --per-run N: the cost of one report run (the spec's first N robustness runs, with their CSVs) built afresh
@@ -56,19 +58,24 @@ def main() -> None:
         return
 
     phases: list[tuple[str, float, float]] = []
-    names = {"prebuild": "prebuild", "tune": "tuning", "judge": "judging", "run_all": "runs"}
+    outcomes: list = []
+    names = {"prebuild": "prebuild", "tune": "tuning", "judge": "judging"}
 
-    def timed(fn, label):
+    def timed(fn, label, keep=None):
         def wrapper(*a, **kw):
             w0, c0 = time.perf_counter(), _cpu()
             try:
-                return fn(*a, **kw)
+                out = fn(*a, **kw)
+                if keep is not None:
+                    keep.extend(out.values())
+                return out
             finally:
                 phases.append((label, time.perf_counter() - w0, _cpu() - c0))
         return wrapper
 
     for attr, label in names.items():
         setattr(report, attr, timed(getattr(report, attr), label))
+    report.Runs.results = timed(report.Runs.results, "runs wait", outcomes)
     load0 = os.getloadavg()
     w0, c0 = time.perf_counter(), _cpu()
     if args.profile:
@@ -88,9 +95,17 @@ def main() -> None:
     print(f"report {'--quick ' if args.quick else ''}{Path(args.spec).name}; load average before "
           f"{load0[0]:.2f}, after {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
     print(f"{'phase':<10} {'wall s':>8} {'CPU s':>8} {'share of wall':>14}")
-    for label, (w, c) in [*totals.items(), ("tables", rest)]:
+    for label, (w, c) in [*totals.items(), ("other", rest)]:
         print(f"{label:<10} {w:8.2f} {c:8.2f} {100 * w / wall:13.1f}%")
     print(f"{'total':<10} {wall:8.2f} {cpu:8.2f} {100.0:13.1f}%")
+    drew = [o.cpu for o in outcomes if o.cpu and o.figures]
+    plain = [o.cpu for o in outcomes if o.cpu and not o.figures]
+    print(f"report runs ({len(outcomes)} jobs, {len(drew) + len(plain)} runs), CPU in the run workers while the "
+          f"phases above went on: {len(drew)} with figures {sum(drew):.2f} s, {len(plain)} without "
+          f"{sum(plain):.2f} s")
+    cores = os.cpu_count() or 1
+    print(f"quiet-machine estimate: max(CPU / {cores} cores, master's waits excluded) = "
+          f"{max(cpu / cores, wall - totals.get('runs wait', [0.0])[0]):.1f} s wall")
 
 
 def per_run(spec: Path, n: int, out: Path) -> None:

@@ -53,7 +53,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from exo.report.coupling import coupling_jobs, coupling_section
 from exo.report.figures import has_figures, make_figures, system_figure
-from exo.report.runs import Job, prebuild, robustness_cases, run_all, scaled
+from exo.report.runs import Job, Runs, prebuild, robustness_cases, scaled
 from exo.report.spec import ReportSpec
 from exo.report.structure import structure_jobs, structure_section
 from exo.report.tables import fmt, md_table, reduction, write_csv
@@ -76,21 +76,20 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     (out_dir / "runs").mkdir(exist_ok=True)
     ctrls = list(S.controllers)
     prebuild(S)
-    studies = {}      # 1. tuning studies, judged on every case
-    if any(c.get("tune") for c in S.comparisons):
-        case = S.case_by_name[S.tuning["case"]]
-        studies = {ctrl: tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
-                   if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
-    tuned = {ctrl: r.best for ctrl, r in studies.items()}
-    judged = judge(S, tuned, out_dir, scheduler) if studies else {}
     rob_settings = robustness_settings(S)
-    jobs = _comparison_jobs(S, tuned, ctrls) + robustness_jobs(S, tuned, ctrls, rob_settings)
-    if S.structure:
-        comp = _comparison_named(S, S.structure.get("settings"))
-        jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
-    jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
-    jobs = [_with_outputs(S, job, out_dir) for job in jobs]
-    results = run_all(jobs, S.errors, S.window, S.workers, S.validity, S.compiled)  # 2. comparisons, robustness
+    with Runs(S.errors, S.window, S.workers, S.validity, S.compiled) as runs:
+        # 1. the runs that do not need the tuned parameters start at once, beside the tuning studies
+        runs.submit([j for j in _jobs(S, {}, ctrls, rob_settings, out_dir) if not _needs_tuning(S, j)])
+        studies = {}      # 2. tuning studies, judged on every case
+        if any(c.get("tune") for c in S.comparisons):
+            case = S.case_by_name[S.tuning["case"]]
+            studies = {ctrl: tune(S, ctrl, out_dir, scheduler) for ctrl in ctrls
+                       if ctrl in case["scenarios"] and ctrl in S.tuning["variables"]}
+        tuned = {ctrl: r.best for ctrl, r in studies.items()}
+        jobs = _jobs(S, tuned, ctrls, rob_settings, out_dir)
+        runs.submit([j for j in jobs if _needs_tuning(S, j)])   # 3. the tuned runs, while the judging runs
+        judged = judge(S, tuned, out_dir, scheduler) if studies else {}
+        results = runs.results(jobs)
     md: list[str] = [f"# {S.title}", ""]
     if S.notes:
         md += [S.notes, ""]
@@ -107,6 +106,25 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     path = out_dir / "report.md"
     path.write_text("\n".join(md))
     return path
+
+
+def _jobs(S: ReportSpec, tuned: dict[str, dict[str, Any]], ctrls: list[str], rob_settings: list[str],
+          out_dir: Path) -> list[Job]:
+    """Every comparison, robustness, structure and coupling run, with their outputs (`tuned`: the studies' best
+    parameters, {} before they are known)."""
+    jobs = _comparison_jobs(S, tuned, ctrls) + robustness_jobs(S, tuned, ctrls, rob_settings)
+    if S.structure:
+        comp = _comparison_named(S, S.structure.get("settings"))
+        jobs += structure_jobs(S, _overrides_for(comp, tuned, S.structure["controller"]) if comp else {})
+    jobs += coupling_jobs(S, lambda sname, ctrl: _overrides_for(_comparison_named(S, sname), tuned, ctrl))
+    return [_with_outputs(S, job, out_dir) for job in jobs]
+
+
+def _needs_tuning(S: ReportSpec, job: Job) -> bool:
+    """Whether a job runs a tuned comparison's parameters: keys ("cmp" | "rob" | "cpl", comparison, ...) and
+    ("str", ...) with the [structure] settings."""
+    tuned = {c["name"] for c in S.comparisons if c.get("tune")}
+    return (S.structure.get("settings") if job.key[0] == "str" else job.key[1]) in tuned
 
 
 def _with_outputs(S: ReportSpec, job: Job, out_dir: Path) -> Job:

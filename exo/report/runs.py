@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import shutil
+import time
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,6 +41,7 @@ class Outcome:
     error: str | None = None
     invalid: str = ""                  # why the run left the model's validity ([validity]), "" when it did not
     figures: list[str] = field(default_factory=list)   # the report's lines for the figures the run drew
+    cpu: float = 0.0                   # CPU seconds of the run with its CSVs and figures (its group's first job)
 
 
 def _metrics(df, errors: dict[str, dict], window: tuple[float, float]) -> dict[str, tuple[float, float]]:
@@ -74,21 +77,51 @@ def _extremes(df, ranges: dict, window: tuple[float, float]) -> dict[str, tuple[
             for s in ranges if s in df and mask.any()}
 
 
-def _execute(args: tuple[Job, dict, tuple[float, float], dict]) -> Outcome:
-    job, errors, window, ranges = args
-    window = job.window or window
+def _identity(job: Job) -> tuple:
+    """What a run's recording depends on: jobs with the same identity (a comparison's run is also the robustness
+    table's nominal run and the coupling table's exchange-once run) are run once."""
+    exchange = job.exchange if job.exchange and job.exchange[0] != 1 else None
+    return (str(job.scenario), repr(sorted(job.overrides.items())), job.stop, exchange, job.compiled)
+
+
+def _execute(args: tuple[list[Job], dict, tuple[float, float], dict]) -> list[Outcome]:
+    """One run for jobs of the same identity: each job's metrics over its own window, its CSV (a copy of the one
+    the engine wrote) and its figures."""
+    jobs, errors, window, ranges = args
+    c0 = time.process_time()
+    first = jobs[0]
+    written = next((j.csv for j in jobs if j.csv), None)
+    df, error = None, ""
     try:
-        if job.exchange:
-            sc = load_scenario(job.scenario, overrides=dict(job.overrides), stop_time=job.stop, compiled=job.compiled)
-            df = run_scenario(finer_exchange(sc, *job.exchange), csv=job.csv or False, progress=False)
+        if first.exchange and first.exchange[0] != 1:
+            sc = load_scenario(first.scenario, overrides=dict(first.overrides), stop_time=first.stop,
+                               compiled=first.compiled)
+            df = run_scenario(finer_exchange(sc, *first.exchange), csv=written or False, progress=False)
         else:               # the worker's system of the scenario, reset: loading and building cost more than a run
-            df = run_kept(job.scenario, job.overrides, job.stop, job.compiled, csv=job.csv)
+            df = run_kept(first.scenario, first.overrides, first.stop, first.compiled, csv=written)
     except CosimError as exc:
-        return Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, str(exc))
-    m = _metrics(df, errors, window)
-    drawn = case_figures(*job.figures, df) if job.figures else []
-    return Outcome(job.key, m, df if job.keep else None, invalid=invalidity(_extremes(df, ranges, window), ranges),
-                   figures=drawn)
+        error = str(exc)
+    _copy_csv(written, [j.csv for j in jobs])
+    out = []
+    for job in jobs:
+        if df is None:
+            out.append(Outcome(job.key, {k: (math.inf, math.inf) for k in errors}, None, error))
+            continue
+        w = job.window or window
+        drawn = case_figures(*job.figures, df) if job.figures else []
+        out.append(Outcome(job.key, _metrics(df, errors, w), df if job.keep else None,
+                           invalid=invalidity(_extremes(df, ranges, w), ranges), figures=drawn))
+    out[0].cpu = time.process_time() - c0
+    return out
+
+
+def _copy_csv(written: Path | None, targets: list[Path | None]) -> None:
+    """The run's CSV (complete, or what a failed run wrote) under every job's name."""
+    if written is None or not Path(written).exists():
+        return
+    for target in targets:
+        if target is not None and target != written:
+            shutil.copyfile(written, target)
 
 
 def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:
@@ -107,15 +140,67 @@ def finer_exchange(sc: Any, n: int, fast: tuple[str, ...]) -> Any:
                                output=dataclasses.replace(sc.output, every=sc.output.every * n))
 
 
+class Runs:
+    """The report's runs on local worker processes (forked, one run at a time), submitted in batches as their
+    inputs become known: the runs that do not need the tuned parameters run while the tuning studies do, so that
+    no core waits at a phase boundary. Within a batch, jobs with the same inputs run once (_identity), the
+    costliest first (figures, long runs, fine exchange). With workers = 1 every run happens at submit, in
+    this process. Results do not depend on the order: every run starts from its system's reset state."""
+
+    def __init__(self, errors: dict, window: tuple[float, float], workers: int, ranges: dict | None = None,
+                 compiled: bool | None = None) -> None:
+        self._args = (errors, window, ranges or {})
+        self._compiled = compiled
+        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=forget_inherited) if workers > 1 else None
+        self._futures: list[Any] = []
+        self._done: dict[tuple, Outcome] = {}
+
+    def submit(self, jobs: list[Job]) -> None:
+        """Start the jobs (`compiled`, the spec's compiled_components, for those that do not choose)."""
+        groups: dict[tuple, list[Job]] = {}
+        for j in jobs:
+            if j.compiled is None and self._compiled is not None:
+                j = dataclasses.replace(j, compiled=self._compiled)
+            groups.setdefault(_identity(j), []).append(j)
+        for group in sorted(groups.values(), key=_cost, reverse=True):
+            if self._pool is None:
+                self._keep(_execute((group, *self._args)))
+            else:
+                self._futures.append(self._pool.submit(_execute, (group, *self._args)))
+
+    def results(self, jobs: list[Job]) -> dict[tuple, Outcome]:
+        """The outcome of every job submitted, in the order of `jobs` (their keys)."""
+        for f in self._futures:
+            self._keep(f.result())
+        self._futures = []
+        return {j.key: self._done[j.key] for j in jobs}
+
+    def _keep(self, outcomes: list[Outcome]) -> None:
+        self._done.update((o.key, o) for o in outcomes)
+
+    def close(self) -> None:
+        if self._pool is not None:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+
+    def __enter__(self) -> Runs:
+        return self
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+
+def _cost(group: list[Job]) -> tuple[bool, float]:
+    """For the order of submission: a run with figures takes 20 times one without, then the simulated time."""
+    n = max(j.exchange[0] if j.exchange else 1 for j in group)
+    return any(j.figures for j in group), max(j.stop for j in group) * n
+
+
 def run_all(jobs: list[Job], errors: dict, window: tuple[float, float], workers: int,
              ranges: dict | None = None, compiled: bool | None = None) -> dict[tuple, Outcome]:
     """Every job's outcome; `compiled` (the spec's compiled_components) for the jobs that do not choose."""
-    args = [(j if j.compiled is not None or compiled is None else dataclasses.replace(j, compiled=compiled),
-             errors, window, ranges or {}) for j in jobs]
-    if workers <= 1 or len(jobs) <= 1:
-        return {o.key: o for o in map(_execute, args)}
-    with ProcessPoolExecutor(max_workers=workers, initializer=forget_inherited) as pool:
-        return {o.key: o for o in pool.map(_execute, args)}   # one job at a time: a run with figures takes 20 times one without
+    with Runs(errors, window, workers if len(jobs) > 1 else 1, ranges, compiled) as runs:
+        runs.submit(jobs)
+        return runs.results(jobs)
 
 
 def robustness_cases(rob: dict) -> list[str]:

@@ -10,6 +10,7 @@ from cosim.core.errors import ConfigError, did_you_mean
 from cosim.formats.load import load_scenario
 from cosim.studies.optimization import Study, Variant, optimize, variables_from_table
 from cosim.studies.sweep import Sweep, run_sweep
+from exo.report.figures import save
 from exo.report.runs import scaled, invalidity
 from exo.report.spec import ReportSpec
 from exo.report.tables import effort_metrics, error_expr, fmt, md_table, pm, reduction, spread, write_csv
@@ -205,6 +206,4 @@ def _convergence_figure(S: ReportSpec, studies: dict, lab: dict[str, str], out_d
     fig.suptitle(f"tuning on {on}: differential evolution, same budget", fontsize=10, x=0.02, ha="left")
     ax.grid(alpha=0.3, which="both")
     ax.legend(loc="lower right", bbox_to_anchor=(1.0, 1.0), ncol=len(studies), fontsize=8, frameon=False)
-    fig.tight_layout()
-    fig.savefig(out_dir / "fig_tuning_convergence.png", dpi=90)
-    plt.close(fig)
+    save(fig, out_dir / "fig_tuning_convergence.png")

@@ -155,3 +155,62 @@ def test_the_report_runs_the_compiled_components_which_agree_with_the_plain_ones
         assert plain[col].to_numpy().tobytes() == fast[col].to_numpy().tobytes(), col
     assert runs[True].metrics == runs[False].metrics
     assert all(0.0 < e_rms < e_max for e_max, e_rms in runs[True].metrics.values())
+
+
+def test_the_runs_without_tuned_parameters_start_before_tuning_and_the_report_is_the_same_serial(report, tmp_path,
+                                                                                                 monkeypatch):
+    """The comparison and robustness runs that do not need the tuned parameters are submitted before the tuning
+    studies start (with workers = 1 they run at submit, so their CSVs are there when tuning begins), the tuned
+    ones after; the report on one process equals the one on two (every table, CSV and figure, byte for byte)."""
+    import exo.report as rep
+
+    seen = []
+    tune = rep.tune
+
+    def spy(S, ctrl, out_dir, scheduler=None):
+        seen.append(sorted(p.name for p in (out_dir / "runs").glob("*.csv")))
+        return tune(S, ctrl, out_dir, scheduler)
+
+    monkeypatch.setattr(rep, "tune", spy)
+    spec = tmp_path / "serial.toml"
+    spec.write_text(_spec(tmp_path).read_text().replace("workers = 2", "workers = 1"))
+    serial = make_report(spec, tmp_path / "out").parent
+    assert seen[0] == ["op_p2_0_rbf.csv", "op_p2_0_smc.csv", "op_p2_rbf.csv", "op_p2_smc.csv"]
+    parallel = report.parent
+    names = sorted(str(p.relative_to(parallel)) for p in parallel.rglob("*") if p.is_file()
+                   and p.name not in ("summary.csv", "runs.jsonl"))     # those two hold wall times and workers
+    assert names == sorted(str(p.relative_to(serial)) for p in serial.rglob("*") if p.is_file()
+                           and p.name not in ("summary.csv", "runs.jsonl"))
+    assert "runs/tuned_p2_smc.csv" in names and "fig_op_p2_rbf_gain.png" in names
+    for name in names:
+        assert (serial / name).read_bytes() == (parallel / name).read_bytes(), name
+
+
+def test_runs_with_the_same_inputs_run_once_and_each_job_gets_its_window_and_csv(tmp_path):
+    """A comparison run is also the robustness table's nominal run and the coupling table's exchange-once run:
+    one run (one reset of the kept system), each job's metrics over its own window and its own CSV (the same
+    bytes); a job with other parameters is a run of its own."""
+    from cosim.studies.worker import clear_cache, run_kept, worker_stats
+    from exo.report.runs import Job, run_all
+
+    scen = (SCEN / "paper_smc_2hz.toml").resolve()
+    errors = {"load": {"signal": "sensor.F_L_sample", "minus": "reference.F_d"}}
+    ov = {"controller.K": 5.0e6}
+    jobs = [Job(("cmp", "a"), scen, dict(ov), 0.3, csv=tmp_path / "a.csv"),
+            Job(("rob", "b"), scen, dict(ov), 0.3, keep=False, csv=tmp_path / "b.csv", window=(0.25, 0.3)),
+            Job(("cpl", "c"), scen, dict(ov), 0.3, keep=False, exchange=(1, ("plant", "shank"))),
+            Job(("cmp", "d"), scen, {"controller.K": 4.0e6}, 0.3)]
+    clear_cache()
+    resets = worker_stats()["resets"]
+    out = run_all(jobs, errors, (0.2, 0.3), 1, compiled=True)
+    assert worker_stats()["resets"] - resets == 2     # four jobs, two runs
+    assert list(out) == [j.key for j in jobs]
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+    df = run_kept(scen, ov, 0.3, True)
+    t = df["time"].to_numpy()
+    e = (df["sensor.F_L_sample"] - df["reference.F_d"]).to_numpy()
+    for key, (lo, hi) in ((("cmp", "a"), (0.2, 0.3)), (("rob", "b"), (0.25, 0.3)), (("cpl", "c"), (0.2, 0.3))):
+        m = e[(t >= lo - 1e-9) & (t <= hi + 1e-9)]
+        assert out[key].metrics["load"] == pytest.approx((np.max(np.abs(m)), np.sqrt(np.mean(m * m))), rel=1e-12)
+    assert out[("cmp", "a")].frame is not None and out[("rob", "b")].frame is None
+    assert out[("cmp", "d")].metrics["load"] != out[("cmp", "a")].metrics["load"]
