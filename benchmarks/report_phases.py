@@ -117,7 +117,7 @@ def per_run(spec: Path, n: int, out: Path) -> None:
         from cosim.master.native import build
 
         found = build.library_path
-        build.library_path = lambda: (build._PATHS.clear(), found())[1]
+        build.library_path = lambda *a: (build._PATHS.clear(), found(*a))[1]
         try:
             return kept(job, csv)
         finally:

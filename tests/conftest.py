@@ -81,6 +81,16 @@ def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPa
     return make
 
 
+@pytest.fixture(params=["c", "python"])
+def me_path(request: pytest.FixtureRequest, monkeypatch: pytest.MonkeyPatch) -> str:
+    """The test twice: model-exchange components on their C path ("c", cosim.fmi.me_native) and with it
+    unavailable, as without a compiler ("python": CVODE calls Python callbacks)."""
+    if request.param == "python":
+        import cosim.fmi.model_exchange as me
+        monkeypatch.setattr(me, "library", lambda: "no compiler (test)")
+    return request.param
+
+
 @pytest.fixture
 def private_tmp(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     """A temp dir of this test's own (TMPDIR and tempfile point at it): what a run leaves behind there is visible."""

@@ -25,3 +25,5 @@ class NativeStep:
     output_names: tuple[str, ...]
     error: Callable[[int], str]   # the message for an error code (the engine raises ComponentError with it)
     keep: object = None      # whatever must stay alive for `address` (the numba cfunc object)
+    resume: Callable[[int], None] | None = None   # where a code is no error but work for Python (a model-exchange
+                             # event): finishes the step the C function returned `code` from, or raises its error

@@ -170,7 +170,8 @@ def _prototypes(sundials_cvode: Any) -> SimpleNamespace:
             ("CVodeInit", (v, v, d, v)), ("CVodeReInit", (v, d, v)), ("CVodeRootInit", (v, i, v)),
             ("CVodeSStolerances", (v, d, d)), ("CVodeSetStopTime", (v, d)), ("CVodeClearStopTime", (v,)),
             ("CVodeGetNumSteps", (v, v)), ("CVodeGetNumRhsEvals", (v, v)), ("CVode", (v, d, v, v, i)),
-            ("CVodeSetJacFn", (v, v)), ("CVodeGetNumJacEvals", (v, v)), ("CVodeGetNumLinRhsEvals", (v, v)))})
+            ("CVodeSetJacFn", (v, v)), ("CVodeGetNumJacEvals", (v, v)), ("CVodeGetNumLinRhsEvals", (v, v)),
+            ("CVodeSetUserData", (v, v)))})
 
 
 class CVodeIntegrator:
@@ -179,7 +180,8 @@ class CVodeIntegrator:
     `calls` has them, else CVODE's difference quotients."""
 
     def __init__(self, calls: ModelCalls, t0: float, rtol: float, atol: float, method: str = "BDF",
-                 max_step: float = math.inf, component: str = "") -> None:
+                 max_step: float = math.inf, component: str = "",
+                 native: tuple[int, int, int | None, int] | None = None) -> None:
         from fmpy.sundials import cvode as cv
         from fmpy.sundials import sundials_context as sc
         from fmpy.sundials.libraries import sundials_core, sundials_cvode, sundials_sunmatrixdense
@@ -205,20 +207,27 @@ class CVodeIntegrator:
         self.A = SUNDenseMatrix(n, n, self.ctx)
         matrix_data = ctypes.CFUNCTYPE(_void, _void)(ctypes.cast(sundials_sunmatrixdense.SUNDenseMatrix_Data,
                                                                  _void).value)
-        self._f, self._g, self._j = _callbacks(calls, matrix_data(ctypes.cast(self.A, _void).value))
+        self.data, self.jacobian_data = self._py, matrix_data(ctypes.cast(self.A, _void).value)
+        if native is None:
+            self._f, self._g, self._j = _callbacks(calls, self.jacobian_data)
+            f, g, j = (None if c is None else ctypes.cast(c, _void).value for c in (self._f, self._g, self._j))
+        else:
+            f, g, j, user_data = native
         lib = _prototypes(sundials_cvode)
         self._lib = lib
         self._y = ctypes.cast(self.y, _void).value
-        self._check(lib.CVodeInit(self.mem, ctypes.cast(self._f, _void).value, t0, self._y), "CVodeInit")
+        self._check(lib.CVodeInit(self.mem, f, t0, self._y), "CVodeInit")
+        if native is not None:
+            self._check(lib.CVodeSetUserData(self.mem, user_data), "CVodeSetUserData")
         self._check(lib.CVodeSStolerances(self.mem, rtol, atol), "CVodeSStolerances")
         if calls.nz:
-            self._check(lib.CVodeRootInit(self.mem, calls.nz, ctypes.cast(self._g, _void).value), "CVodeRootInit")
+            self._check(lib.CVodeRootInit(self.mem, calls.nz, g), "CVodeRootInit")
             self._check(cv.CVodeSetNoInactiveRootWarn(self.mem), "CVodeSetNoInactiveRootWarn")
         self.LS = SUNLinSol_Dense(self.y, self.A, self.ctx)
         from fmpy.sundials.cvode_ls import CVodeSetLinearSolver
         self._check(CVodeSetLinearSolver(self.mem, self.LS, self.A), "CVodeSetLinearSolver")
-        if self._j is not None:
-            self._check(lib.CVodeSetJacFn(self.mem, ctypes.cast(self._j, _void).value), "CVodeSetJacFn")
+        if j is not None:
+            self._check(lib.CVodeSetJacFn(self.mem, j), "CVodeSetJacFn")
         if math.isfinite(max_step):
             self._check(cv.CVodeSetMaxStep(self.mem, max_step), "CVodeSetMaxStep")
         self._check(cv.CVodeSetMaxNumSteps(self.mem, 100_000), "CVodeSetMaxNumSteps")
@@ -232,12 +241,16 @@ class CVodeIntegrator:
     def _check(self, flag: int, function: str) -> None:
         if flag < 0:
             self.calls.raise_failure()
-            names = {-1: "CV_TOO_MUCH_WORK", -2: "CV_TOO_MUCH_ACC", -3: "CV_ERR_FAILURE: the error test failed "
+            raise self.error(flag, function)
+
+    def error(self, flag: int, function: str) -> ComponentError:
+        """The error for CVODE's failure `flag` in `function` at the integrator's time."""
+        names = {-1: "CV_TOO_MUCH_WORK", -2: "CV_TOO_MUCH_ACC", -3: "CV_ERR_FAILURE: the error test failed "
                      "repeatedly", -4: "CV_CONV_FAILURE: the corrector did not converge", -8: "CV_RHSFUNC_FAIL",
-                     -12: "CV_RTFUNC_FAIL"}
-            raise ComponentError(f"component {self.component!r}: {function} failed at t = {self.t:.12g} s "
-                                 f"(CVODE flag {flag}{': ' + names[flag] if flag in names else ''}); loosen rtol/atol "
-                                 "or try method = \"CVODE:BDF\" for a stiff model", component=self.component)
+                 -12: "CV_RTFUNC_FAIL"}
+        return ComponentError(f"component {self.component!r}: {function} failed at t = {self.t:.12g} s "
+                              f"(CVODE flag {flag}{': ' + names[flag] if flag in names else ''}); loosen rtol/atol "
+                              "or try method = \"CVODE:BDF\" for a stiff model", component=self.component)
 
     def reset(self, t: float) -> None:
         """Start again at t from the FMU's states (after an event or a restore): order 1, a new first step."""

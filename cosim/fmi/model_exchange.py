@@ -25,6 +25,12 @@ the run at the event's time.
 A component whose inputs the master does not write (nothing connected into it) lets the integrator run past
 communication points and interpolates there (as FMPy does); one with connected inputs stops at every point,
 where its inputs change.
+
+Two paths run the same integrator (integration_note says which one a component takes): with CVODE, a C compiler
+and no FMI call log, the right-hand side, root and Jacobian functions and the step itself are C
+(cosim.fmi.me_native), and the native kernel calls the step directly; otherwise (the scipy solvers, linear or
+non-Float64 inputs, no compiler, the call log) they are Python callbacks into the FMU's C functions
+(cosim.fmi.me_solvers.ModelCalls). Events are handled by the Python code below on both.
 """
 from __future__ import annotations
 
@@ -36,10 +42,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.core.component import Buffer, Flush
+from cosim.core.component import Buffer, Fetch, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
+from cosim.core.native import NativeStep
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.me_inputs import DrivenInputs
+from cosim.fmi.me_native import EVENTS, MEState, NativeME, library
 from cosim.fmi.me_scipy import SCIPY_METHODS, ScipyIntegrator
 from cosim.fmi.me_solvers import CVODE_METHODS, CVodeIntegrator, ModelCalls
 from cosim.fmi.model_description import provides_directional_derivatives
@@ -56,6 +64,12 @@ LOCAL_TOLERANCE_FRACTION = 0.1
 # difference quotients; "fmu" the FMU's (an error where it provides none); "difference" always difference quotients.
 JACOBIANS = ("auto", "fmu", "difference")
 _TAKES_JACOBIAN = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + ("LSODA", "Radau", "BDF")
+
+
+def _in_state(field: str) -> property:
+    """An attribute kept in the component's MEState (the C step's struct on the C path), so that Python's event
+    handling and the C step see the same time, next time event and flags."""
+    return property(lambda self: getattr(self._head, field), lambda self, v: setattr(self._head, field, v))
 
 
 def solver_name(name: str, component: str) -> str:
@@ -84,11 +98,19 @@ class MEComponent(FMUComponent):
     """
 
     interface = "model-exchange"
+    _t = _in_state("t")
+    _next_event = _in_state("next_event")
+    _dirty = _in_state("dirty")       # values changed from outside: the integrator starts again at the next step
+    _no_restore = _in_state("no_restore")   # completedIntegratorStep's noSetFMUStatePriorToCurrentPoint
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
                  rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
                  event_tolerance: float | None = None, jacobian: str = "auto") -> None:
+        self._head = MEState(no_restore=1)
+        self._native: NativeME | None = None   # the C path, where it runs (_c_path)
+        self._c_path, self._why_python, self._kernel_driven = False, "", False
+        self._read_names: list[str] = []   # what the master reads: the C step's outputs
         self.solver = solver_name(solver, name)
         if jacobian not in JACOBIANS:
             raise ConfigError(f"component {name!r}: solver: jacobian {jacobian!r} is not one of {', '.join(JACOBIANS)}"
@@ -147,8 +169,15 @@ class MEComponent(FMUComponent):
         """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
         jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
+        if self._c_path:
+            how = "its right-hand side and step in C (me_native.c), " + (
+                "the step called by the native kernel" if self._kernel_driven else
+                f"the step called back from the native kernel ({self._why_python})" if self._why_python else
+                "the step called from the Python step")
+        else:
+            how = f"its right-hand side a Python callback into the FMU's C functions ({self._why_python})"
         return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
-                "run, its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
+                f"run, {how}")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -175,8 +204,23 @@ class MEComponent(FMUComponent):
         inst = ctypes.cast(self.instance, void).value
         self._completed_call = self.logged(fname, fn)
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
+        jacobian_vrs = self._jacobian_vrs() if self.jacobian == "fmu" else None
         self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz,
-                                self.status_error, self._jacobian_vrs() if self.jacobian == "fmu" else None)
+                                self.status_error, jacobian_vrs)
+        self._native, self._why_python = None, self._python_reason()
+        if not self._why_python:
+            self._native = NativeME(library(), self.dll, self.instance, self.is_fmi3, self.nx, self.nz, jacobian_vrs)
+            self._head = self._native.head
+        self._read_names = []
+
+    def _python_reason(self) -> str:
+        """Why this instance's right-hand side runs as Python callbacks ("": it can run in C)."""
+        if not self.solver.startswith("CVODE"):
+            return f"the scipy solver {self.solver} calls Python"
+        if self.call_log is not None:
+            return "the FMI call log is on: it logs each call from Python"
+        found = library()
+        return f"the C path is unavailable: {found}" if isinstance(found, str) else ""
 
     def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
         """The value references of the states and of their derivatives, in state order."""
@@ -202,6 +246,10 @@ class MEComponent(FMUComponent):
         self._next_event = math.inf
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
+        self._c_path = self._native is not None
+        self._c_bound, self._kernel_driven = False, False
+        self._head.first, self._head.pending = 1, 0
+        self._head.stop_time = math.inf if self._stop_time is None else self._stop_time
         self._make_integrator()
         self._inputs.restart()
         self._initialised = True
@@ -212,7 +260,11 @@ class MEComponent(FMUComponent):
             self.integrator.free()
         common = dict(rtol=LOCAL_TOLERANCE_FRACTION * self.rtol, atol=LOCAL_TOLERANCE_FRACTION * self.atol,
                       max_step=self.max_step, component=self.name)
-        if self.solver.startswith("CVODE:"):
+        if self._c_path:
+            self.integrator = CVodeIntegrator(self.calls, self._t, method=self.solver[6:],
+                                              native=self._native.callbacks(), **common)
+            self._native.attach(self.integrator)
+        elif self.solver.startswith("CVODE:"):
             self.integrator = CVodeIntegrator(self.calls, self._t, method=self.solver[6:], **common)
         else:
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
@@ -241,12 +293,19 @@ class MEComponent(FMUComponent):
         written = [n for n in names if self.variable(n).causality == "input"]
         if written:
             self._inputs.add(written)
+            self._c_bound = False
         return super().writer(names)
+
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        self._read_names += [n for n in names if n not in self._read_names]
+        self._c_bound = False
+        return super().reader(names)
 
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
         self.real_vrs(names, "input derivatives")
+        self._c_bound = False
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -280,17 +339,66 @@ class MEComponent(FMUComponent):
         """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
         allows skipping it): it is where an FMU asks to terminate between events."""
         inst, enter, stop = self._completed_args
-        st = self._completed_call(inst, self._no_restore, enter, stop)
+        st = self._completed_call(inst, bool(self._no_restore), enter, stop)
         if st > 1:
             raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
             raise self.termination(self._t)
         return bool(self._enter.value)
 
+    def _bind_c_path(self) -> None:
+        """Before the first step (the master's readers and writers are known): the C step's inputs and outputs, or
+        the Python path where an input needs what only it does (linear interpolation, a non-Float64 input)."""
+        self._c_bound = True
+        if not self._c_path:
+            return
+        inputs = self._inputs
+        why = ("linear input approximation (the inputs set at each right-hand side)" if inputs.slopes is not None
+               else "a non-Float64 input" if inputs.discrete else "")
+        if why:
+            self._c_path, self._why_python = False, why
+            self._make_integrator()   # the same start, with Python's callbacks
+            return
+        outputs = [n for n in self._read_names if self.variable(n).type == "Float64" and not self._has_elements([n])]
+        self._native.bind(inputs.names, self.real_vrs(inputs.names, "inputs"), outputs,
+                          self.real_vrs(outputs, "outputs"))
+        if outputs:
+            self._native.outputs[:] = self.get(outputs)
+
+    def native_step(self) -> NativeStep | None:
+        """The C step for the native kernel on the C path (the scalar Float64 variables the master reads are its
+        outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls do_step back."""
+        if not getattr(self, "_initialised", False):
+            return None
+        if not self._c_bound:
+            self._bind_c_path()
+        if not self._c_path:
+            return None
+        self._kernel_driven = True
+        native = self._native
+        return native.native_step(self._finish_c_step, lambda code: str(native.failure(code, self, self.integrator)))
+
+    def _finish_c_step(self, code: int) -> None:
+        """The rest of a C step that returned `code`: each event handled here, the step continued in C."""
+        native = self._native
+        while code:
+            kind = EVENTS.get(code)
+            if kind is None:
+                raise native.failure(code, self, self.integrator)
+            self._handle_event(kind)
+            code = native.resume()
+
     def do_step(self, t: float, h: float) -> None:
-        integrator = self.integrator
-        if integrator is None:
+        if self.integrator is None:
             raise ComponentError(f"component {self.name!r} is not initialised", component=self.name)
+        if not self._c_bound:
+            self._bind_c_path()
+        integrator = self.integrator
+        if self._c_path:
+            code = self._native.step(t, h)
+            if code:
+                self._finish_c_step(code)
+            return
         t_end = t + h
         self._t = t
         inputs = self._inputs
@@ -351,6 +459,8 @@ class MEComponent(FMUComponent):
         integrator, self.integrator = getattr(self, "integrator", None), None
         if integrator is not None:
             self.statistics = integrator.statistics()   # steps and right-hand sides of the run, kept after it
+            if self._c_path:    # the Jacobians C took from the FMU
+                self.calls.jacobian_calls, self._head.jacobian_calls = self._head.jacobian_calls, 0
             integrator.free()
         super().free()
 

@@ -110,7 +110,7 @@ def test_interface_errors(me_only, build_test_fmu):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_me_state_save_and_restore_repeats_a_step(me_only, version):
+def test_me_state_save_and_restore_repeats_a_step(me_only, version, me_path):
     comp = MEComponent("d", me_only("dahlquist", version), parameters={"lambda": -1.0}, rtol=1e-10, atol=1e-12)
     assert comp.can_get_set_state
     comp.instantiate()
@@ -125,5 +125,6 @@ def test_me_state_save_and_restore_repeats_a_step(me_only, version):
     comp.do_step(0.5, 0.5)
     assert comp.get(["x"])[0] == first
     assert first == pytest.approx(math.exp(-1.0), rel=1e-8)
+    assert comp._c_path == (me_path == "c")
     comp.terminate()
     comp.free()

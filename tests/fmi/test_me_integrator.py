@@ -104,7 +104,7 @@ def test_bouncing_ball_bounces_at_the_exact_times(me_only, version, solver, step
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("step", [0.1, 0.025, 0.04])
-def test_time_event_on_and_between_communication_points(me_only, version, step):
+def test_time_event_on_and_between_communication_points(me_only, version, me_path, step):
     """x' = -k x, k 1 -> 3 at the time event t = 0.5 s: exact either way; where the event is a communication
     point (steps 0.1 and 0.025) the row there has the value after the event (k = 3); at 0.04 it falls inside a
     step."""
@@ -119,7 +119,7 @@ def test_time_event_on_and_between_communication_points(me_only, version, step):
 
 @pytest.mark.parametrize("version", VERSIONS)
 @pytest.mark.parametrize("step, when", [(0.1, 0.4), (0.04, 0.36)])
-def test_step_event_at_the_first_communication_point_it_is_asked_at(me_only, version, step, when):
+def test_step_event_at_the_first_communication_point_it_is_asked_at(me_only, version, me_path, step, when):
     """timed_decay asks for event mode from completedIntegratorStep from t_step = 0.33 s on: the wrapper calls it
     at every communication point, so the step event is handled at the first point from 0.33 s, once; the time
     event at 0.5 s and the solution are unchanged."""
@@ -134,7 +134,7 @@ def test_step_event_at_the_first_communication_point_it_is_asked_at(me_only, ver
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_a_value_set_between_steps_restarts_the_integrator(me_only, version):
+def test_a_value_set_between_steps_restarts_the_integrator(me_only, version, me_path):
     """state_space with nothing connected runs past communication points; an input set at t = 1 s (as an
     [[events]] action does) restarts it there: x1 = 1 - exp(-(t - 1)) after, not a history computed with u = 0."""
     comp = MEComponent("s", me_only("state_space", version), rtol=1e-10)
@@ -251,11 +251,11 @@ def test_cosim_run_says_how_each_model_exchange_component_is_integrated(build_te
                         'solver = { method = "cvode:adams", rtol = 1e-7 }\n')
     assert main(["run", str(scenario), "-o", str(tmp_path / "out.csv")]) == 0
     assert ("note: model exchange ball: CVODE Adams (rtol 1e-07, atol 1e-10) for the whole run, its right-hand side "
-            "a Python callback into the FMU's C functions (not in the native kernel)") in capsys.readouterr().out
+            "and step in C (me_native.c), the step called by the native kernel") in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_iterative_coupling_restores_the_integrators(me_only, version):
+def test_iterative_coupling_restores_the_integrators(me_only, version, me_path):
     """The feedback pair iterated to consistency each step ([experiment.coupling]; every iteration restores both
     FMUs and restarts their integrators): the held inputs take the values at the step's end, so the run is the
     implicit map x1' = x1 e + (1 - e)(1 - 2 x2'), x2' = x2 e + (1 - e) x1' (e = exp(-h)), exact to 1e-8."""
@@ -276,7 +276,7 @@ def test_iterative_coupling_restores_the_integrators(me_only, version):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_restoring_an_older_state_restarts_the_integrator_there(me_only, version):
+def test_restoring_an_older_state_restarts_the_integrator_there(me_only, version, me_path):
     """Save at 0.2 s, go on to 1 s, restore: the integrator starts again at 0.2 s from the restored states and
     repeats the steps it took the first time (bit for bit: the first time started from the save, too)."""
     comp = MEComponent("v", me_only("van_der_pol", version))

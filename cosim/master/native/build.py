@@ -1,6 +1,7 @@
 """Building the native kernel on first use: kernel.c compiled with the system C compiler into a shared library,
 cached under a name that holds the hash of its source and flags, in the folder the plant FMUs are built into
-($COSIM_BUILD_DIR, else build/fmus in a source checkout, else ~/.cache/cosim/fmus)."""
+($COSIM_BUILD_DIR, else build/fmus in a source checkout, else ~/.cache/cosim/fmus). Other C sources of the
+package (cosim/fmi/me_native.c) are built and cached the same way (load_library)."""
 from __future__ import annotations
 
 import ctypes
@@ -35,21 +36,22 @@ def _build_dir() -> Path:
 _PATHS: dict[tuple, Path] = {}
 
 
-def library_path() -> Path:
-    """Where the kernel built from the current source is cached. The source's hash is kept per file version
-    (mtime, size) and build folder: every run asks, several times (hashing the source took 1 ms a call)."""
-    st = SOURCE.stat()
-    key = (st.st_mtime_ns, st.st_size, os.environ.get("COSIM_BUILD_DIR"))
+def library_path(source: Path | None = None, prefix: str = "cosim_kernel") -> Path:
+    """Where the library built from the current `source` (default: the kernel's) is cached. The source's hash is
+    kept per file version (mtime, size) and build folder: every run asks, several times (hashing took 1 ms a call)."""
+    source = SOURCE if source is None else source
+    st = source.stat()
+    key = (source, st.st_mtime_ns, st.st_size, os.environ.get("COSIM_BUILD_DIR"))
     found = _PATHS.get(key)
     if found is None:
-        digest = hashlib.sha256(SOURCE.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
+        digest = hashlib.sha256(source.read_bytes() + " ".join(CFLAGS).encode()).hexdigest()[:16]
         suffix = ".dll" if sys.platform == "win32" else ".dylib" if sys.platform == "darwin" else ".so"
-        found = _PATHS[key] = _build_dir() / f"cosim_kernel_{digest}{suffix}"
+        found = _PATHS[key] = _build_dir() / f"{prefix}_{digest}{suffix}"
     return found
 
 
-def _build(path: Path) -> None:
-    """Compile kernel.c into `path` (through a temporary file, so concurrent first runs do not collide)."""
+def _build(path: Path, source: Path) -> None:
+    """Compile `source` into `path` (through a temporary file, so concurrent first runs do not collide)."""
     try:
         command = find_compiler()
     except CompilerNotFound as exc:
@@ -59,32 +61,39 @@ def _build(path: Path) -> None:
     os.close(fd)
     try:
         try:
-            done = subprocess.run([*command, *CFLAGS, "-shared", str(SOURCE), "-o", partial, "-lm"],
+            done = subprocess.run([*command, *CFLAGS, "-shared", str(source), "-o", partial, "-lm"],
                                   capture_output=True, text=True)
         except OSError as exc:
             raise NativeUnavailable(f"could not run the C compiler {command[0]!r}: {exc}") from None
         if done.returncode != 0:
-            raise NativeUnavailable(f"compiling the kernel failed: {done.stderr.strip()[:500]}")
+            raise NativeUnavailable(f"compiling {source.name} failed: {done.stderr.strip()[:500]}")
         os.replace(partial, path)
     finally:
         Path(partial).unlink(missing_ok=True)
 
 
-def load_kernel() -> ctypes.CDLL:
-    """The kernel library, compiled on first use; NativeUnavailable when it cannot be built."""
-    path = library_path()
+def load_library(source: Path, prefix: str) -> ctypes.CDLL:
+    """The library built from `source` (cached as PREFIX_HASH.so), compiled on first use; NativeUnavailable when
+    it cannot be built."""
+    path = library_path(source, prefix)
     if path in _loaded:
         return _loaded[path]
     try:
         if not path.is_file():
-            _build(path)
+            _build(path, source)
         lib = ctypes.CDLL(str(path))
     except OSError as exc:        # a folder that cannot be written, a library that does not load
-        raise NativeUnavailable(f"the kernel cannot be built or loaded in {path.parent}: {exc}") from None
+        raise NativeUnavailable(f"{source.name} cannot be built or loaded in {path.parent}: {exc}") from None
+    _loaded[path] = lib
+    return lib
+
+
+def load_kernel() -> ctypes.CDLL:
+    """The kernel library, compiled on first use; NativeUnavailable when it cannot be built."""
+    lib = load_library(SOURCE, "cosim_kernel")
     lib.cosim_run.restype = ctypes.c_int32
     lib.cosim_run.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32)
     lib.cosim_format.restype = ctypes.c_int64
     lib.cosim_format.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p,
                                  ctypes.c_int64)
-    _loaded[path] = lib
     return lib

@@ -181,8 +181,10 @@ class NativeRun:
             if reason == R_NONFINITE:
                 failures.nonfinite(op.comp)
             elif reason == R_NATIVE:
-                raise ComponentError(f"component {c.name!r}: {self.operations.natives[op.comp].error(status)}",
-                                     component=c.name)
+                native = self.operations.natives[op.comp]
+                if getattr(native, "resume", None) is None:
+                    raise ComponentError(f"component {c.name!r}: {native.error(status)}", component=c.name)
+                native.resume(status)       # the step finished in Python; the kernel goes on from the next op
             else:                                   # R_STATUS or R_FLAG: a fast call
                 fast = op.fn.fast
                 if reason == R_STATUS:

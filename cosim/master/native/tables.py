@@ -2,7 +2,8 @@
 
 A Move is an OP_MOVE, a LinearMove an OP_LINEAR, a Flush, Step or Fetch of an FMU its fast call (OP_CALL,
 OP_STEP2, OP_STEP3), a Check an OP_CHECK. A component with a NativeStep is stepped through its C function
-(OP_NATIVE): its moves go into the step's inputs, its flushes and fetches have no row. An op that is not a C call
+(OP_NATIVE): its moves go into the step's inputs, its flushes and the fetches of its outputs have no row (a reader
+of other variables, such as a model-exchange FMU's Int32 outputs, keeps its fetch). An op that is not a C call
 on C buffers (a Python component's, an FMU's String get) goes to Python callbacks (callbacks.py), consecutive ones
 as one OP_CALLBACK row. What the kernel cannot run at all (a native step's mismatched arrays, a linear input that
 is not Float64) makes Operations raise NativeUnavailable with the component and the reason.
@@ -98,6 +99,7 @@ class Operations:
         self.histories: dict[int, tuple[list[float], Any]] = {}   # id -> (the plan's list, the kernel's copy)
         self.natives: dict[int, Any] = {}
         self.native_reads: dict[int, Any] = {}      # id of a native component's reader buffer -> its fetch
+        self._own_fetch: set[int] = set()           # ids of a native component's readers that keep their fetch
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
         self.python = python
         for c in plan.components:
@@ -106,14 +108,15 @@ class Operations:
         python.native_readers(self.native_reads)   # a called-back op reading a native component refreshes it first
         back = set()
         for op in plan.ops:
-            if op.comp not in self.natives and not self._in_c(op):
+            native = op.comp in self.natives and not (isinstance(op, Fetch) and id(op.read.buffer) in self._own_fetch)
+            if not native and not self._in_c(op):
                 python.add(op)
                 back.add(op.comp)
             elif isinstance(op, Move):
                 self._move(op)
             elif isinstance(op, Check):
                 self._check(op)
-            elif op.comp not in self.natives:
+            elif not native:
                 self._call(op)
             elif isinstance(op, Step):
                 self._native_step(op)
@@ -172,9 +175,10 @@ class Operations:
         self.natives[c.index] = ns
         self.keep.append(ns)
         for r in c.reads:
+            if not all(name in ns.output_names for name in r.names):
+                self._own_fetch.add(id(r.buffer))
+                continue
             for j, name in enumerate(r.names):
-                if name not in ns.output_names:
-                    self._refuse(c.index, f"{name} is read but is no output of its native step")
                 self._redirect[(id(r.buffer), j)] = (ns.outputs.ctypes.data + 8 * ns.output_names.index(name), T_F64)
             self.native_reads[id(r.buffer)] = r.fetch
         return True

@@ -1,0 +1,168 @@
+"""A model-exchange component's step in C (me_native.c): CVODE calls C right-hand side, root and Jacobian functions
+that call the FMU directly, and the native kernel calls the step itself (a NativeStep).
+
+`NativeME` holds the C struct (`MEState`, in the float64 array the NativeStep hands the kernel) with the addresses
+of the FMU's functions (from fmpy's loaded binary) and of CVODE's (from fmpy's SUNDIALS libraries: the same CVODE
+the Python callback path drives, cosim.fmi.me_solvers). MEComponent keeps its time, next time event and restart
+flag in the struct on both paths, so its Python event handling (cosim.fmi.model_exchange) is the same code.
+"""
+from __future__ import annotations
+
+import ctypes
+import math
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from cosim.core.errors import ComponentError
+from cosim.core.native import NativeStep
+
+SOURCE = Path(__file__).resolve().with_name("me_native.c")
+ME_DONE, ME_TIME, ME_STATE, ME_STEP, ME_TERMINATE, ME_FMU_ERROR, ME_CVODE_ERROR, ME_EARLY = range(8)
+EVENTS = {ME_TIME: "time", ME_STATE: "state", ME_STEP: "step"}
+_FUNCTIONS = ("SetTime", "SetContinuousStates", "{dx}", "GetEventIndicators", "CompletedIntegratorStep",
+              "GetContinuousStates", "{get}", "{set}", "GetDirectionalDerivative")   # me_native.c's F_* order
+STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
+                        ctypes.c_void_p)
+_void = ctypes.c_void_p
+
+
+class MEState(ctypes.Structure):
+    """me_native.c's me_t, field for field."""
+    _fields_ = [(n, ctypes.c_double) for n in ("t", "next_event", "stop_time", "step_t", "step_h", "t_end",
+                                                "reached")] + \
+               [(n, ctypes.c_int64) for n in ("dirty", "pending", "inputs_in_fmu", "first", "fail_fn", "fail_status",
+                                              "cvode_flag", "fmi3", "nx", "nz", "n_in", "n_out", "no_restore",
+                                              "jacobian", "jacobian_calls")] + \
+               [(n, _void) for n in ("inst", "mem", "y", "x", "jac_data", "vr_in", "vr_out", "jac_states",
+                                     "jac_derivatives", "previous", "u", "set_time", "set_x", "get_x", "get_dx",
+                                     "get_z", "completed", "get_real", "set_real", "directional", "cvode", "set_stop",
+                                     "clear_stop", "reinit", "nv_data")]
+
+
+_library: list[Any] = []   # [the loaded library] or [the reason it is unavailable]
+
+
+def library() -> ctypes.CDLL | str:
+    """me_native.c built (on first use, cached like the kernel), or why it cannot be (no compiler, ...)."""
+    if not _library:
+        from cosim.master.native.build import NativeUnavailable, load_library
+        try:
+            lib = load_library(SOURCE, "cosim_me")
+            lib.me_size.restype = ctypes.c_size_t
+            if lib.me_size() != ctypes.sizeof(MEState):
+                raise NativeUnavailable(f"me_native.c's state is {lib.me_size()} bytes, MEState "
+                                        f"{ctypes.sizeof(MEState)}")
+            _library.append(lib)
+        except NativeUnavailable as exc:
+            _library.append(str(exc))
+    return _library[0]
+
+
+def _address(dll: Any, name: str) -> int:
+    return ctypes.cast(getattr(dll, name), _void).value
+
+
+class NativeME:
+    """The C step of one model-exchange instance: its struct, the arrays it points to, the FMU's functions."""
+
+    def __init__(self, lib: ctypes.CDLL, dll: Any, instance: Any, fmi3: bool, nx: int, nz: int,
+                 jacobian_vrs: tuple[list[int], list[int]] | None) -> None:
+        self.lib = lib
+        self.array = np.zeros((ctypes.sizeof(MEState) + 7) // 8)
+        self.head = head = MEState.from_buffer(self.array)
+        p = "fmi3" if fmi3 else "fmi2"
+        names = {"dx": "GetContinuousStateDerivatives" if fmi3 else "GetDerivatives",
+                 "get": "GetFloat64" if fmi3 else "GetReal", "set": "SetFloat64" if fmi3 else "SetReal"}
+        self.function_names = [p + f.format(**names) for f in _FUNCTIONS]
+        for field, fname in zip(("set_time", "set_x", "get_dx", "get_z", "completed", "get_x", "get_real",
+                                 "set_real"), self.function_names):
+            setattr(head, field, _address(dll, fname))
+        head.inst = ctypes.cast(instance, _void).value if not isinstance(instance, int) else instance
+        head.fmi3, head.nx, head.nz, head.fail_fn, head.no_restore = int(fmi3), nx, nz, -1, 1
+        head.next_event, head.stop_time, head.first = math.inf, math.inf, 1
+        self.keep: list[Any] = []
+        if jacobian_vrs is not None and nx:
+            head.directional = _address(dll, self.function_names[-1])
+            states, derivatives = ((ctypes.c_uint32 * nx)(*vrs) for vrs in jacobian_vrs)
+            self.keep += [states, derivatives]
+            head.jac_states, head.jac_derivatives = ctypes.addressof(states), ctypes.addressof(derivatives)
+            head.jacobian = 1
+        self._step = STEP(_address(lib, "me_step"))
+        self._args = (self.array.ctypes.data, 0, 0)
+        self.inputs = self.outputs = np.zeros(0)
+        self.input_names: tuple[str, ...] = ()
+        self.output_names: tuple[str, ...] = ()
+
+    def callbacks(self) -> tuple[int, int, int | None, int]:
+        """(right-hand side, roots, Jacobian or None, user data): what CVODE calls, as addresses."""
+        lib = self.lib
+        jacobian = _address(lib, "me_jacobian") if self.head.jacobian else None
+        return _address(lib, "me_rhs"), _address(lib, "me_roots"), jacobian, ctypes.addressof(self.head)
+
+    def attach(self, integrator: Any) -> None:
+        """Point the struct at a (new) CVodeIntegrator made with callbacks()."""
+        from fmpy.sundials.libraries import sundials_cvode as cv
+
+        head = self.head
+        head.mem, head.y, head.x = integrator.mem, ctypes.cast(integrator.y, _void).value, integrator.data
+        head.jac_data = integrator.jacobian_data
+        for field, fname in (("cvode", "CVode"), ("set_stop", "CVodeSetStopTime"),
+                             ("clear_stop", "CVodeClearStopTime"), ("reinit", "CVodeReInit"),
+                             ("nv_data", "N_VGetArrayPointer_Serial")):
+            setattr(head, field, _address(cv, fname))
+
+    def bind(self, inputs: Sequence[str], input_vrs: Any, outputs: Sequence[str], output_vrs: Any) -> None:
+        """The inputs the master writes (set by the step, or read back where Python's master has set them) and the
+        outputs it reads (got at the end of each step), with their value references."""
+        head = self.head
+        self.input_names, self.output_names = tuple(inputs), tuple(outputs)
+        self.inputs, self.outputs = np.zeros(len(inputs)), np.zeros(len(outputs))
+        previous, u = np.zeros(max(1, len(inputs))), np.zeros(max(1, len(inputs)))
+        self.keep += [input_vrs, output_vrs, previous, u]
+        head.n_in, head.n_out = len(inputs), len(outputs)
+        head.vr_in = ctypes.addressof(input_vrs) if len(inputs) else None
+        head.vr_out = ctypes.addressof(output_vrs) if len(outputs) else None
+        head.previous, head.u = previous.ctypes.data, u.ctypes.data
+        self._args = (self.array.ctypes.data, self.inputs.ctypes.data, self.outputs.ctypes.data)
+
+    def step(self, t: float, h: float) -> int:
+        """me_step from Python's master (its inputs already in the FMU): ME_DONE or an event or failure code."""
+        head = self.head
+        kernel, head.inputs_in_fmu = head.inputs_in_fmu, 1
+        try:
+            return self._step(t, h, *self._args)
+        finally:
+            head.inputs_in_fmu = kernel
+
+    def resume(self) -> int:
+        """me_step again after Python handled the event it returned: the rest of the same step."""
+        head = self.head
+        return self._step(head.step_t, head.step_h, *self._args)
+
+    def native_step(self, resume: Callable[[int], None], error: Callable[[int], str]) -> NativeStep:
+        """The step for the native kernel: it writes `inputs` and calls me_step; `resume` finishes a step that
+        returned an event (or raises its failure)."""
+        self.head.inputs_in_fmu = 0
+        return NativeStep(address=_address(self.lib, "me_step"), state=self.array, inputs=self.inputs,
+                          outputs=self.outputs, input_names=self.input_names, output_names=self.output_names,
+                          error=error, keep=self, resume=resume)
+
+    def failure(self, code: int, component: Any, integrator: Any) -> Exception:
+        """The exception for me_step's failure `code` (the struct says which FMU function or CVODE flag)."""
+        head = self.head
+        head.pending = 0
+        if code == ME_TERMINATE:
+            return component.termination(head.t)
+        if code == ME_FMU_ERROR and head.fail_fn >= 0:
+            fn, status, head.fail_fn = self.function_names[head.fail_fn], head.fail_status, -1
+            return component.status_error(fn, int(status))
+        if code == ME_CVODE_ERROR:
+            integrator.t = head.t
+            return integrator.error(int(head.cvode_flag), "CVode")
+        return ComponentError(f"component {component.name!r}: {component.solver} stopped at t = {head.t:.12g} s "
+                              f"before {head.t_end:.12g} s without an event" if code == ME_EARLY else
+                              f"component {component.name!r}: the C step returned code {code}",
+                              component=component.name)
