@@ -386,6 +386,8 @@ def generate_header(spec: ModelSpec) -> str:
     fields += [f"    double {c.c_name}_interval;  /* clock {c.name}: its interval in s (countdown: set to tick) */"
                for c in clocks]
     starts += [f"    m->{c.c_name}_interval = {float(c.interval)!r};" for c in clocks if c.interval is not None]
+    starts += [f"    m->{c.c_name}_interval = CLOCK_UNSET;" for c in clocks
+               if c.interval is None and c.interval_variability == "countdown"]
     clock_rows = "\n".join(
         f"    {{{c.vr}u, offsetof(Model, {c.c_name}), offsetof(Model, {c.c_name}_interval), "
         f"CLOCK_{c.interval_variability.upper()}, {float(c.shift or 0.0)!r}, {int(c.causality == 'input')}}},"
@@ -447,6 +449,7 @@ static const size_t MODEL_EVENT_INDICATOR_OFFSETS[MODEL_N_EVENT_INDICATORS + 1] 
 
 typedef enum {{ CLOCK_CONSTANT, CLOCK_FIXED, CLOCK_CALCULATED, CLOCK_TUNABLE, CLOCK_CHANGING, CLOCK_COUNTDOWN,
                CLOCK_TRIGGERED }} ClockKind;
+#define CLOCK_UNSET (-1.0)         /* a countdown clock's interval while the model has set none */
 
 typedef struct {{
     unsigned int vr;

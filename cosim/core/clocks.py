@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from cosim.core.errors import ComponentError
@@ -25,12 +25,18 @@ class InputClock:
     kind: str
     next: float = math.inf
     period: float = 0.0
+    first: float = 0.0          # a periodic clock's first tick (t0 + shift)
+    count: int = 0              # ... and how many it has had: the next is first + count * period, without drift
+    given: list[float] = field(default_factory=list)   # the ticks the scenario gives a triggered clock, latest first
 
 
 class ClockSchedule:
-    """When each input clock of some components ticks next: a time-based one at its shift after t0 and every
-    interval after; a countdown or changing one at the interval its FMU reports (fmi3GetIntervalDecimal) after an
-    event; a triggered one never by itself. The components provide intervals() and shifts() (cosim.fmi.event_mode)."""
+    """When each input clock of some components ticks next: a time-based one at its shift after t0 (t0 itself for
+    shift 0) and every interval after, as first + k interval with a whole k (0.3 s from 0.1 s ticks at exactly
+    0.1 + 0.3 k, never drifting); a countdown or changing one at the interval its FMU reports
+    (fmi3GetIntervalDecimal) after an event (a countdown interval 0: at that instant); a triggered one when an
+    output clock connected to it ticks, or at the times the scenario gives it (the component's `clock_ticks`).
+    The components provide intervals() and shifts() (cosim.fmi.event_mode)."""
 
     def __init__(self, components: Sequence[Any], t0: float) -> None:
         self.inputs = [InputClock(comp, v.name, v.extra.get("interval_variability") or "triggered")
@@ -39,8 +45,11 @@ class ClockSchedule:
         for clock in self.inputs:
             if clock.kind in PERIODIC:
                 clock.period = self._period(clock)
-                shift = clock.comp.shifts([clock.name])[0]
-                clock.next = t0 + (shift if shift > 0 else clock.period)
+                clock.first = clock.next = t0 + max(clock.comp.shifts([clock.name])[0], 0.0)
+            given = getattr(clock.comp, "clock_ticks", {}).get(clock.name)
+            if given:
+                clock.given = sorted((t for t in given if t >= t0 - same_instant_tolerance(t0)), reverse=True)
+                clock.next = clock.given.pop() if clock.given else math.inf
         self.reported(t0)
 
     @staticmethod
@@ -54,11 +63,11 @@ class ClockSchedule:
         return interval
 
     def reported(self, t: float) -> None:
-        """A countdown or changing clock set at t ticks its interval after t."""
+        """A countdown or changing clock set at t ticks its interval after t (a countdown one at t for interval 0)."""
         for clock in self.inputs:
             if clock.kind in REPORTED:
                 interval, qualifier = clock.comp.intervals([clock.name])[0]
-                if qualifier == CHANGED and interval > 0:
+                if qualifier == CHANGED and (interval > 0 or (interval == 0 and clock.kind == "countdown")):
                     clock.next = t + interval
 
     def next_time(self) -> float:
@@ -69,6 +78,22 @@ class ClockSchedule:
 
     def advance(self, due: Sequence[InputClock], t: float) -> None:
         """After the event at t: the next ticks of the clocks that ticked, and the intervals set there."""
-        for clock in due:
-            clock.next = clock.next + clock.period if clock.kind in PERIODIC else math.inf
+        self.consume(due)
         self.reported(t)
+
+    def trigger(self, clock: InputClock, t: float) -> None:
+        """A tick of a triggered clock at t, besides those it has (one per instant)."""
+        if any(abs(x - t) <= same_instant_tolerance(t) for x in (clock.next, *clock.given)):
+            return
+        clock.given += [t] + ([clock.next] if clock.next < math.inf else [])
+        clock.given.sort(reverse=True)
+        clock.next = clock.given.pop()
+
+    def consume(self, due: Sequence[InputClock]) -> None:
+        """These clocks ticked: their next ticks."""
+        for clock in due:
+            if clock.kind in PERIODIC:
+                clock.count += 1
+                clock.next = clock.first + clock.count * clock.period
+            else:
+                clock.next = clock.given.pop() if clock.given else math.inf

@@ -7,11 +7,31 @@ last step is `event_pending` and `reached`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
-from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 
 MAX_EVENT_ITERATIONS = 100
+
+
+def give_ticks(comp: Any, ticks: Mapping[str, Sequence[float]], where: str) -> None:
+    """A component's `ticks = { clock = [...] }`: the times the master ticks these triggered input clocks
+    (cosim.core.clocks reads comp.clock_ticks)."""
+    triggered = [v.name for v in comp.variables.values() if v.kind == "clock" and v.causality == "input"
+                 and v.extra.get("interval_variability") == "triggered"]
+    for name in ticks:
+        if name not in triggered:
+            var = comp.variables.get(name)
+            article = "an" if var is not None and var.causality[0] in "aeiou" else "a"
+            what = (f"has no variable by that name{did_you_mean(name, triggered)}" if var is None else
+                    f"is {article} {var.causality} {var.kind}"
+                    + (f" with intervalVariability {var.extra.get('interval_variability')}" if var.kind == "clock"
+                       else ""))
+            raise ConfigError(f"{where}: ticks.{name}: the master ticks triggered input clocks only; {name!r} {what} "
+                              + (f"(triggered input clocks: {', '.join(triggered)})" if triggered else
+                                 f"({comp.name!r} has no triggered input clock)"))
+    comp.clock_ticks = {name: sorted(times) for name, times in ticks.items()}
 
 
 class WithoutEventMode:

@@ -1,17 +1,21 @@
 """FMI 3.0 scheduled execution (`interface = "scheduled-execution"`): the master runs the FMU's model partitions,
 one per input clock, with fmi3ActivateModelPartition at the clock's ticks.
 
-The FMU is a component like a co-simulation one: its step from t to t + h activates, in time order, every tick in
-(t, t + h], and at one instant the due partitions in priority order (the lower `priority` value first). A
-time-based clock (constant, fixed, calculated, tunable) ticks at its shift after the start and every interval
-after it; a countdown (or changing) clock its interval after the activation where the FMU set it; a triggered
-clock when an output clock connected to it (`[[connections]] from = "se.out_clock" to = "se.in_clock"`, in the
-same FMU) ticked in a partition. After each activation the master reads the output clocks (fmi3GetClock) and
-the countdown intervals (fmi3GetIntervalDecimal), which is what the FMU's clockUpdate callback announces.
-Inputs are set and outputs read between steps, as for co-simulation.
+The FMU is a component like a co-simulation one: the ticks at the start time are activated right after
+initialisation, and its step from t to t + h activates, in time order, every tick in (t, t + h], and at one
+instant the due partitions in priority order (the lower `priority` value first). A time-based clock (constant,
+fixed, calculated, tunable) ticks at its shift after the start (the start itself for shift 0) and every interval
+after it; a countdown (or changing) clock its interval after the activation where the FMU set it (a countdown
+interval 0: at that instant, after the partition that set it); a triggered clock when an output clock connected
+to it ticked in a partition (`[[connections]] from = "se.out_clock" to = "other.in_clock"`: this FMU or another
+scheduled-execution FMU stepped after it) and at the times the scenario gives (`ticks = { in_clock = [...] }`).
+After each activation the master reads the output clocks (fmi3GetClock) and the countdown intervals
+(fmi3GetIntervalDecimal), which is what the FMU's clockUpdate callback announces. Inputs are set and outputs
+read between steps, as for co-simulation.
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from typing import Any
 
@@ -30,7 +34,9 @@ class SEComponent(FMUComponent):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.triggers: dict[str, list[str]] = {}   # output clock -> the input clocks it triggers
+        self.triggers: dict[str, list[tuple[SEComponent, str]]] = {}   # output clock -> the input clocks it ticks
+        self._triggered: list[tuple[str, float]] = []   # ticks from another FMU's output clock before initialisation
+        self._reached = -math.inf                         # where the last step ended
         inputs = [v for v in self.variables.values() if v.kind == "clock" and v.causality == "input"]
         if not inputs:
             raise ConfigError(f"component {self.name!r}: a scheduled-execution FMU needs input clocks (each "
@@ -59,28 +65,49 @@ class SEComponent(FMUComponent):
             raise FMUError(f"component {self.name!r}: fmi3InstantiateScheduledExecution failed ({exc}); "
                            f"FMU log: {self.log_tail()}") from None
 
-    def connect_clock(self, output: str, input_: str) -> None:
-        """A clock connection inside this FMU: the output clock triggers the (triggered) input clock."""
-        if input_ not in self._priority or output not in self._outputs:
-            raise ConfigError(f"component {self.name!r}: {output} -> {input_} must connect an output clock to an "
-                              "input clock of the same scheduled-execution FMU")
-        self.triggers.setdefault(output, []).append(input_)
+    def connect_clock(self, output: str, dst: SEComponent, input_: str) -> None:
+        """A clock connection: the output clock triggers the (triggered) input clock of dst, this FMU or another
+        scheduled-execution one."""
+        if output not in self._outputs or input_ not in getattr(dst, "_priority", ()):
+            raise ConfigError(f"{self.name}.{output} -> {dst.name}.{input_} must connect an output clock to an input "
+                              "clock of a scheduled-execution FMU")
+        self.triggers.setdefault(output, []).append((dst, input_))
+
+    def trigger(self, name: str, t: float) -> None:
+        """Another FMU's output clock ticked this one's input clock `name` at t: its partition runs at t."""
+        if self._schedule is None:
+            self._triggered.append((name, t))
+            return
+        if t < self._reached - tolerance(self._reached):
+            raise ComponentError(f"component {self.name!r}: input clock {name!r} was triggered at t = {t:.12g} s, "
+                                 f"after this FMU had stepped to {self._reached:.12g} s: the FMU whose output clock "
+                                 "triggers it must step first (Gauss-Seidel, or [experiment] order)",
+                                 component=self.name)
+        self._schedule.trigger(next(c for c in self._schedule.inputs if c.name == name), t)
 
     def exit_initialization(self) -> None:
         self._call("exitInitializationMode")
         self._schedule = ClockSchedule([self], self._start_time)
+        for name, t in self._triggered:
+            self.trigger(name, t)
+        self._reached = self._start_time
+        if self._schedule.next_time() <= self._start_time + tolerance(self._start_time):
+            self._instant(self._start_time)
 
     def stepper(self) -> Callable[[float, float], None]:
         def step(t: float, h: float) -> None:
             end = t + h
             while self._schedule.next_time() <= end + tolerance(end):
                 self._instant(self._schedule.next_time())
+            self._reached = end
         return step
 
     def _instant(self, now: float) -> None:
-        """Every partition due at `now`, in priority order, with the triggered ones their output clocks tick."""
-        ticks = self._schedule.due(now)
-        self._schedule.advance(ticks, now)
+        """Every partition due at `now`, in priority order, with the triggered ones their output clocks tick and
+        the countdown ones set to 0 there."""
+        schedule = self._schedule
+        ticks = schedule.due(now)
+        schedule.advance(ticks, now)
         due, done = {c.name for c in ticks}, set()
         for _ in range(MAX_ACTIVATIONS):
             pending = sorted(due - done, key=lambda n: (self._priority[n], n))
@@ -92,7 +119,14 @@ class SEComponent(FMUComponent):
             if self._outputs:
                 for out, ticked in zip(self._outputs, self.ticked(self._outputs)):
                     if ticked:
-                        due.update(self.triggers.get(out, ()))
-            self._schedule.reported(now)
+                        for dst, input_ in self.triggers.get(out, ()):
+                            if dst is self:
+                                due.add(input_)
+                            else:
+                                dst.trigger(input_, now)
+            schedule.reported(now)
+            now_too = schedule.due(now)   # countdown clocks set to 0
+            schedule.consume(now_too)
+            due.update(c.name for c in now_too)
         raise ComponentError(f"component {self.name!r}: more than {MAX_ACTIVATIONS} partitions at t = {now:.12g} s",
                              component=self.name)

@@ -51,6 +51,7 @@ class ComponentSpec:
     set_options: dict[str, Any] = field(default_factory=dict)   # variable -> its --set (overrides.SetOption), for messages
     configs: tuple[Path, ...] = ()          # the config files merged into this spec, outermost first
     compiled: bool | None = None            # the component's own `compiled` key (cosim.formats.variants)
+    ticks: dict[str, list[float]] = field(default_factory=dict)   # triggered input clock -> the times it ticks
 
     def create(self) -> Component:
         """Load the FMU or construct the Python class, then apply the parameters."""
@@ -85,6 +86,14 @@ class ComponentSpec:
                 comp.free()
                 raise
         self.apply_parameters(comp)
+        if self.ticks:
+            from cosim.fmi.event_mode import give_ticks
+
+            try:
+                give_ticks(comp, self.ticks, self.where)
+            except BaseException:
+                comp.free()
+                raise
         return comp
 
     def _model_exchange(self) -> bool:

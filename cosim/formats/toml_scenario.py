@@ -30,7 +30,8 @@ COUPLING_KEYS = ("iterate", "max_iterations", "tolerance", "acceleration", "on_n
 STEP_CONTROL_KEYS = ("tolerance", "min_step", "max_step", "method", "bonds")
 COMPONENT_KEYS = ("fmu", "class", "config", "step_multiplier", "parameters", "input_approximation",
                   "fmi_version", "validate", "description", "interface", "map", "solver", "isolate", "timeout",
-                  "source", "columns", "time_column", "interpolation", "repeat", "units", "event_mode", "compiled")
+                  "source", "columns", "time_column", "interpolation", "repeat", "units", "event_mode", "compiled",
+                  "ticks")
 SOURCE_KEYS = ("columns", "time_column", "interpolation", "repeat", "units")   # options of a `source` component
 OUTPUT_KEYS = ("csv", "variables", "every", "precision", "fmi_log", "events")
 EVENT_KEYS = ("time", "set", "ramp", "duration")
@@ -110,7 +111,18 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          isolate=_isolate(merged, fmu, where), timeout=_timeout(merged, where), source=source,
                          source_options=_source_options(merged, where), configs=configs, where=where,
                          base_dir=fmu_dir if fmu is not None else cls_dir,
-                         compiled=compiled_key(merged.get("compiled"), cls is not None, f"{where}: compiled"))
+                         compiled=compiled_key(merged.get("compiled"), cls is not None, f"{where}: compiled"),
+                         ticks=_ticks(table.get("ticks", {}), where))
+
+
+def _ticks(table: Any, where: str) -> dict[str, list[float]]:
+    """`ticks = { clock = [t1, t2, ...] }`: the times the master ticks a triggered input clock."""
+    ticks = {}
+    for clock, times in _check_keys(table, None, f"{where}: ticks").items():
+        what = "a list of times in s, e.g. [0.0, 1.0, 8.0]"
+        _expect(times, list, f"{where}: ticks.{clock}", what)
+        ticks[clock] = [float(_expect(t, (int, float), f"{where}: ticks.{clock}", what)) for t in times]
+    return ticks
 
 
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,

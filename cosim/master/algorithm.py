@@ -114,10 +114,14 @@ class FixedStepAlgorithm(Algorithm):
         for c in self.system.connections:
             src = self.system.component(c.src)
             if src.variable(c.src_var).kind == "clock" and src.interface == "scheduled-execution":
-                if c.dst != c.src:
+                dst = self.system.component(c.dst)
+                if dst.interface != "scheduled-execution":
                     raise ConfigError(f"connection {c}: an output clock of a scheduled-execution FMU triggers input "
-                                      "clocks of the same FMU only")
-                src.connect_clock(c.src_var, c.dst_var)
+                                      "clocks of scheduled-execution FMUs only")
+                if c.dst != c.src and self.order.index(c.dst) < self.order.index(c.src):
+                    raise ConfigError(f"connection {c}: {c.dst} steps before {c.src}, so its partition would run after "
+                                      f"it had passed the tick; give [experiment] order with {c.src} before {c.dst}")
+                src.connect_clock(c.src_var, dst, c.dst_var)
         for name, member in self.system.members.items():
             comp = member.component
             if comp.interface == "scheduled-execution":
@@ -296,6 +300,8 @@ class FixedStepAlgorithm(Algorithm):
         self.prepare(debug=debug)
 
     def start(self) -> None:
+        if self.events is not None:
+            self.events.start()
         self.refresh()
 
     def propagate(self, max_iterations: int = 100, rtol: float = 1e-10) -> None:

@@ -89,6 +89,13 @@ class EventStep:
         self.times: list[float] = []
         self.end = plan.t0
 
+    def start(self) -> None:
+        """The clocks that tick at the start time (shift 0, or given at t0): an event right after initialisation,
+        so the first row holds its result (as the rows after later events)."""
+        t0 = self.plan.t0
+        if self.clocks.due(t0):
+            self._event(t0, record=False)   # the first row is the grid's own
+
     def __call__(self, k: int) -> None:
         plan = self.plan
         t, end = plan.t0 + k * plan.h, plan.t0 + (k + 1) * plan.h
@@ -150,15 +157,16 @@ class EventStep:
                 if c.component.event_mode:
                     c.component.event_pending = False
 
-    def _event(self, t: float) -> None:
+    def _event(self, t: float, record: bool = True) -> None:
         """The event iteration at t with every event-mode FMU in event mode; the buffers then hold its result."""
         members = [c.component for c in self.members]
-        rows = self.algorithm.event_rows
+        rows = self.algorithm.event_rows if record else None
         if rows is not None:
             rows.record_at(t)
         for comp in members:
             comp.enter_event_mode()
         due = self.clocks.due(t)
+        self.clocks.consume(due)
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
@@ -172,7 +180,7 @@ class EventStep:
             for c in self.members:
                 if c.component.update_discrete_states():
                     self.failures.fail(c.index, c.component.termination(t))
-            triggered = self._trigger(active)
+            triggered = self._trigger(active) | self._countdowns_now(t, active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -184,8 +192,18 @@ class EventStep:
                 r.fetch()
         if rows is not None and t < self.end - tolerance(self.end):
             rows.record_at(t)
-        self.clocks.advance(due, t)
+        self.clocks.reported(t)
         self.times.append(t)
+
+    def _countdowns_now(self, t: float, active: set) -> bool:
+        """Tick the countdown clocks the last pass set to 0 (they tick at this instant); whether any did."""
+        self.clocks.reported(t)
+        now = [c for c in self.clocks.due(t) if (c.comp, c.name) not in active]
+        self.clocks.consume(now)
+        for clock in now:
+            clock.comp.tick([clock.name])
+            active.add((clock.comp, clock.name))
+        return bool(now)
 
     def _trigger(self, active: set) -> bool:
         """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""

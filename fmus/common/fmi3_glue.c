@@ -574,7 +574,7 @@ fmi3Status fmi3EnterConfigurationMode(fmi3Instance instance) { return unsupporte
 fmi3Status fmi3ExitConfigurationMode(fmi3Instance instance) { return unsupported(instance, "fmi3ExitConfigurationMode"); }
 
 /* A triggered clock's interval is not known; another's is "changed" the first time it is read (a countdown clock's
- * each time the model set one: then it ticks once, that interval after now), "unchanged" after. */
+ * each time the model set one, 0 included: then it ticks once, that interval after now), "unchanged" after. */
 fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReference vr[], size_t nvr,
                                   fmi3Float64 intervals[], fmi3IntervalQualifier qualifiers[])
 {
@@ -590,15 +590,15 @@ fmi3Status fmi3GetIntervalDecimal(fmi3Instance instance, const fmi3ValueReferenc
         k = (size_t)(clock - MODEL_CLOCKS);
         interval = (double *)((char *)&inst->core.m + clock->interval);
         intervals[i] = *interval;
-        if (clock->kind == CLOCK_TRIGGERED || !(*interval > 0.0)) {
+        if (clock->kind == CLOCK_COUNTDOWN) {       /* one tick per interval set (>= 0), then unset again */
+            qualifiers[i] = *interval >= 0.0 ? fmi3IntervalChanged : fmi3IntervalUnchanged;
+            intervals[i] = *interval >= 0.0 ? *interval : 0.0;
+            *interval = CLOCK_UNSET;
+        } else if (clock->kind == CLOCK_TRIGGERED || !(*interval > 0.0)) {
             qualifiers[i] = clock->kind == CLOCK_TRIGGERED ? fmi3IntervalNotYetKnown : fmi3IntervalUnchanged;
         } else if (*interval != inst->reported[k]) {
             qualifiers[i] = fmi3IntervalChanged;
             inst->reported[k] = *interval;
-            if (clock->kind == CLOCK_COUNTDOWN) {   /* one tick per interval set */
-                *interval = 0.0;
-                inst->reported[k] = 0.0;
-            }
         } else {
             qualifiers[i] = fmi3IntervalUnchanged;
         }
@@ -914,7 +914,7 @@ fmi3Status fmi3ActivateModelPartition(fmi3Instance instance, fmi3ValueReference 
     for (int i = 0; i < MODEL_N_CLOCKS; i++) {
         const ModelClockInfo *c = &MODEL_CLOCKS[i];
         double interval = *(double *)((char *)&inst->core.m + c->interval);
-        if ((!c->input && *clock_flag(inst, c)) || (c->kind == CLOCK_COUNTDOWN && interval > 0.0))
+        if ((!c->input && *clock_flag(inst, c)) || (c->kind == CLOCK_COUNTDOWN && interval >= 0.0))
             update = true;
     }
     if (update && inst->clock_update)

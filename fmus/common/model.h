@@ -52,7 +52,8 @@
  *                                output clock model_event sets reads true once through fmi3GetClock (or until
  *                                fmi3EnterStepMode).  The double field <name>_interval is what
  *                                fmi3GetIntervalDecimal reports ("changed" once per new value; a countdown clock
- *                                ticks once per interval model_event sets there)
+ *                                ticks once per interval >= 0 model_event sets there, 0: at that instant; it
+ *                                reads CLOCK_UNSET, negative, while none is set)
  *
  * The builder (fmus/build.py) generates `model_variables.h` from model.toml.  It defines
  *

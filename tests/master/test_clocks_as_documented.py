@@ -1,0 +1,133 @@
+"""Scheduled execution against the tick pattern the FMI project documents for its Clocks 3.0 test FMU, run with
+our own model of it (tests/fmus/clocks_as_documented, written from that documentation, not the Reference FMU):
+
+    time        0 1 2 3 4 5 6 7 8 9
+    inClock1    + + + + + + + + + +   constant, 1 s, shift 0: a tick at the start time, after initialisation
+    inClock2    + +             + +   triggered by the master (the scenario's `ticks`)
+    inClock3            +             countdown set to 0 s at 4 s: a tick at that instant
+    outClock    every fifth input tick (2, 6, 9 s), into the triggered input clock of tests/fmus/scheduled
+
+and shifted fractional intervals (0.3 s from 0.1 s, tests/fmus/scheduled rebuilt with them) tick at exactly
+0.1 + 0.3 k: the float the master computes with a whole k, never a sum that drifts.
+"""
+from __future__ import annotations
+
+import math
+import shutil
+import textwrap
+
+import pytest
+
+from cosim.cli import main
+from cosim.formats.load import load_scenario
+
+CLOCK2 = (0.0, 1.0, 8.0, 9.0)
+OUT_CLOCK = (2.0, 6.0, 9.0)
+
+
+def scenario(tmp_path, fmus, step: float, extra: str = "") -> object:
+    path = tmp_path / "clocks.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 9.0
+        step = {step}
+        [components.clocks]
+        fmu = "{fmus['clocks_as_documented']}"
+        interface = "scheduled-execution"
+        ticks = {{ inClock2 = [0.0, 1.0, 8.0, 9.0] }}
+        [components.se]
+        fmu = "{fmus['scheduled']}"
+        interface = "scheduled-execution"
+        [[connections]]
+        from = "clocks.output3"
+        to = "clocks.input2"
+        [[connections]]
+        from = "clocks.outClock"
+        to = "se.triggered"
+        """) + extra)
+    return path
+
+
+@pytest.fixture(scope="module")
+def fmus(build_test_fmu):
+    return {n: build_test_fmu(n, "3.0") for n in ("clocks_as_documented", "scheduled")}
+
+
+@pytest.mark.parametrize("step", [1.0, 0.5, 3.0])
+def test_the_documented_tick_counts(fmus, tmp_path, step):
+    frame = load_scenario(scenario(tmp_path, fmus, step)).execution(csv=False).run()
+    assert list(frame["time"]) == pytest.approx([k * step for k in range(round(9 / step) + 1)])
+    for _, row in frame.iterrows():
+        t = row["time"]
+        n1 = math.floor(t + 1e-9) + 1                     # 0, 1, ..., t: the start time included
+        n2 = sum(1 for x in CLOCK2 if x <= t + 1e-9)
+        n3 = int(t >= 4.0 - 1e-9)
+        assert (row["clocks.inClock1Ticks"], row["clocks.inClock2Ticks"], row["clocks.inClock3Ticks"]) == (n1, n2, n3)
+        assert row["clocks.totalInClockTicks"] == n1 + n2 + n3
+        assert row["clocks.output3"] == 1000 * n3
+        # input2 holds output3 (1000 from 4 s), added at inClock2's ticks after it: 8 and 9 s; inputs are set
+        # between steps, so at step 3 s the partition at 9 s sees the 0 the one at 8 s left
+        if step <= 1.0:
+            assert row["clocks.result2"] == 1000 * sum(1 for x in CLOCK2 if 4.0 < x <= t + 1e-9)
+        assert row["se.n_triggered"] == sum(1 for x in OUT_CLOCK if x <= t + 1e-9)
+    final = frame.iloc[-1]
+    assert (final["clocks.inClock1Ticks"], final["clocks.inClock2Ticks"], final["clocks.inClock3Ticks"],
+            final["clocks.totalInClockTicks"], final["se.n_triggered"]) == (10, 4, 1, 15, 3)
+    assert final["se.t_last"] == 9.0 and final["se.seq"] == 23   # the triggered partition ran last, at 9 s
+
+
+def test_output_clocks_both_ways_between_two_fmus_are_refused(fmus, tmp_path, capsys):
+    """One of the two steps first, so the other's output clock would tick its partitions after it stepped past."""
+    path = scenario(tmp_path, fmus, 1.0, '[[connections]]\nfrom = "se.out"\nto = "clocks.inClock2"\n')
+    assert main(["validate", str(path)]) == 2
+    assert "steps before" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("key, message", [
+    ("ticks = { inClock1 = [1.0] }", "ticks.inClock1: the master ticks triggered input clocks only; 'inClock1' is an "
+                                     "input clock with intervalVariability constant (triggered input clocks: inClock2)"),
+    ("ticks = { inClok2 = [1.0] }", "'inClok2' has no variable by that name (did you mean 'inClock2'?)"),
+    ('ticks = { inClock2 = 1.0 }', "ticks.inClock2 must be a list of times in s"),
+])
+def test_wrong_ticks_are_refused(fmus, tmp_path, capsys, key, message):
+    path = scenario(tmp_path, fmus, 1.0)
+    path.write_text(path.read_text().replace("ticks = { inClock2 = [0.0, 1.0, 8.0, 9.0] }", key))
+    assert main(["validate", str(path)]) == 2
+    assert message in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def shifted(tmp_path_factory):
+    """tests/fmus/scheduled with its periodic clock every 0.3 s from 0.1 s (and no countdown: interval 0 s never
+    set), built afresh."""
+    from fmus.build import build_fmu
+    from tests.conftest import TEST_FMUS_DIR
+
+    src = tmp_path_factory.mktemp("shifted") / "scheduled"
+    shutil.copytree(TEST_FMUS_DIR / "scheduled", src)
+    toml = (src / "model.toml").read_text()
+    toml = toml.replace("interval = 0.1\nshift = 0.1\n", "interval = 0.3\nshift = 0.1\n")
+    assert "interval = 0.3\nshift = 0.1\n" in toml
+    (src / "model.toml").write_text(toml)
+    code = (src / "model.c").read_text().replace("m->countdown_interval = 0.1;", "(void)0;")
+    (src / "model.c").write_text(code)
+    return build_fmu(src, "3.0", out_dir=tmp_path_factory.mktemp("shifted_fmu"))
+
+
+@pytest.mark.parametrize("step", [0.1, 0.25])
+def test_a_shifted_fractional_interval_ticks_at_exactly_k_times_it(shifted, tmp_path, step):
+    path = tmp_path / "s.toml"
+    path.write_text(f'[experiment]\nstart = 0.0\nstop = 60.0\nstep = {step}\n[components.se]\nfmu = "{shifted}"\n'
+                    'interface = "scheduled-execution"\n')
+    frame = load_scenario(path).execution(csv=False).run()
+    ticks = [0.1 + k * 0.3 for k in range(200)]
+    drifting = [0.1]
+    for _ in range(199):
+        drifting.append(drifting[-1] + 0.3)
+    assert any(a != b for a, b in zip(ticks, drifting))   # a sum of intervals would miss some of them
+    for _, row in frame.iterrows():
+        n = sum(1 for x in ticks if x <= row["time"] + 1e-9)
+        assert row["se.n_periodic"] == n
+        if n:
+            assert row["se.t_last"] == ticks[n - 1]           # exactly, to the bit
+    assert frame.iloc[-1]["se.n_periodic"] == 200
