@@ -19,3 +19,18 @@ def fixed_step_sampler(build_test_fmu: Callable[..., Path], dst: Path) -> Path:
     """tests/fmus/sampler (FMI 3.0) declaring fixedInternalStepSize = 10 ms, the step it samples at."""
     return patch_model_description(build_test_fmu("sampler", "3.0"), dst,
                                    lambda d: d.replace(b"<CoSimulation", b'<CoSimulation fixedInternalStepSize="0.01"', 1))
+
+
+def rebuilt_test_fmu(name: str, edits: dict[str, tuple[str, str]], work: Path) -> Path:
+    """tests/fmus/<name> (FMI 3.0) built afresh in `work` with text replaced in its sources: {file: (old, new)}."""
+    import shutil
+
+    from fmus.build import build_fmu
+
+    src = work / name
+    shutil.copytree(Path(__file__).resolve().parent / "fmus" / name, src)
+    for file, (old, new) in edits.items():
+        text = (src / file).read_text()
+        assert old in text, (file, old)
+        (src / file).write_text(text.replace(old, new))
+    return build_fmu(src, "3.0", out_dir=work / "built")

@@ -14,6 +14,7 @@ import textwrap
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi3 import FMU3Slave
+from patched_fmus import rebuilt_test_fmu
 
 from cosim.cli import main
 from cosim.formats.load import load_scenario
@@ -135,3 +136,14 @@ def test_the_builder_checks_clocks(tmp_path, variable, message):
                                          f'[[variables]]\n{variable}')
     with pytest.raises(ConfigError, match=message):
         load_model(tmp_path)
+
+
+def test_a_clock_with_shift_0_ticks_at_the_start_time(fmus, tmp_path):
+    """The ticker's periodic clock from 0 s (shift 0): its first tick is an event right after initialisation, so
+    the first row already counts it; the counter's trigger at every third tick follows (0.2, 0.5, 0.8 s)."""
+    ticker = rebuilt_test_fmu("clock_ticker", {"model.toml": ("shift = 0.05\n", "shift = 0.0\n")}, tmp_path)
+    frame = load_scenario(scenario(tmp_path, {**fmus, "clock_ticker": ticker}, 0.1)).execution(csv=False).run()
+    for _, row in frame.iterrows():
+        n = math.floor(row["time"] / 0.1 + 1e-9) + 1
+        assert (row["a.ticks"], row["a.last_tick"], row["b.count"]) == (n, pytest.approx(0.1 * (n - 1), abs=1e-12),
+                                                                         n // 3)

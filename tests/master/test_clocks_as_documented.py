@@ -13,10 +13,10 @@ and shifted fractional intervals (0.3 s from 0.1 s, tests/fmus/scheduled rebuilt
 from __future__ import annotations
 
 import math
-import shutil
 import textwrap
 
 import pytest
+from patched_fmus import rebuilt_test_fmu
 
 from cosim.cli import main
 from cosim.formats.load import load_scenario
@@ -98,20 +98,10 @@ def test_wrong_ticks_are_refused(fmus, tmp_path, capsys, key, message):
 
 @pytest.fixture(scope="module")
 def shifted(tmp_path_factory):
-    """tests/fmus/scheduled with its periodic clock every 0.3 s from 0.1 s (and no countdown: interval 0 s never
-    set), built afresh."""
-    from fmus.build import build_fmu
-    from tests.conftest import TEST_FMUS_DIR
-
-    src = tmp_path_factory.mktemp("shifted") / "scheduled"
-    shutil.copytree(TEST_FMUS_DIR / "scheduled", src)
-    toml = (src / "model.toml").read_text()
-    toml = toml.replace("interval = 0.1\nshift = 0.1\n", "interval = 0.3\nshift = 0.1\n")
-    assert "interval = 0.3\nshift = 0.1\n" in toml
-    (src / "model.toml").write_text(toml)
-    code = (src / "model.c").read_text().replace("m->countdown_interval = 0.1;", "(void)0;")
-    (src / "model.c").write_text(code)
-    return build_fmu(src, "3.0", out_dir=tmp_path_factory.mktemp("shifted_fmu"))
+    """tests/fmus/scheduled with its periodic clock every 0.3 s from 0.1 s (and no countdown set)."""
+    return rebuilt_test_fmu("scheduled", {"model.toml": ("interval = 0.1\nshift = 0.1\n", "interval = 0.3\nshift = 0.1\n"),
+                                          "model.c": ("m->countdown_interval = 0.1;", "(void)0;")},
+                            tmp_path_factory.mktemp("shifted"))
 
 
 @pytest.mark.parametrize("step", [0.1, 0.25])
