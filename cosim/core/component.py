@@ -248,6 +248,15 @@ class Component(ABC):
         estimate sees the coupling error; whether the component has one (model exchange). Default: none."""
         return False
 
+    def record_events(self, names: Sequence[str] | None) -> None:
+        """[output] events: keep the values of `names` just before and just after each event the component handles
+        inside its step (model exchange), for take_event_rows; None: no more. Default: it handles none."""
+
+    def take_event_rows(self) -> list[list]:
+        """The [t, before, after] of the events since the last call, oldest first (after None: the component ended
+        the run at that event). Default: none."""
+        return []
+
     def log_tail(self) -> str:
         """The last lines the component logged, for an error message ("" if none)."""
         return ""

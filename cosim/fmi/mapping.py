@@ -131,6 +131,12 @@ class RenamedComponent(WithoutEventMode, Component):
     def _names(self, names: Sequence[str]) -> list[str]:
         return [self.to_inner[self.variable(n).name] for n in names]
 
+    def record_events(self, names: Sequence[str] | None) -> None:
+        self.inner.record_events(None if names is None else self._names(names))
+
+    def take_event_rows(self) -> list[list]:
+        return self.inner.take_event_rows()
+
     def instantiate(self) -> None:
         self.inner.instantiate()
 

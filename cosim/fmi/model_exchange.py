@@ -20,7 +20,9 @@ Events, as FMI 2.0 / 3.0 describe them:
 At an event the FMU enters event mode, its discrete states are iterated while newDiscreteStatesNeeded, the
 continuous states are read back and the integrator restarts. An event exactly at a communication point is
 handled before the step returns, so the outputs there are the values after the event. terminateSimulation ends
-the run at the event's time.
+the run at the event's time. With record_events(names) (the master's [output] events = true) each event leaves
+(t, the values just before it, the values just after it) in `event_rows`, which the master takes after the step
+(cosim.master.event_rows).
 
 A component whose inputs the master does not write (nothing connected into it) lets the integrator run past
 communication points and interpolates there (as FMPy does); one with connected inputs stops at every point,
@@ -113,6 +115,8 @@ class MEComponent(FMUComponent):
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
         self.event_log: deque[tuple[float, str]] = deque(maxlen=10_000)   # (time, kind) of the latest events
+        self.event_rows: list[list] = []   # with record_events: [t, before, after] of each event (after None: it ended)
+        self._event_names: list[str] | None = None
         self._inputs = DrivenInputs(self)   # the inputs the master writes: stop at every communication point
         self.jacobian = self._jacobian_source(jacobian)
 
@@ -271,10 +275,28 @@ class MEComponent(FMUComponent):
     def _handle_event(self, kind: str) -> None:
         self.events[kind] += 1
         self.event_log.append((self._t, kind))
+        names = self._event_names
+        if names is not None:   # the left limit: the values at the event time before event mode
+            row = [self._t, self.get(names), None]
+            self.event_rows.append(row)
         self._call("enterEventMode")
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
+        if names is not None:
+            row[2] = self.get(names)
         self.integrator.reset(self._t)
+
+    def record_events(self, names: Sequence[str] | None) -> None:
+        """At each event from now on, keep the values of `names` just before and just after it in `event_rows`
+        (None: no more)."""
+        self._event_names = list(names) if names is not None else None
+        self.event_rows = []
+
+    def take_event_rows(self) -> list[list]:
+        """The [t, before, after] of the events since the last call, oldest first (after None: the FMU ended the
+        run in that event's iteration)."""
+        rows, self.event_rows = self.event_rows, []
+        return rows
 
     def _completed_step(self) -> bool:
         """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
@@ -343,6 +365,8 @@ class MEComponent(FMUComponent):
         fmu_state, self._t, self._next_event = state
         super().set_state(fmu_state)
         self._restart(self._t)
+        if self.event_rows:   # the events after the restored time were not (a rollback, a coupling iteration)
+            self.event_rows = [r for r in self.event_rows if r[0] <= self._t]
 
     def free_state(self, state: Any) -> None:
         super().free_state(state[0])

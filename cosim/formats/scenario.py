@@ -170,7 +170,7 @@ class OutputSpec:
     every: int = 1
     precision: int = 12
     fmi_log: bool = False            # write every FMI call to <csv>.fmi.log (cosim.fmi.call_log)
-    events: bool = False             # rows just before and after each event (FMI 3.0 event mode)
+    events: bool = False             # rows just before and after each event (FMI 3.0 event mode, model exchange)
     where: str | None = None         # where `variables` came from, for messages (None: the file's [output])
 
 

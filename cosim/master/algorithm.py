@@ -24,6 +24,7 @@ from cosim.core.system import System, checked_items
 from cosim.core.variables import TYPES
 from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import compile_step
+from cosim.master.event_rows import records_events
 from cosim.master.events import EventStep, clocks_note
 from cosim.master.failures import StepFailures, lifecycle, not_an_item
 from cosim.master.plan import ComponentPlan, Fetch, LinearMove, Move, Op, Read, StepPlan, Write
@@ -229,13 +230,22 @@ class FixedStepAlgorithm(Algorithm):
         plan = self.plan()
         self.failures = StepFailures(plan)
         self.terminations = self.failures.terminations
+        model_exchange = [c.component.name for c in plan.components if records_events(c.component)]
         if any(c.component.event_mode for c in plan.components):
+            if self.event_rows is not None and model_exchange:
+                raise ConfigError(f"[output] events = true with event mode records the rows at FMI 3.0 events; the "
+                                  f"rows at the events of model-exchange components ({', '.join(model_exchange)}) "
+                                  "are written after each step and would come out of time order: leave "
+                                  "[output] events out, or run without event mode")
             self.events = self.step = EventStep(plan, self.failures, self)
             self.python_only = "event mode"
             return
         if self.event_rows is not None:
-            raise ConfigError("[output] events = true records the rows at FMI 3.0 events: it needs event mode "
-                              "([experiment] event_mode = true) and an FMU with hasEventMode")
+            if not model_exchange:
+                raise ConfigError("[output] events = true records the rows at events: it needs a model-exchange "
+                                  "component, or event mode ([experiment] event_mode = true) and an FMU with "
+                                  "hasEventMode")
+            self.python_only = self.python_only or "[output] events with model exchange"
         self.step = interpreted_step(plan, self.failures) if debug else compile_step(plan, self.failures)
 
     def finish(self) -> None:

@@ -33,6 +33,7 @@ class Algorithm:
     failures: StepFailures | None
     variable_step = False
     python_only: str | None = None
+    events: Any = None      # the step in pieces between FMI 3.0 events (event mode), None without
 
     def initialize(self, observed: Sequence[tuple[str, str]] = (), debug: bool = False) -> None:
         raise NotImplementedError

@@ -28,6 +28,7 @@ from cosim.master.algorithm import FixedStepAlgorithm
 from cosim.master.algorithm_base import Algorithm
 from cosim.master.compiled_step import call_in_progress
 from cosim.master.coupling import IteratedAlgorithm
+from cosim.master.event_rows import EventRows, records_events
 from cosim.master.execution_options import RECORDING, ExecutionOptions, options_from
 from cosim.master.failures import lifecycle
 from cosim.master.manipulators import Event, Manipulator, ScheduledChanges
@@ -125,6 +126,7 @@ class Execution:
         self.algorithm.event_rows = self.recorder if options.event_rows else None
         self._signals = signals
         self._native: Any = None
+        self._event_rows: EventRows | None = None    # [output] events for model-exchange components
         self.result = RunResult(csv=Path(options.csv) if options.csv is not None else None)
         self.k = 0                           # the next base step to take
         self.t = float(experiment.start)     # the time reached by a variable-step algorithm
@@ -225,6 +227,9 @@ class Execution:
             for obs in self.observers:
                 obs.start(view)
                 self._started.append(obs)
+            if self.options.event_rows and alg.events is None:   # model exchange (prepare checked there is one)
+                self._event_rows = EventRows(self.recorder, [c.component for c in alg.step_plan.components
+                                                             if records_events(c.component)])
             if self.native and not self.debug and alg.python_only:
                 alg.notes.append(f"native stepping: off, {alg.python_only} runs in the Python step")
             elif self.native and not self.debug:
@@ -266,6 +271,9 @@ class Execution:
             self._started = []
             self.algorithm.finish()
             self._native = None                  # its tables point into the components' buffers
+            if self._event_rows is not None:
+                self._event_rows.close()
+                self._event_rows = None
             for comp in reversed(self._instantiated):
                 comp.free()
             self._instantiated = []
@@ -321,6 +329,9 @@ class Execution:
         native = self._native
         if native is not None:                # the kernel records the rows itself
             step, record = native.step, _nothing
+        elif self._event_rows is not None:
+            exp = self.experiment
+            step = self._event_rows.around(step, float(exp.start), float(exp.step), self.recorder.every)
         after = [f for o in self.observers if o is not self.recorder and (f := overrides(o, "after_step"))]
         before = [f for o in self.observers if (f := overrides(o, "before_step"))]
         manipulators = self.manipulators
@@ -389,7 +400,7 @@ class Execution:
     def _variable_loop(self, t_end: float) -> None:
         """The loop of a variable-step algorithm up to t_end: the manipulators due at base-step times (break points
         a step does not cross), one accepted step at a time, recorded at every `every`-th step and at t_end."""
-        exp, alg, recorder = self.experiment, self.algorithm, self.recorder
+        exp, alg, recorder, event_rows = self.experiment, self.algorithm, self.recorder, self._event_rows
         t0, base = float(exp.start), float(exp.step)
         ended = alg.terminations
         after = [f for o in self.observers if o is not recorder and (f := overrides(o, "after_step"))]
@@ -406,14 +417,19 @@ class Execution:
                 for f in before:
                     f(self._observed_steps)
                 t = self.t
+                if event_rows is not None:
+                    event_rows.save()
                 t_new = alg.do_step(t, min(t_end, self._manipulate_at(t)))
+                recorded = (self._observed_steps + 1) % recorder.every == 0 or t_end - t_new <= _EPS * base
+                if event_rows is not None:
+                    event_rows.write(t_new, recorded and not ended)
                 if ended:
                     self.t = self.end_early(t, t_new, self._observed_steps, after)
                     self._observed_steps += 1
                     break
                 self.t = t_new
                 self._observed_steps += 1
-                if self._observed_steps % recorder.every == 0 or t_end - t_new <= _EPS * base:
+                if recorded:
                     recorder.record_at(t_new)
                 for f in after:
                     f(self._observed_steps - 1)

@@ -28,7 +28,8 @@ class ExecutionOptions:
         False: the compiled Python step.
     timeout: wall-clock limit of execute(), s (RunTimeout past it); None: no limit.
     timeout_since: the perf_counter() time the limit counts from (None: from initialize()).
-    event_rows: [output] events: a row just before and one just after each FMI 3.0 event (needs event mode).
+    event_rows: [output] events: a row just before and one just after each FMI 3.0 event in event mode, and each
+        event of a model-exchange component (cosim.master.event_rows).
     notes: notes for the run's summary from what made the execution (a scenario's loading notes), first.
     context: a context entered before the components are instantiated and left after they are freed (the FMI call
         log of [output] fmi_log: Scenario.execution gives cosim.fmi.call_log.recording); None: none.

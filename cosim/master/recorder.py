@@ -51,6 +51,7 @@ class Recorder(Observer):
         # record_at(t): the current values as one row at time t, whatever `every` says (the last row of a
         # run that a component ended early, the rows of the variable-step loop)
         self.record_at: Callable[[float], None] = lambda t: None
+        self.values_into: Callable[[list], None] = lambda out: None     # start(): the current values into `out`
 
     @property
     def rows_written(self) -> int:
@@ -68,10 +69,12 @@ class Recorder(Observer):
         place = {j: ("a", "o", q) for q, j in enumerate(sink.float_columns)}
         place.update({j: ("l", "p", q) for q, j in enumerate(sink.other_columns)})
         self._env, self._lines = env, {}
+        sources = []
         for j, signal in enumerate(self.signals, start=1):
             target, offset, q = place[j]
             slot = view.slot(signal)
             key = f"b{j}"
+            sources.append(f"{key}[{slot[1]}]" if slot is not None else f"{key}()")
             if slot is not None and target == "l" and isinstance(slot[0], list):
                 # a Python component's list holds whatever it was given: check the kind as it is recorded
                 env[key], env[f"ok{j}"] = slot[0], _ACCEPTED[TYPES[types[j]].kind]
@@ -83,6 +86,9 @@ class Recorder(Observer):
             else:
                 env[key] = (lambda signal=signal: view.get(signal))
                 self._lines[j] = [f"{target}[{offset} + {q}] = {key}()"]
+        self.values_into = compile_function("values_into", ["out"], [f"out[{j}] = {src}" for j, src in
+                                                                     enumerate(sources)] or ["pass"],
+                                            env, "<cosim-recorder-values>")
         lines = [ln for j in self._lines for ln in self._lines[j]]
         guard = [f"if (k + 1) % {self.every}:", "    return"] if self.every > 1 else []
         body = guard + ["i = pos[0]", f"o = i * {nf}", *([f"p = i * {no}"] if no else []),
@@ -93,6 +99,21 @@ class Recorder(Observer):
                                            "a[o] = t", *lines, "i += 1", "pos[0] = i", "if i == N:", "    flush()"],
                                           env, "<cosim-recorder-at>")
         self.after_step(-1)   # the start time
+
+    def write_row(self, t: float, values: Sequence[Any]) -> None:
+        """One row at time t of `values` (one per signal, in signal order), whatever `every` says: the rows at events
+        (values_into(out) puts the current values into `out`)."""
+        sink = self.sink
+        i = sink.position[0]
+        o, p = i * sink.nf, i * sink.no
+        sink.floats[o] = t
+        for q, j in enumerate(sink.float_columns[1:], start=1):
+            sink.floats[o + q] = values[j - 1]
+        for q, j in enumerate(sink.other_columns):
+            sink.objects[p + q] = values[j - 1]
+        sink.position[0] = i + 1
+        if i + 1 == sink.rows:
+            sink.flush()
 
     def object_writer(self, columns: Sequence[int]) -> Callable[[int], None]:
         """put(i): the values of the non-float columns `columns` (signal indices from 1) into row i of the sink,

@@ -174,7 +174,8 @@ def test_output_events_without_event_mode_is_refused(build_test_fmu, tmp_path, c
     path.write_text(f'[experiment]\nstop = 1.0\nstep = 0.1\n[components.c]\nfmu = "{build_test_fmu("counter", "3.0")}"\n'
                     "[output]\nevents = true\n")
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
-    assert "[output] events = true records the rows at FMI 3.0 events: it needs event mode" in capsys.readouterr().err
+    assert "[output] events = true records the rows at events: it needs a model-exchange component, or event mode" \
+        in capsys.readouterr().err
 
 
 def test_linear_inputs_are_refused_with_event_mode(fmus, build_test_fmu, tmp_path, capsys):

@@ -452,6 +452,14 @@ class IsolatedFMUComponent(WithoutEventMode, Component):
     def limit_tolerance(self, tolerance: float) -> bool:
         return False
 
+    def record_events(self, names: Sequence[str] | None) -> None:
+        """[output] events: the worker's component keeps the values at its events (MEComponent.record_events)."""
+        self._call("record_events", None if names is None else list(names))
+
+    def take_event_rows(self) -> list[list]:
+        """The worker's event rows since the last call (a round trip per step, only with [output] events)."""
+        return self._call("take_event_rows")
+
     def status_error(self, function: str, status: int) -> CosimError:
         """The hosted FMU's own error for `status` (a request to end the run, its log), made in the worker."""
         if self._proc is None or self._dead is not None:
