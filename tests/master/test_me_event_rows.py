@@ -174,6 +174,30 @@ def test_isolated_rows_are_the_in_process_ones(build_test_fmu, tmp_path, version
     assert (tmp_path / "isolated.csv").read_bytes() == (tmp_path / "inproc.csv").read_bytes()
 
 
+def test_event_rows_under_step_control(build_test_fmu, tmp_path):
+    """The variable-step loop writes them too: the ball's first bounce (inside a step) with the decay's x at the
+    step's start, the decay's time event at 0.5 s (a step's end) twice, k = 1 then 3."""
+    frame = run(tmp_path, f"""
+        [experiment]
+        stop = 1.0
+        step = 0.1
+        [experiment.step_control]
+        tolerance = 1e-4
+        max_step = 0.1
+        [components.d]
+        fmu = "{build_test_fmu('timed_decay', '3.0')}"
+        solver = {{ rtol = 1e-10 }}
+        [components.b]
+        fmu = "{build_test_fmu('bouncing_ball', '3.0')}"
+        [output]
+        events = true
+        """)
+    bounce = frame[(frame["time"] - exact_bounces()[0][0]).abs() < 1e-6]
+    assert list(bounce["b.bounces"]) == [0, 1] and bounce["b.v"].iloc[1] == pytest.approx(-E * bounce["b.v"].iloc[0])
+    np.testing.assert_allclose(bounce["d.x"], math.exp(-0.4), rtol=1e-8)
+    assert list(frame[(frame["time"] - 0.5).abs() < 1e-12]["d.k"]) == [1.0, 3.0]
+
+
 def test_a_restore_drops_the_rows_of_the_events_after_it(me_only):
     """Step control and iterated coupling repeat a step after set_state: the events of the discarded attempt leave
     no rows."""
