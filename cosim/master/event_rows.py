@@ -37,6 +37,7 @@ class EventRows:
             comp.record_events([comp.variable(recorder.signals[j][1]).name for j in columns])
             self.members.append((comp, columns))
         self._start = [None] * n    # the values at the step's start
+        self._pending: list[tuple[float, int, list, list | None]] = []   # events after the current base step
         self._row = [None] * n
 
     def close(self) -> None:
@@ -62,12 +63,17 @@ class EventRows:
         self.recorder.values_into(self._start)
 
     def write(self, t_end: float, recorded: bool) -> None:
-        """After a step ending at t_end (its row recorded or not): the rows of its events, in time order."""
-        events = [(t, m, before, after) for m, (comp, _) in enumerate(self.members)
-                  for t, before, after in comp.take_event_rows()]
+        """After a step ending at t_end (its row recorded or not): the rows of its events, in time order. A
+        component with step_multiplier > 1 steps ahead of the base step: the rows of its later events wait for the
+        base step they fall in."""
+        events = self._pending + [(t, m, before, after) for m, (comp, _) in enumerate(self.members)
+                                  for t, before, after in comp.take_event_rows()]
         if not events:
             return
         events.sort(key=lambda e: e[0])     # stable: at one instant, in the components' order
+        late = t_end + same_instant_tolerance(t_end)
+        self._pending = [e for e in events if e[0] > late]
+        events = [e for e in events if e[0] <= late]
         row, write_row, now = self._row, self.recorder.write_row, None
         for t, m, before, after in events:
             on_end = abs(t - t_end) <= same_instant_tolerance(t_end)

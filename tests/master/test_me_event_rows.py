@@ -128,6 +128,19 @@ def test_time_event_rows_inside_a_step_and_on_a_communication_point(build_test_f
     np.testing.assert_allclose(frame.drop(at.index)["time"], [t for t in recorded if t != 0.5], rtol=0, atol=1e-12)
 
 
+def test_a_multi_rate_component_s_rows_wait_for_the_base_step_they_fall_in(build_test_fmu, tmp_path):
+    """step_multiplier = 4 at a 0.04 s base step: the decay steps from 0.48 to 0.64 s in base step 12 and meets its
+    time event at 0.59 s there; the rows come between the grid's 0.56 and 0.60 s rows, not before 0.52 s."""
+    text = decay(build_test_fmu("timed_decay", "2.0"), 0.04)
+    frame = run(tmp_path, text.replace('solver = {', 'parameters = { t_switch = 0.59 }\n        step_multiplier = 4'
+                                                      '\n        solver = {'))
+    times = frame["time"].to_numpy()
+    assert np.all(np.diff(times) >= 0)
+    at = np.flatnonzero(np.abs(times - 0.59) < 1e-12)
+    assert list(frame["d.k"].iloc[at]) == [1.0, 3.0]
+    assert times[at[0] - 1] == pytest.approx(0.56) and times[at[1] + 1] == pytest.approx(0.60)
+
+
 def chain(me, integrator, extra: str = "") -> str:
     return f"""
         [experiment]
@@ -224,19 +237,11 @@ def test_a_restore_drops_the_rows_of_the_events_after_it(me_only):
 
 
 def test_event_rows_with_event_mode_and_model_exchange_are_refused(build_test_fmu, tmp_path, capsys):
+    """Event mode writes its rows during the step, these after it: together they would come out of time order."""
     path = tmp_path / "s.toml"
-    path.write_text(textwrap.dedent(f"""
-        [experiment]
-        stop = 1.0
-        step = 0.1
-        event_mode = true
-        [components.src]
-        fmu = "{build_test_fmu('switch_source', '3.0')}"
-        [components.d]
-        fmu = "{build_test_fmu('timed_decay', '2.0')}"
-        [output]
-        events = true
-        """))
+    text = textwrap.dedent(decay(build_test_fmu("timed_decay", "2.0"), 0.1))
+    path.write_text(text.replace("[experiment]", "[experiment]\nevent_mode = true") +
+                    f'[components.src]\nfmu = "{build_test_fmu("switch_source", "3.0")}"\n')
     assert main(["run", str(path), "-o", str(tmp_path / "o.csv")]) == 2
     assert "rows at the events of model-exchange components (d) are written after each step" in \
         capsys.readouterr().err
