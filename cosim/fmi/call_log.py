@@ -35,6 +35,7 @@ def active() -> CallLog | None:
 def recording(path: str | Path) -> Iterator[CallLog]:
     """Log every FMI call of the FMUs instantiated inside the block to the text file `path`."""
     global _active
+    Path(path).parent.mkdir(parents=True, exist_ok=True)   # beside a CSV not written yet (a run without one)
     with open(path, "w", encoding="utf-8") as stream:
         previous, _active = _active, CallLog(stream)
         try:

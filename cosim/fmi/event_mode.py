@@ -34,6 +34,13 @@ def give_ticks(comp: Any, ticks: Mapping[str, Sequence[float]], where: str) -> N
     comp.clock_ticks = {name: sorted(times) for name, times in ticks.items()}
 
 
+class EarlyReturns:
+    """Where an FMU of the system returned early in the current piece (inf: none yet); the master's
+    intermediate-update callbacks ask the FMUs stepped after it to return there too."""
+
+    time = math.inf
+
+
 class WithoutEventMode:
     """For the wrappers (map, isolate = true): an FMU reached through one runs without event mode, said so."""
 
@@ -70,8 +77,28 @@ class EventMode:
                               f"hasEventMode = true; {str(self.path)!r} has no event mode ({why})")
         self.event_mode, self.early_return = True, early_return
 
+    early_returns: EarlyReturns | None = None   # the master's, once it steps this FMU in pieces (cosim.master.events)
+
     def _instantiate_arguments(self) -> dict:
-        return {"eventModeUsed": self.event_mode, "earlyReturnAllowed": self.early_return} if self.event_mode else {}
+        """eventModeUsed, earlyReturnAllowed and, where the FMU can return early at an intermediate update, the
+        master's intermediateUpdate callback."""
+        if not self.event_mode:
+            return {}
+        arguments = {"eventModeUsed": True, "earlyReturnAllowed": self.early_return}
+        cs = self.model_description.coSimulation
+        if self.early_return and cs.providesIntermediateUpdate and cs.canReturnEarlyAfterIntermediateUpdate:
+            arguments["intermediateUpdate"] = self._intermediate_update
+        return arguments
+
+    def _intermediate_update(self, environment: Any, time: float, set_requested: bool, get_allowed: bool,
+                             step_finished: bool, can_return_early: bool, requested: Any, when: Any) -> None:
+        """fmi3IntermediateUpdateCallback: once another FMU returned early at t_e in this piece, ask this one to
+        return early at t_e as well (it integrates up to t_e if it is not there yet), so it need not be rolled
+        back and stepped again."""
+        returns = self.early_returns
+        if can_return_early and returns is not None and returns.time < math.inf:
+            requested[0] = True
+            when[0] = returns.time
 
     def exit_initialization(self) -> None:
         """fmi3ExitInitializationMode (fmi2...). An FMU with eventModeUsed is then in event mode: its event iteration
@@ -92,6 +119,8 @@ class EventMode:
             event, terminate, early, last = call("doStep", t, h, noSetFMUStatePriorToCurrentPoint=False)
             self.event_pending = bool(event)
             self.reached = float(last) if early else t + h
+            if early and self.early_returns is not None:
+                self.early_returns.time = min(self.early_returns.time, self.reached)
             if terminate:
                 raise self.termination(self.reached)
         return step

@@ -29,6 +29,7 @@ from cosim.core.clocks import ClockSchedule
 from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
+from cosim.fmi.event_mode import EarlyReturns
 from cosim.master.failures import StepFailures
 from cosim.master.plan import StepPlan
 from cosim.master.step import run_ops
@@ -78,6 +79,10 @@ class EventStep:
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
         self.rollback = self.early and len(plan.components) > 1   # alone, an FMU that returns early has no others
+        self.early_returns = EarlyReturns()
+        for c in self.members:
+            c.component.early_returns = self.early_returns
+        self.requested = 0   # FMUs that returned early at another's early return when asked to (no rollback)
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
@@ -120,15 +125,16 @@ class EventStep:
         states = [c.component.get_state() for c in comps] if self.rollback else None
         saved = [list(r.buffer) for c in comps for r in c.reads] if self.rollback else None
         try:
+            self.early_returns.time = math.inf
             self._run(t, {c.index: upto - t for c in comps})
             if not self.early:
                 return upto
-            early = [c for c in self.members if c.component.event_pending and
-                     c.component.reached < upto - tolerance(upto)]
+            early = [c for c in self.members if c.component.reached < upto - tolerance(upto)]
             if not early:
                 return upto
             t_e = min(c.component.reached for c in early)
             stopped = {c.index for c in early if c.component.reached <= t_e + tolerance(t_e)}
+            self.requested += sum(1 for c in early if c.index in stopped and not c.component.event_pending)
             if not self.rollback:
                 return t_e
             self._restore(states, saved, stopped)
@@ -221,7 +227,9 @@ class EventStep:
     def note(self) -> str:
         """For the run summary: how the events were handled."""
         names = ", ".join(c.name for c in self.members)
-        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)"
+        asked = (f"; {self.requested} early return{'s' if self.requested != 1 else ''} at another's asked for "
+                 "through intermediateUpdate instead of a rollback" if self.requested else "")
+        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)" + asked
                if self.early else
                "at the end of a communication step or at an announced time event (earlyReturnAllowed = false)")
         return (f"event mode ({names}): {len(self.times)} event{'s' if len(self.times) != 1 else ''} handled, "

@@ -7,6 +7,7 @@
  * co_simulation_events) has event mode, early return and intermediate update in co-simulation
  * (core_do_step_events); the others have none. Scheduled execution is not provided.
  */
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -825,16 +826,18 @@ fmi3Status fmi3EnterStepMode(fmi3Instance instance)
 }
 
 #if MODEL_HAS_EVENTS
-/* core_do_step_events' hook: the importer's intermediateUpdate at each sub-step's end and event; true when it
- * asks to return early now (an earlyReturnTime later than now is not honoured before the step's end). */
-static bool intermediate(void *context, double time, bool at_event)
+/* core_do_step_events' hook: the importer's intermediateUpdate at each sub-step's end and event; where it asks the
+ * step to end (earlyReturnTime, now if that has passed), INFINITY when it does not. */
+static double intermediate(void *context, double time, bool at_event)
 {
     Instance *inst = context;
     fmi3Boolean requested = fmi3False;
     fmi3Float64 when = time;
     inst->intermediate_update(inst->environment, time, fmi3False, fmi3False, !at_event, inst->early_return_allowed,
                               &requested, &when);
-    return inst->early_return_allowed && requested && when <= time;
+    if (!(inst->early_return_allowed && requested))
+        return INFINITY;
+    return when > time ? when : time;
 }
 #endif
 

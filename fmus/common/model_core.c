@@ -280,14 +280,15 @@ int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreInter
     double x[MODEL_N_STATES + 1], xn[MODEL_N_STATES + 1];
     double z0[MODEL_N_EVENT_INDICATORS + 1], z1[MODEL_N_EVENT_INDICATORS + 1];
     double a = 0.0, tol = 1e-13 * (fabs(t) + fabs(h) + 1.0), event_time = 0.0;
+    double lim = h;   /* an intermediate update may ask to end the step earlier, at t + lim */
 
     *event = false;
     for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
         c->input_start[i] = *field(&c->m, MODEL_REAL_INPUT_OFFSETS[i]);
     core_get_states(c, x);
     status = indicators_at(c, t, 0.0, x, z0);
-    while (a < h && status < MODEL_ERROR) {
-        double b = grid(h, s, n), next = c->m.next_event_time;
+    while (a < lim && status < MODEL_ERROR) {
+        double b = fmin(grid(h, s, n), lim), next = c->m.next_event_time;
         bool timed = next > t + a + tol && next <= t + b + tol, hit;
         if (timed && next < t + b - tol)
             b = next - t;
@@ -308,7 +309,7 @@ int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreInter
         memcpy(x, xn, sizeof x);
         if (hit || timed) {
             if (stop_at == CORE_EVENTS_STOP || (stop_at == CORE_EVENTS_AT_END && a >= h)
-                || (intermediate && intermediate(context, event_time, true))) {
+                || (intermediate && intermediate(context, event_time, true) <= event_time + tol)) {
                 *event = true;
                 break;
             }
@@ -324,9 +325,14 @@ int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreInter
                 status = worst(status, indicators_at(c, t, a, x, z0));
         } else {
             memcpy(z0, z1, sizeof z0);
-            if (a < h && intermediate && intermediate(context, t + a, false)) {
-                event_time = t + a;
-                break;
+            if (a < lim && intermediate) {
+                double stop = intermediate(context, t + a, false);
+                if (stop <= t + a + tol) {
+                    event_time = t + a;
+                    break;
+                }
+                if (stop < t + lim)
+                    lim = stop - t;
             }
         }
     }
@@ -334,7 +340,7 @@ int core_do_step_events(ModelCore *c, double t, double h, int stop_at, CoreInter
         return status;
     set_inputs_at(c, a);
     core_set_states(c, x);
-    c->m.time = a < h ? event_time : (*event && event_time < t + h ? event_time : t + h);
+    c->m.time = a < lim ? event_time : lim < h ? t + lim : (*event && event_time < t + h ? event_time : t + h);
     status = worst(status, evaluate_now(c));
     for (int i = 0; i < MODEL_N_REAL_INPUTS; i++)
         c->input_slope[i] = 0.0;

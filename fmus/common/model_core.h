@@ -56,9 +56,10 @@ int core_exit_initialization(ModelCore *c, int next_phase);
 int core_do_step(ModelCore *c, double t, double h);
 
 #if MODEL_HAS_EVENTS
-/* Called by core_do_step_events at each sub-step's end and at each event (at_event) at `time`; true: return
- * early there (the importer asked for it). */
-typedef bool (*CoreIntermediate)(void *context, double time, bool at_event);
+/* Called by core_do_step_events at each sub-step's end and at each event (at_event), the importer's intermediate
+ * update at `time`: where it asks the step to end, time itself to end it now, a later
+ * time to integrate up to that one and end there, INFINITY (or any time past the step) to go on. */
+typedef double (*CoreIntermediate)(void *context, double time, bool at_event);
 
 /* Where core_do_step_events stops at an event: never (model_event handles it inside the step), only at the step's
  * end, or at every event (early return). */

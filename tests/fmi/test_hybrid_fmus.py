@@ -184,6 +184,23 @@ def test_intermediate_update_can_ask_for_an_early_return(fmus):
     ball.close()
 
 
+def test_an_early_return_request_for_a_later_time_integrates_up_to_it(fmus):
+    """earlyReturnTime later than the intermediateUpdateTime: the FMU integrates up to it and returns there (the
+    standard: "the FMU may integrate up to the time instant earlyReturnTime")."""
+    def update(env, time, set_requested, get_allowed, step_finished, can_return_early, requested, when):
+        requested[0] = True
+        when[0] = 0.0123
+
+    callback = fmi3IntermediateUpdateCallback(update)
+    ball = Instance(fmus["ball_cs"], event_mode=True, early_return=True, intermediate=callback)
+    ball.event_iteration()
+    ball.fmu.enterStepMode()
+    event, _, early, last = ball.fmu.doStep(0.0, 0.1)
+    assert not event and early and last == pytest.approx(0.0123, abs=1e-15)
+    assert ball.float("h") == pytest.approx(H0 - G * 0.0123 ** 2 / 2, abs=1e-14)
+    ball.close()
+
+
 def test_builder_refuses_co_simulation_events_without_events(tmp_path):
     from cosim.core.errors import ConfigError
     from fmus.modeldescription import load_model

@@ -119,6 +119,35 @@ def test_bounces_return_early_and_the_others_are_rolled_back_to_them(fmus, tmp_p
     assert any("event mode (ball, use): 11 events handled, early return allowed" in n for n in notes)
 
 
+def test_the_fmus_stepped_after_an_early_return_are_asked_to_return_there_too(fmus, tmp_path):
+    """The master's intermediateUpdate callback: once the ball returned early at a bounce, the consumer (calling
+    intermediateUpdate every 10 ms of its step) is asked to return early at the bounce and integrates up to it, so
+    it is not rolled back; only where its first intermediate update comes after the bounce is it rolled back."""
+    frame, notes = run(tmp_path, f"""
+        [experiment]
+        stop = 3.0
+        step = 0.1
+        event_mode = true
+        [components.ball]
+        fmu = "{fmus['ball_cs']}"
+        [components.use]
+        fmu = "{fmus['switch_consumer']}"
+        parameters = {{ u = -1.0, max_substep = 0.01 }}
+        [[connections]]
+        from = "ball.last_bounce"
+        to = "use.u"
+        [output]
+        fmi_log = true
+        """)
+    for t, x in zip(frame["time"], frame["use.x"]):
+        assert x == pytest.approx(exact_integral_of_last_bounce(t), abs=1e-9)
+    log = (tmp_path / "results" / "s.fmi.log").read_text()
+    assert "intermediateUpdate=<callback>) -> use" in log
+    assert log.count("fmi3SetFMUState(instance=use") == 1
+    assert any("10 early returns at another's asked for through intermediateUpdate instead of a rollback" in n
+               for n in notes)
+
+
 @pytest.mark.parametrize("table, key, message", [
     ("experiment", "event_mode = \"yes\"", "[experiment] event_mode must be true or false"),
     ("components.c", "event_mode = 1", "event_mode must be true or false"),
