@@ -128,6 +128,18 @@ def test_time_event_rows_inside_a_step_and_on_a_communication_point(build_test_f
     np.testing.assert_allclose(frame.drop(at.index)["time"], [t for t in recorded if t != 0.5], rtol=0, atol=1e-12)
 
 
+@pytest.mark.parametrize("version", VERSIONS)
+def test_a_step_event_at_a_communication_point_has_its_row_before(build_test_fmu, tmp_path, version):
+    """timed_decay asks for a step event from t_step = 0.33 s on: completedIntegratorStep at the point 0.4 s; the
+    row before it (stepped = 0) comes before the point's own row (stepped = 1), x the same in both."""
+    text = decay(build_test_fmu("timed_decay", version), 0.1)
+    frame = run(tmp_path, text.replace('solver = {', 'parameters = { t_step = 0.33 }\n        solver = {'))
+    at = frame[(frame["time"] - 0.4).abs() < 1e-12]
+    assert list(at["d.stepped"]) == [0, 1] and list(at["d.k"]) == [1.0, 1.0]
+    np.testing.assert_allclose(at["d.x"], math.exp(-0.4), rtol=1e-8)
+    assert len(frame) == 11 + 2     # the grid, and the rows before the step event and the time event (on points)
+
+
 def test_a_multi_rate_component_s_rows_wait_for_the_base_step_they_fall_in(build_test_fmu, tmp_path):
     """step_multiplier = 4 at a 0.04 s base step: the decay steps from 0.48 to 0.64 s in base step 12 and meets its
     time event at 0.59 s there; the rows come between the grid's 0.56 and 0.60 s rows, not before 0.52 s."""
