@@ -295,7 +295,9 @@ class MEComponent(FMUComponent):
     def take_event_rows(self) -> list[list]:
         """The [t, before, after] of the events since the last call, oldest first (after None: the FMU ended the
         run in that event's iteration)."""
-        rows, self.event_rows = self.event_rows, []
+        rows = self.event_rows
+        if rows:
+            self.event_rows = []
         return rows
 
     def _completed_step(self) -> bool:

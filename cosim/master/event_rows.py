@@ -66,8 +66,11 @@ class EventRows:
         """After a step ending at t_end (its row recorded or not): the rows of its events, in time order. A
         component with step_multiplier > 1 steps ahead of the base step: the rows of its later events wait for the
         base step they fall in."""
-        events = self._pending + [(t, m, before, after) for m, (comp, _) in enumerate(self.members)
-                                  for t, before, after in comp.take_event_rows()]
+        events = self._pending
+        for m, (comp, _) in enumerate(self.members):
+            rows = comp.take_event_rows()
+            if rows:
+                events = events + [(t, m, before, after) for t, before, after in rows]
         if not events:
             return
         events.sort(key=lambda e: e[0])     # stable: at one instant, in the components' order
