@@ -9,9 +9,10 @@ after it; a countdown (or changing) clock its interval after the activation wher
 interval 0: at that instant, after the partition that set it); a triggered clock when an output clock connected
 to it ticked in a partition (`[[connections]] from = "se.out_clock" to = "other.in_clock"`: this FMU or another
 scheduled-execution FMU stepped after it) and at the times the scenario gives (`ticks = { in_clock = [...] }`).
-After each activation the master reads the output clocks (fmi3GetClock) and the countdown intervals
-(fmi3GetIntervalDecimal), which is what the FMU's clockUpdate callback announces. Inputs are set and outputs
-read between steps, as for co-simulation.
+Before each activation the master sets the connected inputs from their sources' values then (so a partition sees
+an output another partition set earlier at the same instant or in the same step), and after it reads the output
+clocks (fmi3GetClock) and the countdown intervals (fmi3GetIntervalDecimal), which is what the FMU's clockUpdate
+callback announces. Outputs are read between steps, as for co-simulation.
 """
 from __future__ import annotations
 
@@ -37,6 +38,7 @@ class SEComponent(FMUComponent):
         self.triggers: dict[str, list[tuple[SEComponent, str]]] = {}   # output clock -> the input clocks it ticks
         self._triggered: list[tuple[str, float]] = []   # ticks from another FMU's output clock before initialisation
         self._reached = -math.inf                         # where the last step ended
+        self.feed: Callable[[], None] = lambda: None      # the master: set the connected inputs from their sources
         inputs = [v for v in self.variables.values() if v.kind == "clock" and v.causality == "input"]
         if not inputs:
             raise ConfigError(f"component {self.name!r}: a scheduled-execution FMU needs input clocks (each "
@@ -114,6 +116,7 @@ class SEComponent(FMUComponent):
             if not pending:
                 return
             name = pending[0]
+            self.feed()
             self._call("activateModelPartition", self.variable(name).vr, now)
             done.add(name)
             if self._outputs:

@@ -126,6 +126,7 @@ class FixedStepAlgorithm(Algorithm):
         for name, member in self.system.members.items():
             comp = member.component
             if comp.interface == "scheduled-execution":
+                comp.feed = lambda name=name: self.feed(name)
                 continue
             if comp.model_description is not None and comp not in ticked:   # Python components: no clock semantics
                 refusal, note = clocks_note(name, comp.variables)

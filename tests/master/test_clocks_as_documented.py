@@ -65,10 +65,10 @@ def test_the_documented_tick_counts(fmus, tmp_path, step):
         assert (row["clocks.inClock1Ticks"], row["clocks.inClock2Ticks"], row["clocks.inClock3Ticks"]) == (n1, n2, n3)
         assert row["clocks.totalInClockTicks"] == n1 + n2 + n3
         assert row["clocks.output3"] == 1000 * n3
-        # input2 holds output3 (1000 from 4 s), added at inClock2's ticks after it: 8 and 9 s; inputs are set
-        # between steps, so at step 3 s the partition at 9 s sees the 0 the one at 8 s left
-        if step <= 1.0:
-            assert row["clocks.result2"] == 1000 * sum(1 for x in CLOCK2 if 4.0 < x <= t + 1e-9)
+        # input2 is set from output3 (1000 from 4 s) before each activation: added at inClock2's ticks after it,
+        # 8 and 9 s, at any step (set only between steps, the partition at 9 s would see the 0 the one at 8 s left
+        # when both fall in one step)
+        assert row["clocks.result2"] == 1000 * sum(1 for x in CLOCK2 if 4.0 < x <= t + 1e-9)
         assert row["se.n_triggered"] == sum(1 for x in OUT_CLOCK if x <= t + 1e-9)
     final = frame.iloc[-1]
     assert (final["clocks.inClock1Ticks"], final["clocks.inClock2Ticks"], final["clocks.inClock3Ticks"],
