@@ -29,6 +29,7 @@ from cosim.core.clocks import ClockSchedule
 from cosim.core.clocks import same_instant_tolerance as tolerance
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
+from cosim.fmi.event_mode import EarlyReturns
 from cosim.master.failures import StepFailures
 from cosim.master.plan import StepPlan
 from cosim.master.step import run_ops
@@ -78,6 +79,10 @@ class EventStep:
         self.members = [c for c in plan.components if c.component.event_mode]
         self.early = any(c.component.early_return for c in self.members)
         self.rollback = self.early and len(plan.components) > 1   # alone, an FMU that returns early has no others
+        self.early_returns = EarlyReturns()
+        for c in self.members:
+            c.component.early_returns = self.early_returns
+        self.requested = 0   # FMUs that returned early at another's early return when asked to (no rollback)
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
@@ -88,6 +93,13 @@ class EventStep:
                           if system.component(conn.src).variable(conn.src_var).kind != "clock"]
         self.times: list[float] = []
         self.end = plan.t0
+
+    def start(self) -> None:
+        """The clocks that tick at the start time (shift 0, or given at t0): an event right after initialisation,
+        so the first row holds its result (as the rows after later events)."""
+        t0 = self.plan.t0
+        if self.clocks.due(t0):
+            self._event(t0, record=False)   # the first row is the grid's own
 
     def __call__(self, k: int) -> None:
         plan = self.plan
@@ -113,15 +125,16 @@ class EventStep:
         states = [c.component.get_state() for c in comps] if self.rollback else None
         saved = [list(r.buffer) for c in comps for r in c.reads] if self.rollback else None
         try:
+            self.early_returns.time = math.inf
             self._run(t, {c.index: upto - t for c in comps})
             if not self.early:
                 return upto
-            early = [c for c in self.members if c.component.event_pending and
-                     c.component.reached < upto - tolerance(upto)]
+            early = [c for c in self.members if c.component.reached < upto - tolerance(upto)]
             if not early:
                 return upto
             t_e = min(c.component.reached for c in early)
             stopped = {c.index for c in early if c.component.reached <= t_e + tolerance(t_e)}
+            self.requested += sum(1 for c in early if c.index in stopped and not c.component.event_pending)
             if not self.rollback:
                 return t_e
             self._restore(states, saved, stopped)
@@ -150,15 +163,16 @@ class EventStep:
                 if c.component.event_mode:
                     c.component.event_pending = False
 
-    def _event(self, t: float) -> None:
+    def _event(self, t: float, record: bool = True) -> None:
         """The event iteration at t with every event-mode FMU in event mode; the buffers then hold its result."""
         members = [c.component for c in self.members]
-        rows = self.algorithm.event_rows
+        rows = self.algorithm.event_rows if record else None
         if rows is not None:
             rows.record_at(t)
         for comp in members:
             comp.enter_event_mode()
         due = self.clocks.due(t)
+        self.clocks.consume(due)
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
@@ -172,7 +186,7 @@ class EventStep:
             for c in self.members:
                 if c.component.update_discrete_states():
                     self.failures.fail(c.index, c.component.termination(t))
-            triggered = self._trigger(active)
+            triggered = self._trigger(active) | self._countdowns_now(t, active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -184,8 +198,18 @@ class EventStep:
                 r.fetch()
         if rows is not None and t < self.end - tolerance(self.end):
             rows.record_at(t)
-        self.clocks.advance(due, t)
+        self.clocks.reported(t)
         self.times.append(t)
+
+    def _countdowns_now(self, t: float, active: set) -> bool:
+        """Tick the countdown clocks the last pass set to 0 (they tick at this instant); whether any did."""
+        self.clocks.reported(t)
+        now = [c for c in self.clocks.due(t) if (c.comp, c.name) not in active]
+        self.clocks.consume(now)
+        for clock in now:
+            clock.comp.tick([clock.name])
+            active.add((clock.comp, clock.name))
+        return bool(now)
 
     def _trigger(self, active: set) -> bool:
         """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""
@@ -203,7 +227,9 @@ class EventStep:
     def note(self) -> str:
         """For the run summary: how the events were handled."""
         names = ", ".join(c.name for c in self.members)
-        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)"
+        asked = (f"; {self.requested} early return{'s' if self.requested != 1 else ''} at another's asked for "
+                 "through intermediateUpdate instead of a rollback" if self.requested else "")
+        how = ("early return allowed, the others rolled back to an early return (fmi3GetFMUState/SetFMUState)" + asked
                if self.early else
                "at the end of a communication step or at an announced time event (earlyReturnAllowed = false)")
         return (f"event mode ({names}): {len(self.times)} event{'s' if len(self.times) != 1 else ''} handled, "
