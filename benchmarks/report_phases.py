@@ -57,27 +57,27 @@ def main() -> None:
         per_run(Path(args.spec), args.per_run, Path(args.output))
         return
 
-    phases: list[tuple[str, float, float]] = []
+    phases: list[tuple[str, float, float, float]] = []
     outcomes: list = []
     names = {"prebuild": "prebuild", "tune": "tuning", "judge": "judging"}
 
     def timed(fn, label, keep=None):
         def wrapper(*a, **kw):
-            w0, c0 = time.perf_counter(), _cpu()
+            w0, c0, m0 = time.perf_counter(), _cpu(), time.process_time()
             try:
                 out = fn(*a, **kw)
                 if keep is not None:
                     keep.extend(out.values())
                 return out
             finally:
-                phases.append((label, time.perf_counter() - w0, _cpu() - c0))
+                phases.append((label, time.perf_counter() - w0, _cpu() - c0, time.process_time() - m0))
         return wrapper
 
     for attr, label in names.items():
         setattr(report, attr, timed(getattr(report, attr), label))
     report.Runs.results = timed(report.Runs.results, "runs wait", outcomes)
     load0 = os.getloadavg()
-    w0, c0 = time.perf_counter(), _cpu()
+    w0, c0, m0 = time.perf_counter(), _cpu(), time.process_time()
     if args.profile:
         import cProfile
 
@@ -85,27 +85,32 @@ def main() -> None:
                         globals(), {"report": report, "Path": Path, "args": args}, args.profile)
     else:
         report.make_report(Path(args.spec), Path(args.output), quick=args.quick)
-    wall, cpu = time.perf_counter() - w0, _cpu() - c0
+    wall, cpu, master = time.perf_counter() - w0, _cpu() - c0, time.process_time() - m0
     totals: dict[str, list[float]] = {}
-    for label, w, c in phases:
-        acc = totals.setdefault(label, [0.0, 0.0])
-        acc[0] += w
-        acc[1] += c
-    rest = (wall - sum(w for w, _ in totals.values()), cpu - sum(c for _, c in totals.values()))
+    for label, *values in phases:
+        acc = totals.setdefault(label, [0.0, 0.0, 0.0])
+        for k, v in enumerate(values):
+            acc[k] += v
+    rest = [x - sum(t[k] for t in totals.values()) for k, x in enumerate((wall, cpu, master))]
     print(f"report {'--quick ' if args.quick else ''}{Path(args.spec).name}; load average before "
           f"{load0[0]:.2f}, after {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
-    print(f"{'phase':<10} {'wall s':>8} {'CPU s':>8} {'share of wall':>14}")
-    for label, (w, c) in [*totals.items(), ("other", rest)]:
-        print(f"{label:<10} {w:8.2f} {c:8.2f} {100 * w / wall:13.1f}%")
-    print(f"{'total':<10} {wall:8.2f} {cpu:8.2f} {100.0:13.1f}%")
-    drew = [o.cpu for o in outcomes if o.cpu and o.figures]
-    plain = [o.cpu for o in outcomes if o.cpu and not o.figures]
-    print(f"report runs ({len(outcomes)} jobs, {len(drew) + len(plain)} runs), CPU in the run workers while the "
-          f"phases above went on: {len(drew)} with figures {sum(drew):.2f} s, {len(plain)} without "
-          f"{sum(plain):.2f} s")
+    print(f"{'phase':<10} {'wall s':>8} {'CPU s':>8} {'master CPU s':>13} {'share of wall':>14}")
+    for label, (w, c, m) in [*totals.items(), ("other", rest)]:
+        print(f"{label:<10} {w:8.2f} {c:8.2f} {m:13.2f} {100 * w / wall:13.1f}%")
+    print(f"{'total':<10} {wall:8.2f} {cpu:8.2f} {master:13.2f} {100.0:13.1f}%")
+    kinds: dict[str, list[float]] = {}
+    for o in outcomes:
+        if o.cpu:               # the first job of each run (the others share it)
+            acc = kinds.setdefault("figure runs" if o.figures else {"cmp": "comparison", "rob": "robustness",
+                                   "str": "structure", "cpl": "coupling"}.get(o.key[0], o.key[0]), [0, 0.0])
+            acc[0] += 1
+            acc[1] += o.cpu
+    print(f"report runs: {len(outcomes)} jobs, {sum(n for n, _ in kinds.values())} runs; CPU in their workers "
+          "(run, CSVs, figures), counted in the phases above:")
+    for kind, (n, c) in kinds.items():
+        print(f"  {kind:<12} {n:4d} runs {c:8.2f} s")
     cores = os.cpu_count() or 1
-    print(f"quiet-machine estimate: max(CPU / {cores} cores, master's waits excluded) = "
-          f"{max(cpu / cores, wall - totals.get('runs wait', [0.0])[0]):.1f} s wall")
+    print(f"CPU / {cores} cores = {cpu / cores:.1f} s: the wall on a quiet machine whose cores the report keeps busy")
 
 
 def per_run(spec: Path, n: int, out: Path) -> None:

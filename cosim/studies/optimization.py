@@ -300,14 +300,7 @@ def _generation(study: Study, points: list[dict[str, Any]], rows: list[dict[str,
                       where=f"{study.where}{' ' + v.label if v.label else ''} (batch {batch})")
         sub = folder / v.label if folder is not None and v.label else folder
         summary = run_sweep(sweep, out_dir=sub, workers=workers, scheduler=scheduler)
-        out = []
-        for i in range(len(points)):
-            runs = summary.iloc[i::len(points)]          # the design is replicates (slowest) x points
-            failed = runs[runs["status"] != "ok"]
-            metrics = {m: float(runs[m].mean()) for m in study.metrics} if failed.empty else None
-            value = study.objective_value(metrics) if metrics is not None else math.nan
-            out.append((metrics, value, "" if failed.empty else failed["error"].iloc[0]))
-        per_case.append(out)
+        per_case.append(_per_point(study, summary, len(points)))
     values = np.full(len(points), FAILED)
     for i, point in enumerate(points):
         results = [pc[i] for pc in per_case]
@@ -326,6 +319,29 @@ def _generation(study: Study, points: list[dict[str, Any]], rows: list[dict[str,
                      "objective": value, "best": best[0], "status": "ok" if ok else "failed",
                      "error": next((r[2] for r in results if r[2]), "")})
     return values
+
+
+def _per_point(study: Study, summary: Any, n: int) -> list[tuple[dict[str, float] | None, float, str]]:
+    """Per point of a sweep over n points (the design is replicates, slowest, x points): its metrics (the mean
+    over its replicates, NaN left out as pandas' mean does) or None when a run failed, its objective and the
+    first failed run's error. On numpy columns: slicing the frame per point cost the master 2 ms a point."""
+    ok = np.array([s == "ok" for s in summary["status"].tolist()], dtype=bool)
+    errors = summary["error"].tolist()
+    columns = {m: summary[m].to_numpy(dtype=float) for m in study.metrics}
+    out = []
+    for i in range(n):
+        if not ok[i::n].all():
+            first = next(k for k in range(i, len(ok), n) if not ok[k])
+            out.append((None, math.nan, errors[first]))
+            continue
+        metrics = {}
+        for m, col in columns.items():
+            v = col[i::n]
+            keep = ~np.isnan(v)
+            count = int(keep.sum())
+            metrics[m] = float(np.where(keep, v, 0.0).sum() / count) if count else math.nan
+        out.append((metrics, study.objective_value(metrics), ""))
+    return out
 
 
 def _plain(value: Any) -> Any:

@@ -80,6 +80,7 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
     with Runs(S.errors, S.window, S.workers, S.validity, S.compiled) as runs:
         # 1. the runs that do not need the tuned parameters start at once, beside the tuning studies
         runs.submit([j for j in _jobs(S, {}, ctrls, rob_settings, out_dir) if not _needs_tuning(S, j)])
+        loop = system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)     # drawn while the workers run
         studies = {}      # 2. tuning studies, judged on every case
         if any(c.get("tune") for c in S.comparisons):
             case = S.case_by_name[S.tuning["case"]]
@@ -95,7 +96,7 @@ def make_report(spec: Path, out_dir: Path, quick: bool = False, scheduler: Any =
         md += [S.notes, ""]
     md += [f"Runs of {S.stop:g} s; steady-state window {S.window[0]:g} .. {S.window[1]:g} s."
            + (" **Quick mode** (short runs, tiny tuning budget): not for conclusions." if quick else ""), ""]
-    md += system_figure(S.scenario(S.cases[0], ctrls[0]), out_dir)
+    md += loop
     md += _comparison_sections(S, results, ctrls, studies, judged, out_dir)
     md += structure_section(S, results, out_dir)
     md += coupling_section(S, results, out_dir)
