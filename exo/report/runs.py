@@ -1,8 +1,10 @@
 """The report's runs: comparison and robustness jobs, run in parallel processes, each reduced to its error metrics."""
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
+import os
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -151,7 +153,7 @@ class Runs:
                  compiled: bool | None = None) -> None:
         self._args = (errors, window, ranges or {})
         self._compiled = compiled
-        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=forget_inherited) if workers > 1 else None
+        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=_run_worker) if workers > 1 else None
         self._futures: list[Any] = []
         self._done: dict[tuple, Outcome] = {}
 
@@ -187,6 +189,15 @@ class Runs:
 
     def __exit__(self, *exc: Any) -> None:
         self.close()
+
+
+def _run_worker() -> None:
+    """Initializer of the report's run workers (forked): forget the systems the parent kept, and give the CPU
+    to the tuning and judging sweeps first (nice +5): those are the report's critical path, one batch after
+    another; the report's runs fill the cores their batches leave idle and take them over when they end."""
+    forget_inherited()
+    with contextlib.suppress(OSError, AttributeError):     # no nice on Windows
+        os.nice(5)
 
 
 def _cost(group: list[Job]) -> tuple[bool, float]:
