@@ -1,6 +1,7 @@
 """Model-exchange FMUs: cosim's integrator (cosim.fmi.model_exchange) against fmpy.simulate_fmu with CVode, same run.
 
     python benchmarks/model_exchange.py [--quick] [--repeat 3] [--solver CVODE:BDF] [--jacobian-only]
+                                        [--python-callbacks]
 
 The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, each alone, rtol 1e-6 in both tools
 (fmpy's default atol is rtol times the state's nominal, cosim's 1e-3 rtol), at communication (output) steps of
@@ -11,6 +12,9 @@ The test models of tests/fmus, built as FMI 2.0 and 3.0 model-exchange FMUs, eac
 - bouncing_ball, 3 s: max error of the bounce times against the exact ones (fmpy: the times of its event rows);
 - state_space (3 states, A with a rotation, no input), 5 s: max |x - expm(A t) x0| over the output points.
 
+The "cosim path" column says where cosim's right-hand side and step ran (MEComponent.integration_path): "C, kernel"
+(me_native.c, the native kernel calling the step), "C" (called from Python) or "Python" (Python callbacks;
+--python-callbacks makes the C path unavailable, as on a machine without a C compiler, to compare the two).
 Wall time covers what a user waits for: opening (extraction; cosim's MEComponent with validate=False, as fmpy's
 simulate_fmu checks the schema only), initialisation, the run, the result; the ratio is fmpy's time over cosim's
 (> 1: cosim is faster), each the best of --repeat runs, the two tools' runs alternated. van_der_pol and
@@ -25,6 +29,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import sys
 import time
 from pathlib import Path
@@ -38,6 +43,7 @@ sys.path[:0] = [str(ROOT), str(ROOT / "tests")]
 
 import fmpy  # noqa: E402
 from cosim.core.system import System  # noqa: E402
+from cosim.fmi.me_native import library  # noqa: E402
 from cosim.fmi.model_exchange import MEComponent  # noqa: E402
 from cosim.master.simulation import simulate  # noqa: E402
 from fmi.test_me_integrator import bounce_times  # noqa: E402
@@ -78,7 +84,7 @@ OUTPUTS = {"dahlquist": ["x"], "van_der_pol": ["x0", "x1"], "bouncing_ball": ["h
            "state_space": ["y1", "y2", "y3"]}
 
 
-def run_cosim(path: Path, model: str, h: float, solver: str) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
+def run_cosim(path: Path, model: str, h: float, solver: str) -> tuple[float, np.ndarray, np.ndarray, list[float], str]:
     wall = time.perf_counter()
     comp = MEComponent("m", path, parameters=PARAMETERS[model], solver=solver, rtol=RTOL, validate=False)
     system = System()
@@ -87,7 +93,8 @@ def run_cosim(path: Path, model: str, h: float, solver: str) -> tuple[float, np.
     wall = time.perf_counter() - wall
     values = df[[f"m.{n}" for n in OUTPUTS[model]]].to_numpy()
     bounces = [t for t, kind in comp.event_log if kind == "state"]
-    return wall, df["time"].to_numpy(), values[:, :2] if model == "bouncing_ball" else values, bounces
+    return wall, df["time"].to_numpy(), values[:, :2] if model == "bouncing_ball" else values, bounces, \
+        comp.integration_path
 
 
 def run_fmpy(path: Path, model: str, h: float) -> tuple[float, np.ndarray, np.ndarray, list[float]]:
@@ -155,7 +162,12 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3, help="runs per case; the best wall time counts")
     parser.add_argument("--solver", default="CVODE:BDF", help="cosim's solver (CVODE:BDF, CVODE:Adams, LSODA, ...)")
     parser.add_argument("--jacobian-only", action="store_true", help="the Jacobian table only")
+    parser.add_argument("--python-callbacks", action="store_true",
+                        help="cosim's right-hand side as Python callbacks (the C path unavailable)")
     args = parser.parse_args()
+    if args.python_callbacks:
+        import cosim.fmi.model_exchange as me
+        me.library = lambda: "off (--python-callbacks)"
     steps = (1e-2,) if args.quick else STEPS
     versions = ("2.0",) if args.quick else ("2.0", "3.0")
     if args.jacobian_only:
@@ -163,10 +175,11 @@ def main() -> None:
         return
     reference = Reference()
     out = build_dir() / "test-fmus"
+    library()   # me_native.c compiled (once, cached) before any run is timed
     print(f"cosim {args.solver} vs fmpy CVode (BDF), rtol {RTOL:g}; wall: best of {args.repeat}; "
-          "ratio = fmpy wall / cosim wall")
-    print(f"{'model':<14} {'FMI':<4} {'step':>6} {'cosim error':>12} {'fmpy error':>12} {'cosim s':>8} "
-          f"{'fmpy s':>8} {'ratio':>6}")
+          f"ratio = fmpy wall / cosim wall; load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cores")
+    print(f"{'model':<14} {'FMI':<4} {'step':>6} {'cosim path':<10} {'cosim error':>12} {'fmpy error':>12} "
+          f"{'cosim s':>8} {'fmpy s':>8} {'ratio':>6}")
     for model in STOP:
         for version in versions:
             path = build_fmu(ROOT / "tests" / "fmus" / model, version, out_dir=out)
@@ -175,10 +188,10 @@ def main() -> None:
                          for _ in range(args.repeat)]   # alternated: a burst of load hits both tools
                 cosim_runs, fmpy_runs = [p[0] for p in pairs], [p[1] for p in pairs]
                 ours, theirs = min(r[0] for r in cosim_runs), min(r[0] for r in fmpy_runs)
-                e_ours = reference.error(model, *cosim_runs[0][1:])
+                e_ours = reference.error(model, *cosim_runs[0][1:4])
                 e_theirs = reference.error(model, *fmpy_runs[0][1:])
-                print(f"{model:<14} {version:<4} {h:>6g} {e_ours:>12.2e} {e_theirs:>12.2e} {ours:>8.3f} "
-                      f"{theirs:>8.3f} {theirs / ours:>6.2f}", flush=True)
+                print(f"{model:<14} {version:<4} {h:>6g} {cosim_runs[0][4]:<10} {e_ours:>12.2e} {e_theirs:>12.2e} "
+                      f"{ours:>8.3f} {theirs:>8.3f} {theirs / ours:>6.2f}", flush=True)
     jacobian_table(versions, args.repeat, args.solver)
 
 

@@ -145,16 +145,25 @@ def capabilities(md: Any, interface: str) -> Capabilities:
         might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
 
+_DIRECTIONAL: dict[tuple, bool] = {}   # FMI 3.0 providesDirectionalDerivatives of an FMU file, by archive.identity
+
+
 def provides_directional_derivatives(path: str | Path, md: Any) -> bool:
     """Whether the model-exchange interface declares directional derivatives: FMI 2.0 providesDirectionalDerivative,
-    FMI 3.0 providesDirectionalDerivatives (read from the XML: fmpy does not keep the 3.0 attribute)."""
+    FMI 3.0 providesDirectionalDerivatives (read from the XML, once per file version: fmpy does not keep the 3.0
+    attribute)."""
     if not md.fmiVersion.startswith("3"):
         return bool(getattr(md.modelExchange, "providesDirectionalDerivative", False))
     if Path(path).is_dir():   # an extracted FMU
-        root = ET.parse(Path(path) / "modelDescription.xml").getroot()
-    else:
+        return _declares_directional(ET.parse(Path(path) / "modelDescription.xml").getroot())
+    key = archive.identity(path)
+    if key not in _DIRECTIONAL:
         with zipfile.ZipFile(path) as zf:
-            root = ET.fromstring(zf.read("modelDescription.xml"))
+            _DIRECTIONAL[key] = _declares_directional(ET.fromstring(zf.read("modelDescription.xml")))
+    return _DIRECTIONAL[key]
+
+
+def _declares_directional(root: ET.Element) -> bool:
     me = root.find("ModelExchange")
     return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
 

@@ -169,6 +169,12 @@ class MEComponent(FMUComponent):
         return FMU3Model if self.is_fmi3 else FMU2Model
 
     @property
+    def integration_path(self) -> str:
+        """Where the right-hand side and the step run: "C, kernel" (both in C, the native kernel calling the step),
+        "C" (both in C, called from Python) or "Python" (Python callbacks)."""
+        return ("C, kernel" if self._kernel_driven else "C") if self._c_path else "Python"
+
+    @property
     def integration_note(self) -> str:
         """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
