@@ -204,8 +204,7 @@ class FMUComponent(EventMode, FastPaths, Component):
         try:
             return getattr(self._fmu, method)(*args, **kwargs)
         except Exception as exc:
-            raise ComponentError(f"component {self.name!r}: {method} failed ({exc}); FMU log: {self.log_tail()}",
-                                 component=self.name) from None
+            raise self.call_failed(method, exc) from None
 
     # values: slow path ---------------------------------------------------------------------------
     def _reset_arrays(self) -> None:

@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
+
+from fmpy.fmi1 import FMICallException
 
 from cosim.core.component import Buffer, FastCall, FastFunction, Fetch, Flush, H, T
 from cosim.core.errors import ComponentError, ConfigError
@@ -18,6 +20,17 @@ from cosim.core.variables import TYPES
 
 ZERO = {"float": 0.0, "integer": 0, "enumeration": 0, "boolean": False, "string": "", "binary": b"",
         "clock": False}
+
+
+class TextGet(NamedTuple):
+    """The C call that gets String or Binary values (fmi2GetString, fmi3GetString, fmi3GetBinary), for the native
+    kernel, which copies them (cosim/master/native/texts.py)."""
+
+    function: int       # its address
+    name: str
+    instance: int
+    vrs: tuple[int, ...]
+    failed: Callable[[int], BaseException]   # the error of a status > 1, as the fetch through fmpy raises it
 
 
 class FastPaths:
@@ -34,6 +47,11 @@ class FastPaths:
     def native_step(self) -> None:
         """None: the native kernel calls the FMU's own fmi2DoStep / fmi3DoStep (the stepper's FastCall)."""
         return None
+
+    def call_failed(self, method: str, exc: Exception) -> ComponentError:
+        """The error of an fmpy call `method` that raised exc."""
+        return ComponentError(f"component {self.name!r}: {method} failed ({exc}); FMU log: {self.log_tail()}",
+                              component=self.name)
 
     def real_vrs(self, names: Sequence[str], what: str) -> ctypes.Array:
         """The value references of Float64 variables `names` as a C array (`what` names the use in errors)."""
@@ -64,6 +82,11 @@ class FastPaths:
 
         def fetch() -> None:
             buf[:] = self._normalised(kind, self._call(fn, vrs))
+        if self.call_log is None:     # with the FMI call log on, every call goes through the log
+            name = "fmi3GetBinary" if kind == "binary" else "fmi3GetString" if self.is_fmi3 else "fmi2GetString"
+            fetch.text_get = TextGet(ctypes.cast(getattr(self.dll, name), ctypes.c_void_p).value, name,
+                                     self.instance, tuple(vrs),
+                                     lambda status: self.call_failed(fn, FMICallException(name, status)))
         return buf, fetch
 
     def _slow_writer(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Flush]:

@@ -44,6 +44,7 @@ class RowSink:
         self.keep = keep
         self.chunks: list[tuple[np.ndarray, list]] = []
         self._format_floats: Callable[[np.ndarray], str] = lambda block: float_rows(block, precision)
+        self._format_rows: Callable[[np.ndarray, list], str | bytes] | None = None
         self._file: BinaryIO | None = None
         self._size = 0            # bytes of the CSV that hold complete rows
 
@@ -51,6 +52,12 @@ class RowSink:
         """Write float-only chunks with `format_floats` (a faster writer of the same text as float_rows)."""
         if not self.no:
             self._format_floats = format_floats
+
+    def use_formatter(self, format_rows: Callable[[np.ndarray, list], str | bytes]) -> None:
+        """Write every chunk with format_rows(block, objects) (a writer of the same text as typed_rows that knows where
+        the rows came from, as text or its UTF-8 bytes); it is called on each flush of a CSV (a sink without a CSV
+        formats nothing)."""
+        self._format_rows = format_rows
 
     def open(self) -> None:
         """Create the CSV (if any) with its header: a CSV that exists has its header."""
@@ -74,7 +81,9 @@ class RowSink:
             block = np.frombuffer(self.floats, dtype=np.float64, count=rows * self.nf).reshape(rows, self.nf)
             objects = self.objects[:rows * self.no]
             text = None
-            if self._file is not None:
+            if self._file is not None and self._format_rows is not None:
+                text = self._format_rows(block, objects)
+            elif self._file is not None:
                 text = typed_rows(block, objects, self.types, self.float_columns, self.other_columns,
                                   self.precision) if self.no else self._format_floats(block)
             self.position[0] = 0
@@ -94,9 +103,9 @@ class RowSink:
                 self._file.close()
                 self._file = None
 
-    def _write(self, text: str, rows: int) -> None:
+    def _write(self, text: str | bytes, rows: int) -> None:
         """`text` (`rows` rows) at the end of the CSV; on a failed write the file ends at its last complete row."""
-        data, done = text.encode("utf-8"), 0
+        data, done = text.encode("utf-8") if isinstance(text, str) else text, 0
         try:
             while done < len(data):
                 done += self._file.write(memoryview(data)[done:]) or 0

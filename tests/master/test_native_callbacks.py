@@ -157,7 +157,7 @@ def test_string_outputs_are_recorded_with_the_rest_of_the_system_in_c(build_test
     runs = {way: _run(make, tmp_path, way, every=every, algorithm=algorithm) for way in WAYS}
     assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
     data, notes, error, _ = runs["native"]
-    assert error is None and notes == ["native stepping: lag in C; x, y, l called back from C"]
+    assert error is None and notes == ["native stepping: lag, x in C; y, l called back from C"]
     header, *rows = list(csv.reader(io.StringIO(data.decode())))
     assert len(rows) == 1 + 30 // every and {"x.String_output", "y.String_output", "l.label"} <= set(header)
     assert {r[header.index("y.String_output")] for r in rows} == {'a, "quoted" text'}   # x's start value, moved
@@ -190,7 +190,7 @@ def test_binary_outputs_of_an_fmi3_fmu_are_recorded_from_the_kernel(build_test_f
     record = ["lag.y", "x.String_output", "x.Binary_output", "y.Float64_output", "y.Binary_output", "y.Int32_output"]
     runs = {way: _run(make, tmp_path, way, record=record) for way in WAYS}
     assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
-    assert runs["native"][1] == ["native stepping: lag in C; x, y called back from C"]
+    assert runs["native"][1] == ["native stepping: lag, x in C; y called back from C"]
     header, *rows = list(csv.reader(io.StringIO(runs["native"][0].decode())))
     assert len(rows) == 31 and float(rows[-1][header.index("y.Float64_output")]) == -float(rows[-1][1])
     assert rows[-1][header.index("y.Binary_output")] == rows[-1][header.index("x.Binary_output")] == "0001ff"

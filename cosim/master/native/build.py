@@ -86,5 +86,14 @@ def load_kernel() -> ctypes.CDLL:
     lib.cosim_format.restype = ctypes.c_int64
     lib.cosim_format.argtypes = (ctypes.c_void_p, ctypes.c_int64, ctypes.c_int64, ctypes.c_int32, ctypes.c_char_p,
                                  ctypes.c_int64)
+    void, i64 = ctypes.c_void_p, ctypes.c_int64
+    lib.cosim_format_rows.restype = i64
+    lib.cosim_format_rows.argtypes = (void, void, i64, i64, i64, ctypes.c_int32, ctypes.c_char_p, i64)
+    lib.cosim_text_set.restype = ctypes.c_int32
+    lib.cosim_text_set.argtypes = (void, ctypes.c_char_p, i64, ctypes.c_int32)
+    for name in ("cosim_texts_free", "cosim_chunk_reset", "cosim_arena_free"):
+        getattr(lib, name).restype = None
+    lib.cosim_texts_free.argtypes = (void, i64)
+    lib.cosim_chunk_reset.argtypes = lib.cosim_arena_free.argtypes = (void,)
     _loaded[path] = lib
     return lib

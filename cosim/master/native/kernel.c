@@ -14,6 +14,8 @@
 #include <stdbool.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
 #ifdef _WIN32
 #include <windows.h>
 #else
@@ -21,8 +23,10 @@
 #endif
 
 enum { T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL };
-enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK };
-enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD };
+enum { OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK, OP_TEXT };
+enum { R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD, R_TEXT, R_PYROW, R_MEMORY };
+enum { V_PYTHON, V_C };   /* a text value only Python holds (where it is fetched first), or one the kernel holds */
+enum { L_FLOAT, L_INT, L_BOOL, L_TEXT };   /* where a CSV column's values are (cosim_format_rows) */
 enum { CB_UNFINISHED, CB_DONE };   /* a callback returns CB_DONE when its block ran to the end and nothing asks to
                                       stop; an unfinished block (an exception escaped it) always stops the kernel */
 
@@ -38,6 +42,14 @@ typedef struct {
     double gain, offset, inv_h, H;
 } op_t;
 
+/* One String or Binary value an OP_TEXT fetched: a copy of its bytes and its CSV field (a String quoted as
+   csv_format.csv_field quotes it, a Binary as hex), remade only when the bytes change (`version` counts changes). */
+typedef struct {
+    char *data, *field;
+    int64_t len, cap, flen, fcap, version;
+    int32_t state, binary;
+} text_t;
+
 typedef struct {
     int64_t nops;
     op_t *ops;
@@ -49,6 +61,14 @@ typedef struct {
     volatile int64_t k, op;  /* where the kernel is (during a call) and where the last call stopped */
     int64_t status;          /* why it stopped */
     double slice;            /* seconds of wall clock before the kernel returns between two steps (0: never) */
+    int64_t nt;              /* recorded text columns: the value of each (trec), per row its field in the chunk's
+                                arena (cells: offset, length), per column the version last copied there (tlast:
+                                version, offset); rowc[i] = 1 for the rows the kernel wrote */
+    text_t **trec;
+    int64_t *cells, *tlast;
+    int8_t *rowc;
+    char *arena;
+    int64_t alen, acap;
 } kernel_t;
 
 typedef int (*call4_t)(uint64_t, uint64_t, uint64_t, uint64_t);
@@ -57,6 +77,9 @@ typedef int (*step2_t)(void *, double, double, int);
 typedef int (*step3_t)(void *, double, double, bool, bool *, bool *, bool *, double *);
 typedef int32_t (*native_t)(double, double, double *, const double *, double *);
 typedef int32_t (*callback_t)(int64_t, int32_t);
+typedef int (*gets2_t)(void *, const uint32_t *, size_t, const char **);
+typedef int (*gets3_t)(void *, const uint32_t *, size_t, const char **, size_t);
+typedef int (*getb3_t)(void *, const uint32_t *, size_t, size_t *, const uint8_t **, size_t);
 
 static int is_float(int64_t type) { return type == T_F64 || type == T_F32; }
 
@@ -132,6 +155,186 @@ static int finite_sum(const op_t *o) {
     return 1;
 }
 
+/* Room for n bytes in *buf (capacity *cap, grown by doubling): 0 when out of memory. */
+static int reserve(char **buf, int64_t *cap, int64_t n) {
+    if (n <= *cap)
+        return 1;
+    int64_t c = *cap ? *cap : 64;
+    while (c < n)
+        c *= 2;
+    char *p = realloc(*buf, (size_t)c);
+    if (!p)
+        return 0;
+    *buf = p;
+    *cap = c;
+    return 1;
+}
+
+/* Whether s[0 .. n) is UTF-8 as Python's strict decoder takes it (no overlong form, surrogate or code point above
+   U+10FFFF); its first and last code points. */
+static int utf8(const unsigned char *s, int64_t n, uint32_t *first, uint32_t *last) {
+    *first = *last = 0;
+    for (int64_t i = 0; i < n;) {
+        uint32_t c = s[i], cp;
+        int more;
+        if (c < 0x80)
+            cp = c, more = 0;
+        else if (c >= 0xC2 && c <= 0xDF)
+            cp = c & 0x1F, more = 1;
+        else if (c >= 0xE0 && c <= 0xEF)
+            cp = c & 0x0F, more = 2;
+        else if (c >= 0xF0 && c <= 0xF4)
+            cp = c & 0x07, more = 3;
+        else
+            return 0;
+        if (i + more >= n && more)
+            return 0;
+        for (int j = 1; j <= more; j++) {
+            if ((s[i + j] & 0xC0) != 0x80)
+                return 0;
+            cp = (cp << 6) | (s[i + j] & 0x3F);
+        }
+        if ((more == 2 && (cp < 0x800 || (cp >= 0xD800 && cp <= 0xDFFF))) ||
+            (more == 3 && (cp < 0x10000 || cp > 0x10FFFF)))
+            return 0;
+        if (i == 0)
+            *first = cp;
+        *last = cp;
+        i += more + 1;
+    }
+    return 1;
+}
+
+/* Python's str.isspace (what str.strip removes). */
+static int is_space(uint32_t c) {
+    return (c >= 0x09 && c <= 0x0D) || (c >= 0x1C && c <= 0x20) || c == 0x85 || c == 0xA0 || c == 0x1680 ||
+           (c >= 0x2000 && c <= 0x200A) || c == 0x2028 || c == 0x2029 || c == 0x202F || c == 0x205F || c == 0x3000;
+}
+
+/* v's field from its bytes: a String as csv_format.csv_field writes it (quoted, quotes doubled, when it holds a
+   comma, quote or line break or starts or ends with white space), a Binary as lowercase hex. */
+static int make_field(text_t *v, uint32_t first, uint32_t last) {
+    static const char hex[] = "0123456789abcdef";
+    const unsigned char *d = (const unsigned char *)v->data;
+    int64_t n = v->len, quotes = 0, special = 0;
+    if (v->binary) {
+        if (!reserve(&v->field, &v->fcap, 2 * n + 1))
+            return 0;
+        for (int64_t i = 0; i < n; i++) {
+            v->field[2 * i] = hex[d[i] >> 4];
+            v->field[2 * i + 1] = hex[d[i] & 15];
+        }
+        v->flen = 2 * n;
+        return 1;
+    }
+    for (int64_t i = 0; i < n; i++) {
+        quotes += d[i] == '"';
+        special += d[i] == ',' || d[i] == '"' || d[i] == '\r' || d[i] == '\n';
+    }
+    int quoted = special || (n && (is_space(first) || is_space(last)));
+    if (!reserve(&v->field, &v->fcap, n + quotes + 3))
+        return 0;
+    char *f = v->field;
+    if (quoted)
+        *f++ = '"';
+    for (int64_t i = 0; i < n; i++) {
+        *f++ = (char)d[i];
+        if (quoted && d[i] == '"')
+            *f++ = '"';
+    }
+    if (quoted)
+        *f++ = '"';
+    v->flen = f - v->field;
+    return 1;
+}
+
+/* v = the n bytes at p (a Binary when `binary`), its field remade if they changed: 1, or 0 when they are not UTF-8
+   for a String (only Python holds such a value), -1 out of memory. */
+static int text_store(text_t *v, const char *p, int64_t n, int binary) {
+    uint32_t first, last;
+    if (v->state == V_C && v->binary == binary && v->len == n && (n == 0 || memcmp(v->data, p, (size_t)n) == 0))
+        return 1;
+    v->version++;
+    v->binary = binary;
+    v->state = V_PYTHON;
+    if (!binary && !utf8((const unsigned char *)p, n, &first, &last))
+        return 0;
+    if (!reserve(&v->data, &v->cap, n + 1))
+        return -1;
+    if (n)
+        memcpy(v->data, p, (size_t)n);
+    v->len = n;
+    if (!make_field(v, first, last))
+        return -1;
+    v->state = V_C;
+    return 1;
+}
+
+/* Python sets v (after it fetched the value itself, or restored it): the bytes at p, or with p NULL a value only
+   Python holds. What text_store returns. */
+int32_t cosim_text_set(text_t *v, const char *p, int64_t n, int32_t binary) {
+    if (!p) {
+        v->version++;
+        v->state = V_PYTHON;
+        return 0;
+    }
+    return text_store(v, p, n, binary);
+}
+
+void cosim_texts_free(text_t *v, int64_t n) {
+    for (int64_t i = 0; i < n; i++) {
+        free(v[i].data);
+        free(v[i].field);
+        v[i].data = v[i].field = NULL;
+        v[i].cap = v[i].fcap = 0;
+    }
+}
+
+/* A new chunk: its arena empty (no text column's field in it), no row written. */
+void cosim_chunk_reset(kernel_t *K) {
+    K->alen = 0;
+    for (int64_t q = 0; q < K->nt; q++)
+        K->tlast[2 * q] = -1;
+    if (K->rowc)
+        memset(K->rowc, 0, (size_t)K->rows);
+}
+
+void cosim_arena_free(kernel_t *K) {
+    free(K->arena);
+    K->arena = NULL;
+    K->alen = K->acap = 0;
+}
+
+/* An FMU's String or Binary values, copied (its pointers are valid until its next call): a[0] the instance, a[1] the
+   value references, a[2] their number, a[3] the pointers it gives, a[4] the sizes (Binary), a[5] the text_t
+   values; nargs 2: fmi2GetString, 3: fmi3GetString, 4: fmi3GetBinary. R_TEXT when Python must fetch them itself
+   (a bad status, a null pointer, a String that is not UTF-8), as it would have. */
+static int fetch_text(kernel_t *K, const op_t *o) {
+    const uint64_t *a = o->a;
+    size_t n = (size_t)a[2];
+    const char **ptr = (const char **)a[3];
+    size_t *size = (size_t *)a[4];
+    int s;
+    if (o->nargs == 2)
+        s = ((gets2_t)o->fn)((void *)a[0], (const uint32_t *)a[1], n, ptr);
+    else if (o->nargs == 3)
+        s = ((gets3_t)o->fn)((void *)a[0], (const uint32_t *)a[1], n, ptr, n);
+    else
+        s = ((getb3_t)o->fn)((void *)a[0], (const uint32_t *)a[1], n, size, (const uint8_t **)ptr, n);
+    K->status = s;
+    if (s > 1)
+        return R_TEXT;
+    text_t *v = (text_t *)a[5];
+    for (size_t i = 0; i < n; i++) {
+        if (!ptr[i])
+            return R_TEXT;
+        int r = text_store(&v[i], ptr[i], o->nargs == 4 ? (int64_t)size[i] : (int64_t)strlen(ptr[i]), o->nargs == 4);
+        if (r <= 0)
+            return r < 0 ? R_MEMORY : R_TEXT;
+    }
+    return R_DONE;
+}
+
 /* One operation at time t of base step k: R_DONE when fine, else why it stopped (K->status says more). */
 static int run_op(kernel_t *K, const op_t *o, double t, int64_t k) {
     int s;
@@ -162,13 +365,16 @@ static int run_op(kernel_t *K, const op_t *o, double t, int64_t k) {
         if (!*(volatile int32_t *)a[1])
             K->status = CB_UNFINISHED;
         return K->status == CB_DONE ? R_DONE : R_CALLBACK;
+    case OP_TEXT: return fetch_text(K, o);
     default: return R_DONE;
     }
     K->status = s;
     return s > 1 ? R_STATUS : R_DONE;
 }
 
-static void record(kernel_t *K, int64_t k) {
+/* The row of step k: R_DONE, R_PYROW (not written: a text column's value is one only Python holds, Python writes
+   the row) or R_MEMORY. */
+static int record(kernel_t *K, int64_t k) {
     double *row = K->fbuf + K->pos * K->nf;
     row[0] = K->t0 + (double)(k + 1) * K->h;
     for (int64_t q = 1; q < K->nf; q++)
@@ -176,7 +382,29 @@ static void record(kernel_t *K, int64_t k) {
     int64_t *other = K->obuf + K->pos * K->no;
     for (int64_t q = 0; q < K->no; q++)
         other[q] = get_i(K->orec[q].p, K->orec[q].type);
+    for (int64_t q = 0; q < K->nt; q++)
+        if (K->trec[q]->state != V_C)
+            return R_PYROW;
+    int64_t *cell = K->cells + 2 * K->pos * K->nt;
+    for (int64_t q = 0; q < K->nt; q++) {
+        const text_t *v = K->trec[q];
+        int64_t *last = K->tlast + 2 * q;
+        if (last[0] != v->version) {     /* a value not in this chunk's arena yet */
+            if (!reserve(&K->arena, &K->acap, K->alen + v->flen + 1))
+                return R_MEMORY;
+            if (v->flen)
+                memcpy(K->arena + K->alen, v->field, (size_t)v->flen);
+            last[0] = v->version;
+            last[1] = K->alen;
+            K->alen += v->flen;
+        }
+        cell[2 * q] = last[1];
+        cell[2 * q + 1] = v->flen;
+    }
+    if (K->rowc)
+        K->rowc[K->pos] = 1;
     K->pos++;
+    return R_DONE;
 }
 
 static double seconds(void) {
@@ -214,7 +442,11 @@ int32_t cosim_run(kernel_t *K, int64_t k, int64_t k_end, int64_t first, int32_t 
         }
         first = 0;
         if (recording && (k + 1) % K->every == 0) {
-            record(K, k);
+            int r = record(K, k);
+            if (r != R_DONE) {
+                K->k = k;
+                return r;
+            }
             if (K->pos == K->rows) {
                 K->k = k;
                 return R_FULL;
@@ -319,23 +551,67 @@ static int fast_g(double v, int P, char *out) {
 
 /* Rows of doubles as CSV text, each value as printf's "%.*g" (Python's "%.*g" % x: both correctly rounded, the
    same rules for the exponent), NaN as "nan" whatever its sign. The length written, -1 when `cap` is too small. */
+static char *put_int(int64_t v, char *p) {
+    char d[20];
+    int n = 0;
+    uint64_t u = v < 0 ? 0 - (uint64_t)v : (uint64_t)v;
+    do
+        d[n++] = (char)('0' + u % 10);
+    while (u /= 10);
+    if (v < 0)
+        *p++ = '-';
+    while (n)
+        *p++ = d[--n];
+    return p;
+}
+
+static char *put_g(double v, int32_t precision, char *p, const char *end) {
+    int n = fast_g(v, precision, p);
+    if (n >= 0)
+        return p + n;
+    if (isnan(v)) {
+        p[0] = 'n', p[1] = 'a', p[2] = 'n';
+        return p + 3;
+    }
+    return p + snprintf(p, (size_t)(end - p), "%.*g", precision, v);
+}
+
 int64_t cosim_format(const double *x, int64_t rows, int64_t cols, int32_t precision, char *out, int64_t cap) {
     char *p = out, *end = out + cap;
     for (int64_t r = 0; r < rows; r++) {
         for (int64_t c = 0; c < cols; c++) {
-            double v = x[r * cols + c];
             if (end - p < precision + 40)
                 return -1;
-            int n = fast_g(v, precision, p);
-            if (n >= 0) {
-                p += n;
-            } else if (isnan(v)) {
-                p[0] = 'n', p[1] = 'a', p[2] = 'n';
-                p += 3;
-            } else {
-                p += snprintf(p, (size_t)(end - p), "%.*g", precision, v);
-            }
+            p = put_g(x[r * cols + c], precision, p, end);
             *p++ = c + 1 < cols ? ',' : '\n';
+        }
+    }
+    return p - out;
+}
+
+/* Rows r0 .. r1 - 1 of the kernel's chunk (rows it wrote) as CSV text, column c from layout[2c] (L_FLOAT, L_INT,
+   L_BOOL, L_TEXT) at index layout[2c + 1] of its row in fbuf, obuf or cells: floats as cosim_format writes them,
+   integers in decimal, Booleans as 0 and 1 (any nonzero value is true), texts as their fields. The length written,
+   -1 when `cap` is too small. */
+int64_t cosim_format_rows(const kernel_t *K, const int64_t *layout, int64_t ncols, int64_t r0, int64_t r1,
+                          int32_t precision, char *out, int64_t cap) {
+    char *p = out, *end = out + cap;
+    for (int64_t r = r0; r < r1; r++) {
+        for (int64_t c = 0; c < ncols; c++) {
+            int64_t q = layout[2 * c + 1];
+            const int64_t *cell = K->cells + 2 * (r * K->nt + q);
+            if (end - p < (layout[2 * c] == L_TEXT ? cell[1] + 2 : precision + 40))
+                return -1;
+            switch (layout[2 * c]) {
+            case L_FLOAT: p = put_g(K->fbuf[r * K->nf + q], precision, p, end); break;
+            case L_INT: p = put_int(K->obuf[r * K->no + q], p); break;
+            case L_BOOL: *p++ = K->obuf[r * K->no + q] ? '1' : '0'; break;
+            default:
+                if (cell[1])
+                    memcpy(p, K->arena + cell[0], (size_t)cell[1]);
+                p += cell[1];
+            }
+            *p++ = c + 1 < ncols ? ',' : '\n';
         }
     }
     return p - out;

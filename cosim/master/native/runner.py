@@ -18,17 +18,19 @@ from functools import partial
 import numpy as np
 
 from cosim.core import interrupts
+from cosim.core.component import FastFunction
 from cosim.core.errors import ComponentError
 from cosim.core.variables import TYPES
 from cosim.master.failures import StepFailures
 from cosim.master.native.build import NativeUnavailable, load_kernel
-from cosim.master.native.callbacks import ENDED, PythonBlocks
+from cosim.master.native.callbacks import ENDED, FAILED, PythonBlocks
 from cosim.master.native.tables import FLOATS, T_I64, T_U64, Kernel, Operations, Row, Val
+from cosim.master.native.texts import TextChunks, formats_in_c
 from cosim.master.plan import StepPlan
 from cosim.master.recorder import Recorder
 from cosim.master.row_sink import RowSink
 
-R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD = range(8)
+R_DONE, R_FULL, R_STATUS, R_FLAG, R_NONFINITE, R_NATIVE, R_CALLBACK, R_YIELD, R_TEXT, R_PYROW, R_MEMORY = range(11)
 SLICE = 0.002     # s of wall clock after which the kernel returns between two steps (signals, the time limit)
 
 
@@ -55,19 +57,24 @@ class NativeRun:
         self.check: Callable[[], None] = lambda: None    # the time limit's check outside the main thread (no SIGALRM)
         self._pos0 = 0    # the recorder's position when the current kernel call began
         self._unused = ctypes.c_int64()     # what the kernel copies for a column a callback records
+        self._texts_in_c = False            # the recorder's String and Binary columns recorded and formatted in C
+        self._put: Callable[[int], None] = lambda i: None   # the recorder writing the text columns of row i
 
     def attach(self, recorder: Recorder) -> None:
         """Write the recorder's rows from the kernel into its row sink: float columns into the sink's chunk, the
         others through an int64 chunk copied into its list; NativeUnavailable when a column is not in a C buffer of
-        the plan."""
+        the plan. String and Binary columns fetched in C, for a CSV (no rows kept for a DataFrame), are recorded and
+        written in C too (texts.py); the others by a callback."""
         sink = recorder.sink
-        floats, others, objects = [], [], []
+        floats, others, objects, texts = [], [], [], []
         for j, (c, v) in enumerate(recorder.signals, start=1):
             slot = self.plan.slots.get((c, v))
             kind = TYPES[sink.types[j]].kind
             where = self.operations.where(*slot) if slot is not None else None
             if kind in ("string", "binary") and slot is not None and isinstance(slot[0], list):
-                objects.append(j)     # recorded by a callback (PythonBlocks.record)
+                objects.append(j)     # recorded in C (texts.py) or by a callback (PythonBlocks.record)
+                reader = self.operations.texts.get(id(slot[0]))
+                texts.append(None if reader is None else reader.address(slot[1]))
                 others.append(Val(ctypes.addressof(self._unused), T_I64))
                 continue
             if isinstance(slot[0] if slot else None, list) and kind != "float":   # the recorder checks what it gets
@@ -85,12 +92,32 @@ class NativeRun:
         kern.fbuf = sink.floats.buffer_info()[0]
         kern.obuf = self._obuf.ctypes.data
         kern.frec, kern.orec = self._frec, self._orec
-        if objects:     # after every other op
-            self.operations.close(self.python.record(recorder.object_writer(objects), recorder.every, kern))
+        self._texts_in_c = bool(objects) and None not in texts and sink.csv is not None and not sink.keep and \
+            formats_in_c(sink.types, sink.precision)
+        if objects:
+            self._put = recorder.object_writer(objects)
+        if self._texts_in_c:
+            self._trec = (ctypes.c_void_p * len(texts))(*texts)
+            kern.trec = ctypes.addressof(self._trec)
+            sink.use_formatter(TextChunks(kern, self.lib, sink, objects))
+        elif objects:     # after every other op
+            self.operations.close(self.python.record(self._refreshed(self._put), recorder.every, kern))
         self._table = (Row * len(self.operations.rows))(*self.operations.rows)
         kern.nops, kern.ops = len(self._table), self._table
         if not sink.no:
             sink.use_float_formatter(partial(csv_text, precision=sink.precision))
+
+    def _refreshed(self, put: Callable[[int], None]) -> Callable[[int], None]:
+        """put with the lists of the readers fetched in C refreshed first."""
+        refresh = [r.to_python for r in self.operations.texts.values()]
+        if not refresh:
+            return put
+
+        def refreshed(i: int) -> None:
+            for f in refresh:
+                f()
+            put(i)
+        return refreshed
 
     def step(self, k: int) -> None:
         """One base step k, its row recorded (the loop for observers that need every step)."""
@@ -102,6 +129,8 @@ class NativeRun:
         for previous, copy in ops.histories.values():
             copy[:] = previous
         self.python.sync()
+        for reader in ops.texts.values():
+            reader.to_c()
         try:
             with interrupts.held:
                 return self._run(k, stop)
@@ -121,10 +150,14 @@ class NativeRun:
             self._rows(pos)
             if r == R_DONE:
                 return end - 1
-            if r == R_FULL or r == R_YIELD:
-                if r == R_FULL:
+            if r == R_MEMORY:
+                raise MemoryError("out of memory for the String and Binary values the native kernel copies")
+            if r == R_FULL or r == R_YIELD or r == R_PYROW:
+                if r == R_PYROW:
+                    self._python_row()
+                if sink.position[0] == sink.rows:     # R_FULL, or a Python row that filled the chunk
                     sink.flush()
-                else:
+                if r == R_YIELD:
                     self.k = kern.k + 1             # the step an interruption stops before
                     interrupts.raise_pending()
                     self.check()
@@ -145,17 +178,31 @@ class NativeRun:
         at = f"at t = {plan.t0 + kern.k * plan.h:.6g} s (step {kern.k})"
         if op is None:
             return f"a Python component called back from the kernel did not return {at}"
-        what = op.fn.fast.name if op.comp not in self.operations.natives else "its native step"
+        what = "its native step" if op.comp in self.operations.natives else \
+            op.fn.fast.name if isinstance(op.fn, FastFunction) else op.fn.text_get.name
         return f"component {plan.components[op.comp].name!r} did not return from {what} {at}"
 
     def rescue_rows(self) -> None:
         """The rows the kernel wrote in the current call, the recorder's (the call will not return)."""
         self._rows(self._pos0)
 
+    def _python_row(self) -> None:
+        """The row the kernel left to Python (a text value only Python holds): its numeric columns as the kernel
+        read them, its texts written and checked by the recorder (which raises what the Python step raises)."""
+        for reader in self.operations.texts.values():
+            reader.to_python()
+        sink, i = self.sink, self.kernel.pos
+        no = sink.no
+        for q in self._numeric:
+            sink.objects[i * no + q] = int(self._obuf[i * no + q])
+        self._put(i)
+        self.kernel.pos = sink.position[0] = i + 1
+
     def _rows(self, pos: int) -> None:
-        """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list."""
+        """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list (unless
+        they are formatted in C)."""
         sink, end = self.sink, self.kernel.pos
-        if end > pos:
+        if end > pos and not self._texts_in_c:
             no = sink.no
             for q in self._numeric:
                 sink.objects[pos * no + q:end * no:no] = self._obuf[pos * no + q:end * no:no].tolist()
@@ -174,6 +221,16 @@ class NativeRun:
                 interrupts.raise_pending()
                 raise KeyboardInterrupt("a Python component called back from the kernel was interrupted")
             return                              # ENDED: a Python component asked to end the run
+        if reason == R_TEXT:        # Python fetches in the kernel's place (texts.py)
+            block, reader = self.operations.fallbacks[j]
+            if self.kernel.status > 1:    # the FMU's status: the fetch's error, without calling the FMU again
+                failures.fail(op.comp, op.fn.text_get.failed(self.kernel.status))
+                return
+            if self.python._call(k, block) == FAILED:
+                error, self.python.error = self.python.error, None
+                raise error
+            reader.to_c()
+            return
         c = self.plan.components[op.comp]
         t = self.plan.t0 + k * self.plan.h
         status = self.kernel.status

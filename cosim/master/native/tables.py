@@ -15,11 +15,12 @@ from typing import Any
 import numpy as np
 
 from cosim.core.component import FastFunction, H, T
-from cosim.master.native.build import NativeUnavailable
+from cosim.master.native.build import NativeUnavailable, load_kernel
+from cosim.master.native.texts import TextReader
 from cosim.master.plan import Call, Check, ComponentPlan, Fetch, LinearMove, Move, Step, StepPlan
 
 (T_F64, T_F32, T_I8, T_U8, T_I16, T_U16, T_I32, T_U32, T_I64, T_U64, T_BOOL) = range(11)
-(OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK) = range(8)
+(OP_MOVE, OP_LINEAR, OP_CALL, OP_STEP2, OP_STEP3, OP_CHECK, OP_NATIVE, OP_CALLBACK, OP_TEXT) = range(9)
 FLOATS = (T_F64, T_F32)
 _CODES = {"d": T_F64, "f": T_F32, "b": T_I8, "B": T_U8, "h": T_I16, "H": T_U16, "?": T_BOOL}
 _INTS = {(4, True): T_I32, (4, False): T_U32, (8, True): T_I64, (8, False): T_U64}
@@ -41,7 +42,9 @@ class Kernel(ctypes.Structure):
                 ("h", ctypes.c_double)] + [(n, ctypes.c_int64) for n in ("every", "nf", "no", "rows", "pos")] + \
                [("fbuf", ctypes.c_void_p), ("obuf", ctypes.c_void_p), ("frec", ctypes.POINTER(Val)),
                 ("orec", ctypes.POINTER(Val))] + [(n, ctypes.c_int64) for n in ("k", "op", "status")] + \
-               [("slice", ctypes.c_double)]
+               [("slice", ctypes.c_double), ("nt", ctypes.c_int64)] + \
+               [(n, ctypes.c_void_p) for n in ("trec", "cells", "tlast", "rowc", "arena")] + \
+               [(n, ctypes.c_int64) for n in ("alen", "acap")]
 
 
 def c_type(buffer: Any) -> int | None:
@@ -98,15 +101,24 @@ class Operations:
         self.histories: dict[int, tuple[list[float], Any]] = {}   # id -> (the plan's list, the kernel's copy)
         self.natives: dict[int, Any] = {}
         self.native_reads: dict[int, Any] = {}      # id of a native component's reader buffer -> its fetch
+        self.texts: dict[int, TextReader] = {}      # id of an FMU's String or Binary reader list fetched in C
+        self.fallbacks: dict[int, tuple[int, TextReader]] = {}   # an OP_TEXT row -> Python's block for its op
         self._redirect: dict[tuple[int, int], tuple[int, int]] = {}
         self.python = python
         for c in plan.components:
             if not self._native(c):
                 self._redirect.update(python.mirror(c))
+        for op in plan.ops:
+            get = getattr(op.fn, "text_get", None) if isinstance(op, Fetch) else None
+            if get is not None and op.comp not in self.natives:
+                self.texts[id(op.read.buffer)] = TextReader(op.read.buffer, get, load_kernel())
+                self.native_reads[id(op.read.buffer)] = self.texts[id(op.read.buffer)].to_python
         python.native_readers(self.native_reads)   # a called-back op reading a native component refreshes it first
         back = set()
         for op in plan.ops:
-            if op.comp not in self.natives and not self._in_c(op):
+            if isinstance(op, Fetch) and id(op.read.buffer) in self.texts:
+                self._text(op)
+            elif op.comp not in self.natives and not self._in_c(op):
                 python.add(op)
                 back.add(op.comp)
             elif isinstance(op, Move):
@@ -210,6 +222,14 @@ class Operations:
         if id(previous) not in self.histories:
             self.histories[id(previous)] = (previous, (ctypes.c_double * len(previous))(*previous))
         return self.histories[id(previous)][1]
+
+    def _text(self, op: Fetch) -> None:
+        """An OP_TEXT, and the Python block that fetches in its place when the kernel cannot (texts.py)."""
+        reader = self.texts[id(op.read.buffer)]
+        row = self._add(op, OP_TEXT, fn=op.fn.text_get.function, nargs=reader.nargs)
+        row.a[:6] = reader.args
+        self.python.add(op)
+        self.fallbacks[len(self.rows) - 1] = (self.python.close(), reader)
 
     def _native_step(self, op: Step) -> None:
         ns = self.natives[op.comp]
