@@ -22,10 +22,11 @@ The types table is the cost of a connection by variable type: a chain of N all-t
 FMUs (tests/fmus_raw/all_types2, FMI 2.0) connected through their Real, Integer, Boolean or String
 variables, the last output recorded; the ratio is against the Real chain of the same run.
 
-The recording table: the chain first-order lag -> all-types Feedthrough -> Feedthrough in the native kernel,
-recording every output (the default: the Feedthroughs' String outputs too, read and recorded through Python
-callbacks while the rest stays in C) against recording the three Float64 outputs only, and the compiled Python
-step recording every output; wall time of the whole run with its CSV, the ratio against Float64-only.
+The recording table: the chain VanDerPol (co-simulation) -> all-types Feedthrough -> Feedthrough in the native
+kernel, recording every output (the default: the Feedthroughs' Integer, Boolean, String and Enumeration outputs
+too, fetched, recorded and written as CSV in C, cosim/master/native/texts.py) against recording the three Float64
+outputs vdp.x0, x.Real_output, y.Real_output only, and the compiled Python step recording every output; wall time
+of the whole run with its CSV and of its stepping loop, the ratios against Float64-only in the same run.
 """
 from __future__ import annotations
 
@@ -265,25 +266,25 @@ def types_table(steps: int, repeat: int) -> None:
                 print(f"{type_:>8} | {n:>3} | {us:>8.2f} | {us / real:>7.2f}")
 
 
-def string_chain(lag: Path, feedthrough: Path, steps: int, floats_only: bool, native: bool) -> tuple[float, float]:
-    """Wall time of lag -> Feedthrough -> Feedthrough with its CSV (every output or the Float64 outputs recorded),
-    and its stepping loop's."""
+def string_chain(vdp: Path, feedthrough: Path, steps: int, floats_only: bool, native: bool) -> tuple[float, float]:
+    """Wall time of VanDerPol -> Feedthrough -> Feedthrough with its CSV (every output or the three Float64 outputs
+    recorded), and its stepping loop's."""
     from cosim.master.execution import Execution, Experiment
 
     system = System()
-    system.add(FMUComponent("lag", lag, parameters={"T": 0.1, "y0": 1.0, "n_substeps": 1}))
+    system.add(FMUComponent("vdp", vdp))
     system.add(FMUComponent("x", feedthrough))
     system.add(FMUComponent("y", feedthrough))
-    system.connect("lag.y", "x.Real_input")
+    system.connect("vdp.x0", "x.Real_input")
     system.connect("x.Real_output", "y.Real_input")
-    record = ["lag.y", "x.Real_output", "y.Real_output"] if floats_only else None
+    record = ["vdp.x0", "x.Real_output", "y.Real_output"] if floats_only else None
     with tempfile.TemporaryDirectory() as d:
         ex = Execution(system, Experiment(0.0, steps * H, H, native=native), record=record, csv=Path(d) / "out.csv",
                        keep=False)
         t0 = time.perf_counter()
         result = ex.execute()
         wall = time.perf_counter() - t0
-    assert not native or any(n.startswith("native stepping: lag") for n in result.notes), result.notes
+    assert not native or "native stepping: vdp, x, y in C" in result.notes, result.notes
     return wall, result.loop_time
 
 
@@ -292,17 +293,21 @@ def recording_table(steps: int, repeat: int) -> None:
     from raw_fmus import build_all_types
 
     with tempfile.TemporaryDirectory() as d:
-        lag, feedthrough = build_fmu(ROOT / "tests" / "fmus" / "first_order_lag", out_dir=Path(d)), \
+        vdp, feedthrough = build_fmu(ROOT / "tests" / "fmus" / "van_der_pol", out_dir=Path(d)), \
             build_all_types("2.0", Path(d))
-        print(f"\nlag -> Feedthrough -> Feedthrough (FMI 2.0), {steps} steps, best of {repeat}; s of the whole run "
-              "with its CSV (wall) and of its stepping loop (loop), ratios against Float64 only")
+        print(f"\nVanDerPol -> Feedthrough -> Feedthrough (FMI 2.0), {steps} steps, best of {repeat}; s of the whole "
+              "run with its CSV (wall) and of its stepping loop (loop), ratios against Float64 only")
         print(f"{'recording':>22} | {'executor':>8} | {'wall':>6} | {'ratio':>5} | {'loop':>6} | {'ratio':>5}")
         print("-" * 68)
+        configs = (("Float64 outputs only", True, True), ("every output (default)", False, True),
+                   ("every output (default)", False, False))
+        runs: list[list[tuple[float, float]]] = [[] for _ in configs]
+        for _ in range(repeat):      # interleaved: a machine whose load changes weighs on every row alike
+            for c, (_, floats_only, native) in enumerate(configs):
+                runs[c].append(string_chain(vdp, feedthrough, steps, floats_only, native))
         base = None
-        for label, floats_only, native in (("Float64 outputs only", True, True), ("every output (default)", False, True),
-                                           ("every output (default)", False, False)):
-            runs = [string_chain(lag, feedthrough, steps, floats_only, native) for _ in range(repeat)]
-            wall, loop = min(r[0] for r in runs), min(r[1] for r in runs)
+        for (label, _, native), times in zip(configs, runs):
+            wall, loop = min(r[0] for r in times), min(r[1] for r in times)
             base = base or (wall, loop)
             print(f"{label:>22} | {'native' if native else 'compiled':>8} | {wall:>6.3f} | {wall / base[0]:>5.2f} | "
                   f"{loop:>6.3f} | {loop / base[1]:>5.2f}")
