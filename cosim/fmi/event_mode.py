@@ -7,11 +7,38 @@ last step is `event_pending` and `reached`.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
-from cosim.core.errors import ComponentError, ConfigError
+from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 
 MAX_EVENT_ITERATIONS = 100
+
+
+def give_ticks(comp: Any, ticks: Mapping[str, Sequence[float]], where: str) -> None:
+    """A component's `ticks = { clock = [...] }`: the times the master ticks these triggered input clocks
+    (cosim.core.clocks reads comp.clock_ticks)."""
+    triggered = [v.name for v in comp.variables.values() if v.kind == "clock" and v.causality == "input"
+                 and v.extra.get("interval_variability") == "triggered"]
+    for name in ticks:
+        if name not in triggered:
+            var = comp.variables.get(name)
+            article = "an" if var is not None and var.causality[0] in "aeiou" else "a"
+            what = (f"has no variable by that name{did_you_mean(name, triggered)}" if var is None else
+                    f"is {article} {var.causality} {var.kind}"
+                    + (f" with intervalVariability {var.extra.get('interval_variability')}" if var.kind == "clock"
+                       else ""))
+            raise ConfigError(f"{where}: ticks.{name}: the master ticks triggered input clocks only; {name!r} {what} "
+                              + (f"(triggered input clocks: {', '.join(triggered)})" if triggered else
+                                 f"({comp.name!r} has no triggered input clock)"))
+    comp.clock_ticks = {name: sorted(times) for name, times in ticks.items()}
+
+
+class EarlyReturns:
+    """Where an FMU of the system returned early in the current piece (inf: none yet); the master's
+    intermediate-update callbacks ask the FMUs stepped after it to return there too."""
+
+    time = math.inf
 
 
 class WithoutEventMode:
@@ -50,8 +77,28 @@ class EventMode:
                               f"hasEventMode = true; {str(self.path)!r} has no event mode ({why})")
         self.event_mode, self.early_return = True, early_return
 
+    early_returns: EarlyReturns | None = None   # the master's, once it steps this FMU in pieces (cosim.master.events)
+
     def _instantiate_arguments(self) -> dict:
-        return {"eventModeUsed": self.event_mode, "earlyReturnAllowed": self.early_return} if self.event_mode else {}
+        """eventModeUsed, earlyReturnAllowed and, where the FMU can return early at an intermediate update, the
+        master's intermediateUpdate callback."""
+        if not self.event_mode:
+            return {}
+        arguments = {"eventModeUsed": True, "earlyReturnAllowed": self.early_return}
+        cs = self.model_description.coSimulation
+        if self.early_return and cs.providesIntermediateUpdate and cs.canReturnEarlyAfterIntermediateUpdate:
+            arguments["intermediateUpdate"] = self._intermediate_update
+        return arguments
+
+    def _intermediate_update(self, environment: Any, time: float, set_requested: bool, get_allowed: bool,
+                             step_finished: bool, can_return_early: bool, requested: Any, when: Any) -> None:
+        """fmi3IntermediateUpdateCallback: once another FMU returned early at t_e in this piece, ask this one to
+        return early at t_e as well (it integrates up to t_e if it is not there yet), so it need not be rolled
+        back and stepped again."""
+        returns = self.early_returns
+        if can_return_early and returns is not None and returns.time < math.inf:
+            requested[0] = True
+            when[0] = returns.time
 
     def exit_initialization(self) -> None:
         """fmi3ExitInitializationMode (fmi2...). An FMU with eventModeUsed is then in event mode: its event iteration
@@ -72,6 +119,8 @@ class EventMode:
             event, terminate, early, last = call("doStep", t, h, noSetFMUStatePriorToCurrentPoint=False)
             self.event_pending = bool(event)
             self.reached = float(last) if early else t + h
+            if early and self.early_returns is not None:
+                self.early_returns.time = min(self.early_returns.time, self.reached)
             if terminate:
                 raise self.termination(self.reached)
         return step

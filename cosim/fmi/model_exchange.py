@@ -20,11 +20,19 @@ Events, as FMI 2.0 / 3.0 describe them:
 At an event the FMU enters event mode, its discrete states are iterated while newDiscreteStatesNeeded, the
 continuous states are read back and the integrator restarts. An event exactly at a communication point is
 handled before the step returns, so the outputs there are the values after the event. terminateSimulation ends
-the run at the event's time.
+the run at the event's time. With record_events(names) (the master's [output] events = true) each event leaves
+(t, the values just before it, the values just after it) in `event_rows`, which the master takes after the step
+(cosim.master.event_rows).
 
 A component whose inputs the master does not write (nothing connected into it) lets the integrator run past
 communication points and interpolates there (as FMPy does); one with connected inputs stops at every point,
 where its inputs change.
+
+Two paths run the same integrator (integration_note says which one a component takes): with CVODE, a C compiler
+and no FMI call log, the right-hand side, root and Jacobian functions and the step itself are C
+(cosim.fmi.me_native), and the native kernel calls the step directly; otherwise (the scipy solvers, linear or
+non-Float64 inputs, no compiler, the call log) they are Python callbacks into the FMU's C functions
+(cosim.fmi.me_solvers.ModelCalls). Events are handled by the Python code below on both.
 """
 from __future__ import annotations
 
@@ -36,10 +44,12 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from cosim.core.component import Buffer, Flush
+from cosim.core.component import Buffer, Fetch, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
+from cosim.core.native import NativeStep
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.me_inputs import DrivenInputs
+from cosim.fmi.me_native import EVENTS, MEState, NativeME, library
 from cosim.fmi.me_scipy import SCIPY_METHODS, ScipyIntegrator
 from cosim.fmi.me_solvers import CVODE_METHODS, CVodeIntegrator, ModelCalls
 from cosim.fmi.model_description import provides_directional_derivatives
@@ -56,6 +66,12 @@ LOCAL_TOLERANCE_FRACTION = 0.1
 # difference quotients; "fmu" the FMU's (an error where it provides none); "difference" always difference quotients.
 JACOBIANS = ("auto", "fmu", "difference")
 _TAKES_JACOBIAN = tuple(f"CVODE:{m}" for m in CVODE_METHODS) + ("LSODA", "Radau", "BDF")
+
+
+def _in_state(field: str) -> property:
+    """An attribute kept in the component's MEState (the C step's struct on the C path), so that Python's event
+    handling and the C step see the same time, next time event and flags."""
+    return property(lambda self: getattr(self._head, field), lambda self, v: setattr(self._head, field, v))
 
 
 def solver_name(name: str, component: str) -> str:
@@ -84,11 +100,19 @@ class MEComponent(FMUComponent):
     """
 
     interface = "model-exchange"
+    _t = _in_state("t")
+    _next_event = _in_state("next_event")
+    _dirty = _in_state("dirty")       # values changed from outside: the integrator starts again at the next step
+    _no_restore = _in_state("no_restore")   # completedIntegratorStep's noSetFMUStatePriorToCurrentPoint
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False, solver: str = DEFAULT_SOLVER,
                  rtol: float | None = None, atol: float | None = None, max_step: float = math.inf,
                  event_tolerance: float | None = None, jacobian: str = "auto") -> None:
+        self._head = MEState(no_restore=1)
+        self._native: NativeME | None = None   # the C path, where it runs (_c_path)
+        self._c_path, self._why_python, self._kernel_driven = False, "", False
+        self._read_names: list[str] = []   # what the master reads: the C step's outputs
         self.solver = solver_name(solver, name)
         if jacobian not in JACOBIANS:
             raise ConfigError(f"component {name!r}: solver: jacobian {jacobian!r} is not one of {', '.join(JACOBIANS)}"
@@ -113,6 +137,8 @@ class MEComponent(FMUComponent):
         self.nz = int(md.numberOfEventIndicators or 0)
         self.events = {"time": 0, "state": 0, "step": 0}
         self.event_log: deque[tuple[float, str]] = deque(maxlen=10_000)   # (time, kind) of the latest events
+        self.event_rows: list[list] = []   # with record_events: [t, before, after] of each event (after None: it ended)
+        self._event_names: list[str] | None = None
         self._inputs = DrivenInputs(self)   # the inputs the master writes: stop at every communication point
         self.jacobian = self._jacobian_source(jacobian)
 
@@ -147,8 +173,15 @@ class MEComponent(FMUComponent):
         """How this component is integrated, for the run's notes (cosim run prints them)."""
         kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
         jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
+        if self._c_path:
+            how = "its right-hand side and step in C (me_native.c), " + (
+                "the step called by the native kernel" if self._kernel_driven else
+                f"the step called back from the native kernel ({self._why_python})" if self._why_python else
+                "the step called from the Python step")
+        else:
+            how = f"its right-hand side a Python callback into the FMU's C functions ({self._why_python})"
         return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
-                "run, its right-hand side a Python callback into the FMU's C functions (not in the native kernel)")
+                f"run, {how}")
 
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
@@ -175,8 +208,23 @@ class MEComponent(FMUComponent):
         inst = ctypes.cast(self.instance, void).value
         self._completed_call = self.logged(fname, fn)
         self._completed_args = (inst, ctypes.addressof(self._enter), ctypes.addressof(self._stop_flag))
+        jacobian_vrs = self._jacobian_vrs() if self.jacobian == "fmu" else None
         self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz,
-                                self.status_error, self._jacobian_vrs() if self.jacobian == "fmu" else None)
+                                self.status_error, jacobian_vrs)
+        self._native, self._why_python = None, self._python_reason()
+        if not self._why_python:
+            self._native = NativeME(library(), self.dll, self.instance, self.is_fmi3, self.nx, self.nz, jacobian_vrs)
+            self._head = self._native.head
+        self._read_names = []
+
+    def _python_reason(self) -> str:
+        """Why this instance's right-hand side runs as Python callbacks ("": it can run in C)."""
+        if not self.solver.startswith("CVODE"):
+            return f"the scipy solver {self.solver} calls Python"
+        if self.call_log is not None:
+            return "the FMI call log is on: it logs each call from Python"
+        found = library()
+        return f"the C path is unavailable: {found}" if isinstance(found, str) else ""
 
     def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
         """The value references of the states and of their derivatives, in state order."""
@@ -202,6 +250,10 @@ class MEComponent(FMUComponent):
         self._next_event = math.inf
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
+        self._c_path = self._native is not None
+        self._c_bound, self._kernel_driven = False, False
+        self._head.first, self._head.pending = 1, 0
+        self._head.stop_time = math.inf if self._stop_time is None else self._stop_time
         self._make_integrator()
         self._inputs.restart()
         self._initialised = True
@@ -212,7 +264,11 @@ class MEComponent(FMUComponent):
             self.integrator.free()
         common = dict(rtol=LOCAL_TOLERANCE_FRACTION * self.rtol, atol=LOCAL_TOLERANCE_FRACTION * self.atol,
                       max_step=self.max_step, component=self.name)
-        if self.solver.startswith("CVODE:"):
+        if self._c_path:
+            self.integrator = CVodeIntegrator(self.calls, self._t, method=self.solver[6:],
+                                              native=self._native.callbacks(), **common)
+            self._native.attach(self.integrator)
+        elif self.solver.startswith("CVODE:"):
             self.integrator = CVodeIntegrator(self.calls, self._t, method=self.solver[6:], **common)
         else:
             self.integrator = ScipyIntegrator(self.calls, self._t, method=self.solver,
@@ -241,12 +297,19 @@ class MEComponent(FMUComponent):
         written = [n for n in names if self.variable(n).causality == "input"]
         if written:
             self._inputs.add(written)
+            self._c_bound = False
         return super().writer(names)
+
+    def reader(self, names: Sequence[str]) -> tuple[Buffer, Fetch]:
+        self._read_names += [n for n in names if n not in self._read_names]
+        self._c_bound = False
+        return super().reader(names)
 
     def derivative_writer(self, names: Sequence[str]) -> tuple[Buffer, Flush]:
         """Linear inputs: the slopes the master gives apply over the next step, u(t) = u(t0) + du (t - t0) at
         every evaluation of the right-hand side (both FMI versions: the wrapper sets them, not the FMU)."""
         self.real_vrs(names, "input derivatives")
+        self._c_bound = False
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
@@ -271,26 +334,95 @@ class MEComponent(FMUComponent):
     def _handle_event(self, kind: str) -> None:
         self.events[kind] += 1
         self.event_log.append((self._t, kind))
+        names = self._event_names
+        if names is not None:   # the left limit: the values at the event time before event mode
+            row = [self._t, self.get(names), None]
+            self.event_rows.append(row)
         self._call("enterEventMode")
         self._iterate_discrete_states()
         self._call("enterContinuousTimeMode")
+        if names is not None:
+            row[2] = self.get(names)
         self.integrator.reset(self._t)
+
+    def record_events(self, names: Sequence[str] | None) -> None:
+        """At each event from now on, keep the values of `names` just before and just after it in `event_rows`
+        (None: no more)."""
+        self._event_names = list(names) if names is not None else None
+        self.event_rows = []
+
+    def take_event_rows(self) -> list[list]:
+        """The [t, before, after] of the events since the last call, oldest first (after None: the FMU ended the
+        run in that event's iteration)."""
+        rows = self.event_rows
+        if rows:
+            self.event_rows = []
+        return rows
 
     def _completed_step(self) -> bool:
         """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
         allows skipping it): it is where an FMU asks to terminate between events."""
         inst, enter, stop = self._completed_args
-        st = self._completed_call(inst, self._no_restore, enter, stop)
+        st = self._completed_call(inst, bool(self._no_restore), enter, stop)
         if st > 1:
             raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
         if self._stop_flag.value:
             raise self.termination(self._t)
         return bool(self._enter.value)
 
+    def _bind_c_path(self) -> None:
+        """Before the first step (the master's readers and writers are known): the C step's inputs and outputs, or
+        the Python path where an input needs what only it does (linear interpolation, a non-Float64 input)."""
+        self._c_bound = True
+        if not self._c_path:
+            return
+        inputs = self._inputs
+        why = ("linear input approximation (the inputs set at each right-hand side)" if inputs.slopes is not None
+               else "a non-Float64 input" if inputs.discrete else "")
+        if why:
+            self._c_path, self._why_python = False, why
+            self._make_integrator()   # the same start, with Python's callbacks
+            return
+        outputs = [n for n in self._read_names if self.variable(n).type == "Float64" and not self._has_elements([n])]
+        self._native.bind(inputs.names, self.real_vrs(inputs.names, "inputs"), outputs,
+                          self.real_vrs(outputs, "outputs"))
+        if outputs:
+            self._native.outputs[:] = self.get(outputs)
+
+    def native_step(self) -> NativeStep | None:
+        """The C step for the native kernel on the C path (the scalar Float64 variables the master reads are its
+        outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls do_step back."""
+        if not getattr(self, "_initialised", False):
+            return None
+        if not self._c_bound:
+            self._bind_c_path()
+        if not self._c_path:
+            return None
+        self._kernel_driven = True
+        native = self._native
+        return native.native_step(self._finish_c_step, lambda code: str(native.failure(code, self, self.integrator)))
+
+    def _finish_c_step(self, code: int) -> None:
+        """The rest of a C step that returned `code`: each event handled here, the step continued in C."""
+        native = self._native
+        while code:
+            kind = EVENTS.get(code)
+            if kind is None:
+                raise native.failure(code, self, self.integrator)
+            self._handle_event(kind)
+            code = native.resume()
+
     def do_step(self, t: float, h: float) -> None:
-        integrator = self.integrator
-        if integrator is None:
+        if self.integrator is None:
             raise ComponentError(f"component {self.name!r} is not initialised", component=self.name)
+        if not self._c_bound:
+            self._bind_c_path()
+        integrator = self.integrator
+        if self._c_path:
+            code = self._native.step(t, h)
+            if code:
+                self._finish_c_step(code)
+            return
         t_end = t + h
         self._t = t
         inputs = self._inputs
@@ -343,6 +475,8 @@ class MEComponent(FMUComponent):
         fmu_state, self._t, self._next_event = state
         super().set_state(fmu_state)
         self._restart(self._t)
+        if self.event_rows:   # the events after the restored time were not (a rollback, a coupling iteration)
+            self.event_rows = [r for r in self.event_rows if r[0] <= self._t]
 
     def free_state(self, state: Any) -> None:
         super().free_state(state[0])
@@ -351,6 +485,8 @@ class MEComponent(FMUComponent):
         integrator, self.integrator = getattr(self, "integrator", None), None
         if integrator is not None:
             self.statistics = integrator.statistics()   # steps and right-hand sides of the run, kept after it
+            if self._c_path:    # the Jacobians C took from the FMU
+                self.calls.jacobian_calls, self._head.jacobian_calls = self._head.jacobian_calls, 0
             integrator.free()
         super().free()
 
