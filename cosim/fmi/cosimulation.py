@@ -17,6 +17,7 @@ from cosim.core.variables import TYPES, Variable, convert
 from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
+from cosim.fmi.fmpy_classes import quick
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
 from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
                                          unsupported_interface, validation_problems)
@@ -96,8 +97,8 @@ class FMUComponent(EventMode, FastPaths, Component):
         try:
             guid = md.instantiationToken if self.is_fmi3 else md.guid
             try:
-                self._fmu = self._fmpy_class()(guid=guid, unzipDirectory=self._unzipdir, modelIdentifier=identifier,
-                                               instanceName=self.name)
+                self._fmu = quick(self._fmpy_class())(guid=guid, unzipDirectory=self._unzipdir,
+                                                      modelIdentifier=identifier, instanceName=self.name)
             except Exception as exc:
                 binaries = sorted(p.name for p in Path(self._unzipdir, "binaries").glob("*")) \
                     if Path(self._unzipdir, "binaries").is_dir() else []

@@ -181,7 +181,7 @@ class MEComponent(FMUComponent):
         jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
         if self._c_path:
             how = "its right-hand side and step in C (me_native.c), " + (
-                "the step called by the native kernel" if self._kernel_driven else
+                "the step a NativeStep of the native kernel" if self._kernel_driven else
                 f"the step called back from the native kernel ({self._why_python})" if self._why_python else
                 "the step called from the Python step")
         else:

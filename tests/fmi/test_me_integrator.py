@@ -251,7 +251,7 @@ def test_cosim_run_says_how_each_model_exchange_component_is_integrated(build_te
                         'solver = { method = "cvode:adams", rtol = 1e-7 }\n')
     assert main(["run", str(scenario), "-o", str(tmp_path / "out.csv")]) == 0
     assert ("note: model exchange ball: CVODE Adams (rtol 1e-07, atol 1e-10) for the whole run, its right-hand side "
-            "and step in C (me_native.c), the step called by the native kernel") in capsys.readouterr().out
+            "and step in C (me_native.c), the step a NativeStep of the native kernel") in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("version", VERSIONS)

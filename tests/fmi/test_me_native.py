@@ -57,7 +57,7 @@ def test_both_paths_against_exact_solutions_and_each_other(me_only, monkeypatch,
         assert len(bounces) == len(exact) and np.abs(np.array(bounces) - exact).max() < 1e-6, which
         results[which] = df
         said = [n for n in notes if n.startswith("model exchange v:")]
-        assert said and ("right-hand side and step in C (me_native.c), the step called by the native kernel"
+        assert said and ("right-hand side and step in C (me_native.c), the step a NativeStep of the native kernel"
                          if which == "c" else "a Python callback into the FMU's C functions (the C path is "
                          "unavailable: no compiler (test))") in said[0], said
     for column in ("d.x", "v.x0", "v.x1", "b.h"):
@@ -77,7 +77,7 @@ def test_the_kernel_and_the_python_step_run_the_same_c_step(me_only, version):
         system.add(MEComponent("ball", me_only("bouncing_ball", version)))
         df, notes = run(system, 2.0, 1e-3, native=native)
         frames[native] = df
-        kernel = "the step called by the native kernel" if native else "the step called from the Python step"
+        kernel = "the step a NativeStep of the native kernel" if native else "the step called from the Python step"
         assert all(kernel in n for n in notes if n.startswith("model exchange")), notes
     assert frames[True].equals(frames[False])
     last = frames[True].iloc[-1]
