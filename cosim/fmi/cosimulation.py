@@ -19,8 +19,8 @@ from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
 from cosim.fmi.fmpy_classes import quick
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
-                                         unsupported_interface, validation_problems)
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_description,
+                                         read_variables, unsupported_interface, validation_problems)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
@@ -34,8 +34,6 @@ class FMUComponent(EventMode, FastPaths, Component):
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False) -> None:
-        import fmpy
-
         self.name = name
         self.path = Path(path)
         self._fmu = None
@@ -45,7 +43,7 @@ class FMUComponent(EventMode, FastPaths, Component):
         self._logging = logging
         archive.check_archive(self.path, name)
         try:
-            md = fmpy.read_model_description(str(self.path), validate=False)
+            md = read_description(self.path)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
         iface = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange,

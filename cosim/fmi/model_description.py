@@ -183,6 +183,18 @@ def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
 
 
 _VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
+_DESCRIPTIONS: dict[tuple, Any] = {}       # fmpy's ModelDescription of an FMU file, by archive.identity
+
+
+def read_description(path: str | Path) -> Any:
+    """fmpy's ModelDescription of the FMU at `path` (not validated), parsed once per process for a file unchanged
+    since (1-3 ms a parse, of a run's fixed cost of about 8 ms). Shared: read, never change it."""
+    import fmpy
+
+    key = archive.identity(path)
+    if key not in _DESCRIPTIONS:
+        _DESCRIPTIONS[key] = fmpy.read_model_description(str(path), validate=False)
+    return _DESCRIPTIONS[key]
 
 
 def validation_problems(path: Path) -> list[str]:

@@ -33,3 +33,22 @@ def test_later_instances_declare_what_fmpy_declares_without_inspecting(build_tes
         g = ours._functions[name]
         assert (g.argnames, g.argtypes, g.restype) == (f.argnames, f.argtypes, f.restype), name
         assert g is getattr(ours.dll, name) and g is not f     # declared on the instance's own library
+
+
+def test_a_model_description_is_parsed_once_per_file_version(build_test_fmu, tmp_path, monkeypatch):
+    import os
+    import shutil
+
+    import fmpy
+
+    from cosim.fmi.model_description import read_description
+
+    fmu = shutil.copy(build_test_fmu("dahlquist", "2.0"), tmp_path / "d.fmu")
+    parses = []
+    real = fmpy.read_model_description
+    monkeypatch.setattr(fmpy, "read_model_description", lambda *a, **k: parses.append(a) or real(*a, **k))
+    first = read_description(fmu)
+    assert read_description(fmu) is first and len(parses) == 1
+    shutil.copy(build_test_fmu("van_der_pol", "2.0"), fmu)      # another FMU under the same name
+    os.utime(fmu, ns=(os.stat(fmu).st_atime_ns, os.stat(fmu).st_mtime_ns + 10**9))
+    assert read_description(fmu).modelName != first.modelName and len(parses) == 2
