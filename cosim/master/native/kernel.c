@@ -591,28 +591,46 @@ int64_t cosim_format(const double *x, int64_t rows, int64_t cols, int32_t precis
 
 /* Rows r0 .. r1 - 1 of the kernel's chunk (rows it wrote) as CSV text, column c from layout[2c] (L_FLOAT, L_INT,
    L_BOOL, L_TEXT) at index layout[2c + 1] of its row in fbuf, obuf or cells: floats as cosim_format writes them,
-   integers in decimal, Booleans as 0 and 1 (any nonzero value is true), texts as their fields. The length written,
-   -1 when `cap` is too small. */
+   integers in decimal, Booleans as 0 and 1 (any nonzero value is true), texts as their fields. A number the same
+   (bit for bit) as in the row before is the text written there, copied. The length written, -1 when `cap` is too
+   small. */
 int64_t cosim_format_rows(const kernel_t *K, const int64_t *layout, int64_t ncols, int64_t r0, int64_t r1,
                           int32_t precision, char *out, int64_t cap) {
     char *p = out, *end = out + cap;
+    int64_t *last = malloc(2 * (size_t)ncols * sizeof *last);   /* per column: where its text of the row before is */
     for (int64_t r = r0; r < r1; r++) {
         for (int64_t c = 0; c < ncols; c++) {
-            int64_t q = layout[2 * c + 1];
+            int64_t kind = layout[2 * c], q = layout[2 * c + 1];
             const int64_t *cell = K->cells + 2 * (r * K->nt + q);
-            if (end - p < (layout[2 * c] == L_TEXT ? cell[1] + 2 : precision + 40))
+            if (end - p < (kind == L_TEXT ? cell[1] + 2 : precision + 40)) {
+                free(last);
                 return -1;
-            switch (layout[2 * c]) {
-            case L_FLOAT: p = put_g(K->fbuf[r * K->nf + q], precision, p, end); break;
-            case L_INT: p = put_int(K->obuf[r * K->no + q], p); break;
-            case L_BOOL: *p++ = K->obuf[r * K->no + q] ? '1' : '0'; break;
-            default:
+            }
+            if (kind == L_TEXT) {
                 if (cell[1])
                     memcpy(p, K->arena + cell[0], (size_t)cell[1]);
                 p += cell[1];
+            } else {
+                int64_t stride = kind == L_FLOAT ? K->nf : K->no;
+                const char *column = kind == L_FLOAT ? (const char *)(K->fbuf + q) : (const char *)(K->obuf + q);
+                const void *v = column + 8 * r * stride;
+                char *start = p;
+                if (last && r > r0 && memcmp(v, column + 8 * (r - 1) * stride, 8) == 0) {
+                    memcpy(p, out + last[2 * c], (size_t)last[2 * c + 1]);
+                    p += last[2 * c + 1];
+                } else if (kind == L_FLOAT) {
+                    p = put_g(*(const double *)v, precision, p, end);
+                } else if (kind == L_INT) {
+                    p = put_int(*(const int64_t *)v, p);
+                } else {
+                    *p++ = *(const int64_t *)v ? '1' : '0';
+                }
+                if (last)
+                    last[2 * c] = start - out, last[2 * c + 1] = p - start;
             }
             *p++ = c + 1 < ncols ? ',' : '\n';
         }
     }
+    free(last);
     return p - out;
 }
