@@ -89,6 +89,14 @@ class ClockSchedule:
         clock.given.sort(reverse=True)
         clock.next = clock.given.pop()
 
+    def snapshot(self) -> list[tuple[float, int, list[float]]]:
+        """Where every clock stands, for restore (a rollback of the FMU)."""
+        return [(c.next, c.count, list(c.given)) for c in self.inputs]
+
+    def restore(self, snapshot: Sequence[tuple[float, int, list[float]]]) -> None:
+        for clock, (next_tick, count, given) in zip(self.inputs, snapshot):
+            clock.next, clock.count, clock.given = next_tick, count, list(given)
+
     def consume(self, due: Sequence[InputClock]) -> None:
         """These clocks ticked: their next ticks."""
         for clock in due:

@@ -96,6 +96,19 @@ class SEComponent(FMUComponent):
         if self._schedule.next_time() <= self._start_time + tolerance(self._start_time):
             self._instant(self._start_time)
 
+    def get_state(self) -> Any:
+        """The FMU's state with where its clocks stand: a rollback (event mode's early return) takes back the ticks
+        activated since."""
+        return super().get_state(), self._schedule.snapshot(), self._reached
+
+    def set_state(self, state: Any) -> None:
+        fmu_state, schedule, self._reached = state
+        super().set_state(fmu_state)
+        self._schedule.restore(schedule)
+
+    def free_state(self, state: Any) -> None:
+        super().free_state(state[0])
+
     def stepper(self) -> Callable[[float, float], None]:
         def step(t: float, h: float) -> None:
             end = t + h

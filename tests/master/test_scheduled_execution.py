@@ -127,3 +127,30 @@ def test_isolate_all_leaves_a_scheduled_execution_fmu_in_the_master_with_a_note(
     assert main(["run", str(scenario), "-o", str(csv), "--isolate-all", "--quiet"]) == 0
     assert "se: not isolated: the isolation worker runs co-simulation and model-exchange FMUs" in capsys.readouterr().out
     assert list(pd.read_csv(csv).iloc[-1][["se.n_periodic", "se.n_countdown", "se.n_triggered"]]) == [10, 5, 3]
+
+
+@pytest.mark.parametrize("step", [0.5, 0.25])
+def test_a_rollback_takes_back_the_partitions_run_since(build_test_fmu, tmp_path, step):
+    """Beside ball_cs in event mode with early return: at each bounce the scheduled-execution FMU is rolled back
+    to the piece's start and stepped to the bounce, its clocks with it, so every partition runs once at its tick."""
+    from cosim.formats.load import load_scenario
+
+    path = tmp_path / "mix.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 2.0
+        step = {step}
+        event_mode = true
+        [components.ball]
+        fmu = "{build_test_fmu("ball_cs", "3.0")}"
+        [components.se]
+        fmu = "{build_test_fmu("scheduled", "3.0")}"
+        interface = "scheduled-execution"
+        """))
+    execution = load_scenario(path).execution(csv=False)
+    frame = execution.run()
+    assert frame.iloc[-1]["ball.bounces"] == 4      # 0.45, 1.08, 1.53, 1.84 s
+    assert any("the others rolled back" in n for n in execution.result.notes)
+    for _, row in frame.iterrows():
+        n = math.floor(row["time"] / 0.1 + 1e-9)
+        assert (row["se.n_periodic"], row["se.n_countdown"]) == (n, n // 2)
