@@ -39,6 +39,7 @@ class SEComponent(FMUComponent):
         self._triggered: list[tuple[str, float]] = []   # ticks from another FMU's output clock before initialisation
         self._reached = -math.inf                         # where the last step ended
         self.feed: Callable[[], None] = lambda: None      # the master: set the connected inputs from their sources
+        self.fired: list[tuple[float, Any, str]] | None = None   # ticks for FMUs in event mode, until the master takes them
         inputs = [v for v in self.variables.values() if v.kind == "clock" and v.causality == "input"]
         if not inputs:
             raise ConfigError(f"component {self.name!r}: a scheduled-execution FMU needs input clocks (each "
@@ -67,13 +68,21 @@ class SEComponent(FMUComponent):
             raise FMUError(f"component {self.name!r}: fmi3InstantiateScheduledExecution failed ({exc}); "
                            f"FMU log: {self.log_tail()}") from None
 
-    def connect_clock(self, output: str, dst: SEComponent, input_: str) -> None:
-        """A clock connection: the output clock triggers the (triggered) input clock of dst, this FMU or another
-        scheduled-execution one."""
-        if output not in self._outputs or input_ not in getattr(dst, "_priority", ()):
+    def connect_clock(self, output: str, dst: Any, input_: str) -> None:
+        """A clock connection: the output clock triggers the (triggered) input clock of dst: this FMU or another
+        scheduled-execution one, or an FMU in event mode (the master ticks it in an event at that time:
+        cosim.master.events takes `fired`)."""
+        var = dst.variables.get(input_)
+        if output not in self._outputs or var is None or var.kind != "clock" or var.causality != "input":
             raise ConfigError(f"{self.name}.{output} -> {dst.name}.{input_} must connect an output clock to an input "
-                              "clock of a scheduled-execution FMU")
+                              "clock")
+        if dst.interface != "scheduled-execution":
+            self.fired = []
         self.triggers.setdefault(output, []).append((dst, input_))
+
+    def next_tick(self) -> float:
+        """When the next partition is due (inf: none is known)."""
+        return self._schedule.next_time()
 
     def trigger(self, name: str, t: float) -> None:
         """Another FMU's output clock ticked this one's input clock `name` at t: its partition runs at t."""
@@ -105,6 +114,8 @@ class SEComponent(FMUComponent):
         fmu_state, schedule, self._reached = state
         super().set_state(fmu_state)
         self._schedule.restore(schedule)
+        if self.fired:   # the ticks since were taken back (the master took those before)
+            self.fired.clear()
 
     def free_state(self, state: Any) -> None:
         super().free_state(state[0])
@@ -138,8 +149,10 @@ class SEComponent(FMUComponent):
                         for dst, input_ in self.triggers.get(out, ()):
                             if dst is self:
                                 due.add(input_)
-                            else:
+                            elif dst.interface == "scheduled-execution":
                                 dst.trigger(input_, now)
+                            else:
+                                self.fired.append((now, dst, input_))
             schedule.reported(now)
             now_too = schedule.due(now)   # countdown clocks set to 0
             schedule.consume(now_too)

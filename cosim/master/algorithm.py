@@ -116,10 +116,12 @@ class FixedStepAlgorithm(Algorithm):
             src = self.system.component(c.src)
             if src.variable(c.src_var).kind == "clock" and src.interface == "scheduled-execution":
                 dst = self.system.component(c.dst)
-                if dst.interface != "scheduled-execution":
+                if dst.interface != "scheduled-execution" and dst not in ticked:
                     raise ConfigError(f"connection {c}: an output clock of a scheduled-execution FMU triggers input "
-                                      "clocks of scheduled-execution FMUs only")
-                if c.dst != c.src and self.order.index(c.dst) < self.order.index(c.src):
+                                      "clocks of scheduled-execution FMUs and of FMUs in event mode ([experiment] "
+                                      "event_mode = true) only")
+                if dst.interface == "scheduled-execution" and c.dst != c.src and \
+                        self.order.index(c.dst) < self.order.index(c.src):
                     raise ConfigError(f"connection {c}: {c.dst} steps before {c.src}, so its partition would run after "
                                       f"it had passed the tick; give [experiment] order with {c.src} before {c.dst}")
                 src.connect_clock(c.src_var, dst, c.dst_var)
@@ -136,8 +138,12 @@ class FixedStepAlgorithm(Algorithm):
         for c in self.system.connections:
             if self.system.component(c.src).interface == "scheduled-execution":
                 continue
-            if self.system.component(c.src).variable(c.src_var).kind == "clock" and not (
-                    self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+            if self.system.component(c.src).variable(c.src_var).kind != "clock":
+                continue
+            if self.system.component(c.dst).interface == "scheduled-execution":
+                raise ConfigError(f"connection {c}: an output clock ticks a scheduled-execution FMU's input clocks "
+                                  "only from a scheduled-execution FMU (not supported from co-simulation)")
+            if not (self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
                 raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
                                   "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 

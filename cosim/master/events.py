@@ -62,7 +62,8 @@ class Clocks(ClockSchedule):
     def __init__(self, components: Sequence[Any], connections: Sequence[Any], system: Any, t0: float) -> None:
         super().__init__(components, t0)
         self.links = [(system.component(c.src), c.src_var, system.component(c.dst), c.dst_var) for c in connections
-                      if system.component(c.src).variable(c.src_var).kind == "clock"]
+                      if system.component(c.src).variable(c.src_var).kind == "clock"
+                      and system.component(c.src).interface != "scheduled-execution"]   # those tick as they activate
 
 
 class EventStep:
@@ -86,6 +87,8 @@ class EventStep:
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
+        # scheduled-execution FMUs whose output clocks tick input clocks of the members: pieces end at their ticks
+        self.sources = [c.component for c in plan.components if getattr(c.component, "fired", None) is not None]
         # the connections of the event iteration: each with the clocks of its destination (clocked: None if not)
         self.transfers = [(conn, system.component(conn.dst),
                            system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
@@ -98,7 +101,7 @@ class EventStep:
         """The clocks that tick at the start time (shift 0, or given at t0): an event right after initialisation,
         so the first row holds its result (as the rows after later events)."""
         t0 = self.plan.t0
-        if self.clocks.due(t0):
+        if self.clocks.due(t0) or any(s.fired for s in self.sources):
             self._event(t0, record=False)   # the first row is the grid's own
 
     def __call__(self, k: int) -> None:
@@ -109,12 +112,13 @@ class EventStep:
             if t >= end - tolerance(end) or self.failures.terminations:   # a component ended the run: no more pieces
                 return
             upto = min(min((c.component.next_event_time for c in self.members), default=math.inf),
-                       self.clocks.next_time())
+                       self.clocks.next_time(), min((s.next_tick() for s in self.sources), default=math.inf))
             if not t + tolerance(t) < upto < end - tolerance(end):
                 upto = end
             t = self._piece(t, upto)
             if any(c.component.event_pending for c in self.members) or self.clocks.due(t) or \
-                    any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members):
+                    any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members) or \
+                    any(s.fired for s in self.sources):
                 self._event(t)
         raise ComponentError(f"more than {MAX_PIECES} events in the base step from t = {plan.t0 + k * plan.h:.12g} s: "
                              "the event-mode FMUs do not leave the instant (a Zeno model?)")
@@ -176,6 +180,11 @@ class EventStep:
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
+        for source in self.sources:   # output clocks of scheduled-execution FMUs that ticked at t
+            for _, dst, name in source.fired:
+                dst.tick([name])
+                active.add((dst, name))
+            source.fired.clear()
         transfer = self.algorithm.transfer
         previous, triggered = None, False
         for _ in range(MAX_PASSES):

@@ -121,3 +121,56 @@ def test_a_shifted_fractional_interval_ticks_at_exactly_k_times_it(shifted, tmp_
         if n:
             assert row["se.t_last"] == ticks[n - 1]           # exactly, to the bit
     assert frame.iloc[-1]["se.n_periodic"] == 200
+
+
+@pytest.mark.parametrize("step", [1.0, 3.0])
+def test_the_output_clock_ticks_an_fmu_in_event_mode(build_test_fmu, tmp_path, step):
+    """outClock into tests/fmus/clock_counter in co-simulation event mode: an event at each of its ticks (2, 6, 9 s,
+    pieces end at the scheduled-execution FMU's ticks), where the counter samples the clocked totalInClockTicks:
+    5, 10 and 15 by the output clock's definition."""
+    path = tmp_path / "se2cs.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 9.0
+        step = {step}
+        event_mode = true
+        [components.clocks]
+        fmu = "{build_test_fmu('clocks_as_documented', '3.0')}"
+        interface = "scheduled-execution"
+        ticks = {{ inClock2 = [0.0, 1.0, 8.0, 9.0] }}
+        [components.b]
+        fmu = "{build_test_fmu('clock_counter', '3.0')}"
+        [[connections]]
+        from = "clocks.outClock"
+        to = "b.trigger"
+        [[connections]]
+        from = "clocks.totalInClockTicks"
+        to = "b.value"
+        """))
+    execution = load_scenario(path).execution(csv=False)
+    frame = execution.run()
+    for _, row in frame.iterrows():
+        n = sum(1 for x in OUT_CLOCK if x <= row["time"] + 1e-9)
+        assert (row["b.count"], row["b.sampled"]) == (n, 5 * n)
+    assert any("event mode (b): 3 events handled" in note for note in execution.result.notes)
+
+
+def test_an_output_clock_of_an_fmu_in_event_mode_into_scheduled_execution_is_refused(build_test_fmu, tmp_path,
+                                                                                       capsys):
+    path = tmp_path / "cs2se.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 1.0
+        step = 0.1
+        event_mode = true
+        [components.a]
+        fmu = "{build_test_fmu('clock_ticker', '3.0')}"
+        [components.se]
+        fmu = "{build_test_fmu('scheduled', '3.0')}"
+        interface = "scheduled-execution"
+        [[connections]]
+        from = "a.third"
+        to = "se.triggered"
+        """))
+    assert main(["validate", str(path)]) == 2
+    assert "ticks a scheduled-execution FMU's input clocks only from a scheduled-execution FMU" in capsys.readouterr().err
