@@ -5,16 +5,19 @@ neighbours at the time it happens:
   * a piece ends at the earliest time event the event-mode FMUs announced (nextEventTime) or at t + h;
   * the ops of the plan run over the piece (the interpreted step: the compiled step and the native kernel do
     not handle events);
-  * when an FMU returned early at t_e (earlyReturnAllowed: a state event inside the piece), the others are
-    rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e only;
+  * when an FMU returned early at t_e (earlyReturnAllowed: a state event inside the piece), the FMUs stepped after
+    it are asked to return early at t_e too (the master's intermediateUpdate callback, where they provide one);
+    the others are rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e;
   * at an event every event-mode FMU enters event mode; the master hands the connected values on and repeats
     fmi3UpdateDiscreteStates until the values no longer change (an event iteration), then fmi3EnterStepMode.
-Clocks (`Clocks`): a time-based input clock (constant, fixed, calculated, tunable) ticks at its shift after the
-start and every interval after (fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a
-countdown or changing one that interval after the event where the FMU set it; a triggered one when the output
-clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates). A tick is an event: fmi3SetClock
-on the clocks that tick, then the event iteration, which hands a clocked variable on only while a clock of its
-destination ticks.
+Clocks (`Clocks`, cosim.core.clocks): a time-based input clock (constant, fixed, calculated, tunable) ticks at its
+shift after the start (the start itself, right after initialisation, for shift 0) and every interval after
+(fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a countdown or changing one that interval
+after the event where the FMU set it (a countdown interval 0: in that event); a triggered one when the output
+clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates; an output clock of a
+scheduled-execution FMU as it activates a partition: pieces also end at its ticks) and at the times the scenario
+gives. A tick is an event: fmi3SetClock on the clocks that tick, then the event iteration, which hands a clocked
+variable on only while a clock of its destination ticks.
 The communication grid (the CSV's rows) stays as it is; with [output] events = true (algorithm.event_rows, the
 recorder) each event adds a row just before it and one just after (the grid's own row where it falls on the grid).
 `times` keeps the events' times for the run summary.
