@@ -80,6 +80,12 @@ class SEComponent(FMUComponent):
             self.fired = []
         self.triggers.setdefault(output, []).append((dst, input_))
 
+    def activate(self, name: str, t: float) -> None:
+        """An output clock of an FMU in event mode ticked this one's input clock `name` in the event at t, where
+        this FMU stands: its partition runs now (with those due at t)."""
+        self.trigger(name, t)
+        self._instant(t)
+
     def next_tick(self) -> float:
         """When the next partition is due (inf: none is known)."""
         return self._schedule.next_time()

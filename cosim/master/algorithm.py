@@ -140,10 +140,9 @@ class FixedStepAlgorithm(Algorithm):
                 continue
             if self.system.component(c.src).variable(c.src_var).kind != "clock":
                 continue
-            if self.system.component(c.dst).interface == "scheduled-execution":
-                raise ConfigError(f"connection {c}: an output clock ticks a scheduled-execution FMU's input clocks "
-                                  "only from a scheduled-execution FMU (not supported from co-simulation)")
-            if not (self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+            dst = self.system.component(c.dst)
+            if not (self.system.component(c.src) in ticked and (dst in ticked or
+                                                                dst.interface == "scheduled-execution")):
                 raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
                                   "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 

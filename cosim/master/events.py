@@ -183,11 +183,7 @@ class EventStep:
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
-        for source in self.sources:   # output clocks of scheduled-execution FMUs that ticked at t
-            for _, dst, name in source.fired:
-                dst.tick([name])
-                active.add((dst, name))
-            source.fired.clear()
+        self._fired(active)
         transfer = self.algorithm.transfer
         previous, triggered = None, False
         for _ in range(MAX_PASSES):
@@ -198,7 +194,7 @@ class EventStep:
             for c in self.members:
                 if c.component.update_discrete_states():
                     self.failures.fail(c.index, c.component.termination(t))
-            triggered = self._trigger(active) | self._countdowns_now(t, active)
+            triggered = self._trigger(active, t) | self._countdowns_now(t, active) | self._fired(active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -223,18 +219,34 @@ class EventStep:
             active.add((clock.comp, clock.name))
         return bool(now)
 
-    def _trigger(self, active: set) -> bool:
-        """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""
+    def _trigger(self, active: set, t: float) -> bool:
+        """Tick the input clocks whose connected output clocks ticked in the last pass (a scheduled-execution FMU's:
+        its partition runs now, so the next pass hands its outputs on); whether any did."""
         ticked: dict[tuple[Any, str], bool] = {}   # fmi3GetClock deactivates an output clock: read each once
         triggered = False
         for src, src_clock, dst, dst_clock in self.clocks.links:
             if (src, src_clock) not in ticked:
                 ticked[src, src_clock] = src.ticked([src_clock])[0]
             if ticked[src, src_clock]:
-                dst.tick([dst_clock])
-                active.add((dst, dst_clock))
+                if dst.interface == "scheduled-execution":
+                    dst.activate(dst_clock, t)
+                else:
+                    dst.tick([dst_clock])
+                    active.add((dst, dst_clock))
                 triggered = True
         return triggered
+
+    def _fired(self, active: set) -> bool:
+        """Tick the input clocks that output clocks of scheduled-execution FMUs ticked (at this instant: pieces end
+        at their ticks); whether any did."""
+        fired = False
+        for source in self.sources:
+            for _, dst, name in source.fired:
+                dst.tick([name])
+                active.add((dst, name))
+                fired = True
+            source.fired.clear()
+        return fired
 
     def note(self) -> str:
         """For the run summary: how the events were handled."""

@@ -155,13 +155,16 @@ def test_the_output_clock_ticks_an_fmu_in_event_mode(build_test_fmu, tmp_path, s
     assert any("event mode (b): 3 events handled" in note for note in execution.result.notes)
 
 
-def test_an_output_clock_of_an_fmu_in_event_mode_into_scheduled_execution_is_refused(build_test_fmu, tmp_path,
-                                                                                       capsys):
+@pytest.mark.parametrize("step", [0.05, 0.25])
+def test_an_output_clock_of_an_fmu_in_event_mode_runs_a_partition_in_the_event(build_test_fmu, tmp_path, step):
+    """clock_ticker's output clock `third` (every third tick of 0.05 + 0.1 k: 0.25, 0.55, 0.85 s) into the triggered
+    input clock of tests/fmus/scheduled: the partition runs in the event at that time, so the row at 0.25 s already
+    shows it (t_last 0.25)."""
     path = tmp_path / "cs2se.toml"
     path.write_text(textwrap.dedent(f"""
         [experiment]
         stop = 1.0
-        step = 0.1
+        step = {step}
         event_mode = true
         [components.a]
         fmu = "{build_test_fmu('clock_ticker', '3.0')}"
@@ -172,5 +175,11 @@ def test_an_output_clock_of_an_fmu_in_event_mode_into_scheduled_execution_is_ref
         from = "a.third"
         to = "se.triggered"
         """))
-    assert main(["validate", str(path)]) == 2
-    assert "ticks a scheduled-execution FMU's input clocks only from a scheduled-execution FMU" in capsys.readouterr().err
+    frame = load_scenario(path).execution(csv=False).run()
+    thirds = (0.25, 0.55, 0.85)
+    for _, row in frame.iterrows():
+        t = row["time"]
+        assert row["se.n_triggered"] == sum(1 for x in thirds if x <= t + 1e-9)
+        assert row["se.n_periodic"] == math.floor(t / 0.1 + 1e-9)
+        if any(abs(t - x) < 1e-9 for x in thirds):
+            assert row["se.t_last"] == pytest.approx(t, abs=1e-12) and row["se.seq"] % 10 == 3
