@@ -8,7 +8,9 @@ fixed, calculated, tunable) ticks at its shift after the start (the start itself
 after it; a countdown (or changing) clock its interval after the activation where the FMU set it (a countdown
 interval 0: at that instant, after the partition that set it); a triggered clock when an output clock connected
 to it ticked in a partition (`[[connections]] from = "se.out_clock" to = "other.in_clock"`: this FMU or another
-scheduled-execution FMU stepped after it) and at the times the scenario gives (`ticks = { in_clock = [...] }`).
+scheduled-execution FMU stepped after it), or in an event of an FMU in event mode (`activate`, in that event), and
+at the times the scenario gives (`ticks = { in_clock = [...] }`). Its own output clocks tick input clocks of
+scheduled-execution FMUs directly and those of FMUs in event mode through `fired` (cosim.master.events).
 Before each activation the master sets the connected inputs from their sources' values then (so a partition sees
 an output another partition set earlier at the same instant or in the same step), and after it reads the output
 clocks (fmi3GetClock) and the countdown intervals (fmi3GetIntervalDecimal), which is what the FMU's clockUpdate
