@@ -61,11 +61,16 @@ def ball(path, events: bool, extra: str = "") -> str:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_ball_rows_at_the_exact_bounce_times_before_and_after(build_test_fmu, tmp_path, version):
+def test_ball_rows_at_the_exact_bounce_times_before_and_after(build_test_fmu, tmp_path, capsys, me_path, version):
     """At a 0.5 s step every bounce is in the CSV: a row at its exact time (1e-6 s) falling at the floor, then one
-    rising at -e times that velocity (at rest after the last); the grid's rows are those of the run without."""
+    rising at -e times that velocity (at rest after the last); the grid's rows are those of the run without. On
+    the C path (its step in C, called from the Python step: the kernel gives way) and on Python callbacks."""
     path = build_test_fmu("bouncing_ball", version)
     frame = run(tmp_path, ball(path, True), "with")
+    out = capsys.readouterr().out
+    assert "native stepping: off, [output] events with model exchange runs in the Python step" in out
+    assert ("step in C (me_native.c), the step called from the Python step" if me_path == "c" else
+            "a Python callback into the FMU's C functions (the C path is unavailable") in out
     plain = run(tmp_path, ball(path, False), "without")
     exact = exact_bounces()
     rows = off_grid(frame, 0.5)
