@@ -5,16 +5,19 @@ neighbours at the time it happens:
   * a piece ends at the earliest time event the event-mode FMUs announced (nextEventTime) or at t + h;
   * the ops of the plan run over the piece (the interpreted step: the compiled step and the native kernel do
     not handle events);
-  * when an FMU returned early at t_e (earlyReturnAllowed: a state event inside the piece), the others are
-    rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e only;
+  * when an FMU returned early at t_e (earlyReturnAllowed: a state event inside the piece), the FMUs stepped after
+    it are asked to return early at t_e too (the master's intermediateUpdate callback, where they provide one);
+    the others are rolled back to the piece's start (fmi3SetFMUState; the buffers as they were) and step to t_e;
   * at an event every event-mode FMU enters event mode; the master hands the connected values on and repeats
     fmi3UpdateDiscreteStates until the values no longer change (an event iteration), then fmi3EnterStepMode.
-Clocks (`Clocks`): a time-based input clock (constant, fixed, calculated, tunable) ticks at its shift after the
-start and every interval after (fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a
-countdown or changing one that interval after the event where the FMU set it; a triggered one when the output
-clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates). A tick is an event: fmi3SetClock
-on the clocks that tick, then the event iteration, which hands a clocked variable on only while a clock of its
-destination ticks.
+Clocks (`Clocks`, cosim.core.clocks): a time-based input clock (constant, fixed, calculated, tunable) ticks at its
+shift after the start (the start itself, right after initialisation, for shift 0) and every interval after
+(fmi3GetIntervalDecimal and fmi3GetShiftDecimal, else the XML's values); a countdown or changing one that interval
+after the event where the FMU set it (a countdown interval 0: in that event); a triggered one when the output
+clock connected to it ticks (fmi3GetClock after each fmi3UpdateDiscreteStates; an output clock of a
+scheduled-execution FMU as it activates a partition: pieces also end at its ticks) and at the times the scenario
+gives. A tick is an event: fmi3SetClock on the clocks that tick, then the event iteration, which hands a clocked
+variable on only while a clock of its destination ticks.
 The communication grid (the CSV's rows) stays as it is; with [output] events = true (algorithm.event_rows, the
 recorder) each event adds a row just before it and one just after (the grid's own row where it falls on the grid).
 `times` keeps the events' times for the run summary.
@@ -62,7 +65,8 @@ class Clocks(ClockSchedule):
     def __init__(self, components: Sequence[Any], connections: Sequence[Any], system: Any, t0: float) -> None:
         super().__init__(components, t0)
         self.links = [(system.component(c.src), c.src_var, system.component(c.dst), c.dst_var) for c in connections
-                      if system.component(c.src).variable(c.src_var).kind == "clock"]
+                      if system.component(c.src).variable(c.src_var).kind == "clock"
+                      and system.component(c.src).interface != "scheduled-execution"]   # those tick as they activate
 
 
 class EventStep:
@@ -86,6 +90,8 @@ class EventStep:
         self.steps: list[float | None] = [None] * len(plan.components)
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
+        # scheduled-execution FMUs whose output clocks tick input clocks of the members: pieces end at their ticks
+        self.sources = [c.component for c in plan.components if getattr(c.component, "fired", None) is not None]
         # the connections of the event iteration: each with the clocks of its destination (clocked: None if not)
         self.transfers = [(conn, system.component(conn.dst),
                            system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
@@ -98,7 +104,7 @@ class EventStep:
         """The clocks that tick at the start time (shift 0, or given at t0): an event right after initialisation,
         so the first row holds its result (as the rows after later events)."""
         t0 = self.plan.t0
-        if self.clocks.due(t0):
+        if self.clocks.due(t0) or any(s.fired for s in self.sources):
             self._event(t0, record=False)   # the first row is the grid's own
 
     def __call__(self, k: int) -> None:
@@ -109,12 +115,13 @@ class EventStep:
             if t >= end - tolerance(end) or self.failures.terminations:   # a component ended the run: no more pieces
                 return
             upto = min(min((c.component.next_event_time for c in self.members), default=math.inf),
-                       self.clocks.next_time())
+                       self.clocks.next_time(), min((s.next_tick() for s in self.sources), default=math.inf))
             if not t + tolerance(t) < upto < end - tolerance(end):
                 upto = end
             t = self._piece(t, upto)
             if any(c.component.event_pending for c in self.members) or self.clocks.due(t) or \
-                    any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members):
+                    any(abs(c.component.next_event_time - t) <= tolerance(t) for c in self.members) or \
+                    any(s.fired for s in self.sources):
                 self._event(t)
         raise ComponentError(f"more than {MAX_PIECES} events in the base step from t = {plan.t0 + k * plan.h:.12g} s: "
                              "the event-mode FMUs do not leave the instant (a Zeno model?)")
@@ -176,6 +183,7 @@ class EventStep:
         active = {(clock.comp, clock.name) for clock in due}
         for clock in due:
             clock.comp.tick([clock.name])
+        self._fired(active)
         transfer = self.algorithm.transfer
         previous, triggered = None, False
         for _ in range(MAX_PASSES):
@@ -186,7 +194,7 @@ class EventStep:
             for c in self.members:
                 if c.component.update_discrete_states():
                     self.failures.fail(c.index, c.component.termination(t))
-            triggered = self._trigger(active) | self._countdowns_now(t, active)
+            triggered = self._trigger(active, t) | self._countdowns_now(t, active) | self._fired(active)
             previous = values
         else:
             raise ComponentError(f"the event iteration at t = {t:.12g} s did not settle in {MAX_PASSES} passes: the "
@@ -211,18 +219,34 @@ class EventStep:
             active.add((clock.comp, clock.name))
         return bool(now)
 
-    def _trigger(self, active: set) -> bool:
-        """Tick the input clocks whose connected output clocks ticked in the last pass; whether any did."""
+    def _trigger(self, active: set, t: float) -> bool:
+        """Tick the input clocks whose connected output clocks ticked in the last pass (a scheduled-execution FMU's:
+        its partition runs now, so the next pass hands its outputs on); whether any did."""
         ticked: dict[tuple[Any, str], bool] = {}   # fmi3GetClock deactivates an output clock: read each once
         triggered = False
         for src, src_clock, dst, dst_clock in self.clocks.links:
             if (src, src_clock) not in ticked:
                 ticked[src, src_clock] = src.ticked([src_clock])[0]
             if ticked[src, src_clock]:
-                dst.tick([dst_clock])
-                active.add((dst, dst_clock))
+                if dst.interface == "scheduled-execution":
+                    dst.activate(dst_clock, t)
+                else:
+                    dst.tick([dst_clock])
+                    active.add((dst, dst_clock))
                 triggered = True
         return triggered
+
+    def _fired(self, active: set) -> bool:
+        """Tick the input clocks that output clocks of scheduled-execution FMUs ticked (at this instant: pieces end
+        at their ticks); whether any did."""
+        fired = False
+        for source in self.sources:
+            for _, dst, name in source.fired:
+                dst.tick([name])
+                active.add((dst, name))
+                fired = True
+            source.fired.clear()
+        return fired
 
     def note(self) -> str:
         """For the run summary: how the events were handled."""
