@@ -80,6 +80,10 @@ class ComponentSpec:
         if self.map:
             from cosim.fmi.mapping import RenamedComponent
 
+            if comp.interface == "scheduled-execution":   # its partitions, clocks and inputs are driven on the FMU itself
+                comp.free()
+                raise ConfigError(f"{self.where}: map renames co-simulation and model-exchange FMUs, not "
+                                  "interface = \"scheduled-execution\" (connect its variables by their own names)")
             try:
                 comp = RenamedComponent(comp, self.map, self.where)
             except BaseException:

@@ -66,7 +66,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
         merged.pop("map", None)   # a config's map names the config's FMU
         fmu_dir = cls_dir = base_dir
     for key in ("fmu", "class", "step_multiplier", "input_approximation", "fmi_version", "validate", "interface",
-                "solver", "isolate", "timeout", "source", "event_mode", "compiled", *SOURCE_KEYS):
+                "solver", "isolate", "timeout", "source", "event_mode", "compiled", "ticks", *SOURCE_KEYS):
         if key in table:
             merged[key] = table[key]
     if "parameters" in table:
@@ -112,7 +112,7 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          source_options=_source_options(merged, where), configs=configs, where=where,
                          base_dir=fmu_dir if fmu is not None else cls_dir,
                          compiled=compiled_key(merged.get("compiled"), cls is not None, f"{where}: compiled"),
-                         ticks=_ticks(table.get("ticks", {}), where))
+                         ticks=_ticks(merged.get("ticks", {}), where))
 
 
 def _ticks(table: Any, where: str) -> dict[str, list[float]]:
@@ -146,6 +146,8 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
                    "interface": base.interface, "map": base.map, "solver": base.solver})
     merged.update({k: getattr(base, k) for k in ("isolate", "timeout", "event_mode", "compiled")
                    if getattr(base, k) is not None})
+    if base.ticks:
+        merged["ticks"] = base.ticks
     if base.fmu is not None:
         merged["fmu"] = base.fmu
     if base.cls is not None:

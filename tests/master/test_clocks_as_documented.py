@@ -83,6 +83,26 @@ def test_output_clocks_both_ways_between_two_fmus_are_refused(fmus, tmp_path, ca
     assert "steps before" in capsys.readouterr().err
 
 
+def test_ticks_from_a_component_config(fmus, tmp_path):
+    """`ticks` in a component's config file holds as in its table (as the other component keys)."""
+    (tmp_path / "clocks_component.toml").write_text(
+        f'fmu = "{fmus["clocks_as_documented"]}"\ninterface = "scheduled-execution"\n'
+        'ticks = { inClock2 = [0.0, 1.0, 8.0, 9.0] }\n')
+    path = tmp_path / "via_config.toml"
+    path.write_text('[experiment]\nstop = 9.0\nstep = 1.0\n[components.clocks]\nconfig = "clocks_component.toml"\n')
+    assert load_scenario(path).execution(csv=False).run().iloc[-1]["clocks.inClock2Ticks"] == 4
+
+
+def test_map_on_a_scheduled_execution_fmu_is_refused(fmus, tmp_path, capsys):
+    """Renamed, its ticks, clock connections and inputs before activations would miss the FMU itself."""
+    path = scenario(tmp_path, fmus, 1.0)
+    path.write_text(path.read_text().replace('interface = "scheduled-execution"\nticks',
+                                             'interface = "scheduled-execution"\nmap = { n1 = "inClock1Ticks" }\nticks'))
+    assert main(["validate", str(path)]) == 2
+    assert 'map renames co-simulation and model-exchange FMUs, not interface = "scheduled-execution"' in \
+        capsys.readouterr().err
+
+
 @pytest.mark.parametrize("key, message", [
     ("ticks = { inClock1 = [1.0] }", "ticks.inClock1: the master ticks triggered input clocks only; 'inClock1' is an "
                                      "input clock with intervalVariability constant (triggered input clocks: inClock2)"),
