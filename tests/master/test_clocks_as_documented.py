@@ -83,6 +83,26 @@ def test_output_clocks_both_ways_between_two_fmus_are_refused(fmus, tmp_path, ca
     assert "steps before" in capsys.readouterr().err
 
 
+def test_ticks_from_a_component_config(fmus, tmp_path):
+    """`ticks` in a component's config file holds as in its table (as the other component keys)."""
+    (tmp_path / "clocks_component.toml").write_text(
+        f'fmu = "{fmus["clocks_as_documented"]}"\ninterface = "scheduled-execution"\n'
+        'ticks = { inClock2 = [0.0, 1.0, 8.0, 9.0] }\n')
+    path = tmp_path / "via_config.toml"
+    path.write_text('[experiment]\nstop = 9.0\nstep = 1.0\n[components.clocks]\nconfig = "clocks_component.toml"\n')
+    assert load_scenario(path).execution(csv=False).run().iloc[-1]["clocks.inClock2Ticks"] == 4
+
+
+def test_map_on_a_scheduled_execution_fmu_is_refused(fmus, tmp_path, capsys):
+    """Renamed, its ticks, clock connections and inputs before activations would miss the FMU itself."""
+    path = scenario(tmp_path, fmus, 1.0)
+    path.write_text(path.read_text().replace('interface = "scheduled-execution"\nticks',
+                                             'interface = "scheduled-execution"\nmap = { n1 = "inClock1Ticks" }\nticks'))
+    assert main(["validate", str(path)]) == 2
+    assert 'map renames co-simulation and model-exchange FMUs, not interface = "scheduled-execution"' in \
+        capsys.readouterr().err
+
+
 @pytest.mark.parametrize("key, message", [
     ("ticks = { inClock1 = [1.0] }", "ticks.inClock1: the master ticks triggered input clocks only; 'inClock1' is an "
                                      "input clock with intervalVariability constant (triggered input clocks: inClock2)"),
@@ -121,3 +141,65 @@ def test_a_shifted_fractional_interval_ticks_at_exactly_k_times_it(shifted, tmp_
         if n:
             assert row["se.t_last"] == ticks[n - 1]           # exactly, to the bit
     assert frame.iloc[-1]["se.n_periodic"] == 200
+
+
+@pytest.mark.parametrize("step", [1.0, 3.0])
+def test_the_output_clock_ticks_an_fmu_in_event_mode(build_test_fmu, tmp_path, step):
+    """outClock into tests/fmus/clock_counter in co-simulation event mode: an event at each of its ticks (2, 6, 9 s,
+    pieces end at the scheduled-execution FMU's ticks), where the counter samples the clocked totalInClockTicks:
+    5, 10 and 15 by the output clock's definition."""
+    path = tmp_path / "se2cs.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 9.0
+        step = {step}
+        event_mode = true
+        [components.clocks]
+        fmu = "{build_test_fmu('clocks_as_documented', '3.0')}"
+        interface = "scheduled-execution"
+        ticks = {{ inClock2 = [0.0, 1.0, 8.0, 9.0] }}
+        [components.b]
+        fmu = "{build_test_fmu('clock_counter', '3.0')}"
+        [[connections]]
+        from = "clocks.outClock"
+        to = "b.trigger"
+        [[connections]]
+        from = "clocks.totalInClockTicks"
+        to = "b.value"
+        """))
+    execution = load_scenario(path).execution(csv=False)
+    frame = execution.run()
+    for _, row in frame.iterrows():
+        n = sum(1 for x in OUT_CLOCK if x <= row["time"] + 1e-9)
+        assert (row["b.count"], row["b.sampled"]) == (n, 5 * n)
+    assert any("event mode (b): 3 events handled" in note for note in execution.result.notes)
+
+
+@pytest.mark.parametrize("step", [0.05, 0.25])
+def test_an_output_clock_of_an_fmu_in_event_mode_runs_a_partition_in_the_event(build_test_fmu, tmp_path, step):
+    """clock_ticker's output clock `third` (every third tick of 0.05 + 0.1 k: 0.25, 0.55, 0.85 s) into the triggered
+    input clock of tests/fmus/scheduled: the partition runs in the event at that time, so the row at 0.25 s already
+    shows it (t_last 0.25)."""
+    path = tmp_path / "cs2se.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 1.0
+        step = {step}
+        event_mode = true
+        [components.a]
+        fmu = "{build_test_fmu('clock_ticker', '3.0')}"
+        [components.se]
+        fmu = "{build_test_fmu('scheduled', '3.0')}"
+        interface = "scheduled-execution"
+        [[connections]]
+        from = "a.third"
+        to = "se.triggered"
+        """))
+    frame = load_scenario(path).execution(csv=False).run()
+    thirds = (0.25, 0.55, 0.85)
+    for _, row in frame.iterrows():
+        t = row["time"]
+        assert row["se.n_triggered"] == sum(1 for x in thirds if x <= t + 1e-9)
+        assert row["se.n_periodic"] == math.floor(t / 0.1 + 1e-9)
+        if any(abs(t - x) < 1e-9 for x in thirds):
+            assert row["se.t_last"] == pytest.approx(t, abs=1e-12) and row["se.seq"] % 10 == 3
