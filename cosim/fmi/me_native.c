@@ -24,7 +24,7 @@ typedef double *(*nv_data_t)(N_Vector);
 typedef int (*set_time_t)(void *, double);
 typedef int (*vector_t)(void *, double *, size_t);
 typedef int (*completed2_t)(void *, int, int *, int *);
-typedef int (*completed3_t)(void *, int, _Bool *, _Bool *);
+typedef int (*completed3_t)(void *, _Bool, _Bool *, _Bool *);
 typedef int (*real2_t)(void *, const uint32_t *, size_t, double *);
 typedef int (*real3_t)(void *, const uint32_t *, size_t, double *, size_t);
 typedef int (*dir2_t)(void *, const uint32_t *, size_t, const uint32_t *, size_t, const double *, double *);
@@ -111,7 +111,7 @@ int me_jacobian(double t, N_Vector y, N_Vector fy, void *J, void *user, N_Vector
 static int completed(me_t *S, int *enter, int *terminate) {
     if (S->fmi3) {
         _Bool e = 0, s = 0;
-        int st = ((completed3_t)S->completed)(S->inst, (int)S->no_restore, &e, &s);
+        int st = ((completed3_t)S->completed)(S->inst, S->no_restore != 0, &e, &s);
         *enter = e, *terminate = s;
         return st;
     }

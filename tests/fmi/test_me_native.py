@@ -94,3 +94,18 @@ def test_what_takes_the_python_callbacks_is_said(me_only):
     assert said["model exchange a"].endswith("Python callback into the FMU's C functions (linear input "
                                              "approximation (the inputs set at each right-hand side))")
     assert said["model exchange s"].endswith("(the scipy solver LSODA calls Python)")
+
+
+@pytest.mark.parametrize("native", [True, False])
+def test_an_fmu_failing_inside_the_c_right_hand_side_is_named(build_test_fmu, tmp_path, me_path, native):
+    """The crasher (mode 5: Error from fail_time on) as model exchange: the failing FMI call, its status and the
+    FMU's log in the error, alike from the kernel, the Python step and the Python callbacks."""
+    from cosim.core.errors import ComponentError
+    from cosim.fmi.opening import strip_co_simulation
+
+    fmu = strip_co_simulation(build_test_fmu("crasher", "2.0"), tmp_path / "crasher_me.fmu")
+    system = System()
+    system.add(MEComponent("c", fmu, parameters={"mode": 5, "fail_time": 0.05}))
+    with pytest.raises(ComponentError, match=r"component 'c': fmi2GetDerivatives returned Error; FMU log: \[Error\] "
+                                             r"crasher: error at t = .* at t = 0.02 s \(step 2 of 10\)"):
+        run(system, 0.1, 0.01, native=native)
