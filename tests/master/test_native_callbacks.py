@@ -6,38 +6,13 @@ import csv
 import io
 
 import pytest
+from native_ways import WAYS, all_ways, run_way
 from pycomps import Faulty, Gain, StepLog
 
-from cosim.core.errors import ComponentError, SimulationTerminated
-from cosim.core.experiment import Experiment
+from cosim.core.errors import SimulationTerminated
 from cosim.core.python_component import PythonComponent
 from cosim.core.system import System
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.master.execution import Execution
-
-WAYS = ("native", "compiled", "interpreted")
-
-
-def _run(make, tmp_path, way: str, every: int = 1, record=None, **exp):
-    csv = tmp_path / f"{way}.csv"
-    experiment = Experiment(**{"start": 0.0, "stop": 0.3, "step": 0.01, **exp}, native=way == "native")
-    execution = Execution(make(), experiment, csv=csv, keep=False, debug=way == "interpreted", chunk_rows=8,
-                          every=every, record=record)
-    try:
-        execution.execute()
-        error = None
-    except ComponentError as exc:
-        error = str(exc)
-    notes = [n for n in execution.result.notes if n.startswith("native stepping")]
-    return csv.read_bytes(), notes, error, execution.result.terminated
-
-
-def _all_ways(make, tmp_path, **exp):
-    runs = {way: _run(make, tmp_path, way, **exp) for way in WAYS}
-    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
-    assert runs["native"][2:] == runs["compiled"][2:] == runs["interpreted"][2:]
-    return runs["native"]
-
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 @pytest.mark.parametrize("approximation", ["zoh", "linear"])
@@ -54,7 +29,7 @@ def test_python_components_called_back_give_the_python_step_s_bytes(build_test_f
         system.connect("b.y", "a.u")
         system.connect("b.y", "log.u")
         return system
-    data, notes, error, _ = _all_ways(make, tmp_path, algorithm=algorithm, input_approximation=approximation)
+    data, notes, error, _ = all_ways(make, tmp_path, algorithm=algorithm, input_approximation=approximation)
     assert error is None and data.count(b"\n") == 32
     assert notes == ["native stepping: a, b in C; g, log called back from C"]
 
@@ -71,7 +46,7 @@ def test_a_failing_python_component_fails_the_native_run_as_the_python_step(buil
         system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0")))
         system.connect("f.y", "a.u")
         return system
-    data, notes, error, _ = _all_ways(make, tmp_path)
+    data, notes, error, _ = all_ways(make, tmp_path)
     assert message in error and "component 'f'" in error and "t = 0.2 s (step 20 of 30)" in error
     assert notes == ["native stepping: a in C; f called back from C"]
 
@@ -97,8 +72,8 @@ def test_a_python_component_ending_the_run_inside_the_kernel(build_test_fmu, tmp
         system.add(FMUComponent("a", build_test_fmu("first_order_lag", "2.0")))
         system.connect("e.y", "a.u")
         return system
-    data, _, error, terminated = _all_ways(make, tmp_path)
-    assert error is None and terminated == ("e", pytest.approx(0.125))
+    data, _, error, execution = all_ways(make, tmp_path)
+    assert error is None and execution.result.terminated == ("e", pytest.approx(0.125))
     assert data.decode().splitlines()[-1].startswith("0.125,0.13,")
 
 
@@ -154,7 +129,7 @@ def test_string_outputs_are_recorded_with_the_rest_of_the_system_in_c(build_test
     from raw_fmus import build_all_types
 
     make = _string_chain(build_test_fmu, build_all_types("2.0", tmp_path))
-    runs = {way: _run(make, tmp_path, way, every=every, algorithm=algorithm) for way in WAYS}
+    runs = {way: run_way(make, tmp_path, way, every=every, algorithm=algorithm) for way in WAYS}
     assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
     data, notes, error, _ = runs["native"]
     assert error is None and notes == ["native stepping: lag, x in C; y, l called back from C"]
@@ -167,7 +142,7 @@ def test_string_outputs_are_recorded_with_the_rest_of_the_system_in_c(build_test
 def test_a_string_output_of_the_wrong_type_fails_the_native_run_as_the_python_step(build_test_fmu, tmp_path):
     from raw_fmus import build_all_types
 
-    data, _, error, _ = _all_ways(_string_chain(build_test_fmu, build_all_types("2.0", tmp_path), bad_at=0.15),
+    data, _, error, _ = all_ways(_string_chain(build_test_fmu, build_all_types("2.0", tmp_path), bad_at=0.15),
                                   tmp_path)
     assert "cannot record l.label (String): the value 42 is not of that type" in error
     assert data.count(b"\n") == 16      # the header, the start and the 14 steps before the failing one
@@ -188,7 +163,7 @@ def test_binary_outputs_of_an_fmi3_fmu_are_recorded_from_the_kernel(build_test_f
         system.connect("x.Binary_output", "y.Binary_input")
         return system
     record = ["lag.y", "x.String_output", "x.Binary_output", "y.Float64_output", "y.Binary_output", "y.Int32_output"]
-    runs = {way: _run(make, tmp_path, way, record=record) for way in WAYS}
+    runs = {way: run_way(make, tmp_path, way, record=record) for way in WAYS}
     assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
     assert runs["native"][1] == ["native stepping: lag, x in C; y called back from C"]
     header, *rows = list(csv.reader(io.StringIO(runs["native"][0].decode())))

@@ -8,15 +8,12 @@ import csv
 import io
 
 import pytest
+from native_ways import all_ways, run_way
 from raw_fmus import RAW, build_all_types, build_raw_fmu
 
-from cosim.core.errors import ComponentError
-from cosim.core.experiment import Experiment
 from cosim.core.system import System
 from cosim.fmi.cosimulation import FMUComponent
-from cosim.master.execution import Execution
 
-WAYS = ("native", "compiled", "interpreted")
 # odd_strings2.c's TEXTS, as Python's decoder (FMI 2.0 bytes, errors replaced) gives them
 TEXTS = [b.decode("utf-8", "replace") for b in (
     b"plain", b"a,b", b'say "hi"', b"two\nlines", b"cr\rhere", b"caf\xc3\xa9 \xe2\x82\xac", b"", b" lead", b"trail ",
@@ -43,32 +40,11 @@ def _system(build_test_fmu, fmus, multiplier=1, **odd):
     return make
 
 
-def _run(make, tmp_path, way, keep=False, record=None, precision=12, **exp):
-    path = tmp_path / f"{way}.csv"
-    experiment = Experiment(**{"start": 0.0, "stop": 0.3, "step": 0.01, **exp}, native=way == "native")
-    execution = Execution(make(), experiment, csv=path, keep=keep, debug=way == "interpreted", chunk_rows=8,
-                          record=record, precision=precision)
-    try:
-        execution.execute()
-        error = None
-    except ComponentError as exc:
-        error = str(exc)
-    notes = [n for n in execution.result.notes if n.startswith("native stepping")]
-    return path.read_bytes(), notes, error, execution
-
-
-def _all_ways(make, tmp_path, **exp):
-    runs = {way: _run(make, tmp_path, way, **exp) for way in WAYS}
-    assert runs["native"][0] == runs["compiled"][0] == runs["interpreted"][0]
-    assert runs["native"][2] == runs["compiled"][2] == runs["interpreted"][2]
-    return runs["native"]
-
-
 @pytest.mark.parametrize("hold, multiplier, algorithm", [(1, 1, "gauss-seidel"), (3, 1, "jacobi"),
                                                          (1, 2, "gauss-seidel")])
 def test_awkward_strings_are_written_by_the_kernel_as_python_writes_them(build_test_fmu, fmus, tmp_path, hold,
                                                                          multiplier, algorithm):
-    data, notes, error, _ = _all_ways(_system(build_test_fmu, fmus, multiplier, hold=hold), tmp_path,
+    data, notes, error, _ = all_ways(_system(build_test_fmu, fmus, multiplier, hold=hold), tmp_path,
                                       algorithm=algorithm)
     assert error is None and notes == ["native stepping: lag, s, x in C"]
     header, *rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
@@ -81,8 +57,8 @@ def test_awkward_strings_are_written_by_the_kernel_as_python_writes_them(build_t
 
 
 def test_rows_kept_for_a_dataframe_hold_the_texts(build_test_fmu, fmus, tmp_path):
-    native = _run(_system(build_test_fmu, fmus), tmp_path, "native", keep=True)
-    compiled = _run(_system(build_test_fmu, fmus), tmp_path, "compiled", keep=True)
+    native = run_way(_system(build_test_fmu, fmus), tmp_path, "native", keep=True)
+    compiled = run_way(_system(build_test_fmu, fmus), tmp_path, "compiled", keep=True)
     assert native[0] == compiled[0] and native[2] is None
     frame = native[3].recorder.dataframe()
     assert list(frame["s.text"]) == [TEXTS[k % len(TEXTS)] for k in range(31)]
@@ -94,7 +70,7 @@ def test_rows_kept_for_a_dataframe_hold_the_texts(build_test_fmu, fmus, tmp_path
                                           ({"fail_at": 5}, "getString failed")])
 def test_a_string_the_kernel_cannot_take_fails_the_run_as_the_python_step(build_test_fmu, fmus, tmp_path, odd,
                                                                           message):
-    data, _, error, _ = _all_ways(_system(build_test_fmu, fmus, **odd), tmp_path)
+    data, _, error, _ = all_ways(_system(build_test_fmu, fmus, **odd), tmp_path)
     assert message in error
     assert data.count(b"\n") - data.count(b"two\nlines") == 6     # the header, the start and the 4 steps before
 
@@ -112,7 +88,7 @@ def test_fmi3_texts_beside_every_integer_width_and_float32(build_test_fmu, tmp_p
         return system
     record = ["lag.y"] + [f"x.{t}_output" for t in ("Float32", "Int8", "UInt16", "Int64", "Boolean", "String",
                                                      "Binary", "Enumeration")]
-    data, notes, error, _ = _all_ways(make, tmp_path, record=record, precision=precision)
+    data, notes, error, _ = all_ways(make, tmp_path, record=record, precision=precision)
     assert error is None and notes == ["native stepping: lag, x in C"]
     header, *rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
     assert len(rows) == 31 and {r[header.index("x.Binary_output")] for r in rows} == {"0001ff"}

@@ -5,7 +5,9 @@
    the same arithmetic, in the same order, so the results are byte-identical. It returns to Python at the end
    of the requested range, when the recorder's chunk is full and when anything goes wrong (a bad status, an FMI
    3.0 flag, a non-finite output, a failing native component): Python then raises or notes exactly what the
-   Python step would, and resumes the step after the operation that stopped.
+   Python step would, and resumes the step after the operation that stopped. String and Binary values an FMU
+   gives are copied with their CSV fields (text_t) and recorded into a string arena per chunk, which
+   cosim_format_rows writes with the numbers (cosim/master/native/texts.py).
 
    Built with -ffp-contract=off: `a * b + c` must round twice, as Python does. */
 #define _POSIX_C_SOURCE 200809L   /* clock_gettime under -std=c99 */

@@ -11,6 +11,7 @@ Python step fetches it; a row with a value only Python holds is written by Pytho
 from __future__ import annotations
 
 import ctypes
+import itertools
 import weakref
 from collections.abc import Sequence
 from typing import Any
@@ -20,7 +21,7 @@ import numpy as np
 from cosim.core.variables import TYPES
 from cosim.master.csv_format import typed_rows
 
-V_PYTHON, V_C = 0, 1
+V_C = 1     # kernel.c's state of a value the kernel holds (V_PYTHON, 0: one only Python holds)
 L_FLOAT, L_INT, L_BOOL, L_TEXT = range(4)
 NARGS = {"fmi2GetString": 2, "fmi3GetString": 3, "fmi3GetBinary": 4}   # kernel.c's fetch_text
 
@@ -115,7 +116,7 @@ class TextChunks:
         marks = self.rowc[:rows]
         edges = [0, *(np.flatnonzero(np.diff(marks)) + 1).tolist(), rows]
         parts = []
-        for r0, r1 in zip(edges, edges[1:]):
+        for r0, r1 in itertools.pairwise(edges):
             if marks[r0]:
                 parts.append(self._c_rows(r0, r1))
             else:
