@@ -45,6 +45,7 @@ class WithoutEventMode:
     """For the wrappers (map, isolate = true): an FMU reached through one runs without event mode, said so."""
 
     has_event_mode = False
+    returns_early_on_request = False
     event_mode = False
     early_return = False
 
@@ -68,6 +69,14 @@ class EventMode:
         cs = getattr(self.model_description, "coSimulation", None)
         return self.interface == "co-simulation" and self.is_fmi3 and bool(getattr(cs, "hasEventMode", False))
 
+    @property
+    def returns_early_on_request(self) -> bool:
+        """The FMU can be asked to return early at an intermediate update (providesIntermediateUpdate and
+        canReturnEarlyAfterIntermediateUpdate)."""
+        cs = getattr(self.model_description, "coSimulation", None)
+        return bool(getattr(cs, "providesIntermediateUpdate", False) and
+                    getattr(cs, "canReturnEarlyAfterIntermediateUpdate", False))
+
     def use_event_mode(self, early_return: bool) -> None:
         """Instantiate with eventModeUsed = true (and earlyReturnAllowed = early_return); before instantiate."""
         if not self.has_event_mode:
@@ -85,8 +94,7 @@ class EventMode:
         if not self.event_mode:
             return {}
         arguments = {"eventModeUsed": True, "earlyReturnAllowed": self.early_return}
-        cs = self.model_description.coSimulation
-        if self.early_return and cs.providesIntermediateUpdate and cs.canReturnEarlyAfterIntermediateUpdate:
+        if self.early_return and self.returns_early_on_request:
             arguments["intermediateUpdate"] = self._intermediate_update
         return arguments
 

@@ -95,8 +95,10 @@ class FixedStepAlgorithm(Algorithm):
             raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
                               "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
         rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
-        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep) and the others roll back
-            comp.use_event_mode(early_return=not rollback and comp.capabilities.might_return_early)
+        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep, or on request at an
+            # intermediate update: canReturnEarlyAfterIntermediateUpdate) and the others roll back
+            comp.use_event_mode(early_return=not rollback and (comp.capabilities.might_return_early or
+                                                               comp.returns_early_on_request))
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import textwrap
 
 import pytest
+from patched_fmus import patch_model_description
 
 from cosim.cli import main
 from cosim.formats.load import load_scenario
@@ -119,10 +120,17 @@ def test_bounces_return_early_and_the_others_are_rolled_back_to_them(fmus, tmp_p
     assert any("event mode (ball, use): 11 events handled, early return allowed" in n for n in notes)
 
 
-def test_the_fmus_stepped_after_an_early_return_are_asked_to_return_there_too(fmus, tmp_path):
+@pytest.mark.parametrize("on_its_own", [True, False])
+def test_the_fmus_stepped_after_an_early_return_are_asked_to_return_there_too(fmus, tmp_path, on_its_own):
     """The master's intermediateUpdate callback: once the ball returned early at a bounce, the consumer (calling
     intermediateUpdate every 10 ms of its step) is asked to return early at the bounce and integrates up to it, so
-    it is not rolled back; only where its first intermediate update comes after the bounce is it rolled back."""
+    it is not rolled back; only where its first intermediate update comes after the bounce is it rolled back.
+    A consumer that declares it returns early only on request (mightReturnEarlyFromDoStep = false,
+    canReturnEarlyAfterIntermediateUpdate = true) is instantiated with earlyReturnAllowed and the callback too."""
+    consumer = fmus["switch_consumer"]
+    if not on_its_own:
+        consumer = patch_model_description(consumer, tmp_path / "on_request.fmu", lambda d: d.replace(
+            b'mightReturnEarlyFromDoStep="true"', b'mightReturnEarlyFromDoStep="false"'))
     frame, notes = run(tmp_path, f"""
         [experiment]
         stop = 3.0
@@ -131,7 +139,7 @@ def test_the_fmus_stepped_after_an_early_return_are_asked_to_return_there_too(fm
         [components.ball]
         fmu = "{fmus['ball_cs']}"
         [components.use]
-        fmu = "{fmus['switch_consumer']}"
+        fmu = "{consumer}"
         parameters = {{ u = -1.0, max_substep = 0.01 }}
         [[connections]]
         from = "ball.last_bounce"
