@@ -17,9 +17,10 @@ from cosim.core.variables import TYPES, Variable, convert
 from cosim.fmi import archive, call_log, pythonfmu_teardown
 from cosim.fmi.event_mode import EventMode
 from cosim.fmi.fast_calls import ZERO, FastPaths
+from cosim.fmi.fmpy_classes import quick
 from cosim.fmi.fmu_log import fmi2_callbacks, fmi3_logger, status_name
-from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_variables,
-                                         unsupported_interface, validation_problems)
+from cosim.fmi.model_description import (capabilities, declared_range, read_clocks, read_description,
+                                         read_variables, unsupported_interface, validation_problems)
 
 
 class FMUComponent(EventMode, FastPaths, Component):
@@ -33,8 +34,6 @@ class FMUComponent(EventMode, FastPaths, Component):
 
     def __init__(self, name: str, path: str | Path, parameters: Mapping[str, Any] | None = None,
                  validate: bool = True, logging: bool = False) -> None:
-        import fmpy
-
         self.name = name
         self.path = Path(path)
         self._fmu = None
@@ -44,7 +43,7 @@ class FMUComponent(EventMode, FastPaths, Component):
         self._logging = logging
         archive.check_archive(self.path, name)
         try:
-            md = fmpy.read_model_description(str(self.path), validate=False)
+            md = read_description(self.path)
         except Exception as exc:
             raise FMUError(f"component {name!r}: cannot read modelDescription.xml of {str(self.path)!r}: {exc}") from None
         iface = {"co-simulation": md.coSimulation, "model-exchange": md.modelExchange,
@@ -96,8 +95,8 @@ class FMUComponent(EventMode, FastPaths, Component):
         try:
             guid = md.instantiationToken if self.is_fmi3 else md.guid
             try:
-                self._fmu = self._fmpy_class()(guid=guid, unzipDirectory=self._unzipdir, modelIdentifier=identifier,
-                                               instanceName=self.name)
+                self._fmu = quick(self._fmpy_class())(guid=guid, unzipDirectory=self._unzipdir,
+                                                      modelIdentifier=identifier, instanceName=self.name)
             except Exception as exc:
                 binaries = sorted(p.name for p in Path(self._unzipdir, "binaries").glob("*")) \
                     if Path(self._unzipdir, "binaries").is_dir() else []
