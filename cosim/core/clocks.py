@@ -27,13 +27,16 @@ class InputClock:
     period: float = 0.0
     first: float = 0.0          # a periodic clock's first tick (t0 + shift)
     count: int = 0              # ... and how many it has had: the next is first + count * period, without drift
+    fraction: tuple[float, int, int, int] | None = None   # a constant clock's t0, shiftCounter, intervalCounter,
+                                                          # resolution: the next is t0 + (shift + count interval) / res
     given: list[float] = field(default_factory=list)   # the ticks the scenario gives a triggered clock, latest first
 
 
 class ClockSchedule:
     """When each input clock of some components ticks next: a time-based one at its shift after t0 (t0 itself for
     shift 0) and every interval after, as first + k interval with a whole k (0.3 s from 0.1 s ticks at exactly
-    0.1 + 0.3 k, never drifting); a countdown or changing one at the interval its FMU reports
+    0.1 + 0.3 k, never drifting; a constant clock the XML gives as intervalCounter / resolution at the float
+    nearest t0 + (shiftCounter + k intervalCounter) / resolution, in whole numbers); a countdown or changing one at the interval its FMU reports
     (fmi3GetIntervalDecimal) after an event (a countdown interval 0: at that instant); a triggered one when an
     output clock connected to it ticks, or at the times the scenario gives it (the component's `clock_ticks`).
     The components provide intervals() and shifts() (cosim.fmi.event_mode)."""
@@ -43,7 +46,12 @@ class ClockSchedule:
                        for comp in components for v in comp.variables.values()
                        if v.kind == "clock" and v.causality == "input"]
         for clock in self.inputs:
-            if clock.kind in PERIODIC:
+            extra = clock.comp.variable(clock.name).extra
+            if clock.kind == "constant" and extra.get("resolution") and extra.get("interval_counter"):
+                clock.fraction = (t0, extra.get("shift_counter", 0), extra["interval_counter"], extra["resolution"])
+                clock.period = extra["interval_counter"] / extra["resolution"]
+                clock.first = clock.next = t0 + clock.fraction[1] / clock.fraction[3]
+            elif clock.kind in PERIODIC:
                 clock.period = self._period(clock)
                 clock.first = clock.next = t0 + max(clock.comp.shifts([clock.name])[0], 0.0)
             given = getattr(clock.comp, "clock_ticks", {}).get(clock.name)
@@ -100,7 +108,11 @@ class ClockSchedule:
     def consume(self, due: Sequence[InputClock]) -> None:
         """These clocks ticked: their next ticks."""
         for clock in due:
-            if clock.kind in PERIODIC:
+            if clock.fraction is not None:
+                clock.count += 1
+                t0, shift, interval, resolution = clock.fraction
+                clock.next = t0 + (shift + clock.count * interval) / resolution
+            elif clock.kind in PERIODIC:
                 clock.count += 1
                 clock.next = clock.first + clock.count * clock.period
             else:

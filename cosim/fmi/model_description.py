@@ -93,8 +93,8 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
 
 
 def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
-    """Each Clock's intervalDecimal, shiftDecimal and priority into its extra (read from the XML: fmpy reads only
-    intervalVariability)."""
+    """Each Clock's intervalDecimal, shiftDecimal, intervalCounter, shiftCounter, resolution and priority into its
+    extra (read from the XML: fmpy reads only intervalVariability)."""
     clocks = {v.vr: v for v in variables.values() if v.kind == "clock"}
     if not clocks:
         return
@@ -104,6 +104,8 @@ def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
         var = clocks.get(int(element.get("valueReference", -1)))
         if var is not None:
             for key, name, kind in (("interval", "intervalDecimal", float), ("shift", "shiftDecimal", float),
+                                    ("interval_counter", "intervalCounter", int),
+                                    ("shift_counter", "shiftCounter", int), ("resolution", "resolution", int),
                                     ("priority", "priority", int)):
                 if element.get(name) is not None:
                     var.extra[key] = kind(element.get(name))

@@ -16,7 +16,7 @@ import math
 import textwrap
 
 import pytest
-from patched_fmus import rebuilt_test_fmu
+from patched_fmus import patch_model_description, rebuilt_test_fmu
 
 from cosim.cli import main
 from cosim.formats.load import load_scenario
@@ -203,3 +203,20 @@ def test_an_output_clock_of_an_fmu_in_event_mode_runs_a_partition_in_the_event(b
         assert row["se.n_periodic"] == math.floor(t / 0.1 + 1e-9)
         if any(abs(t - x) < 1e-9 for x in thirds):
             assert row["se.t_last"] == pytest.approx(t, abs=1e-12) and row["se.seq"] % 10 == 3
+
+
+def test_a_clock_given_in_whole_counts_ticks_at_their_exact_quotient(build_test_fmu, tmp_path):
+    """tests/fmus/scheduled's periodic clock declared also as intervalCounter = 1, shiftCounter = 1,
+    resolution = 10: it ticks at the float nearest n / 10 (0.3, not 0.1 + 2 * 0.1 = 0.30000000000000004)."""
+    fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "counted.fmu", lambda d: d.replace(
+        b'intervalDecimal="0.1" shiftDecimal="0.1"',
+        b'intervalDecimal="0.1" shiftDecimal="0.1" intervalCounter="1" shiftCounter="1" resolution="10"'))
+    path = tmp_path / "counted.toml"
+    path.write_text(f'[experiment]\nstop = 10.0\nstep = 0.1\n[components.se]\nfmu = "{fmu}"\n'
+                    'interface = "scheduled-execution"\n')
+    frame = load_scenario(path).execution(csv=False).run()
+    assert 0.1 + 2 * 0.1 != 3 / 10
+    for k, row in frame.iterrows():
+        assert row["se.n_periodic"] == k
+        if k and k % 2:   # the odd ticks run the periodic partition last (the countdown follows 0.1 s later)
+            assert row["se.t_last"] == k / 10
