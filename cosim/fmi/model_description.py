@@ -93,8 +93,8 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
 
 
 def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
-    """Each Clock's intervalDecimal, shiftDecimal and priority into its extra (read from the XML: fmpy reads only
-    intervalVariability)."""
+    """Each Clock's intervalDecimal, shiftDecimal, intervalCounter, shiftCounter, resolution and priority into its
+    extra (read from the XML: fmpy reads only intervalVariability)."""
     clocks = {v.vr: v for v in variables.values() if v.kind == "clock"}
     if not clocks:
         return
@@ -104,6 +104,8 @@ def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
         var = clocks.get(int(element.get("valueReference", -1)))
         if var is not None:
             for key, name, kind in (("interval", "intervalDecimal", float), ("shift", "shiftDecimal", float),
+                                    ("interval_counter", "intervalCounter", int),
+                                    ("shift_counter", "shiftCounter", int), ("resolution", "resolution", int),
                                     ("priority", "priority", int)):
                 if element.get(name) is not None:
                     var.extra[key] = kind(element.get(name))
@@ -183,6 +185,18 @@ def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
 
 
 _VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
+_DESCRIPTIONS: dict[tuple, Any] = {}       # fmpy's ModelDescription of an FMU file, by archive.identity
+
+
+def read_description(path: str | Path) -> Any:
+    """fmpy's ModelDescription of the FMU at `path` (not validated), parsed once per process for a file unchanged
+    since (1-3 ms a parse, of a run's fixed cost of about 8 ms). Shared: read, never change it."""
+    import fmpy
+
+    key = archive.identity(path)
+    if key not in _DESCRIPTIONS:
+        _DESCRIPTIONS[key] = fmpy.read_model_description(str(path), validate=False)
+    return _DESCRIPTIONS[key]
 
 
 def validation_problems(path: Path) -> list[str]:

@@ -95,8 +95,10 @@ class FixedStepAlgorithm(Algorithm):
             raise ConfigError("event_mode = true is not supported together with [experiment.step_control] or "
                               "[experiment.coupling] iterate (the step in pieces between events runs on its own)")
         rollback = [m.component.name for m in self.system.members.values() if not m.component.can_get_set_state]
-        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep) and the others roll back
-            comp.use_event_mode(early_return=not rollback and comp.capabilities.might_return_early)
+        for comp in wanted:   # early return where the FMU can (mightReturnEarlyFromDoStep, or on request at an
+            # intermediate update: canReturnEarlyAfterIntermediateUpdate) and the others roll back
+            comp.use_event_mode(early_return=not rollback and (comp.capabilities.might_return_early or
+                                                               comp.returns_early_on_request))
         if rollback:
             self.notes.append(f"event mode without early return: {', '.join(rollback)} cannot be rolled back "
                               "(canGetAndSetFMUState = false), so events inside a step are handled by the FMU itself")
@@ -140,10 +142,9 @@ class FixedStepAlgorithm(Algorithm):
                 continue
             if self.system.component(c.src).variable(c.src_var).kind != "clock":
                 continue
-            if self.system.component(c.dst).interface == "scheduled-execution":
-                raise ConfigError(f"connection {c}: an output clock ticks a scheduled-execution FMU's input clocks "
-                                  "only from a scheduled-execution FMU (not supported from co-simulation)")
-            if not (self.system.component(c.src) in ticked and self.system.component(c.dst) in ticked):
+            dst = self.system.component(c.dst)
+            if not (self.system.component(c.src) in ticked and (dst in ticked or
+                                                                dst.interface == "scheduled-execution")):
                 raise ConfigError(f"connection {c}: a clock connection needs both FMUs in event mode "
                                   "([experiment] event_mode = true, FMI 3.0 co-simulation with hasEventMode)")
 

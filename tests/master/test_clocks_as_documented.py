@@ -16,7 +16,7 @@ import math
 import textwrap
 
 import pytest
-from patched_fmus import rebuilt_test_fmu
+from patched_fmus import patch_model_description, rebuilt_test_fmu
 
 from cosim.cli import main
 from cosim.formats.load import load_scenario
@@ -81,6 +81,26 @@ def test_output_clocks_both_ways_between_two_fmus_are_refused(fmus, tmp_path, ca
     path = scenario(tmp_path, fmus, 1.0, '[[connections]]\nfrom = "se.out"\nto = "clocks.inClock2"\n')
     assert main(["validate", str(path)]) == 2
     assert "steps before" in capsys.readouterr().err
+
+
+def test_ticks_from_a_component_config(fmus, tmp_path):
+    """`ticks` in a component's config file holds as in its table (as the other component keys)."""
+    (tmp_path / "clocks_component.toml").write_text(
+        f'fmu = "{fmus["clocks_as_documented"]}"\ninterface = "scheduled-execution"\n'
+        'ticks = { inClock2 = [0.0, 1.0, 8.0, 9.0] }\n')
+    path = tmp_path / "via_config.toml"
+    path.write_text('[experiment]\nstop = 9.0\nstep = 1.0\n[components.clocks]\nconfig = "clocks_component.toml"\n')
+    assert load_scenario(path).execution(csv=False).run().iloc[-1]["clocks.inClock2Ticks"] == 4
+
+
+def test_map_on_a_scheduled_execution_fmu_is_refused(fmus, tmp_path, capsys):
+    """Renamed, its ticks, clock connections and inputs before activations would miss the FMU itself."""
+    path = scenario(tmp_path, fmus, 1.0)
+    path.write_text(path.read_text().replace('interface = "scheduled-execution"\nticks',
+                                             'interface = "scheduled-execution"\nmap = { n1 = "inClock1Ticks" }\nticks'))
+    assert main(["validate", str(path)]) == 2
+    assert 'map renames co-simulation and model-exchange FMUs, not interface = "scheduled-execution"' in \
+        capsys.readouterr().err
 
 
 @pytest.mark.parametrize("key, message", [
@@ -155,13 +175,16 @@ def test_the_output_clock_ticks_an_fmu_in_event_mode(build_test_fmu, tmp_path, s
     assert any("event mode (b): 3 events handled" in note for note in execution.result.notes)
 
 
-def test_an_output_clock_of_an_fmu_in_event_mode_into_scheduled_execution_is_refused(build_test_fmu, tmp_path,
-                                                                                       capsys):
+@pytest.mark.parametrize("step", [0.05, 0.25])
+def test_an_output_clock_of_an_fmu_in_event_mode_runs_a_partition_in_the_event(build_test_fmu, tmp_path, step):
+    """clock_ticker's output clock `third` (every third tick of 0.05 + 0.1 k: 0.25, 0.55, 0.85 s) into the triggered
+    input clock of tests/fmus/scheduled: the partition runs in the event at that time, so the row at 0.25 s already
+    shows it (t_last 0.25)."""
     path = tmp_path / "cs2se.toml"
     path.write_text(textwrap.dedent(f"""
         [experiment]
         stop = 1.0
-        step = 0.1
+        step = {step}
         event_mode = true
         [components.a]
         fmu = "{build_test_fmu('clock_ticker', '3.0')}"
@@ -172,5 +195,28 @@ def test_an_output_clock_of_an_fmu_in_event_mode_into_scheduled_execution_is_ref
         from = "a.third"
         to = "se.triggered"
         """))
-    assert main(["validate", str(path)]) == 2
-    assert "ticks a scheduled-execution FMU's input clocks only from a scheduled-execution FMU" in capsys.readouterr().err
+    frame = load_scenario(path).execution(csv=False).run()
+    thirds = (0.25, 0.55, 0.85)
+    for _, row in frame.iterrows():
+        t = row["time"]
+        assert row["se.n_triggered"] == sum(1 for x in thirds if x <= t + 1e-9)
+        assert row["se.n_periodic"] == math.floor(t / 0.1 + 1e-9)
+        if any(abs(t - x) < 1e-9 for x in thirds):
+            assert row["se.t_last"] == pytest.approx(t, abs=1e-12) and row["se.seq"] % 10 == 3
+
+
+def test_a_clock_given_in_whole_counts_ticks_at_their_exact_quotient(build_test_fmu, tmp_path):
+    """tests/fmus/scheduled's periodic clock declared also as intervalCounter = 1, shiftCounter = 1,
+    resolution = 10: it ticks at the float nearest n / 10 (0.3, not 0.1 + 2 * 0.1 = 0.30000000000000004)."""
+    fmu = patch_model_description(build_test_fmu("scheduled", "3.0"), tmp_path / "counted.fmu", lambda d: d.replace(
+        b'intervalDecimal="0.1" shiftDecimal="0.1"',
+        b'intervalDecimal="0.1" shiftDecimal="0.1" intervalCounter="1" shiftCounter="1" resolution="10"'))
+    path = tmp_path / "counted.toml"
+    path.write_text(f'[experiment]\nstop = 10.0\nstep = 0.1\n[components.se]\nfmu = "{fmu}"\n'
+                    'interface = "scheduled-execution"\n')
+    frame = load_scenario(path).execution(csv=False).run()
+    assert 0.1 + 2 * 0.1 != 3 / 10
+    for k, row in frame.iterrows():
+        assert row["se.n_periodic"] == k
+        if k and k % 2:   # the odd ticks run the periodic partition last (the countdown follows 0.1 s later)
+            assert row["se.t_last"] == k / 10
