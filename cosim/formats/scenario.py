@@ -285,6 +285,20 @@ def check_interface(value: Any, where: str) -> str:
     return value
 
 
+def parse_ticks(table: Any, where: str) -> dict[str, list[float]]:
+    """`ticks = { clock = [t1, t2, ...] }`: the times the master ticks a triggered input clock (`where` names the key)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} must be a table {{ clock = [0.0, 1.0] }}, not {table!r}")
+    ticks = {}
+    for clock, times in table.items():
+        what = f"{where}.{clock} must be a list of times in s, e.g. [0.0, 1.0, 8.0]"
+        if not isinstance(times, list) or not all(isinstance(t, (int, float)) and not isinstance(t, bool)
+                                                  for t in times):
+            raise ConfigError(f"{what}, not {times!r}")
+        ticks[clock] = [float(t) for t in times]
+    return ticks
+
+
 def _article(word: str) -> str:
     return f"{'an' if word[:1].lower() in 'aeiou' else 'a'} {word}"
 

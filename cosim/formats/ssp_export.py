@@ -37,7 +37,8 @@ from cosim.formats.ssp_xml import NS
 OSP_ANNOTATION = "com.opensimulationplatform"
 COSIM_ANNOTATION = "org.exo-cosim"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
-COMPONENT_OPTIONS = ("interface", "solver", "validate", "isolate", "timeout", "map")   # in the annotation
+COMPONENT_OPTIONS = ("interface", "solver", "validate", "isolate", "timeout", "map", "event_mode",
+                     "ticks")   # in the annotation
 # SSP 1.0 connector and parameter types by kind (SSP 1.0 has one Real and one Integer; Enumerations
 # travel as their item number)
 _SSC_TYPES = {"float": "Real", "integer": "Integer", "boolean": "Boolean", "string": "String",
@@ -115,6 +116,9 @@ def _write_package(scenario: Scenario, system: Any, target: Path, parameter_valu
         routes = Routes()
         for c in system.connections:
             var = system.component(c.src).variable(c.src_var)
+            if var.kind == "clock":
+                raise ConfigError(f"{scenario.path}: connection {c}: SSP 1.0 has no connector type for clocks, so a "
+                                  "clock connection cannot be exported; run the scenario as TOML")
             routes.add(c, fmu_names[c.src][c.src_var], fmu_names[c.dst][c.dst_var], _type_element(var), not hierarchy)
         files["SystemStructure.ssd"] = _ssd_text(scenario, system, system_lines(scenario.path.stem, "", elements,
                                                                                 routes)).encode()
@@ -204,6 +208,7 @@ def _ssd_text(scenario: Scenario, system: Any, system_xml: list[str]) -> str:
     order = " ".join(scenario.order)
     approx = {n: m.input_approximation for n, m in system.members.items() if m.input_approximation}
     approx_attr = " ".join(f"{n}:{a}" for n, a in approx.items())
+    event_mode = ' eventMode="true"' if exp.event_mode else ""
     return "\n".join([
         '<?xml version="1.0" encoding="UTF-8"?>',
         "<ssd:SystemStructureDescription " + " ".join(f'xmlns:{p}="{u}"' for p, u in NS.items() if p != "ssm")
@@ -215,7 +220,8 @@ def _ssd_text(scenario: Scenario, system: Any, system_xml: list[str]) -> str:
         f'baseStepSize="{exp.step!r}"/></osp:Algorithm></ssc:Annotation>',
         f'      <ssc:Annotation type="{COSIM_ANNOTATION}"><cosim:Experiment algorithm="{exp.algorithm}" '
         f'inputApproximation="{exp.input_approximation}" order={quoteattr(order)} '
-        f'componentInputApproximation={quoteattr(approx_attr)}{_coupling_attr(exp)}/>{_output_element(scenario.output)}'
+        f'componentInputApproximation={quoteattr(approx_attr)}{_coupling_attr(exp)}'
+        f'{event_mode}/>{_output_element(scenario.output)}'
         f'{_step_control_element(exp)}</ssc:Annotation>',
         "    </ssd:Annotations>",
         "  </ssd:DefaultExperiment>",

@@ -114,7 +114,7 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
     """ssd:DefaultExperiment with the OSP step and our annotation: the experiment, the stepping order, the
     per-component input approximations and [output]."""
     start, stop = 0.0, None
-    algorithm, approximation, order, per_comp, coupling = "jacobi", "zoh", [], {}, None
+    algorithm, approximation, order, per_comp, coupling, event_mode = "jacobi", "zoh", [], {}, None, False
     output = OutputSpec()
     control: dict[str, Any] = {}
     if de is not None:
@@ -135,6 +135,7 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
         ours = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Experiment", NS)
         if ours is not None:
             algorithm, approximation, order, per_comp, coupling = _our_experiment(doc, ours, where)
+            event_mode = doc.attr(ours, "eventMode", kind=bool, default=False)
         control = _step_control(doc, de.find(annotation.format(COSIM_ANNOTATION) + "cosim:StepControl", NS),
                                 de.find(annotation.format(COSIM_ANNOTATION) + "cosim:RealTime", NS))
         out = de.find(annotation.format(COSIM_ANNOTATION) + "cosim:Output", NS)
@@ -155,7 +156,7 @@ def _read_experiment(doc: Document, de: ET.Element | None, where: str, step: flo
     if stop is None:
         raise ConfigError(f"{where}: the package gives no stop time (ssd:DefaultExperiment stopTime); give one")
     experiment = Experiment(start=start, stop=stop, step=step, algorithm=algorithm, input_approximation=approximation,
-                            coupling=coupling, **control)
+                            coupling=coupling, event_mode=event_mode, **control)
     experiment.check(f"{where}: DefaultExperiment: ")
     return experiment, order, per_comp, output
 

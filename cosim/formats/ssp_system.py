@@ -17,7 +17,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.core.variables import TYPES, type_name
 from cosim.fmi.mapping import parse_map
-from cosim.formats.scenario import ComponentSpec, check_interface
+from cosim.formats.scenario import ComponentSpec, check_interface, parse_ticks
 from cosim.formats.ssp_export import COMPONENT_OPTIONS, COSIM_ANNOTATION, FMU_TYPE, OSP_ANNOTATION
 from cosim.formats.ssp_parameters import Value, binding_values
 from cosim.formats.ssp_xml import NS, Document, tag
@@ -291,7 +291,7 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
     if unknown:
         raise ConfigError(f"{where}: unknown {COSIM_ANNOTATION} options {sorted(unknown)}; known: {COMPONENT_OPTIONS}")
     kinds = {"solver": (dict,), "validate": (bool,), "isolate": (bool, type(None)), "map": (dict,),
-             "timeout": (int, float, type(None))}
+             "timeout": (int, float, type(None)), "event_mode": (bool, type(None)), "ticks": (dict,)}
     for key, allowed in kinds.items():
         if key in options and (not isinstance(options[key], allowed) or key == "timeout" and
                                isinstance(options[key], bool)):
@@ -305,6 +305,8 @@ def _apply_options(spec: ComponentSpec, text: str, where: str) -> None:
     spec.validate = bool(options.get("validate", True))
     spec.isolate = options.get("isolate")
     spec.timeout = options.get("timeout")
+    spec.event_mode = options.get("event_mode")
+    spec.ticks = parse_ticks(options.get("ticks", {}), f"{where}: the {COSIM_ANNOTATION} option ticks")
     spec.map = parse_map({k: v if isinstance(v, str) else {"name": v[0], **({"unit": v[1]} if v[1] else {})}
                           for k, v in options.get("map", {}).items()}, where)
 

@@ -18,6 +18,7 @@ from cosim.fmi.archive import check_archive, check_container
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
 from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_interface, check_stop_time
+from cosim.formats.scenario import parse_ticks
 from cosim.formats.scenario import isolate_if_possible
 from cosim.formats.variants import choose_variants, compiled_key
 from cosim.master.manipulators import Event
@@ -112,17 +113,8 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          source_options=_source_options(merged, where), configs=configs, where=where,
                          base_dir=fmu_dir if fmu is not None else cls_dir,
                          compiled=compiled_key(merged.get("compiled"), cls is not None, f"{where}: compiled"),
-                         ticks=_ticks(merged.get("ticks", {}), where))
+                         ticks=parse_ticks(merged.get("ticks", {}), f"{where}: ticks"))
 
-
-def _ticks(table: Any, where: str) -> dict[str, list[float]]:
-    """`ticks = { clock = [t1, t2, ...] }`: the times the master ticks a triggered input clock."""
-    ticks = {}
-    for clock, times in _check_keys(table, None, f"{where}: ticks").items():
-        what = "a list of times in s, e.g. [0.0, 1.0, 8.0]"
-        _expect(times, list, f"{where}: ticks.{clock}", what)
-        ticks[clock] = [float(_expect(t, (int, float), f"{where}: ticks.{clock}", what)) for t in times]
-    return ticks
 
 
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,

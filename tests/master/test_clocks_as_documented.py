@@ -220,3 +220,35 @@ def test_a_clock_given_in_whole_counts_ticks_at_their_exact_quotient(build_test_
         assert row["se.n_periodic"] == k
         if k and k % 2:   # the odd ticks run the periodic partition last (the countdown follows 0.1 s later)
             assert row["se.t_last"] == k / 10
+
+
+def test_event_mode_and_ticks_survive_an_ssp_round_trip(fmus, build_test_fmu, tmp_path, capsys):
+    """[experiment] event_mode, a component's event_mode and ticks go into the package's annotations (they were lost
+    silently: the imported run had no event mode); a clock connection, which SSP 1.0 has no connector type for, is
+    refused by name."""
+    from cosim.formats.ssp_import import export_ssp, load_ssp
+
+    path = tmp_path / "mixed.toml"
+    path.write_text(textwrap.dedent(f"""
+        [experiment]
+        stop = 9.0
+        step = 1.0
+        event_mode = true
+        [components.clocks]
+        fmu = "{fmus['clocks_as_documented']}"
+        interface = "scheduled-execution"
+        ticks = {{ inClock2 = [0.0, 1.0, 8.0, 9.0] }}
+        [components.ball]
+        fmu = "{build_test_fmu('ball_cs', '3.0')}"
+        event_mode = true
+        """))
+    loaded = load_ssp(export_ssp(load_scenario(path), tmp_path / "mixed.ssp"))
+    assert loaded.experiment.event_mode and loaded.components["ball"].event_mode
+    assert loaded.components["clocks"].ticks == {"inClock2": [0.0, 1.0, 8.0, 9.0]}
+    execution = loaded.execution(csv=False)
+    frame = execution.run()
+    assert frame.iloc[-1]["clocks.inClock2Ticks"] == 4 and frame.iloc[-1]["ball.bounces"] == 11
+    assert any("event mode (ball)" in note for note in execution.result.notes)
+    assert main(["export-ssp", str(scenario(tmp_path, fmus, 1.0)), "-o", str(tmp_path / "c.ssp")]) == 2
+    assert "connection clocks.outClock -> se.triggered: SSP 1.0 has no connector type for clocks" in \
+        capsys.readouterr().err
