@@ -12,6 +12,7 @@
    same step. Events are rare against right-hand sides, so this costs nothing measurable. */
 #include <math.h>
 #include <stddef.h>
+#include <string.h>
 #include <stdint.h>
 
 typedef void *N_Vector;
@@ -37,14 +38,17 @@ enum { F_SET_TIME, F_SET_X, F_GET_DX, F_GET_Z, F_COMPLETED, F_GET_X, F_GET_REAL,
 
 /* Every field 8 bytes wide, in the order of me_native.py's MEState. */
 typedef struct {
-    double t, next_event, stop_time, step_t, step_h, t_end, reached;
+    double t, next_event, stop_time, step_t, step_h, t_end, reached, t0;
     int64_t dirty, pending, inputs_in_fmu, first, fail_fn, fail_status, cvode_flag;
-    int64_t fmi3, nx, nz, n_in, n_out, no_restore, jacobian, jacobian_calls;
+    int64_t fmi3, nx, nz, n_in, n_out, no_restore, jacobian, jacobian_calls, n_slope;
     void *inst, *mem;
     N_Vector y;
     double *x, *jac_data;
     const uint32_t *vr_in, *vr_out, *jac_states, *jac_derivatives;
-    double *previous, *u;     /* n_in doubles each: the inputs of the last step, those read from the FMU */
+    double *previous, *u;     /* n_in doubles each: the inputs of the last step, those of this step's start */
+    const int64_t *slot, *sloped;   /* linear inputs: the input of each slope; per input, whether it has one */
+    const double *slopes;     /* n_slope: what the master gives (input_approximation = "linear") */
+    double *u_now;            /* n_in: the inputs at the time of an evaluation */
     void *set_time, *set_x, *get_x, *get_dx, *get_z, *completed, *get_real, *set_real, *directional;
     void *cvode, *set_stop, *clear_stop, *reinit, *nv_data;
 } me_t;
@@ -57,10 +61,24 @@ static int fail(me_t *S, int64_t fn, int status) {
     return -1;
 }
 
+static int reals(me_t *S, void *fn, const uint32_t *vr, int64_t n, double *values) {
+    return S->fmi3 ? ((real3_t)fn)(S->inst, vr, (size_t)n, values, (size_t)n) : ((real2_t)fn)(S->inst, vr, (size_t)n,
+                                                                                                values);
+}
+
+/* Time, interpolated inputs u(t0) + du (t - t0) (linear input approximation) and states into the FMU. */
 static int set_point(me_t *S, double t, const double *x) {
     int st = ((set_time_t)S->set_time)(S->inst, t);
     if (st > 1)
         return fail(S, F_SET_TIME, st);
+    if (S->n_slope) {
+        double dt = t - S->t0;
+        memcpy(S->u_now, S->u, (size_t)S->n_in * sizeof(double));
+        for (int64_t j = 0; j < S->n_slope; j++)
+            S->u_now[S->slot[j]] = S->u[S->slot[j]] + S->slopes[j] * dt;
+        if ((st = reals(S, S->set_real, S->vr_in, S->n_in, S->u_now)) > 1)
+            return fail(S, F_SET_REAL, st);
+    }
     if (S->nx && (st = ((vector_t)S->set_x)(S->inst, (double *)x, (size_t)S->nx)) > 1)
         return fail(S, F_SET_X, st);
     return 0;
@@ -118,30 +136,26 @@ static int completed(me_t *S, int *enter, int *terminate) {
     return ((completed2_t)S->completed)(S->inst, (int)S->no_restore, enter, terminate);
 }
 
-static int reals(me_t *S, void *fn, const uint32_t *vr, int64_t n, double *values) {
-    return S->fmi3 ? ((real3_t)fn)(S->inst, vr, (size_t)n, values, (size_t)n) : ((real2_t)fn)(S->inst, vr, (size_t)n,
-                                                                                                values);
-}
-
 /* The step's start: inputs into the FMU (or, where Python's master has set them, read back), a restart where a
    held input jumped or the FMU's values changed from outside. */
 static int begin(me_t *S, const double *inputs) {
     int st;
     if (S->n_in) {
-        const double *u = inputs;
         if (S->inputs_in_fmu) {
             if ((st = reals(S, S->get_real, S->vr_in, S->n_in, S->u)) > 1)
                 return fail(S, F_GET_REAL, st);
-            u = S->u;
         } else if ((st = reals(S, S->set_real, S->vr_in, S->n_in, (double *)inputs)) > 1) {
             return fail(S, F_SET_REAL, st);
+        } else {
+            memcpy(S->u, inputs, (size_t)S->n_in * sizeof(double));
         }
-        for (int64_t i = 0; i < S->n_in; i++) {
-            if (!S->first && u[i] != S->previous[i])
+        for (int64_t i = 0; i < S->n_in; i++) {   /* a held input that jumped: the integrator starts again */
+            if (!S->first && !S->sloped[i] && S->u[i] != S->previous[i])
                 S->dirty = 1;
-            S->previous[i] = u[i];
+            S->previous[i] = S->u[i];
         }
         S->first = 0;
+        S->t0 = S->t;
     }
     if (S->dirty) {
         S->dirty = 0;

@@ -32,12 +32,12 @@ _void = ctypes.c_void_p
 class MEState(ctypes.Structure):
     """me_native.c's me_t, field for field."""
     _fields_ = [(n, ctypes.c_double) for n in ("t", "next_event", "stop_time", "step_t", "step_h", "t_end",
-                                                "reached")] + \
+                                                "reached", "t0")] + \
                [(n, ctypes.c_int64) for n in ("dirty", "pending", "inputs_in_fmu", "first", "fail_fn", "fail_status",
                                               "cvode_flag", "fmi3", "nx", "nz", "n_in", "n_out", "no_restore",
-                                              "jacobian", "jacobian_calls")] + \
+                                              "jacobian", "jacobian_calls", "n_slope")] + \
                [(n, _void) for n in ("inst", "mem", "y", "x", "jac_data", "vr_in", "vr_out", "jac_states",
-                                     "jac_derivatives", "previous", "u", "set_time", "set_x", "get_x", "get_dx",
+                                     "jac_derivatives", "previous", "u", "slot", "sloped", "slopes", "u_now", "set_time", "set_x", "get_x", "get_dx",
                                      "get_z", "completed", "get_real", "set_real", "directional", "cvode", "set_stop",
                                      "clear_stop", "reinit", "nv_data")]
 
@@ -114,18 +114,25 @@ class NativeME:
                              ("nv_data", "N_VGetArrayPointer_Serial")):
             setattr(head, field, _address(cv, fname))
 
-    def bind(self, inputs: Sequence[str], input_vrs: Any, outputs: Sequence[str], output_vrs: Any) -> None:
+    def bind(self, inputs: Sequence[str], input_vrs: Any, outputs: Sequence[str], output_vrs: Any,
+             slopes: ctypes.Array | None = None, sloped: Sequence[str] = ()) -> None:
         """The inputs the master writes (set by the step, or read back where Python's master has set them) and the
-        outputs it reads (got at the end of each step), with their value references."""
+        outputs it reads (got at the end of each step), with their value references; for linear input
+        approximation the buffer the master writes the slopes of the inputs `sloped` into."""
         head = self.head
+        n = len(inputs)
         self.input_names, self.output_names = tuple(inputs), tuple(outputs)
-        self.inputs, self.outputs = np.zeros(len(inputs)), np.zeros(len(outputs))
-        previous, u = np.zeros(max(1, len(inputs))), np.zeros(max(1, len(inputs)))
-        self.keep += [input_vrs, output_vrs, previous, u]
-        head.n_in, head.n_out = len(inputs), len(outputs)
-        head.vr_in = ctypes.addressof(input_vrs) if len(inputs) else None
+        self.inputs, self.outputs = np.zeros(n), np.zeros(len(outputs))
+        previous, u, u_now = (np.zeros(max(1, n)) for _ in range(3))
+        slot = np.array([list(inputs).index(name) for name in sloped] or [0], dtype=np.int64)
+        flags = np.array([name in sloped for name in inputs] or [False], dtype=np.int64)
+        self.keep += [input_vrs, output_vrs, previous, u, u_now, slot, flags, slopes]
+        head.n_in, head.n_out, head.n_slope = n, len(outputs), len(sloped) if slopes is not None else 0
+        head.vr_in = ctypes.addressof(input_vrs) if n else None
         head.vr_out = ctypes.addressof(output_vrs) if len(outputs) else None
-        head.previous, head.u = previous.ctypes.data, u.ctypes.data
+        head.previous, head.u, head.u_now = previous.ctypes.data, u.ctypes.data, u_now.ctypes.data
+        head.slot, head.sloped = slot.ctypes.data, flags.ctypes.data
+        head.slopes = ctypes.addressof(slopes) if head.n_slope else None
         self._args = (self.array.ctypes.data, self.inputs.ctypes.data, self.outputs.ctypes.data)
 
     def step(self, t: float, h: float) -> int:

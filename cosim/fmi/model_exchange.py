@@ -30,9 +30,10 @@ where its inputs change.
 
 Two paths run the same integrator (integration_note says which one a component takes): with CVODE, a C compiler
 and no FMI call log, the right-hand side, root and Jacobian functions and the step itself are C
-(cosim.fmi.me_native), and the native kernel calls the step directly; otherwise (the scipy solvers, linear or
-non-Float64 inputs, no compiler, the call log) they are Python callbacks into the FMU's C functions
-(cosim.fmi.me_solvers.ModelCalls). Events are handled by the Python code below on both.
+(cosim.fmi.me_native), and the native kernel calls the step directly (with held inputs: it moves no slopes into
+a native step); otherwise (the scipy solvers, a non-Float64 input, no compiler, the call log) they are Python
+callbacks into the FMU's C functions (cosim.fmi.me_solvers.ModelCalls). Events are handled by the Python code
+below on both.
 """
 from __future__ import annotations
 
@@ -377,32 +378,35 @@ class MEComponent(FMUComponent):
         return bool(self._enter.value)
 
     def _bind_c_path(self) -> None:
-        """Before the first step (the master's readers and writers are known): the C step's inputs and outputs, or
-        the Python path where an input needs what only it does (linear interpolation, a non-Float64 input)."""
+        """Before the first step (the master's readers and writers are known): the C step's inputs (held, or
+        interpolated linearly from the slopes the master gives) and outputs, or the Python path for a non-Float64
+        input (each step a jump, as the Python path treats it)."""
         self._c_bound = True
         if not self._c_path:
             return
         inputs = self._inputs
-        why = ("linear input approximation (the inputs set at each right-hand side)" if inputs.slopes is not None
-               else "a non-Float64 input" if inputs.discrete else "")
-        if why:
-            self._c_path, self._why_python = False, why
+        if inputs.discrete:
+            self._c_path, self._why_python = False, "a non-Float64 input"
             self._make_integrator()   # the same start, with Python's callbacks
             return
         outputs = [n for n in self._read_names if self.variable(n).type == "Float64" and not self._has_elements([n])]
         self._native.bind(inputs.names, self.real_vrs(inputs.names, "inputs"), outputs,
-                          self.real_vrs(outputs, "outputs"))
+                          self.real_vrs(outputs, "outputs"), inputs.slopes, inputs.slope_names)
         if outputs:
             self._native.outputs[:] = self.get(outputs)
 
     def native_step(self) -> NativeStep | None:
-        """The C step for the native kernel on the C path (the scalar Float64 variables the master reads are its
-        outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls do_step back."""
+        """The C step for the native kernel on the C path with held inputs (the scalar Float64 variables the master
+        reads are its outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls
+        do_step back."""
         if not getattr(self, "_initialised", False):
             return None
         if not self._c_bound:
             self._bind_c_path()
         if not self._c_path:
+            return None
+        if self._inputs.slopes is not None:
+            self._why_python = "linear inputs: the kernel moves no slopes into a native step"
             return None
         self._kernel_driven = True
         native = self._native

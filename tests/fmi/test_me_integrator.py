@@ -163,7 +163,7 @@ def feedback_exact(t: float) -> np.ndarray:
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_step_control_on_a_model_exchange_feedback_pair(me_only, version):
+def test_step_control_on_a_model_exchange_feedback_pair(me_only, version, me_path):
     """Step control at tolerance 1e-5 with linear inputs (the wrapper interpolates them): fewer than 2,000
     steps for 5 s, within 1e-4 of expm; the integrators run 100 times tighter than the step tolerance."""
     system = feedback_pair(me_only("state_space", version), "linear")
@@ -213,7 +213,7 @@ def test_step_control_error_follows_the_tolerance_held_and_linear(me_only):
 
 
 @pytest.mark.parametrize("version", VERSIONS)
-def test_linear_inputs_converge_at_second_order(me_only, version):
+def test_linear_inputs_converge_at_second_order(me_only, version, me_path):
     """The same pair at fixed steps: with interpolated inputs the coupling error falls as h^2, held as h (the
     integrators at rtol 1e-10, so that their error, a few rtol, is far below the coupling error)."""
     path = me_only("state_space", version)

@@ -85,15 +85,31 @@ def test_the_kernel_and_the_python_step_run_the_same_c_step(me_only, version):
 
 
 def test_what_takes_the_python_callbacks_is_said(me_only):
-    """Linear inputs (set at every right-hand side) and the scipy solvers run as Python callbacks, and the note
-    says why."""
+    """The scipy solvers run as Python callbacks; linear inputs (set at every right-hand side, in C) keep the step
+    out of the kernel, which moves no slopes into a native step; the notes say so."""
     system = feedback_pair(me_only("state_space", "2.0"), "linear")
     system.add(MEComponent("s", me_only("dahlquist", "2.0"), solver="LSODA"))
     _, notes = run(system, 0.05, 0.01)
     said = {n.split(":")[0]: n for n in notes if n.startswith("model exchange")}
-    assert said["model exchange a"].endswith("Python callback into the FMU's C functions (linear input "
-                                             "approximation (the inputs set at each right-hand side))")
+    assert said["model exchange a"].endswith("its right-hand side and step in C (me_native.c), the step called back "
+                                             "from the native kernel (linear inputs: the kernel moves no slopes into "
+                                             "a native step)")
     assert said["model exchange s"].endswith("(the scipy solver LSODA calls Python)")
+
+
+@pytest.mark.parametrize("version", VERSIONS)
+def test_linear_inputs_in_c_and_in_python_callbacks_agree(me_only, monkeypatch, version):
+    """The feedback pair with linear inputs (u = u(t0) + du (t - t0) set at every evaluation): the C path and the
+    Python callbacks within the tolerance of each other, both within the coupling error of expm at 2 s."""
+    ends = {}
+    for which in PATHS:
+        if which == "python":
+            monkeypatch.setattr(me, "library", lambda: "no compiler (test)")
+        df, _ = run(feedback_pair(me_only("state_space", version), "linear", rtol=1e-8), 2.0, 5e-3)
+        last = df.iloc[-1]
+        ends[which] = np.array([last["a.y1"], last["b.y1"]])
+        assert np.abs(ends[which] - feedback_exact(2.0)).max() < 1e-4, which
+    assert np.abs(ends["c"] - ends["python"]).max() < 1e-7
 
 
 @pytest.mark.parametrize("native", [True, False])
