@@ -259,6 +259,8 @@ class MEComponent(FMUComponent):
         self._call("enterContinuousTimeMode")
         self._c_path = self._native is not None
         self._c_bound, self._kernel_driven = False, False
+        if self._c_path:
+            self._why_python = ""   # what kept the last run's step out of the kernel, if anything
         self._head.first, self._head.pending = 1, 0
         self._head.stop_time = math.inf if self._stop_time is None else self._stop_time
         self._make_integrator()
