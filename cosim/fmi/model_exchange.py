@@ -421,7 +421,11 @@ class MEComponent(FMUComponent):
             kind = EVENTS.get(code)
             if kind is None:
                 raise native.failure(code, self, self.integrator)
-            self._handle_event(kind)
+            try:
+                self._handle_event(kind)
+            except BaseException:
+                native.head.pending = 0   # the step ends here (terminateSimulation, a failure)
+                raise
             code = native.resume()
 
     def do_step(self, t: float, h: float) -> None:
