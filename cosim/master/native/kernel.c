@@ -272,6 +272,18 @@ static int text_store(text_t *v, const char *p, int64_t n, int binary) {
     return 1;
 }
 
+/* Whether the C string p is the String v holds (one pass, no strlen: the common case of a value that does not
+   change). */
+static int same_string(const text_t *v, const char *p) {
+    if (v->state != V_C || v->binary)
+        return 0;
+    const char *d = v->data;
+    int64_t i = 0, n = v->len;
+    while (i < n && p[i] && p[i] == d[i])
+        i++;
+    return i == n && p[n] == '\0';
+}
+
 /* Python sets v (after it fetched the value itself, or restored it): the bytes at p, or with p NULL a value only
    Python holds. What text_store returns. */
 int32_t cosim_text_set(text_t *v, const char *p, int64_t n, int32_t binary) {
@@ -330,6 +342,8 @@ static int fetch_text(kernel_t *K, const op_t *o) {
     for (size_t i = 0; i < n; i++) {
         if (!ptr[i])
             return R_TEXT;
+        if (o->nargs != 4 && same_string(&v[i], ptr[i]))
+            continue;
         int r = text_store(&v[i], ptr[i], o->nargs == 4 ? (int64_t)size[i] : (int64_t)strlen(ptr[i]), o->nargs == 4);
         if (r <= 0)
             return r < 0 ? R_MEMORY : R_TEXT;
@@ -617,7 +631,11 @@ int64_t cosim_format_rows(const kernel_t *K, const int64_t *layout, int64_t ncol
                 const char *column = kind == L_FLOAT ? (const char *)(K->fbuf + q) : (const char *)(K->obuf + q);
                 const void *v = column + 8 * r * stride;
                 char *start = p;
-                if (last && r > r0 && memcmp(v, column + 8 * (r - 1) * stride, 8) == 0) {
+                uint64_t now = 0, before = 1;
+                memcpy(&now, v, 8);
+                if (r > r0)
+                    memcpy(&before, column + 8 * (r - 1) * stride, 8);
+                if (last && r > r0 && now == before) {
                     memcpy(p, out + last[2 * c], (size_t)last[2 * c + 1]);
                     p += last[2 * c + 1];
                 } else if (kind == L_FLOAT) {
