@@ -93,8 +93,8 @@ def read_variables(md: Any, is_fmi3: bool, sizes: Mapping[int, int] | None = Non
 
 
 def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
-    """Each Clock's intervalDecimal, shiftDecimal and priority into its extra (read from the XML: fmpy reads only
-    intervalVariability)."""
+    """Each Clock's intervalDecimal, shiftDecimal, intervalCounter, shiftCounter, resolution and priority into its
+    extra (read from the XML: fmpy reads only intervalVariability)."""
     clocks = {v.vr: v for v in variables.values() if v.kind == "clock"}
     if not clocks:
         return
@@ -104,6 +104,8 @@ def read_clocks(path: str | Path, variables: Mapping[str, Variable]) -> None:
         var = clocks.get(int(element.get("valueReference", -1)))
         if var is not None:
             for key, name, kind in (("interval", "intervalDecimal", float), ("shift", "shiftDecimal", float),
+                                    ("interval_counter", "intervalCounter", int),
+                                    ("shift_counter", "shiftCounter", int), ("resolution", "resolution", int),
                                     ("priority", "priority", int)):
                 if element.get(name) is not None:
                     var.extra[key] = kind(element.get(name))
@@ -145,16 +147,25 @@ def capabilities(md: Any, interface: str) -> Capabilities:
         might_return_early=bool(getattr(cs, "mightReturnEarlyFromDoStep", False)))
 
 
+_DIRECTIONAL: dict[tuple, bool] = {}   # FMI 3.0 providesDirectionalDerivatives of an FMU file, by archive.identity
+
+
 def provides_directional_derivatives(path: str | Path, md: Any) -> bool:
     """Whether the model-exchange interface declares directional derivatives: FMI 2.0 providesDirectionalDerivative,
-    FMI 3.0 providesDirectionalDerivatives (read from the XML: fmpy does not keep the 3.0 attribute)."""
+    FMI 3.0 providesDirectionalDerivatives (read from the XML, once per file version: fmpy does not keep the 3.0
+    attribute)."""
     if not md.fmiVersion.startswith("3"):
         return bool(getattr(md.modelExchange, "providesDirectionalDerivative", False))
     if Path(path).is_dir():   # an extracted FMU
-        root = ET.parse(Path(path) / "modelDescription.xml").getroot()
-    else:
+        return _declares_directional(ET.parse(Path(path) / "modelDescription.xml").getroot())
+    key = archive.identity(path)
+    if key not in _DIRECTIONAL:
         with zipfile.ZipFile(path) as zf:
-            root = ET.fromstring(zf.read("modelDescription.xml"))
+            _DIRECTIONAL[key] = _declares_directional(ET.fromstring(zf.read("modelDescription.xml")))
+    return _DIRECTIONAL[key]
+
+
+def _declares_directional(root: ET.Element) -> bool:
     me = root.find("ModelExchange")
     return me is not None and me.get("providesDirectionalDerivatives") in ("true", "1")
 
@@ -174,6 +185,18 @@ def declared_range(path: str | Path, var: Variable) -> tuple[float, float]:
 
 
 _VALIDATED: dict[tuple, list[str]] = {}    # fmpy's validation problems of an FMU file, by archive.identity
+_DESCRIPTIONS: dict[tuple, Any] = {}       # fmpy's ModelDescription of an FMU file, by archive.identity
+
+
+def read_description(path: str | Path) -> Any:
+    """fmpy's ModelDescription of the FMU at `path` (not validated), parsed once per process for a file unchanged
+    since (1-3 ms a parse, of a run's fixed cost of about 8 ms). Shared: read, never change it."""
+    import fmpy
+
+    key = archive.identity(path)
+    if key not in _DESCRIPTIONS:
+        _DESCRIPTIONS[key] = fmpy.read_model_description(str(path), validate=False)
+    return _DESCRIPTIONS[key]
 
 
 def validation_problems(path: Path) -> list[str]:

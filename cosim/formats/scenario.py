@@ -80,6 +80,10 @@ class ComponentSpec:
         if self.map:
             from cosim.fmi.mapping import RenamedComponent
 
+            if comp.interface == "scheduled-execution":   # its partitions, clocks and inputs are driven on the FMU itself
+                comp.free()
+                raise ConfigError(f"{self.where}: map renames co-simulation and model-exchange FMUs, not "
+                                  "interface = \"scheduled-execution\" (connect its variables by their own names)")
             try:
                 comp = RenamedComponent(comp, self.map, self.where)
             except BaseException:
@@ -279,6 +283,20 @@ def check_interface(value: Any, where: str) -> str:
     if value not in INTERFACES:
         raise ConfigError(f"{where}: interface {value!r} is not one of {INTERFACES}{did_you_mean(str(value), INTERFACES)}")
     return value
+
+
+def parse_ticks(table: Any, where: str) -> dict[str, list[float]]:
+    """`ticks = { clock = [t1, t2, ...] }`: the times the master ticks a triggered input clock (`where` names the key)."""
+    if not isinstance(table, dict):
+        raise ConfigError(f"{where} must be a table {{ clock = [0.0, 1.0] }}, not {table!r}")
+    ticks = {}
+    for clock, times in table.items():
+        what = f"{where}.{clock} must be a list of times in s, e.g. [0.0, 1.0, 8.0]"
+        if not isinstance(times, list) or not all(isinstance(t, (int, float)) and not isinstance(t, bool)
+                                                  for t in times):
+            raise ConfigError(f"{what}, not {times!r}")
+        ticks[clock] = [float(t) for t in times]
+    return ticks
 
 
 def _article(word: str) -> str:
