@@ -9,7 +9,10 @@ differential-evolution study per controller: batches of sweeps), judging (the tu
 runs wait (the master waiting for the comparison, robustness, structure and coupling runs, which go to their own
 workers as soon as their parameters are known: most of them during tuning), other (building the job lists, the
 tables and the master's figures). CPU counts the worker processes too (finished and alive), so a phase's CPU
-includes the report runs that went on meanwhile; their own CPU (run, CSVs, figures) is printed below. The machine's load average is printed before and
+includes the report runs that went on meanwhile; their own CPU (run, CSVs, figures) is printed below by kind,
+and "master CPU" is this process alone (the studies' bookkeeping, the job lists, the tables): work on the
+critical path that no worker takes over. With every core kept busy, the wall on a quiet machine is about the
+total CPU over the cores (printed last); on a shared machine the wall says little. The machine's load average is printed before and
 after: on a shared machine other jobs slow every phase. --profile writes the master process's cProfile stats.
 
 --per-run N: the cost of one report run (the spec's first N robustness runs, with their CSVs) built afresh

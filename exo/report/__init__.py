@@ -34,8 +34,10 @@ knows the vocabulary of the spec:
 
 Tuning is a differential-evolution study per controller (cosim.studies.optimization: batches of sweep cases; with
 ``resume``, from the journals in ``out_dir/tuning/<controller>``); the tuned parameters are then judged on every
-case (sweeps over the seeds of the noisy cases). The comparison and robustness runs, whose whole recordings the figures need, go through the
-engine (cosim.formats.scenario.load_scenario, cosim.master.simulation.run_scenario) in parallel processes.
+case (sweeps over the seeds of the noisy cases). The comparison, robustness, structure and coupling runs, whose whole
+recordings the tables and figures need, run on the report's own worker processes (exo.report.runs.Runs: each on the
+worker's kept system of its scenario, reset) as soon as their parameters are known: those that do not need the tuned
+parameters while the tuning studies run, the tuned ones while the judging runs; runs with the same inputs run once.
 Outputs in ``out_dir``: ``report.md``, ``comparison.csv``, ``tuned.csv`` (the tuned comparison per case, controller
 and error, mean and spread over seeds), ``tuning/<controller>/history.csv`` (every evaluation of a study),
 ``robustness.csv``, PNG figures and ``runs/*.csv`` (every comparison and robustness run).
