@@ -75,8 +75,8 @@ def test_a_string_the_kernel_cannot_take_fails_the_run_as_the_python_step(build_
     assert data.count(b"\n") - data.count(b"two\nlines") == 6     # the header, the start and the 4 steps before
 
 
-@pytest.mark.parametrize("precision", [6, 12])
-def test_fmi3_texts_beside_every_integer_width_and_float32(build_test_fmu, tmp_path, precision):
+@pytest.mark.parametrize("precision, keep", [(6, False), (12, False), (6, True)])
+def test_fmi3_texts_beside_every_integer_width_and_float32(build_test_fmu, tmp_path, precision, keep):
     """FMI 3.0 String and Binary outputs beside Float32 (at 12 digits Python writes it, as the shortest text of the
     Float32, so the chunk is formatted in Python), integers of several widths, Boolean and Enumeration."""
     at3 = build_all_types("3.0", tmp_path)
@@ -88,7 +88,12 @@ def test_fmi3_texts_beside_every_integer_width_and_float32(build_test_fmu, tmp_p
         return system
     record = ["lag.y"] + [f"x.{t}_output" for t in ("Float32", "Int8", "UInt16", "Int64", "Boolean", "String",
                                                      "Binary", "Enumeration")]
-    data, notes, error, _ = all_ways(make, tmp_path, record=record, precision=precision)
+    data, notes, error, execution = all_ways(make, tmp_path, record=record, precision=precision, keep=keep)
     assert error is None and notes == ["native stepping: lag, x in C"]
+    if keep:
+        frame = execution.recorder.dataframe()
+        assert frame.equals(run_way(make, tmp_path, "compiled", record=record, precision=precision,
+                                    keep=True)[3].recorder.dataframe())
+        assert set(frame["x.Binary_output"]) == {bytes([0, 1, 255])}
     header, *rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
     assert len(rows) == 31 and {r[header.index("x.Binary_output")] for r in rows} == {"0001ff"}

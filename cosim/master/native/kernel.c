@@ -63,9 +63,10 @@ typedef struct {
     volatile int64_t k, op;  /* where the kernel is (during a call) and where the last call stopped */
     int64_t status;          /* why it stopped */
     double slice;            /* seconds of wall clock before the kernel returns between two steps (0: never) */
-    int64_t nt;              /* recorded text columns: the value of each (trec), per row its field in the chunk's
-                                arena (cells: offset, length), per column the version last copied there (tlast:
-                                version, offset); rowc[i] = 1 for the rows the kernel wrote */
+    int64_t nt;              /* recorded text columns: the value of each (trec), per row its field and bytes in the
+                                chunk's arena (cells: offset, field length, byte length; the bytes follow the
+                                field), per column the version last copied there (tlast: version, offset);
+                                rowc[i] = 1 for the rows the kernel wrote */
     text_t **trec;
     int64_t *cells, *tlast;
     int8_t *rowc;
@@ -401,21 +402,24 @@ static int record(kernel_t *K, int64_t k) {
     for (int64_t q = 0; q < K->nt; q++)
         if (K->trec[q]->state != V_C)
             return R_PYROW;
-    int64_t *cell = K->cells + 2 * K->pos * K->nt;
+    int64_t *cell = K->cells + 3 * K->pos * K->nt;
     for (int64_t q = 0; q < K->nt; q++) {
         const text_t *v = K->trec[q];
         int64_t *last = K->tlast + 2 * q;
-        if (last[0] != v->version) {     /* a value not in this chunk's arena yet */
-            if (!reserve(&K->arena, &K->acap, K->alen + v->flen + 1))
+        if (last[0] != v->version) {     /* a value not in this chunk's arena yet: its field, then its bytes */
+            if (!reserve(&K->arena, &K->acap, K->alen + v->flen + v->len + 1))
                 return R_MEMORY;
             if (v->flen)
                 memcpy(K->arena + K->alen, v->field, (size_t)v->flen);
+            if (v->len)
+                memcpy(K->arena + K->alen + v->flen, v->data, (size_t)v->len);
             last[0] = v->version;
             last[1] = K->alen;
-            K->alen += v->flen;
+            K->alen += v->flen + v->len;
         }
-        cell[2 * q] = last[1];
-        cell[2 * q + 1] = v->flen;
+        cell[3 * q] = last[1];
+        cell[3 * q + 1] = v->flen;
+        cell[3 * q + 2] = v->len;
     }
     if (K->rowc)
         K->rowc[K->pos] = 1;
@@ -617,7 +621,7 @@ int64_t cosim_format_rows(const kernel_t *K, const int64_t *layout, int64_t ncol
     for (int64_t r = r0; r < r1; r++) {
         for (int64_t c = 0; c < ncols; c++) {
             int64_t kind = layout[2 * c], q = layout[2 * c + 1];
-            const int64_t *cell = K->cells + 2 * (r * K->nt + q);
+            const int64_t *cell = K->cells + 3 * (r * K->nt + q);
             if (end - p < (kind == L_TEXT ? cell[1] + 2 : precision + 40)) {
                 free(last);
                 return -1;

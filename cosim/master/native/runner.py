@@ -59,6 +59,8 @@ class NativeRun:
         self._unused = ctypes.c_int64()     # what the kernel copies for a column a callback records
         self._texts_in_c = False            # the recorder's String and Binary columns recorded and formatted in C
         self._put: Callable[[int], None] = lambda i: None   # the recorder writing the text columns of row i
+        self._chunks: TextChunks | None = None     # the chunks' texts in C, and where their columns are in a row
+        self._text_places: list[int] = []
 
     def attach(self, recorder: Recorder) -> None:
         """Write the recorder's rows from the kernel into its row sink: float columns into the sink's chunk, the
@@ -92,14 +94,16 @@ class NativeRun:
         kern.fbuf = sink.floats.buffer_info()[0]
         kern.obuf = self._obuf.ctypes.data
         kern.frec, kern.orec = self._frec, self._orec
-        self._texts_in_c = bool(objects) and None not in texts and sink.csv is not None and not sink.keep and \
+        self._texts_in_c = bool(objects) and None not in texts and sink.csv is not None and \
             formats_in_c(sink.types, sink.precision)
         if objects:
             self._put = recorder.object_writer(objects)
         if self._texts_in_c:
             self._trec = (ctypes.c_void_p * len(texts))(*texts)
             kern.trec = ctypes.addressof(self._trec)
-            sink.use_formatter(TextChunks(kern, self.lib, sink, objects))
+            self._chunks = TextChunks(kern, self.lib, sink, objects)
+            self._text_places = [sink.other_columns.index(j) for j in objects]
+            sink.use_formatter(self._chunks)
         elif objects:     # after every other op
             self.operations.close(self.python.record(self._refreshed(self._put), recorder.every, kern))
         self._table = (Row * len(self.operations.rows))(*self.operations.rows)
@@ -199,13 +203,16 @@ class NativeRun:
         self.kernel.pos = sink.position[0] = i + 1
 
     def _rows(self, pos: int) -> None:
-        """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list (unless
-        they are formatted in C)."""
+        """The rows the kernel wrote since `pos`: its position into the sink, other columns into its list (with texts
+        written in C, only for rows kept for a DataFrame)."""
         sink, end = self.sink, self.kernel.pos
-        if end > pos and not self._texts_in_c:
+        if end > pos and (sink.keep or not self._texts_in_c):
             no = sink.no
             for q in self._numeric:
                 sink.objects[pos * no + q:end * no:no] = self._obuf[pos * no + q:end * no:no].tolist()
+            if self._texts_in_c:
+                for q, values in zip(self._text_places, self._chunks.values(pos, end)):
+                    sink.objects[pos * no + q:end * no:no] = values
         sink.position[0] = end
 
     def _stopped(self, reason: int, j: int, k: int) -> None:

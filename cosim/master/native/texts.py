@@ -85,7 +85,8 @@ def formats_in_c(types: Sequence[str], precision: int) -> bool:
 class TextChunks:
     """The CSV text of the recorder's chunks with String or Binary columns: the rows the kernel wrote formatted in
     C (cosim_format_rows), the others (the start row, a row with a value only Python holds, rows the recorder wrote
-    after the kernel) by typed_rows; then the chunk's arena and row marks start again."""
+    after the kernel) by typed_rows; then the chunk's arena and row marks start again. values() gives the rows kept
+    for a DataFrame their texts."""
 
     def __init__(self, kernel: Any, lib: ctypes.CDLL, sink: Any, text_columns: Sequence[int]) -> None:
         self.kernel, self.lib, self.sink = kernel, lib, sink
@@ -103,13 +104,33 @@ class TextChunks:
                 layout += [L_BOOL if kind == "boolean" else L_INT, others[j]]
         self.layout = (ctypes.c_int64 * len(layout))(*layout)
         self.rowc = np.zeros(sink.rows, dtype=np.int8)
-        self.cells = np.zeros(2 * sink.rows * max(1, len(text_columns)), dtype=np.int64)
+        self.nt = len(text_columns)
+        self.binary = [TYPES[sink.types[j]].kind == "binary" for j in text_columns]
+        self.cells = np.zeros(3 * sink.rows * max(1, self.nt), dtype=np.int64)
         self.tlast = np.zeros(2 * max(1, len(text_columns)), dtype=np.int64)
         kernel.nt = len(text_columns)
         kernel.rowc, kernel.cells, kernel.tlast = (a.ctypes.data for a in (self.rowc, self.cells, self.tlast))
         self._out = ctypes.create_string_buffer(64 * len(sink.types) * sink.rows)   # grows to what the rows need
         weakref.finalize(self, lib.cosim_arena_free, ctypes.byref(kernel))
         lib.cosim_chunk_reset(ctypes.byref(kernel))
+
+    def values(self, start: int, end: int) -> list[list[Any]]:
+        """The values of each text column in rows start .. end - 1 the kernel wrote, as Python gets them (str or
+        bytes): for the rows kept for a DataFrame, one object per distinct value of the chunk."""
+        arena = self.kernel.arena
+        cells = self.cells[:3 * self.kernel.rows * self.nt].reshape(-1, self.nt, 3)[start:end]
+        out = []
+        for t, binary in enumerate(self.binary):
+            made: dict[tuple[int, int], Any] = {}     # (offset, length): an empty value takes no room
+            column = []
+            for offset, flen, n in cells[:, t].tolist():
+                value = made.get((offset, n))
+                if value is None:
+                    raw = ctypes.string_at(arena + offset + flen, n) if n else b""
+                    value = made[offset, n] = raw if binary else raw.decode("utf-8")
+                column.append(value)
+            out.append(column)
+        return out
 
     def __call__(self, block: np.ndarray, objects: list) -> bytes:
         sink, rows = self.sink, block.shape[0]
