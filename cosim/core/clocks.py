@@ -56,8 +56,8 @@ class ClockSchedule:
                 clock.first = clock.next = t0 + max(clock.comp.shifts([clock.name])[0], 0.0)
             given = getattr(clock.comp, "clock_ticks", {}).get(clock.name)
             if given:
-                clock.given = sorted((t for t in given if t >= t0 - same_instant_tolerance(t0)), reverse=True)
-                clock.next = clock.given.pop() if clock.given else math.inf
+                clock.given = sorted(given, reverse=True)   # none before t0 (the algorithm refuses those)
+                clock.next = clock.given.pop()
         self.reported(t0)
 
     @staticmethod

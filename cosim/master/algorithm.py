@@ -129,6 +129,11 @@ class FixedStepAlgorithm(Algorithm):
                 src.connect_clock(c.src_var, dst, c.dst_var)
         for name, member in self.system.members.items():
             comp = member.component
+            for clock, times in getattr(comp, "clock_ticks", {}).items():
+                early = [t for t in times if t < self.experiment.start]
+                if early:
+                    raise ConfigError(f"component {name!r}: ticks.{clock} = {early[0]!r} s is before the start time "
+                                      f"{self.experiment.start!r} s")
             if comp.interface == "scheduled-execution":
                 comp.feed = lambda name=name: self.feed(name)
                 continue

@@ -108,6 +108,7 @@ def test_map_on_a_scheduled_execution_fmu_is_refused(fmus, tmp_path, capsys):
                                      "input clock with intervalVariability constant (triggered input clocks: inClock2)"),
     ("ticks = { inClok2 = [1.0] }", "'inClok2' has no variable by that name (did you mean 'inClock2'?)"),
     ('ticks = { inClock2 = 1.0 }', "ticks.inClock2 must be a list of times in s"),
+    ('ticks = { inClock2 = [-1.0, 1.0] }', "component 'clocks': ticks.inClock2 = -1.0 s is before the start time 0.0 s"),
 ])
 def test_wrong_ticks_are_refused(fmus, tmp_path, capsys, key, message):
     path = scenario(tmp_path, fmus, 1.0)
