@@ -37,7 +37,7 @@ class SEComponent(FMUComponent):
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
-        self.triggers: dict[str, list[tuple[SEComponent, str]]] = {}   # output clock -> the input clocks it ticks
+        self.triggers: dict[str, list[tuple[Any, str]]] = {}   # output clock -> (component, input clock) it ticks
         self._triggered: list[tuple[str, float]] = []   # ticks from another FMU's output clock before initialisation
         self._reached = -math.inf                         # where the last step ended
         self.feed: Callable[[], None] = lambda: None      # the master: set the connected inputs from their sources
