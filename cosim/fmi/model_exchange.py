@@ -259,6 +259,8 @@ class MEComponent(FMUComponent):
         self._call("enterContinuousTimeMode")
         self._c_path = self._native is not None
         self._c_bound, self._kernel_driven = False, False
+        if self._c_path:
+            self._why_python = ""   # what kept the last run's step out of the kernel, if anything
         self._head.first, self._head.pending = 1, 0
         self._head.stop_time = math.inf if self._stop_time is None else self._stop_time
         self._make_integrator()
@@ -419,7 +421,11 @@ class MEComponent(FMUComponent):
             kind = EVENTS.get(code)
             if kind is None:
                 raise native.failure(code, self, self.integrator)
-            self._handle_event(kind)
+            try:
+                self._handle_event(kind)
+            except BaseException:
+                native.head.pending = 0   # the step ends here (terminateSimulation, a failure)
+                raise
             code = native.resume()
 
     def do_step(self, t: float, h: float) -> None:
