@@ -79,7 +79,8 @@ class RowSink:
             if rows == 0:
                 return
             block = np.frombuffer(self.floats, dtype=np.float64, count=rows * self.nf).reshape(rows, self.nf)
-            objects = self.objects[:rows * self.no]
+            # the rows' other columns: a copy only where they are kept (a formatter reads the chunk's rows alone)
+            objects = self.objects[:rows * self.no] if self.keep or self._format_rows is None else self.objects
             text = None
             if self._file is not None and self._format_rows is not None:
                 text = self._format_rows(block, objects)

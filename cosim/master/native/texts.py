@@ -135,7 +135,7 @@ class TextChunks:
     def __call__(self, block: np.ndarray, objects: list) -> bytes:
         sink, rows = self.sink, block.shape[0]
         marks = self.rowc[:rows]
-        edges = [0, *(np.flatnonzero(np.diff(marks)) + 1).tolist(), rows]
+        edges = [0, rows] if marks.all() else [0, *(np.flatnonzero(np.diff(marks)) + 1).tolist(), rows]
         parts = []
         for r0, r1 in itertools.pairwise(edges):
             if marks[r0]:
