@@ -27,6 +27,8 @@ _FUNCTIONS = ("SetTime", "SetContinuousStates", "{dx}", "GetEventIndicators", "C
 STEP = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
                         ctypes.c_void_p)
 _void = ctypes.c_void_p
+_CVODE = ("CVode", "CVodeSetStopTime", "CVodeClearStopTime", "CVodeReInit")   # what me_native.c calls
+_NVECTOR = ("N_VGetArrayPointer_Serial",)
 
 
 class MEState(ctypes.Structure):
@@ -48,8 +50,14 @@ _library: list[Any] = []   # [the loaded library] or [the reason it is unavailab
 def library() -> ctypes.CDLL | str:
     """me_native.c built (on first use, cached like the kernel), or why it cannot be (no compiler, ...)."""
     if not _library:
+        from fmpy.sundials.libraries import sundials_cvode, sundials_nvecserial
+
         from cosim.master.native.build import NativeUnavailable, load_library
         try:
+            missing = [n for lib, names in ((sundials_cvode, _CVODE), (sundials_nvecserial, _NVECTOR))
+                       for n in names if not hasattr(lib, n)]
+            if missing:
+                raise NativeUnavailable(f"fmpy's SUNDIALS libraries lack {', '.join(missing)}")
             lib = load_library(SOURCE, "cosim_me")
             lib.me_size.restype = ctypes.c_size_t
             if lib.me_size() != ctypes.sizeof(MEState):
@@ -105,14 +113,14 @@ class NativeME:
     def attach(self, integrator: Any) -> None:
         """Point the struct at a (new) CVodeIntegrator made with callbacks()."""
         from fmpy.sundials.libraries import sundials_cvode as cv
+        from fmpy.sundials.libraries import sundials_nvecserial as nv
 
         head = self.head
         head.mem, head.y, head.x = integrator.mem, ctypes.cast(integrator.y, _void).value, integrator.data
         head.jac_data = integrator.jacobian_data
-        for field, fname in (("cvode", "CVode"), ("set_stop", "CVodeSetStopTime"),
-                             ("clear_stop", "CVodeClearStopTime"), ("reinit", "CVodeReInit"),
-                             ("nv_data", "N_VGetArrayPointer_Serial")):
+        for field, fname in zip(("cvode", "set_stop", "clear_stop", "reinit"), _CVODE):
             setattr(head, field, _address(cv, fname))
+        head.nv_data = _address(nv, _NVECTOR[0])   # from the library of fmpy's N_VNew_Serial
 
     def bind(self, inputs: Sequence[str], input_vrs: Any, outputs: Sequence[str], output_vrs: Any,
              slopes: ctypes.Array | None = None, sloped: Sequence[str] = ()) -> None:
