@@ -26,7 +26,8 @@ The recording table: the chain VanDerPol (co-simulation) -> all-types Feedthroug
 kernel, recording every output (the default: the Feedthroughs' Integer, Boolean, String and Enumeration outputs
 too, fetched, recorded and written as CSV in C, cosim/master/native/texts.py) against recording the three Float64
 outputs vdp.x0, x.Real_output, y.Real_output only, and the compiled Python step recording every output; wall time
-of the whole run with its CSV and of its stepping loop, the ratios against Float64-only in the same run.
+of the whole run with its CSV, of its stepping loop, and the run's CPU time, the ratios against Float64-only in the
+same run.
 """
 from __future__ import annotations
 
@@ -266,9 +267,10 @@ def types_table(steps: int, repeat: int) -> None:
                 print(f"{type_:>8} | {n:>3} | {us:>8.2f} | {us / real:>7.2f}")
 
 
-def string_chain(vdp: Path, feedthrough: Path, steps: int, floats_only: bool, native: bool) -> tuple[float, float]:
+def string_chain(vdp: Path, feedthrough: Path, steps: int, floats_only: bool,
+                 native: bool) -> tuple[float, float, float]:
     """Wall time of VanDerPol -> Feedthrough -> Feedthrough with its CSV (every output or the three Float64 outputs
-    recorded), and its stepping loop's."""
+    recorded), its stepping loop's, and the run's CPU time (in this thread: what a loaded machine changes least)."""
     from cosim.master.execution import Execution, Experiment
 
     system = System()
@@ -281,11 +283,11 @@ def string_chain(vdp: Path, feedthrough: Path, steps: int, floats_only: bool, na
     with tempfile.TemporaryDirectory() as d:
         ex = Execution(system, Experiment(0.0, steps * H, H, native=native), record=record, csv=Path(d) / "out.csv",
                        keep=False)
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         result = ex.execute()
-        wall = time.perf_counter() - t0
+        wall, cpu = time.perf_counter() - t0, time.thread_time() - c0
     assert not native or "native stepping: vdp, x, y in C" in result.notes, result.notes
-    return wall, result.loop_time
+    return wall, result.loop_time, cpu
 
 
 def recording_table(steps: int, repeat: int) -> None:
@@ -296,21 +298,23 @@ def recording_table(steps: int, repeat: int) -> None:
         vdp, feedthrough = build_fmu(ROOT / "tests" / "fmus" / "van_der_pol", out_dir=Path(d)), \
             build_all_types("2.0", Path(d))
         print(f"\nVanDerPol -> Feedthrough -> Feedthrough (FMI 2.0), {steps} steps, best of {repeat}; s of the whole "
-              "run with its CSV (wall) and of its stepping loop (loop), ratios against Float64 only")
-        print(f"{'recording':>22} | {'executor':>8} | {'wall':>6} | {'ratio':>5} | {'loop':>6} | {'ratio':>5}")
-        print("-" * 68)
+              "run with its CSV (wall), of its stepping loop (loop) and CPU s of the whole run (cpu), ratios against "
+              "Float64 only")
+        print(f"{'recording':>22} | {'executor':>8} | {'wall':>6} | {'ratio':>5} | {'loop':>6} | {'ratio':>5} | "
+              f"{'cpu':>6} | {'ratio':>5}")
+        print("-" * 84)
         configs = (("Float64 outputs only", True, True), ("every output (default)", False, True),
                    ("every output (default)", False, False))
-        runs: list[list[tuple[float, float]]] = [[] for _ in configs]
+        runs: list[list[tuple[float, float, float]]] = [[] for _ in configs]
         for _ in range(repeat):      # interleaved: a machine whose load changes weighs on every row alike
             for c, (_, floats_only, native) in enumerate(configs):
                 runs[c].append(string_chain(vdp, feedthrough, steps, floats_only, native))
         base = None
         for (label, _, native), times in zip(configs, runs):
-            wall, loop = min(r[0] for r in times), min(r[1] for r in times)
-            base = base or (wall, loop)
-            print(f"{label:>22} | {'native' if native else 'compiled':>8} | {wall:>6.3f} | {wall / base[0]:>5.2f} | "
-                  f"{loop:>6.3f} | {loop / base[1]:>5.2f}")
+            best = [min(r[i] for r in times) for i in range(3)]
+            base = base or best
+            print(f"{label:>22} | {'native' if native else 'compiled':>8} | "
+                  + " | ".join(f"{x:>6.3f} | {x / b:>5.2f}" for x, b in zip(best, base)))
 
 
 def versions_table(steps: int, repeat: int) -> None:
