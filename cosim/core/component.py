@@ -8,6 +8,7 @@ asks whether a component is an FMU or Python code: everything it calls is declar
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -85,6 +86,14 @@ class Capabilities:
     might_return_early: bool = False           # mightReturnEarlyFromDoStep (FMI 3.0)
 
 
+class EarlyReturns:
+    """Where an FMU of the system returned early in the current piece of a step (inf: none yet), shared by the
+    master and the FMUs it steps in event mode: their intermediate-update callbacks ask the FMUs stepped after it
+    to return there too (cosim.fmi.event_mode, cosim.master.events)."""
+
+    time = math.inf
+
+
 class Component(ABC):
     """What the master needs from any component (FMU or Python).
 
@@ -111,6 +120,10 @@ class Component(ABC):
     has_event_mode = False             # FMI 3.0 co-simulation with hasEventMode (cosim.fmi.event_mode)
     event_mode = False                 # runs in event mode: its step ends at its events (cosim.master.events)
     early_return = False               # ... and may return early there
+    early_returns: EarlyReturns | None = None   # the master's, shared by the FMUs it steps in pieces
+    # output-clock ticks a scheduled-execution FMU hands to FMUs in event mode, (t, destination, input clock),
+    # until the master takes them (cosim.master.events); None: it hands on none
+    fired: list[tuple[float, Any, str]] | None = None
     # Variants of a Python component ("package.module:Class"): a plain class names its compiled twin, the twin its
     # plain class; two classes that name each other are twins (a subclass inherits a name that is not its own).
     # Scenarios choose one by `compiled` (cosim.formats.variants).

@@ -34,13 +34,6 @@ def give_ticks(comp: Any, ticks: Mapping[str, Sequence[float]], where: str) -> N
     comp.clock_ticks = {name: sorted(times) for name, times in ticks.items()}
 
 
-class EarlyReturns:
-    """Where an FMU of the system returned early in the current piece (inf: none yet); the master's
-    intermediate-update callbacks ask the FMUs stepped after it to return there too."""
-
-    time = math.inf
-
-
 class WithoutEventMode:
     """For the wrappers (map, isolate = true): an FMU reached through one runs without event mode, said so."""
 
@@ -85,8 +78,6 @@ class EventMode:
             raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
                               f"hasEventMode = true; {str(self.path)!r} has no event mode ({why})")
         self.event_mode, self.early_return = True, early_return
-
-    early_returns: EarlyReturns | None = None   # the master's, once it steps this FMU in pieces (cosim.master.events)
 
     def _instantiate_arguments(self) -> dict:
         """eventModeUsed, earlyReturnAllowed and, where the FMU can return early at an intermediate update, the

@@ -17,9 +17,8 @@ from cosim.core.tomlfile import flatten_dotted, read_toml
 from cosim.fmi.archive import check_archive, check_container
 from cosim.fmi.mapping import parse_map
 from cosim.formats.overrides import apply_overrides
-from cosim.formats.scenario import ComponentSpec, OutputSpec, Scenario, check_interface, check_stop_time
-from cosim.formats.scenario import parse_ticks
-from cosim.formats.scenario import isolate_if_possible
+from cosim.formats.scenario import (ComponentSpec, OutputSpec, Scenario, check_interface, check_stop_time,
+                                    isolate_if_possible, parse_ticks)
 from cosim.formats.variants import choose_variants, compiled_key
 from cosim.master.manipulators import Event
 from cosim.master.csv_format import check_precision
@@ -116,7 +115,6 @@ def _component_spec(name: str, table: dict, base_dir: Path, where: str, seen: tu
                          ticks=parse_ticks(merged.get("ticks", {}), f"{where}: ticks"))
 
 
-
 def _config_chain(name: str, table: dict, base_dir: Path, where: str,
                   seen: tuple[Path, ...]) -> tuple[dict[str, Any], dict[str, Any], Path, tuple[Path, ...]]:
     """The keys and parameters the table's `config` file gives (itself read as a component table, so configs
@@ -127,8 +125,7 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
     if "config" not in table:
         return merged, params, base_dir, ()
     cfg_path = Path(_expect(table["config"], str, f"{where}: config", "a path"))
-    cfg_path = cfg_path if cfg_path.is_absolute() else (base_dir / cfg_path)
-    cfg_path = cfg_path.resolve()
+    cfg_path = (cfg_path if cfg_path.is_absolute() else base_dir / cfg_path).resolve()
     if cfg_path in seen:
         raise ConfigError(f"{where}: config {str(cfg_path)!r} includes itself")
     base = _component_spec(name, read_toml(cfg_path), cfg_path.parent, str(cfg_path), seen + (cfg_path,))
@@ -138,12 +135,9 @@ def _config_chain(name: str, table: dict, base_dir: Path, where: str,
                    "interface": base.interface, "map": base.map, "solver": base.solver})
     merged.update({k: getattr(base, k) for k in ("isolate", "timeout", "event_mode", "compiled")
                    if getattr(base, k) is not None})
+    merged.update({k: v for k, v in (("fmu", base.fmu), ("class", base.cls)) if v is not None})
     if base.ticks:
         merged["ticks"] = base.ticks
-    if base.fmu is not None:
-        merged["fmu"] = base.fmu
-    if base.cls is not None:
-        merged["class"] = base.cls
     if base.source is not None:
         merged["source"] = base.source
         merged.update(base.source_options)

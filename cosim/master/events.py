@@ -30,9 +30,9 @@ from typing import Any
 
 from cosim.core.clocks import ClockSchedule
 from cosim.core.clocks import same_instant_tolerance as tolerance
+from cosim.core.component import EarlyReturns
 from cosim.core.errors import ComponentError, ConfigError
 from cosim.core.variables import Variable
-from cosim.fmi.event_mode import EarlyReturns
 from cosim.master.failures import StepFailures
 from cosim.master.plan import StepPlan
 from cosim.master.step import run_ops
@@ -91,7 +91,7 @@ class EventStep:
         system = algorithm.system
         self.clocks = Clocks([c.component for c in self.members], system.connections, system, plan.t0)
         # scheduled-execution FMUs whose output clocks tick input clocks of the members: pieces end at their ticks
-        self.sources = [c.component for c in plan.components if getattr(c.component, "fired", None) is not None]
+        self.sources = [c.component for c in plan.components if c.component.fired is not None]
         # the connections of the event iteration: each with the clocks of its destination (clocked: None if not)
         self.transfers = [(conn, system.component(conn.dst),
                            system.component(conn.dst).variable(conn.dst_var).extra.get("clocks"))
