@@ -103,6 +103,10 @@ class PythonBlocks:
         for values, copy in self.mirrors:
             copy[:] = values
 
+    def run_block(self, k: int, which: int) -> int:
+        """Block `which` at step k, called from Python (an op the kernel left to Python): what a callback returns."""
+        return self._call(k, which)
+
     def _call(self, k: int, which: int) -> int:
         finished = self.finished
         try:

@@ -65,8 +65,8 @@ class NativeRun:
     def attach(self, recorder: Recorder) -> None:
         """Write the recorder's rows from the kernel into its row sink: float columns into the sink's chunk, the
         others through an int64 chunk copied into its list; NativeUnavailable when a column is not in a C buffer of
-        the plan. String and Binary columns fetched in C, for a CSV (no rows kept for a DataFrame), are recorded and
-        written in C too (texts.py); the others by a callback."""
+        the plan. String and Binary columns fetched in C are recorded and written in C too, for a CSV (texts.py); the
+        others by a callback."""
         sink = recorder.sink
         floats, others, objects, texts = [], [], [], []
         for j, (c, v) in enumerate(recorder.signals, start=1):
@@ -233,7 +233,7 @@ class NativeRun:
             if self.kernel.status > 1:    # the FMU's status: the fetch's error, without calling the FMU again
                 failures.fail(op.comp, op.fn.text_get.failed(self.kernel.status))
                 return
-            if self.python._call(k, block) == FAILED:
+            if self.python.run_block(k, block) == FAILED:
                 error, self.python.error = self.python.error, None
                 raise error
             reader.to_c()

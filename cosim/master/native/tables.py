@@ -2,11 +2,12 @@
 
 A Move is an OP_MOVE, a LinearMove an OP_LINEAR, a Flush, Step or Fetch of an FMU its fast call (OP_CALL,
 OP_STEP2, OP_STEP3), an FMU's String or Binary Fetch an OP_TEXT (texts.py), a Check an OP_CHECK. A component
-with a NativeStep is stepped through its C function (OP_NATIVE): its moves go into the step's inputs, its flushes and the fetches of its outputs have no row (a reader
-of other variables, such as a model-exchange FMU's Int32 outputs, keeps its fetch). An op that is not a C call
-on C buffers (a Python component's, an FMU's String set) goes to Python callbacks (callbacks.py), consecutive ones
-as one OP_CALLBACK row. What the kernel cannot run at all (a native step's mismatched arrays, a linear input that
-is not Float64) makes Operations raise NativeUnavailable with the component and the reason.
+with a NativeStep is stepped through its C function (OP_NATIVE): its moves go into the step's inputs, its flushes
+and the fetches of its outputs have no row (a reader of other variables, such as a model-exchange FMU's Int32
+outputs, keeps its fetch). An op that is not a C call on C buffers (a Python component's, an FMU's String set)
+goes to Python callbacks (callbacks.py), consecutive ones as one OP_CALLBACK row. What the kernel cannot run at
+all (a native step's mismatched arrays, a linear input that is not Float64) makes Operations raise
+NativeUnavailable with the component and the reason.
 """
 from __future__ import annotations
 
