@@ -40,17 +40,18 @@ def _system(build_test_fmu, fmus, multiplier=1, **odd):
     return make
 
 
-@pytest.mark.parametrize("hold, multiplier, algorithm", [(1, 1, "gauss-seidel"), (3, 1, "jacobi"),
-                                                         (1, 2, "gauss-seidel")])
+@pytest.mark.parametrize("hold, multiplier, algorithm, every", [(1, 1, "gauss-seidel", 1), (3, 1, "jacobi", 1),
+                                                                (1, 2, "gauss-seidel", 1), (1, 1, "gauss-seidel", 3)])
 def test_awkward_strings_are_written_by_the_kernel_as_python_writes_them(build_test_fmu, fmus, tmp_path, hold,
-                                                                         multiplier, algorithm):
+                                                                         multiplier, algorithm, every):
     data, notes, error, _ = all_ways(_system(build_test_fmu, fmus, multiplier, hold=hold), tmp_path,
-                                      algorithm=algorithm)
+                                     algorithm=algorithm, every=every)
     assert error is None and notes == ["native stepping: lag, s, x in C"]
     header, *rows = list(csv.reader(io.StringIO(data.decode("utf-8"), newline="")))
-    assert len(rows) == 31
+    assert len(rows) == 1 + 30 // every
     text, count = header.index("s.text"), header.index("s.count")
-    for k, row in enumerate(rows):
+    for r, row in enumerate(rows):
+        k = r * every                                   # the row after base step k - 1
         steps = (k + multiplier - 1) // multiplier     # s steps at the base steps 0, m, 2 m, ...
         assert int(row[count]) == steps and row[text] == TEXTS[steps // hold % len(TEXTS)], k
     assert {r[header.index("x.String_output")] for r in rows} == {'a, "quoted" text'}
