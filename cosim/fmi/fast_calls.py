@@ -12,7 +12,6 @@ import ctypes
 from collections.abc import Callable, Sequence
 from typing import Any, NamedTuple
 
-from fmpy.fmi1 import FMICallException
 
 from cosim.core.component import Buffer, FastCall, FastFunction, Fetch, Flush, H, T
 from cosim.core.errors import ComponentError, ConfigError
@@ -84,9 +83,11 @@ class FastPaths:
             buf[:] = self._normalised(kind, self._call(fn, vrs))
         if self.call_log is None:     # with the FMI call log on, every call goes through the log
             name = "fmi3GetBinary" if kind == "binary" else "fmi3GetString" if self.is_fmi3 else "fmi2GetString"
+            def failed(status: int) -> ComponentError:
+                from fmpy.fmi1 import FMICallException   # fmpy only where FMUs run (cosim's start-up)
+                return self.call_failed(fn, FMICallException(name, status))
             fetch.text_get = TextGet(ctypes.cast(getattr(self.dll, name), ctypes.c_void_p).value, name,
-                                     self.instance, tuple(vrs),
-                                     lambda status: self.call_failed(fn, FMICallException(name, status)))
+                                     self.instance, tuple(vrs), failed)
         return buf, fetch
 
     def _slow_writer(self, type_: str, names: Sequence[str]) -> tuple[Buffer, Flush]:
