@@ -137,7 +137,7 @@ def per_run(spec: Path, n: int, out: Path) -> None:
         return run_kept(job.scenario, job.overrides, job.stop, S.compiled, csv=csv)
 
     def kept_hashing(job, csv):             # the kernel's library name hashed at every call, as before
-        from cosim.master.native import build
+        from cosim.core import c_library as build  # the kernel goes through its library_path
 
         found = build.library_path
         build.library_path = lambda *a: (build._PATHS.clear(), found(*a))[1]

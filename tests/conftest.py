@@ -72,7 +72,7 @@ def spawn() -> Callable[..., "subprocess.Popen"]:
 def me_only(build_test_fmu: Callable[..., Path], tmp_path_factory: pytest.TempPathFactory) -> Callable[..., Path]:
     """`me_only(name, version)`: the test FMU for tests/fmus/<name> with its CoSimulation element removed
     (model exchange only; the models with events have none to remove)."""
-    from cosim.fmi.opening import strip_co_simulation
+    from patched_fmus import strip_co_simulation
 
     out = tmp_path_factory.mktemp("me_only")
 

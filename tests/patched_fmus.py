@@ -15,6 +15,16 @@ def patch_model_description(src: Path, dst: Path, edit: Callable[[bytes], bytes]
     return dst
 
 
+def strip_co_simulation(src: Path, dst: Path) -> Path:
+    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU."""
+    import re
+
+    def edit(data: bytes) -> bytes:
+        text = re.sub(r"<CoSimulation\b[^>]*/>", "", data.decode("utf-8"))
+        return re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S).encode("utf-8")
+    return patch_model_description(Path(src), Path(dst), edit)
+
+
 def fixed_step_sampler(build_test_fmu: Callable[..., Path], dst: Path) -> Path:
     """tests/fmus/sampler (FMI 3.0) declaring fixedInternalStepSize = 10 ms, the step it samples at."""
     return patch_model_description(build_test_fmu("sampler", "3.0"), dst,

@@ -52,7 +52,7 @@ def library() -> ctypes.CDLL | str:
     if not _library:
         from fmpy.sundials.libraries import sundials_cvode, sundials_nvecserial
 
-        from cosim.master.native.build import NativeUnavailable, load_library
+        from cosim.core.c_library import NativeUnavailable, load_library
         try:
             missing = [n for lib, names in ((sundials_cvode, _CVODE), (sundials_nvecserial, _NVECTOR))
                        for n in names if not hasattr(lib, n)]
@@ -181,3 +181,87 @@ class NativeME:
                               f"before {head.t_end:.12g} s without an event" if code == ME_EARLY else
                               f"component {component.name!r}: the C step returned code {code}",
                               component=component.name)
+
+
+class CPath:
+    """MEComponent's choice between the C path and Python callbacks, and its C step: bound to the master's
+    readers and writers before the first step, offered to the native kernel, its events handled in Python."""
+
+    @property
+    def integration_path(self) -> str:
+        """Where the right-hand side and the step run: "C, kernel" (both in C, the native kernel calling the step),
+        "C" (both in C, called from Python) or "Python" (Python callbacks)."""
+        return ("C, kernel" if self._kernel_driven else "C") if self._c_path else "Python"
+
+    @property
+    def integration_note(self) -> str:
+        """How this component is integrated, for the run's notes (cosim run prints them)."""
+        kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
+        jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
+        if self._c_path:
+            how = "its right-hand side and step in C (me_native.c), " + (
+                "the step a NativeStep of the native kernel" if self._kernel_driven else
+                f"the step called back from the native kernel ({self._why_python})" if self._why_python else
+                "the step called from the Python step")
+        else:
+            how = f"its right-hand side a Python callback into the FMU's C functions ({self._why_python})"
+        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
+                f"run, {how}")
+
+    def _python_reason(self, library: Callable[[], ctypes.CDLL | str]) -> str:
+        """Why this instance's right-hand side runs as Python callbacks ("": it can run in C with `library()`)."""
+        if not self.solver.startswith("CVODE"):
+            return f"the scipy solver {self.solver} calls Python"
+        if self.call_log is not None:
+            return "the FMI call log is on: it logs each call from Python"
+        found = library()
+        return f"the C path is unavailable: {found}" if isinstance(found, str) else ""
+
+    def _bind_c_path(self) -> None:
+        """Before the first step (the master's readers and writers are known): the C step's inputs (held, or
+        interpolated linearly from the slopes the master gives) and outputs, or the Python path for a non-Float64
+        input (each step a jump, as the Python path treats it)."""
+        self._c_bound = True
+        if not self._c_path:
+            return
+        inputs = self._inputs
+        if inputs.discrete:
+            self._c_path, self._why_python = False, "a non-Float64 input"
+            self._make_integrator()   # the same start, with Python's callbacks
+            return
+        outputs = [n for n in self._read_names if self.variable(n).type == "Float64" and not self._has_elements([n])]
+        self._native.bind(inputs.names, self.real_vrs(inputs.names, "inputs"), outputs,
+                          self.real_vrs(outputs, "outputs"), inputs.slopes, inputs.slope_names)
+        if outputs:
+            self._native.outputs[:] = self.get(outputs)
+
+    def native_step(self) -> NativeStep | None:
+        """The C step for the native kernel on the C path with held inputs (the scalar Float64 variables the master
+        reads are its outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls
+        do_step back."""
+        if not getattr(self, "_initialised", False):
+            return None
+        if not self._c_bound:
+            self._bind_c_path()
+        if not self._c_path:
+            return None
+        if self._inputs.slopes is not None:
+            self._why_python = "linear inputs: the kernel moves no slopes into a native step"
+            return None
+        self._kernel_driven = True
+        native = self._native
+        return native.native_step(self._finish_c_step, lambda code: str(native.failure(code, self, self.integrator)))
+
+    def _finish_c_step(self, code: int) -> None:
+        """The rest of a C step that returned `code`: each event handled here, the step continued in C."""
+        native = self._native
+        while code:
+            kind = EVENTS.get(code)
+            if kind is None:
+                raise native.failure(code, self, self.integrator)
+            try:
+                self._handle_event(kind)
+            except BaseException:
+                native.head.pending = 0   # the step ends here (terminateSimulation, a failure)
+                raise
+            code = native.resume()

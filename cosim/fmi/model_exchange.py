@@ -7,22 +7,8 @@ with one integrator made after initialisation (cosim.fmi.me_solvers: CVODE by de
 OdeSolver, cosim.fmi.me_scipy). It keeps its order and step size across communication points, so the global error
 follows the tolerance, not the number of communication steps. It starts again (order 1) only where the
 standard's trajectory does: after an event, a state restore (set_state: step-control rollbacks, iterative
-coupling) and a change of the FMU's values from outside between steps (set: an [[events]] action).
-
-Events, as FMI 2.0 / 3.0 describe them:
-
-* time events: the integrator stops exactly at the nextEventTime the FMU announced;
-* state events: zero crossings of the event indicators, located by CVODE's root finding (scipy: bisection on
-  the dense output to `event_tolerance`);
-* step events: completedIntegratorStep, called where the integrator returns (each communication point and
-  each event, as FMPy does), asks for event mode.
-
-At an event the FMU enters event mode, its discrete states are iterated while newDiscreteStatesNeeded, the
-continuous states are read back and the integrator restarts. An event exactly at a communication point is
-handled before the step returns, so the outputs there are the values after the event. terminateSimulation ends
-the run at the event's time. With record_events(names) (the master's [output] events = true) each event leaves
-(t, the values just before it, the values just after it) in `event_rows`, which the master takes after the step
-(cosim.master.event_rows).
+coupling) and a change of the FMU's values from outside between steps (set: an [[events]] action). Events are
+handled as FMI 2.0 and 3.0 describe them (cosim.fmi.me_events).
 
 A component whose inputs the master does not write (nothing connected into it) lets the integrator run past
 communication points and interpolates there (as FMPy does); one with connected inputs stops at every point,
@@ -39,7 +25,6 @@ from __future__ import annotations
 
 import ctypes
 import math
-import zipfile
 from collections import deque
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -47,10 +32,10 @@ from typing import Any
 
 from cosim.core.component import Buffer, Fetch, Flush
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
-from cosim.core.native import NativeStep
 from cosim.fmi.cosimulation import FMUComponent
+from cosim.fmi.me_events import MEEvents
 from cosim.fmi.me_inputs import DrivenInputs
-from cosim.fmi.me_native import EVENTS, MEState, NativeME, library
+from cosim.fmi.me_native import CPath, MEState, NativeME, library
 from cosim.fmi.me_scipy import SCIPY_METHODS, ScipyIntegrator
 from cosim.fmi.me_solvers import CVODE_METHODS, CVodeIntegrator, ModelCalls
 from cosim.fmi.model_description import provides_directional_derivatives
@@ -90,7 +75,7 @@ def solver_name(name: str, component: str) -> str:
     return canonical
 
 
-class MEComponent(FMUComponent):
+class MEComponent(MEEvents, CPath, FMUComponent):
     """A model-exchange FMU run as a co-simulation component.
 
     `solver` picks the integrator (solver_name); `rtol` and `atol` are the run's tolerances, the integrator's
@@ -169,27 +154,6 @@ class MEComponent(FMUComponent):
 
         return FMU3Model if self.is_fmi3 else FMU2Model
 
-    @property
-    def integration_path(self) -> str:
-        """Where the right-hand side and the step run: "C, kernel" (both in C, the native kernel calling the step),
-        "C" (both in C, called from Python) or "Python" (Python callbacks)."""
-        return ("C, kernel" if self._kernel_driven else "C") if self._c_path else "Python"
-
-    @property
-    def integration_note(self) -> str:
-        """How this component is integrated, for the run's notes (cosim run prints them)."""
-        kind = "CVODE " + self.solver.split(":")[1] if self.solver.startswith("CVODE") else f"scipy {self.solver}"
-        jacobian = ", Jacobian from the FMU's directional derivatives" if self.jacobian == "fmu" else ""
-        if self._c_path:
-            how = "its right-hand side and step in C (me_native.c), " + (
-                "the step a NativeStep of the native kernel" if self._kernel_driven else
-                f"the step called back from the native kernel ({self._why_python})" if self._why_python else
-                "the step called from the Python step")
-        else:
-            how = f"its right-hand side a Python callback into the FMU's C functions ({self._why_python})"
-        return (f"model exchange {self.name}: {kind} (rtol {self.rtol:g}, atol {self.atol:g}{jacobian}) for the whole "
-                f"run, {how}")
-
     # lifecycle -----------------------------------------------------------------------------------
     def _state_count(self) -> int:
         """Continuous states: one per element of each derivative (FMI 3.0 arrays sized by structural parameters)."""
@@ -218,20 +182,11 @@ class MEComponent(FMUComponent):
         jacobian_vrs = self._jacobian_vrs() if self.jacobian == "fmu" else None
         self.calls = ModelCalls(self.dll, self.logged, self.instance, self.is_fmi3, self.nx, self.nz,
                                 self.status_error, jacobian_vrs)
-        self._native, self._why_python = None, self._python_reason()
+        self._native, self._why_python = None, self._python_reason(library)
         if not self._why_python:
             self._native = NativeME(library(), self.dll, self.instance, self.is_fmi3, self.nx, self.nz, jacobian_vrs)
             self._head = self._native.head
         self._read_names = []
-
-    def _python_reason(self) -> str:
-        """Why this instance's right-hand side runs as Python callbacks ("": it can run in C)."""
-        if not self.solver.startswith("CVODE"):
-            return f"the scipy solver {self.solver} calls Python"
-        if self.call_log is not None:
-            return "the FMI call log is on: it logs each call from Python"
-        found = library()
-        return f"the C path is unavailable: {found}" if isinstance(found, str) else ""
 
     def _jacobian_vrs(self) -> tuple[list[int], list[int]]:
         """The value references of the states and of their derivatives, in state order."""
@@ -322,112 +277,6 @@ class MEComponent(FMUComponent):
         return self._inputs.add(names, slopes=True), lambda: None
 
     # integration ---------------------------------------------------------------------------------
-    def _iterate_discrete_states(self) -> None:
-        """Event mode: update discrete states while the FMU asks for it; record the next time event."""
-        fn = "updateDiscreteStates" if self.is_fmi3 else "newDiscreteStates"
-        for _ in range(1000):
-            needed, terminate, _nominals, _values, defined, next_time = self._call(fn)
-            if terminate:
-                raise self.termination(self._t)
-            if not needed:
-                break
-        else:
-            raise ComponentError(f"component {self.name!r}: the event iteration at t = {self._t:g} s did not "
-                                 "settle in 1000 passes", component=self.name)
-        if defined and not next_time > self._t:
-            raise ComponentError(f"component {self.name!r} announced its next time event at t = {next_time:.12g} s, "
-                                 f"not after the current time {self._t:.12g} s (the standard asks for a later "
-                                 "time)", component=self.name)
-        self._next_event = float(next_time) if defined else math.inf
-
-    def _handle_event(self, kind: str) -> None:
-        self.events[kind] += 1
-        self.event_log.append((self._t, kind))
-        names = self._event_names
-        if names is not None:   # the left limit: the values at the event time before event mode
-            row = [self._t, self.get(names), None]
-            self.event_rows.append(row)
-        self._call("enterEventMode")
-        self._iterate_discrete_states()
-        self._call("enterContinuousTimeMode")
-        if names is not None:
-            row[2] = self.get(names)
-        self.integrator.reset(self._t)
-
-    def record_events(self, names: Sequence[str] | None) -> None:
-        """At each event from now on, keep the values of `names` just before and just after it in `event_rows`
-        (None: no more)."""
-        self._event_names = list(names) if names is not None else None
-        self.event_rows = []
-
-    def take_event_rows(self) -> list[list]:
-        """The [t, before, after] of the events since the last call, oldest first (after None: the FMU ended the
-        run in that event's iteration)."""
-        rows = self.event_rows
-        if rows:
-            self.event_rows = []
-        return rows
-
-    def _completed_step(self) -> bool:
-        """completedIntegratorStep, called even where the FMU declares it not needed (completedIntegratorStepNotNeeded
-        allows skipping it): it is where an FMU asks to terminate between events."""
-        inst, enter, stop = self._completed_args
-        st = self._completed_call(inst, bool(self._no_restore), enter, stop)
-        if st > 1:
-            raise self.status_error(("fmi3" if self.is_fmi3 else "fmi2") + "CompletedIntegratorStep", st)
-        if self._stop_flag.value:
-            raise self.termination(self._t)
-        return bool(self._enter.value)
-
-    def _bind_c_path(self) -> None:
-        """Before the first step (the master's readers and writers are known): the C step's inputs (held, or
-        interpolated linearly from the slopes the master gives) and outputs, or the Python path for a non-Float64
-        input (each step a jump, as the Python path treats it)."""
-        self._c_bound = True
-        if not self._c_path:
-            return
-        inputs = self._inputs
-        if inputs.discrete:
-            self._c_path, self._why_python = False, "a non-Float64 input"
-            self._make_integrator()   # the same start, with Python's callbacks
-            return
-        outputs = [n for n in self._read_names if self.variable(n).type == "Float64" and not self._has_elements([n])]
-        self._native.bind(inputs.names, self.real_vrs(inputs.names, "inputs"), outputs,
-                          self.real_vrs(outputs, "outputs"), inputs.slopes, inputs.slope_names)
-        if outputs:
-            self._native.outputs[:] = self.get(outputs)
-
-    def native_step(self) -> NativeStep | None:
-        """The C step for the native kernel on the C path with held inputs (the scalar Float64 variables the master
-        reads are its outputs; the kernel fetches others from the FMU); None otherwise, and the kernel calls
-        do_step back."""
-        if not getattr(self, "_initialised", False):
-            return None
-        if not self._c_bound:
-            self._bind_c_path()
-        if not self._c_path:
-            return None
-        if self._inputs.slopes is not None:
-            self._why_python = "linear inputs: the kernel moves no slopes into a native step"
-            return None
-        self._kernel_driven = True
-        native = self._native
-        return native.native_step(self._finish_c_step, lambda code: str(native.failure(code, self, self.integrator)))
-
-    def _finish_c_step(self, code: int) -> None:
-        """The rest of a C step that returned `code`: each event handled here, the step continued in C."""
-        native = self._native
-        while code:
-            kind = EVENTS.get(code)
-            if kind is None:
-                raise native.failure(code, self, self.integrator)
-            try:
-                self._handle_event(kind)
-            except BaseException:
-                native.head.pending = 0   # the step ends here (terminateSimulation, a failure)
-                raise
-            code = native.resume()
-
     def do_step(self, t: float, h: float) -> None:
         if self.integrator is None:
             raise ComponentError(f"component {self.name!r} is not initialised", component=self.name)
@@ -506,19 +355,3 @@ class MEComponent(FMUComponent):
             integrator.free()
         super().free()
 
-
-def strip_co_simulation(src: str | Path, dst: str | Path) -> Path:
-    """Copy the FMU `src` to `dst` without its CoSimulation element: a model-exchange-only FMU (for tests)."""
-    import re
-
-    dst = Path(dst)
-    with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w", zipfile.ZIP_DEFLATED) as zout:
-        for item in zin.infolist():
-            data = zin.read(item.filename)
-            if item.filename == "modelDescription.xml":
-                text = data.decode("utf-8")
-                text = re.sub(r"<CoSimulation\b[^>]*/>", "", text)
-                text = re.sub(r"<CoSimulation\b.*?</CoSimulation>", "", text, flags=re.S)
-                data = text.encode("utf-8")
-            zout.writestr(item, data)
-    return dst

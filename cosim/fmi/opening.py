@@ -13,7 +13,7 @@ from typing import Any
 from cosim.core.errors import ConfigError, did_you_mean
 from cosim.fmi.cosimulation import FMUComponent
 from cosim.fmi.model_description import interfaces, unsupported_interface  # noqa: F401 (part of this module's API)
-from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent, strip_co_simulation  # noqa: F401
+from cosim.fmi.model_exchange import DEFAULT_RTOL, MEComponent  # noqa: F401
 
 
 def model_exchange_only(path: str | Path) -> bool:

@@ -93,7 +93,7 @@ def test_experiment_wide_linear_falls_back_to_hold_with_a_note(build_test_fmu):
 def test_state_save_refused_with_a_clear_message(build_test_fmu, tmp_path):
     """A component without canGetAndSetFMUstate says so when asked for its state."""
     from cosim.core.errors import ComponentError
-    from cosim.fmi.opening import strip_co_simulation
+    from patched_fmus import strip_co_simulation
     import zipfile
 
     src = build_test_fmu("first_order_lag", "2.0")

@@ -117,7 +117,7 @@ def test_an_fmu_failing_inside_the_c_right_hand_side_is_named(build_test_fmu, tm
     """The crasher (mode 5: Error from fail_time on) as model exchange: the failing FMI call, its status and the
     FMU's log in the error, alike from the kernel, the Python step and the Python callbacks."""
     from cosim.core.errors import ComponentError
-    from cosim.fmi.opening import strip_co_simulation
+    from patched_fmus import strip_co_simulation
 
     fmu = strip_co_simulation(build_test_fmu("crasher", "2.0"), tmp_path / "crasher_me.fmu")
     system = System()

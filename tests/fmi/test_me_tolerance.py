@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from cosim.fmi.model_exchange import MEComponent
-from cosim.fmi.opening import DEFAULT_RTOL, strip_co_simulation
+from cosim.fmi.opening import DEFAULT_RTOL
+from patched_fmus import strip_co_simulation
 from cosim.core.system import System
 from cosim.master.simulation import simulate
 

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from cosim.fmi.isolation.proxy import IsolatedFMUComponent, IsolatedMEComponent
-from cosim.fmi.opening import strip_co_simulation
+from patched_fmus import strip_co_simulation
 from cosim.formats.load import load_scenario
 from cosim.formats.ssp_import import export_ssp, load_ssp
 

@@ -16,7 +16,6 @@ import pytest
 
 from cosim.cli import main
 from cosim.fmi.model_exchange import MEComponent
-from cosim.formats.load import load_scenario
 
 VERSIONS = ["2.0", "3.0"]
 G, E, V_MIN = 9.81, 0.7, 0.1

@@ -5,14 +5,13 @@ from __future__ import annotations
 import hashlib
 import os
 
-from cosim.master.native import build
+from cosim.core import c_library
 
 
 def test_library_path_hashes_a_source_once_per_version(tmp_path, monkeypatch):
     source = tmp_path / "kernel.c"
     source.write_text("int x;\n")
-    monkeypatch.setattr(build, "SOURCE", source)
-    monkeypatch.setattr(build, "_PATHS", {})
+    monkeypatch.setattr(c_library, "_PATHS", {})
     monkeypatch.setenv("COSIM_BUILD_DIR", str(tmp_path / "lib"))
     calls = []
     real = hashlib.sha256
@@ -21,12 +20,12 @@ def test_library_path_hashes_a_source_once_per_version(tmp_path, monkeypatch):
         calls.append(len(data))
         return real(data)
 
-    monkeypatch.setattr(build.hashlib, "sha256", counting)
-    first = build.library_path()
-    assert build.library_path() == first and len(calls) == 1
+    monkeypatch.setattr(c_library.hashlib, "sha256", counting)
+    first = c_library.library_path(source, "cosim_kernel")
+    assert c_library.library_path(source, "cosim_kernel") == first and len(calls) == 1
     assert first.parent == tmp_path / "lib"
-    digest = real(b"int x;\n" + " ".join(build.CFLAGS).encode()).hexdigest()[:16]
+    digest = real(b"int x;\n" + " ".join(c_library.CFLAGS).encode()).hexdigest()[:16]
     assert first.name == f"cosim_kernel_{digest}{first.suffix}"
     source.write_text("int y;\n")
     os.utime(source, ns=(source.stat().st_atime_ns, source.stat().st_mtime_ns + 10**9))
-    assert build.library_path() != first and len(calls) == 2
+    assert c_library.library_path(source, "cosim_kernel") != first and len(calls) == 2
