@@ -10,6 +10,7 @@ import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
+from cosim.core.component import EarlyReturns
 from cosim.core.errors import ComponentError, ConfigError, did_you_mean
 
 MAX_EVENT_ITERATIONS = 100
@@ -41,6 +42,8 @@ class WithoutEventMode:
     returns_early_on_request = False
     event_mode = False
     early_return = False
+    early_returns = None
+    fired = None
 
     def use_event_mode(self, early_return: bool) -> None:
         raise ConfigError(f"component {self.name!r}: event_mode = true needs an FMI 3.0 co-simulation FMU with "
@@ -55,6 +58,8 @@ class EventMode:
     event_pending = False     # the last step reported eventHandlingNeeded
     reached = 0.0             # where the last step ended (lastSuccessfulTime after an early return)
     next_event_time = math.inf   # the time event announced by the last fmi3UpdateDiscreteStates
+    early_returns: EarlyReturns | None = None   # the master's, once it steps this FMU in pieces (cosim.master.events)
+    fired: list[tuple[float, Any, str]] | None = None   # a scheduled-execution FMU's ticks (SEComponent)
 
     @property
     def has_event_mode(self) -> bool:
