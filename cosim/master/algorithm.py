@@ -79,7 +79,7 @@ class FixedStepAlgorithm(Algorithm):
         return early: only where every other component can be rolled back to the start of the step
         (canGetAndSetFMUState)."""
         wanted = []
-        for name, member in self.system.members.items():
+        for member in self.system.members.values():
             comp = member.component
             if member.event_mode or (member.event_mode is None and self.experiment.event_mode and
                                      comp.has_event_mode):
