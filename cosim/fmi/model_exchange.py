@@ -18,8 +18,8 @@ Two paths run the same integrator (integration_note says which one a component t
 and no FMI call log, the right-hand side, root and Jacobian functions and the step itself are C
 (cosim.fmi.me_native), and the native kernel calls the step directly (with held inputs: it moves no slopes into
 a native step); otherwise (the scipy solvers, a non-Float64 input, no compiler, the call log) they are Python
-callbacks into the FMU's C functions (cosim.fmi.me_solvers.ModelCalls). Events are handled by the Python code
-below on both.
+callbacks into the FMU's C functions (cosim.fmi.me_solvers.ModelCalls). Events are handled in Python on both
+(cosim.fmi.me_events).
 """
 from __future__ import annotations
 
