@@ -107,8 +107,8 @@ class TextChunks:
         self.nt = len(text_columns)
         self.binary = [TYPES[sink.types[j]].kind == "binary" for j in text_columns]
         self.cells = np.zeros(3 * sink.rows * max(1, self.nt), dtype=np.int64)
-        self.tlast = np.zeros(2 * max(1, len(text_columns)), dtype=np.int64)
-        kernel.nt = len(text_columns)
+        self.tlast = np.zeros(2 * max(1, self.nt), dtype=np.int64)
+        kernel.nt = self.nt
         kernel.rowc, kernel.cells, kernel.tlast = (a.ctypes.data for a in (self.rowc, self.cells, self.tlast))
         self._out = ctypes.create_string_buffer(64 * len(sink.types) * sink.rows)   # grows to what the rows need
         weakref.finalize(self, lib.cosim_arena_free, ctypes.byref(kernel))
