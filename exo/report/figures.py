@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -60,7 +61,7 @@ def case_figures(S: ReportSpec, comp: dict, case: dict, ctrl: str, out_dir: Path
     return [f"![{lab}, {case['name']}]({name})", *_gain_figure(S, comp, case, ctrl, df, t, lab, out_dir)]
 
 
-def save(fig, path: Path) -> None:
+def save(fig: Any, path: Path) -> None:
     """Lay the figure out (tight), write it (90 dpi) and close it. fig.tight_layout() leaves a placeholder layout
     engine behind, and savefig draws a figure with an engine twice (a layout pass with rendering off, then the
     picture); without one it draws once: the same pixels for about 15 % less time per figure."""
