@@ -6,7 +6,7 @@
    the addresses of the FMU's and CVODE's functions (taken from the libraries fmpy has loaded) and of the arrays
    Python owns. The native kernel calls it directly; MEComponent.do_step calls the same function.
 
-   Events are handled in Python (cosim/fmi/model_exchange.py, the same code as the Python path): where the
+   Events are handled in Python (cosim/fmi/me_events.py, the same code as the Python path): where the
    integrator stops at a time event, a root or a step event, me_step returns ME_TIME / ME_STATE / ME_STEP with
    `pending` set; Python runs the event iteration, restarts CVODE and calls me_step again, which goes on with the
    same step. Events are rare against right-hand sides, so this costs nothing measurable. */

@@ -4,7 +4,7 @@ that call the FMU directly, and the native kernel calls the step itself (a Nativ
 `NativeME` holds the C struct (`MEState`, in the float64 array the NativeStep hands the kernel) with the addresses
 of the FMU's functions (from fmpy's loaded binary) and of CVODE's (from fmpy's SUNDIALS libraries: the same CVODE
 the Python callback path drives, cosim.fmi.me_solvers). MEComponent keeps its time, next time event and restart
-flag in the struct on both paths, so its Python event handling (cosim.fmi.model_exchange) is the same code.
+flag in the struct on both paths, so its Python event handling (cosim.fmi.me_events) is the same code.
 """
 from __future__ import annotations
 

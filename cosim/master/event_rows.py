@@ -1,7 +1,7 @@
 """[output] events = true for model-exchange FMUs: a row just before and one just after each event, as FMPy's
 result (record_events) and the Modelica tools' result files have them.
 
-A model-exchange component handles its events inside its step (cosim.fmi.model_exchange: time, state and step
+A model-exchange component handles its events inside its step (cosim.fmi.me_events: time, state and step
 events); given the names of its recorded variables (record_events), it keeps their values at the event time before
 event mode (the left limit) and after the event iteration. After each step the master takes them and writes, before
 the step's own row, two rows per event at its time: the component's columns hold those values; every other column
