@@ -113,6 +113,14 @@ class SEComponent(FMUComponent):
         if self._schedule.next_time() <= self._start_time + tolerance(self._start_time):
             self._instant(self._start_time)
 
+    def reset(self) -> None:
+        """fmi3Reset, and the clocks as before initialisation (a sweep's kept system runs again): a tick another
+        FMU's output clock gives at the next start waits for exit_initialization, not for the last run's schedule."""
+        super().reset()
+        self._schedule, self._triggered, self._reached = None, [], -math.inf
+        if self.fired:
+            self.fired.clear()
+
     def get_state(self) -> Any:
         """The FMU's state with where its clocks stand: a rollback (event mode's early return) takes back the ticks
         activated since."""

@@ -154,3 +154,28 @@ def test_a_rollback_takes_back_the_partitions_run_since(build_test_fmu, tmp_path
     for _, row in frame.iterrows():
         n = math.floor(row["time"] / 0.1 + 1e-9)
         assert (row["se.n_periodic"], row["se.n_countdown"]) == (n, n // 2)
+
+
+def test_a_reset_forgets_the_last_runs_clocks(build_test_fmu):
+    """A kept system runs again after reset (a sweep): an output clock of another FMU that ticks this one's
+    triggered clock at the new start (before this FMU's exit_initialization) runs its partition then, as in the
+    first run, instead of being refused as a tick before where the last run ended."""
+    from cosim.fmi.scheduled_execution import SEComponent
+
+    se = SEComponent("se", build_test_fmu("scheduled", "3.0"))
+    try:
+        se.connect_clock("out", se, "triggered")   # as the scenario's [[connections]] from se.out
+        se.instantiate()
+        for run in range(2):
+            se.setup(0.0, 1.0)
+            se.enter_initialization()
+            se.trigger("triggered", 0.0)          # before exit_initialization: it waits for the schedule
+            se.exit_initialization()
+            assert se.get(["n_triggered"]) == [1], run
+            step = se.stepper()
+            for k in range(10):
+                step(0.1 * k, 0.1)
+            assert se.get(["n_periodic", "n_triggered"]) == [10, 1 + 10 // 3], run
+            se.reset()
+    finally:
+        se.free()
