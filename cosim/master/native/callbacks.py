@@ -1,11 +1,12 @@
 """Python ops inside a native run: the kernel calls them back through one C function pointer.
 
-The ops the kernel cannot run itself (those of Python components, an FMU's String and Binary gets and sets) are
-the compiled step's own generated code (compiled_step.StepCode), so they compute what the Python step computes;
-consecutive ones, in plan order, become one callback. After each fetch into a list, its numeric values are copied
-into C mirrors, which the kernel reads (moves into FMUs, the recorder). What a part raises is kept and raised again
-in Python once the kernel has returned; a request to end the run tells the kernel to stop after that step. Signals
-wait while the kernel runs (cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
+The ops the kernel cannot run itself (those of Python components, an FMU's String and Binary sets, and its String
+and Binary gets where the kernel does not fetch them: texts.py) are the compiled step's own generated code
+(compiled_step.StepCode), so they compute what the Python step computes; consecutive ones, in plan order, become one
+callback. After each fetch into a list, its numeric values are copied into C mirrors, which the kernel reads (moves
+into FMUs, the recorder). What a part raises is kept and raised again in Python once the kernel has returned; a
+request to end the run tells the kernel to stop after that step. Signals wait while the kernel runs
+(cosim.core.interrupts.held), so an interrupt never lands half-way through a block.
 """
 from __future__ import annotations
 
@@ -45,7 +46,8 @@ class PythonBlocks:
 
     def mirror(self, c: ComponentPlan) -> dict[tuple[int, int], tuple[int, int]]:
         """C copies of c's numeric reader lists: where the kernel finds each value (String and Binary values stay
-        in Python: what reads them is called back, the recorder's columns through record())."""
+        in Python lists: what reads them is called back; the recorder's columns are copied in C (texts.py) or
+        recorded through record())."""
         where = {}
         for g, r in enumerate(c.reads):
             kind = TYPES[c.component.variable(r.names[0]).type].kind
