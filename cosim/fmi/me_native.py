@@ -91,7 +91,8 @@ class NativeME:
         head.inst = ctypes.cast(instance, _void).value if not isinstance(instance, int) else instance
         head.fmi3, head.nx, head.nz, head.fail_fn, head.no_restore = int(fmi3), nx, nz, -1, 1
         head.next_event, head.stop_time, head.first = math.inf, math.inf, 1
-        self.keep: list[Any] = []
+        self.keep: list[Any] = []    # the Jacobian's value references, for the struct
+        self.bound: list[Any] = []   # the arrays of the last bind (a kept system binds again each run)
         if jacobian_vrs is not None and nx:
             head.directional = _address(dll, self.function_names[-1])
             states, derivatives = ((ctypes.c_uint32 * nx)(*vrs) for vrs in jacobian_vrs)
@@ -134,7 +135,7 @@ class NativeME:
         previous, u, u_now = (np.zeros(max(1, n)) for _ in range(3))
         slot = np.array([list(inputs).index(name) for name in sloped] or [0], dtype=np.int64)
         flags = np.array([name in sloped for name in inputs] or [False], dtype=np.int64)
-        self.keep += [input_vrs, output_vrs, previous, u, u_now, slot, flags, slopes]
+        self.bound = [input_vrs, output_vrs, previous, u, u_now, slot, flags, slopes]   # what the struct points at
         head.n_in, head.n_out, head.n_slope = n, len(outputs), len(sloped) if slopes is not None else 0
         head.vr_in = ctypes.addressof(input_vrs) if n else None
         head.vr_out = ctypes.addressof(output_vrs) if len(outputs) else None

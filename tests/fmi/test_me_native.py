@@ -125,3 +125,24 @@ def test_an_fmu_failing_inside_the_c_right_hand_side_is_named(build_test_fmu, tm
     with pytest.raises(ComponentError, match=r"component 'c': fmi2GetDerivatives returned Error; FMU log: \[Error\] "
                                              r"crasher: error at t = .* at t = 0.02 s \(step 2 of 10\)"):
         run(system, 0.1, 0.01, native=native)
+
+
+def test_a_kept_system_run_again_holds_only_its_last_binding(me_only):
+    """A sweep's kept system (instantiated once, reset before each run) binds the C step again each run: the same
+    numbers every run, and the C step holds the arrays of its last binding only, not one set more per run."""
+    system = feedback_pair(me_only("state_space", "3.0"), "zoh")
+    for c in system.components:
+        c.instantiate()
+    try:
+        frames, held = [], []
+        for _ in range(3):
+            frames.append(Execution(system, Experiment(stop=0.2, step=1e-3), reuse=True).run())
+            held.append([len(c._native.keep) + len(getattr(c._native, "bound", [])) for c in system.components])
+            for c in system.components:
+                c.reset()
+            system.component("a").set({"x1_0": 1.0})   # its parameter again, as a sweep's reset applies it
+        assert all(f.equals(frames[0]) for f in frames[1:])
+        assert held[0] == held[1] == held[2]
+    finally:
+        for c in system.components:
+            c.free()
