@@ -39,9 +39,10 @@ class MEState(ctypes.Structure):
                                               "cvode_flag", "fmi3", "nx", "nz", "n_in", "n_out", "no_restore",
                                               "jacobian", "jacobian_calls", "n_slope")] + \
                [(n, _void) for n in ("inst", "mem", "y", "x", "jac_data", "vr_in", "vr_out", "jac_states",
-                                     "jac_derivatives", "previous", "u", "slot", "sloped", "slopes", "u_now", "set_time", "set_x", "get_x", "get_dx",
-                                     "get_z", "completed", "get_real", "set_real", "directional", "cvode", "set_stop",
-                                     "clear_stop", "reinit", "nv_data")]
+                                     "jac_derivatives", "previous", "u", "slot", "sloped", "slopes", "u_now",
+                                     "set_time", "set_x", "get_x", "get_dx", "get_z", "completed", "get_real",
+                                     "set_real", "directional", "cvode", "set_stop", "clear_stop", "reinit",
+                                     "nv_data")]
 
 
 _library: list[Any] = []   # [the loaded library] or [the reason it is unavailable]
