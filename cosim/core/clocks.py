@@ -34,12 +34,12 @@ class InputClock:
 
 class ClockSchedule:
     """When each input clock of some components ticks next: a time-based one at its shift after t0 (t0 itself for
-    shift 0) and every interval after, as first + k interval with a whole k (0.3 s from 0.1 s ticks at exactly
-    0.1 + 0.3 k, never drifting; a constant clock the XML gives as intervalCounter / resolution at the float
-    nearest t0 + (shiftCounter + k intervalCounter) / resolution, in whole numbers); a countdown or changing one at the interval its FMU reports
-    (fmi3GetIntervalDecimal) after an event (a countdown interval 0: at that instant); a triggered one when an
-    output clock connected to it ticks, or at the times the scenario gives it (the component's `clock_ticks`).
-    The components provide intervals() and shifts() (cosim.fmi.event_mode)."""
+    shift 0) and every interval after, as first + k interval with a whole k (0.3 s from 0.1 s ticks at exactly 0.1 +
+    0.3 k, never drifting; a constant clock the XML gives as intervalCounter / resolution at t0 + (shiftCounter + k
+    intervalCounter) / resolution, the counters summed in whole numbers); a countdown or changing one at the
+    interval its FMU reports (fmi3GetIntervalDecimal) after an event (a countdown interval 0: at that instant); a
+    triggered one when an output clock connected to it ticks, or at the times the scenario gives it (the component's
+    `clock_ticks`). The components provide intervals() and shifts() (cosim.fmi.event_mode)."""
 
     def __init__(self, components: Sequence[Any], t0: float) -> None:
         self.inputs = [InputClock(comp, v.name, v.extra.get("interval_variability") or "triggered")
