@@ -246,7 +246,7 @@ class NativeRun:
                 failures.nonfinite(op.comp)
             elif reason == R_NATIVE:
                 native = self.operations.natives[op.comp]
-                if getattr(native, "resume", None) is None:
+                if native.resume is None:
                     raise ComponentError(f"component {c.name!r}: {native.error(status)}", component=c.name)
                 native.resume(status)       # the step finished in Python; the kernel goes on from the next op
             else:                                   # R_STATUS or R_FLAG: a fast call
