@@ -2,15 +2,14 @@
 directly, between FMUs, and give the bytes of the Python step; a nonzero return is the component's error.
 
 The component here is a first-order lag written in C and compiled by the test (ctypes), with the Python contract
-on the same arrays, as the contract in cosim/core/native.py asks. NativeStep is a local copy of that dataclass.
+on the same arrays, as the contract in cosim/core/native.py asks.
 """
 from __future__ import annotations
 
 import ctypes
 import math
 import subprocess
-from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -19,6 +18,7 @@ import pytest
 from cosim.core.component import Component
 from cosim.core.errors import ComponentError
 from cosim.core.experiment import Experiment
+from cosim.core.native import NativeStep
 from cosim.core.system import System
 from cosim.core.variables import Variable
 from cosim.fmi.cosimulation import FMUComponent
@@ -36,18 +36,6 @@ int32_t lag_step(double t, double h, double *s, const double *u, double *y) {
 """
 PROTOTYPE = ctypes.CFUNCTYPE(ctypes.c_int32, ctypes.c_double, ctypes.c_double, ctypes.c_void_p, ctypes.c_void_p,
                              ctypes.c_void_p)
-
-
-@dataclass(frozen=True)
-class NativeStep:          # the contract of cosim/core/native.py (on the branch that adds it)
-    address: int
-    state: np.ndarray
-    inputs: np.ndarray
-    outputs: np.ndarray
-    input_names: tuple[str, ...]
-    output_names: tuple[str, ...]
-    error: Callable[[int], str]
-    keep: object = None
 
 
 @pytest.fixture(scope="module")
